@@ -1,0 +1,5 @@
+import sys
+
+from afford.cli.main import main
+
+sys.exit(main())

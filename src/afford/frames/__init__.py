@@ -1,0 +1,58 @@
+"""Geometry core: SE(3) helpers, 6D rotations, the oriented affordance frame and
+the state/action representations. Pure numpy (float64); no training, no MuJoCo,
+no files."""
+
+from afford.frames.oriented import VARIANTS, OrientedAffordanceFrame, align_rotation
+from afford.frames.representations import (
+    ACTION_DIM,
+    ACTION_EXECUTE,
+    ACTION_HORIZON,
+    ALL_REPRESENTATIONS,
+    OBS_HISTORY,
+    REPRESENTATIONS,
+    Anchor,
+    DecodedActions,
+    Representation,
+    make_representation,
+    progress_labels,
+)
+from afford.frames.rotations import matrix_from_rot6d, rot6d_from_matrix
+from afford.frames.se3 import (
+    check_pose,
+    check_rotation,
+    check_vector,
+    invert_pose,
+    make_pose,
+    relative_pose,
+    rotation_angle,
+    rotation_z,
+    transform_points,
+)
+
+__all__ = [
+    "ACTION_DIM",
+    "ACTION_EXECUTE",
+    "ACTION_HORIZON",
+    "ALL_REPRESENTATIONS",
+    "OBS_HISTORY",
+    "REPRESENTATIONS",
+    "VARIANTS",
+    "Anchor",
+    "DecodedActions",
+    "OrientedAffordanceFrame",
+    "Representation",
+    "align_rotation",
+    "check_pose",
+    "check_rotation",
+    "check_vector",
+    "invert_pose",
+    "make_pose",
+    "make_representation",
+    "matrix_from_rot6d",
+    "progress_labels",
+    "relative_pose",
+    "rot6d_from_matrix",
+    "rotation_angle",
+    "rotation_z",
+    "transform_points",
+]

@@ -1,0 +1,230 @@
+"""State/action representations: the paper's oriented frame and its baselines.
+
+Every representation expresses poses in one *reference frame* R and differs
+only in how R is chosen (``reference``):
+
+=================  ===========================================================
+``oriented``       R_WO anchored toward the tool at t0, origin follows p_WA(t)
+``oriented_gravity`` as ``oriented``, turned about world z only (released code)
+``affordance``     R_WA(t0) anchored (no R_align), origin follows p_WA(t)
+``end_effector``   the end-effector frame E at the observation time
+``global``         the world frame W
+=================  ===========================================================
+
+State (16-D): ``p_RT`` (3), ``R_RT`` as 6D (6), gripper state (1), ``R_RA`` as
+6D (6). Baselines (every representation but the oriented ones) append the target
+object position ``p_RA`` (3) -> 19-D, as in the paper.
+
+Action step (11-D): ``p_RE`` (3), ``R_RE`` as 6D (6), gripper command (1),
+self-progress (1). Actions of a chunk share the reference of the observation
+they were predicted from; ``decode_actions`` returns world-frame EE targets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from afford.frames.oriented import OrientedAffordanceFrame
+from afford.frames.rotations import matrix_from_rot6d, rot6d_from_matrix
+from afford.frames.se3 import check_pose, check_vector, invert_pose, make_pose
+
+ACTION_DIM = 11
+ACTION_HORIZON = 16  # predicted per chunk
+ACTION_EXECUTE = 8  # executed per chunk (receding horizon)
+OBS_HISTORY = 2
+REPRESENTATIONS = ("oriented", "affordance", "end_effector", "global")
+ALL_REPRESENTATIONS = REPRESENTATIONS + ("oriented_gravity",)
+
+# Slices of an action step, for readers of raw action arrays.
+ACTION_POSITION = slice(0, 3)
+ACTION_ROT6D = slice(3, 9)
+ACTION_GRIPPER = 9
+ACTION_PROGRESS = 10
+
+
+@dataclass(frozen=True)
+class Anchor:
+    """What a representation fixed at sub-task start.
+
+    ``R_WR`` is the anchored rotation of the reference frame (``None`` where the
+    reference is not anchored: end-effector and global frames).
+    """
+
+    X_WA0: np.ndarray
+    p_WT0: np.ndarray
+    R_WR: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class DecodedActions:
+    """World-frame end-effector targets, gripper commands and progress of a chunk."""
+
+    X_WE: np.ndarray  # (..., N, 4, 4)
+    gripper: np.ndarray  # (..., N)
+    progress: np.ndarray  # (..., N)
+
+
+class Representation:
+    """Base class: subclasses define ``reference`` (and ``_anchor_rotation``)."""
+
+    name: str = ""
+    includes_target_position: bool = True
+
+    @property
+    def state_dim(self) -> int:
+        return 19 if self.includes_target_position else 16
+
+    @property
+    def action_dim(self) -> int:
+        return ACTION_DIM
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r})"
+
+    # -- anchoring -----------------------------------------------------------------
+    def _anchor_rotation(self, X_WA: np.ndarray, p_WT: np.ndarray) -> np.ndarray | None:
+        return None
+
+    def anchor(self, X_WA, p_WT) -> Anchor:
+        """Fix the reference at sub-task start from ``X_WA(t0)`` and tool origin ``p_WT(t0)``."""
+        X_WA = check_pose(X_WA, "X_WA")
+        p_WT = check_vector(p_WT, "p_WT")
+        if X_WA.shape != (4, 4) or p_WT.shape != (3,):
+            raise ValueError(f"anchor takes one pose and one point, got {X_WA.shape}, {p_WT.shape}")
+        return Anchor(X_WA0=X_WA, p_WT0=p_WT, R_WR=self._anchor_rotation(X_WA, p_WT))
+
+    def reference(self, anchor: Anchor, X_WA, X_WE) -> np.ndarray:
+        """``X_WR`` (..., 4, 4) for the given current affordance and EE poses."""
+        raise NotImplementedError
+
+    # -- encoding ------------------------------------------------------------------
+    def encode_state(self, anchor: Anchor, X_WT, gripper, X_WA, X_WE) -> np.ndarray:
+        """States (..., state_dim) from world poses of tool, affordance and EE."""
+        X_WT = check_pose(X_WT, "X_WT")
+        X_WA = check_pose(X_WA, "X_WA")
+        X_WE = check_pose(X_WE, "X_WE")
+        gripper = np.asarray(gripper, dtype=np.float64)
+        if gripper.shape != X_WT.shape[:-2]:
+            raise ValueError(f"gripper must have shape {X_WT.shape[:-2]}, got {gripper.shape}")
+        if not np.all(np.isfinite(gripper)):
+            raise ValueError("gripper state contains NaN or inf")
+        X_RW = invert_pose(self.reference(anchor, X_WA, X_WE))
+        X_RT = X_RW @ X_WT
+        X_RA = X_RW @ X_WA
+        parts = [
+            X_RT[..., :3, 3],
+            rot6d_from_matrix(X_RT[..., :3, :3]),
+            gripper[..., None],
+            rot6d_from_matrix(X_RA[..., :3, :3]),
+        ]
+        if self.includes_target_position:
+            parts.append(X_RA[..., :3, 3])
+        return np.concatenate(parts, axis=-1)
+
+    def encode_actions(self, anchor: Anchor, X_WE_target, gripper_cmd, progress, X_WA, X_WE) -> np.ndarray:
+        """Action steps (..., N, 11) from world-frame EE targets.
+
+        ``X_WA``/``X_WE`` are the poses at the observation the chunk is predicted
+        from (shape (..., 4, 4), one per chunk).
+        """
+        X_WE_target = check_pose(X_WE_target, "X_WE_target")
+        gripper_cmd = np.asarray(gripper_cmd, dtype=np.float64)
+        progress = np.asarray(progress, dtype=np.float64)
+        for name, arr in (("gripper_cmd", gripper_cmd), ("progress", progress)):
+            if arr.shape != X_WE_target.shape[:-2]:
+                raise ValueError(f"{name} must have shape {X_WE_target.shape[:-2]}, got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} contains NaN or inf")
+        X_RW = invert_pose(self.reference(anchor, check_pose(X_WA, "X_WA"), check_pose(X_WE, "X_WE")))
+        X_RE = X_RW[..., None, :, :] @ X_WE_target
+        return np.concatenate(
+            [
+                X_RE[..., :3, 3],
+                rot6d_from_matrix(X_RE[..., :3, :3]),
+                gripper_cmd[..., None],
+                progress[..., None],
+            ],
+            axis=-1,
+        )
+
+    def decode_actions(self, anchor: Anchor, actions, X_WA, X_WE) -> DecodedActions:
+        """World-frame EE targets from predicted action steps (..., N, 11)."""
+        actions = check_vector(actions, "actions", dim=ACTION_DIM)
+        if actions.ndim < 2:
+            raise ValueError(f"actions must have shape (..., N, {ACTION_DIM}), got {actions.shape}")
+        X_WR = self.reference(anchor, check_pose(X_WA, "X_WA"), check_pose(X_WE, "X_WE"))
+        X_RE = make_pose(matrix_from_rot6d(actions[..., ACTION_ROT6D]), actions[..., ACTION_POSITION])
+        return DecodedActions(
+            X_WE=X_WR[..., None, :, :] @ X_RE,
+            gripper=actions[..., ACTION_GRIPPER].copy(),
+            progress=actions[..., ACTION_PROGRESS].copy(),
+        )
+
+
+class OrientedRepresentation(Representation):
+    """Ours: the oriented affordance frame (paper variant or gravity-aligned)."""
+
+    includes_target_position = False
+
+    def __init__(self, variant: str = "paper"):
+        self.variant = variant
+        self.name = "oriented" if variant == "paper" else f"oriented_{variant}"
+
+    def _anchor_rotation(self, X_WA, p_WT):
+        return OrientedAffordanceFrame.anchor(X_WA, p_WT, variant=self.variant).R_WO
+
+    def reference(self, anchor, X_WA, X_WE):
+        return make_pose(anchor.R_WR, X_WA[..., :3, 3])
+
+
+class AffordanceRepresentation(Representation):
+    """Baseline: the affordance frame anchored at t0 without the turn toward the tool."""
+
+    name = "affordance"
+
+    def _anchor_rotation(self, X_WA, p_WT):
+        return X_WA[:3, :3].copy()
+
+    def reference(self, anchor, X_WA, X_WE):
+        return make_pose(anchor.R_WR, X_WA[..., :3, 3])
+
+
+class EndEffectorRepresentation(Representation):
+    """Baseline: everything relative to the end effector at the observation time."""
+
+    name = "end_effector"
+
+    def reference(self, anchor, X_WA, X_WE):
+        return np.array(X_WE, dtype=np.float64)
+
+
+class GlobalRepresentation(Representation):
+    """Baseline: everything in the world frame."""
+
+    name = "global"
+
+    def reference(self, anchor, X_WA, X_WE):
+        return np.broadcast_to(np.eye(4), np.broadcast_shapes(X_WA.shape, X_WE.shape)).copy()
+
+
+def make_representation(name: str) -> Representation:
+    """Representation by name: one of ``ALL_REPRESENTATIONS``."""
+    factories = {
+        "oriented": lambda: OrientedRepresentation("paper"),
+        "oriented_gravity": lambda: OrientedRepresentation("gravity"),
+        "affordance": AffordanceRepresentation,
+        "end_effector": EndEffectorRepresentation,
+        "global": GlobalRepresentation,
+    }
+    if name not in factories:
+        raise ValueError(f"unknown representation {name!r}; choose one of {ALL_REPRESENTATIONS}")
+    return factories[name]()
+
+
+def progress_labels(T: int) -> np.ndarray:
+    """Self-progress of a T-step demonstration: ``t / (T - 1)``, linear 0 -> 1."""
+    if int(T) != T or T < 2:
+        raise ValueError(f"a demonstration needs at least 2 steps for progress labels, got T={T}")
+    return np.linspace(0.0, 1.0, int(T))
