@@ -1,0 +1,270 @@
+"""Dataset + representation name -> training windows for a diffusion policy.
+
+Each sub-task segment of an episode (a contiguous run of one sub-task label) is
+one demonstration of that sub-task. For a segment of L steps:
+
+* the representation is anchored once, at the segment's first step, from
+  ``X_WA(t0)`` of the sub-task's affordance and ``p_WT(t0)`` of its tool;
+* states are ``encode_state`` of every step (each step with its own poses);
+* progress is ``progress_labels(L)`` (linear 0..1 over the segment);
+* windows follow Diffusion Policy's sequence sampler: 16-step windows with
+  ``pad_before = obs_horizon - 1`` and ``pad_after = action_execute - 1``,
+  padding by repeating the first / last step. The observation is the first
+  ``obs_horizon`` steps of the window (``[t-1, t]``), the actions are all 16
+  (``[t-1 .. t+14]``), encoded with the reference poses ``X_WA(t)``, ``X_WE(t)``
+  of the latest observation step ``t``; the runner executes ``actions[1:9]``.
+
+Noisy copies (``noise_copies``, as the authors' code did with 5 copies and
+sigma 0.01) perturb the *observed* world poses (EE, tool, affordance) of a
+segment, step by step, with Gaussian position noise of ``noise_sigma`` metres and
+rotation noise of ``noise_sigma`` radians (a random rotation vector); the anchor
+and the action reference are recomputed from the noisy poses while the action
+targets stay the recorded ones, mimicking tracking noise at run time.
+Temporal subsampling (``subsample=k``) keeps every k-th step; each of the k
+phases becomes its own sequence so no recorded step is dropped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from afford.data.episode import Episode
+from afford.frames import (
+    ACTION_EXECUTE,
+    ACTION_HORIZON,
+    OBS_HISTORY,
+    Anchor,
+    DecodedActions,
+    make_representation,
+    progress_labels,
+)
+
+
+@dataclass
+class TrainingWindows:
+    """Raw (unnormalised) observation/action windows of one sub-task.
+
+    ``obs`` (N, obs_horizon, state_dim) and ``actions`` (N, action_horizon, 11)
+    are float32. Per window: ``episode_index``, ``step_index`` (the latest
+    observation step t within its episode), ``segment_index`` (into ``anchors``),
+    ``copy_index`` (0 = clean, 1.. = noisy copies) and the float64 reference
+    poses ``ref_X_WA``/``ref_X_WE`` at t that ``decode`` needs.
+    """
+
+    obs: np.ndarray
+    actions: np.ndarray
+    representation: str
+    state_dim: int
+    task: str | None
+    affordance: str
+    tool: str
+    data_hash: str
+    episode_index: np.ndarray
+    step_index: np.ndarray
+    segment_index: np.ndarray
+    copy_index: np.ndarray
+    ref_X_WA: np.ndarray
+    ref_X_WE: np.ndarray
+    anchors: list[Anchor] = field(repr=False)
+    fps: float = 0.0  # control rate of the windows (dataset fps / subsample)
+    subsample: int = 1
+    obs_horizon: int = OBS_HISTORY
+    action_horizon: int = ACTION_HORIZON
+    action_execute: int = ACTION_EXECUTE
+    segment_lengths: list[int] = field(default_factory=list)
+    tasks: list[str] = field(default_factory=list)  # sub-task labels included
+
+    def __len__(self) -> int:
+        return int(self.obs.shape[0])
+
+    def decode(self, i) -> DecodedActions:
+        """World-frame EE targets of window(s) ``i`` (int, slice or index array)."""
+        rep = make_representation(self.representation)
+        idx = np.atleast_1d(np.arange(len(self))[i])
+        Xs, gs, ps = [], [], []
+        for j in idx:
+            d = rep.decode_actions(
+                self.anchors[self.segment_index[j]], self.actions[j].astype(np.float64),
+                self.ref_X_WA[j], self.ref_X_WE[j],
+            )
+            Xs.append(d.X_WE)
+            gs.append(d.gripper)
+            ps.append(d.progress)
+        out = DecodedActions(X_WE=np.stack(Xs), gripper=np.stack(gs), progress=np.stack(ps))
+        if np.ndim(i) == 0 and not isinstance(i, slice):
+            return DecodedActions(X_WE=out.X_WE[0], gripper=out.gripper[0], progress=out.progress[0])
+        return out
+
+
+def window_indices(length: int, horizon: int, pad_before: int, pad_after: int) -> np.ndarray:
+    """Diffusion Policy's sampler: (n, horizon) step indices, padded by clamping.
+
+    Window starts run from ``-pad_before`` to ``length - horizon + pad_after``;
+    indices outside ``[0, length)`` repeat the first / last step.
+    """
+    starts = np.arange(-pad_before, length - horizon + pad_after + 1)
+    if starts.size == 0:
+        return np.zeros((0, horizon), dtype=np.int64)
+    return np.clip(starts[:, None] + np.arange(horizon)[None, :], 0, length - 1)
+
+
+def _perturb(X: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    out = X.copy()
+    n = X.shape[0]
+    out[:, :3, 3] += rng.normal(0.0, sigma, size=(n, 3))
+    dR = Rotation.from_rotvec(rng.normal(0.0, sigma, size=(n, 3))).as_matrix()
+    out[:, :3, :3] = X[:, :3, :3] @ dR
+    return out
+
+
+def _as_episodes(source) -> tuple[list[Episode], float | None]:
+    from afford.data.storage import Dataset  # local: storage pulls in pyarrow
+
+    if isinstance(source, Dataset):
+        return list(source), source.fps
+    if isinstance(source, Episode):
+        return [source], source.fps
+    if isinstance(source, (list, tuple)) and all(isinstance(e, Episode) for e in source):
+        return list(source), (source[0].fps if source else None)
+    ds = Dataset(source)
+    return list(ds), ds.fps
+
+
+def _hash_segment(h, ep_index, label, idx, arrays) -> None:
+    h.update(f"{ep_index}|{label}|{idx[0]}|{idx[-1]}|{len(idx)}|".encode())
+    for a in arrays:
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+
+
+def load_training_windows(
+    path,
+    representation: str = "oriented",
+    task: str | None = None,
+    obs_horizon: int = OBS_HISTORY,
+    action_horizon: int = ACTION_HORIZON,
+    noise_copies: int = 0,
+    noise_sigma: float = 0.01,
+    subsample: int = 1,
+    seed: int = 0,
+    action_execute: int = ACTION_EXECUTE,
+    only_success: bool = True,
+) -> TrainingWindows:
+    """Training windows of ``task`` (None: every segment; they must share an affordance).
+
+    ``path`` is a dataset directory, a ``Dataset``, or a list of ``Episode``.
+    Failed episodes are skipped unless ``only_success=False``.
+    """
+    rep = make_representation(representation)
+    for name, v, lo in (("obs_horizon", obs_horizon, 1), ("action_horizon", action_horizon, 1),
+                        ("action_execute", action_execute, 1), ("subsample", subsample, 1),
+                        ("noise_copies", noise_copies, 0)):
+        if int(v) != v or v < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+    if obs_horizon > action_horizon or action_execute > action_horizon:
+        raise ValueError(
+            f"obs_horizon ({obs_horizon}) and action_execute ({action_execute}) must not exceed "
+            f"action_horizon ({action_horizon})"
+        )
+    if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
+        raise ValueError(f"noise_sigma must be >= 0, got {noise_sigma!r}")
+    episodes, fps = _as_episodes(path)
+    if only_success:
+        episodes = [e for e in episodes if e.success]
+    if not episodes:
+        raise ValueError(f"{path}: no {'successful ' if only_success else ''}episodes")
+
+    # Which segments, and do they agree on the affordance and tool?
+    chosen = [(ep, seg) for ep in episodes for seg in ep.segments(task)]
+    if not chosen:
+        labels = sorted({s[0] for ep in episodes for s in ep.segments()})
+        raise ValueError(f"task {task!r} has no segments; labels in the dataset: {labels}")
+    pairs = {}
+    for ep, (label, _, _) in chosen:
+        spec = ep.subtasks[label]
+        pairs.setdefault((spec["affordance"], spec["tool"]), set()).add(label)
+    if len(pairs) > 1:
+        raise ValueError(
+            f"task={task!r} mixes sub-tasks with different affordance/tool frames "
+            f"{ {f'{a}/{t}': sorted(v) for (a, t), v in pairs.items()} }; pick one with task="
+        )
+    (affordance, tool), labels = next(iter(pairs.items()))
+
+    pad_before, pad_after = obs_horizon - 1, action_execute - 1
+    rng = np.random.default_rng(seed)
+    h = hashlib.sha256()
+    out = {k: [] for k in ("obs", "act", "ep", "step", "seg", "copy", "XA", "XE")}
+    anchors: list[Anchor] = []
+    seg_lengths: list[int] = []
+    for ep, (label, s, e) in chosen:
+        spec = ep.subtasks[label]
+        for phase in range(subsample):
+            idx = np.arange(s + phase, e, subsample)
+            if len(idx) < 2:
+                continue
+            X_WT = ep.tools[spec["tool"]][idx]
+            X_WA = ep.affordances[spec["affordance"]][idx]
+            X_WE = ep.X_WE[idx]
+            grip, target, cmd = ep.gripper[idx], ep.X_WE_target[idx], ep.gripper_cmd[idx]
+            L = len(idx)
+            win = window_indices(L, action_horizon, pad_before, pad_after)
+            if len(win) == 0:
+                continue
+            _hash_segment(h, ep.index, label, idx, (X_WT, X_WA, X_WE, grip, target, cmd))
+            seg_lengths.append(L)
+            progress = progress_labels(L)
+            ref = win[:, obs_horizon - 1]
+            for c in range(noise_copies + 1):
+                if c == 0:
+                    nT, nA, nE = X_WT, X_WA, X_WE
+                else:
+                    nE = _perturb(X_WE, noise_sigma, rng)
+                    nA = _perturb(X_WA, noise_sigma, rng)
+                    # The EE used as tool is the same frame: keep it consistent.
+                    nT = nE if np.array_equal(X_WT, X_WE) else _perturb(X_WT, noise_sigma, rng)
+                anchor = rep.anchor(nA[0], nT[0, :3, 3])
+                states = rep.encode_state(anchor, nT, grip, nA, nE)
+                acts = rep.encode_actions(
+                    anchor, target[win], cmd[win], progress[win], nA[ref], nE[ref]
+                )
+                out["obs"].append(states[win[:, :obs_horizon]])
+                out["act"].append(acts)
+                out["ep"].append(np.full(len(win), -1 if ep.index is None else ep.index))
+                out["step"].append(idx[ref])
+                out["seg"].append(np.full(len(win), len(anchors)))
+                out["copy"].append(np.full(len(win), c))
+                out["XA"].append(nA[ref])
+                out["XE"].append(nE[ref])
+                anchors.append(anchor)
+    if not out["obs"]:
+        raise ValueError(
+            f"no training windows: every segment of task {task!r} is shorter than "
+            f"{action_horizon - pad_after} steps after subsampling by {subsample}"
+        )
+    return TrainingWindows(
+        obs=np.concatenate(out["obs"]).astype(np.float32),
+        actions=np.concatenate(out["act"]).astype(np.float32),
+        representation=rep.name,
+        state_dim=rep.state_dim,
+        task=task,
+        affordance=affordance,
+        tool=tool,
+        data_hash=h.hexdigest(),
+        episode_index=np.concatenate(out["ep"]).astype(np.int64),
+        step_index=np.concatenate(out["step"]).astype(np.int64),
+        segment_index=np.concatenate(out["seg"]).astype(np.int64),
+        copy_index=np.concatenate(out["copy"]).astype(np.int64),
+        ref_X_WA=np.concatenate(out["XA"]),
+        ref_X_WE=np.concatenate(out["XE"]),
+        anchors=anchors,
+        fps=float(fps or 0.0) / subsample,
+        subsample=int(subsample),
+        obs_horizon=int(obs_horizon),
+        action_horizon=int(action_horizon),
+        action_execute=int(action_execute),
+        segment_lengths=seg_lengths,
+        tasks=sorted(labels),
+    )
