@@ -1,0 +1,55 @@
+"""The one interface between the runner and whatever moves: simulator or robot.
+
+A real-robot adapter implements :class:`Robot`:
+
+* ``observe()`` returns a :class:`RobotState` -- the latest EE pose, gripper
+  state, every tool frame (``"ee"`` at least; a held tool's frame from forward
+  kinematics plus the grasp) and every tracked affordance frame in the world
+  (or odometry/map) frame W, plus the names of affordances whose tracking is
+  currently lost.
+* ``command(X_BE_target, gripper)`` sends one end-effector pose target in the
+  robot *base* frame B and a gripper command in [0, 1] (1 = close), then returns
+  once the next control tick is due (a simulator steps its physics for one tick;
+  a real adapter sleeps to hold the rate, e.g. 10 Hz). A Cartesian impedance
+  controller behind it tracks the target.
+
+Nothing else is required; ``evaluate(subtask)`` is optional and only used where
+success can be judged by the machine (the simulator's success predicates).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@dataclass
+class RobotState:
+    t: float
+    X_WE: np.ndarray
+    gripper: float
+    tools: dict[str, np.ndarray]
+    affordances: dict[str, np.ndarray]
+    X_WB: np.ndarray = field(default_factory=lambda: np.eye(4))
+    lost: frozenset[str] = frozenset()
+
+
+@runtime_checkable
+class Robot(Protocol):
+    def observe(self) -> RobotState: ...
+
+    def command(self, X_BE_target: np.ndarray, gripper: float) -> None: ...
+
+
+@runtime_checkable
+class SubPolicy(Protocol):
+    """What the runner needs of a trained policy (``afford.policy.Policy`` is one)."""
+
+    representation: str
+    state_dim: int
+
+    def act(self, obs_history: np.ndarray) -> np.ndarray:
+        """(obs_horizon, state_dim) raw states -> (n_execute, 11) raw actions."""
+        ...

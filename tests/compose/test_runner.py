@@ -1,0 +1,132 @@
+import numpy as np
+import pytest
+
+from afford.compose import SafetyLimits, TaskRunner, spec_from_dict
+from afford.frames import make_pose, rotation_z
+
+from .fakes import FakeRobot, ScriptedPolicy
+
+
+def spec(n=2, threshold=0.5, time_limit=10.0, **extra):
+    data = {
+        "name": "test",
+        "representation": "oriented",
+        "subtask": [
+            {"name": f"S{i + 1}", "policy": f"runs/s{i + 1}", "affordance": "obj", "tool": "ee",
+             "threshold": threshold, "time_limit": time_limit}
+            for i in range(n)
+        ],
+    }
+    data.update(extra)
+    return spec_from_dict(data)
+
+
+def obj_pose():
+    return {"obj": make_pose(np.eye(3), [0.6, 0.1, 0.05])}
+
+
+def test_switches_exactly_when_progress_crosses_the_threshold():
+    progress = [0.05 * k for k in range(40)]  # crosses 0.5 at executed step 10
+    p1, p2 = ScriptedPolicy(progress), ScriptedPolicy([0.0] * 8 + [1.0] * 8)
+    robot = FakeRobot(obj_pose())
+    result = TaskRunner(spec(), {"S1": p1, "S2": p2}).run(robot)
+    first, second = result.subtasks
+    assert first.switched and first.reason == "progress"
+    assert first.end_time == pytest.approx(1.1)  # 11 executed steps at 10 Hz
+    assert first.max_progress == pytest.approx(0.5)
+    s1_steps = [s for s in result.steps if s.subtask == "S1"]
+    assert [s.progress for s in s1_steps] == pytest.approx(progress[:11])
+    assert second.start_time == pytest.approx(1.1) and second.switched
+    assert second.end_time == pytest.approx(1.1 + 0.9)
+    assert result.completed and result.stop_reason == "completed"
+    assert p1.calls == 2 and p2.calls == 2
+
+
+def test_debounce_needs_consecutive_steps_above_threshold():
+    progress = [0.0, 0.6, 0.0, 0.0, 0.6, 0.6, 0.6, 0.0] + [0.0] * 30
+    data = spec(n=1).subtasks[0]
+    s = spec(n=1)
+    s = s.__class__(name=s.name, subtasks=(data.__class__(**{**data.__dict__, "debounce": 3}),))
+    result = TaskRunner(s, {"S1": ScriptedPolicy(progress)}).run(FakeRobot(obj_pose()))
+    assert result.subtasks[0].end_time == pytest.approx(0.7)
+
+
+def test_time_limit_stops_a_subtask_that_never_finishes():
+    result = TaskRunner(spec(time_limit=2.0), {"S1": ScriptedPolicy([0.1]), "S2": ScriptedPolicy([1.0])}).run(
+        FakeRobot(obj_pose())
+    )
+    assert len(result.subtasks) == 1
+    assert result.subtasks[0].reason == "time_limit" and not result.completed
+    assert result.stop_reason == "S1: time_limit"
+    assert result.subtasks[0].end_time == pytest.approx(2.0)
+
+
+def test_anchored_rotation_does_not_follow_the_object():
+    """A constant action in O gives targets that follow p_WA(t) but not R_WA(t)."""
+
+    def spin_and_slide(t, aff):
+        aff["obj"] = make_pose(rotation_z(0.3 * t), [0.6 + 0.01 * t, 0.1, 0.05])
+
+    robot = FakeRobot(obj_pose(), move=spin_and_slide)
+    p_WA0, p_WT0 = np.array([0.6, 0.1, 0.05]), np.array([0.3, 0.0, 0.4])
+    d0 = np.linalg.norm(p_WT0 - p_WA0)
+    x_O = (p_WT0 - p_WA0) / d0  # the anchored funnel axis
+    action = np.r_[d0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0]  # "stay where the tool started, seen from O"
+    result = TaskRunner(spec(n=1, time_limit=2.0), {"S1": ScriptedPolicy([0.0], action=action)}).run(robot)
+    assert len(result.steps) == 20 and all(s.status == "ok" for s in result.steps)
+    for k, log in enumerate(result.steps):
+        t_pred = (k // 8) * 0.8  # a chunk is decoded with the object origin at prediction time
+        expected = np.array([0.6 + 0.01 * t_pred, 0.1, 0.05]) + d0 * x_O
+        np.testing.assert_allclose(log.target, expected, atol=1e-5, err_msg=f"step {k}")
+
+
+def test_refuses_nan_out_of_workspace_and_jumps():
+    for bad, reason in [
+        (np.full(11, np.nan), "non-finite"),
+        (np.r_[5.0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0], "outside the workspace"),
+        (np.r_[0.4, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0], "jumps"),
+    ]:
+        s = spec(n=1, safety={"max_step": 0.05, "max_refusals": 3})
+        robot = FakeRobot(obj_pose())
+        result = TaskRunner(s, {"S1": ScriptedPolicy([0.0], action=bad)}).run(robot)
+        refused = [e for e in result.events if e["event"] == "refused"]
+        assert len(refused) == 3 and all(reason in e["reason"] for e in refused)
+        assert "stopped: 3 consecutive refused actions" in result.stop_reason
+        # every command sent while refusing is a hold at the current pose
+        for _, X_BE, _ in robot.commands:
+            np.testing.assert_allclose(X_BE[:3, 3], [0.3, 0.0, 0.4])
+
+
+def test_lost_tracking_holds_the_arm_still():
+    lost = lambda t: {"obj"} if 0.25 < t < 0.85 else set()  # noqa: E731
+    robot = FakeRobot(obj_pose(), lost=lost)
+    action = np.r_[0.35, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0]  # a small move along the funnel axis
+    result = TaskRunner(spec(n=1, time_limit=1.5), {"S1": ScriptedPolicy([0.0], action=action)}).run(robot)
+    holds = [s for s in result.steps if s.status.startswith("hold")]
+    assert len(holds) == 6
+    held_positions = {tuple(np.round(s.ee, 6)) for s in holds}
+    assert len(held_positions) == 1  # still while lost
+    assert any(e["reason"] == "tracking lost" for e in result.events)
+
+
+def test_base_frame_targets_account_for_the_base_pose():
+    X_WB = make_pose(rotation_z(0.5), [0.2, -0.1, 0.0])
+    robot = FakeRobot(obj_pose(), X_WB=X_WB)
+    TaskRunner(spec(n=1, time_limit=0.5), {"S1": ScriptedPolicy([0.0])}).run(robot)
+    _, X_BE, _ = robot.commands[0]
+    np.testing.assert_allclose(X_WB @ X_BE, make_pose(np.eye(3), [0.3, 0.0, 0.4]), atol=1e-9)
+
+
+def test_runner_rejects_missing_or_mismatched_policies():
+    with pytest.raises(ValueError, match=r"no policy for sub-task\(s\) \['S2'\]"):
+        TaskRunner(spec(), {"S1": ScriptedPolicy([0.0])})
+    with pytest.raises(ValueError, match="uses representation 'global'"):
+        TaskRunner(spec(n=1), {"S1": ScriptedPolicy([0.0], representation="global", state_dim=19)})
+    robot = FakeRobot({"other": make_pose(np.eye(3), [0.5, 0, 0])})
+    with pytest.raises(ValueError, match="unknown affordance 'obj'"):
+        TaskRunner(spec(n=1), {"S1": ScriptedPolicy([0.0])}).run(robot)
+
+
+def test_safety_limits_defaults_are_sane():
+    limits = SafetyLimits()
+    assert np.all(limits.workspace_min < limits.workspace_max) and limits.max_step > 0
