@@ -130,3 +130,18 @@ def test_runner_rejects_missing_or_mismatched_policies():
 def test_safety_limits_defaults_are_sane():
     limits = SafetyLimits()
     assert np.all(limits.workspace_min < limits.workspace_max) and limits.max_step > 0
+
+
+def test_logs_and_progress_plot_are_written(tmp_path):
+    from afford.compose.report import plot_progress, write_result_json, write_step_log
+
+    result = TaskRunner(spec(), {"S1": ScriptedPolicy([0.1 * k for k in range(20)]),
+                                 "S2": ScriptedPolicy([0.2 * k for k in range(20)])}).run(FakeRobot(obj_pose()))
+    log = write_step_log(result, tmp_path / "steps.csv")
+    rows = log.read_text().splitlines()
+    assert len(rows) == 1 + len(result.steps) and rows[1].split(",")[1] == "S1"
+    assert '"completed": true' in write_result_json(result, tmp_path / "r.json").read_text()
+    png = plot_progress([result], tmp_path / "progress.png", thresholds={"S1": 0.5, "S2": 0.5})
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+    with pytest.raises(ValueError, match="no executed steps"):
+        plot_progress([], tmp_path / "empty.png")
