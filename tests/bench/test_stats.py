@@ -10,8 +10,8 @@ def wilson_by_inversion(k, n, z=Z_95):
     """Independent construction: the p0 where the score test |p - p0| = z sqrt(p0 (1 - p0) / n)."""
     p = k / n
     f = lambda p0: (p - p0) ** 2 - z * z * p0 * (1 - p0) / n  # noqa: E731
-    lo = 0.0 if k == 0 else brentq(f, 1e-12, p)
-    hi = 1.0 if k == n else brentq(f, p, 1 - 1e-12)
+    lo = 0.0 if k == 0 else brentq(f, 1e-12, p - 1e-12)
+    hi = 1.0 if k == n else brentq(f, p + 1e-12, 1 - 1e-12)
     return lo, hi
 
 
