@@ -37,3 +37,13 @@ def test_wilson_edges_and_errors():
 
 def test_format_rate():
     assert format_rate(8, 10) == "80.0% [49.0, 94.3] (8/10)"
+
+
+def test_result_table_records_provenance(tmp_path):
+    from afford.bench.results import ResultTable
+
+    table = ResultTable("demo", "A table", ["task", "success"], rows=[["T1", "80%"]], command="afford bench x")
+    md = table.write(tmp_path, wall_time_s=90).read_text()
+    assert "afford bench x" in md and "git commit:" in md and "cores" in md and "1.5 min" in md
+    assert "| T1 | 80% |" in md
+    assert (tmp_path / "demo.csv").read_text().splitlines() == ["task,success", "T1,80%"]
