@@ -14,6 +14,8 @@ from afford import __version__
 
 # One line per sub-command module, in the order they appear in --help.
 COMMAND_MODULES = [
+    "afford.cli.collect",
+    "afford.cli.dataset",
 ]
 
 

@@ -1,0 +1,67 @@
+"""``afford collect``: record scripted demonstrations from the simulated world."""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "collect",
+        help="record scripted demonstrations in simulation (resumes an interrupted recording)",
+    )
+    p.add_argument("--task", required=True,
+                   help="sub-task, or comma-separated sub-tasks recorded in one episode (T1,T2)")
+    p.add_argument("--demos", type=int, default=10, help="successful demonstrations wanted (default 10)")
+    p.add_argument("--layout", default="ind", help="world layout (default ind)")
+    p.add_argument("--out", required=True, help="dataset directory (created, or resumed)")
+    p.add_argument("--seed", type=int, default=0, help="first seed; attempt k uses seed+k (default 0)")
+    p.add_argument("--max-attempts", type=int, default=None,
+                   help="give up after this many attempts in this run (default 3*demos+10)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="control rate to record at if the world does not say (Hz)")
+    p.set_defaults(func=_run)
+
+
+def _world_fps(env, fallback):
+    for name in ("fps", "control_hz", "control_rate"):
+        v = getattr(env, name, None)
+        if isinstance(v, (int, float)) and v > 0:
+            return float(v)
+    dt = getattr(env, "control_dt", None) or getattr(env, "dt", None)
+    if isinstance(dt, (int, float)) and dt > 0:
+        return 1.0 / float(dt)
+    if fallback:
+        return float(fallback)
+    raise ValueError("the world does not report its control rate; pass --fps")
+
+
+def _run(args) -> int:
+    from afford.data.record import record_demonstrations
+    from afford.sim import SUBTASKS, TeaWorld, make_demonstrator
+
+    tasks = [t.strip() for t in args.task.split(",") if t.strip()]
+    unknown = [t for t in tasks if t not in SUBTASKS]
+    if not tasks or unknown:
+        print(f"afford collect: unknown --task {args.task!r}; choose from {sorted(SUBTASKS)}",
+              file=sys.stderr)
+        return 2
+    try:
+        env = TeaWorld(layout=args.layout)
+        fps = _world_fps(env, args.fps)
+        res = record_demonstrations(
+            args.out, env, make_demonstrator, SUBTASKS, tasks, args.demos, fps=fps,
+            seed=args.seed, layout=args.layout, max_attempts=args.max_attempts,
+        )
+    except ValueError as exc:
+        print(f"afford collect: {exc}", file=sys.stderr)
+        return 1
+    if res.existing:
+        print(f"{args.out}: {res.existing} demonstrations were already there (resumed)")
+    print(f"{args.out}: recorded {len(res.recorded)} demonstrations (seeds {res.recorded}); "
+          f"{res.total}/{args.demos} in total")
+    if res.failed:
+        print(f"{len(res.failed)} failed attempt(s) discarded and retried with new seeds:")
+        for s, why in res.failed:
+            print(f"  seed {s}: {why}")
+    return 0

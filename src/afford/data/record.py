@@ -1,0 +1,183 @@
+"""Recording scripted demonstrations into a dataset, resumably.
+
+The loop knows nothing about MuJoCo: it drives any world with the simulator's
+interface (``reset(seed=, tasks=)``, ``step(X_WE_target, gripper_cmd)``,
+``subtask_success(name)``, ``outcome(name)``; observations with ``t``, ``X_WE``,
+``gripper``, ``q``, ``X_WB``, ``tools``, ``affordances``) and a demonstrator
+factory ``make_demonstrator(name, rng)`` whose objects have ``act(obs)`` and
+``done``. ``afford collect`` passes the simulator's.
+
+Seeds: attempt k uses seed ``seed + k``; failed attempts are logged to
+``meta/collect.json`` and retried with the next seed. A resumed recording
+continues after the highest seed already tried, so an interrupted and resumed
+run stores exactly the episodes (and seeds) an uninterrupted one would have.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from afford.data.episode import EpisodeBuilder
+from afford.data.storage import DatasetWriter
+
+COLLECT_LOG = "meta/collect.json"
+
+
+@dataclass
+class RecordResult:
+    recorded: list[int] = field(default_factory=list)  # seeds stored this run
+    failed: list[tuple[int, str]] = field(default_factory=list)  # (seed, outcome) this run
+    existing: int = 0  # successful episodes already there
+    total: int = 0  # successful episodes now
+
+
+def _read_log(root: Path) -> dict | None:
+    p = root / COLLECT_LOG
+    if not p.exists():
+        return None
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{p}: invalid JSON ({exc})") from exc
+
+
+def _write_log(root: Path, log: dict) -> None:
+    p = root / COLLECT_LOG
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(json.dumps(log, indent=1))
+    os.replace(tmp, p)
+
+
+def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[str], seed: int,
+                   fps: float, layout: str = ""):
+    """Run one scripted demonstration of ``tasks`` (in order); returns ``(episode, success)``.
+
+    ``subtask_specs[name]`` needs ``affordance``, ``tool`` and ``max_steps``.
+    """
+    rng = np.random.default_rng(seed)
+    obs = env.reset(seed=seed, tasks=tuple(tasks))
+    b = EpisodeBuilder(fps, {t: {"affordance": subtask_specs[t].affordance,
+                                  "tool": subtask_specs[t].tool} for t in tasks})
+    t0 = float(obs.t)
+    timed_out = None
+    for name in tasks:
+        demo = make_demonstrator(name, rng)
+        limit = int(subtask_specs[name].max_steps)
+        n = 0
+        while not demo.done:
+            if n >= limit:
+                timed_out = name
+                break
+            X_WE_target, gripper_cmd = demo.act(obs)
+            if X_WE_target is None:  # finished without a further command
+                break
+            b.add_step(
+                timestamp=float(obs.t) - t0, X_WE=obs.X_WE, X_WE_target=X_WE_target,
+                gripper=obs.gripper, gripper_cmd=gripper_cmd, tools=obs.tools,
+                affordances=obs.affordances, subtask=name, q=getattr(obs, "q", None),
+                X_WB=getattr(obs, "X_WB", None),
+            )
+            obs, _info = env.step(X_WE_target, gripper_cmd)
+            n += 1
+        if timed_out:
+            break
+    if len(b) == 0:
+        raise ValueError(f"seed {seed}: the demonstrator of {tasks} produced no steps")
+    outcomes = {t: str(env.outcome(t)) for t in tasks}
+    success = timed_out is None and all(bool(env.subtask_success(t)) for t in tasks)
+    if success:
+        outcome = "success"
+    else:
+        outcome = "; ".join(f"{t}: {o}" for t, o in outcomes.items())
+        if timed_out:
+            outcome = f"{timed_out}: demonstrator exceeded max_steps; " + outcome
+    ep = b.finish(tasks=list(tasks), outcome=outcome, success=success, layout=layout, seed=seed,
+                  extra={"outcomes": outcomes})
+    return ep, success
+
+
+def record_demonstrations(
+    out,
+    env,
+    make_demonstrator: Callable,
+    subtask_specs: dict,
+    tasks: Sequence[str],
+    demos: int,
+    fps: float,
+    seed: int = 0,
+    layout: str = "",
+    max_attempts: int | None = None,
+    progress: bool = True,
+    on_attempt: Callable | None = None,
+) -> RecordResult:
+    """Record until ``out`` holds ``demos`` successful episodes of ``tasks`` (resuming).
+
+    Raises ``ValueError`` if ``out`` holds a different recording (other tasks,
+    layout or base seed) or when ``max_attempts`` (default ``3 * demos + 10``)
+    new attempts did not suffice.
+    """
+    from tqdm import tqdm
+
+    tasks = list(tasks)
+    unknown = [t for t in tasks if t not in subtask_specs]
+    if unknown:
+        raise ValueError(f"unknown sub-task(s) {unknown}; known: {sorted(subtask_specs)}")
+    if int(demos) != demos or demos < 1:
+        raise ValueError(f"--demos must be a positive integer, got {demos!r}")
+    root = Path(out)
+    res = RecordResult()
+    with DatasetWriter(root, fps=fps) as w:
+        log = _read_log(root)
+        want = {"tasks": tasks, "layout": layout, "seed": int(seed)}
+        if log is not None:
+            have = {k: log.get(k) for k in want}
+            if have != want:
+                raise ValueError(f"{root} holds a recording of {have}; asked for {want}: use another --out")
+        elif w.episodes:
+            prev = {(tuple(r["tasks"]), r["layout"]) for r in w.episodes}
+            if prev != {(tuple(tasks), layout)}:
+                raise ValueError(f"{root} holds episodes of {sorted(prev)}; asked for {(tasks, layout)}")
+        if log is None:
+            log = dict(want, attempts=[])
+        tried = [a["seed"] for a in log["attempts"]] + [r["seed"] for r in w.episodes if r["seed"] is not None]
+        next_seed = max(tried) + 1 if tried else int(seed)
+        res.existing = sum(bool(r["success"]) for r in w.episodes)
+        have_n = res.existing
+        budget = max_attempts if max_attempts is not None else 3 * demos + 10
+        bar = tqdm(total=demos, initial=min(have_n, demos), desc="collect " + ",".join(tasks),
+                   unit="demo", disable=not progress)
+        attempts = 0
+        try:
+            while have_n < demos:
+                if attempts >= budget:
+                    raise ValueError(
+                        f"only {have_n}/{demos} successful demos after {attempts} attempts this run "
+                        f"(failures: {res.failed[-5:]}); rerun to resume or raise max_attempts"
+                    )
+                s = next_seed
+                ep, ok = record_episode(env, make_demonstrator, subtask_specs, tasks, s, fps, layout)
+                attempts += 1
+                next_seed += 1
+                if ok:
+                    w.add_episode(ep)
+                    res.recorded.append(s)
+                    have_n += 1
+                    bar.update(1)
+                else:
+                    res.failed.append((s, ep.outcome))
+                    bar.set_postfix(retries=len(res.failed))
+                log["attempts"].append({"seed": s, "success": bool(ok), "outcome": ep.outcome,
+                                        "steps": ep.length})
+                _write_log(root, log)
+                if on_attempt is not None:
+                    on_attempt(s, ok, ep)
+        finally:
+            bar.close()
+        res.total = have_n
+    return res

@@ -1,0 +1,128 @@
+"""Dataset statistics and the paper's "funnel" figure.
+
+The figure draws each demonstration's tool trajectory in the world frame beside
+the same trajectory expressed in its oriented affordance frame: scattered in W,
+the trajectories line up along the +x (funnel) axis of O and converge on its
+origin, which is what makes 10 demonstrations enough.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from afford.data.storage import Dataset
+from afford.frames import make_representation
+
+
+def dataset_summary(root) -> dict:
+    """Counts, durations and per-sub-task segment statistics of a dataset."""
+    ds = Dataset(root)
+    fps = ds.fps
+    per_task: dict[str, dict] = {}
+    lengths = []
+    for ep in ds:
+        lengths.append(ep.length)
+        for label, s, e in ep.segments():
+            d = per_task.setdefault(label, {"segments": 0, "steps": [], "affordance": ep.subtasks[label]["affordance"],
+                                            "tool": ep.subtasks[label]["tool"], "path_m": []})
+            d["segments"] += 1
+            d["steps"].append(e - s)
+            p = ep.tools[ep.subtasks[label]["tool"]][s:e, :3, 3]
+            d["path_m"].append(float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()))
+    tasks = {}
+    for label, d in sorted(per_task.items()):
+        st = np.asarray(d["steps"])
+        tasks[label] = {
+            "affordance": d["affordance"],
+            "tool": d["tool"],
+            "segments": d["segments"],
+            "steps_mean": float(st.mean()),
+            "steps_min": int(st.min()),
+            "steps_max": int(st.max()),
+            "seconds_mean": float(st.mean() / fps),
+            "tool_path_m_mean": float(np.mean(d["path_m"])),
+        }
+    L = np.asarray(lengths) if lengths else np.zeros(0)
+    return {
+        "root": str(root),
+        "fps": fps,
+        "episodes": len(ds),
+        "successful": int(sum(bool(r["success"]) for r in ds.episodes)),
+        "steps": int(L.sum()),
+        "duration_s": float(L.sum() / fps),
+        "episode_seconds_mean": float(L.mean() / fps) if L.size else 0.0,
+        "layouts": sorted({r["layout"] for r in ds.episodes}),
+        "seeds": [r["seed"] for r in ds.episodes],
+        "features": sorted(ds.info.get("features") or {}),
+        "subtasks": tasks,
+    }
+
+
+def format_summary(s: dict) -> str:
+    lines = [
+        f"dataset {s['root']}: {s['episodes']} episodes ({s['successful']} successful), "
+        f"{s['steps']} steps, {s['duration_s']:.1f} s at {s['fps']:g} fps "
+        f"(mean episode {s['episode_seconds_mean']:.1f} s)",
+        f"layouts: {', '.join(x or '-' for x in s['layouts'])}",
+        f"fields: {', '.join(s['features'])}",
+        "sub-task  affordance/tool            segments  steps mean [min, max]  seconds  tool path (m)",
+    ]
+    for label, t in s["subtasks"].items():
+        lines.append(
+            f"{label:<9} {t['affordance'] + '/' + t['tool']:<26} {t['segments']:>8}  "
+            f"{t['steps_mean']:>10.1f} [{t['steps_min']}, {t['steps_max']}]"
+            f"{t['seconds_mean']:>9.2f}  {t['tool_path_m_mean']:>13.3f}"
+        )
+    return "\n".join(lines)
+
+
+def plot_funnel(root, out, task: str | None = None, representation: str = "oriented") -> Path:
+    """Write the funnel figure (one row per sub-task) to ``out`` (PNG); returns the path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ds = Dataset(root)
+    rep = make_representation(representation)
+    trajs: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+    for ep in ds:
+        for label, s, e in ep.segments(task):
+            spec = ep.subtasks[label]
+            X_WT = ep.tools[spec["tool"]][s:e]
+            X_WA = ep.affordances[spec["affordance"]][s:e]
+            anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
+            states = rep.encode_state(anchor, X_WT, ep.gripper[s:e], X_WA, ep.X_WE[s:e])
+            trajs.setdefault(label, []).append((X_WT[:, :3, 3], X_WA[0, :3, 3], states[:, :3]))
+    if not trajs:
+        raise ValueError(f"{root}: no segments of task {task!r} to plot")
+    rows = len(trajs)
+    fig = plt.figure(figsize=(10, 4.5 * rows))
+    cmap = plt.get_cmap("viridis")
+    for r, (label, items) in enumerate(sorted(trajs.items())):
+        axw = fig.add_subplot(rows, 2, 2 * r + 1, projection="3d")
+        axo = fig.add_subplot(rows, 2, 2 * r + 2, projection="3d")
+        for k, (p_W, p_WA0, p_O) in enumerate(items):
+            c = cmap(k / max(1, len(items) - 1))
+            axw.plot(*p_W.T, color=c, lw=1)
+            axw.scatter(*p_W[0], color=c, s=10)
+            axw.scatter(*p_WA0, color=c, marker="x", s=30)
+            axo.plot(*p_O.T, color=c, lw=1)
+            axo.scatter(*p_O[0], color=c, s=10)
+        axo.scatter(0, 0, 0, color="red", marker="x", s=40)
+        reach = max(np.abs(np.concatenate([it[2] for it in items])).max(), 1e-3)
+        axo.quiver(0, 0, 0, reach, 0, 0, color="red", arrow_length_ratio=0.1)
+        axw.set_title(f"{label}: tool trajectories in world W (x: affordance)")
+        axo.set_title(f"{label}: same in {rep.name} frame (red: funnel axis)")
+        for ax in (axw, axo):
+            ax.set_xlabel("x (m)")
+            ax.set_ylabel("y (m)")
+            ax.set_zlabel("z (m)")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out

@@ -1,0 +1,173 @@
+"""Round trip of the on-disk format, readers other than ours, atomic writes and resume."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from afford.data import Dataset, DatasetWriter, make_synthetic_episode, write_episodes
+from afford.data.check import check_dataset
+from afford.data.storage import data_relpath
+
+SRC = Path(__file__).resolve().parents[2] / "src"
+
+
+def _assert_same(a, b):
+    for name in ("timestamp", "X_WE", "X_WE_target", "gripper", "gripper_cmd", "q", "X_WB"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.tools.keys() == b.tools.keys() and a.affordances.keys() == b.affordances.keys()
+    for k in a.tools:
+        np.testing.assert_array_equal(a.tools[k], b.tools[k])
+    for k in a.affordances:
+        np.testing.assert_array_equal(a.affordances[k], b.affordances[k])
+    assert list(a.subtask) == list(b.subtask)
+    assert a.meta() == b.meta()
+
+
+def test_round_trip_is_exact(tmp_path):
+    eps = [make_synthetic_episode(i, tasks=("T1", "T2"), steps_per_task=(20, 30)) for i in range(3)]
+    assert write_episodes(tmp_path, eps) == [0, 1, 2]
+    ds = Dataset(tmp_path)
+    assert len(ds) == 3 and ds.fps == 10.0
+    for i, ep in enumerate(eps):
+        back = ds.episode(i)
+        assert back.index == i
+        _assert_same(ep, back)
+    info = json.loads((tmp_path / "meta/info.json").read_text())
+    assert info["total_episodes"] == 3
+    assert info["total_frames"] == sum(e.length for e in eps)
+    assert info["features"]["X_WE"]["shape"] == [4, 4]
+    assert info["features"]["q"]["shape"] == [7]
+    assert set(info["subtasks"]) == {"T1", "T2"}
+    assert check_dataset(tmp_path) == []
+
+
+def test_plain_pandas_reads_steps_and_metadata(tmp_path):
+    eps = [make_synthetic_episode(i, steps_per_task=12) for i in range(2)]
+    write_episodes(tmp_path, eps)
+    df = pd.read_parquet(tmp_path / "data")
+    assert len(df) == 24
+    assert df["episode_index"].tolist() == [0] * 12 + [1] * 12
+    assert df["frame_index"].tolist() == list(range(12)) * 2
+    assert df["index"].tolist() == list(range(24))
+    X = np.stack(df["X_WE"].to_numpy()).reshape(-1, 4, 4)
+    np.testing.assert_array_equal(X[12:], eps[1].X_WE)
+    meta = pd.read_parquet(tmp_path / "meta/episodes")
+    assert meta["length"].tolist() == [12, 12]
+    assert meta["dataset_from_index"].tolist() == [0, 12]
+
+
+def test_hf_datasets_reads_steps(tmp_path):
+    datasets = pytest.importorskip("datasets")
+    write_episodes(tmp_path, [make_synthetic_episode(0, steps_per_task=9)])
+    files = sorted(str(p) for p in (tmp_path / "data").rglob("*.parquet"))
+    d = datasets.load_dataset("parquet", data_files=files, split="train")
+    assert len(d) == 9 and len(d[0]["X_WE"]) == 16
+
+
+def test_writer_rejects_mismatched_episodes(tmp_path):
+    write_episodes(tmp_path, [make_synthetic_episode(0, steps_per_task=5)])
+    other = make_synthetic_episode(1, steps_per_task=5, fps=20.0)
+    with pytest.raises(ValueError, match="fps"):
+        write_episodes(tmp_path, [other])
+    fewer = make_synthetic_episode(2, steps_per_task=5)
+    fewer.q = None
+    with pytest.raises(ValueError, match="features differ.*'q'"):
+        write_episodes(tmp_path, [fewer])
+    bad = make_synthetic_episode(3, steps_per_task=5)
+    bad.X_WE[2, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="X_WE contains NaN"):
+        write_episodes(tmp_path, [bad])
+    assert len(Dataset(tmp_path)) == 1
+
+
+def test_second_writer_is_refused_while_one_is_open(tmp_path):
+    with DatasetWriter(tmp_path):
+        with pytest.raises(ValueError, match="another process"):
+            DatasetWriter(tmp_path)
+    DatasetWriter(tmp_path).close()  # released
+
+
+def test_landed_but_unlisted_episode_is_adopted_and_temp_files_dropped(tmp_path):
+    eps = [make_synthetic_episode(i, steps_per_task=8) for i in range(3)]
+    write_episodes(tmp_path, eps)
+    # Simulate a crash after episode 2's data landed but before the metadata update,
+    # with a half-written temporary file of a next episode lying around.
+    meta = pq.read_table(tmp_path / "meta/episodes/chunk-000/file-000.parquet")
+    pq.write_table(meta.slice(0, 2), tmp_path / "meta/episodes/chunk-000/file-000.parquet")
+    tmp = tmp_path / (data_relpath(3) + ".tmp")
+    tmp.write_bytes(b"PAR1 half")
+    assert len(Dataset(tmp_path)) == 2
+    with DatasetWriter(tmp_path) as w:
+        assert [r["episode_index"] for r in w.episodes] == [0, 1, 2]
+    assert not tmp.exists()
+    ds = Dataset(tmp_path)
+    assert len(ds) == 3
+    _assert_same(eps[2], ds.episode(2))
+    assert check_dataset(tmp_path) == []
+
+
+_KILL_SCRIPT = """
+import sys
+sys.path[:0] = [{src!r}, {tests!r}]
+import numpy as np
+from afford.data.record import record_demonstrations
+from _data_fakeworld import FakeWorld, SUBTASKS, make_demonstrator
+record_demonstrations({out!r}, FakeWorld(fail_seeds={fail!r}, step_delay=0.01), make_demonstrator,
+                      SUBTASKS, ["T1"], 6, fps=10.0, seed=3, layout="ind", progress=False)
+"""
+
+
+def test_killed_recording_keeps_finished_episodes_and_resumes_with_same_seeds(tmp_path):
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _data_fakeworld import SUBTASKS, FakeWorld, make_demonstrator
+
+    from afford.data.record import record_demonstrations
+
+    fail = (5,)
+    ref = tmp_path / "ref"
+    res = record_demonstrations(ref, FakeWorld(fail_seeds=fail), make_demonstrator, SUBTASKS,
+                                ["T1"], 6, fps=10.0, seed=3, layout="ind", progress=False)
+    assert res.recorded == [3, 4, 6, 7, 8, 9] and [s for s, _ in res.failed] == [5]
+
+    out = tmp_path / "killed"
+    script = _KILL_SCRIPT.format(src=str(SRC), tests=str(Path(__file__).parent), out=str(out), fail=fail)
+    proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
+    info = out / "meta/info.json"
+    deadline = time.time() + 60
+    try:
+        while time.time() < deadline:
+            if info.exists() and json.loads(info.read_text())["total_episodes"] >= 3:
+                break
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.02)
+        else:
+            pytest.fail("recording did not reach 3 episodes")
+        os.kill(proc.pid, signal.SIGKILL)  # mid-way through the 4th or 5th episode
+    finally:
+        proc.wait()
+    ds = Dataset(out)
+    n_done = len(ds)
+    assert 3 <= n_done < 6
+    assert [e.seed for e in ds] == res.recorded[:n_done]
+    refds = Dataset(ref)
+    for i in range(n_done):
+        _assert_same(refds.episode(i), ds.episode(i))
+    # Resume: records only what is missing, with the seeds an uninterrupted run used.
+    res2 = record_demonstrations(out, FakeWorld(fail_seeds=fail), make_demonstrator, SUBTASKS,
+                                 ["T1"], 6, fps=10.0, seed=3, layout="ind", progress=False)
+    assert res2.existing == n_done and res2.total == 6
+    assert res2.recorded == res.recorded[n_done:]
+    ds = Dataset(out)
+    assert [e.seed for e in ds] == res.recorded
+    for i in range(6):
+        _assert_same(refds.episode(i), ds.episode(i))
+    assert check_dataset(out) == []
