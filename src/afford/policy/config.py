@@ -1,0 +1,149 @@
+"""Training/inference configuration and the named presets.
+
+``paper``: the paper's Appendix (Diffusion Policy defaults of Chi et al., 4500
+epochs) with U-Net widths chosen so that the network has 8.09M parameters for
+11-D actions and a 32-D condition (the paper reports 8.08M). ``cpu``: a small
+network and a higher learning rate so that one sub-task policy from ~10 demos
+trains in a few minutes on 2 CPU cores and samples a chunk in a few ms.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import asdict, dataclass, field, fields
+
+from afford.policy.network import NetworkConfig
+
+SAMPLERS = ("ddim", "ddpm")
+
+
+@dataclass(frozen=True)
+class SchedulerConfig:
+    """The DDPM noise schedule (training) and the sampler used by ``Policy.act``."""
+
+    num_train_timesteps: int = 100
+    beta_schedule: str = "squaredcos_cap_v2"
+    prediction_type: str = "epsilon"
+    clip_sample: bool = True
+    sampler: str = "ddim"  # fast sampler used by default at inference
+    num_inference_steps: int = 10
+
+    def __post_init__(self):
+        if self.sampler not in SAMPLERS:
+            raise ValueError(f"scheduler sampler must be one of {SAMPLERS}, got {self.sampler!r}")
+        if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
+            raise ValueError(
+                f"scheduler num_inference_steps must be in [1, {self.num_train_timesteps}], "
+                f"got {self.num_inference_steps}"
+            )
+        if self.prediction_type not in ("epsilon", "sample"):
+            raise ValueError(
+                f"scheduler prediction_type must be 'epsilon' or 'sample', got {self.prediction_type!r}"
+            )
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SchedulerConfig:
+        return _from_dict(cls, d, "scheduler")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Hyper-parameters of one training run. Dimensions come from the data."""
+
+    preset: str = "custom"
+    down_dims: tuple[int, ...] = (128, 256, 256)
+    step_embed_dim: int = 128
+    kernel_size: int = 5
+    n_groups: int = 8
+    scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
+    epochs: int = 4500
+    batch_size: int = 256
+    lr: float = 1e-4
+    weight_decay: float = 1e-6
+    betas: tuple[float, float] = (0.95, 0.999)
+    warmup_steps: int = 500
+    ema_power: float = 0.75
+    ema_max_decay: float = 0.9999
+    checkpoint_every: int = 100  # epochs; a killed run loses at most this many
+    mixed_precision: str = "no"  # passed to accelerate ("no", "fp16", "bf16")
+
+    def __post_init__(self):
+        object.__setattr__(self, "down_dims", tuple(int(d) for d in self.down_dims))
+        object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))
+        if isinstance(self.scheduler, dict):
+            object.__setattr__(self, "scheduler", SchedulerConfig.from_dict(self.scheduler))
+        for name in ("epochs", "batch_size", "checkpoint_every"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"train {name} must be a positive integer, got {value!r}")
+        if self.warmup_steps < 0:
+            raise ValueError(f"train warmup_steps must be >= 0, got {self.warmup_steps}")
+        if not self.lr > 0:
+            raise ValueError(f"train lr must be positive, got {self.lr}")
+        if len(self.betas) != 2 or not all(0 <= b < 1 for b in self.betas):
+            raise ValueError(f"train betas must be two numbers in [0, 1), got {self.betas}")
+        if self.mixed_precision not in ("no", "fp16", "bf16"):
+            raise ValueError(
+                f"train mixed_precision must be 'no', 'fp16' or 'bf16', got {self.mixed_precision!r}"
+            )
+
+    def network(self, action_dim: int, cond_dim: int) -> NetworkConfig:
+        return NetworkConfig(
+            action_dim=action_dim,
+            cond_dim=cond_dim,
+            down_dims=self.down_dims,
+            step_embed_dim=self.step_embed_dim,
+            kernel_size=self.kernel_size,
+            n_groups=self.n_groups,
+        )
+
+    def replace(self, **changes) -> TrainConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["down_dims"] = list(self.down_dims)
+        d["betas"] = list(self.betas)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainConfig:
+        return _from_dict(cls, d, "train")
+
+
+def _from_dict(cls, d, what):
+    if not isinstance(d, dict):
+        raise ValueError(f"{what} config must be a mapping, got {type(d).__name__}")
+    unknown = set(d) - {f.name for f in fields(cls)}
+    if unknown:
+        raise ValueError(f"{what} config has unknown fields {sorted(unknown)}")
+    return cls(**d)
+
+
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(preset="paper"),
+    # Tuned on ~1200 windows (10 demos): see docs/policy.md for the measurements.
+    "cpu": TrainConfig(
+        preset="cpu",
+        down_dims=(64, 128),
+        step_embed_dim=64,
+        kernel_size=5,
+        n_groups=8,
+        scheduler=SchedulerConfig(num_inference_steps=8),
+        epochs=300,
+        batch_size=256,
+        lr=1e-3,
+        warmup_steps=50,
+        checkpoint_every=25,
+    ),
+}
+
+
+def get_preset(name: str, **overrides) -> TrainConfig:
+    """A preset by name, with optional field overrides (``epochs=...``)."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    return PRESETS[name].replace(**overrides) if overrides else PRESETS[name]

@@ -1,0 +1,230 @@
+"""Loading a trained policy and sampling action chunks. Needs no training code."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from afford.data.normalize import Normalizer
+from afford.frames.representations import ACTION_GRIPPER, ACTION_PROGRESS
+from afford.policy.checkpoint import (
+    WEIGHTS_FILE,
+    CheckpointError,
+    load_state_checked,
+    read_config,
+    read_tensors,
+    resolve_checkpoint,
+    split_prefix,
+)
+from afford.policy.config import SchedulerConfig
+from afford.policy.network import ConditionalUnet1D, NetworkConfig
+from afford.policy.schedulers import make_sampler
+
+
+class Policy:
+    """A diffusion sub-policy: raw state history in, raw action steps out.
+
+    ``act(obs_history)`` takes the last ``obs_horizon`` (=2) raw states, ``(2, D)``
+    or ``(B, 2, D)`` for B environments at once (one network call per denoising
+    step), and returns the executed steps ``(8, 11)`` / ``(B, 8, 11)`` (float64,
+    unnormalised; gripper and progress clipped to [0, 1]). ``predict_chunk``
+    returns the whole 16-step chunk.
+    """
+
+    def __init__(self, model: ConditionalUnet1D, config: dict, device="cpu"):
+        self.config = config
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        norm = config["normalizer"]
+        self.obs_normalizer = Normalizer.from_dict(norm["obs"])
+        self.action_normalizer = Normalizer.from_dict(norm["actions"])
+        self.scheduler_config = SchedulerConfig.from_dict(config["scheduler"])
+        self._samplers: dict = {}
+        self._sampler(None, None)  # build the default sampler once, at load time
+        self._generator = torch.Generator(device=self.device).manual_seed(0)
+
+    # -- loading -------------------------------------------------------------------
+    @classmethod
+    def load(cls, path, expect_representation: str | None = None, device="cpu", weights="ema"):
+        """Load ``path`` (a checkpoint directory or a training run directory).
+
+        ``weights`` is ``"ema"`` (default, for evaluation) or ``"model"`` (raw).
+        ``expect_representation`` makes loading fail unless the checkpoint was trained
+        on that state/action representation.
+        """
+        if weights not in ("ema", "model"):
+            raise ValueError(f"weights must be 'ema' or 'model', got {weights!r}")
+        ckpt = resolve_checkpoint(path)
+        config = read_config(ckpt)
+        validate_config(config, ckpt)
+        if expect_representation is not None and config["representation"] != expect_representation:
+            raise CheckpointError(
+                f"checkpoint {str(ckpt)!r} was trained on representation "
+                f"{config['representation']!r}, expected {expect_representation!r}"
+            )
+        model = ConditionalUnet1D(NetworkConfig.from_dict(config["network"]))
+        tensors = read_tensors(ckpt / WEIGHTS_FILE)
+        load_state_checked(model, split_prefix(tensors, weights), weights, ckpt / WEIGHTS_FILE)
+        return cls(model, config, device=device)
+
+    # -- properties ------------------------------------------------------------------
+    @property
+    def representation(self) -> str:
+        return self.config["representation"]
+
+    @property
+    def state_dim(self) -> int:
+        return int(self.config["state_dim"])
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.config["action_dim"])
+
+    @property
+    def obs_horizon(self) -> int:
+        return int(self.config["obs_horizon"])
+
+    @property
+    def action_horizon(self) -> int:
+        return int(self.config["action_horizon"])
+
+    @property
+    def action_execute(self) -> int:
+        return int(self.config["action_execute"])
+
+    @property
+    def task(self):
+        return self.config.get("task")
+
+    @property
+    def data_hash(self) -> str:
+        return self.config.get("data_hash", "")
+
+    def __repr__(self) -> str:
+        return (
+            f"Policy(representation={self.representation!r}, task={self.task!r}, "
+            f"state_dim={self.state_dim}, preset={self.config.get('preset')!r}, "
+            f"epoch={self.config.get('epoch')})"
+        )
+
+    # -- sampling ------------------------------------------------------------------
+    def _sampler(self, sampler, steps):
+        key = (sampler or self.scheduler_config.sampler, steps)
+        if key not in self._samplers:
+            scheduler, timesteps = make_sampler(self.scheduler_config, sampler, steps)
+            self._samplers[key] = (scheduler, [t.to(self.device) for t in timesteps])
+        return self._samplers[key]
+
+    def _check_obs(self, obs_history) -> tuple[np.ndarray, bool]:
+        obs = np.asarray(
+            obs_history.detach().cpu().numpy() if torch.is_tensor(obs_history) else obs_history,
+            dtype=np.float64,
+        )
+        single = obs.ndim == 2
+        if single:
+            obs = obs[None]
+        if obs.ndim != 3 or obs.shape[1] != self.obs_horizon or obs.shape[0] < 1:
+            raise ValueError(
+                f"obs_history must have shape ({self.obs_horizon}, {self.state_dim}) or "
+                f"(B, {self.obs_horizon}, {self.state_dim}), got {np.shape(obs_history)}"
+            )
+        if obs.shape[2] != self.state_dim:
+            raise ValueError(
+                f"obs_history state dimension must be {self.state_dim} for representation "
+                f"{self.representation!r}, got {obs.shape[2]} (shape {np.shape(obs_history)})"
+            )
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("obs_history contains NaN or inf")
+        return obs, single
+
+    def predict_chunk(self, obs_history, seed=None, generator=None, sampler=None, steps=None):
+        """The full ``(B, 16, 11)`` (or ``(16, 11)``) raw action chunk.
+
+        ``seed`` (int) or ``generator`` (a ``torch.Generator`` on the policy's device)
+        makes sampling reproducible; without either the policy's own generator
+        (seeded 0 at load) advances. ``sampler`` is ``"ddim"`` (fast, default) or
+        ``"ddpm"`` (all 100 training steps); ``steps`` overrides the DDIM step count.
+        """
+        obs, single = self._check_obs(obs_history)
+        if seed is not None and generator is not None:
+            raise ValueError("pass seed or generator, not both")
+        if seed is not None:
+            generator = torch.Generator(device=self.device).manual_seed(int(seed))
+        elif generator is None:
+            generator = self._generator
+        scheduler, timesteps = self._sampler(sampler, steps)
+        batch = obs.shape[0]
+        with torch.inference_mode():
+            cond = torch.from_numpy(self.obs_normalizer.normalize(obs).reshape(batch, -1))
+            cond = cond.to(self.device, torch.float32)
+            x = torch.randn(
+                (batch, self.action_horizon, self.action_dim),
+                generator=generator,
+                device=self.device,
+            )
+            for t in timesteps:
+                eps = self.model(x, t, cond)
+                x = scheduler.step(eps, t, x, generator=generator).prev_sample
+        actions = self.action_normalizer.unnormalize(x.double().cpu().numpy())
+        # Gripper command and self-progress live in [0, 1]; sampling noise can overshoot.
+        np.clip(actions[..., ACTION_GRIPPER], 0.0, 1.0, out=actions[..., ACTION_GRIPPER])
+        np.clip(actions[..., ACTION_PROGRESS], 0.0, 1.0, out=actions[..., ACTION_PROGRESS])
+        return actions[0] if single else actions
+
+    def act(self, obs_history, seed=None, generator=None, sampler=None, steps=None):
+        """The executed steps of the chunk: ``(8, 11)`` or ``(B, 8, 11)``.
+
+        The chunk starts at the first observation (Diffusion Policy alignment), so
+        the executed steps start at index ``obs_horizon - 1``, the current step.
+        """
+        chunk = self.predict_chunk(obs_history, seed=seed, generator=generator,
+                                   sampler=sampler, steps=steps)
+        start = self.obs_horizon - 1
+        return chunk[..., start : start + self.action_execute, :]
+
+
+def validate_config(config: dict, where) -> None:
+    """Consistency of a checkpoint config; raises CheckpointError naming the field."""
+    required = ("representation", "state_dim", "action_dim", "obs_horizon", "action_horizon",
+                "action_execute", "network", "scheduler", "normalizer")
+    for key in required:
+        if key not in config:
+            raise CheckpointError(f"checkpoint config in {str(where)!r} lacks field {key!r}")
+    try:
+        net = NetworkConfig.from_dict(config["network"])
+        SchedulerConfig.from_dict(config["scheduler"])
+        obs_norm = Normalizer.from_dict(config["normalizer"]["obs"])
+        act_norm = Normalizer.from_dict(config["normalizer"]["actions"])
+    except (ValueError, TypeError, KeyError) as exc:
+        raise CheckpointError(f"checkpoint config in {str(where)!r} is malformed: {exc}") from exc
+    sd, ad, oh = config["state_dim"], config["action_dim"], config["obs_horizon"]
+    checks = [
+        ("network.action_dim", net.action_dim, ad),
+        ("network.cond_dim", net.cond_dim, oh * sd),
+        ("normalizer.obs dimension", obs_norm.dim, sd),
+        ("normalizer.actions dimension", act_norm.dim, ad),
+    ]
+    for name, got, want in checks:
+        if got != want:
+            raise CheckpointError(
+                f"checkpoint config in {str(where)!r}: {name} is {got} but state_dim={sd}, "
+                f"action_dim={ad}, obs_horizon={oh} require {want}"
+            )
+    if config["action_horizon"] % (2 ** (len(net.down_dims) - 1)):
+        raise CheckpointError(
+            f"checkpoint config in {str(where)!r}: action_horizon {config['action_horizon']} is not "
+            f"divisible by the U-Net's {2 ** (len(net.down_dims) - 1)}"
+        )
+    if not 1 <= config["action_execute"] <= config["action_horizon"] - oh + 1:
+        raise CheckpointError(
+            f"checkpoint config in {str(where)!r}: action_execute {config['action_execute']} does not "
+            f"fit in action_horizon {config['action_horizon']} after obs_horizon {oh}"
+        )
+
+
+def load_policy(path, expect_representation=None, device="cpu") -> Policy:
+    return Policy.load(Path(path), expect_representation=expect_representation, device=device)
