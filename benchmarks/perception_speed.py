@@ -1,0 +1,128 @@
+"""Marker tracker speed (and accuracy) on exact synthetic 640x480 renders.
+
+    PYTHONPATH=src OMP_NUM_THREADS=1 python benchmarks/perception_speed.py [--frames 200]
+
+Measures ``AffordanceTracker.update`` (detection + IPPE + fusion) per camera image
+with several markers in view, and the marker pose error against the exact truth
+at a few camera distances. Prints a markdown table; ``--json PATH`` writes the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+from tqdm import tqdm
+
+from afford.frames import make_pose, rotation_angle
+from afford.perception import (
+    AffordanceTracker,
+    ArucoMarkerDetector,
+    MarkerLayout,
+    PinholeCamera,
+    look_at,
+    solve_marker_pose,
+)
+from afford.perception.synthetic import render_marker_scene
+
+
+def layout_with(n: int) -> MarkerLayout:
+    objects = {
+        f"obj{i}": {"markers": [{"id": i, "length": 0.05}], "affordances": [{"name": f"a{i}"}]}
+        for i in range(n)
+    }
+    return MarkerLayout.from_dict({"objects": objects})
+
+
+def speed(frames: int, n_markers: int) -> dict:
+    layout = layout_with(n_markers)
+    cams = [
+        PinholeCamera.from_fov(640, 480, 45, look_at([0.25, -0.2, 0.45], [0, 0, 0]), name="left"),
+        PinholeCamera.from_fov(640, 480, 45, look_at([-0.2, -0.25, 0.45], [0, 0, 0]), name="right"),
+    ]
+    rng = np.random.default_rng(0)
+    sequences = []
+    for k in range(20):  # 20 distinct scenes, replayed
+        poses = [
+            make_pose(Rotation.from_euler("z", rng.uniform(-180, 180), degrees=True).as_matrix(),
+                      [0.08 * (i % 3) - 0.08 + 0.002 * k, 0.08 * (i // 3) - 0.04, 0.0])
+            for i in range(n_markers)
+        ]
+        sequences.append({c.name: render_marker_scene(c, [(i, 0.05, p) for i, p in enumerate(poses)],
+                                                      noise_std=2.0, rng=rng) for c in cams})
+    tracker = AffordanceTracker(layout, cams)
+    tracker.update(sequences[0], t=0.0)  # warm-up
+    times = []
+    for f in tqdm(range(frames), desc=f"tracker, {n_markers} markers x 2 cams"):
+        t0 = time.perf_counter()
+        out = tracker.update(sequences[f % len(sequences)], t=0.033 * (f + 1))
+        times.append(time.perf_counter() - t0)
+    lost = sum(v.lost for v in out.values())
+    per_image = np.median(times) / len(cams)
+    return {"markers": n_markers, "cameras": len(cams), "median_ms_per_update": 1e3 * np.median(times),
+            "median_ms_per_image": 1e3 * per_image, "hz_per_camera": 1.0 / per_image,
+            "lost_at_end": lost}
+
+
+def accuracy(n: int) -> list[dict]:
+    det = ArucoMarkerDetector()
+    rows = []
+    for dist in (0.3, 0.45, 0.6, 0.8):
+        rng = np.random.default_rng(1)
+        eye = np.array([0.3, -0.3, 0.8]) / np.linalg.norm([0.3, -0.3, 0.8]) * dist
+        cam = PinholeCamera.from_fov(640, 480, 45, look_at(eye, [0, 0, 0]))
+        pe, re, side, miss = [], [], [], 0
+        for _ in range(n):
+            R = Rotation.from_euler("xyz", [rng.uniform(-25, 25), rng.uniform(-25, 25),
+                                            rng.uniform(-180, 180)], degrees=True).as_matrix()
+            X = make_pose(R, [rng.uniform(-0.04, 0.04), rng.uniform(-0.04, 0.04), 0.0])
+            d = det.detect(render_marker_scene(cam, [(3, 0.05, X)], noise_std=2.0, rng=rng))
+            if not d:
+                miss += 1
+                continue
+            sols = solve_marker_pose(d[0].corners, 0.05, cam)
+            # Best of the two IPPE solutions (the tracker resolves the flip over time).
+            Xs = [cam.X_WC @ s.X_CM for s in sols]
+            Xe = min(Xs, key=lambda Y: rotation_angle(Y[:3, :3], X[:3, :3]))
+            pe.append(1e3 * np.linalg.norm(Xe[:3, 3] - X[:3, 3]))
+            re.append(np.rad2deg(rotation_angle(Xe[:3, :3], X[:3, :3])))
+            side.append(d[0].side_px)
+        rows.append({"distance_m": dist, "side_px": float(np.median(side)),
+                     "pos_err_mm_median": float(np.median(pe)), "pos_err_mm_p95": float(np.percentile(pe, 95)),
+                     "rot_err_deg_median": float(np.median(re)), "rot_err_deg_p95": float(np.percentile(re, 95)),
+                     "missed": miss, "trials": n})
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    cv2.setNumThreads(1)
+    res = {"machine": platform.processor() or platform.machine(), "opencv": cv2.__version__,
+           "speed": [speed(args.frames, n) for n in (1, 4, 6)], "accuracy": accuracy(args.trials)}
+    print("\n| markers | ms / update (2 cams) | ms / image | Hz per camera |")
+    print("|---|---|---|---|")
+    for r in res["speed"]:
+        print(f"| {r['markers']} | {r['median_ms_per_update']:.2f} | {r['median_ms_per_image']:.2f} "
+              f"| {r['hz_per_camera']:.0f} |")
+    print("\n| distance (m) | marker side (px) | pos err median / p95 (mm) | rot err median / p95 (deg) | missed |")
+    print("|---|---|---|---|---|")
+    for r in res["accuracy"]:
+        print(f"| {r['distance_m']} | {r['side_px']:.0f} | {r['pos_err_mm_median']:.2f} / "
+              f"{r['pos_err_mm_p95']:.2f} | {r['rot_err_deg_median']:.2f} / {r['rot_err_deg_p95']:.2f} "
+              f"| {r['missed']}/{r['trials']} |")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,195 @@
+"""ArUco marker detection and single-marker pose with the IPPE two-solution ambiguity.
+
+Marker frame M (OpenCV's convention for ``SOLVEPNP_IPPE_SQUARE``): origin at the
+marker centre, x to the right and y up in the printed marker image, z out of the
+printed face toward the viewer. ``length`` is the edge of the outer black square
+in metres (what ``cv2.aruco.generateImageMarker`` draws including its border).
+
+A planar square seen from a distance has two poses that explain its corners almost
+equally well (the marker tilted toward or away from the camera). ``solvePnPGeneric``
+with ``SOLVEPNP_IPPE_SQUARE`` returns both; :func:`choose_solution` keeps the one
+that agrees with a prediction (temporal consistency) and falls back to the lower
+reprojection error when there is no history.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from afford.frames import make_pose, rotation_angle
+from afford.perception.camera import PinholeCamera
+
+DICTIONARIES = {
+    name: getattr(cv2.aruco, name) for name in dir(cv2.aruco) if name.startswith("DICT_")
+}
+
+
+def get_dictionary(name: str):
+    if name not in DICTIONARIES:
+        raise ValueError(
+            f"dictionary must be one of cv2.aruco's DICT_* names, got {name!r}"
+            f" (e.g. 'DICT_4X4_50')"
+        )
+    return cv2.aruco.getPredefinedDictionary(DICTIONARIES[name])
+
+
+def marker_image(marker_id: int, pixels: int, dictionary: str = "DICT_4X4_50",
+                 white_margin: int = 0) -> np.ndarray:
+    """The printable marker (uint8, black border included), optionally with a white margin."""
+    img = cv2.aruco.generateImageMarker(get_dictionary(dictionary), int(marker_id), int(pixels))
+    if white_margin:
+        img = cv2.copyMakeBorder(img, *([int(white_margin)] * 4), cv2.BORDER_CONSTANT, value=255)
+    return img
+
+
+def marker_object_points(length: float) -> np.ndarray:
+    """Corner coordinates in M, in the order IPPE_SQUARE and the detector use."""
+    h = float(length) / 2.0
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+@dataclass(frozen=True)
+class MarkerDetection:
+    """One detected marker: id and its four corners (4, 2) in pixels of ``camera``."""
+
+    marker_id: int
+    corners: np.ndarray
+    camera: str
+
+    @property
+    def side_px(self) -> float:
+        """Mean edge length in pixels: a proxy for how well the pose is constrained."""
+        c = self.corners
+        return float(np.mean(np.linalg.norm(c - np.roll(c, -1, axis=0), axis=1)))
+
+
+@dataclass(frozen=True)
+class MarkerPoseSolution:
+    X_CM: np.ndarray
+    reprojection_px: float
+
+
+class ArucoMarkerDetector:
+    """Thin wrapper over ``cv2.aruco.ArucoDetector`` with sub-pixel corner refinement."""
+
+    def __init__(self, dictionary: str = "DICT_4X4_50", corner_refinement: str = "subpix",
+                 parameters: cv2.aruco.DetectorParameters | None = None):
+        refine = {
+            "none": cv2.aruco.CORNER_REFINE_NONE,
+            "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
+            "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
+            "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
+        }
+        if corner_refinement not in refine:
+            raise ValueError(
+                f"corner_refinement must be one of {sorted(refine)}, got {corner_refinement!r}"
+            )
+        self.dictionary_name = dictionary
+        if parameters is None:
+            params = cv2.aruco.DetectorParameters()
+            # Measured on exact synthetic renders (docs/perception.md): OpenCV's default
+            # sub-pixel window (0.3 of a module) shrinks the detected square by ~0.3 px,
+            # a depth bias of ~1 %; 0.7 of a module with more iterations halves it.
+            # APRILTAG refinement is more accurate still but costs ~75 ms per image.
+            params.cornerRefinementWinSize = 10
+            params.relativeCornerRefinmentWinSize = 0.7  # (sic) OpenCV's spelling
+            params.cornerRefinementMaxIterations = 100
+            params.cornerRefinementMinAccuracy = 0.01
+        else:
+            params = parameters
+        params.cornerRefinementMethod = refine[corner_refinement]
+        self._detector = cv2.aruco.ArucoDetector(get_dictionary(dictionary), params)
+
+    def detect(self, image, camera: str = "camera") -> list[MarkerDetection]:
+        img = np.asarray(image)
+        if img.ndim == 3 and img.shape[2] in (3, 4):
+            img = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY if img.shape[2] == 3 else cv2.COLOR_RGBA2GRAY)
+        elif img.ndim != 2:
+            raise ValueError(f"image must be (H, W) or (H, W, 3|4), got shape {img.shape}")
+        if img.dtype != np.uint8:
+            raise ValueError(f"image must be uint8, got dtype {img.dtype}")
+        corners, ids, _ = self._detector.detectMarkers(img)
+        if ids is None:
+            return []
+        return [
+            MarkerDetection(int(i), np.asarray(c, dtype=np.float64).reshape(4, 2), camera)
+            for c, i in zip(corners, ids.ravel(), strict=True)
+        ]
+
+
+def solve_marker_pose(corners, length: float, camera: PinholeCamera) -> list[MarkerPoseSolution]:
+    """Both IPPE_SQUARE solutions ``X_CM``, best reprojection error first."""
+    if not length > 0:
+        raise ValueError(f"marker length must be > 0 metres, got {length!r}")
+    img = np.ascontiguousarray(np.asarray(corners, dtype=np.float64).reshape(4, 1, 2))
+    obj = np.ascontiguousarray(marker_object_points(length).reshape(4, 1, 3))
+    n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
+        obj, img, camera.K, camera.dist, flags=cv2.SOLVEPNP_IPPE_SQUARE
+    )
+    sols = []
+    for k in range(n):
+        R, _ = cv2.Rodrigues(rvecs[k])
+        sols.append(MarkerPoseSolution(make_pose(R, tvecs[k].ravel()), float(np.ravel(errs)[k])))
+    sols.sort(key=lambda s: s.reprojection_px)
+    return sols
+
+
+def pose_distance(X_a, X_b, metres_per_radian: float = 0.1) -> float:
+    """Scalar pose distance: translation (m) + rotation angle (rad) scaled to metres."""
+    return float(
+        np.linalg.norm(X_a[:3, 3] - X_b[:3, 3])
+        + metres_per_radian * rotation_angle(X_a[:3, :3], X_b[:3, :3])
+    )
+
+
+def choose_solution(
+    solutions: list[MarkerPoseSolution], X_CM_predicted: np.ndarray | None = None
+) -> tuple[MarkerPoseSolution, float]:
+    """Pick one IPPE solution; returns it and an ambiguity ratio in [0, 1].
+
+    With a prediction (previous pose expressed in this camera), keep the solution
+    whose rotation is closest to it: the flip between the two solutions is a
+    rotation, while the positions nearly coincide. Without one, keep the lower
+    reprojection error. The ratio ``err_best / err_other`` is near 1 when the two
+    solutions are indistinguishable from the image alone.
+    """
+    if not solutions:
+        raise ValueError("solutions must not be empty")
+    if len(solutions) == 1:
+        return solutions[0], 0.0
+    a, b = solutions[0], solutions[1]
+    ratio = a.reprojection_px / b.reprojection_px if b.reprojection_px > 0 else 1.0
+    if X_CM_predicted is None:
+        return a, float(ratio)
+    best = min(solutions, key=lambda s: pose_distance(s.X_CM, X_CM_predicted))
+    return best, float(ratio)
+
+
+def reprojection_rms(X_CM, corners, length: float, camera: PinholeCamera) -> float:
+    uv = camera.project_camera(
+        (X_CM[:3, :3] @ marker_object_points(length).T).T + X_CM[:3, 3]
+    )
+    return float(np.sqrt(np.mean(np.sum((uv - np.asarray(corners)) ** 2, axis=-1))))
+
+
+def marker_corners_world(X_WM, length: float) -> np.ndarray:
+    """Corner positions (4, 3) of a marker at ``X_WM`` in detector order."""
+    return (X_WM[:3, :3] @ marker_object_points(length).T).T + X_WM[:3, 3]
+
+
+__all__ = [
+    "ArucoMarkerDetector",
+    "MarkerDetection",
+    "MarkerPoseSolution",
+    "choose_solution",
+    "get_dictionary",
+    "marker_corners_world",
+    "marker_image",
+    "marker_object_points",
+    "pose_distance",
+    "reprojection_rms",
+    "solve_marker_pose",
+]

@@ -1,0 +1,262 @@
+"""Multi-camera ArUco tracking of affordance frames.
+
+``AffordanceTracker.update(images, t)`` detects markers in every camera image,
+solves each marker's pose (IPPE_SQUARE, two solutions), picks the solution that
+agrees with the object's previous pose (or, without history, with the least
+ambiguous observation of the same object), turns each marker observation into an
+object pose ``X_WO = X_WC X_CM inv(X_OM)``, fuses all observations of an object by
+quality-weighted averaging (positions: weighted mean; rotations: scipy's weighted
+quaternion mean), and returns the world pose of every configured affordance frame
+``X_WA = X_WO X_OA`` with its timestamp, quality and a tracking-loss flag.
+
+Tracking loss: an affordance is ``lost`` when its object had no accepted
+observation for more than ``max_unseen_s`` (observations with reprojection error
+above ``max_reprojection_px`` are rejected and do not count). Until then the last
+pose is returned with status ``"stale"`` and decaying quality so the runner can
+decide; once lost the runner should hold the arm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from afford.frames import invert_pose, make_pose, rotation_angle
+from afford.perception.aruco import (
+    ArucoMarkerDetector,
+    MarkerDetection,
+    choose_solution,
+    solve_marker_pose,
+)
+from afford.perception.camera import PinholeCamera
+from afford.perception.config import MarkerLayout
+
+TRACKING, STALE, LOST = "tracking", "stale", "lost"
+
+
+@dataclass(frozen=True)
+class TrackedPose:
+    """World pose of one affordance frame as the runner reads it.
+
+    ``X_WA`` is None only if the object was never seen. ``t`` is the time of the
+    last accepted observation (NaN if none), ``quality`` in [0, 1] (0 when lost).
+    """
+
+    name: str
+    X_WA: np.ndarray | None
+    t: float
+    quality: float
+    lost: bool
+    status: str
+    reason: str = ""
+    cameras: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class MarkerObservation:
+    """One marker seen by one camera, before fusion (kept for inspection/debugging)."""
+
+    camera: str
+    marker_id: int
+    object_name: str
+    corners: np.ndarray
+    X_CM: np.ndarray
+    X_WO: np.ndarray
+    reprojection_px: float
+    ambiguity: float
+    quality: float
+    accepted: bool
+    reason: str = ""
+
+
+@dataclass
+class _ObjectState:
+    X_WO: np.ndarray | None = None
+    t: float = float("nan")
+    quality: float = 0.0
+    cameras: tuple[str, ...] = ()
+    last_reject: str = ""
+
+
+def average_poses(poses: list[np.ndarray], weights) -> np.ndarray:
+    """Weighted mean of rigid transforms (positions: mean; rotations: quaternion mean)."""
+    w = np.asarray(weights, dtype=np.float64)
+    if len(poses) == 0 or w.shape != (len(poses),) or np.any(w < 0) or w.sum() <= 0:
+        raise ValueError(f"average_poses needs >= 1 pose and positive weights, got {w.tolist()}")
+    P = np.stack(poses)
+    p = (w[:, None] * P[:, :3, 3]).sum(0) / w.sum()
+    R = Rotation.from_matrix(P[:, :3, :3]).mean(weights=w).as_matrix()
+    return make_pose(R, p)
+
+
+class AffordanceTracker:
+    """World poses of all configured affordance frames from one or more cameras."""
+
+    def __init__(self, layout: MarkerLayout, cameras):
+        if isinstance(cameras, PinholeCamera):
+            cameras = [cameras]
+        if not isinstance(cameras, dict):
+            cameras = {c.name: c for c in cameras}
+        if not cameras:
+            raise ValueError("cameras must contain at least one PinholeCamera")
+        for name, cam in cameras.items():
+            if not isinstance(cam, PinholeCamera):
+                raise ValueError(f"cameras[{name!r}] must be a PinholeCamera, got {type(cam).__name__}")
+        self.layout = layout
+        self.cameras: dict[str, PinholeCamera] = dict(cameras)
+        self.settings = layout.settings
+        self.detector = ArucoMarkerDetector(layout.settings.dictionary)
+        self._objects = {name: _ObjectState() for name in layout.objects}
+        self._t_last = -np.inf
+        self.last_observations: list[MarkerObservation] = []
+        self.last_detections: list[MarkerDetection] = []
+
+    def reset(self) -> None:
+        self._objects = {name: _ObjectState() for name in self.layout.objects}
+        self._t_last = -np.inf
+
+    def set_camera_pose(self, camera: str, X_WC) -> None:
+        """Move a camera (e.g. wrist camera after forward kinematics)."""
+        if camera not in self.cameras:
+            raise ValueError(f"camera {camera!r} is unknown; known: {sorted(self.cameras)}")
+        self.cameras[camera] = self.cameras[camera].with_pose(X_WC)
+
+    # ------------------------------------------------------------------ core
+    def _quality(self, err: float, side_px: float, ambiguity: float, had_history: bool) -> float:
+        s = self.settings
+        q = np.exp(-err / max(s.reprojection_scale_px, 1e-9))
+        q *= min(1.0, side_px / 60.0)  # small markers constrain rotation poorly
+        if not had_history:
+            q *= 1.0 - 0.5 * ambiguity  # nearly-equal IPPE solutions: less sure
+        return float(q)
+
+    def observe(self, images: dict, t: float) -> list[MarkerObservation]:
+        """Per-camera marker observations (no state change apart from detections)."""
+        s = self.settings
+        raw = []  # (camera, detection, spec, solutions)
+        self.last_detections = []
+        for cam_name, image in images.items():
+            if cam_name not in self.cameras:
+                raise ValueError(f"images has camera {cam_name!r}, unknown; known: {sorted(self.cameras)}")
+            if image is None:
+                continue
+            cam = self.cameras[cam_name]
+            img = np.asarray(image)
+            if img.shape[:2] != (cam.height, cam.width):
+                raise ValueError(
+                    f"images[{cam_name!r}] has shape {img.shape}, camera expects "
+                    f"({cam.height}, {cam.width}[, C])"
+                )
+            dets = self.detector.detect(img, cam_name)
+            self.last_detections += dets
+            for det in dets:
+                spec = self.layout.markers.get(det.marker_id)
+                if spec is None or det.side_px < s.min_side_px:
+                    continue
+                raw.append((cam, det, spec, solve_marker_pose(det.corners, spec.length, cam)))
+
+        # Group by object; pick the IPPE solution per observation.
+        obs: list[MarkerObservation] = []
+        by_object: dict[str, list] = {}
+        for item in raw:
+            by_object.setdefault(item[2].object_name, []).append(item)
+        for obj, items in by_object.items():
+            state = self._objects[obj]
+            X_WO_ref = state.X_WO
+            had_history = X_WO_ref is not None
+            if not had_history:
+                # Anchor on the least ambiguous observation, then make the others agree.
+                def ambiguity(item):
+                    sols = item[3]
+                    return sols[0].reprojection_px / max(sols[1].reprojection_px, 1e-12) \
+                        if len(sols) > 1 else 0.0
+                cam, det, spec, sols = min(items, key=ambiguity)
+                X_WO_ref = cam.X_WC @ sols[0].X_CM @ invert_pose(spec.X_OM)
+            for cam, det, spec, sols in items:
+                X_CM_pred = cam.X_CW @ X_WO_ref @ spec.X_OM
+                sol, amb = choose_solution(sols, X_CM_pred)
+                X_WO = cam.X_WC @ sol.X_CM @ invert_pose(spec.X_OM)
+                accepted, reason = True, ""
+                if sol.reprojection_px > s.max_reprojection_px:
+                    accepted = False
+                    reason = (f"marker {spec.marker_id} in {cam.name}: reprojection error "
+                              f"{sol.reprojection_px:.2f} px > max_reprojection_px {s.max_reprojection_px}")
+                obs.append(MarkerObservation(
+                    cam.name, spec.marker_id, obj, det.corners, sol.X_CM, X_WO,
+                    sol.reprojection_px, amb,
+                    self._quality(sol.reprojection_px, det.side_px, amb, had_history),
+                    accepted, reason,
+                ))
+        return obs
+
+    def update(self, images: dict, t: float) -> dict[str, TrackedPose]:
+        """Process one set of simultaneous images taken at time ``t`` (seconds)."""
+        if not isinstance(t, int | float) or not np.isfinite(t):
+            raise ValueError(f"t must be a finite time in seconds, got {t!r}")
+        if t < self._t_last:
+            raise ValueError(f"t must not decrease: got {t} after {self._t_last}")
+        if not isinstance(images, dict):
+            raise ValueError(f"images must be a dict camera name -> image, got {type(images).__name__}")
+        self._t_last = float(t)
+        obs = self.observe(images, t)
+        self.last_observations = obs
+        s = self.settings
+        for obj, state in self._objects.items():
+            mine = [o for o in obs if o.object_name == obj]
+            good = [o for o in mine if o.accepted and o.quality > 0]
+            if not good:
+                rejected = [o.reason for o in mine if not o.accepted]
+                if rejected:
+                    state.last_reject = rejected[0]
+                continue
+            X_WO = average_poses([o.X_WO for o in good], [o.quality for o in good])
+            if state.X_WO is not None:
+                jump = np.rad2deg(rotation_angle(state.X_WO[:3, :3], X_WO[:3, :3]))
+                if jump > s.max_rotation_jump_deg and t - state.t <= s.max_unseen_s:
+                    # Most likely a wrong IPPE choice in every camera; keep the old pose.
+                    state.last_reject = f"rotation jump {jump:.1f} deg > max_rotation_jump_deg"
+                    continue
+            state.X_WO = X_WO
+            state.t = float(t)
+            state.quality = float(1.0 - np.prod([1.0 - o.quality for o in good]))
+            state.cameras = tuple(sorted({o.camera for o in good}))
+            state.last_reject = ""
+        return self.poses(t)
+
+    def poses(self, t: float) -> dict[str, TrackedPose]:
+        """Current estimate of every affordance at time ``t`` (no new images)."""
+        s = self.settings
+        out = {}
+        for name, aff in self.layout.affordances.items():
+            st = self._objects[aff.object_name]
+            if st.X_WO is None:
+                reason = st.last_reject or "object never seen"
+                out[name] = TrackedPose(name, None, float("nan"), 0.0, True, LOST,
+                                        f"{aff.object_name}: {reason}")
+                continue
+            X_WA = st.X_WO @ aff.X_OA
+            age = t - st.t
+            if age <= 0:
+                out[name] = TrackedPose(name, X_WA, st.t, st.quality, False, TRACKING, "",
+                                        st.cameras)
+            elif age <= s.max_unseen_s:
+                q = st.quality * (1.0 - age / s.max_unseen_s)
+                out[name] = TrackedPose(name, X_WA, st.t, q, False, STALE,
+                                        f"{aff.object_name}: unseen for {age:.3f} s"
+                                        + (f"; {st.last_reject}" if st.last_reject else ""),
+                                        st.cameras)
+            else:
+                out[name] = TrackedPose(
+                    name, X_WA, st.t, 0.0, True, LOST,
+                    f"{aff.object_name}: unseen for {age:.3f} s > max_unseen_s {s.max_unseen_s}"
+                    + (f"; {st.last_reject}" if st.last_reject else ""),
+                    st.cameras,
+                )
+        return out
+
+    def object_pose(self, object_name: str) -> np.ndarray | None:
+        if object_name not in self._objects:
+            raise ValueError(f"object {object_name!r} is unknown; known: {sorted(self._objects)}")
+        return self._objects[object_name].X_WO

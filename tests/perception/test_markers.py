@@ -1,0 +1,284 @@
+"""Marker tracking on exact synthetic renders (homography-warped ArUco textures)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from afford.frames import invert_pose, make_pose, rotation_angle
+from afford.perception import (
+    LOST,
+    STALE,
+    TRACKING,
+    AffordanceTracker,
+    ArucoMarkerDetector,
+    MarkerLayout,
+    PinholeCamera,
+    choose_solution,
+    look_at,
+    solve_marker_pose,
+)
+from afford.perception.synthetic import render_marker_scene
+
+LAYOUT = {
+    "tracker": {"max_unseen_s": 0.2, "max_reprojection_px": 2.0},
+    "objects": {
+        "cup": {
+            "markers": [{"id": 3, "length": 0.05, "xyz": [0.0, 0.0, 0.06]}],
+            "affordances": [
+                {"name": "cup_handle", "xyz": [0.05, 0.0, 0.04], "euler_xyz_deg": [0, 0, 90]},
+                {"name": "cup_rim", "xyz": [0.0, 0.0, 0.08]},
+            ],
+        },
+        "teapot": {
+            "markers": [{"id": 7, "length": 0.05, "xyz": [0.0, 0.0, 0.10],
+                         "euler_xyz_deg": [0, 0, 30]}],
+            "affordances": [{"name": "teapot_spout", "xyz": [0.1, 0.0, 0.0]}],
+        },
+    },
+}
+
+
+def deg(R_a, R_b):
+    return float(np.rad2deg(rotation_angle(R_a, R_b)))
+
+
+def two_cameras():
+    a = PinholeCamera.from_fov(640, 480, 45, look_at([0.25, -0.2, 0.42], [0, 0, 0.05]), name="left")
+    b = PinholeCamera.from_fov(640, 480, 45, look_at([-0.2, -0.25, 0.42], [0, 0, 0.05]),
+                               name="right")
+    return a, b
+
+
+def marker_poses(layout, X_WO_by_object):
+    return [
+        (m.marker_id, m.length, X_WO_by_object[m.object_name] @ m.X_OM)
+        for m in layout.markers.values()
+        if m.object_name in X_WO_by_object
+    ]
+
+
+def random_object_pose(rng, p_xy_range=0.06, tilt_deg=25.0):
+    R = Rotation.from_euler(
+        "xyz", [rng.uniform(-tilt_deg, tilt_deg), rng.uniform(-tilt_deg, tilt_deg),
+                rng.uniform(-180, 180)], degrees=True
+    ).as_matrix()
+    return make_pose(R, [rng.uniform(-p_xy_range, p_xy_range), rng.uniform(-0.05, 0.05), 0.0])
+
+
+# ---------------------------------------------------------------- camera model
+def test_project_backproject_roundtrip_with_distortion():
+    K = np.array([[600.0, 0.0, 320.0], [0.0, 610.0, 240.0], [0.0, 0.0, 1.0]])
+    cam = PinholeCamera(K, 640, 480, look_at([0.2, 0.1, 0.8], [0, 0, 0]),
+                        dist=[0.08, -0.1, 0.001, -0.002, 0.02])
+    rng = np.random.default_rng(0)
+    p_W = rng.uniform(-0.2, 0.2, (50, 3))
+    uv = cam.project(p_W)
+    depth = (cam.X_CW[:3, :3] @ p_W.T).T[:, 2] + cam.X_CW[2, 3]
+    back = cam.backproject(uv, depth)
+    assert np.abs(back - p_W).max() < 1e-6
+
+
+def test_depth_to_points_and_bad_input():
+    cam = PinholeCamera.from_fov(64, 48, 60)
+    depth = np.full((48, 64), 2.0)
+    depth[0, 0] = 0.0  # invalid pixel is skipped
+    pts, uv = cam.depth_to_points(depth, frame="camera")
+    assert pts.shape == (64 * 48 - 1, 3)
+    np.testing.assert_allclose(pts[:, 2], 2.0)
+    f, (cx, cy) = cam.K[0, 0], cam.K[:2, 2]
+    np.testing.assert_allclose(pts[:, 0], (uv[:, 0] - cx) / f * 2.0, atol=1e-12)
+    np.testing.assert_allclose(pts[:, 1], (uv[:, 1] - cy) / f * 2.0, atol=1e-12)
+    # Projecting the points again lands on their pixels.
+    np.testing.assert_allclose(cam.project(pts), uv, atol=1e-9)
+    with pytest.raises(ValueError, match="depth must have shape"):
+        cam.depth_to_points(np.ones((10, 10)))
+    with pytest.raises(ValueError, match="focal"):
+        PinholeCamera(np.diag([0.0, 1.0, 1.0]), 10, 10)
+    with pytest.raises(ValueError, match="width"):
+        PinholeCamera.from_fov(0, 10, 60)
+
+
+# ---------------------------------------------------------- single-marker pose
+def test_single_marker_pose_accuracy():
+    cam, _ = two_cameras()
+    det = ArucoMarkerDetector()
+    rng = np.random.default_rng(1)
+    pos_err, rot_err = [], []
+    for _ in range(12):
+        X_WM = random_object_pose(rng)
+        img = render_marker_scene(cam, [(5, 0.05, X_WM)], noise_std=2.0, rng=rng)
+        found = det.detect(img)
+        assert [d.marker_id for d in found] == [5]
+        sols = solve_marker_pose(found[0].corners, 0.05, cam)
+        assert len(sols) == 2 and sols[0].reprojection_px <= sols[1].reprojection_px
+        X_est = cam.X_WC @ sols[0].X_CM
+        pos_err.append(np.linalg.norm(X_est[:3, 3] - X_WM[:3, 3]))
+        rot_err.append(deg(X_est[:3, :3], X_WM[:3, :3]))
+    # ~0.5 m from the camera, 5 cm marker (~60 px): a few millimetres, about a degree.
+    assert np.median(pos_err) < 0.004 and max(pos_err) < 0.008, pos_err
+    assert np.median(rot_err) < 1.0 and max(rot_err) < 2.0, rot_err
+
+
+def test_choose_solution_prefers_prediction_over_reprojection():
+    cam, _ = two_cameras()
+    X_WM = make_pose(Rotation.from_euler("x", 20, degrees=True).as_matrix(), [0, 0, 0])
+    img = render_marker_scene(cam, [(5, 0.05, X_WM)])
+    sols = solve_marker_pose(ArucoMarkerDetector().detect(img)[0].corners, 0.05, cam)
+    # Prediction equal to the worse-reprojection solution must select it.
+    chosen, ratio = choose_solution(sols, sols[1].X_CM)
+    assert chosen is sols[1] and 0.0 <= ratio <= 1.0
+    chosen, _ = choose_solution(sols, None)
+    assert chosen is sols[0]
+
+
+def test_ambiguity_resolved_by_temporal_consistency():
+    """A marker turning toward fronto-parallel far from the camera: per-frame lowest
+    reprojection error picks the mirrored IPPE solution, the tracker does not."""
+    cam = PinholeCamera.from_fov(640, 480, 45, look_at([0, 0, 1.0], [0, 0, 0], up=(0, 1, 0)),
+                                 name="top")
+    layout = MarkerLayout.from_dict({
+        "tracker": {"max_reprojection_px": 3.0},
+        "objects": {"card": {"markers": [{"id": 3, "length": 0.04}],
+                             "affordances": [{"name": "card_centre"}]}},
+    })
+    tracker = AffordanceTracker(layout, [cam])
+    rng = np.random.default_rng(0)
+    naive_err, tracked_err = [], []
+    tilts = list(np.linspace(30, 5, 10)) + [5.0] * 15
+    for k, tilt in enumerate(tilts):
+        X_WM = make_pose(Rotation.from_euler("xyz", [tilt, 0, 20], degrees=True).as_matrix(),
+                         [0.02, 0.01, 0.0])
+        img = render_marker_scene(cam, [(3, 0.04, X_WM)], noise_std=3.0, rng=rng)
+        out = tracker.update({"top": img}, t=0.05 * k)["card_centre"]
+        assert out.status == TRACKING
+        tracked_err.append(deg(out.X_WA[:3, :3], X_WM[:3, :3]))
+        sols = solve_marker_pose(tracker.last_detections[0].corners, 0.04, cam)
+        naive_err.append(deg((cam.X_WC @ sols[0].X_CM)[:3, :3], X_WM[:3, :3]))
+    naive_err, tracked_err = np.array(naive_err), np.array(tracked_err)
+    assert np.sum(naive_err[10:] > 6.0) >= 5, naive_err  # the ambiguity is real here
+    assert tracked_err.max() < 6.0, tracked_err
+    assert np.median(tracked_err[10:]) < np.median(naive_err[10:]) - 2.0
+
+
+# --------------------------------------------------------------- the tracker
+def test_tracker_two_cameras_affordance_accuracy():
+    layout = MarkerLayout.from_dict(LAYOUT)
+    cams = two_cameras()
+    tracker = AffordanceTracker(layout, cams)
+    rng = np.random.default_rng(2)
+    pos_err, rot_err, n_both = [], [], 0
+    for k in range(6):
+        X_WO = {"cup": random_object_pose(rng, tilt_deg=15),
+                "teapot": random_object_pose(rng, tilt_deg=15)}
+        X_WO["teapot"][0, 3] += 0.15  # keep the objects apart
+        images = {c.name: render_marker_scene(c, marker_poses(layout, X_WO), noise_std=2.0,
+                                              rng=rng) for c in cams}
+        tracker.reset()  # independent trials: no history
+        out = tracker.update(images, t=float(k))
+        for name, aff in layout.affordances.items():
+            tp = out[name]
+            assert not tp.lost and tp.status == TRACKING and tp.t == float(k)
+            assert 0.0 < tp.quality <= 1.0
+            X_true = X_WO[aff.object_name] @ aff.X_OA
+            pos_err.append(np.linalg.norm(tp.X_WA[:3, 3] - X_true[:3, 3]))
+            rot_err.append(deg(tp.X_WA[:3, :3], X_true[:3, :3]))
+            assert set(tp.cameras) <= {"left", "right"} and tp.cameras
+            n_both += len(tp.cameras) == 2
+    assert n_both >= 9  # of 18: fusion was exercised (steep views are sometimes missed)
+    assert np.median(pos_err) < 0.004 and max(pos_err) < 0.008, pos_err
+    assert np.median(rot_err) < 1.0 and max(rot_err) < 2.0, rot_err
+
+
+def test_missing_marker_reports_tracking_loss():
+    layout = MarkerLayout.from_dict(LAYOUT)
+    cam, _ = two_cameras()
+    tracker = AffordanceTracker(layout, [cam])
+    X_WO = {"cup": make_pose(np.eye(3), [0, 0, 0]), "teapot": make_pose(np.eye(3), [0.15, 0, 0])}
+    both = render_marker_scene(cam, marker_poses(layout, X_WO))
+    cup_only = render_marker_scene(cam, marker_poses(layout, {"cup": X_WO["cup"]}))
+
+    out = tracker.update({"left": cup_only}, t=0.0)
+    assert out["teapot_spout"].lost and out["teapot_spout"].X_WA is None
+    assert "never seen" in out["teapot_spout"].reason
+    out = tracker.update({"left": both}, t=0.1)
+    assert out["teapot_spout"].status == TRACKING
+    q_seen = out["teapot_spout"].quality
+    out = tracker.update({"left": cup_only}, t=0.2)  # 0.1 s unseen < 0.2 s allowed
+    assert out["teapot_spout"].status == STALE and not out["teapot_spout"].lost
+    assert out["teapot_spout"].quality < q_seen and out["teapot_spout"].t == 0.1
+    assert out["cup_rim"].status == TRACKING
+    out = tracker.update({"left": cup_only}, t=0.35)  # 0.25 s unseen
+    assert out["teapot_spout"].lost and out["teapot_spout"].status == LOST
+    assert out["teapot_spout"].quality == 0.0 and "unseen for 0.250 s" in out["teapot_spout"].reason
+    assert not out["cup_handle"].lost
+    out = tracker.update({"left": both}, t=0.4)  # reacquired
+    assert out["teapot_spout"].status == TRACKING
+
+
+def test_high_reprojection_error_is_rejected_and_reported():
+    import cv2
+
+    layout = MarkerLayout.from_dict({**LAYOUT, "tracker": {"max_unseen_s": 0.0,
+                                                          "max_reprojection_px": 0.5}})
+    cam, _ = two_cameras()
+    tracker = AffordanceTracker(layout, [cam])
+    X_WO = {"cup": make_pose(np.eye(3), [0, 0, 0])}
+    img = render_marker_scene(cam, marker_poses(layout, X_WO))
+    assert not tracker.update({"left": img}, t=0.0)["cup_rim"].lost
+    assert tracker.last_observations[0].reprojection_px < 0.1
+    # Bend the image around one marker corner (a warped sticker): it moves by ~4 px,
+    # the four corners no longer fit a square and the fit's RMS error is ~1 px.
+    c = tracker.last_detections[0].corners[2]
+    v, u = np.mgrid[0:480, 0:640].astype(np.float32)
+    w = np.exp(-((u - c[0]) ** 2 + (v - c[1]) ** 2) / (2 * 10.0**2)).astype(np.float32)
+    bent = cv2.remap(img, u - 5 * w, v - 5 * w, cv2.INTER_LINEAR)
+    out = tracker.update({"left": bent}, t=0.1)["cup_rim"]
+    assert out.lost and out.status == LOST and "reprojection error" in out.reason, out.reason
+    ob = tracker.last_observations[0]
+    assert not ob.accepted and ob.reprojection_px > 0.5
+    assert out.t == 0.0  # the last accepted observation
+
+
+def test_tracker_bad_input():
+    layout = MarkerLayout.from_dict(LAYOUT)
+    cam, _ = two_cameras()
+    tracker = AffordanceTracker(layout, [cam])
+    img = np.zeros((480, 640), np.uint8)
+    with pytest.raises(ValueError, match="unknown"):
+        tracker.update({"nope": img}, t=0.0)
+    with pytest.raises(ValueError, match="shape"):
+        tracker.update({"left": np.zeros((10, 10), np.uint8)}, t=0.0)
+    with pytest.raises(ValueError, match="finite"):
+        tracker.update({"left": img}, t=float("nan"))
+    tracker.update({"left": img}, t=1.0)
+    with pytest.raises(ValueError, match="decrease"):
+        tracker.update({"left": img}, t=0.5)
+
+
+def test_layout_config_validation_and_roundtrip(tmp_path):
+    layout = MarkerLayout.from_dict(LAYOUT)
+    X_MA = layout.X_MA("teapot_spout")
+    expected = invert_pose(layout.markers[7].X_OM) @ layout.affordances["teapot_spout"].X_OA
+    np.testing.assert_allclose(X_MA, expected)
+    path = tmp_path / "layout.toml"
+    path.write_text(layout.to_toml())
+    again = MarkerLayout.load(path)
+    for name in layout.affordances:
+        np.testing.assert_allclose(again.affordances[name].X_OA, layout.affordances[name].X_OA,
+                                   atol=1e-12)
+    assert again.settings == layout.settings
+    bad = {"objects": {"cup": {"markers": [{"id": 3, "length": -1.0}],
+                               "affordances": [{"name": "a"}]}}}
+    with pytest.raises(ValueError, match=r"objects.cup.markers\[0\].length"):
+        MarkerLayout.from_dict(bad)
+    dup = {"objects": {"a": {"markers": [{"id": 1, "length": 0.04}], "affordances": [{"name": "x"}]},
+                       "b": {"markers": [{"id": 1, "length": 0.04}], "affordances": [{"name": "y"}]}}}
+    with pytest.raises(ValueError, match="already used"):
+        MarkerLayout.from_dict(dup)
+    with pytest.raises(ValueError, match="dictionary"):
+        MarkerLayout.from_dict({**LAYOUT, "tracker": {"dictionary": "DICT_NOPE"}})
+    with pytest.raises(ValueError, match="unknown field"):
+        MarkerLayout.from_dict({"objects": {"c": {"markers": [{"id": 1, "length": 0.1, "xzy": [0, 0, 0]}],
+                                                  "affordances": [{"name": "x"}]}}})
