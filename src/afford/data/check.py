@@ -217,7 +217,7 @@ def _check_episode(root: Path, row: dict, info: dict, rep: _Report) -> None:
     if t is not None and T > 1:
         dt = np.diff(t)
         rep.steps(np.concatenate([[False], ~(dt > 0)]),
-                  lambda s: f"time is not increasing: {t[s - 1]!r} -> {t[s]!r}", ep, "timestamp")
+                  lambda s: f"time is not increasing: {float(t[s - 1]):g} -> {float(t[s]):g}", ep, "timestamp")
     fi = cols.get("frame_index")
     if fi is not None:
         rep.steps(fi != np.arange(T), lambda s: f"frame_index is {int(fi[s])}, expected {s}", ep, "frame_index")

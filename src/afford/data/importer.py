@@ -125,9 +125,18 @@ def _read_table(path: Path, fmt: str) -> dict[str, np.ndarray]:
     if fmt == "csv":
         df = pd.read_csv(path)
     elif fmt == "jsonl":
-        # No date guessing: a "timestamp" column is seconds, not a date.
-        df = pd.read_json(path, lines=True, convert_dates=False, keep_default_dates=False)
+        # Parsed by json, not pandas.read_json: no date guessing on "timestamp" (seconds).
+        with open(path) as f:
+            records = []
+            for n, line in enumerate(f, 1):
+                if line.strip():
+                    try:
+                        records.append(json.loads(line))
+                    except json.JSONDecodeError as exc:
+                        raise ValueError(f"line {n} is not JSON ({exc})") from exc
+        df = pd.DataFrame.from_records(records)
     else:
+        # No pickles from user files: store labels as np.array(labels, dtype=str).
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     return {c: df[c].to_numpy() for c in df.columns}

@@ -1,0 +1,127 @@
+"""`afford dataset check` catches each staged corruption with a line naming where."""
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from afford.cli.main import main
+from afford.data import make_synthetic_episode, write_episodes
+from afford.data.check import check_dataset
+from afford.data.storage import data_relpath
+
+
+@pytest.fixture
+def ds(tmp_path):
+    root = tmp_path / "ds"
+    write_episodes(root, [make_synthetic_episode(i, tasks=("T1", "T2"), steps_per_task=10) for i in range(3)])
+    return root
+
+
+def _rewrite(root, episode, fn):
+    """Apply ``fn`` to episode's Arrow table and write it back (keeping its metadata)."""
+    path = root / data_relpath(episode)
+    table = pq.read_table(path)
+    new = fn(table)
+    pq.write_table(new.replace_schema_metadata(table.schema.metadata), path)
+
+
+def _set_pose(table, column, step, fn):
+    flat = table.column(column).combine_chunks().flatten().to_numpy().copy().reshape(-1, 4, 4)
+    flat[step] = fn(flat[step])
+    arr = pa.FixedSizeListArray.from_arrays(pa.array(flat.reshape(-1)), 16)
+    return table.set_column(table.column_names.index(column), column, arr)
+
+
+def _lines(root):
+    return [str(p) for p in check_dataset(root)]
+
+
+def test_clean_dataset_passes_and_cli_exits_zero(ds, capsys):
+    assert check_dataset(ds) == []
+    assert main(["dataset", "check", str(ds)]) == 0
+    assert "OK (3 episodes" in capsys.readouterr().out
+
+
+def test_truncated_parquet(ds, capsys):
+    path = ds / data_relpath(1)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    lines = _lines(ds)
+    assert len(lines) == 1
+    assert lines[0].startswith("episode 1: cannot read data file data/chunk-000/file-001.parquet")
+    assert main(["dataset", "check", str(ds)]) == 1
+    assert "episode 1: cannot read data file" in capsys.readouterr().out
+
+
+def test_nan_pose(ds):
+    _rewrite(ds, 2, lambda t: _set_pose(t, "X_WE", 5, lambda X: X * np.nan))
+    lines = _lines(ds)
+    assert len(lines) == 1
+    assert lines[0].startswith("episode 2, step 5, field X_WE: pose contains NaN or inf")
+
+
+def test_non_orthonormal_rotation(ds):
+    def squash(X):
+        X = X.copy()
+        X[:3, 0] *= 1.1
+        return X
+    _rewrite(ds, 0, lambda t: _set_pose(t, "tool.spout", 3, squash))
+    _rewrite(ds, 0, lambda t: _set_pose(t, "affordance.cup_rim", 7, lambda X: X @ np.diag([1, 1, -1, 1.0])))
+    lines = _lines(ds)
+    assert len(lines) == 2
+    assert lines[0].startswith("episode 0, step 3, field tool.spout: rotation is not orthonormal")
+    assert lines[1] == "episode 0, step 7, field affordance.cup_rim: rotation is a reflection (det -1)"
+
+
+def test_missing_field(ds):
+    _rewrite(ds, 1, lambda t: t.drop_columns(["affordance.mug_handle"]))
+    lines = _lines(ds)
+    assert "episode 1, field affordance.mug_handle: missing field (declared in meta/info.json features)" in lines
+
+
+def test_shape_mismatch(ds):
+    def shorter_q(t):
+        q = t.column("q").combine_chunks().flatten().to_numpy().reshape(-1, 7)[:, :6]
+        arr = pa.FixedSizeListArray.from_arrays(pa.array(q.reshape(-1)), 6)
+        return t.set_column(t.column_names.index("q"), "q", arr)
+    _rewrite(ds, 2, shorter_q)
+    lines = _lines(ds)
+    assert lines == ["episode 2, step 0, field q: shape mismatch: expected [7] (7 values), got 6 values"]
+
+
+def test_time_and_label_problems(ds):
+    def bad(t):
+        ts = t.column("timestamp").to_numpy().copy()
+        ts[4] = ts[2]
+        labels = t.column("subtask").to_pylist()
+        labels[6] = "T9"
+        t = t.set_column(t.column_names.index("timestamp"), "timestamp", pa.array(ts))
+        return t.set_column(t.column_names.index("subtask"), "subtask", pa.array(labels))
+    _rewrite(ds, 1, bad)
+    lines = _lines(ds)
+    assert "episode 1, step 4, field timestamp: time is not increasing: 0.3 -> 0.2" in lines
+    assert "episode 1, step 6, field subtask: sub-task label 'T9' is not one of ['T1', 'T2']" in lines
+    assert len(lines) == 2
+
+
+def test_many_bad_steps_are_capped(ds):
+    def all_nan(t):
+        for s in range(20):
+            t = _set_pose(t, "X_WE_target", s, lambda X: X * np.nan)
+        return t
+    _rewrite(ds, 0, all_nan)
+    lines = _lines(ds)
+    assert len(lines) == 6
+    assert lines[-1] == "episode 0, field X_WE_target: ... and 15 more steps with this problem"
+
+
+def test_missing_metadata_and_counts(ds):
+    info = json.loads((ds / "meta/info.json").read_text())
+    info["total_frames"] = 5
+    (ds / "meta/info.json").write_text(json.dumps(info))
+    assert _lines(ds) == ["meta/info.json total_frames is 5, episodes sum to 60"]
+    (ds / "meta/info.json").unlink()
+    assert _lines(ds)[0] == "missing meta/info.json: not a dataset directory"

@@ -1,0 +1,60 @@
+"""Recording scripted demonstrations (against a stand-in world with the sim's API)."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _data_fakeworld import SUBTASKS, FakeWorld, make_demonstrator  # noqa: E402
+
+from afford.data import Dataset, load_training_windows  # noqa: E402
+from afford.data.record import record_demonstrations  # noqa: E402
+
+
+def test_failed_attempts_are_retried_with_new_seeds(tmp_path):
+    res = record_demonstrations(tmp_path, FakeWorld(fail_seeds={0, 2}), make_demonstrator, SUBTASKS,
+                                ["T1"], 3, fps=10.0, seed=0, layout="ind", progress=False)
+    assert res.recorded == [1, 3, 4]
+    assert res.failed == [(0, "T1: dropped"), (2, "T1: dropped")]
+    ds = Dataset(tmp_path)
+    assert [e.seed for e in ds] == [1, 3, 4] and all(e.success for e in ds)
+    ep = ds.episode(0)
+    assert ep.layout == "ind" and ep.tasks == ["T1"] and ep.subtasks == {"T1": {"affordance": "mug_handle", "tool": "ee"}}
+    assert ep.q.shape == (ep.length, 7) and ep.fps == 10.0
+    np.testing.assert_allclose(np.diff(ep.timestamp), 0.1)
+    # Finished: asking again records nothing.
+    again = record_demonstrations(tmp_path, FakeWorld(fail_seeds={0, 2}), make_demonstrator, SUBTASKS,
+                                  ["T1"], 3, fps=10.0, seed=0, layout="ind", progress=False)
+    assert again.recorded == [] and again.existing == 3
+
+
+def test_composite_recording_splits_by_label(tmp_path):
+    record_demonstrations(tmp_path, FakeWorld(), make_demonstrator, SUBTASKS, ["T1", "T2"], 2,
+                          fps=10.0, seed=5, layout="ind", progress=False)
+    ep = Dataset(tmp_path).episode(0)
+    segs = ep.segments()
+    assert [s[0] for s in segs] == ["T1", "T2"] and segs[0][2] == segs[1][1]
+    w1 = load_training_windows(tmp_path, task="T1")
+    w2 = load_training_windows(tmp_path, task="T2")
+    assert (w1.affordance, w1.tool, w2.affordance, w2.tool) == ("mug_handle", "ee", "cup_rim", "spout")
+    # Each segment is its own demonstration: progress restarts at 0 for T2.
+    assert w2.actions[0, 1, 10] == 0.0
+
+
+def test_resume_refuses_a_different_recording(tmp_path):
+    record_demonstrations(tmp_path, FakeWorld(), make_demonstrator, SUBTASKS, ["T1"], 1,
+                          fps=10.0, seed=0, layout="ind", progress=False)
+    with pytest.raises(ValueError, match="holds a recording of"):
+        record_demonstrations(tmp_path, FakeWorld(), make_demonstrator, SUBTASKS, ["T2"], 1,
+                              fps=10.0, seed=0, layout="ind", progress=False)
+    with pytest.raises(ValueError, match=r"unknown sub-task\(s\) \['T9'\]"):
+        record_demonstrations(tmp_path, FakeWorld(), make_demonstrator, SUBTASKS, ["T9"], 1,
+                              fps=10.0, progress=False)
+
+
+def test_gives_up_after_max_attempts(tmp_path):
+    with pytest.raises(ValueError, match="only 0/2 successful demos after 3 attempts"):
+        record_demonstrations(tmp_path, FakeWorld(fail_seeds=set(range(10))), make_demonstrator,
+                              SUBTASKS, ["T1"], 2, fps=10.0, max_attempts=3, progress=False)

@@ -1,0 +1,157 @@
+"""Training windows: shapes, Diffusion-Policy padding, decoding back to the recorded
+targets, task selection, noisy copies and subsampling."""
+
+import numpy as np
+import pytest
+
+from afford.data import (
+    load_training_windows,
+    make_synthetic_episode,
+    window_indices,
+    write_episodes,
+)
+from afford.frames import ALL_REPRESENTATIONS, make_representation, progress_labels
+
+L1, L2 = 40, 30
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("win")
+    eps = [make_synthetic_episode(i, tasks=("T1", "T2"), steps_per_task=(L2, L1 + 1)) for i in range(3)]
+    write_episodes(root, eps)
+    return root, eps
+
+
+def _segment(ep, task):
+    (label, s, e), = ep.segments(task)
+    return s, e
+
+
+def test_window_indices_follow_diffusion_policy():
+    idx = window_indices(20, 16, pad_before=1, pad_after=7)
+    assert idx.shape == (20 - 16 + 7 + 1 + 1, 16)
+    assert idx[0].tolist() == [0] + list(range(15))
+    assert idx[-1].tolist() == list(range(11, 20)) + [19] * 7
+    assert window_indices(7, 16, 1, 7).shape == (0, 16)
+
+
+@pytest.mark.parametrize("rep_name", ALL_REPRESENTATIONS)
+def test_shapes_and_decode_to_recorded_targets(root, rep_name):
+    root, eps = root
+    w = load_training_windows(root, representation=rep_name, task="T2")
+    rep = make_representation(rep_name)
+    lengths = [_segment(ep, "T2")[1] - _segment(ep, "T2")[0] for ep in eps]
+    N = sum(L - 7 for L in lengths)  # starts -1 .. L-9
+    assert w.obs.shape == (N, 2, rep.state_dim) and w.obs.dtype == np.float32
+    assert w.actions.shape == (N, 16, 11) and w.actions.dtype == np.float32
+    assert w.state_dim == rep.state_dim == (16 if rep_name.startswith("oriented") else 19)
+    assert (w.representation, w.task, w.affordance, w.tool) == (rep_name, "T2", "cup_rim", "spout")
+    assert len(w.data_hash) == 64
+    dec = w.decode(slice(None))
+    for j in range(N):
+        ep = eps[w.episode_index[j]]
+        s, e = _segment(ep, "T2")
+        t = w.step_index[j] - s
+        steps = np.clip(np.arange(t - 1, t + 15), 0, e - s - 1)
+        np.testing.assert_allclose(dec.X_WE[j], ep.X_WE_target[s + steps], atol=2e-5)
+        np.testing.assert_array_equal(dec.gripper[j], ep.gripper_cmd[s + steps])
+        np.testing.assert_allclose(dec.progress[j], progress_labels(e - s)[steps], atol=1e-7)
+
+
+@pytest.mark.parametrize("rep_name", ["oriented", "end_effector"])
+def test_states_match_an_independent_encoding(root, rep_name):
+    root, eps = root
+    w = load_training_windows(root, representation=rep_name, task="T1")
+    rep = make_representation(rep_name)
+    ep = eps[1]
+    s, e = _segment(ep, "T1")
+    X_WT, X_WA = ep.tools["ee"][s:e], ep.affordances["mug_handle"][s:e]
+    anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
+    j = np.flatnonzero((w.episode_index == 1) & (w.step_index == s + 10))[0]
+    for k, t in enumerate((9, 10)):
+        want = rep.encode_state(anchor, X_WT[t], ep.gripper[s + t], X_WA[t], ep.X_WE[s + t])
+        np.testing.assert_allclose(w.obs[j, k], want, atol=1e-6)
+    want_a = rep.encode_actions(anchor, ep.X_WE_target[s + 9:s + 25], ep.gripper_cmd[s + 9:s + 25],
+                                progress_labels(e - s)[9:25], X_WA[10], ep.X_WE[s + 10])
+    np.testing.assert_allclose(w.actions[j], want_a, atol=1e-6)
+
+
+def test_padding_repeats_first_and_last_steps(root):
+    root, eps = root
+    w = load_training_windows(root, representation="oriented", task="T1")
+    ep = eps[0]
+    s, e = _segment(ep, "T1")
+    L = e - s
+    sel = np.flatnonzero(w.episode_index == 0)
+    first, last = sel[0], sel[-1]
+    assert w.step_index[first] == s and w.step_index[last] == s + L - 8
+    np.testing.assert_array_equal(w.obs[first, 0], w.obs[first, 1])  # pad_before = 1
+    np.testing.assert_array_equal(w.actions[first, 0], w.actions[first, 1])
+    assert w.actions[first, 1, 10] == 0.0  # progress at the first step
+    # pad_after = 7: the last window ends with 8 copies of the final step, progress 1.
+    tail = w.actions[last, 8:]
+    assert np.all(tail == tail[0]) and tail[0, 10] == 1.0
+    assert not np.array_equal(w.actions[last, 7], w.actions[last, 8])
+    # Executed actions[1:9] of the last window reach the final recorded step.
+    np.testing.assert_allclose(w.decode(last).X_WE[8], ep.X_WE_target[e - 1], atol=2e-5)
+
+
+def test_task_selection_errors(root):
+    root, _ = root
+    with pytest.raises(ValueError, match="different affordance/tool.*cup_rim/spout"):
+        load_training_windows(root, task=None)
+    with pytest.raises(ValueError, match=r"task 'T7' has no segments; labels in the dataset: \['T1', 'T2'\]"):
+        load_training_windows(root, task="T7")
+    with pytest.raises(ValueError, match="unknown representation 'polar'"):
+        load_training_windows(root, representation="polar", task="T1")
+    with pytest.raises(ValueError, match="subsample must be an integer >= 1"):
+        load_training_windows(root, task="T1", subsample=0)
+
+
+def test_task_none_on_single_subtask_dataset(tmp_path):
+    write_episodes(tmp_path, [make_synthetic_episode(i, steps_per_task=20) for i in range(2)])
+    w = load_training_windows(tmp_path)
+    assert w.task is None and w.tasks == ["T1"] and len(w) == 2 * (20 - 7)
+
+
+def test_noisy_copies(root):
+    root, eps = root
+    clean = load_training_windows(root, task="T2")
+    w = load_training_windows(root, task="T2", noise_copies=5, noise_sigma=0.01, seed=1)
+    assert len(w) == 6 * len(clean)
+    c0 = w.copy_index == 0
+    np.testing.assert_array_equal(w.obs[c0], clean.obs)
+    np.testing.assert_array_equal(w.actions[c0], clean.actions)
+    diff = w.obs[w.copy_index == 1] - clean.obs
+    assert 0.003 < np.std(diff[..., :3]) < 0.05  # position noise on the order of sigma
+    # Noisy observations, but the decoded targets are still the recorded ones.
+    dec = w.decode(np.flatnonzero(w.copy_index == 3))
+    np.testing.assert_allclose(dec.X_WE, clean.decode(slice(None)).X_WE, atol=2e-5)
+    again = load_training_windows(root, task="T2", noise_copies=5, noise_sigma=0.01, seed=1)
+    np.testing.assert_array_equal(again.obs, w.obs)
+    assert w.data_hash == clean.data_hash
+
+
+def test_subsampling_keeps_every_phase(root):
+    root, eps = root
+    w = load_training_windows(root, task="T1", subsample=2)
+    assert w.fps == 5.0 and w.subsample == 2
+    lengths = [len(range(_segment(ep, "T1")[0] + p, _segment(ep, "T1")[1], 2)) for ep in eps for p in (0, 1)]
+    assert len(w) == sum(L - 7 for L in lengths)
+    dec = w.decode(0)
+    ep = eps[0]
+    s, _ = _segment(ep, "T1")
+    np.testing.assert_allclose(dec.X_WE[2], ep.X_WE_target[s + 2], atol=2e-5)
+    np.testing.assert_allclose(dec.X_WE[3], ep.X_WE_target[s + 4], atol=2e-5)
+
+
+def test_data_hash_tracks_content(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    write_episodes(a, [make_synthetic_episode(0, steps_per_task=20)])
+    ep = make_synthetic_episode(0, steps_per_task=20)
+    ep.gripper_cmd[3] = 0.5
+    write_episodes(b, [ep])
+    ha = load_training_windows(a, "oriented").data_hash
+    assert ha == load_training_windows(a, "global").data_hash
+    assert ha != load_training_windows(b, "oriented").data_hash
