@@ -171,3 +171,23 @@ def test_killed_recording_keeps_finished_episodes_and_resumes_with_same_seeds(tm
     for i in range(6):
         _assert_same(refds.episode(i), ds.episode(i))
     assert check_dataset(out) == []
+
+
+def test_camera_frames_are_stored_as_video(tmp_path):
+    ep = make_synthetic_episode(0, steps_per_task=12)
+    yy, xx = np.mgrid[0:48, 0:64]
+    frames = np.stack([np.stack([(xx * 4 + 10 * t) % 256, yy * 5, np.full_like(xx, 128)], -1)
+                       for t in range(12)]).astype(np.uint8)
+    ep.images = {"front": frames}
+    write_episodes(tmp_path, [ep])
+    assert (tmp_path / "videos/image.front/chunk-000/file-000.mp4").exists()
+    assert "image" not in " ".join(pq.read_table(tmp_path / data_relpath(0)).column_names)
+    ds = Dataset(tmp_path)
+    assert ds.episode(0).images == {}
+    back = ds.episode(0, images=True).images["front"]
+    assert back.shape == frames.shape and back.dtype == np.uint8
+    assert np.abs(back.astype(int) - frames).mean() < 4.0
+    assert check_dataset(tmp_path) == []
+    (tmp_path / "videos/image.front/chunk-000/file-000.mp4").unlink()
+    assert [str(p) for p in check_dataset(tmp_path)] == [
+        "episode 0, field image.front: video videos/image.front/chunk-000/file-000.mp4 is missing"]

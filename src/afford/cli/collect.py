@@ -18,27 +18,14 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="first seed; attempt k uses seed+k (default 0)")
     p.add_argument("--max-attempts", type=int, default=None,
                    help="give up after this many attempts in this run (default 3*demos+10)")
-    p.add_argument("--fps", type=float, default=None,
-                   help="control rate to record at if the world does not say (Hz)")
+    p.add_argument("--images", action="store_true",
+                   help="also store the world's colour camera frames (as MP4 per camera)")
     p.set_defaults(func=_run)
-
-
-def _world_fps(env, fallback):
-    for name in ("fps", "control_hz", "control_rate"):
-        v = getattr(env, name, None)
-        if isinstance(v, (int, float)) and v > 0:
-            return float(v)
-    dt = getattr(env, "control_dt", None) or getattr(env, "dt", None)
-    if isinstance(dt, (int, float)) and dt > 0:
-        return 1.0 / float(dt)
-    if fallback:
-        return float(fallback)
-    raise ValueError("the world does not report its control rate; pass --fps")
 
 
 def _run(args) -> int:
     from afford.data.record import record_demonstrations
-    from afford.sim import SUBTASKS, TeaWorld, make_demonstrator
+    from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator
 
     tasks = [t.strip() for t in args.task.split(",") if t.strip()]
     unknown = [t for t in tasks if t not in SUBTASKS]
@@ -48,10 +35,9 @@ def _run(args) -> int:
         return 2
     try:
         env = TeaWorld(layout=args.layout)
-        fps = _world_fps(env, args.fps)
         res = record_demonstrations(
-            args.out, env, make_demonstrator, SUBTASKS, tasks, args.demos, fps=fps,
-            seed=args.seed, layout=args.layout, max_attempts=args.max_attempts,
+            args.out, env, make_demonstrator, SUBTASKS, tasks, args.demos, fps=1.0 / CONTROL_DT,
+            seed=args.seed, layout=args.layout, max_attempts=args.max_attempts, images=args.images,
         )
     except ValueError as exc:
         print(f"afford collect: {exc}", file=sys.stderr)

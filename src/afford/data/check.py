@@ -25,6 +25,7 @@ from afford.data.storage import (
     INFO_PATH,
     data_relpath,
     is_pose_feature,
+    video_relpath,
 )
 from afford.frames.se3 import ORTHONORMAL_TOL
 
@@ -187,8 +188,23 @@ def _check_episode(root: Path, row: dict, info: dict, rep: _Report) -> None:
     except Exception as exc:
         rep.add(f"cannot read data file {path.relative_to(root)} (truncated or corrupt?): {exc}", ep)
         return
-    feats = info["features"]
+    feats = {k: v for k, v in info["features"].items() if not (isinstance(v, dict) and v.get("dtype") == "video")}
+    videos = [k for k, v in info["features"].items() if isinstance(v, dict) and v.get("dtype") == "video"]
     names = set(table.column_names)
+    for key in videos:
+        vpath = root / video_relpath(key, ep)
+        if not vpath.exists():
+            rep.add(f"video {vpath.relative_to(root)} is missing", ep, None, key)
+            continue
+        from afford.data.video import count_frames
+
+        try:
+            n = count_frames(vpath)
+        except Exception as exc:
+            rep.add(f"cannot read video {vpath.relative_to(root)} ({exc})", ep, None, key)
+            continue
+        if n != table.num_rows:
+            rep.add(f"video has {n} frames for {table.num_rows} steps", ep, None, key)
     for name in feats:
         if name not in names:
             rep.add("missing field (declared in meta/info.json features)", ep, None, name)

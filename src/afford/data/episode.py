@@ -59,6 +59,7 @@ class Episode:
     seed: int | None = None
     extra: dict = field(default_factory=dict)
     index: int | None = None  # set by the dataset
+    images: dict[str, np.ndarray] = field(default_factory=dict)  # camera -> (T, H, W, 3) uint8
 
     @property
     def length(self) -> int:
@@ -118,6 +119,10 @@ class Episode:
                 raise ValueError(f"q must have shape ({T}, n_joints), got {self.q.shape}")
             if not np.all(np.isfinite(self.q)):
                 raise ValueError("q contains NaN or inf")
+        for cam, frames in self.images.items():
+            f = np.asarray(frames)
+            if f.dtype != np.uint8 or f.ndim != 4 or f.shape[0] != T or f.shape[-1] != 3:
+                raise ValueError(f"images[{cam!r}] must be uint8 ({T}, H, W, 3), got {f.dtype} {f.shape}")
         if self.subtask.shape != (T,):
             raise ValueError(f"subtask must have shape ({T},), got {self.subtask.shape}")
         for label in dict.fromkeys(self.subtask.tolist()):
@@ -150,6 +155,7 @@ class EpisodeBuilder:
         self._X_WB: list = []
         self._tools: dict[str, list] = {}
         self._affordances: dict[str, list] = {}
+        self._images: dict[str, list] = {}
 
     def __len__(self) -> int:
         return len(self._rows["timestamp"])
@@ -167,11 +173,18 @@ class EpisodeBuilder:
         subtask: str,
         q=None,
         X_WB=None,
+        images: dict | None = None,
     ) -> None:
         n = len(self)
+        images = images or {}
         if n == 0:
             self._tools = {k: [] for k in tools}
             self._affordances = {k: [] for k in affordances}
+            self._images = {k: [] for k in images}
+        if set(images) != set(self._images):
+            raise ValueError(f"step {n}: cameras changed from {sorted(self._images)} to {sorted(images)}")
+        for k, v in images.items():
+            self._images[k].append(np.asarray(v, dtype=np.uint8))
         for pool, new, what in ((self._tools, tools, "tools"), (self._affordances, affordances, "affordances")):
             if set(pool) != set(new):
                 raise ValueError(
@@ -212,6 +225,7 @@ class EpisodeBuilder:
             fps=self.fps,
             q=np.stack(self._q) if len(self._q) == n else None,
             X_WB=np.stack(self._X_WB) if len(self._X_WB) == n else None,
+            images={k: np.stack(v) for k, v in self._images.items()},
             **meta,
         )
         return ep.validate()

@@ -54,14 +54,23 @@ def _write_log(root: Path, log: dict) -> None:
     os.replace(tmp, p)
 
 
+def _rgb(images) -> dict:
+    """Colour frames only (uint8 H x W x 3); depth maps are not stored."""
+    return {k: v for k, v in (images or {}).items()
+            if getattr(v, "dtype", None) == np.uint8 and np.ndim(v) == 3 and np.shape(v)[-1] == 3}
+
+
 def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[str], seed: int,
-                   fps: float, layout: str = ""):
+                   fps: float, layout: str = "", images: bool = False):
     """Run one scripted demonstration of ``tasks`` (in order); returns ``(episode, success)``.
 
-    ``subtask_specs[name]`` needs ``affordance``, ``tool`` and ``max_steps``.
+    ``subtask_specs[name]`` needs ``affordance``, ``tool`` and ``max_steps``. With
+    ``images`` the world is asked to render (``render=True``) and its colour
+    frames are stored as video.
     """
     rng = np.random.default_rng(seed)
-    obs = env.reset(seed=seed, tasks=tuple(tasks))
+    render = {"render": True} if images else {}
+    obs = env.reset(seed=seed, tasks=tuple(tasks), **render)
     b = EpisodeBuilder(fps, {t: {"affordance": subtask_specs[t].affordance,
                                   "tool": subtask_specs[t].tool} for t in tasks})
     t0 = float(obs.t)
@@ -82,8 +91,9 @@ def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[
                 gripper=obs.gripper, gripper_cmd=gripper_cmd, tools=obs.tools,
                 affordances=obs.affordances, subtask=name, q=getattr(obs, "q", None),
                 X_WB=getattr(obs, "X_WB", None),
+                images=_rgb(getattr(obs, "images", None)) if images else None,
             )
-            obs, _info = env.step(X_WE_target, gripper_cmd)
+            obs, _info = env.step(X_WE_target, gripper_cmd, **render)
             n += 1
         if timed_out:
             break
@@ -115,6 +125,7 @@ def record_demonstrations(
     max_attempts: int | None = None,
     progress: bool = True,
     on_attempt: Callable | None = None,
+    images: bool = False,
 ) -> RecordResult:
     """Record until ``out`` holds ``demos`` successful episodes of ``tasks`` (resuming).
 
@@ -161,7 +172,8 @@ def record_demonstrations(
                         f"(failures: {res.failed[-5:]}); rerun to resume or raise max_attempts"
                     )
                 s = next_seed
-                ep, ok = record_episode(env, make_demonstrator, subtask_specs, tasks, s, fps, layout)
+                ep, ok = record_episode(env, make_demonstrator, subtask_specs, tasks, s, fps, layout,
+                                        images=images)
                 attempts += 1
                 next_seed += 1
                 if ok:

@@ -34,6 +34,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from afford.data.episode import Episode
+from afford.data.video import VIDEO_PATH, read_video, write_video
 
 FORMAT_NAME = "afford-episodes"
 FORMAT_VERSION = 1
@@ -61,6 +62,10 @@ def data_relpath(index: int) -> str:
     return DATA_PATH.format(chunk_index=index // CHUNK_SIZE, file_index=index % CHUNK_SIZE)
 
 
+def video_relpath(key: str, index: int) -> str:
+    return VIDEO_PATH.format(video_key=key, chunk_index=index // CHUNK_SIZE, file_index=index % CHUNK_SIZE)
+
+
 def is_pose_feature(spec: dict) -> bool:
     return list(spec.get("shape", [])) == [4, 4]
 
@@ -76,6 +81,11 @@ def episode_features(ep: Episode) -> dict:
         feats[f"tool.{name}"] = {"dtype": "float64", "shape": [4, 4], "role": "observation", "description": f"tool frame {name!r} in world, row-major"}
     for name in sorted(ep.affordances):
         feats[f"affordance.{name}"] = {"dtype": "float64", "shape": [4, 4], "role": "observation", "description": f"affordance frame {name!r} in world, row-major"}
+    for cam in sorted(ep.images):
+        h, w = ep.images[cam].shape[1:3]
+        feats[f"image.{cam}"] = {"dtype": "video", "shape": [int(h), int(w), 3], "role": "observation",
+                                 "codec": "h264", "pix_fmt": "yuv444p", "path": VIDEO_PATH,
+                                 "description": f"camera {cam!r}, one MP4 per episode, frame k = step k"}
     return feats
 
 
@@ -287,10 +297,9 @@ class DatasetWriter:
 
     def _recover(self):
         """Drop temporary files of an interrupted write; adopt landed but unlisted episodes."""
-        for tmp in list((self.root / "data").glob("chunk-*/*.tmp")) + list(
-            (self.root / "meta").rglob("*.tmp")
-        ):
-            tmp.unlink()
+        for pattern in ("data/chunk-*/*.tmp", "meta/**/*.tmp", "videos/*/chunk-*/*.tmp.mp4"):
+            for tmp in list(self.root.glob(pattern)):
+                tmp.unlink()
         listed = {r["episode_index"] for r in self.episodes}
         adopted = False
         for path in sorted((self.root / "data").glob("chunk-*/file-*.parquet")):
@@ -343,6 +352,9 @@ class DatasetWriter:
             raise ValueError(f"episode features differ from the dataset's: {diff}")
         index = self.episodes[-1]["episode_index"] + 1 if self.episodes else 0
         first_row = self.episodes[-1]["dataset_to_index"] if self.episodes else 0
+        # Videos first: the episode only counts once its data file lands.
+        for cam, frames in ep.images.items():
+            write_video(self.root / video_relpath(f"image.{cam}", index), frames, ep.fps)
         _atomic_write_table(self.root / data_relpath(index), episode_table(ep, index, first_row))
         self.episodes.append(self._meta_row(ep, index, first_row))
         self._write_meta()
@@ -394,8 +406,11 @@ class Dataset:
     def fps(self) -> float:
         return float(self.info["fps"])
 
-    def episode(self, i: int) -> Episode:
-        """Episode ``i`` (position in the sorted metadata) read from its data file."""
+    def episode(self, i: int, images: bool = False) -> Episode:
+        """Episode ``i`` (position in the sorted metadata) read from its data file.
+
+        Camera frames are decoded only with ``images=True``.
+        """
         row = self.episodes[i]
         path = self.root / data_relpath(row["episode_index"])
         try:
@@ -404,6 +419,10 @@ class Dataset:
             raise ValueError(f"episode {row['episode_index']}: cannot read {path} ({exc})") from exc
         ep = episode_from_table(table, row)
         ep.index = row["episode_index"]
+        if images:
+            for key, spec in (self.info.get("features") or {}).items():
+                if spec.get("dtype") == "video":
+                    ep.images[key[len("image."):]] = read_video(self.root / video_relpath(key, ep.index))
         return ep
 
     def __iter__(self):

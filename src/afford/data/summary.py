@@ -117,6 +117,7 @@ def plot_funnel(root, out, task: str | None = None, representation: str = "orien
         axw.set_title(f"{label}: tool trajectories in world W (x: affordance)")
         axo.set_title(f"{label}: same in {rep.name} frame (red: funnel axis)")
         for ax in (axw, axo):
+            ax.set_aspect("equal")  # metres look like metres: the funnel is not distorted
             ax.set_xlabel("x (m)")
             ax.set_ylabel("y (m)")
             ax.set_zlabel("z (m)")

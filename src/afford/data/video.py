@@ -1,0 +1,58 @@
+"""Camera frames stored as one H.264 MP4 per camera and episode (LeRobot-style),
+not as raw bytes in the step rows. ``yuv444p`` at CRF 18 keeps colour detail
+(mean absolute error about 2-3 grey levels on rendered frames)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+
+
+def write_video(path: Path, frames: np.ndarray, fps: float) -> None:
+    """Write (T, H, W, 3) uint8 frames atomically (temporary file + ``os.replace``)."""
+    import imageio.v2 as iio
+
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+        raise ValueError(f"frames must be uint8 (T, H, W, 3), got {frames.dtype} {frames.shape}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.mp4")
+    w = iio.get_writer(tmp, format="FFMPEG", fps=float(fps), codec="libx264", quality=None,
+                       pixelformat="yuv444p", ffmpeg_params=["-crf", "18"], macro_block_size=1,
+                       ffmpeg_log_level="error")
+    try:
+        for f in frames:
+            w.append_data(f)
+    finally:
+        w.close()
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+
+
+def read_video(path: Path) -> np.ndarray:
+    """All frames of an MP4 as (T, H, W, 3) uint8."""
+    import imageio.v2 as iio
+
+    r = iio.get_reader(path, format="FFMPEG")
+    try:
+        return np.stack([np.asarray(f) for f in r])
+    finally:
+        r.close()
+
+
+def count_frames(path: Path) -> int:
+    import imageio.v2 as iio
+
+    r = iio.get_reader(path, format="FFMPEG")
+    try:
+        return int(r.count_frames())
+    finally:
+        r.close()
