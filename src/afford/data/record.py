@@ -2,7 +2,7 @@
 
 The loop knows nothing about MuJoCo: it drives any world with the simulator's
 interface (``reset(seed=, tasks=)``, ``step(X_WE_target, gripper_cmd)``,
-``subtask_success(name)``, ``outcome(name)``; observations with ``t``, ``X_WE``,
+``subtask_success(name)``, ``outcome(name)``, optionally ``begin_subtask(name)``; observations with ``t``, ``X_WE``,
 ``gripper``, ``q``, ``X_WB``, ``tools``, ``affordances``) and a demonstrator
 factory ``make_demonstrator(name, rng)`` whose objects have ``act(obs)`` and
 ``done``. ``afford collect`` passes the simulator's.
@@ -74,14 +74,18 @@ def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[
     b = EpisodeBuilder(fps, {t: {"affordance": subtask_specs[t].affordance,
                                   "tool": subtask_specs[t].tool} for t in tasks})
     t0 = float(obs.t)
-    timed_out = None
-    for name in tasks:
+    outcomes: dict[str, str] = {}
+    success = True
+    for k, name in enumerate(tasks):
+        if k > 0 and hasattr(env, "begin_subtask"):
+            env.begin_subtask(name)  # the world attributes failure events per sub-task
         demo = make_demonstrator(name, rng)
         limit = int(subtask_specs[name].max_steps)
         n = 0
+        timed_out = False
         while not demo.done:
             if n >= limit:
-                timed_out = name
+                timed_out = True
                 break
             X_WE_target, gripper_cmd = demo.act(obs)
             if X_WE_target is None:  # finished without a further command
@@ -95,18 +99,16 @@ def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[
             )
             obs, _info = env.step(X_WE_target, gripper_cmd, **render)
             n += 1
-        if timed_out:
+        # Judged when the sub-task ends: a later sub-task may undo its end state
+        # (the cup grasped in T1 is released in T2).
+        ok = not timed_out and bool(env.subtask_success(name))
+        outcomes[name] = "demonstrator exceeded max_steps" if timed_out else str(env.outcome(name))
+        if not ok:
+            success = False
             break
     if len(b) == 0:
         raise ValueError(f"seed {seed}: the demonstrator of {tasks} produced no steps")
-    outcomes = {t: str(env.outcome(t)) for t in tasks}
-    success = timed_out is None and all(bool(env.subtask_success(t)) for t in tasks)
-    if success:
-        outcome = "success"
-    else:
-        outcome = "; ".join(f"{t}: {o}" for t, o in outcomes.items())
-        if timed_out:
-            outcome = f"{timed_out}: demonstrator exceeded max_steps; " + outcome
+    outcome = "success" if success else "; ".join(f"{t}: {o}" for t, o in outcomes.items())
     ep = b.finish(tasks=list(tasks), outcome=outcome, success=success, layout=layout, seed=seed,
                   extra={"outcomes": outcomes})
     return ep, success

@@ -78,6 +78,16 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
+def _cube(ax, pts: np.ndarray) -> None:
+    """Same scale on all three axes (a cube around the points), so the funnel is not distorted."""
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    c, r = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-3) * 1.05
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_zlim(c[2] - r, c[2] + r)
+    ax.set_box_aspect((1, 1, 1))
+
+
 def plot_funnel(root, out, task: str | None = None, representation: str = "oriented") -> Path:
     """Write the funnel figure (one row per sub-task) to ``out`` (PNG); returns the path."""
     import matplotlib
@@ -113,11 +123,12 @@ def plot_funnel(root, out, task: str | None = None, representation: str = "orien
             axo.scatter(*p_O[0], color=c, s=10)
         axo.scatter(0, 0, 0, color="red", marker="x", s=40)
         reach = max(np.abs(np.concatenate([it[2] for it in items])).max(), 1e-3)
-        axo.quiver(0, 0, 0, reach, 0, 0, color="red", arrow_length_ratio=0.1)
+        axo.plot([0, reach], [0, 0], [0, 0], "r--", lw=0.8)
         axw.set_title(f"{label}: tool trajectories in world W (x: affordance)")
-        axo.set_title(f"{label}: same in {rep.name} frame (red: funnel axis)")
+        axo.set_title(f"{label}: same in {rep.name} frame (red: origin, +x funnel axis)")
+        _cube(axw, np.concatenate([np.vstack([it[0], it[1]]) for it in items]))
+        _cube(axo, np.concatenate([np.vstack([it[2], np.zeros(3)]) for it in items]))
         for ax in (axw, axo):
-            ax.set_aspect("equal")  # metres look like metres: the funnel is not distorted
             ax.set_xlabel("x (m)")
             ax.set_ylabel("y (m)")
             ax.set_zlabel("z (m)")
