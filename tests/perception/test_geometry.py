@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
-from mj_scene import CAMERAS, MugScene, mug_boxes_in_O, pose
+
+sys.path.insert(0, str(Path(__file__).parent))  # the suite runs with --import-mode=importlib
+from mj_scene import CAMERAS, MugScene, mug_boxes_in_O, pose  # noqa: E402
 
 from afford.frames import invert_pose, rotation_angle, transform_points
 from afford.perception.geometry import (
