@@ -1,0 +1,439 @@
+"""Scripted, human-like demonstrators for the seven sub-tasks.
+
+A demonstrator sees only the observation (true object poses, the EE pose, the
+gripper, and what a teleoperator would see of tea/sugar) and produces 10 Hz EE pose
+targets. Each is a sequence of phases; a phase moves from where the previous one
+ended to a goal recomputed from the current observation every tick, with a
+minimum-jerk profile. Variation per episode: speed, approach heights and offsets,
+pauses, and small smoothed noise on the free-space phases.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from afford.frames import invert_pose, make_pose
+from afford.sim.controller import rotation_error
+from afford.sim.world import CONTROL_DT, _rotvec_to_matrix
+
+DOWN = np.array([0.0, 0.0, -1.0])
+
+
+def _minjerk(s: float) -> float:
+    s = min(max(s, 0.0), 1.0)
+    return s**3 * (10 - 15 * s + 6 * s * s)
+
+
+def _interp(X0, X1, a: float) -> np.ndarray:
+    r = rotation_error(X1[:3, :3], X0[:3, :3])
+    R = _rotvec_to_matrix(a * r) @ X0[:3, :3]
+    return make_pose(R, X0[:3, 3] + a * (X1[:3, 3] - X0[:3, 3]))
+
+
+def _rot_about(axis, angle) -> np.ndarray:
+    axis = np.asarray(axis, float)
+    return _rotvec_to_matrix(axis / np.linalg.norm(axis) * angle)
+
+
+def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray) -> np.ndarray:
+    """Gripper pointing down at A's origin, fingers closing along A's (horizontal) y.
+
+    Of the two symmetric solutions, take the one whose yaw is closest to the arm's
+    comfortable wrist yaw (radial bearing + 45 deg), which keeps joint 7 mid-range."""
+    y = X_WA[:3, 1].copy()
+    y[2] = 0.0
+    y /= np.linalg.norm(y)
+    bearing = math.atan2(X_WA[1, 3], X_WA[0, 3])
+    best, best_cost = None, np.inf
+    for s in (1.0, -1.0):
+        yE = s * y
+        xE = np.cross(yE, DOWN)
+        yaw = math.atan2(xE[1], xE[0])
+        cost = abs((yaw - (bearing + 0.6) + np.pi) % (2 * np.pi) - np.pi)
+        if cost < best_cost:
+            best, best_cost = np.column_stack([xE, yE, DOWN]), cost
+    return make_pose(best, X_WA[:3, 3])
+
+
+class Phase:
+    def __init__(self, goal, gripper, duration=None, speed=0.15, ang_speed=1.0,
+                 noise=0.0, min_ticks=3):
+        self.goal = goal  # obs -> X_WE goal
+        self.gripper = gripper  # float or callable(alpha) -> float
+        self.duration = duration  # seconds, or None: from distance and speed
+        self.speed, self.ang_speed = speed, ang_speed
+        self.noise = noise
+        self.min_ticks = min_ticks
+        self.done_when = None  # optional obs -> bool ending the phase early
+
+
+class Demonstrator:
+    """Runs phases built by a task planner; ``act(obs)`` -> (X_WE_target, gripper)."""
+
+    def __init__(self, task: str, rng: np.random.Generator, planner):
+        self.task = task
+        self.rng = rng
+        self.planner = planner
+        self.ctx: dict = {}
+        self.phases: list[Phase] | None = None
+        self.i = 0
+        self.k = 0
+        self.n = 0
+        self.X_start = None
+        self.X_last = None
+        self.g_last = None
+        self._noise = np.zeros(3)
+        self.done = False
+        self.ticks = 0
+
+    def act(self, obs):
+        if self.phases is None:
+            self.phases = self.planner(obs, self.rng, self.ctx)
+            self.X_last = obs.X_WE.copy()
+            self.g_last = float(obs.gripper > 0.5)
+            self._begin(obs)
+        ph = self.phases[self.i]
+        self.k += 1
+        a = _minjerk(self.k / self.n)
+        X = _interp(self.X_start, self._goal(ph, obs), a)
+        self._noise = 0.8 * self._noise + self.rng.normal(0, ph.noise, 3) if ph.noise else \
+            0.5 * self._noise
+        X[:3, 3] += self._noise * math.sin(math.pi * a)  # vanishes at both ends
+        g = ph.gripper(a) if callable(ph.gripper) else ph.gripper
+        self.X_last, self.g_last = X, g
+        self.ticks += 1
+        finished = self.k >= self.n or (ph.done_when is not None and ph.done_when(obs))
+        if finished:
+            self.i += 1
+            if self.i >= len(self.phases):
+                self.done = True
+                self.i = len(self.phases) - 1
+            else:
+                self._begin(obs)
+        return X, float(np.clip(g, 0.0, 1.0))
+
+    def _goal(self, ph, obs):
+        return self.X_start if ph.goal is None else ph.goal(obs)
+
+    def _begin(self, obs):
+        ph = self.phases[self.i]
+        self.X_start = self.X_last.copy()
+        goal = self._goal(ph, obs)
+        if ph.duration is not None:
+            T = ph.duration
+        else:
+            dist = np.linalg.norm(goal[:3, 3] - self.X_start[:3, 3])
+            ang = np.linalg.norm(rotation_error(goal[:3, :3], self.X_start[:3, :3]))
+            T = max(dist / ph.speed, ang / ph.ang_speed)
+        self.n = max(ph.min_ticks, int(math.ceil(T / CONTROL_DT)))
+        self.k = 0
+
+
+def _const(X):
+    X = X.copy()
+    return lambda obs: X
+
+
+def _offset(fn, dz=0.0, dp=None):
+    def g(obs):
+        X = fn(obs).copy()
+        X[2, 3] += dz
+        if dp is not None:
+            X[:3, 3] += dp
+        return X
+    return g
+
+
+def _hold_here(ctx, key):
+    return lambda obs: ctx[key]
+
+
+def _style(rng):
+    """Per-episode operator style: speed factor, pauses, noise level."""
+    return {
+        "v": rng.uniform(0.10, 0.18),
+        "w": rng.uniform(0.7, 1.1),
+        "noise": rng.uniform(0.0005, 0.0015),
+        "pause": lambda: rng.uniform(0.0, 0.5),
+    }
+
+
+def _pause(ctx, rng, st, gripper):
+    """Hold the last commanded pose for a random moment (operator hesitation)."""
+    return Phase(None, gripper, duration=st["pause"](), min_ticks=1)
+
+
+# ---------------------------------------------------------------- T1 / T3: handle grasps
+def _plan_handle_grasp(aff: str):
+    def plan(obs, rng, ctx):
+        st = _style(rng)
+        X_grasp0 = topdown_grasp(obs.affordances[aff], obs.X_WE)
+        dz = rng.uniform(-0.003, 0.003)
+
+        def grasp(o):
+            X = topdown_grasp(o.affordances[aff], o.X_WE)
+            X[:3, :3] = X_grasp0[:3, :3]  # keep the chosen yaw branch
+            X[2, 3] += dz
+            return X
+
+        pre_h = rng.uniform(0.07, 0.12)
+        side = rng.normal(0, 0.01, 3)
+        side[2] = 0
+        lift = rng.uniform(0.06, 0.10)
+        phases = [
+            Phase(_offset(grasp, dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
+                  ang_speed=st["w"], noise=st["noise"], min_ticks=12),
+            Phase(_offset(grasp, dz=pre_h), 0.0, speed=st["v"] * 0.6, min_ticks=5),
+            _pause(ctx, rng, st, 0.0),
+            Phase(grasp, 0.0, duration=pre_h / (st["v"] * 0.45), min_ticks=8),
+            Phase(grasp, lambda a: a, duration=rng.uniform(0.5, 0.8), min_ticks=4),
+            Phase(grasp, 1.0, duration=rng.uniform(0.2, 0.4), min_ticks=2),
+        ]
+
+        def lifted(o):
+            X = ctx.setdefault("lift_from", o.X_WE.copy()).copy()
+            X[2, 3] += lift
+            return X
+        phases.append(Phase(lifted, 1.0, duration=lift / (st["v"] * 0.5), min_ticks=8))
+        phases.append(Phase(lifted, 1.0, duration=rng.uniform(0.2, 0.6), min_ticks=2))
+        return phases
+    return plan
+
+
+# ---------------------------------------------------------------- T2 / T5: placements
+def _plan_place(obj_base: str, target: str, clearance: float, max_off: float):
+    def plan(obs, rng, ctx):
+        st = _style(rng)
+        X_EB = invert_pose(obs.X_WE) @ obs.affordances[obj_base]  # EE -> object base
+        R_E = obs.X_WE[:3, :3].copy()
+        off = rng.uniform(-max_off, max_off, 3)
+        off[2] = 0
+        hover = rng.uniform(0.05, 0.09)
+
+        def ee_for_base(o, h):
+            p_goal = o.affordances[target][:3, 3] + off + np.array([0, 0, h])
+            # EE pose putting the held object's base at p_goal with the grasp kept
+            p = p_goal - R_E @ X_EB[:3, 3]
+            return make_pose(R_E, p)
+
+        up = obs.X_WE.copy()
+        up[2, 3] += rng.uniform(0.04, 0.08)
+        release_h = clearance + rng.uniform(0.0, 0.004)
+        phases = [
+            Phase(_const(up), 1.0, speed=st["v"] * 0.7, min_ticks=5),
+            Phase(lambda o: ee_for_base(o, hover + 0.04), 1.0, speed=st["v"],
+                  noise=st["noise"], min_ticks=10),
+            Phase(lambda o: ee_for_base(o, hover), 1.0, speed=st["v"] * 0.5, min_ticks=5),
+            _pause(ctx, rng, st, 1.0),
+            Phase(lambda o: ee_for_base(o, release_h), 1.0, duration=hover / (st["v"] * 0.4),
+                  min_ticks=8),
+            Phase(lambda o: ee_for_base(o, release_h), lambda a: 1 - a,
+                  duration=rng.uniform(0.4, 0.7), min_ticks=4),
+        ]
+
+        def retreat(o):
+            X = ctx.setdefault("retreat_from", o.X_WE.copy()).copy()
+            X[2, 3] += ctx.setdefault("retreat_h", rng.uniform(0.07, 0.11))
+            return X
+        phases.append(Phase(retreat, 0.0, duration=rng.uniform(1.0, 1.5), min_ticks=8))
+        return phases
+    return plan
+
+
+# ---------------------------------------------------------------- T4: pour
+def _plan_pour(obs, rng, ctx):
+    st = _style(rng)
+    X_ES = invert_pose(obs.X_WE) @ obs.tools["teapot_spout"]
+    X_SE = invert_pose(X_ES)
+    R_S0 = obs.tools["teapot_spout"][:3, :3].copy()
+    h = R_S0[:, 0].copy()
+    h[2] = 0
+    h /= np.linalg.norm(h)
+    axis = np.cross([0.0, 0.0, 1.0], h)  # +angle lowers the spout
+    above = rng.uniform(0.025, 0.04)
+    back = rng.uniform(0.005, 0.015)
+    target_ml = rng.uniform(115.0, 140.0)
+    ctx["tilt"] = 0.0
+
+    def spout_goal(o, tilt):
+        p = o.affordances["cup_center"][:3, 3] - back * h + np.array([0, 0, above])
+        R = _rot_about(axis, tilt) @ R_S0
+        return make_pose(R, p) @ X_SE
+
+    def tilt_goal(o):
+        return spout_goal(o, ctx["tilt"])
+
+    def pour_goal(o):
+        # tilt further until tea flows, hold while it flows, stop at the target amount
+        if not o.scene["tea_flowing"] and o.scene["tea_in_cup_ml"] < target_ml:
+            ctx["tilt"] = min(ctx["tilt"] + math.radians(rng.uniform(2.0, 4.0)),
+                              math.radians(85))
+        return spout_goal(o, ctx["tilt"])
+
+    lift = obs.X_WE.copy()
+    lift[2, 3] += rng.uniform(0.05, 0.08)
+    start_tilt = math.radians(rng.uniform(12, 18))
+    pour = Phase(pour_goal, 1.0, duration=30.0, min_ticks=1)
+    pour.done_when = lambda o: o.scene["tea_in_cup_ml"] >= target_ml
+    ctx_tilt_set = Phase(lambda o: spout_goal(o, start_tilt), 1.0, speed=st["v"] * 0.5,
+                         ang_speed=0.6, min_ticks=8)
+
+    def set_start(o):
+        ctx["tilt"] = start_tilt
+        return spout_goal(o, start_tilt)
+    ctx_tilt_set.goal = set_start
+    back_up = Phase(lambda o: spout_goal(o, 0.0), 1.0, duration=rng.uniform(1.0, 1.4),
+                    min_ticks=8)
+    settle = Phase(lambda o: spout_goal(o, 0.0), 1.0, duration=rng.uniform(0.5, 0.8),
+                   min_ticks=5)
+    settle.done_when = None
+    return [
+        Phase(_const(lift), 1.0, speed=st["v"] * 0.6, min_ticks=5),
+        Phase(lambda o: _offset(lambda oo: spout_goal(oo, 0.0), dz=0.05)(o), 1.0,
+              speed=st["v"], noise=st["noise"], min_ticks=10),
+        Phase(lambda o: spout_goal(o, 0.0), 1.0, speed=st["v"] * 0.5, min_ticks=6),
+        ctx_tilt_set,
+        pour,
+        back_up,
+        settle,
+    ]
+
+
+# ---------------------------------------------------------------- T6 / T7: spoon
+def _spoon_pose_for_scoop(o, X_ES, p_scoop, heading, tilt):
+    """EE pose that puts the scoop at p_scoop, the spoon's x along ``heading``
+    (horizontal) pitched down by ``tilt`` (scoop lower than the handle)."""
+    z = np.array([0.0, 0.0, 1.0])
+    x = heading / np.linalg.norm(heading)
+    y = np.cross(z, x)
+    R0 = np.column_stack([x, y, z])
+    R = _rot_about(y, tilt) @ R0
+    return make_pose(R, p_scoop) @ invert_pose(X_ES)
+
+
+def _plan_t6(obs, rng, ctx):
+    st = _style(rng)
+    grasp_plan = _plan_handle_grasp("spoon_handle")(obs, rng, ctx)
+    # the grasp phases end with a lift; after that, scoop sugar
+    state = {}
+
+    def spoon_ctx(o):
+        if "X_ES" not in state:
+            state["X_ES"] = invert_pose(o.X_WE) @ o.tools["spoon_scoop"]
+            hd = o.tools["spoon_scoop"][:3, 0].copy()
+            hd[2] = 0
+            state["h"] = hd / np.linalg.norm(hd)
+        return state["X_ES"], state["h"]
+
+    dip_tilt = math.radians(rng.uniform(23, 27))
+    exit_tilt = math.radians(rng.uniform(14, 19))
+    sugar_z = None
+
+    def at_bowl(o, dz, along, tilt):
+        X_ES, h = spoon_ctx(o)
+        c = o.affordances["bowl_center"][:3, 3]
+        p = c + along * h + np.array([0, 0, dz])
+        return _spoon_pose_for_scoop(o, X_ES, p, h, tilt)
+
+    from afford.sim import objects as ob
+
+    depth = ob.BOWL_HEIGHT - ob.BOWL_SUGAR_Z + rng.uniform(0.001, 0.004)
+    del sugar_z
+    phases = grasp_plan + [
+        Phase(lambda o: at_bowl(o, 0.07, -0.01, dip_tilt), 1.0, speed=st["v"],
+              ang_speed=st["w"], noise=st["noise"], min_ticks=10),
+        Phase(lambda o: at_bowl(o, 0.02, -0.01, dip_tilt), 1.0, speed=st["v"] * 0.5,
+              min_ticks=5),
+        Phase(lambda o: at_bowl(o, -depth, -0.01, dip_tilt), 1.0, speed=st["v"] * 0.35,
+              min_ticks=6),
+        Phase(lambda o: at_bowl(o, -depth + 0.004, 0.012, exit_tilt), 1.0,
+              duration=rng.uniform(0.8, 1.2), min_ticks=6),
+        Phase(lambda o: at_bowl(o, 0.06, 0.012, exit_tilt), 1.0, speed=st["v"] * 0.4,
+              min_ticks=8),
+    ]
+    return phases
+
+
+def _plan_t7(obs, rng, ctx):
+    st = _style(rng)
+    X_ES = invert_pose(obs.X_WE) @ obs.tools["spoon_scoop"]
+    h = obs.tools["spoon_scoop"][:3, 0].copy()
+    h[2] = 0
+    h /= np.linalg.norm(h)
+    carry_tilt = math.radians(rng.uniform(12, 18))
+    stir_tilt = math.radians(rng.uniform(46, 50))
+    depth = rng.uniform(0.018, 0.024)
+    radius = rng.uniform(0.007, 0.009)
+    revs = rng.uniform(2.4, 3.0)
+    period = rng.uniform(1.2, 1.6)
+    direction = rng.choice([-1.0, 1.0])
+    phase0 = rng.uniform(0, 2 * np.pi)
+
+    def at_cup(o, dz, tilt, ang=None):
+        c = o.affordances["cup_center"][:3, 3].copy()
+        p = c + np.array([0, 0, dz])
+        if ang is not None:
+            p[:2] += radius * np.array([math.cos(ang), math.sin(ang)])
+        return _spoon_pose_for_scoop(o, X_ES, p, h, tilt)
+
+    stir_T = revs * period
+    n_stir = int(math.ceil(stir_T / CONTROL_DT))
+    ctx["stir_k"] = 0
+
+    def stir(o):
+        ctx["stir_k"] += 1
+        ang = phase0 + direction * 2 * np.pi * min(ctx["stir_k"], n_stir) / n_stir * revs
+        return at_cup(o, -depth, stir_tilt, ang)
+
+    def place(o, dz):
+        c = o.affordances["saucer_center"][:3, 3]
+        r = rng_r
+        p = c - h * r + np.array([0, 0, dz])
+        return _spoon_pose_for_scoop(o, X_ES, p, h, 0.0)
+
+    from afford.sim import objects as ob
+
+    rng_r = rng.uniform(0.057, 0.063)
+    rel_h = ob.SPOON_THICK / 2 + 0.003 + rng.uniform(0.0, 0.004)
+    stir_phase = Phase(stir, 1.0, duration=stir_T, min_ticks=n_stir)
+    return [
+        Phase(lambda o: at_cup(o, 0.08, carry_tilt), 1.0, speed=st["v"], ang_speed=st["w"],
+              noise=st["noise"], min_ticks=12),
+        Phase(lambda o: at_cup(o, 0.05, stir_tilt), 1.0, speed=st["v"] * 0.5,
+              ang_speed=0.6, min_ticks=8),
+        Phase(lambda o: at_cup(o, -depth, stir_tilt, phase0), 1.0, speed=st["v"] * 0.35,
+              min_ticks=8),
+        stir_phase,
+        Phase(lambda o: at_cup(o, 0.05, stir_tilt), 1.0, speed=st["v"] * 0.4, min_ticks=8),
+        Phase(lambda o: place(o, 0.06), 1.0, speed=st["v"], ang_speed=st["w"],
+              noise=st["noise"], min_ticks=10),
+        Phase(lambda o: place(o, rel_h), 1.0, speed=st["v"] * 0.4, min_ticks=8),
+        Phase(lambda o: place(o, rel_h), lambda a: 1 - a, duration=rng.uniform(0.4, 0.7),
+              min_ticks=4),
+        Phase(lambda o: place(o, rel_h + 0.08), 0.0, duration=rng.uniform(1.0, 1.4),
+              min_ticks=8),
+    ]
+
+
+PLANNERS = {
+    "T1": _plan_handle_grasp("cup_handle"),
+    "T2": _plan_place("cup_base", "saucer_center", clearance=0.006, max_off=0.006),
+    "T3": _plan_handle_grasp("teapot_handle"),
+    "T4": _plan_pour,
+    "T5": _plan_place("teapot_base", "teapot_place", clearance=0.006, max_off=0.01),
+    "T6": _plan_t6,
+    "T7": _plan_t7,
+}
+
+
+def make_demonstrator(task: str, rng: np.random.Generator | None = None) -> Demonstrator:
+    """Scripted demonstrator for sub-task ``task`` ('T1'..'T7')."""
+    if task not in PLANNERS:
+        raise ValueError(f"unknown sub-task {task!r}; expected one of {tuple(PLANNERS)}")
+    if rng is None:
+        rng = np.random.default_rng()
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+    return Demonstrator(task, rng, PLANNERS[task])

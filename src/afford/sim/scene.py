@@ -1,0 +1,129 @@
+"""Assemble the tea-serving MJCF: table, Panda on a (mocap) base, tea set, cameras,
+marker textures, grasp welds and the visual-only tea stream."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from afford.sim import objects as ob
+from afford.sim import panda
+from afford.sim.markers import MARKERS, marker_png
+
+PHYSICS_DT = 0.002
+N_DROPS = 40  # visual spheres that show the tea stream
+TABLE_HALF = (0.5, 0.7, 0.02)
+TABLE_CENTER_X = 0.45
+GRASPABLE = ("cup", "teapot", "spoon")
+CAMERAS = {
+    # name: (pos, lookat, fovy)
+    "front": ((1.25, 0.0, 0.75), (0.5, 0.0, 0.05), 50.0),
+    "side": ((0.5, -0.95, 0.6), (0.5, 0.0, 0.05), 55.0),
+}
+
+
+def _f(v) -> str:
+    return " ".join(f"{float(x):.8g}" for x in np.ravel(v))
+
+
+def _camera_xml(name: str, pos, lookat, fovy: float) -> str:
+    pos, lookat = np.asarray(pos, float), np.asarray(lookat, float)
+    fwd = lookat - pos
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    return f'<camera name="{name}" pos="{_f(pos)}" xyaxes="{_f(right)} {_f(up)}" fovy="{fovy}"/>'
+
+
+def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
+                robot_xml: str | None = None):
+    """Return ``(xml, assets)`` for ``mujoco.MjModel.from_xml_string``.
+
+    Object bodies are created at placeholder poses; ``TeaWorld.reset`` places them
+    through their free joints, so one compiled model serves every episode.
+    """
+    cp, tp = ob.cup_params(cup), ob.teapot_params(teapot)
+    assets = {}
+    mat = {}
+    tex_xml = []
+    if markers:
+        for name, (mid, _) in MARKERS.items():
+            fname = f"aruco_{mid}.png"
+            assets[fname] = marker_png(mid)
+            tex_xml.append(f'<texture name="tex_{name}" type="2d" file="{fname}"/>'
+                           f'<material name="mat_{name}" texture="tex_{name}"/>')
+            mat[name] = f"mat_{name}"
+    far = [(5.0 + i, 5.0, 0.1) for i in range(5)]
+    robot = robot_xml if robot_xml is not None else panda.panda_body()
+    drops = "".join(
+        f'<body name="drop{i}" mocap="true" pos="0 0 -1"><geom class="vis" type="sphere" '
+        f'size="0.004" rgba="0.6 0.35 0.1 0.9"/></body>' for i in range(N_DROPS)
+    )
+    cams = "".join(_camera_xml(n, *c) for n, c in CAMERAS.items())
+    welds = "".join(
+        f'<weld name="grasp_{o}" body1="hand" body2="{o}" active="false" '
+        f'relpose="0 0 0 1 0 0 0" solref="0.004 1"/>' for o in GRASPABLE
+    )
+    xml = f"""
+<mujoco model="teaworld">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{PHYSICS_DT}" integrator="implicitfast" cone="pyramidal"
+          impratio="1">
+    <flag warmstart="enable"/>
+  </option>
+  <size memory="20M"/>
+  <visual>
+    <global offwidth="640" offheight="480"/>
+    <quality shadowsize="0" offsamples="0"/>
+    <headlight ambient="0.5 0.5 0.5" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
+  </visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.78 0.7" rgb2="0.78 0.74 0.66"
+             width="64" height="64"/>
+    <material name="table_mat" texture="grid" texrepeat="8 8"/>
+    {"".join(tex_xml)}
+  </asset>
+  <default>
+    {panda.panda_defaults()}
+    {ob.object_defaults()}
+  </default>
+  <worldbody>
+    <light pos="0.5 0 2.0" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.5 0.5 0.5"/>
+    <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.3 0.3 0.32 1"
+          contype="1" conaffinity="6"/>
+    <geom name="table" type="box" pos="{TABLE_CENTER_X} 0 {-TABLE_HALF[2]}" size="{_f(TABLE_HALF)}"
+          material="table_mat" contype="1" conaffinity="6" friction="0.8 0.005 0.0001"/>
+    {cams}
+    <body name="base" mocap="true" pos="0 0 0">
+      <geom name="base_g" class="robot" type="cylinder" size="0.09 0.07" pos="0 0 0.07"
+            contype="0" conaffinity="0"/>
+      <site name="base" pos="0 0 0" size="0.005"/>
+      {robot}
+    </body>
+    <body name="place_spot" mocap="true" pos="{_f(far[0])}">
+      <geom class="vis" type="cylinder" size="0.05 0.0005" rgba="0.2 0.6 0.2 0.5"/>
+      <site name="teapot_place" pos="0 0 0" size="0.003"/>
+    </body>
+    <body name="tray" mocap="true" pos="{_f(far[1])}">
+      <geom name="tray_g" type="box" size="{_f(ob.TRAY_HALF)}" contype="1" conaffinity="6"
+            rgba="0.5 0.35 0.25 1"/>
+    </body>
+    {ob.cup_body(cp, far[2], 0.0, mat.get("cup"))}
+    {ob.saucer_body(far[3], 0.0, mat.get("saucer"))}
+    {ob.teapot_body(tp, far[4], 0.0, mat.get("teapot"))}
+    {ob.bowl_body((6.0, 6.0, 0.0), 0.0, mat.get("bowl"))}
+    {ob.spoon_body((7.0, 6.0, 0.1), 0.0)}
+    {drops}
+  </worldbody>
+  <contact>
+    <exclude body1="link1" body2="base"/>
+  </contact>
+  <equality>
+    {panda.panda_equality()}
+    {welds}
+  </equality>
+  <actuator>
+    {panda.panda_actuators()}
+  </actuator>
+</mujoco>"""
+    return xml, assets

@@ -1,0 +1,623 @@
+"""``TeaWorld``: the simulated tea-serving environment (gymnasium-style reset/step).
+
+One ``step`` is one 10 Hz control tick: the end-effector (TCP) pose target is
+interpolated from the previous target over the tick and tracked by the
+operational-space controller at the physics rate (500 Hz). Everything that decides
+success (grasps, placements, poured tea, sugar, stirring) is read from the
+simulator's state; see ``afford.sim.tasks`` for the predicates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from afford.frames import check_pose, make_pose
+from afford.sim import objects as ob
+from afford.sim import panda
+from afford.sim.controller import OSCController, rotation_error
+from afford.sim.layouts import LAYOUTS, sample_layout
+from afford.sim.markers import MARKER_DICT, MARKERS
+from afford.sim.scene import CAMERAS, GRASPABLE, N_DROPS, PHYSICS_DT, build_scene
+
+CONTROL_DT = 0.1
+SUBSTEPS = int(round(CONTROL_DT / PHYSICS_DT))
+MONITOR_EVERY = 5  # physics steps between contact/event checks (100 Hz)
+JOINT_LIMIT_MARGIN = np.radians(0.5)
+DROP_SPEED = 0.8  # m/s downward while not held: falling, not being placed
+TIP_ANGLE = np.radians(45)
+SPOUT_AREA = np.pi * 0.006**2
+SPOUT_CD = 0.8
+EVENT_NAMES = ("joint_limit_violation", "dropped", "knocked_over", "table_collision")
+UPRIGHT_OBJECTS = ("cup", "saucer", "teapot", "bowl")
+
+
+@dataclass
+class Observation:
+    t: float
+    X_WE: np.ndarray
+    gripper: float
+    q: np.ndarray
+    X_WB: np.ndarray
+    affordances: dict
+    tools: dict
+    images: dict = field(default_factory=dict)
+    task: str = ""
+    # what a teleoperator sees besides poses: tea level, sugar on the spoon, stirring
+    scene: dict = field(default_factory=dict)
+
+
+def _rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
+    angle = np.linalg.norm(r)
+    if angle < 1e-12:
+        return np.eye(3)
+    k = r / angle
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+
+
+def _quat_from_matrix(R) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).ravel())
+    return q
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+class TeaWorld:
+    """The tea-serving world. See ``docs/sim.md`` for the full interface."""
+
+    def __init__(self, layout: str = "ind", cup: int = 0, teapot: int = 0,
+                 mobile_base: bool = False, seed: int | None = None, markers: bool = True,
+                 robot_xml: str | None = None, image_size: tuple = (240, 320)):
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+        self.layout = layout
+        self.cup_params = ob.cup_params(cup)
+        self.teapot_params = ob.teapot_params(teapot)
+        self.cup_variant, self.teapot_variant = int(cup), int(teapot)
+        self.mobile_base = bool(mobile_base)
+        self.markers = bool(markers)
+        xml, assets = build_scene(cup, teapot, markers=markers, robot_xml=robot_xml)
+        self.model = mujoco.MjModel.from_xml_string(xml, assets)
+        self.data = mujoco.MjData(self.model)
+        self.image_size = tuple(image_size)
+        self._renderer = None
+        self._seed_seq = np.random.SeedSequence(seed)
+        self._index()
+        self.controller = OSCController(self.model)
+        self.tasks: tuple = ()
+        self.current_task = ""
+        self._started = False
+
+    # ------------------------------------------------------------------ model
+    def _index(self):
+        m = self.model
+        name2id = mujoco.mj_name2id
+        S, B, G, J = (mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_BODY,
+                      mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_JOINT)
+        self.site = {n: name2id(m, S, n) for n in
+                     (*ob.AFFORDANCE_SITES, *ob.TOOL_SITES, "teapot_place", "tcp", "base")}
+        for n, i in self.site.items():
+            if i < 0:
+                raise ValueError(f"model has no site {n!r}")
+        self.body = {n: name2id(m, B, n) for n in
+                     ("hand", "base", "cup", "saucer", "teapot", "bowl", "spoon", "tray",
+                      "place_spot")}
+        self.qadr = {n: m.jnt_qposadr[name2id(m, J, f"{n}_free")]
+                     for n in ("cup", "saucer", "teapot", "bowl", "spoon")}
+        self.dadr = {n: m.jnt_dofadr[name2id(m, J, f"{n}_free")]
+                     for n in ("cup", "saucer", "teapot", "bowl", "spoon")}
+        self.finger_q = [m.jnt_qposadr[name2id(m, J, n)] for n in ("finger_left", "finger_right")]
+        self.pad = (name2id(m, G, "left_pad"), name2id(m, G, "right_pad"))
+        self.grasp_geoms = {
+            "cup": {name2id(m, G, f"cup_handle_{p}") for p in ("bar", "top", "bot")},
+            "teapot": {name2id(m, G, f"teapot_handle_{p}") for p in ("bar", "top", "bot")},
+            "spoon": {name2id(m, G, "spoon_shaft")},
+        }
+        self.weld = {o: name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"grasp_{o}") for o in GRASPABLE}
+        robot_bodies = set()
+        for b in range(m.nbody):
+            root = b
+            while root != 0 and root != self.body["base"]:
+                root = m.body_parentid[root]
+            if root == self.body["base"]:
+                robot_bodies.add(b)
+        self.robot_bodies = robot_bodies
+        self.robot_geom = np.array([m.geom_bodyid[g] in robot_bodies for g in range(m.ngeom)])
+        self.static_geom = np.zeros(m.ngeom, bool)
+        for n in ("table", "floor", "tray_g"):
+            self.static_geom[name2id(m, G, n)] = True
+        self.drop_mocap = [m.body_mocapid[name2id(m, B, f"drop{i}")] for i in range(N_DROPS)]
+        self.base_mocap = m.body_mocapid[self.body["base"]]
+        self.tray_mocap = m.body_mocapid[self.body["tray"]]
+        self.place_mocap = m.body_mocapid[self.body["place_spot"]]
+        self.cup_tea_geom = name2id(m, G, "cup_tea")
+        self.spoon_sugar_geom = name2id(m, G, "spoon_sugar")
+        self.cup_inner = self.cup_params.radius - self.cup_params.wall
+        self.masses = {o: float(m.body_subtreemass[self.body[o]]) for o in GRASPABLE}
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None, tasks=("T1",), render: bool = False) -> Observation:
+        from afford.sim.tasks import check_tasks, stage_start
+
+        tasks = check_tasks(tasks)
+        if seed is None:
+            seed = int(self._seed_seq.spawn(1)[0].generate_state(1)[0])
+        elif not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
+        self.seed = int(seed)
+        rng = np.random.default_rng(self.seed)
+        self.layout_sample = sample_layout(self.layout, rng, self.mobile_base)
+        self.tasks = tasks
+        stage_start(self, tasks[0], rng)
+        self.begin_subtask(tasks[0])
+        return self.observe(render)
+
+    def _reset_physics(self):
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        L = self.layout_sample
+        bx, by, byaw = L.base
+        d.mocap_pos[self.base_mocap] = [bx, by, 0.0]
+        d.mocap_quat[self.base_mocap] = _yaw_quat(byaw)
+        self._base_cmd = None  # (vx, vy, wz) in the base frame, or None
+        self._base_goal = None
+        d.qpos[:7] = L.q0
+        d.qpos[self.finger_q] = panda.FINGER_TRAVEL
+        d.ctrl[7] = panda.FINGER_TRAVEL
+        for o in GRASPABLE:
+            d.eq_active[self.weld[o]] = 0
+        self.held = None
+        cp = self.cup_params
+        self.place_object("cup", *L.poses["cup"])
+        self.place_object("saucer", *L.poses["saucer"])
+        self.place_object("teapot", *L.poses["teapot"])
+        self.place_object("bowl", *L.poses["bowl"])
+        sx, sy, syaw = L.poses["spoon"]
+        tray_c = np.array([sx + 0.085 * math.cos(syaw), sy + 0.085 * math.sin(syaw),
+                           ob.TRAY_HALF[2]])
+        d.mocap_pos[self.tray_mocap] = tray_c
+        d.mocap_quat[self.tray_mocap] = _yaw_quat(syaw)
+        self.place_object("spoon", sx, sy, syaw, z=2 * ob.TRAY_HALF[2] + ob.SPOON_THICK / 2)
+        px, py, _ = L.poses["place"]
+        d.mocap_pos[self.place_mocap] = [px, py, 0.0005]
+        del cp
+        # fluids, sugar and stirring state
+        self.tea_pot_ml = self.teapot_params.capacity_ml
+        self.tea_in_cup_ml = 0.0
+        self.tea_spilled_ml = 0.0
+        self.tea_poured_ml = 0.0
+        self._drops_p = np.zeros((0, 3))
+        self._drops_v = np.zeros((0, 3))
+        self._drops_vol = np.zeros(0)
+        self.sugar_loaded = False
+        self.sugar_in_cup = False
+        self.sugar_spilled = False
+        self._scoop_dipped = False
+        self.stir_angle = 0.0
+        self._stir_last = None
+        self.tick = 0
+        self._events_log = {e: [] for e in EVENT_NAMES}
+        self._task_start = {}
+        mujoco.mj_forward(m, d)
+        X = self.site_pose("tcp")
+        self._target = (X[:3, 3].copy(), X[:3, :3].copy())
+        self.controller.q_rest = L.q0.copy()
+        self.controller.q_rest[6] = panda.Q_HOME[6]
+        self.controller.payload_body, self.controller.payload_mass = -1, 0.0
+        self._update_visuals()
+
+    def place_object(self, name: str, x: float, y: float, yaw: float, z: float = 0.0):
+        """Teleport a free object (base-centre pose) and zero its velocity."""
+        a, v = self.qadr[name], self.dadr[name]
+        self.data.qpos[a:a + 3] = [x, y, z + 1e-4]
+        self.data.qpos[a + 3:a + 7] = _yaw_quat(yaw)
+        self.data.qvel[v:v + 6] = 0.0
+
+    def begin_subtask(self, name: str):
+        """Mark the start of sub-task ``name`` (events are attributed from here on)."""
+        from afford.sim.tasks import SUBTASKS
+
+        if name not in SUBTASKS:
+            raise ValueError(f"unknown sub-task {name!r}; expected one of {tuple(SUBTASKS)}")
+        self.current_task = name
+        self._task_start[name] = self.tick
+        self._started = True
+
+    def subtask_success(self, name: str) -> bool:
+        """Whether sub-task ``name``'s success predicate holds in the current state."""
+        from afford.sim.tasks import subtask_success
+
+        return subtask_success(self, name)
+
+    def outcome(self, name: str) -> str:
+        """'success' | 'timeout' | 'joint_limit' | 'dropped' | 'knocked_over' |
+        'table_collision' for sub-task ``name`` (see ``afford.sim.tasks.outcome``)."""
+        from afford.sim.tasks import outcome
+
+        return outcome(self, name)
+
+    # ------------------------------------------------------------------ step
+    def step(self, X_WE_target, gripper_cmd, render: bool = False):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        X = check_pose(X_WE_target, "X_WE_target", tol=1e-4)
+        try:
+            g = float(gripper_cmd)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"gripper_cmd must be a number in [0, 1], got {gripper_cmd!r}") from exc
+        if not np.isfinite(g) or g < -1e-9 or g > 1 + 1e-9:
+            raise ValueError(f"gripper_cmd must be a number in [0, 1], got {gripper_cmd!r}")
+        events = self._advance(X, g)
+        obs = self.observe(render)
+        info = {
+            "events": events,
+            "tick": self.tick,
+            "held": self.held,
+            "tea_in_cup_ml": self.tea_in_cup_ml,
+            "tea_spilled_ml": self.tea_spilled_ml,
+            "sugar_loaded": self.sugar_loaded,
+            "sugar_in_cup": self.sugar_in_cup,
+            "stir_revolutions": self.stir_revolutions,
+            "tracking_error_m": float(np.linalg.norm(X[:3, 3] - obs.X_WE[:3, 3])),
+        }
+        return obs, info
+
+    def _advance(self, X: np.ndarray, g: float) -> dict:
+        m, d = self.model, self.data
+        p0, R0 = self._target
+        p1, R1 = X[:3, 3].copy(), X[:3, :3].copy()
+        r = rotation_error(R1, R0)  # R1 = exp(r) R0
+        v_t, w_t = (p1 - p0) / CONTROL_DT, r / CONTROL_DT
+        d.ctrl[7] = panda.FINGER_TRAVEL * (1.0 - g)
+        flags = dict.fromkeys(EVENT_NAMES, False)
+        # rest posture for the redundancy: shoulder turned toward the target
+        pb = d.mocap_pos[self.base_mocap]
+        yaw_b = self._base_xyyaw()[2]
+        self.controller.q_rest[0] = float(np.clip(
+            (math.atan2(p1[1] - pb[1], p1[0] - pb[0]) - yaw_b + np.pi) % (2 * np.pi) - np.pi,
+            -2.5, 2.5))
+        if g < 0.5 and self.held is not None:
+            self._release()
+        for k in range(SUBSTEPS):
+            s = (k + 1) / SUBSTEPS
+            p_t = p0 + s * (p1 - p0)
+            R_t = _rotvec_to_matrix(s * r) @ R0
+            d.ctrl[:7] = self.controller.torque(d, p_t, R_t, v_t, w_t)
+            if self._base_cmd is not None or self._base_goal is not None:
+                self._move_base_step()
+            mujoco.mj_step(m, d)
+            if (k + 1) % MONITOR_EVERY == 0:
+                self._monitor(g, flags)
+        self._target = (p1, R1)
+        self._tea_tick()
+        self.tick += 1
+        for e, on in flags.items():
+            if on:
+                self._events_log[e].append(self.tick)
+        self._update_visuals()
+        return flags
+
+    # ------------------------------------------------------------------ monitor
+    def _contact_geoms(self):
+        n = self.data.ncon
+        c = self.data.contact
+        return c.geom1[:n], c.geom2[:n]
+
+    def _monitor(self, g: float, flags: dict):
+        d = self.data
+        g1, g2 = self._contact_geoms()
+        # grasp: both pads touching the handle geometry of one object, gripper closing
+        if g >= 0.5 and self.held is None and len(g1):
+            for o, gs in self.grasp_geoms.items():
+                if self._pad_touches(g1, g2, self.pad[0], gs) and \
+                        self._pad_touches(g1, g2, self.pad[1], gs):
+                    self._attach(o)
+                    break
+        if len(g1):
+            rob = self.robot_geom[g1] & self.static_geom[g2] | self.robot_geom[g2] & self.static_geom[g1]
+            if rob.any():
+                flags["table_collision"] = True
+        q = d.qpos[:7]
+        if np.any(q < panda.Q_MIN + JOINT_LIMIT_MARGIN) or np.any(q > panda.Q_MAX - JOINT_LIMIT_MARGIN):
+            flags["joint_limit_violation"] = True
+        for o in ("cup", "saucer", "teapot", "bowl", "spoon"):
+            if o == self.held:
+                continue
+            vz = d.qvel[self.dadr[o] + 2]
+            if vz < -DROP_SPEED:
+                flags["dropped"] = True
+            if o in UPRIGHT_OBJECTS and self.tilt(o) > TIP_ANGLE:
+                flags["knocked_over"] = True
+        self._sugar_update()
+
+    def _pad_touches(self, g1, g2, pad: int, geoms: set) -> bool:
+        for a, b in zip(g1, g2, strict=True):
+            if (a == pad and b in geoms) or (b == pad and a in geoms):
+                return True
+        return False
+
+    def _attach(self, o: str):
+        m, d = self.model, self.data
+        hb, obody = self.body["hand"], self.body[o]
+        X_WH = make_pose(d.xmat[hb].reshape(3, 3), d.xpos[hb])
+        X_WO = make_pose(d.xmat[obody].reshape(3, 3), d.xpos[obody])
+        X_HO = np.linalg.inv(X_WH) @ X_WO
+        e = self.weld[o]
+        # weld data: anchor (3), relpose pos (3), relpose quat (4), torquescale
+        m.eq_data[e, 3:6] = X_HO[:3, 3]
+        m.eq_data[e, 6:10] = _quat_from_matrix(X_HO[:3, :3])
+        m.eq_data[e, 10] = 1.0
+        d.eq_active[e] = 1
+        self.held = o
+        self.controller.payload_body, self.controller.payload_mass = obody, self.masses[o]
+
+    def _release(self):
+        self.data.eq_active[self.weld[self.held]] = 0
+        self.held = None
+        self.controller.payload_body, self.controller.payload_mass = -1, 0.0
+
+    # ------------------------------------------------------------------ tea
+    def _tea_tick(self):
+        """Explicit tea stream: flow out of the spout when its tip is below the tea's
+        free surface, then ballistic drops that land in the cup or are spilled."""
+        tp = self.teapot_params
+        X_T = self.body_pose("teapot")
+        if self.tea_pot_ml > 0:
+            h_c = self.tea_pot_ml * 1e-6 / (np.pi * tp.radius**2)
+            surf = X_T[:3, :3] @ np.array([0, 0, h_c]) + X_T[:3, 3]
+            X_S = self.site_pose("teapot_spout")
+            dh = surf[2] - X_S[2, 3]
+            if dh > 0:
+                v_exit = math.sqrt(2 * 9.81 * dh)
+                q_ml = min(SPOUT_CD * SPOUT_AREA * v_exit * 1e6 * CONTROL_DT, self.tea_pot_ml)
+                self.tea_pot_ml -= q_ml
+                self.tea_poured_ml += q_ml
+                n = 5
+                ages = (np.arange(n) + 0.5) / n * CONTROL_DT
+                vel = np.tile(X_S[:3, 0] * v_exit, (n, 1))
+                pos = np.tile(X_S[:3, 3], (n, 1)) + vel * ages[:, None]
+                pos[:, 2] -= 0.5 * 9.81 * ages**2
+                vel[:, 2] -= 9.81 * ages
+                self._drops_p = np.vstack([self._drops_p, pos])
+                self._drops_v = np.vstack([self._drops_v, vel])
+                self._drops_vol = np.r_[self._drops_vol, np.full(n, q_ml / n)]
+        if len(self._drops_vol) == 0:
+            return
+        X_C = self.site_pose("cup_center")
+        c, z = X_C[:3, 3], X_C[:3, 2]
+        p, v = self._drops_p, self._drops_v
+        alive = np.ones(len(p), bool)
+        h_prev = (p - c) @ z
+        dt = CONTROL_DT / 10
+        for _ in range(10):
+            p = p + v * dt
+            v = v.copy()
+            v[:, 2] -= 9.81 * dt
+            h = (p - c) @ z
+            cross = alive & (h_prev >= 0) & (h < 0)
+            if cross.any():
+                radial = np.linalg.norm((p - c) - h[:, None] * z, axis=1)
+                inside = cross & (radial < self.cup_inner - 0.002)
+                self.tea_in_cup_ml += float(self._drops_vol[inside].sum())
+                rim = cross & ~inside & (radial < self.cup_params.radius + 0.002)
+                self.tea_spilled_ml += float(self._drops_vol[rim].sum())
+                alive &= ~(inside | rim)
+            landed = alive & (p[:, 2] < 0.0)
+            self.tea_spilled_ml += float(self._drops_vol[landed].sum())
+            alive &= ~landed
+            h_prev = h
+        self._drops_p, self._drops_v, self._drops_vol = p[alive], v[alive], self._drops_vol[alive]
+
+    # ------------------------------------------------------------------ sugar
+    def _sugar_update(self):
+        d = self.data
+        i = self.site["spoon_scoop"]
+        ps = d.site_xpos[i]
+        tilt = math.acos(min(1.0, max(-1.0, float(d.site_xmat[i][8]))))
+        pb = d.site_xpos[self.site["bowl_center"]]
+        radial_b = math.hypot(ps[0] - pb[0], ps[1] - pb[1])
+        sugar_z = pb[2] - ob.BOWL_HEIGHT + ob.BOWL_SUGAR_Z
+        if radial_b < ob.BOWL_RADIUS - 0.017 and ps[2] < sugar_z + 0.008:
+            self._scoop_dipped = True
+        if self._scoop_dipped and ps[2] > pb[2] + 0.005:
+            self._scoop_dipped = False
+            if tilt < np.radians(30) and not self.sugar_in_cup:
+                self.sugar_loaded = True
+        if self.sugar_loaded and tilt > np.radians(60):
+            self.sugar_loaded = False
+            self.sugar_spilled = True
+        j = self.site["cup_center"]
+        c = d.site_xpos[j]
+        Rc = d.site_xmat[j].reshape(3, 3)
+        z = Rc[:, 2]
+        h = float((ps - c) @ z)
+        if h > 0.02:  # well above the rim: nothing to update
+            self._stir_last = None
+            return
+        radial_vec = (ps - c) - h * z
+        radial = float(np.linalg.norm(radial_vec))
+        in_cup = radial < self.cup_inner - 0.004 and -self.cup_params.height + 0.006 < h < -0.004
+        if in_cup and self.sugar_loaded:
+            self.sugar_loaded = False
+            self.sugar_in_cup = True
+        if in_cup and radial > 0.003:
+            x_c = Rc[:, 0]
+            y_c = Rc[:, 1]
+            ang = math.atan2(float(radial_vec @ y_c), float(radial_vec @ x_c))
+            if self._stir_last is not None:
+                self.stir_angle += (ang - self._stir_last + np.pi) % (2 * np.pi) - np.pi
+            self._stir_last = ang
+        else:
+            self._stir_last = None
+
+    @property
+    def stir_revolutions(self) -> int:
+        return int(abs(self.stir_angle) // (2 * np.pi))
+
+    # ------------------------------------------------------------------ base
+    def move_base(self, x: float, y: float, yaw: float):
+        """Drive the mobile base to the planar pose (x, y, yaw) at <= 0.2 m/s, 0.5 rad/s."""
+        if not self.mobile_base:
+            raise ValueError("move_base needs TeaWorld(mobile_base=True)")
+        goal = np.array([x, y, yaw], dtype=np.float64)
+        if not np.all(np.isfinite(goal)):
+            raise ValueError(f"base goal must be finite, got {goal.tolist()}")
+        self._base_goal, self._base_cmd = goal, None
+
+    def set_base_velocity(self, vx: float, vy: float, wz: float):
+        """Base-frame planar velocity (m/s, m/s, rad/s), held until changed; zeros stop."""
+        if not self.mobile_base:
+            raise ValueError("set_base_velocity needs TeaWorld(mobile_base=True)")
+        cmd = np.array([vx, vy, wz], dtype=np.float64)
+        if not np.all(np.isfinite(cmd)):
+            raise ValueError(f"base velocity must be finite, got {cmd.tolist()}")
+        self._base_goal = None
+        self._base_cmd = None if not np.any(cmd) else cmd
+
+    def _base_xyyaw(self):
+        d = self.data
+        p = d.mocap_pos[self.base_mocap]
+        qw, qz = d.mocap_quat[self.base_mocap][[0, 3]]
+        return np.array([p[0], p[1], 2 * math.atan2(qz, qw)])
+
+    def _move_base_step(self):
+        s = self._base_xyyaw()
+        if self._base_goal is not None:
+            err = self._base_goal - s
+            err[2] = (err[2] + np.pi) % (2 * np.pi) - np.pi
+            dp = err[:2]
+            n = np.linalg.norm(dp)
+            dp = dp * min(1.0, 0.2 * PHYSICS_DT / max(n, 1e-12))
+            dyaw = float(np.clip(err[2], -0.5 * PHYSICS_DT, 0.5 * PHYSICS_DT))
+            if n < 1e-5 and abs(err[2]) < 1e-5:
+                self._base_goal = None
+        else:
+            c, sn = math.cos(s[2]), math.sin(s[2])
+            vx, vy, wz = self._base_cmd
+            dp = np.array([c * vx - sn * vy, sn * vx + c * vy]) * PHYSICS_DT
+            dyaw = wz * PHYSICS_DT
+        d = self.data
+        d.mocap_pos[self.base_mocap][:2] = s[:2] + dp
+        d.mocap_quat[self.base_mocap] = _yaw_quat(s[2] + dyaw)
+
+    # ------------------------------------------------------------------ observe
+    def site_pose(self, name: str) -> np.ndarray:
+        i = self.site[name]
+        return make_pose(self.data.site_xmat[i].reshape(3, 3), self.data.site_xpos[i])
+
+    def body_pose(self, name: str) -> np.ndarray:
+        i = self.body[name]
+        return make_pose(self.data.xmat[i].reshape(3, 3), self.data.xpos[i])
+
+    def tilt(self, name: str) -> float:
+        """Angle between the object's z axis and world up (radians)."""
+        return math.acos(float(np.clip(self.data.xmat[self.body[name]][8], -1.0, 1.0)))
+
+    @property
+    def gripper(self) -> float:
+        qf = self.data.qpos[self.finger_q]
+        return float(np.clip(1.0 - qf.sum() / (2 * panda.FINGER_TRAVEL), 0.0, 1.0))
+
+    def observe(self, render: bool = False) -> Observation:
+        X_WE = self.site_pose("tcp")
+        aff = {n: self.site_pose(n) for n in (*ob.AFFORDANCE_SITES, "teapot_place")}
+        tools = {"ee": X_WE.copy(), **{n: self.site_pose(n) for n in ob.TOOL_SITES}}
+        images = {}
+        if render:
+            for cam in ("front", "wrist"):
+                images.update(self.render(cam, depth=True))
+        return Observation(t=self.tick * CONTROL_DT, X_WE=X_WE, gripper=self.gripper,
+                           q=self.data.qpos[:7].copy(), X_WB=self.site_pose("base"),
+                           affordances=aff, tools=tools, images=images, task=self.current_task,
+                           scene={"tea_in_cup_ml": self.tea_in_cup_ml,
+                                  "tea_spilled_ml": self.tea_spilled_ml,
+                                  "tea_flowing": bool(len(self._drops_vol)),
+                                  "sugar_loaded": self.sugar_loaded,
+                                  "sugar_in_cup": self.sugar_in_cup,
+                                  "stir_revolutions": self.stir_revolutions,
+                                  "held": self.held})
+
+    def _update_visuals(self):
+        m = self.model
+        level = self.tea_in_cup_ml * 1e-6 / (np.pi * self.cup_inner**2) if self.tea_in_cup_ml else 0
+        level = min(level, self.cup_params.height - 0.01)
+        m.geom_size[self.cup_tea_geom][1] = max(level / 2, 0.0005)
+        m.geom_pos[self.cup_tea_geom][2] = 0.006 + level / 2
+        m.geom_rgba[self.cup_tea_geom][3] = 0.95 if level > 0 else 0.0
+        m.geom_rgba[self.spoon_sugar_geom][3] = 1.0 if self.sugar_loaded else 0.0
+        for i, mid in enumerate(self.drop_mocap):
+            self.data.mocap_pos[mid] = self._drops_p[i] if i < len(self._drops_p) else (0, 0, -1)
+
+    # ------------------------------------------------------------------ render
+    def render(self, camera: str = "front", depth: bool = False) -> dict:
+        """RGB (uint8 HxWx3) and optionally depth (float32 metres) from ``camera``."""
+        if camera not in (*CAMERAS, "wrist"):
+            raise ValueError(f"camera must be one of {(*CAMERAS, 'wrist')}, got {camera!r}")
+        if self._renderer is None:
+            h, w = self.image_size
+            self._renderer = mujoco.Renderer(self.model, height=h, width=w)
+        r = self._renderer
+        r.update_scene(self.data, camera=camera)
+        out = {camera: r.render().copy()}
+        if depth:
+            r.enable_depth_rendering()
+            r.update_scene(self.data, camera=camera)
+            out[f"{camera}_depth"] = r.render().copy()
+            r.disable_depth_rendering()
+        return out
+
+    def camera_info(self) -> dict:
+        """Per camera: intrinsics K (3x3, pixels) and world pose X_WC (OpenCV
+        convention: x right, y down, z forward) for the current state."""
+        h, w = self.image_size
+        out = {}
+        for cam in (*CAMERAS, "wrist"):
+            cid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, cam)
+            fovy = np.radians(self.model.cam_fovy[cid])
+            f = 0.5 * h / math.tan(fovy / 2)
+            K = np.array([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1.0]])
+            R_WC_gl = self.data.cam_xmat[cid].reshape(3, 3)
+            R_WC = R_WC_gl @ np.diag([1.0, -1.0, -1.0])  # GL (-z forward) -> OpenCV
+            out[cam] = {"K": K, "X_WC": make_pose(R_WC, self.data.cam_xpos[cid]),
+                        "width": w, "height": h}
+        return out
+
+    def marker_layout(self) -> dict:
+        """ArUco markers (cv2.aruco DICT_4X4_50): per object the id, the black
+        square's side (m), the marker's pose on the object (X_OM, object body frame)
+        and marker-to-affordance transforms X_MA, plus ``cameras`` (see camera_info).
+        Marker frame: origin at the square's centre, z out of the surface, x/y along
+        the image's columns/rows as OpenCV's estimatePoseSingleMarkers reports it."""
+        if not self.markers:
+            raise ValueError("this world was built with markers=False")
+        m, d = self.model, self.data
+        out = {"dictionary": MARKER_DICT, "objects": {}, "cameras": self.camera_info()}
+        aff_of = {"cup": ("cup_handle", "cup_center", "cup_base"), "saucer": ("saucer_center",),
+                  "teapot": ("teapot_handle", "teapot_base", "teapot_spout"),
+                  "bowl": ("bowl_center",)}
+        for o, (mid, side) in MARKERS.items():
+            gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{o}_marker")
+            X_WG = make_pose(d.geom_xmat[gid].reshape(3, 3), d.geom_xpos[gid])
+            # the textured face is the plate's +z face; OpenCV's marker frame has y
+            # down the image, which is the plate's -y
+            X_GM = make_pose(np.diag([1.0, -1.0, -1.0]) @ np.diag([1.0, 1.0, 1.0]), [0, 0, 0])
+            X_GM = make_pose(np.diag([1.0, -1.0, -1.0]), [0, 0, m.geom_size[gid][2]])
+            X_GM[:3, :3] = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])
+            X_GM[:3, :3] = np.diag([1.0, -1.0, 1.0]) @ np.diag([1.0, 1.0, 1.0])
+            X_WM = X_WG @ make_pose(np.eye(3), [0, 0, m.geom_size[gid][2]])
+            X_WO = self.body_pose(o)
+            s = side if side is not None else 2 * m.geom_size[gid][0] * 6 / 8
+            out["objects"][o] = {
+                "id": mid, "side_m": float(s),
+                "X_OM": np.linalg.inv(X_WO) @ X_WM,
+                "X_MA": {a: np.linalg.inv(X_WM) @ self.site_pose(a) for a in aff_of[o]},
+            }
+            del X_GM
+        return out
