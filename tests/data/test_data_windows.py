@@ -155,3 +155,19 @@ def test_data_hash_tracks_content(tmp_path):
     ha = load_training_windows(a, "oriented").data_hash
     assert ha == load_training_windows(a, "global").data_hash
     assert ha != load_training_windows(b, "oriented").data_hash
+
+
+def test_episode_selection_and_normalizers(root):
+    root, eps = root
+    full = load_training_windows(root, task="T1")
+    two = load_training_windows(root, task="T1", episodes=2)
+    assert set(two.episode_index) == {0, 1}
+    np.testing.assert_array_equal(two.obs, full.obs[full.episode_index < 2])
+    only = load_training_windows(root, task="T1", episodes=[2])
+    assert set(only.episode_index) == {2} and only.data_hash != full.data_hash
+    with pytest.raises(ValueError, match=r"episodes \[7\] are not among"):
+        load_training_windows(root, task="T1", episodes=[7])
+    obs_n, act_n = full.normalizers()
+    y = act_n.normalize(full.actions.astype(np.float64))
+    assert y.min() >= -1 - 1e-9 and y.max() <= 1 + 1e-9
+    assert obs_n.dim == full.state_dim and act_n.dim == 11

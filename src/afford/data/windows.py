@@ -33,6 +33,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from afford.data.episode import Episode
+from afford.data.normalize import Normalizer
 from afford.frames import (
     ACTION_EXECUTE,
     ACTION_HORIZON,
@@ -80,6 +81,10 @@ class TrainingWindows:
 
     def __len__(self) -> int:
         return int(self.obs.shape[0])
+
+    def normalizers(self) -> tuple[Normalizer, Normalizer]:
+        """Min-max normalisers fitted on ``obs`` and ``actions`` (per last dimension)."""
+        return Normalizer.fit(self.obs), Normalizer.fit(self.actions)
 
     def decode(self, i) -> DecodedActions:
         """World-frame EE targets of window(s) ``i`` (int, slice or index array)."""
@@ -152,11 +157,14 @@ def load_training_windows(
     seed: int = 0,
     action_execute: int = ACTION_EXECUTE,
     only_success: bool = True,
+    episodes=None,
 ) -> TrainingWindows:
     """Training windows of ``task`` (None: every segment; they must share an affordance).
 
     ``path`` is a dataset directory, a ``Dataset``, or a list of ``Episode``.
-    Failed episodes are skipped unless ``only_success=False``.
+    Failed episodes are skipped unless ``only_success=False``. ``episodes``
+    limits the demonstrations used: an int keeps the first n (after the success
+    filter), a sequence keeps those episode indices.
     """
     rep = make_representation(representation)
     for name, v, lo in (("obs_horizon", obs_horizon, 1), ("action_horizon", action_horizon, 1),
@@ -171,9 +179,21 @@ def load_training_windows(
         )
     if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
         raise ValueError(f"noise_sigma must be >= 0, got {noise_sigma!r}")
+    selection = episodes
     episodes, fps = _as_episodes(path)
     if only_success:
         episodes = [e for e in episodes if e.success]
+    if isinstance(selection, (int, np.integer)) and not isinstance(selection, bool):
+        if selection < 1 or selection > len(episodes):
+            raise ValueError(f"episodes={selection} but the dataset has {len(episodes)} usable episodes")
+        episodes = episodes[: int(selection)]
+    elif selection is not None:
+        wanted = [int(i) for i in selection]
+        by_index = {e.index: e for e in episodes}
+        missing = [i for i in wanted if i not in by_index]
+        if missing:
+            raise ValueError(f"episodes {missing} are not among the usable episodes {sorted(by_index)}")
+        episodes = [by_index[i] for i in wanted]
     if not episodes:
         raise ValueError(f"{path}: no {'successful ' if only_success else ''}episodes")
 

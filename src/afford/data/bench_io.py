@@ -1,0 +1,54 @@
+"""Measure dataset write/read/check/window speed on synthetic episodes.
+
+    PYTHONPATH=src OMP_NUM_THREADS=1 python -m afford.data.bench_io --episodes 50 --steps 200
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+
+def main(argv=None) -> int:
+    from afford.data import Dataset, load_training_windows, make_synthetic_episode, write_episodes
+    from afford.data.check import check_dataset
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--steps", type=int, default=200, help="steps per episode (2 sub-tasks)")
+    a = ap.parse_args(argv)
+    eps = [make_synthetic_episode(i, tasks=("T1", "T2"), steps_per_task=a.steps // 2)
+           for i in range(a.episodes)]
+    n = sum(e.length for e in eps)
+    with tempfile.TemporaryDirectory() as d:
+        root = Path(d) / "ds"
+        t = time.perf_counter()
+        write_episodes(root, eps)
+        tw = time.perf_counter() - t
+        size = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
+        t = time.perf_counter()
+        back = list(Dataset(root))
+        tr = time.perf_counter() - t
+        assert sum(e.length for e in back) == n
+        t = time.perf_counter()
+        problems = check_dataset(root)
+        tc = time.perf_counter() - t
+        assert not problems, problems[:3]
+        t = time.perf_counter()
+        w = load_training_windows(root, "oriented", task="T2")
+        tl = time.perf_counter() - t
+        t = time.perf_counter()
+        w5 = load_training_windows(root, "oriented", task="T2", noise_copies=5)
+        tl5 = time.perf_counter() - t
+    print(f"{a.episodes} episodes, {n} steps, {size / 1e6:.2f} MB on disk ({size / n:.0f} B/step)")
+    print(f"write  {tw:.3f} s  ({n / tw:,.0f} steps/s, {tw / a.episodes * 1e3:.1f} ms/episode incl. fsync)")
+    print(f"read   {tr:.3f} s  ({n / tr:,.0f} steps/s)")
+    print(f"check  {tc:.3f} s  ({n / tc:,.0f} steps/s)")
+    print(f"windows oriented T2: {len(w)} in {tl:.3f} s; with 5 noisy copies: {len(w5)} in {tl5:.3f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
