@@ -37,11 +37,12 @@ def _rot_about(axis, angle) -> np.ndarray:
     return _rotvec_to_matrix(axis / np.linalg.norm(axis) * angle)
 
 
-def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray) -> np.ndarray:
+def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6) -> np.ndarray:
     """Gripper pointing down at A's origin, fingers closing along A's (horizontal) y.
 
     Of the two symmetric solutions, take the one whose yaw is closest to the arm's
-    comfortable wrist yaw (radial bearing + 45 deg), which keeps joint 7 mid-range."""
+    comfortable wrist yaw (radial bearing + ``yaw_bias``), which keeps joint 7
+    mid-range; a larger bias leaves joint 7 room for a later tilt (pouring)."""
     y = X_WA[:3, 1].copy()
     y[2] = 0.0
     y /= np.linalg.norm(y)
@@ -51,7 +52,7 @@ def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray) -> np.ndarray:
         yE = s * y
         xE = np.cross(yE, DOWN)
         yaw = math.atan2(xE[1], xE[0])
-        cost = abs((yaw - (bearing + 0.6) + np.pi) % (2 * np.pi) - np.pi)
+        cost = abs((yaw - (bearing + yaw_bias) + np.pi) % (2 * np.pi) - np.pi)
         if cost < best_cost:
             best, best_cost = np.column_stack([xE, yE, DOWN]), cost
     return make_pose(best, X_WA[:3, 3])
@@ -67,6 +68,7 @@ class Phase:
         self.noise = noise
         self.min_ticks = min_ticks
         self.done_when = None  # optional obs -> bool ending the phase early
+        self.track = False  # True: command the (smoothly moving) goal itself
 
 
 class Demonstrator:
@@ -97,7 +99,7 @@ class Demonstrator:
         ph = self.phases[self.i]
         self.k += 1
         a = _minjerk(self.k / self.n)
-        X = _interp(self.X_start, self._goal(ph, obs), a)
+        X = self._goal(ph, obs) if ph.track else _interp(self.X_start, self._goal(ph, obs), a)
         self._noise = 0.8 * self._noise + self.rng.normal(0, ph.noise, 3) if ph.noise else \
             0.5 * self._noise
         X[:3, 3] += self._noise * math.sin(math.pi * a)  # vanishes at both ends
@@ -166,10 +168,10 @@ def _pause(ctx, rng, st, gripper):
 
 
 # ---------------------------------------------------------------- T1 / T3: handle grasps
-def _plan_handle_grasp(aff: str):
+def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6):
     def plan(obs, rng, ctx):
         st = _style(rng)
-        X_grasp0 = topdown_grasp(obs.affordances[aff], obs.X_WE)
+        X_grasp0 = topdown_grasp(obs.affordances[aff], obs.X_WE, yaw_bias)
         dz = rng.uniform(-0.003, 0.003)
 
         def grasp(o):
@@ -252,8 +254,9 @@ def _plan_pour(obs, rng, ctx):
     h[2] = 0
     h /= np.linalg.norm(h)
     axis = np.cross([0.0, 0.0, 1.0], h)  # +angle lowers the spout
-    above = rng.uniform(0.025, 0.04)
-    back = rng.uniform(0.005, 0.015)
+    above = rng.uniform(0.02, 0.03)
+    back = rng.uniform(0.018, 0.024)  # the stream's throw, as an operator learns it
+    rate = rng.uniform(22.0, 32.0)  # ml/s the operator aims for
     target_ml = rng.uniform(115.0, 140.0)
     ctx["tilt"] = 0.0
 
@@ -267,15 +270,19 @@ def _plan_pour(obs, rng, ctx):
 
     def pour_goal(o):
         # tilt further until tea flows, hold while it flows, stop at the target amount
-        if not o.scene["tea_flowing"] and o.scene["tea_in_cup_ml"] < target_ml:
-            ctx["tilt"] = min(ctx["tilt"] + math.radians(rng.uniform(2.0, 4.0)),
+        flow = o.scene["tea_flow_ml_s"]
+        if flow < rate:
+            ctx["tilt"] = min(ctx["tilt"] + math.radians(rng.uniform(0.6, 1.2)),
                               math.radians(85))
+        elif flow > 1.3 * rate:
+            ctx["tilt"] -= math.radians(rng.uniform(0.4, 0.8))
         return spout_goal(o, ctx["tilt"])
 
     lift = obs.X_WE.copy()
     lift[2, 3] += rng.uniform(0.05, 0.08)
     start_tilt = math.radians(rng.uniform(12, 18))
-    pour = Phase(pour_goal, 1.0, duration=30.0, min_ticks=1)
+    pour = Phase(pour_goal, 1.0, duration=20.0, min_ticks=1)
+    pour.track = True
     pour.done_when = lambda o: o.scene["tea_in_cup_ml"] >= target_ml
     ctx_tilt_set = Phase(lambda o: spout_goal(o, start_tilt), 1.0, speed=st["v"] * 0.5,
                          ang_speed=0.6, min_ticks=8)
@@ -387,17 +394,22 @@ def _plan_t7(obs, rng, ctx):
         ang = phase0 + direction * 2 * np.pi * min(ctx["stir_k"], n_stir) / n_stir * revs
         return at_cup(o, -depth, stir_tilt, ang)
 
+    # lay the spoon on the saucer's rim ring, handle toward the robot (away from the
+    # teapot's side of the table), pointing at the cup
+    place_yaw = rng.uniform(-0.25, 0.25)
+    h_place = np.array([math.cos(place_yaw), math.sin(place_yaw), 0.0])
+
     def place(o, dz):
         c = o.affordances["saucer_center"][:3, 3]
-        r = rng_r
-        p = c - h * r + np.array([0, 0, dz])
-        return _spoon_pose_for_scoop(o, X_ES, p, h, 0.0)
+        p = c - h_place * rng_r + np.array([0, 0, dz])
+        return _spoon_pose_for_scoop(o, X_ES, p, h_place, 0.0)
 
     from afford.sim import objects as ob
 
     rng_r = rng.uniform(0.057, 0.063)
     rel_h = ob.SPOON_THICK / 2 + 0.003 + rng.uniform(0.0, 0.004)
     stir_phase = Phase(stir, 1.0, duration=stir_T, min_ticks=n_stir)
+    stir_phase.track = True
     return [
         Phase(lambda o: at_cup(o, 0.08, carry_tilt), 1.0, speed=st["v"], ang_speed=st["w"],
               noise=st["noise"], min_ticks=12),
@@ -420,7 +432,7 @@ def _plan_t7(obs, rng, ctx):
 PLANNERS = {
     "T1": _plan_handle_grasp("cup_handle"),
     "T2": _plan_place("cup_base", "saucer_center", clearance=0.006, max_off=0.006),
-    "T3": _plan_handle_grasp("teapot_handle"),
+    "T3": _plan_handle_grasp("teapot_handle", yaw_bias=0.6 + np.pi / 2),
     "T4": _plan_pour,
     "T5": _plan_place("teapot_base", "teapot_place", clearance=0.006, max_off=0.01),
     "T6": _plan_t6,

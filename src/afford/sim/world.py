@@ -193,6 +193,7 @@ class TeaWorld:
         self.tea_in_cup_ml = 0.0
         self.tea_spilled_ml = 0.0
         self.tea_poured_ml = 0.0
+        self.tea_flow_ml_s = 0.0
         self._drops_p = np.zeros((0, 3))
         self._drops_v = np.zeros((0, 3))
         self._drops_vol = np.zeros(0)
@@ -366,9 +367,14 @@ class TeaWorld:
     # ------------------------------------------------------------------ tea
     def _tea_tick(self):
         """Explicit tea stream: flow out of the spout when its tip is below the tea's
-        free surface, then ballistic drops that land in the cup or are spilled."""
+        free surface (Torricelli: v = sqrt(2 g dh), Q = Cd A v), carried by ballistic
+        drops that either cross the cup's rim plane inside the opening (poured) or
+        hit the rim, the saucer or the table (spilled)."""
         tp = self.teapot_params
         X_T = self.body_pose("teapot")
+        self.tea_flow_ml_s = 0.0
+        n_sub = 10
+        emit_vol, tip, vel0 = 0.0, None, None
         if self.tea_pot_ml > 0:
             h_c = self.tea_pot_ml * 1e-6 / (np.pi * tp.radius**2)
             surf = X_T[:3, :3] @ np.array([0, 0, h_c]) + X_T[:3, 3]
@@ -379,41 +385,39 @@ class TeaWorld:
                 q_ml = min(SPOUT_CD * SPOUT_AREA * v_exit * 1e6 * CONTROL_DT, self.tea_pot_ml)
                 self.tea_pot_ml -= q_ml
                 self.tea_poured_ml += q_ml
-                n = 5
-                ages = (np.arange(n) + 0.5) / n * CONTROL_DT
-                vel = np.tile(X_S[:3, 0] * v_exit, (n, 1))
-                pos = np.tile(X_S[:3, 3], (n, 1)) + vel * ages[:, None]
-                pos[:, 2] -= 0.5 * 9.81 * ages**2
-                vel[:, 2] -= 9.81 * ages
-                self._drops_p = np.vstack([self._drops_p, pos])
-                self._drops_v = np.vstack([self._drops_v, vel])
-                self._drops_vol = np.r_[self._drops_vol, np.full(n, q_ml / n)]
-        if len(self._drops_vol) == 0:
+                self.tea_flow_ml_s = q_ml / CONTROL_DT
+                emit_vol, tip, vel0 = q_ml / n_sub, X_S[:3, 3].copy(), X_S[:3, 0] * v_exit
+        if emit_vol == 0.0 and len(self._drops_vol) == 0:
             return
         X_C = self.site_pose("cup_center")
         c, z = X_C[:3, 3], X_C[:3, 2]
-        p, v = self._drops_p, self._drops_v
-        alive = np.ones(len(p), bool)
-        h_prev = (p - c) @ z
-        dt = CONTROL_DT / 10
-        for _ in range(10):
+        p, v, vol = self._drops_p, self._drops_v, self._drops_vol
+        dt = CONTROL_DT / n_sub
+        for _ in range(n_sub):
+            if emit_vol > 0.0:  # one drop leaves the spout every sub-step
+                p = np.vstack([p, tip])
+                v = np.vstack([v, vel0])
+                vol = np.r_[vol, emit_vol]
+            h_prev = (p - c) @ z
             p = p + v * dt
             v = v.copy()
             v[:, 2] -= 9.81 * dt
             h = (p - c) @ z
-            cross = alive & (h_prev >= 0) & (h < 0)
+            cross = (h_prev >= 0) & (h < 0)
+            gone = np.zeros(len(p), bool)
             if cross.any():
                 radial = np.linalg.norm((p - c) - h[:, None] * z, axis=1)
                 inside = cross & (radial < self.cup_inner - 0.002)
-                self.tea_in_cup_ml += float(self._drops_vol[inside].sum())
+                self.tea_in_cup_ml += float(vol[inside].sum())
                 rim = cross & ~inside & (radial < self.cup_params.radius + 0.002)
-                self.tea_spilled_ml += float(self._drops_vol[rim].sum())
-                alive &= ~(inside | rim)
-            landed = alive & (p[:, 2] < 0.0)
-            self.tea_spilled_ml += float(self._drops_vol[landed].sum())
-            alive &= ~landed
-            h_prev = h
-        self._drops_p, self._drops_v, self._drops_vol = p[alive], v[alive], self._drops_vol[alive]
+                self.tea_spilled_ml += float(vol[rim].sum())
+                gone |= inside | rim
+            landed = ~gone & (p[:, 2] < 0.0)
+            self.tea_spilled_ml += float(vol[landed].sum())
+            gone |= landed
+            if gone.any():
+                p, v, vol = p[~gone], v[~gone], vol[~gone]
+        self._drops_p, self._drops_v, self._drops_vol = p, v, vol
 
     # ------------------------------------------------------------------ sugar
     def _sugar_update(self):
@@ -539,6 +543,7 @@ class TeaWorld:
                            scene={"tea_in_cup_ml": self.tea_in_cup_ml,
                                   "tea_spilled_ml": self.tea_spilled_ml,
                                   "tea_flowing": bool(len(self._drops_vol)),
+                                  "tea_flow_ml_s": self.tea_flow_ml_s,
                                   "sugar_loaded": self.sugar_loaded,
                                   "sugar_in_cup": self.sugar_in_cup,
                                   "stir_revolutions": self.stir_revolutions,
