@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from afford.cli.main import main
 from afford.data import Dataset, load_training_windows
 from afford.data.check import check_dataset
@@ -41,3 +43,38 @@ def test_collect_composite_task_splits_by_subtask(tmp_path, capsys):
     w2 = load_training_windows(out, task="T2")
     assert (w1.affordance, w2.affordance) == ("cup_handle", "saucer_center")
     assert len(w1) + len(w2) == ep.length - 2 * 7
+
+
+@pytest.mark.slow
+def test_killed_collect_resumes_with_the_same_seeds(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    out = tmp_path / "killed"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2] / "src"))
+    cmd = [sys.executable, "-m", "afford", "collect", "--task", "T1", "--demos", "2",
+           "--layout", "ind", "--out", str(out), "--seed", "4"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    info = out / "meta/info.json"
+    try:
+        deadline = time.time() + 120
+        while not (info.exists() and json.loads(info.read_text())["total_episodes"] >= 1):
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.time() < deadline, "no episode recorded in time"
+            time.sleep(0.02)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    n = len(Dataset(out))
+    assert n == 1
+    assert subprocess.run(cmd, env=env, capture_output=True).returncode == 0
+    seeds = [e.seed for e in Dataset(out)]
+    log = json.loads((out / "meta/collect.json").read_text())
+    tried = [a["seed"] for a in log["attempts"]]
+    assert tried == sorted(set(tried)) and tried[0] == 4  # no seed tried twice after the kill
+    assert seeds == [a["seed"] for a in log["attempts"] if a["success"]] and len(seeds) == 2
+    assert check_dataset(out) == []

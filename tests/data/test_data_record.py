@@ -58,3 +58,20 @@ def test_gives_up_after_max_attempts(tmp_path):
     with pytest.raises(ValueError, match="only 0/2 successful demos after 3 attempts"):
         record_demonstrations(tmp_path, FakeWorld(fail_seeds=set(range(10))), make_demonstrator,
                               SUBTASKS, ["T1"], 2, fps=10.0, max_attempts=3, progress=False)
+
+
+def test_episode_missing_from_the_log_is_reconciled(tmp_path):
+    import json
+
+    kw = dict(fps=10.0, seed=0, layout="ind", progress=False)
+    record_demonstrations(tmp_path, FakeWorld(fail_seeds={1}), make_demonstrator, SUBTASKS, ["T1"], 2, **kw)
+    log_path = tmp_path / "meta/collect.json"
+    log = json.loads(log_path.read_text())
+    assert [a["seed"] for a in log["attempts"]] == [0, 1, 2]
+    log["attempts"].pop()  # killed after seed 2 landed, before its log entry
+    log_path.write_text(json.dumps(log))
+    res = record_demonstrations(tmp_path, FakeWorld(fail_seeds={1}), make_demonstrator, SUBTASKS,
+                                ["T1"], 3, **kw)
+    assert res.recorded == [3]
+    assert [e.seed for e in Dataset(tmp_path)] == [0, 2, 3]
+    assert [a["seed"] for a in json.loads(log_path.read_text())["attempts"]] == [0, 1, 2, 3]

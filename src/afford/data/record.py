@@ -158,6 +158,13 @@ def record_demonstrations(
                 raise ValueError(f"{root} holds episodes of {sorted(prev)}; asked for {(tasks, layout)}")
         if log is None:
             log = dict(want, attempts=[])
+        # An episode that landed just before a kill may be missing from the log.
+        logged = {a["seed"] for a in log["attempts"]}
+        for r in w.episodes:
+            if r["seed"] is not None and r["seed"] not in logged:
+                log["attempts"].append({"seed": r["seed"], "success": bool(r["success"]),
+                                        "outcome": r["outcome"], "steps": r["length"]})
+        log["attempts"].sort(key=lambda a: a["seed"])
         tried = [a["seed"] for a in log["attempts"]] + [r["seed"] for r in w.episodes if r["seed"] is not None]
         next_seed = max(tried) + 1 if tried else int(seed)
         res.existing = sum(bool(r["success"]) for r in w.episodes)
