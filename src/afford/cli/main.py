@@ -16,6 +16,7 @@ from afford import __version__
 COMMAND_MODULES = [
     "afford.cli.collect",
     "afford.cli.dataset",
+    "afford.cli.sim",
 ]
 
 

@@ -1,0 +1,107 @@
+"""``afford sim``: the simulated tea world.
+
+``afford sim demo --task T1 --layout ood --episodes 20 --seed 0 [--video out.mp4] [--json]``
+runs the scripted demonstrator and prints the success rate and outcome classes.
+``--task`` takes one sub-task or consecutive ones joined by '+' or ',' (T1+T2, T3+T4+T5,
+all); a composite starts each sub-task where the previous one ended.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("sim", help="the simulated tea-serving world",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="sim_command", metavar="SIM_COMMAND")
+    d = sub.add_parser("demo", help="run the scripted demonstrator and report outcomes")
+    d.add_argument("--task", default="T1", help="T1..T7, 'T1+T2' style composites, or 'all'")
+    d.add_argument("--layout", default="ind", help="ind | ood (default ind)")
+    d.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
+    d.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
+    d.add_argument("--cup", type=int, default=0, help="cup variant index (default 0)")
+    d.add_argument("--teapot", type=int, default=0, help="teapot variant index (default 0)")
+    d.add_argument("--video", default=None, help="write an mp4 of the episodes (front camera)")
+    d.add_argument("--json", action="store_true", help="print one JSON object, per-episode")
+    d.set_defaults(func=_demo)
+    p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
+
+
+def _parse_tasks(text: str):
+    from afford.sim import TASK_ORDER
+
+    if text.strip().lower() == "all":
+        return TASK_ORDER
+    parts = [t.strip().upper() for t in text.replace(",", "+").split("+") if t.strip()]
+    return tuple(parts)
+
+
+def _demo(args) -> int:
+    import os
+    import time
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from tqdm import tqdm
+
+    from afford.sim import TeaWorld
+    from afford.sim.rollout import run_demo_episode
+    from afford.sim.tasks import OUTCOMES, check_tasks
+
+    try:
+        tasks = check_tasks(_parse_tasks(args.task))
+        if args.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+        if args.seed < 0:
+            raise ValueError(f"--seed must be >= 0, got {args.seed}")
+        env = TeaWorld(layout=args.layout, cup=args.cup, teapot=args.teapot)
+    except ValueError as exc:
+        print(f"afford sim demo: {exc}", file=sys.stderr)
+        return 2
+    writer = None
+    if args.video:
+        import imageio.v2 as imageio
+
+        writer = imageio.get_writer(args.video, fps=10, macro_block_size=1)
+
+    def hook(e, obs):
+        writer.append_data(e.render("front")["front"])
+
+    results = []
+    t0 = time.time()
+    ticks = 0
+    bar = tqdm(range(args.episodes), desc=f"{'+'.join(tasks)} {args.layout}",
+               file=sys.stderr, disable=None)
+    for i in bar:
+        r = run_demo_episode(env, tasks, seed=args.seed + i, frame_hook=hook if writer else None)
+        results.append(r)
+        ticks += sum(r.ticks.values())
+        bar.set_postfix(success=f"{sum(x.success for x in results)}/{len(results)}")
+    wall = time.time() - t0
+    if writer:
+        writer.close()
+    n_ok = sum(r.success for r in results)
+    classes = {o: 0 for o in OUTCOMES}
+    for r in results:
+        last = list(r.outcomes.values())[-1]
+        classes[last] += 1
+    summary = {"task": "+".join(tasks), "layout": args.layout, "cup": args.cup,
+               "teapot": args.teapot, "episodes": len(results), "successes": n_ok,
+               "success_rate": n_ok / len(results), "outcomes": classes,
+               "wall_s": round(wall, 2), "control_ticks": ticks,
+               "ticks_per_s": round(ticks / wall, 1) if wall > 0 else None}
+    if args.json:
+        summary["per_episode"] = [r.to_dict() for r in results]
+        print(json.dumps(summary))
+    else:
+        print(f"{summary['task']} {args.layout}: {n_ok}/{len(results)} successful "
+              f"({100 * summary['success_rate']:.1f}%)")
+        print("outcomes: " + ", ".join(f"{k}={v}" for k, v in classes.items() if v))
+        print(f"{ticks} control ticks in {wall:.1f} s ({summary['ticks_per_s']} ticks/s, "
+              f"resets included)")
+        if args.video:
+            print(f"video: {args.video}")
+    return 0
