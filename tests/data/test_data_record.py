@@ -28,6 +28,12 @@ def test_failed_attempts_are_retried_with_new_seeds(tmp_path):
     again = record_demonstrations(tmp_path, FakeWorld(fail_seeds={0, 2}), make_demonstrator, SUBTASKS,
                                   ["T1"], 3, fps=10.0, seed=0, layout="ind", progress=False)
     assert again.recorded == [] and again.existing == 3
+    from afford.data.summary import dataset_summary, format_summary
+
+    summary = dataset_summary(tmp_path)
+    assert summary["collect"] == {"attempts": 5, "failed": 2,
+                                  "failures": ["seed 0: T1: dropped", "seed 2: T1: dropped"]}
+    assert "5 attempts, 2 failed and retried (seed 0: T1: dropped; seed 2: T1: dropped)" in format_summary(summary)
 
 
 def test_composite_recording_splits_by_label(tmp_path):

@@ -346,10 +346,14 @@ class DatasetWriter:
         feats = episode_features(ep)
         if self.info["features"] is None:
             self.info["features"] = feats
-        elif feats != self.info["features"]:
-            old, new = set(self.info["features"]), set(feats)
-            diff = sorted(old ^ new) or [k for k in feats if feats[k] != self.info["features"].get(k)]
-            raise ValueError(f"episode features differ from the dataset's: {diff}")
+        else:
+            # Only what the rows hold matters (descriptions may change between versions).
+            def key(f):
+                return {k: (v["dtype"], list(v["shape"])) for k, v in f.items()}
+            have, got = key(self.info["features"]), key(feats)
+            if have != got:
+                diff = sorted(set(have) ^ set(got)) or sorted(k for k in got if got[k] != have[k])
+                raise ValueError(f"episode features differ from the dataset's: {diff}")
         index = self.episodes[-1]["episode_index"] + 1 if self.episodes else 0
         first_row = self.episodes[-1]["dataset_to_index"] if self.episodes else 0
         # Videos first: the episode only counts once its data file lands.

@@ -45,7 +45,17 @@ def dataset_summary(root) -> dict:
             "tool_path_m_mean": float(np.mean(d["path_m"])),
         }
     L = np.asarray(lengths) if lengths else np.zeros(0)
+    collect = None
+    log_path = Path(root) / "meta" / "collect.json"
+    if log_path.exists():
+        import json
+
+        attempts = json.loads(log_path.read_text()).get("attempts", [])
+        failed = [a for a in attempts if not a.get("success")]
+        collect = {"attempts": len(attempts), "failed": len(failed),
+                   "failures": [f"seed {a['seed']}: {a.get('outcome', '')}" for a in failed]}
     return {
+        "collect": collect,
         "root": str(root),
         "fps": fps,
         "episodes": len(ds),
@@ -66,6 +76,10 @@ def format_summary(s: dict) -> str:
         f"{s['steps']} steps, {s['duration_s']:.1f} s at {s['fps']:g} fps "
         f"(mean episode {s['episode_seconds_mean']:.1f} s)",
         f"layouts: {', '.join(x or '-' for x in s['layouts'])}",
+        *([f"recorded by afford collect: {s['collect']['attempts']} attempts, "
+           f"{s['collect']['failed']} failed and retried"
+           + (f" ({'; '.join(s['collect']['failures'][:5])})" if s['collect']['failed'] else "")]
+          if s.get("collect") else []),
         f"fields: {', '.join(s['features'])}",
         "sub-task  affordance/tool            segments  steps mean [min, max]  seconds  tool path (m)",
     ]
