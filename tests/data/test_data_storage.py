@@ -84,7 +84,7 @@ def test_writer_rejects_mismatched_episodes(tmp_path):
         write_episodes(tmp_path, [fewer])
     bad = make_synthetic_episode(3, steps_per_task=5)
     bad.X_WE[2, 0, 0] = np.nan
-    with pytest.raises(ValueError, match="X_WE contains NaN"):
+    with pytest.raises(ValueError, match="X_WE at step 2 contains NaN"):
         write_episodes(tmp_path, [bad])
     assert len(Dataset(tmp_path)) == 1
 

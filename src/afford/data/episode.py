@@ -108,7 +108,12 @@ class Episode:
         for name, X in poses.items():
             if X.shape != (T, 4, 4):
                 raise ValueError(f"{name} must have shape ({T}, 4, 4), got {X.shape}")
-            check_pose(X, name)
+            try:
+                check_pose(X, name)
+            except ValueError:
+                for t in range(T):  # name the first bad step
+                    check_pose(X[t], f"{name} at step {t}")
+                raise
         for name, v in (("gripper", self.gripper), ("gripper_cmd", self.gripper_cmd)):
             if v.shape != (T,):
                 raise ValueError(f"{name} must have shape ({T},), got {v.shape}")

@@ -181,8 +181,11 @@ def record_demonstrations(
                         f"(failures: {res.failed[-5:]}); rerun to resume or raise max_attempts"
                     )
                 s = next_seed
-                ep, ok = record_episode(env, make_demonstrator, subtask_specs, tasks, s, fps, layout,
-                                        images=images)
+                try:
+                    ep, ok = record_episode(env, make_demonstrator, subtask_specs, tasks, s, fps,
+                                            layout, images=images)
+                except ValueError as exc:
+                    raise ValueError(f"seed {s}: the recorded streams are invalid: {exc}") from exc
                 attempts += 1
                 next_seed += 1
                 if ok:
