@@ -138,11 +138,12 @@ def test_ambiguity_resolved_by_temporal_consistency():
     reprojection error picks the mirrored IPPE solution, the tracker does not."""
     cam = PinholeCamera.from_fov(640, 480, 45, look_at([0, 0, 1.0], [0, 0, 0], up=(0, 1, 0)),
                                  name="top")
-    layout = MarkerLayout.from_dict({
+    layout_dict = {
         "tracker": {"max_reprojection_px": 3.0},
         "objects": {"card": {"markers": [{"id": 3, "length": 0.04}],
                              "affordances": [{"name": "card_centre"}]}},
-    })
+    }
+    layout = MarkerLayout.from_dict(layout_dict)
     tracker = AffordanceTracker(layout, [cam])
     rng = np.random.default_rng(0)
     naive_err, tracked_err = [], []
@@ -160,6 +161,12 @@ def test_ambiguity_resolved_by_temporal_consistency():
     assert np.sum(naive_err[10:] > 6.0) >= 5, naive_err  # the ambiguity is real here
     assert tracked_err.max() < 6.0, tracked_err
     assert np.median(tracked_err[10:]) < np.median(naive_err[10:]) - 2.0
+    # Without history, the upright prior (objects stand on the table) resolves it too.
+    upright = MarkerLayout.from_dict({**layout_dict, "tracker": {"max_reprojection_px": 3.0,
+                                                                 "upright_prior": True}})
+    fresh = AffordanceTracker(upright, [cam])
+    out = fresh.update({"top": img}, t=0.0)["card_centre"]
+    assert deg(out.X_WA[:3, :3], X_WM[:3, :3]) < 6.0 and naive_err[-1] > 6.0
 
 
 # --------------------------------------------------------------- the tracker

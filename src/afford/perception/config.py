@@ -106,6 +106,9 @@ class TrackerSettings:
     reprojection_scale_px: float = 0.5
     # A rotation jump larger than this between frames is treated as an IPPE flip.
     max_rotation_jump_deg: float = 30.0
+    # Without history, pick the IPPE solution that keeps the object's z axis closest
+    # to world up (objects standing on a table) instead of the lower reprojection error.
+    upright_prior: bool = False
 
     def __post_init__(self) -> None:
         if self.dictionary not in DICTIONARIES:
@@ -113,8 +116,10 @@ class TrackerSettings:
         for key in ("max_unseen_s", "max_reprojection_px", "min_side_px",
                     "reprojection_scale_px", "max_rotation_jump_deg"):
             v = getattr(self, key)
-            if not isinstance(v, int | float) or not np.isfinite(v) or v < 0:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"tracker.{key} must be a finite number >= 0, got {v!r}")
+        if not isinstance(self.upright_prior, bool):
+            raise ValueError(f"tracker.upright_prior must be true or false, got {self.upright_prior!r}")
 
 
 @dataclass(frozen=True)
@@ -200,6 +205,7 @@ class MarkerLayout:
         for key in ("max_unseen_s", "max_reprojection_px", "min_side_px",
                     "reprojection_scale_px", "max_rotation_jump_deg"):
             lines.append(f"{key} = {float(getattr(s, key))!r}")
+        lines.append(f"upright_prior = {'true' if s.upright_prior else 'false'}")
         for obj in self.objects:
             lines += ["", f"[objects.{obj}]", "markers = ["]
             for m in self.markers.values():

@@ -173,7 +173,11 @@ class AffordanceTracker:
                     return sols[0].reprojection_px / max(sols[1].reprojection_px, 1e-12) \
                         if len(sols) > 1 else 0.0
                 cam, det, spec, sols = min(items, key=ambiguity)
-                X_WO_ref = cam.X_WC @ sols[0].X_CM @ invert_pose(spec.X_OM)
+                cands = [cam.X_WC @ sol.X_CM @ invert_pose(spec.X_OM) for sol in sols]
+                if s.upright_prior:
+                    X_WO_ref = max(cands, key=lambda X: X[2, 2])  # object z closest to up
+                else:
+                    X_WO_ref = cands[0]
             for cam, det, spec, sols in items:
                 X_CM_pred = cam.X_CW @ X_WO_ref @ spec.X_OM
                 sol, amb = choose_solution(sols, X_CM_pred)

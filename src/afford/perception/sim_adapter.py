@@ -1,0 +1,66 @@
+"""Marker perception for the simulated tea world (duck-typed: no ``afford.sim`` import).
+
+The world provides ``marker_layout()`` (per object: marker id, ``side_m``, ``X_OM``,
+``X_MA`` per affordance), ``camera_info()`` (per camera: ``K``, ``X_WC`` in OpenCV
+convention, ``width``, ``height``) and ``render(camera)``. :class:`SimMarkerPerception`
+renders the chosen cameras, runs :class:`AffordanceTracker` on them and returns the
+tracked affordance poses, so the runner can use them instead of ground truth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from afford.perception.camera import PinholeCamera
+from afford.perception.config import MarkerLayout
+from afford.perception.tracker import AffordanceTracker, TrackedPose
+
+
+def layout_from_marker_layout(marker_layout: dict, **tracker_settings) -> MarkerLayout:
+    """A :class:`MarkerLayout` from a world's ``marker_layout()`` dictionary."""
+    objects = {}
+    for obj, spec in marker_layout["objects"].items():
+        X_OM = np.asarray(spec["X_OM"], dtype=np.float64)
+        objects[obj] = {
+            "markers": [{"id": int(spec["id"]), "length": float(spec["side_m"]),
+                         "matrix": X_OM.tolist()}],
+            "affordances": [{"name": name, "matrix": (X_OM @ np.asarray(X_MA)).tolist()}
+                            for name, X_MA in spec["X_MA"].items()],
+        }
+    settings = {"dictionary": marker_layout.get("dictionary", "DICT_4X4_50"), **tracker_settings}
+    return MarkerLayout.from_dict({"tracker": settings, "objects": objects})
+
+
+def cameras_from_info(camera_info: dict, names=None) -> dict[str, PinholeCamera]:
+    names = list(camera_info) if names is None else list(names)
+    out = {}
+    for n in names:
+        if n not in camera_info:
+            raise ValueError(f"camera {n!r} not in camera_info; known: {sorted(camera_info)}")
+        c = camera_info[n]
+        out[n] = PinholeCamera(c["K"], c["width"], c["height"], c["X_WC"], name=n)
+    return out
+
+
+class SimMarkerPerception:
+    """Tracked affordance poses of a simulated world from its rendered cameras."""
+
+    def __init__(self, env, cameras=("front", "side"), **tracker_settings):
+        self.env = env
+        self.camera_names = tuple(cameras)
+        self.layout = layout_from_marker_layout(env.marker_layout(), **tracker_settings)
+        self.tracker = AffordanceTracker(self.layout,
+                                         cameras_from_info(env.camera_info(), self.camera_names))
+
+    def update(self, t: float) -> dict[str, TrackedPose]:
+        info = self.env.camera_info()
+        images = {}
+        for n in self.camera_names:
+            # Moving cameras (wrist) get their current extrinsics every frame.
+            self.tracker.set_camera_pose(n, info[n]["X_WC"])
+            images[n] = self.env.render(n)[n]
+        return self.tracker.update(images, t)
+
+    def affordance_poses(self, tracked: dict[str, TrackedPose]) -> dict[str, np.ndarray]:
+        """Last known ``X_WA`` of every affordance that was seen at least once."""
+        return {k: v.X_WA for k, v in tracked.items() if v.X_WA is not None}
