@@ -125,3 +125,16 @@ def test_missing_metadata_and_counts(ds):
     assert _lines(ds) == ["meta/info.json total_frames is 5, episodes sum to 60"]
     (ds / "meta/info.json").unlink()
     assert _lines(ds)[0] == "missing meta/info.json: not a dataset directory"
+
+
+def test_unlisted_file_unexpected_field_and_corrupt_episode_table(ds):
+    import shutil
+
+    shutil.copy(ds / data_relpath(0), ds / data_relpath(9))
+    _rewrite(ds, 2, lambda t: t.append_column("extra_col", pa.array(np.zeros(t.num_rows))))
+    lines = _lines(ds)
+    assert "episode 2, field extra_col: unexpected field (not in meta/info.json features)" in lines
+    assert any(line.startswith("episode 9: data file data/chunk-000/file-009.parquet is not listed") for line in lines)
+    meta = ds / "meta/episodes/chunk-000/file-000.parquet"
+    meta.write_bytes(meta.read_bytes()[:100])
+    assert _lines(ds)[0].startswith("cannot read meta/episodes/chunk-000/file-000.parquet (truncated or corrupt?)")
