@@ -17,6 +17,7 @@ COMMAND_MODULES = [
     "afford.cli.collect",
     "afford.cli.dataset",
     "afford.cli.sim",
+    "afford.cli.perception",
 ]
 
 
