@@ -211,3 +211,16 @@ def test_foundationpose_adapter_with_estimator_double(scene, model):
     assert bad.initialize(frame, mask).lost
     with pytest.raises(ValueError, match="register"):
         FoundationPoseAdapter(object(), model)
+
+
+def test_icp_open3d_backend_agrees(scene, model):
+    pytest.importorskip("open3d", reason="optional extra afford[icp]")
+    X_WO = pose([0.0, 0.0, 0.05], [0, 0, 20])
+    scene.set_pose(X_WO)
+    out, mask = scene.render("front")
+    guess = pose([0.01, -0.008, 0.055], [2, -2, 26])
+    est = ICPPoseTracker(model, backend="open3d").initialize(
+        RGBDFrame(out.rgb, out.depth, 0.0, out.camera), mask, guess)
+    assert not est.lost, est.reason
+    assert np.linalg.norm(est.X_WO[:3, 3] - X_WO[:3, 3]) < 0.002
+    assert deg(est.X_WO[:3, :3], X_WO[:3, :3]) < 1.0

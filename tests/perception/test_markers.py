@@ -289,3 +289,15 @@ def test_layout_config_validation_and_roundtrip(tmp_path):
     with pytest.raises(ValueError, match="unknown field"):
         MarkerLayout.from_dict({"objects": {"c": {"markers": [{"id": 1, "length": 0.1, "xzy": [0, 0, 0]}],
                                                   "affordances": [{"name": "x"}]}}})
+
+
+def test_example_config_loads():
+    from pathlib import Path
+
+    import afford.perception
+
+    path = Path(afford.perception.__file__).parent / "configs" / "example.toml"
+    layout = MarkerLayout.load(path)
+    assert set(layout.affordances) == {"cup_center", "cup_handle", "saucer_center",
+                                       "teapot_handle", "teapot_spout"}
+    assert layout.settings.upright_prior and layout.markers[3].length == 0.04
