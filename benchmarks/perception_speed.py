@@ -99,15 +99,50 @@ def accuracy(n: int) -> list[dict]:
     return rows
 
 
+def teaworld(n_scenes: int, cameras: tuple[str, ...], image_size=(480, 640)) -> dict:
+    """Tracked affordances vs simulator truth in TeaWorld renders (static scenes)."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from afford.perception.sim_adapter import SimMarkerPerception
+    from afford.sim.world import TeaWorld
+
+    env = TeaWorld(image_size=image_size)
+    per_aff: dict[str, dict] = {}
+    for seed in tqdm(range(n_scenes), desc=f"TeaWorld {cameras}"):
+        obs = env.reset(seed=seed)
+        perception = SimMarkerPerception(env, cameras, min_side_px=6.0, upright_prior=True)
+        tracked = perception.update(obs.t)
+        for name, tp in tracked.items():
+            if name not in obs.affordances:
+                continue
+            row = per_aff.setdefault(name, {"seen": 0, "pos_mm": [], "rot_deg": []})
+            if tp.lost:
+                continue
+            X = obs.affordances[name]
+            row["seen"] += 1
+            row["pos_mm"].append(1e3 * float(np.linalg.norm(tp.X_WA[:3, 3] - X[:3, 3])))
+            row["rot_deg"].append(float(np.rad2deg(rotation_angle(tp.X_WA[:3, :3], X[:3, :3]))))
+    return {"cameras": list(cameras), "image_size": list(image_size), "scenes": n_scenes,
+            "affordances": {k: {"seen": v["seen"],
+                                "pos_mm_median": float(np.median(v["pos_mm"])) if v["pos_mm"] else None,
+                                "rot_deg_median": float(np.median(v["rot_deg"])) if v["rot_deg"] else None}
+                            for k, v in per_aff.items()}}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--teaworld", type=int, default=0, metavar="N",
+                    help="also measure tracked vs true affordances in N TeaWorld scenes")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     cv2.setNumThreads(1)
     res = {"machine": platform.processor() or platform.machine(), "opencv": cv2.__version__,
            "speed": [speed(args.frames, n) for n in (1, 4, 6)], "accuracy": accuracy(args.trials)}
+    if args.teaworld:
+        res["teaworld"] = [teaworld(args.teaworld, c) for c in (("front",), ("front", "side"))]
     print("\n| markers | ms / update (2 cams) | ms / image | Hz per camera |")
     print("|---|---|---|---|")
     for r in res["speed"]:
@@ -119,6 +154,15 @@ def main() -> None:
         print(f"| {r['distance_m']} | {r['side_px']:.0f} | {r['pos_err_mm_median']:.2f} / "
               f"{r['pos_err_mm_p95']:.2f} | {r['rot_err_deg_median']:.2f} / {r['rot_err_deg_p95']:.2f} "
               f"| {r['missed']}/{r['trials']} |")
+    for tw in res.get("teaworld", []):
+        print(f"\nTeaWorld, cameras {tw['cameras']}, {tw['image_size'][1]}x{tw['image_size'][0]}, "
+              f"{tw['scenes']} scenes")
+        print("| affordance | tracked in | pos err median (mm) | rot err median (deg) |")
+        print("|---|---|---|---|")
+        for k, v in tw["affordances"].items():
+            pe = "-" if v["pos_mm_median"] is None else f"{v['pos_mm_median']:.1f}"
+            re_ = "-" if v["rot_deg_median"] is None else f"{v['rot_deg_median']:.1f}"
+            print(f"| {k} | {v['seen']}/{tw['scenes']} | {pe} | {re_} |")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
