@@ -133,7 +133,7 @@ def panda_body(name: str = "panda") -> str:
               rgba="0.95 0.95 0.95 1" mass="0"/>
         <geom class="robot" type="cylinder" pos="0 0 0.003" size="0.04 0.004" mass="0"/>
         <site name="tcp" pos="0 0 {TCP_OFFSET}" size="0.004" rgba="1 0 0 1"/>
-        <camera name="wrist" pos="0.07 0 0.02" xyaxes="0 -1 0 0.6 0 0.8" fovy="75"/>
+        <camera name="wrist" pos="0.07 0 0.02" xyaxes="0 -1 0 -0.866 0 -0.5" fovy="75"/>
         <body name="finger_left" pos="0 0 0.0584">
           <inertial pos="0 0.01 0.027" mass="0.015" diaginertia="2e-5 2e-5 5e-6"/>
           <joint name="finger_left" class="finger" type="slide" axis="0 1 0"

@@ -16,7 +16,7 @@ TABLE_CENTER_X = 0.45
 GRASPABLE = ("cup", "teapot", "spoon")
 CAMERAS = {
     # name: (pos, lookat, fovy)
-    "front": ((1.25, 0.0, 0.75), (0.5, 0.0, 0.05), 50.0),
+    "front": ((1.0, 0.0, 0.6), (0.45, 0.0, 0.02), 55.0),
     "side": ((0.5, -0.95, 0.6), (0.5, 0.0, 0.05), 55.0),
 }
 
@@ -73,7 +73,7 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
   </option>
   <size memory="20M"/>
   <visual>
-    <global offwidth="640" offheight="480"/>
+    <global offwidth="1280" offheight="960"/>
     <quality shadowsize="0" offsamples="0"/>
     <headlight ambient="0.5 0.5 0.5" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
   </visual>
@@ -84,6 +84,7 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
     {"".join(tex_xml)}
   </asset>
   <default>
+    <site group="4" rgba="1 0 0 0.5"/>
     {panda.panda_defaults()}
     {ob.object_defaults()}
   </default>

@@ -29,6 +29,8 @@ MONITOR_EVERY = 5  # physics steps between contact/event checks (100 Hz)
 JOINT_LIMIT_MARGIN = np.radians(0.5)
 DROP_SPEED = 0.8  # m/s downward while not held: falling, not being placed
 TIP_ANGLE = np.radians(45)
+MAX_LIN_SPEED = 1.0  # m/s
+MAX_ANG_SPEED = 2.0  # rad/s
 SPOUT_AREA = np.pi * 0.006**2
 SPOUT_CD = 0.8
 EVENT_NAMES = ("joint_limit_violation", "dropped", "knocked_over", "table_collision")
@@ -276,6 +278,10 @@ class TeaWorld:
         p1, R1 = X[:3, 3].copy(), X[:3, :3].copy()
         r = rotation_error(R1, R0)  # R1 = exp(r) R0
         v_t, w_t = (p1 - p0) / CONTROL_DT, r / CONTROL_DT
+        # feed-forward capped near Franka's Cartesian limits: a jumpy target is pulled
+        # toward with bounded speed instead of being chased at any speed
+        v_t *= min(1.0, MAX_LIN_SPEED / max(np.linalg.norm(v_t), 1e-12))
+        w_t *= min(1.0, MAX_ANG_SPEED / max(np.linalg.norm(w_t), 1e-12))
         d.ctrl[7] = panda.FINGER_TRAVEL * (1.0 - g)
         flags = dict.fromkeys(EVENT_NAMES, False)
         # rest posture for the redundancy: shoulder turned toward the target
@@ -598,8 +604,10 @@ class TeaWorld:
         """ArUco markers (cv2.aruco DICT_4X4_50): per object the id, the black
         square's side (m), the marker's pose on the object (X_OM, object body frame)
         and marker-to-affordance transforms X_MA, plus ``cameras`` (see camera_info).
-        Marker frame: origin at the square's centre, z out of the surface, x/y along
-        the image's columns/rows as OpenCV's estimatePoseSingleMarkers reports it."""
+        Marker frame = OpenCV's: origin at the square's centre, x toward the marker's
+        right edge, y toward its top edge, z out of the surface (corners TL, TR, BR, BL
+        at (-s/2, s/2), (s/2, s/2), (s/2, -s/2), (-s/2, -s/2)). The teaspoon has no
+        marker (too small); track it through the sim truth or the perception models."""
         if not self.markers:
             raise ValueError("this world was built with markers=False")
         m, d = self.model, self.data
@@ -610,12 +618,8 @@ class TeaWorld:
         for o, (mid, side) in MARKERS.items():
             gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{o}_marker")
             X_WG = make_pose(d.geom_xmat[gid].reshape(3, 3), d.geom_xpos[gid])
-            # the textured face is the plate's +z face; OpenCV's marker frame has y
-            # down the image, which is the plate's -y
-            X_GM = make_pose(np.diag([1.0, -1.0, -1.0]) @ np.diag([1.0, 1.0, 1.0]), [0, 0, 0])
-            X_GM = make_pose(np.diag([1.0, -1.0, -1.0]), [0, 0, m.geom_size[gid][2]])
-            X_GM[:3, :3] = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])
-            X_GM[:3, :3] = np.diag([1.0, -1.0, 1.0]) @ np.diag([1.0, 1.0, 1.0])
+            # the texture's top-left corner sits at the plate's (-x, +y) corner of its +z
+            # face, so OpenCV's marker frame is the plate frame moved onto that face
             X_WM = X_WG @ make_pose(np.eye(3), [0, 0, m.geom_size[gid][2]])
             X_WO = self.body_pose(o)
             s = side if side is not None else 2 * m.geom_size[gid][0] * 6 / 8
@@ -624,5 +628,4 @@ class TeaWorld:
                 "X_OM": np.linalg.inv(X_WO) @ X_WM,
                 "X_MA": {a: np.linalg.inv(X_WM) @ self.site_pose(a) for a in aff_of[o]},
             }
-            del X_GM
         return out

@@ -1,0 +1,114 @@
+"""Scripted demonstrations succeed, judged by the simulator's state; staged failures
+are rejected by the success predicates."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from afford.sim import SUBTASKS, TASK_ORDER, TeaWorld, make_demonstrator
+from afford.sim.rollout import run_demo_episode
+
+
+@pytest.mark.parametrize("layout, seed", [("ind", 0), ("ind", 1), ("ood", 0), ("ood", 1)])
+def test_full_tea_service_demo_succeeds(layout, seed):
+    """All seven sub-tasks in sequence, each from where the previous one ended."""
+    env = TeaWorld(layout=layout)
+    r = run_demo_episode(env, TASK_ORDER, seed=seed)
+    assert r.outcomes == dict.fromkeys(TASK_ORDER, "success"), r.outcomes
+    assert r.measures["tea_in_cup_ml"] >= 100 and r.measures["tea_spilled_ml"] <= 10
+    assert r.measures["sugar_in_cup"] and r.measures["stir_revolutions"] >= 2
+    for name, n in r.ticks.items():
+        assert n <= SUBTASKS[name].max_steps
+
+
+@pytest.mark.parametrize("task, layout", [("T2", "ood"), ("T5", "ind"), ("T7", "ood")])
+def test_isolated_subtask_start_conditions(task, layout):
+    env = TeaWorld(layout=layout)
+    obs = env.reset(seed=3, tasks=(task,))
+    assert obs.t == 0.0
+    held = {"T2": "cup", "T5": "teapot", "T7": "spoon"}[task]
+    assert env.held == held
+    r = run_demo_episode(env, (task,), seed=3)
+    assert r.success, r.outcomes
+
+
+def _run(env, demo, obs, n, edit=None):
+    for _ in range(n):
+        seen = edit(obs) if edit else obs
+        X, g = demo.act(seen)
+        obs, info = env.step(X, g)
+        if demo.done:
+            break
+    return obs
+
+
+def test_dropped_cup_fails_t1_and_t2():
+    env = TeaWorld()
+    obs = env.reset(seed=2, tasks=("T1",))
+    obs = _run(env, make_demonstrator("T1", np.random.default_rng(2)), obs, 200)
+    assert env.subtask_success("T1")
+    X = obs.X_WE.copy()
+    X[2, 3] += 0.12
+    for _ in range(12):
+        obs, _ = env.step(X, 1.0)
+    for _ in range(15):  # let go high above the table
+        obs, _ = env.step(X, 0.0)
+    assert not env.subtask_success("T1")
+    assert env.outcome("T1") == "dropped"
+    assert not env.subtask_success("T2")
+
+
+def test_tea_poured_beside_the_cup_fails_t4():
+    env = TeaWorld()
+    obs = env.reset(seed=1, tasks=("T4",))
+
+    def beside(o):  # the operator mistakes where the cup is
+        o = copy.copy(o)
+        o.affordances = dict(o.affordances)
+        X = o.affordances["cup_center"].copy()
+        X[:3, 3] += [-0.12, 0.0, 0.0]
+        o.affordances["cup_center"] = X
+        return o
+
+    _run(env, make_demonstrator("T4", np.random.default_rng(1)), obs, 300, beside)
+    assert env.tea_spilled_ml > 50 and env.tea_in_cup_ml < 5
+    assert not env.subtask_success("T4")
+    assert env.outcome("T4") == "timeout"
+
+
+def test_spoon_left_in_the_bowl_fails_t7():
+    env = TeaWorld()
+    obs = env.reset(seed=4, tasks=("T7",))
+
+    def bowl_as_saucer(o):
+        o = copy.copy(o)
+        o.affordances = dict(o.affordances)
+        X = o.affordances["bowl_center"].copy()
+        X[2, 3] -= 0.03
+        o.affordances["saucer_center"] = X
+        return o
+
+    _run(env, make_demonstrator("T7", np.random.default_rng(4)), obs, 400, bowl_as_saucer)
+    for _ in range(5):
+        env.step(env.observe().X_WE, 0.0)
+    assert env.sugar_in_cup and env.stir_revolutions >= 2  # the rest was done
+    assert env.held is None
+    assert not env.subtask_success("T7")
+
+
+def test_grasp_needs_both_fingers_on_the_handle():
+    """Closing the gripper beside the handle does not attach the cup."""
+    env = TeaWorld()
+    obs = env.reset(seed=0)
+    from afford.sim.demos import topdown_grasp
+
+    X = topdown_grasp(obs.affordances["cup_handle"], obs.X_WE)
+    X[:3, 3] += X[:3, 1] * 0.06  # 6 cm to the side of the handle
+    X[2, 3] += 0.03
+    for _ in range(30):
+        obs, _ = env.step(X, 0.0)
+    for _ in range(10):
+        obs, _ = env.step(X, 1.0)
+    assert env.held is None and obs.gripper > 0.95
+    assert not env.subtask_success("T1")

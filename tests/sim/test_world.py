@@ -1,0 +1,150 @@
+"""Controller tracking, events, reproducibility, observations, cameras and markers."""
+
+import numpy as np
+import pytest
+
+from afford.sim import SUBTASKS, TeaWorld, make_demonstrator
+from afford.sim.world import CONTROL_DT
+
+
+@pytest.fixture(scope="module")
+def world():
+    return TeaWorld(layout="ind")
+
+
+def _hold(world, X, g=0.0, n=10):
+    info = None
+    for _ in range(n):
+        obs, info = world.step(X, g)
+    return obs, info
+
+
+def test_controller_tracks_a_moved_target(world):
+    obs = world.reset(seed=0)
+    X = obs.X_WE.copy()
+    X[:3, 3] += [0.05, -0.04, -0.06]
+    obs, _ = _hold(world, X, n=15)
+    assert np.linalg.norm(obs.X_WE[:3, 3] - X[:3, 3]) < 0.003
+    np.testing.assert_allclose(obs.X_WE[:3, :3], X[:3, :3], atol=0.02)
+    assert obs.t == pytest.approx(15 * CONTROL_DT)
+
+
+def test_observation_fields(world):
+    obs = world.reset(seed=0)
+    assert obs.X_WE.shape == (4, 4) and obs.q.shape == (7,)
+    assert 0.0 <= obs.gripper < 0.05  # starts open
+    for name in ("cup_handle", "cup_center", "saucer_center", "teapot_handle", "bowl_center",
+                 "spoon_handle", "teapot_place"):
+        assert obs.affordances[name].shape == (4, 4)
+    np.testing.assert_array_equal(obs.tools["ee"], obs.X_WE)
+    assert set(obs.tools) == {"ee", "teapot_spout", "spoon_scoop"}
+    obs, _ = _hold(world, obs.X_WE, g=1.0, n=8)
+    assert obs.gripper > 0.95  # closes fully on nothing
+
+
+def test_unreachable_target_is_a_joint_limit_violation(world):
+    obs = world.reset(seed=0)
+    X = obs.X_WE.copy()
+    X[:3, 3] = [1.4, 0.0, 0.3]  # beyond the arm's reach: the elbow straightens to its limit
+    for _ in range(40):
+        obs, info = world.step(X, 0.0)
+    assert world.outcome("T1") == "joint_limit"
+
+
+def test_pushing_into_the_table_is_a_table_collision(world):
+    obs = world.reset(seed=0)
+    X0, X = obs.X_WE.copy(), obs.X_WE.copy()
+    X[:3, 3] = [0.42, -0.16, -0.03]  # below the table top, clear of the objects
+    seen = False
+    for k in range(40):
+        Xk = X0.copy()
+        Xk[:3, 3] += min(1.0, (k + 1) / 20) * (X[:3, 3] - X0[:3, 3])
+        obs, info = world.step(Xk, 0.0)
+        seen |= info["events"]["table_collision"]
+    assert seen and world.outcome("T1") == "table_collision"
+
+
+def test_same_seed_reproduces_the_episode():
+    def run(seed):
+        w = TeaWorld(layout="ood")
+        obs = w.reset(seed=seed, tasks=("T1",))
+        demo = make_demonstrator("T1", rng=np.random.default_rng(seed))
+        traj = []
+        for _ in range(40):
+            X, g = demo.act(obs)
+            obs, _ = w.step(X, g)
+            traj.append(obs.X_WE.copy())
+        return np.array(traj), obs.affordances["cup_handle"]
+
+    a, ha = run(5)
+    b, hb = run(5)
+    c, hc = run(6)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ha, hb)
+    assert np.abs(a - c).max() > 1e-3 and np.abs(ha - hc).max() > 1e-3
+
+
+def test_layouts_are_seeded_and_differ():
+    ind, ood = TeaWorld(layout="ind"), TeaWorld(layout="ood")
+    p_ind = [ind.reset(seed=s).affordances["cup_handle"][:3, 3] for s in range(5)]
+    p_ood = [ood.reset(seed=s).affordances["cup_handle"][:3, 3] for s in range(5)]
+    assert len({tuple(np.round(p, 6)) for p in p_ind}) == 5
+    # the ood cup region is disjoint from the ind one in x
+    assert max(p[0] for p in p_ood) < min(p[0] for p in p_ind) + 0.05
+    assert np.abs(np.array(p_ind) - np.array(p_ood)).max() > 0.02
+
+
+def test_mobile_base_moves_the_arm_and_keeps_tracking():
+    w = TeaWorld(mobile_base=True)
+    obs = w.reset(seed=0)
+    X = obs.X_WE.copy()
+    w.move_base(0.05, 0.03, 0.1)
+    obs, _ = _hold(w, X, n=15)
+    np.testing.assert_allclose(obs.X_WB[:2, 3], [0.05, 0.03], atol=1e-4)
+    assert np.linalg.norm(obs.X_WE[:3, 3] - X[:3, 3]) < 0.005  # world target held
+    w.set_base_velocity(0.1, 0.0, 0.0)
+    obs, _ = _hold(w, X, n=5)
+    assert obs.X_WB[0, 3] > 0.09
+
+
+def test_spec_table():
+    assert list(SUBTASKS) == [f"T{i}" for i in range(1, 8)]
+    assert SUBTASKS["T1"].affordance == "cup_handle" and SUBTASKS["T4"].tool == "teapot_spout"
+
+
+def test_cameras_and_aruco_markers_are_detectable():
+    cv2 = pytest.importorskip("cv2")
+    w = TeaWorld(image_size=(480, 640))
+    w.reset(seed=0)
+    img = w.render("front", depth=True)
+    rgb, depth = img["front"], img["front_depth"]
+    assert rgb.shape == (480, 640, 3) and rgb.dtype == np.uint8
+    assert depth.shape == (480, 640) and 0.3 < np.median(depth) < 2.0
+    layout = w.marker_layout()
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
+                                  cv2.aruco.DetectorParameters())
+    corners, ids, _ = det.detectMarkers(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    assert ids is not None
+    cam = layout["cameras"]["front"]
+    X_CW = np.linalg.inv(cam["X_WC"])
+    found = 0
+    for c, i in zip(corners, ids.ravel(), strict=True):
+        name = next(o for o, v in layout["objects"].items() if v["id"] == i)
+        entry = layout["objects"][name]
+        s = entry["side_m"]
+        X_WM = w.body_pose(name) @ entry["X_OM"]
+        # the documented marker frame projects onto the detected corners
+        pts = [X_WM @ np.array([x, y, 0, 1.0]) for x, y in
+               ((-s / 2, s / 2), (s / 2, s / 2), (s / 2, -s / 2), (-s / 2, -s / 2))]
+        uv = []
+        for p in pts:
+            q = cam["K"] @ (X_CW @ p)[:3]
+            uv.append(q[:2] / q[2])
+        assert np.abs(np.array(uv) - c.reshape(4, 2)).max() < 3.0
+        # and the marker-to-affordance transform lands on the affordance frame
+        a, X_MA = next(iter(entry["X_MA"].items()))
+        np.testing.assert_allclose(X_WM @ X_MA, w.site_pose(a), atol=1e-9)
+        found += 1
+    assert found >= 3
+    wrist = w.render("wrist")["wrist"]
+    assert wrist.std() > 5  # the wrist camera sees the scene, not the sky
