@@ -130,17 +130,54 @@ def teaworld(n_scenes: int, cameras: tuple[str, ...], image_size=(480, 640)) -> 
                             for k, v in per_aff.items()}}
 
 
+def icp(frames: int) -> dict:
+    """ICP tracking of the test 'mug' (three boxes) in 320x240 MuJoCo renders."""
+    import os
+    import sys
+    from pathlib import Path
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "perception"))
+    from mj_scene import MugScene, mug_boxes_in_O, pose
+
+    from afford.perception.icp import ICPPoseTracker, ObjectModel, RGBDFrame
+
+    scene = MugScene()
+    tracker = ICPPoseTracker(ObjectModel.from_boxes(mug_boxes_in_O(), 4000))
+    X = pose([0, 0, 0.05], [0, 0, 20])
+    scene.set_pose(X)
+    out, mask = scene.render("front")
+    tracker.initialize(RGBDFrame(out.rgb, out.depth, 0.0, out.camera), mask, X)
+    times, pe, re = [], [], []
+    for k in tqdm(range(1, frames + 1), desc="ICP tracking"):
+        X = pose([0.004 * k, 0.002 * k, 0.05], [0, 0, 20 - 1.5 * k])  # 4.5 mm, 1.5 deg a frame
+        scene.set_pose(X)
+        out, mask = scene.render("front")
+        t0 = time.perf_counter()
+        est = tracker.track(RGBDFrame(out.rgb, out.depth, 0.05 * k, out.camera), mask)
+        times.append(time.perf_counter() - t0)
+        pe.append(1e3 * np.linalg.norm(est.X_WO[:3, 3] - X[:3, 3]))
+        re.append(np.rad2deg(rotation_angle(est.X_WO[:3, :3], X[:3, :3])))
+    return {"frames": frames, "ms_per_frame": 1e3 * float(np.median(times)),
+            "pos_err_mm_median": float(np.median(pe)), "pos_err_mm_max": float(np.max(pe)),
+            "rot_err_deg_median": float(np.median(re)), "rot_err_deg_max": float(np.max(re)),
+            "lost_frames": 0 if not est.lost else 1}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--trials", type=int, default=40)
     ap.add_argument("--teaworld", type=int, default=0, metavar="N",
                     help="also measure tracked vs true affordances in N TeaWorld scenes")
+    ap.add_argument("--icp", type=int, default=0, metavar="N", help="also time N ICP frames")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     cv2.setNumThreads(1)
     res = {"machine": platform.processor() or platform.machine(), "opencv": cv2.__version__,
            "speed": [speed(args.frames, n) for n in (1, 4, 6)], "accuracy": accuracy(args.trials)}
+    if args.icp:
+        res["icp"] = icp(args.icp)
     if args.teaworld:
         res["teaworld"] = [teaworld(args.teaworld, c) for c in (("front",), ("front", "side"))]
     print("\n| markers | ms / update (2 cams) | ms / image | Hz per camera |")
@@ -154,6 +191,11 @@ def main() -> None:
         print(f"| {r['distance_m']} | {r['side_px']:.0f} | {r['pos_err_mm_median']:.2f} / "
               f"{r['pos_err_mm_p95']:.2f} | {r['rot_err_deg_median']:.2f} / {r['rot_err_deg_p95']:.2f} "
               f"| {r['missed']}/{r['trials']} |")
+    if "icp" in res:
+        r = res["icp"]
+        print(f"\nICP (320x240 depth, stride 2): {r['ms_per_frame']:.1f} ms/frame; error median/max "
+              f"{r['pos_err_mm_median']:.2f}/{r['pos_err_mm_max']:.2f} mm, "
+              f"{r['rot_err_deg_median']:.2f}/{r['rot_err_deg_max']:.2f} deg over {r['frames']} frames")
     for tw in res.get("teaworld", []):
         print(f"\nTeaWorld, cameras {tw['cameras']}, {tw['image_size'][1]}x{tw['image_size'][0]}, "
               f"{tw['scenes']} scenes")
