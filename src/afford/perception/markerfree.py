@@ -102,7 +102,8 @@ class GroundingDinoDetector:
             out, inputs["input_ids"], threshold=self.box_threshold,
             text_threshold=self.text_threshold, target_sizes=[img.shape[:2]],
         )[0]
-        labels = res.get("text_labels", res.get("labels"))
+        # "text_labels" holds the phrases in recent transformers ("labels" in older ones).
+        labels = res["text_labels"] if "text_labels" in res else res["labels"]
         dets = [
             Detection(np.asarray(b, dtype=np.float64), float(s), str(lab))
             for b, s, lab in zip(res["boxes"].cpu().numpy(), res["scores"].cpu().numpy(),
