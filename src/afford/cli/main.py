@@ -14,10 +14,14 @@ from afford import __version__
 
 # One line per sub-command module, in the order they appear in --help.
 COMMAND_MODULES = [
+    "afford.cli.demo",
     "afford.cli.collect",
     "afford.cli.dataset",
     "afford.cli.sim",
     "afford.cli.perception",
+    "afford.cli.train",
+    "afford.cli.run",
+    "afford.cli.bench",
 ]
 
 

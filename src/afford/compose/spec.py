@@ -176,10 +176,10 @@ def load_spec(path, runs_dir=None, check_checkpoints: bool = True) -> TaskSpec:
         raise ValueError(f"{path}: not valid TOML: {exc}") from exc
     spec = spec_from_dict(data, source=path, runs_dir=Path(runs_dir) if runs_dir else None)
     if check_checkpoints:
-        from afford.policy import read_checkpoint_config
+        from afford.policy.checkpoint import read_config, resolve_checkpoint
 
         for step in spec.subtasks:
-            config = read_checkpoint_config(step.policy)
+            config = read_config(resolve_checkpoint(step.policy))
             rep = config.get("representation")
             if rep != spec.representation:
                 raise ValueError(

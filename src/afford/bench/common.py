@@ -1,0 +1,112 @@
+"""What the experiment benches share: arguments, summaries and plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from afford.bench.stats import format_rate, wilson_interval
+
+TASK_GROUPS = {
+    # name: (label, sub-tasks)
+    "T1": ("(T1) rotate and grasp cup", ("T1",)),
+    "T2": ("(T2) place cup on saucer", ("T2",)),
+    "T3": ("(T3) rotate and grasp teapot", ("T3",)),
+    "T4": ("(T4) pour tea into cup", ("T4",)),
+    "T5": ("(T5) place teapot on table", ("T5",)),
+    "T6": ("(T6) pick up teaspoon with sugar", ("T6",)),
+    "T7": ("(T7) stir spoon in cup", ("T7",)),
+    "cup_rearrangement": ("(T1+T2) cup rearrangement", ("T1", "T2")),
+    "utilise_teapot": ("(T3+T4+T5) utilise teapot", ("T3", "T4", "T5")),
+    "add_sugar": ("(T6+T7) add sugar", ("T6", "T7")),
+    "serve_tea": ("(T1..T7) serve tea", ("T1", "T2", "T3", "T4", "T5", "T6", "T7")),
+}
+REPR_LABELS = {
+    "oriented": "Oriented affordance (ours)",
+    "oriented_gravity": "Oriented, gravity-aligned",
+    "affordance": "Non-oriented affordance",
+    "end_effector": "End effector",
+    "global": "Global",
+}
+# Tiny networks and training for the test suite's miniature benches.
+TINY_OVERRIDES = (("down_dims", (16, 32)), ("step_embed_dim", 16), ("n_groups", 4), ("checkpoint_every", 1))
+
+
+def add_common_arguments(p, episodes: int = 20) -> None:
+    p.add_argument("--episodes", type=int, default=episodes, help=f"evaluation episodes per cell (default {episodes})")
+    p.add_argument("--cache", default=".cache/afford-bench",
+                   help="recordings, policies and finished cells; rerunning resumes (default .cache/afford-bench)")
+    p.add_argument("--out", default="results", help="folder for <name>.md/.csv/.png (default results)")
+    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
+    p.add_argument("--epochs", type=int, default=None, help="override the training preset's epochs")
+    p.add_argument("--preset", default="cpu", help="policy preset (default cpu)")
+    p.add_argument("--tiny", action="store_true",
+                   help="tiny networks and 2 training epochs: checks the machinery, not the method")
+
+
+def cell_options(args) -> dict:
+    if args.tiny:
+        return {"preset": args.preset, "epochs": args.epochs or 2, "overrides": TINY_OVERRIDES}
+    return {"preset": args.preset, "epochs": args.epochs}
+
+
+def split_list(value: str, known=None, what="value") -> list[str]:
+    items = [v.strip() for v in value.split(",") if v.strip()]
+    if not items:
+        raise ValueError(f"empty {what} list")
+    if known is not None:
+        bad = [v for v in items if v not in known]
+        if bad:
+            raise ValueError(f"unknown {what} {bad}; choose from {sorted(known)}")
+    return items
+
+
+def rate(record: dict) -> str:
+    return format_rate(record["successes"], record["episodes"])
+
+
+def rate_interval(record: dict) -> tuple[float, float, float]:
+    k, n = record["successes"], record["episodes"]
+    lo, hi = wilson_interval(k, n)
+    return k / n, lo, hi
+
+
+def bar_plot(groups: list[str], series: dict[str, list[dict]], path: Path, title: str,
+             ylabel: str = "success rate") -> Path:
+    """Grouped bars with Wilson 95% error bars: ``series[label][i]`` is the record for ``groups[i]``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.1 * len(groups) * max(1, len(series)) / 2 + 2), 3.4))
+    width = 0.8 / max(1, len(series))
+    x = np.arange(len(groups))
+    for i, (label, records) in enumerate(series.items()):
+        vals = [rate_interval(r) if r else (np.nan, np.nan, np.nan) for r in records]
+        mean = np.array([v[0] for v in vals])
+        err = np.array([[v[0] - v[1] for v in vals], [v[2] - v[0] for v in vals]])
+        ax.bar(x + (i - (len(series) - 1) / 2) * width, mean, width, yerr=err, capsize=2, label=label)
+    ax.set_xticks(x, groups, rotation=20, ha="right", fontsize=8)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def failure_counts(record: dict) -> dict[str, int]:
+    """Failure classes of a cell: the sim outcome of the sub-task that failed."""
+    counts: dict[str, int] = {}
+    for o in record["outcomes"]:
+        if o["success"]:
+            continue
+        failed = [v for v in o["outcomes"].values() if v != "success"]
+        why = failed[-1] if failed else o["stop_reason"]
+        counts[why] = counts.get(why, 0) + 1
+    return counts

@@ -1,0 +1,91 @@
+"""``afford bench disturbance``: the cup is moved and turned back mid-task.
+
+Part-way through T1 (rotate and grasp the cup) the cup is pushed a few
+centimetres and turned back by a sizeable yaw, as the human does in the paper's
+disturbance figure. Predicted self-progress should drop and recover as the
+robot redoes the task. Reports success with and without the disturbance on the
+same seeds, how often progress dropped, and plots progress over time.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "disturbance"
+HELP = "move and turn the cup back during T1: progress should drop and recover"
+DISTURB_AT_S = 3.0  # seconds into the episode
+SHIFT_M = (0.03, -0.03)
+TURN_RAD = np.radians(50.0)
+
+
+def make_disturbance(at_s: float = DISTURB_AT_S, shift=SHIFT_M, turn: float = TURN_RAD):
+    """An ``on_tick(env, obs)`` hook that moves the cup once, unless it is already held."""
+    state = {"done": False}
+
+    def on_tick(env, obs):
+        if state["done"] or obs.t < at_s:
+            return
+        state["done"] = True
+        if obs.gripper > 0.5:  # already grasped: a human would not yank it out of the hand
+            return
+        X = env.body_pose("cup")
+        yaw = float(np.arctan2(X[1, 0], X[0, 0]))
+        env.place_object("cup", X[0, 3] + shift[0], X[1, 3] + shift[1], yaw + turn)
+
+    return on_tick
+
+
+def add_arguments(p) -> None:
+    from afford.bench.common import add_common_arguments
+
+    p.add_argument("--repr", default="oriented", help="representation (default oriented)")
+    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
+    add_common_arguments(p)
+
+
+def progress_dropped(trace, at_s: float, window: float = 2.0, drop: float = 0.1) -> bool:
+    """Did T1's predicted progress fall by ``drop`` within ``window`` s after the disturbance?"""
+    before = [p for t, s, p in trace if s == "T1" and at_s - 1.0 <= t < at_s]
+    after = [p for t, s, p in trace if s == "T1" and at_s <= t < at_s + window]
+    return bool(before and after and min(after) < np.mean(before) - drop)
+
+
+def run(args) -> int:
+    from afford.bench.common import TASK_GROUPS, cell_options, rate
+    from afford.bench.experiments import Cell, run_cells
+    from afford.bench.results import ResultTable
+    from afford.bench.stats import format_rate
+    from afford.compose.report import plot_progress
+    from afford.compose.runner import RunResult, StepLog
+
+    t0 = time.time()
+    tasks = TASK_GROUPS["cup_rearrangement"][1]
+    opts = cell_options(args)
+    plain = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("keep_steps",), **opts)
+    disturbed = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("disturbance", "keep_steps"), **opts)
+    rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers)
+    dropped = [progress_dropped(tr, DISTURB_AT_S) for tr in rec_dist.get("progress", [])]
+    t1_ok = sum(o["outcomes"].get("T1") == "success" for o in rec_dist["outcomes"])
+    table = ResultTable(NAME, "Disturbance during T1 (cup moved 4 cm and turned back 50 degrees at t = 3 s)",
+                        ["Condition", "Cup rearrangement", "T1 grasp", "Progress dropped"])
+    t1_plain = sum(o["outcomes"].get("T1") == "success" for o in rec_plain["outcomes"])
+    table.rows.append(["undisturbed", rate(rec_plain), format_rate(t1_plain, rec_plain["episodes"]), "-"])
+    table.rows.append(["disturbed", rate(rec_dist), format_rate(t1_ok, rec_dist["episodes"]),
+                       format_rate(sum(dropped), max(1, len(dropped)))])
+    table.notes.append("Paper (real robot): progress 'immediately decreases as the task is partially reset and "
+                       "gradually increases as the robot proceeds'; no success rate is reported.")
+    out = Path(args.out)
+    runs = []
+    for trace in rec_dist.get("progress", []):
+        r = RunResult(spec="cup_rearrangement")
+        r.steps = [StepLog(t, s, p, 0.0, [0, 0, 0], [0, 0, 0], "ok") for t, s, p in trace if s == "T1"]
+        runs.append(r)
+    if runs:
+        png = plot_progress(runs, out / "disturbance.png", title="T1 progress with a disturbance",
+                            markers=[DISTURB_AT_S])
+        table.plots.append(png.name)
+    print(table.write(out, time.time() - t0).read_text())
+    return 0

@@ -1,0 +1,172 @@
+"""Evaluation cells and their parallel, resumable execution.
+
+A :class:`Cell` is one entry of a results table: a (composite) task evaluated
+with one representation, trained on ``demos`` demonstrations, on one layout.
+:func:`run_cells` runs many in three phases -- record every needed dataset,
+train every needed policy, evaluate every cell -- each a parallel map over the
+unique jobs (so two cells never train the same policy at once). Each finished
+cell is written to ``<cache>/cells/<key>.json``; an interrupted bench skips
+them when rerun, and trained policies and recordings are reused as well.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from afford.bench.pipeline import EVAL_SEED0, PolicyRecipe
+
+
+@dataclass(frozen=True)
+class Cell:
+    tasks: tuple[str, ...]
+    representation: str
+    demos: int = 10
+    layout: str = "ind"
+    episodes: int = 20
+    cup: int = 0  # object variants seen at evaluation
+    teapot: int = 0
+    train_cup: int = 0  # object variants of the demonstrations
+    train_teapot: int = 0
+    mobile_base: bool = False
+    preset: str = "cpu"
+    epochs: int | None = None
+    overrides: tuple = ()
+    seed0: int = EVAL_SEED0
+    tags: tuple = field(default=(), compare=True)  # free-form labels, e.g. ("disturbance",)
+
+    @property
+    def key(self) -> str:
+        parts = ["+".join(self.tasks), self.representation, f"{self.demos}d", self.layout,
+                 f"{self.episodes}ep", f"c{self.cup}p{self.teapot}", f"tc{self.train_cup}p{self.train_teapot}",
+                 self.preset]
+        if self.mobile_base:
+            parts.append("base")
+        if self.epochs:
+            parts.append(f"e{self.epochs}")
+        parts += [f"{k}{v}" for k, v in self.overrides] + list(self.tags)
+        return "-".join(str(p).replace(" ", "").replace("(", "").replace(")", "").replace(",", "x")
+                        for p in parts)
+
+    def recipes(self) -> dict[str, PolicyRecipe]:
+        tag = "" if (self.train_cup, self.train_teapot) == (0, 0) else f"c{self.train_cup}p{self.train_teapot}"
+        return {t: PolicyRecipe(t, self.representation, self.demos, self.preset, self.epochs,
+                                overrides=self.overrides, data_tag=tag) for t in self.tasks}
+
+    def datasets(self) -> dict[str, tuple]:
+        """Sub-task -> (tasks, cup, teapot): the recording its policy learns from."""
+        return {t: ((t,), self.train_cup, self.train_teapot) for t in self.tasks}
+
+
+def _demos_job(args):
+    cache, (tasks, cup, teapot), demos = args
+    from afford.bench.pipeline import ensure_demos, limit_threads
+
+    limit_threads(1)
+    return str(ensure_demos(cache, tasks, demos, cup=cup, teapot=teapot, progress=False))
+
+
+def _train_job(args):
+    cache, data_dir, recipe = args
+    from afford.bench.pipeline import ensure_policy, limit_threads
+
+    limit_threads(1)
+    return str(ensure_policy(cache, data_dir, recipe, progress=False))
+
+
+def _eval_job(args):
+    cache, cell, policy_dirs = args
+    from afford.bench.pipeline import evaluate, limit_threads, make_spec
+
+    limit_threads(1)
+    t0 = time.time()
+    spec = make_spec(cell.tasks, {t: Path(p) for t, p in policy_dirs.items()}, cell.representation)
+    hooks = tick_hooks(cell)
+    outcomes, results = evaluate(spec, cell.layout, cell.episodes, seed0=cell.seed0, cup=cell.cup,
+                                 teapot=cell.teapot, mobile_base=cell.mobile_base, progress=False,
+                                 keep_results="keep_steps" in cell.tags, **hooks)
+    record = {
+        "cell": asdict(cell),
+        "key": cell.key,
+        "episodes": len(outcomes),
+        "successes": sum(o.success for o in outcomes),
+        "outcomes": [asdict(o) for o in outcomes],
+        "wall_s": time.time() - t0,
+    }
+    if results:
+        record["progress"] = [[(s.t, s.subtask, s.progress) for s in r.steps] for r in results]
+    path = Path(cache) / "cells" / f"{cell.key}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(record))
+    os.replace(tmp, path)  # a cell is either complete on disk or absent
+    return record
+
+
+def tick_hooks(cell: Cell) -> dict:
+    """Per-tick world manipulations named by a cell's tags."""
+    if "disturbance" in cell.tags:  # move the cup back part-way through T1
+        from afford.bench.disturbance import make_disturbance
+
+        return {"on_tick": make_disturbance()}
+    if "base_motion" in cell.tags:  # drive the mobile base during execution
+        from afford.bench.moving_base import make_base_motion
+
+        return {"on_tick": make_base_motion()}
+    return {}
+
+
+def _map(fn, jobs, workers: int, desc: str, progress: bool):
+    from tqdm import tqdm
+
+    if not jobs:
+        return []
+    bar = tqdm(total=len(jobs), desc=desc, unit="job", disable=not progress)
+    out = []
+    if workers <= 1:
+        for j in jobs:
+            out.append(fn(j))
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for r in pool.map(fn, jobs):
+                out.append(r)
+                bar.update(1)
+    bar.close()
+    return out
+
+
+def load_cell(cache, cell: Cell) -> dict | None:
+    path = Path(cache) / "cells" / f"{cell.key}.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    return None
+
+
+def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bool = True) -> list[dict]:
+    """Results of ``cells`` in order, computing only those not cached yet."""
+    cache = str(cache)
+    workers = workers or max(1, (os.cpu_count() or 1))
+    todo = [c for c in cells if load_cell(cache, c) is None]
+    # One recording per (tasks, objects), as long as the largest demo count asks for;
+    # each policy then trains on the first ``demos`` episodes of it.
+    need: dict[tuple, int] = {}
+    for c in todo:
+        for d in c.datasets().values():
+            need[d] = max(need.get(d, 0), c.demos)
+    datasets = sorted(need)
+    data_dirs = dict(zip(datasets, _map(_demos_job, [(cache, d, need[d]) for d in datasets], workers,
+                                        "record", progress), strict=True))
+    recipes = {}
+    for c in todo:
+        for t, r in c.recipes().items():
+            recipes[r] = data_dirs[c.datasets()[t]]
+    jobs = [(cache, d, r) for r, d in recipes.items()]
+    policy_dirs = dict(zip(recipes, _map(_train_job, jobs, workers, "train", progress), strict=True))
+    eval_jobs = [(cache, c, {t: policy_dirs[r] for t, r in c.recipes().items()}) for c in todo]
+    _map(_eval_job, eval_jobs, workers, "evaluate", progress)
+    return [load_cell(cache, c) for c in cells]

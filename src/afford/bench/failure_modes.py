@@ -1,0 +1,88 @@
+"""``afford bench failure-modes``: why policies fail, oriented vs non-oriented frame.
+
+Cup rearrangement, 10 demos; each failed episode is classed by the outcome of
+the sub-task that failed: joint-limit violation, out-of-distribution
+stagnation (the policy never reached its progress threshold before the time
+limit) or tracking error (only with perception in the loop), plus whatever else
+the simulator reports (dropped, knocked over, table collision). Paper table
+"Ablation Study" (top) beside ours.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+NAME = "failure-modes"
+HELP = "failure classes of oriented vs non-oriented frames on cup rearrangement"
+PAPER = {"oriented": ("82%", "0.0%", "100%", "0.0%"), "affordance": ("46%", "36.4%", "63.6%", "0.0%")}
+CLASSES = {"joint_limit": "joint limit", "timeout": "out of distribution", "time_limit": "out of distribution",
+           "tracking": "tracking error"}
+
+
+def add_arguments(p) -> None:
+    from afford.bench.common import add_common_arguments
+
+    p.add_argument("--reprs", default="oriented,affordance", help="representations (default oriented,affordance)")
+    p.add_argument("--layouts", default="ind,ood", help="layouts pooled together (default ind,ood)")
+    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
+    add_common_arguments(p)
+
+
+def classify(reason: str) -> str:
+    for key, label in CLASSES.items():
+        if key in reason:
+            return label
+    return reason
+
+
+def run(args) -> int:
+    import sys
+
+    from afford.bench.common import (
+        REPR_LABELS,
+        TASK_GROUPS,
+        cell_options,
+        failure_counts,
+        split_list,
+    )
+    from afford.bench.experiments import Cell, run_cells
+    from afford.bench.results import ResultTable
+    from afford.bench.stats import format_rate
+    from afford.frames import ALL_REPRESENTATIONS
+
+    t0 = time.time()
+    try:
+        reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
+        layouts = split_list(args.layouts, ("ind", "ood"), "layout")
+    except ValueError as exc:
+        print(f"afford bench {NAME}: {exc}", file=sys.stderr)
+        return 2
+    tasks = TASK_GROUPS["cup_rearrangement"][1]
+    opts = cell_options(args)
+    cells = [Cell(tasks, r, args.demos, lay, args.episodes, **opts) for r in reprs for lay in layouts]
+    records = run_cells(args.cache, cells, args.workers)
+    labels = ["joint limit", "out of distribution", "tracking error"]
+    table = ResultTable(NAME.replace("-", "_"), "Failure modes on cup rearrangement (share of failures)",
+                        ["Frame", "Success", *[f"{lab}" for lab in labels], "other failures",
+                         "Paper success", *[f"Paper {lab}" for lab in labels]])
+    for r in reprs:
+        recs = [rec for rec, c in zip(records, cells, strict=True) if c.representation == r]
+        wins = sum(rec["successes"] for rec in recs)
+        n = sum(rec["episodes"] for rec in recs)
+        classes: dict[str, int] = {}
+        for rec in recs:
+            for why, k in failure_counts(rec).items():
+                classes[classify(why)] = classes.get(classify(why), 0) + k
+        fails = max(1, n - wins)
+        other = {k: v for k, v in classes.items() if k not in labels}
+        paper = PAPER.get(r, ("-",) * 4)
+        table.rows.append([REPR_LABELS[r], format_rate(wins, n),
+                           *[f"{100 * classes.get(lab, 0) / fails:.1f}%" for lab in labels],
+                           ", ".join(f"{k}: {v}" for k, v in other.items()) or "-", *paper])
+    table.notes.append(
+        f"Pooled over layouts {', '.join(layouts)} ({args.episodes} episodes each). Shares are of the failed "
+        "episodes. Ground-truth affordance poses, so no tracking errors can occur here."
+    )
+    print(table.write(Path(args.out), time.time() - t0).read_text())
+    return 0

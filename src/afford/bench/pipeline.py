@@ -1,0 +1,197 @@
+"""Record -> train -> evaluate, cached on disk so interrupted experiments resume.
+
+Every artefact lives under one cache folder and is named by what made it:
+
+* ``demos/<tasks>-<layout>-s<seed>``: a scripted recording (``afford.data.record``
+  resumes it episode by episode);
+* ``policies/<task>-<repr>-<n>demos-<preset>[-e<epochs>]-s<seed>``: a trained
+  sub-policy (``train_policy(..., resume=True)`` continues a killed run);
+* finished evaluation cells are cached by the caller (``afford.bench.experiments``).
+
+Evaluation episodes use seeds from ``EVAL_SEED0`` on, disjoint from the
+demonstration seeds, and the same seeds for every representation.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+EVAL_SEED0 = 100_000
+DEMO_SEED0 = 0
+
+
+def _tag(tasks: Sequence[str]) -> str:
+    return "+".join(tasks)
+
+
+def limit_threads(n: int = 1) -> None:
+    """One BLAS/torch thread per worker process: cells run in parallel across cores."""
+    import torch
+
+    os.environ.setdefault("OMP_NUM_THREADS", str(n))
+    torch.set_num_threads(n)
+
+
+def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", seed: int = DEMO_SEED0,
+                 cup: int = 0, teapot: int = 0, progress: bool = True) -> Path:
+    """A dataset of ``demos`` successful scripted episodes of ``tasks`` (recorded once)."""
+    from afford.data.record import record_demonstrations
+    from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator
+
+    objects = "" if (cup, teapot) == (0, 0) else f"-c{cup}p{teapot}"
+    out = Path(cache) / "demos" / f"{_tag(tasks)}-{layout}{objects}-s{seed}"
+    env = TeaWorld(layout=layout, cup=cup, teapot=teapot)
+    record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos,
+                          fps=1.0 / CONTROL_DT, seed=seed, layout=layout, progress=progress)
+    return out
+
+
+@dataclass(frozen=True)
+class PolicyRecipe:
+    task: str
+    representation: str
+    demos: int
+    preset: str = "cpu"
+    epochs: int | None = None
+    seed: int = 0
+    noise_copies: int = 0
+    overrides: tuple = ()  # extra TrainConfig fields as (name, value) pairs, e.g. tiny test networks
+    data_tag: str = ""  # names the recording when it is not the default one (object variants)
+
+    @property
+    def name(self) -> str:
+        epochs = f"-e{self.epochs}" if self.epochs else ""
+        noise = f"-n{self.noise_copies}" if self.noise_copies else ""
+        extra = "".join(f"-{k}{_short(v)}" for k, v in self.overrides)
+        data = f"-{self.data_tag}" if self.data_tag else ""
+        return (f"{self.task}-{self.representation}-{self.demos}demos{data}-{self.preset}{epochs}{noise}"
+                f"{extra}-s{self.seed}")
+
+
+def _short(value) -> str:
+    if isinstance(value, (tuple, list)):
+        return "x".join(str(v) for v in value)
+    return str(value)
+
+
+def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True) -> Path:
+    """Train (or finish training) the sub-policy of ``recipe`` on ``data_dir``; returns its folder."""
+    from dataclasses import replace
+
+    from afford.data import load_training_windows
+    from afford.policy import get_preset, train_policy
+    from afford.policy.checkpoint import CheckpointError, read_config, resolve_checkpoint
+
+    out = Path(cache) / "policies" / recipe.name
+    config = get_preset(recipe.preset)
+    if recipe.epochs:
+        config = replace(config, epochs=int(recipe.epochs))
+    if recipe.overrides:
+        config = replace(config, **dict(recipe.overrides))
+    try:
+        if read_config(resolve_checkpoint(out)).get("complete"):
+            return out
+    except CheckpointError:
+        pass
+    # A recording may hold more episodes than this recipe asks for (sample-efficiency sweeps
+    # extend one recording): train on its first ``demos`` episodes.
+    windows = load_training_windows(data_dir, representation=recipe.representation, task=recipe.task,
+                                    noise_copies=recipe.noise_copies, seed=recipe.seed,
+                                    episodes=recipe.demos)
+    train_policy(windows.obs, windows.actions, config, out, representation=recipe.representation,
+                 data_hash=windows.data_hash, task=recipe.task, seed=recipe.seed,
+                 resume=(out / "checkpoint").exists() or (out / "checkpoint.old").exists(),
+                 progress=progress, cpu=True,
+                 extra={"affordance": windows.affordance, "tool": windows.tool, "demos": recipe.demos})
+    return out
+
+
+def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation: str,
+              thresholds: dict[str, float] | None = None, name: str | None = None):
+    """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names."""
+    from afford.compose import spec_from_dict
+    from afford.sim import CONTROL_DT, SUBTASKS
+
+    subtasks = []
+    for t in tasks:
+        s = SUBTASKS[t]
+        subtasks.append({
+            "name": t, "policy": str(policy_dirs[t]), "affordance": s.affordance, "tool": s.tool,
+            "threshold": (thresholds or {}).get(t, s.progress_threshold),
+            "time_limit": s.max_steps * CONTROL_DT,
+        })
+    return spec_from_dict({"name": name or _tag(tasks), "representation": representation,
+                           "subtask": subtasks})
+
+
+class SeededPolicy:
+    """A policy whose sampling noise is seeded per episode, so evaluations repeat exactly."""
+
+    def __init__(self, policy, seed: int):
+        import torch
+
+        self.policy = policy
+        self.representation = policy.representation
+        self.state_dim = policy.state_dim
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    def act(self, obs_history):
+        return self.policy.act(obs_history, generator=self.generator)
+
+
+@dataclass
+class EpisodeOutcome:
+    seed: int
+    success: bool
+    stop_reason: str
+    outcomes: dict  # sub-task -> sim outcome class
+    switch_times: dict  # sub-task -> seconds from start when it switched
+    events: dict  # sim event counts (joint limits, collisions, ...)
+    refusals: int
+
+
+def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int = 0, teapot: int = 0,
+             video: Path | None = None, keep_results: bool = False, progress: bool = True,
+             mobile_base: bool = False, on_tick=None, tracker=None):
+    """Run ``spec`` on ``episodes`` seeded layouts; returns ``(outcomes, run_results)``.
+
+    ``run_results`` (the full per-step logs) are kept only with ``keep_results``;
+    ``video`` records the first episode from the front camera.
+    """
+    from tqdm import tqdm
+
+    from afford.compose import TaskRunner
+    from afford.policy import Policy
+    from afford.robots import SimRobot
+    from afford.sim import TeaWorld
+
+    loaded = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
+              for s in spec.subtasks}
+    env = TeaWorld(layout=layout, cup=cup, teapot=teapot, mobile_base=mobile_base)
+    outcomes, results = [], []
+    bar = tqdm(range(episodes), desc=f"eval {spec.name} {layout}", unit="ep", disable=not progress,
+               leave=False)
+    for i in bar:
+        seed = seed0 + i
+        obs = env.reset(seed=seed, tasks=spec.subtask_names)
+        robot = SimRobot(env, obs, tracker=tracker, video_camera="front" if (video and i == 0) else None,
+                         on_tick=on_tick)
+        policies = {name: SeededPolicy(pol, seed) for name, pol in loaded.items()}
+        runner = TaskRunner(spec, policies, evaluate=robot.evaluate)
+        result = runner.run(robot)
+        if video and i == 0:
+            robot.save_video(video)
+        outcome_classes = {s.name: ("success" if s.success else env.outcome(s.name)) for s in result.subtasks}
+        outcomes.append(EpisodeOutcome(
+            seed=seed, success=bool(result.success), stop_reason=result.stop_reason,
+            outcomes=outcome_classes,
+            switch_times={s.name: round(s.end_time, 2) for s in result.subtasks if s.switched},
+            events=dict(robot.events), refusals=sum(e["event"] == "refused" for e in result.events),
+        ))
+        if keep_results:
+            results.append(result)
+        bar.set_postfix(success=f"{sum(o.success for o in outcomes)}/{len(outcomes)}")
+    return outcomes, results

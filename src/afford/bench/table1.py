@@ -1,0 +1,100 @@
+"""``afford bench table1``: the paper's Table 1 in simulation.
+
+The seven base tasks, the three composites and full serve-tea, for each
+representation, 10 demonstrations per sub-task, ind and ood layouts, the same
+evaluation seeds for every representation. Composites reuse the base tasks'
+sub-policies, switched by self-progress.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+NAME = "table1"
+HELP = "Table 1: base tasks, composites and serve-tea for each representation (ind and ood)"
+
+# Paper Table 1 (real robot, 10 demos): (IND, OOD) success in percent.
+PAPER = {
+    "oriented": {"T1": (81.8, 81.8), "T2": (100, 100), "T3": (90.9, 81.8), "T4": (100, 81.8),
+                 "T5": (90.9, 72.7), "T6": (81.8, 81.8), "T7": (90.9, 81.8),
+                 "cup_rearrangement": (81.8, 81.8), "utilise_teapot": (81.8, 63.6),
+                 "add_sugar": (72.2, 72.2), "serve_tea": (81.8, 63.6)},
+    "end_effector": {"T1": (45.5, 45.5), "T2": (100, 100), "T3": (27.3, 27.3), "T4": (45.5, 27.3),
+                     "T5": (54.5, 54.5), "T6": (45.5, 27.3), "T7": (18.2, 9.1),
+                     "cup_rearrangement": (45.5, 0.0), "utilise_teapot": (18.2, 9.1),
+                     "add_sugar": (9.1, 9.1), "serve_tea": (9.1, 9.1)},
+    "global": {"T1": (45.5, 0.0), "T2": (9.1, 0.0), "T3": (81.8, 0.0), "T4": (54.5, 0.0),
+               "T5": (90.9, 0.0), "T6": (72.7, 0.0), "T7": (72.7, 0.0),
+               "cup_rearrangement": (36.4, 0.0), "utilise_teapot": (45.5, 0.0),
+               "add_sugar": (63.6, 0.0), "serve_tea": (0.0, 0.0)},
+}
+DEFAULT_TASKS = "T1,T2,T3,T4,T5,T6,T7,cup_rearrangement,utilise_teapot,add_sugar,serve_tea"
+DEFAULT_REPRS = "oriented,end_effector,global,affordance"
+
+
+def add_arguments(p) -> None:
+    from afford.bench.common import add_common_arguments
+
+    p.add_argument("--tasks", default=DEFAULT_TASKS, help=f"rows (default {DEFAULT_TASKS})")
+    p.add_argument("--reprs", default=DEFAULT_REPRS, help=f"representations (default {DEFAULT_REPRS})")
+    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
+    p.add_argument("--layouts", default="ind,ood", help="layouts (default ind,ood)")
+    add_common_arguments(p)
+
+
+def run(args) -> int:
+    import sys
+
+    from afford.bench.common import (
+        REPR_LABELS,
+        TASK_GROUPS,
+        bar_plot,
+        cell_options,
+        rate,
+        split_list,
+    )
+    from afford.bench.experiments import Cell, run_cells
+    from afford.bench.results import ResultTable
+    from afford.frames import ALL_REPRESENTATIONS
+
+    t0 = time.time()
+    try:
+        tasks = split_list(args.tasks, TASK_GROUPS, "task")
+        reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
+        layouts = split_list(args.layouts, ("ind", "ood"), "layout")
+    except ValueError as exc:
+        print(f"afford bench table1: {exc}", file=sys.stderr)
+        return 2
+    opts = cell_options(args)
+    cells = {(t, r, lay): Cell(TASK_GROUPS[t][1], r, args.demos, lay, args.episodes, **opts)
+             for t in tasks for r in reprs for lay in layouts}
+    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
+
+    columns = ["Task", "Demos"] + [f"{REPR_LABELS[r]} {lay.upper()}" for r in reprs for lay in layouts]
+    columns += [f"Paper ours {lay.upper()}" for lay in layouts]
+    table = ResultTable(NAME, "Table 1 in simulation: success rates (95% Wilson intervals)", columns)
+    for t in tasks:
+        row = [TASK_GROUPS[t][0], args.demos] + [rate(records[(t, r, lay)]) for r in reprs for lay in layouts]
+        paper = PAPER["oriented"].get(t)
+        row += [f"{paper[layouts_index(lay)]:.1f}%" if paper else "-" for lay in layouts]
+        table.rows.append(row)
+    table.notes.append(
+        "Paper numbers are the real-robot results of Rana et al. (CoRL 2025), Table 1, for the oriented "
+        "affordance frame; the paper's end-effector and global numbers are in `afford.bench.table1.PAPER`. "
+        "Baselines also receive the target object's position. Success is judged by the simulator's "
+        f"predicates; {args.episodes} episodes per cell, evaluation seeds shared by every representation."
+    )
+    out = Path(args.out)
+    for lay in layouts:
+        png = out / f"{NAME}_{lay}.png"
+        bar_plot([t for t in tasks], {REPR_LABELS[r]: [records[(t, r, lay)] for t in tasks] for r in reprs},
+                 png, f"Table 1, {lay.upper()} layouts")
+        table.plots.append(png.name)
+    path = table.write(out, time.time() - t0)
+    print(path.read_text())
+    return 0
+
+
+def layouts_index(layout: str) -> int:
+    return 0 if layout == "ind" else 1

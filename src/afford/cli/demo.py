@@ -1,0 +1,126 @@
+"""``afford demo``: the whole method on the simulated tea world, end to end.
+
+Records 10 scripted demonstrations of cup rearrangement (T1 grasp the cup by its
+handle, T2 place it on the saucer; recorded together and split by sub-task
+label), trains one oriented-frame diffusion policy per sub-task with the ``cpu``
+preset, composes them by self-progress on in-distribution and out-of-
+distribution layouts and writes a report folder. Every stage is cached, so an
+interrupted demo resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+TASKS = ("T1", "T2")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "demo",
+        help="record, train and run cup rearrangement in simulation; write a report",
+        description=__doc__,
+        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--out", default="report", help="report folder (default ./report)")
+    p.add_argument("--cache", default=".cache/afford-demo",
+                   help="recordings and trained policies, reused by later runs (default .cache/afford-demo)")
+    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
+    p.add_argument("--episodes", type=int, default=10, help="evaluation episodes per layout (default 10)")
+    p.add_argument("--repr", default="oriented", help="state/action representation (default oriented)")
+    p.add_argument("--epochs", type=int, default=None, help="override the cpu preset's epochs")
+    p.add_argument("--no-video", action="store_true", help="skip the rollout video")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
+    from afford.bench.stats import format_rate
+    from afford.compose.report import plot_progress
+    from afford.data.summary import plot_funnel
+
+    if args.demos < 1 or args.episodes < 1:
+        print("afford demo: --demos and --episodes must be >= 1", file=sys.stderr)
+        return 2
+    out, cache = Path(args.out), Path(args.cache)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    t_start = time.time()
+
+    def stage(name):
+        print(f"\n== {name}", flush=True)
+        return time.time()
+
+    t = stage(f"1/3 record {args.demos} scripted demonstrations of {'+'.join(TASKS)} (ind layout)")
+    data = ensure_demos(cache, TASKS, args.demos, layout="ind")
+    timings["record"] = time.time() - t
+    funnel = plot_funnel(data, out / "funnel.png", task="T1")
+
+    t = stage(f"2/3 train one {args.repr} diffusion policy per sub-task (cpu preset)")
+    policies = {}
+    for task in TASKS:
+        policies[task] = ensure_policy(cache, data, PolicyRecipe(task, args.repr, args.demos, epochs=args.epochs))
+        print(f"  {task}: {policies[task]}")
+    timings["train"] = time.time() - t
+
+    t = stage(f"3/3 compose by self-progress: {args.episodes} episodes on ind and ood layouts")
+    spec = make_spec(TASKS, policies, args.repr, name="cup_rearrangement")
+    rows, plots = [], []
+    for layout in ("ind", "ood"):
+        video = None if (args.no_video or layout != "ind") else out / "rollout_ind.mp4"
+        outcomes, results = evaluate(spec, layout, args.episodes, video=video, keep_results=True)
+        wins = sum(o.success for o in outcomes)
+        t1 = sum(o.outcomes.get("T1") == "success" for o in outcomes)
+        plots.append(plot_progress(results, out / f"progress_{layout}.png",
+                                   thresholds={s.name: s.threshold for s in spec.subtasks},
+                                   title=f"cup rearrangement, {layout}").name)
+        failures = {}
+        for o in outcomes:
+            if not o.success:
+                failures[o.stop_reason] = failures.get(o.stop_reason, 0) + 1
+        rows.append((layout, format_rate(wins, len(outcomes)), format_rate(t1, len(outcomes)), failures))
+        print(f"  {layout}: cup rearrangement {format_rate(wins, len(outcomes))}")
+    timings["evaluate"] = time.time() - t
+    total = time.time() - t_start
+    _write_report(out, args, rows, plots, funnel.name, timings, total, video_made=not args.no_video)
+    print("\n| layout | cup rearrangement (T1+T2) | T1 grasp | failures |")
+    print("|---|---|---|---|")
+    for layout, rate, t1, failures in rows:
+        print(f"| {layout} | {rate} | {t1} | {_fmt_failures(failures)} |")
+    print(f"\nreport: {out / 'README.md'}  ({total / 60:.1f} min)")
+    return 0
+
+
+def _fmt_failures(failures: dict) -> str:
+    return ", ".join(f"{n}x {why}" for why, n in failures.items()) or "-"
+
+
+def _write_report(out: Path, args, rows, plots, funnel, timings, total, video_made: bool) -> None:
+    from afford.bench.results import command_line, git_commit, machine_description
+
+    lines = [
+        "# afford demo: cup rearrangement from 10 demonstrations",
+        "",
+        f"- command: `{command_line()}`",
+        f"- machine: {machine_description()}",
+        f"- git commit: {git_commit()}",
+        f"- wall time: {total / 60:.1f} min (record {timings['record']:.0f} s, train {timings['train']:.0f} s, "
+        f"evaluate {timings['evaluate']:.0f} s; cached stages take ~0 s on a rerun)",
+        "",
+        f"{args.demos} scripted demonstrations of T1 (grasp the cup by its handle) and T2 (place it on "
+        f"the saucer), one `{args.repr}` diffusion policy per sub-task (`cpu` preset), composed by "
+        "self-progress. Success is judged by the simulator's predicates; 95% Wilson intervals.",
+        "",
+        "| layout | cup rearrangement (T1+T2) | T1 grasp | failures |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {layout} | {rate} | {t1} | {_fmt_failures(f)} |" for layout, rate, t1, f in rows]
+    lines += ["", "Paper (real robot, 10 demos, oriented frame): cup rearrangement 81.8% IND, 81.8% OOD.", ""]
+    lines += ["## Predicted self-progress", ""] + [f"![{p}]({p})" for p in plots]
+    lines += ["", "## Demonstrations in the world frame and in the oriented affordance frame", "",
+              f"![{funnel}]({funnel})"]
+    if video_made:
+        lines += ["", "## Rollout", "", "[rollout_ind.mp4](rollout_ind.mp4): the first in-distribution episode."]
+    (out / "README.md").write_text("\n".join(lines) + "\n")

@@ -1,0 +1,97 @@
+"""``afford run``: execute a composed task spec on the simulated tea world."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="run a composed task (sub-policies switched by self-progress) in simulation",
+        description=(
+            "Run the sub-policies of a task spec one after another on the simulated tea world, "
+            "switching when each policy's predicted progress crosses its threshold. Prints the "
+            "success rate, outcome classes and switch times; writes per-step logs and the "
+            "self-progress plot to --out."
+        ),
+    )
+    p.add_argument("--spec", required=True,
+                   help="a spec file, or a built-in spec name (cup_rearrangement, utilise_teapot, "
+                        "add_sugar, serve_tea)")
+    p.add_argument("--runs", default="runs", help="folder replacing {runs} in the spec's policy paths")
+    p.add_argument("--layout", default="ind", choices=["ind", "ood"], help="object/robot layout")
+    p.add_argument("--episodes", type=int, default=20, help="evaluation episodes (default 20)")
+    p.add_argument("--seed", type=int, default=100_000, help="seed of the first episode")
+    p.add_argument("--cup", type=int, default=0, help="cup variant (intra-category experiments)")
+    p.add_argument("--teapot", type=int, default=0, help="teapot variant")
+    p.add_argument("--mobile-base", action="store_true", help="put the arm on a planar mobile base")
+    p.add_argument("--out", default=None, help="folder for step logs and plots (default runs/run-<spec>)")
+    p.add_argument("--video", default=None, help="write an MP4 of the first episode")
+    p.add_argument("--json", action="store_true", help="print one machine-readable JSON object")
+    p.set_defaults(func=_run)
+
+
+def _resolve_spec(arg: str) -> Path:
+    from afford.compose import builtin_spec_path
+
+    path = Path(arg)
+    if path.suffix == ".toml" or path.exists():
+        return path
+    return builtin_spec_path(arg)
+
+
+def _run(args) -> int:
+    from afford.bench.pipeline import evaluate
+    from afford.bench.stats import format_rate
+    from afford.compose import load_spec
+    from afford.compose.report import plot_progress, write_result_json, write_step_log
+    from afford.policy.checkpoint import CheckpointError
+
+    if args.episodes < 1:
+        print(f"afford run: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    try:
+        spec = load_spec(_resolve_spec(args.spec), runs_dir=args.runs)
+    except (ValueError, FileNotFoundError, CheckpointError) as exc:
+        print(f"afford run: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out or Path(args.runs) / f"run-{spec.name}-{args.layout}")
+    outcomes, results = evaluate(
+        spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
+        video=Path(args.video) if args.video else None, keep_results=True, progress=not args.json,
+        mobile_base=args.mobile_base,
+    )
+    for o, r in zip(outcomes, results, strict=True):
+        write_step_log(r, out / "episodes" / f"seed{o.seed}.csv")
+        write_result_json(r, out / "episodes" / f"seed{o.seed}.json")
+    plot = plot_progress(results, out / "progress.png",
+                         thresholds={s.name: s.threshold for s in spec.subtasks},
+                         title=f"{spec.name} ({args.layout})")
+    wins = sum(o.success for o in outcomes)
+    classes: dict[str, int] = {}
+    for o in outcomes:
+        key = "success" if o.success else o.stop_reason if o.stop_reason != "completed" else (
+            ", ".join(f"{k}: {v}" for k, v in o.outcomes.items() if v != "success"))
+        classes[key] = classes.get(key, 0) + 1
+    summary = {
+        "spec": spec.name, "layout": args.layout, "episodes": len(outcomes), "successes": wins,
+        "success_rate": wins / len(outcomes), "outcome_classes": classes,
+        "episodes_detail": [o.__dict__ for o in outcomes], "logs": str(out), "progress_plot": str(plot),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{spec.name} on {args.layout}: success {format_rate(wins, len(outcomes))}")
+    for key, n in sorted(classes.items(), key=lambda kv: -kv[1]):
+        print(f"  {n:3d} x {key}")
+    for step in spec.subtasks:
+        times = [o.switch_times[step.name] for o in outcomes if step.name in o.switch_times]
+        if times:
+            print(f"  {step.name} switched in {len(times)}/{len(outcomes)} episodes, "
+                  f"median at {sorted(times)[len(times) // 2]:.1f} s")
+    print(f"logs: {out}/episodes, progress plot: {plot}" + (f", video: {args.video}" if args.video else ""))
+    return 0

@@ -1,0 +1,70 @@
+"""The simulated tea world as a :class:`afford.compose.Robot`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from afford.compose.robot import RobotState
+
+
+class SimRobot:
+    """Drives ``afford.sim.TeaWorld`` through the runner's Robot protocol.
+
+    Affordance poses come from simulator truth unless a ``tracker`` is given:
+    a callable ``tracker(env, obs) -> (affordances: dict, lost: set)`` (the
+    marker-based perception pipeline provides one). ``video_camera`` records an
+    RGB frame per control tick for :meth:`save_video`.
+    """
+
+    def __init__(self, env, obs, tracker=None, video_camera: str | None = None, on_tick=None):
+        self.env = env
+        self.obs = obs
+        self.tracker = tracker
+        self.video_camera = video_camera
+        self.on_tick = on_tick  # callable(env, obs) after each tick, e.g. to disturb objects
+        self.frames: list[np.ndarray] = []
+        self.events: dict[str, int] = {}
+        if video_camera:
+            self.frames.append(env.render(video_camera)[video_camera])
+
+    def observe(self) -> RobotState:
+        obs = self.obs
+        if self.tracker is not None:
+            affordances, lost = self.tracker(self.env, obs)
+        else:
+            affordances, lost = obs.affordances, ()
+        return RobotState(
+            t=float(obs.t),
+            X_WE=obs.X_WE,
+            gripper=float(obs.gripper),
+            tools=obs.tools,
+            affordances=affordances,
+            X_WB=obs.X_WB,
+            lost=frozenset(lost),
+        )
+
+    def command(self, X_BE_target, gripper) -> None:
+        X_WE_target = self.obs.X_WB @ X_BE_target
+        self.obs, info = self.env.step(X_WE_target, float(gripper))
+        for name, flag in (info.get("events") or {}).items():
+            if flag:
+                self.events[name] = self.events.get(name, 0) + 1
+        if self.on_tick is not None:
+            self.on_tick(self.env, self.obs)
+        if self.video_camera:
+            self.frames.append(self.env.render(self.video_camera)[self.video_camera])
+
+    def evaluate(self, subtask: str) -> bool:
+        return bool(self.env.subtask_success(subtask))
+
+    def save_video(self, path, fps: float = 10.0) -> Path:
+        import imageio.v3 as iio
+
+        if not self.frames:
+            raise ValueError("no frames recorded: create the SimRobot with video_camera=...")
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        iio.imwrite(path, np.stack(self.frames), fps=fps, codec="libx264")
+        return path

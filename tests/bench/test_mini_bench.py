@@ -1,0 +1,73 @@
+"""A miniature bench and a composite run on the simulator with tiny trained policies.
+
+Tiny networks trained for 2 epochs on 2 demonstrations cannot solve the task;
+these tests check the machinery (recording, training, composition, caching,
+result files), not the method.
+"""
+
+import csv
+import json
+
+import pytest
+
+from afford.cli.main import main
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("bench-cache")
+
+
+def test_miniature_table1_runs_end_to_end_and_resumes(cache, tmp_path):
+    argv = ["bench", "table1", "--tasks", "T1", "--reprs", "oriented,global", "--layouts", "ind,ood",
+            "--episodes", "2", "--demos", "2", "--tiny", "--workers", "1",
+            "--cache", str(cache), "--out", str(tmp_path)]
+    assert main(argv) == 0
+    md = (tmp_path / "table1.md").read_text()
+    assert "- command:" in md and "- git commit:" in md and "- machine:" in md
+    rows = list(csv.reader((tmp_path / "table1.csv").open()))
+    assert rows[0][:2] == ["Task", "Demos"] and len(rows) == 2
+    assert rows[1][0] == "(T1) rotate and grasp cup"
+    assert all(cell.endswith("/2)") for cell in rows[1][2:6])  # four cells of 2 episodes each
+    assert (tmp_path / "table1_ind.png").stat().st_size > 1000
+    cells = sorted((cache / "cells").glob("*.json"))
+    assert len(cells) == 4
+    record = json.loads(cells[0].read_text())
+    assert record["episodes"] == 2 and len(record["outcomes"]) == 2
+    assert {o["seed"] for o in record["outcomes"]} == {100_000, 100_001}
+    # A rerun finds every cell cached and rewrites the same table.
+    before = {p.name: p.stat().st_mtime for p in cells}
+    assert main(argv) == 0
+    assert {p.name: p.stat().st_mtime for p in sorted((cache / "cells").glob("*.json"))} == before
+    assert list(csv.reader((tmp_path / "table1.csv").open())) == rows
+
+
+def test_composite_switches_sub_policies_on_the_simulator(cache):
+    from afford.bench.common import TINY_OVERRIDES
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
+
+    data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
+    policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, overrides=TINY_OVERRIDES),
+                                 progress=False) for t in ("T1", "T2")}
+    # A very low threshold makes even an untrained progress head switch, so both run.
+    spec = make_spec(["T1", "T2"], policies, "oriented", thresholds={"T1": 0.02, "T2": 0.02})
+    outcomes, results = evaluate(spec, "ind", 1, keep_results=True, progress=False)
+    result = results[0]
+    assert [s.name for s in result.subtasks] == ["T1", "T2"]
+    assert result.subtasks[0].switched and result.subtasks[0].reason == "progress"
+    executed = [s for s in result.steps if s.subtask == "T1" and s.status == "ok"]
+    # the switch happens on the first executed step whose progress crosses the threshold
+    assert executed and executed[-1].progress >= 0.02 and all(s.progress < 0.02 for s in executed[:-1])
+    assert result.steps[len([s for s in result.steps if s.subtask == "T1"])].subtask == "T2"
+    assert outcomes[0].switch_times["T1"] == pytest.approx(result.subtasks[0].end_time, abs=0.01)
+    # success is judged by the simulator's predicates, not assumed
+    assert outcomes[0].success is False and result.subtasks[0].success is False
+
+
+def test_bench_rejects_unknown_names(tmp_path, capsys):
+    assert main(["bench", "table1", "--tasks", "T9", "--cache", str(tmp_path)]) == 2
+    assert "unknown task ['T9']" in capsys.readouterr().err
+    assert main(["bench", "table1", "--reprs", "pixels", "--cache", str(tmp_path)]) == 2
+    assert "unknown representation ['pixels']" in capsys.readouterr().err
