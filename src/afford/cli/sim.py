@@ -25,6 +25,8 @@ def register(subparsers) -> None:
     d.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
     d.add_argument("--cup", type=int, default=0, help="cup variant index (default 0)")
     d.add_argument("--teapot", type=int, default=0, help="teapot variant index (default 0)")
+    d.add_argument("--physics-dt", type=float, default=0.002,
+                   help="physics step in s (default 0.002; 0.004 runs about twice as fast)")
     d.add_argument("--video", default=None, help="write an mp4 of the episodes (front camera)")
     d.add_argument("--json", action="store_true", help="print one JSON object, per-episode")
     d.set_defaults(func=_demo)
@@ -57,7 +59,8 @@ def _demo(args) -> int:
             raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
         if args.seed < 0:
             raise ValueError(f"--seed must be >= 0, got {args.seed}")
-        env = TeaWorld(layout=args.layout, cup=args.cup, teapot=args.teapot)
+        env = TeaWorld(layout=args.layout, cup=args.cup, teapot=args.teapot,
+                       physics_dt=args.physics_dt)
     except ValueError as exc:
         print(f"afford sim demo: {exc}", file=sys.stderr)
         return 2

@@ -36,7 +36,7 @@ def _camera_xml(name: str, pos, lookat, fovy: float) -> str:
 
 
 def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
-                robot_xml: str | None = None):
+                robot_xml: str | None = None, physics_dt: float = PHYSICS_DT):
     """Return ``(xml, assets)`` for ``mujoco.MjModel.from_xml_string``.
 
     Object bodies are created at placeholder poses; ``TeaWorld.reset`` places them
@@ -67,7 +67,7 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
     xml = f"""
 <mujoco model="teaworld">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{PHYSICS_DT}" integrator="implicitfast" cone="pyramidal"
+  <option timestep="{physics_dt}" integrator="implicitfast" cone="pyramidal"
           impratio="1">
     <flag warmstart="enable"/>
   </option>

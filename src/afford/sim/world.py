@@ -24,8 +24,8 @@ from afford.sim.markers import MARKER_DICT, MARKERS
 from afford.sim.scene import CAMERAS, GRASPABLE, N_DROPS, PHYSICS_DT, build_scene
 
 CONTROL_DT = 0.1
-SUBSTEPS = int(round(CONTROL_DT / PHYSICS_DT))
-MONITOR_EVERY = 5  # physics steps between contact/event checks (100 Hz)
+SUBSTEPS = int(round(CONTROL_DT / PHYSICS_DT))  # for the default physics_dt
+MONITOR_HZ = 100.0  # contact/event checks per simulated second
 JOINT_LIMIT_MARGIN = np.radians(0.5)
 DROP_SPEED = 0.8  # m/s downward while not held: falling, not being placed
 TIP_ANGLE = np.radians(45)
@@ -76,7 +76,8 @@ class TeaWorld:
 
     def __init__(self, layout: str = "ind", cup: int = 0, teapot: int = 0,
                  mobile_base: bool = False, seed: int | None = None, markers: bool = True,
-                 robot_xml: str | None = None, image_size: tuple = (240, 320)):
+                 robot_xml: str | None = None, image_size: tuple = (240, 320),
+                 physics_dt: float = PHYSICS_DT):
         if layout not in LAYOUTS:
             raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
         self.layout = layout
@@ -85,7 +86,15 @@ class TeaWorld:
         self.cup_variant, self.teapot_variant = int(cup), int(teapot)
         self.mobile_base = bool(mobile_base)
         self.markers = bool(markers)
-        xml, assets = build_scene(cup, teapot, markers=markers, robot_xml=robot_xml)
+        n_sub = CONTROL_DT / physics_dt if physics_dt > 0 else 0.0
+        if not (np.isfinite(n_sub) and n_sub >= 10 and abs(n_sub - round(n_sub)) < 1e-9):
+            raise ValueError(f"physics_dt must divide the 0.1 s control tick into >= 10 steps "
+                             f"(e.g. 0.002 or 0.004), got {physics_dt!r}")
+        self.physics_dt = float(physics_dt)
+        self.substeps = int(round(n_sub))
+        self.monitor_every = max(1, int(round(1.0 / (MONITOR_HZ * physics_dt))))
+        xml, assets = build_scene(cup, teapot, markers=markers, robot_xml=robot_xml,
+                                  physics_dt=physics_dt)
         self.model = mujoco.MjModel.from_xml_string(xml, assets)
         self.data = mujoco.MjData(self.model)
         self.image_size = tuple(image_size)
@@ -292,15 +301,15 @@ class TeaWorld:
             -2.5, 2.5))
         if g < 0.5 and self.held is not None:
             self._release()
-        for k in range(SUBSTEPS):
-            s = (k + 1) / SUBSTEPS
+        for k in range(self.substeps):
+            s = (k + 1) / self.substeps
             p_t = p0 + s * (p1 - p0)
             R_t = _rotvec_to_matrix(s * r) @ R0
             d.ctrl[:7] = self.controller.torque(d, p_t, R_t, v_t, w_t)
             if self._base_cmd is not None or self._base_goal is not None:
                 self._move_base_step()
             mujoco.mj_step(m, d)
-            if (k + 1) % MONITOR_EVERY == 0:
+            if (k + 1) % self.monitor_every == 0:
                 self._monitor(g, flags)
         self._target = (p1, R1)
         self._tea_tick()
@@ -504,15 +513,16 @@ class TeaWorld:
             err[2] = (err[2] + np.pi) % (2 * np.pi) - np.pi
             dp = err[:2]
             n = np.linalg.norm(dp)
-            dp = dp * min(1.0, 0.2 * PHYSICS_DT / max(n, 1e-12))
-            dyaw = float(np.clip(err[2], -0.5 * PHYSICS_DT, 0.5 * PHYSICS_DT))
+            dt = self.physics_dt
+            dp = dp * min(1.0, 0.2 * dt / max(n, 1e-12))
+            dyaw = float(np.clip(err[2], -0.5 * dt, 0.5 * dt))
             if n < 1e-5 and abs(err[2]) < 1e-5:
                 self._base_goal = None
         else:
             c, sn = math.cos(s[2]), math.sin(s[2])
             vx, vy, wz = self._base_cmd
-            dp = np.array([c * vx - sn * vy, sn * vx + c * vy]) * PHYSICS_DT
-            dyaw = wz * PHYSICS_DT
+            dp = np.array([c * vx - sn * vy, sn * vx + c * vy]) * self.physics_dt
+            dyaw = wz * self.physics_dt
         d = self.data
         d.mocap_pos[self.base_mocap][:2] = s[:2] + dp
         d.mocap_quat[self.base_mocap] = _yaw_quat(s[2] + dyaw)
