@@ -120,20 +120,31 @@ def tick_hooks(cell: Cell) -> dict:
     return {}
 
 
-def _map(fn, jobs, workers: int, desc: str, progress: bool):
+def _pool(workers: int, backend: str):
+    if backend == "ray":
+        try:
+            from ray.util.multiprocessing import Pool
+        except ImportError as exc:
+            raise ValueError("the ray backend needs Ray: pip install 'afford[ray]'") from exc
+        return Pool(processes=workers)  # a Ray cluster if one is configured, else local
+    return ProcessPoolExecutor(max_workers=workers)
+
+
+def _map(fn, jobs, workers: int, desc: str, progress: bool, backend: str = "local"):
     from tqdm import tqdm
 
     if not jobs:
         return []
     bar = tqdm(total=len(jobs), desc=desc, unit="job", disable=not progress)
     out = []
-    if workers <= 1:
+    if workers <= 1 and backend == "local":
         for j in jobs:
             out.append(fn(j))
             bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for r in pool.map(fn, jobs):
+        with _pool(workers, backend) as pool:
+            results = pool.imap(fn, jobs) if backend == "ray" else pool.map(fn, jobs)
+            for r in results:
                 out.append(r)
                 bar.update(1)
     bar.close()
@@ -147,9 +158,18 @@ def load_cell(cache, cell: Cell) -> dict | None:
     return None
 
 
-def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bool = True) -> list[dict]:
-    """Results of ``cells`` in order, computing only those not cached yet."""
+def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bool = True,
+              backend: str | None = None) -> list[dict]:
+    """Results of ``cells`` in order, computing only those not cached yet.
+
+    ``backend`` is ``"local"`` (processes on this machine) or ``"ray"`` (Ray's
+    multiprocessing pool: a cluster when ``RAY_ADDRESS`` points at one; every node
+    must see the same ``cache`` folder). Default: ``$AFFORD_BENCH_BACKEND`` or local.
+    """
     cache = str(cache)
+    backend = backend or os.environ.get("AFFORD_BENCH_BACKEND", "local")
+    if backend not in ("local", "ray"):
+        raise ValueError(f"unknown bench backend {backend!r}; choose 'local' or 'ray'")
     workers = workers or max(1, (os.cpu_count() or 1))
     todo = [c for c in cells if load_cell(cache, c) is None]
     # One recording per (tasks, objects), as long as the largest demo count asks for;
@@ -160,13 +180,13 @@ def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bo
             need[d] = max(need.get(d, 0), c.demos)
     datasets = sorted(need)
     data_dirs = dict(zip(datasets, _map(_demos_job, [(cache, d, need[d]) for d in datasets], workers,
-                                        "record", progress), strict=True))
+                                        "record", progress, backend), strict=True))
     recipes = {}
     for c in todo:
         for t, r in c.recipes().items():
             recipes[r] = data_dirs[c.datasets()[t]]
     jobs = [(cache, d, r) for r, d in recipes.items()]
-    policy_dirs = dict(zip(recipes, _map(_train_job, jobs, workers, "train", progress), strict=True))
+    policy_dirs = dict(zip(recipes, _map(_train_job, jobs, workers, "train", progress, backend), strict=True))
     eval_jobs = [(cache, c, {t: policy_dirs[r] for t, r in c.recipes().items()}) for c in todo]
-    _map(_eval_job, eval_jobs, workers, "evaluate", progress)
+    _map(_eval_job, eval_jobs, workers, "evaluate", progress, backend)
     return [load_cell(cache, c) for c in cells]

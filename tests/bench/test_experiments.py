@@ -1,0 +1,52 @@
+import importlib.util
+
+import pytest
+
+from afford.bench.experiments import Cell, _pool, run_cells
+from afford.bench.intra_category import parse_variants
+
+
+def test_cell_keys_name_everything_that_changes_the_result():
+    a = Cell(("T1", "T2"), "oriented", 10, "ind", 20)
+    variants = [
+        Cell(("T1", "T2"), "global", 10, "ind", 20),
+        Cell(("T1", "T2"), "oriented", 20, "ind", 20),
+        Cell(("T1", "T2"), "oriented", 10, "ood", 20),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 5),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, cup=3),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, mobile_base=True),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, tags=("disturbance",)),
+        Cell(("T1",), "oriented", 10, "ind", 20),
+    ]
+    keys = {a.key} | {c.key for c in variants}
+    assert len(keys) == len(variants) + 1
+    assert "/" not in a.key and " " not in a.key
+
+
+def test_policies_are_shared_between_cells_that_need_the_same_training():
+    ind = Cell(("T1", "T2"), "oriented", 10, "ind")
+    ood = Cell(("T1", "T2"), "oriented", 10, "ood")
+    t1 = Cell(("T1",), "oriented", 10, "ood")
+    assert ind.recipes() == ood.recipes()
+    assert ind.recipes()["T1"] == t1.recipes()["T1"]
+    assert Cell(("T1",), "oriented", 20).recipes()["T1"] != t1.recipes()["T1"]
+    # one recording per sub-task and object set, whatever the demo count
+    assert Cell(("T1",), "oriented", 50).datasets() == t1.datasets()
+    assert Cell(("T1",), "oriented", 10, train_cup=2).datasets() != t1.datasets()
+
+
+def test_backends(tmp_path, monkeypatch):
+    monkeypatch.setenv("AFFORD_BENCH_BACKEND", "slurm")
+    with pytest.raises(ValueError, match="unknown bench backend 'slurm'"):
+        run_cells(tmp_path, [])
+    if importlib.util.find_spec("ray") is None:
+        with pytest.raises(ValueError, match=r"pip install 'afford\[ray\]'"):
+            _pool(2, "ray")
+
+
+def test_variant_lists():
+    assert parse_variants("1-3,7", 12, "cup") == [1, 2, 3, 7]
+    with pytest.raises(ValueError, match="cup variants must be in 0..11"):
+        parse_variants("10-12", 12, "cup")
+    with pytest.raises(ValueError, match="bad cup variant list"):
+        parse_variants("a-b", 12, "cup")
