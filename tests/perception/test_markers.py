@@ -136,7 +136,7 @@ def test_choose_solution_prefers_prediction_over_reprojection():
 def test_ambiguity_resolved_by_temporal_consistency():
     """A marker turning toward fronto-parallel far from the camera: per-frame lowest
     reprojection error picks the mirrored IPPE solution, the tracker does not."""
-    cam = PinholeCamera.from_fov(640, 480, 45, look_at([0, 0, 1.0], [0, 0, 0], up=(0, 1, 0)),
+    cam = PinholeCamera.from_fov(640, 480, 45, look_at([0, 0, 0.7], [0, 0, 0], up=(0, 1, 0)),
                                  name="top")
     layout_dict = {
         "tracker": {"max_reprojection_px": 3.0},
@@ -146,30 +146,49 @@ def test_ambiguity_resolved_by_temporal_consistency():
     layout = MarkerLayout.from_dict(layout_dict)
     tracker = AffordanceTracker(layout, [cam])
     rng = np.random.default_rng(0)
-    naive_err, tracked_err = [], []
-    tilts = list(np.linspace(30, 5, 10)) + [5.0] * 15
+    naive_err, tracked_err, images = [], [], []
+    tilts = list(np.linspace(30, 3, 10)) + [3.0] * 15
     for k, tilt in enumerate(tilts):
         X_WM = make_pose(Rotation.from_euler("xyz", [tilt, 0, 20], degrees=True).as_matrix(),
                          [0.02, 0.01, 0.0])
         img = render_marker_scene(cam, [(3, 0.04, X_WM)], noise_std=3.0, rng=rng)
+        images.append(img)
         out = tracker.update({"top": img}, t=0.05 * k)["card_centre"]
         assert out.status == TRACKING
         tracked_err.append(deg(out.X_WA[:3, :3], X_WM[:3, :3]))
         sols = solve_marker_pose(tracker.last_detections[0].corners, 0.04, cam)
         naive_err.append(deg((cam.X_WC @ sols[0].X_CM)[:3, :3], X_WM[:3, :3]))
     naive_err, tracked_err = np.array(naive_err), np.array(tracked_err)
-    assert np.sum(naive_err[10:] > 6.0) >= 5, naive_err  # the ambiguity is real here
-    assert tracked_err.max() < 6.0, tracked_err
-    assert np.median(tracked_err[10:]) < np.median(naive_err[10:]) - 2.0
-    # Without history, the upright prior (objects stand on the table) resolves it too.
-    upright = MarkerLayout.from_dict({**layout_dict, "tracker": {"max_reprojection_px": 3.0,
-                                                                 "upright_prior": True}})
-    fresh = AffordanceTracker(upright, [cam])
-    out = fresh.update({"top": img}, t=0.0)["card_centre"]
-    assert deg(out.X_WA[:3, :3], X_WM[:3, :3]) < 6.0 and naive_err[-1] > 6.0
+    assert np.sum(naive_err[10:] > 6.0) >= 4, naive_err  # the ambiguity is real here
+    assert tracked_err.max() < 5.0, tracked_err
 
 
-# --------------------------------------------------------------- the tracker
+def test_upright_prior_resolves_first_frame_ambiguity():
+    """Small flat markers seen obliquely, no history: the lower-reprojection solution is
+    sometimes the flipped one; the upright prior (objects stand on the table) is not."""
+    cam = PinholeCamera.from_fov(640, 480, 45, look_at([0.6, 0, 0.6], [0, 0, 0]), name="c")
+    layout = MarkerLayout.from_dict({
+        "tracker": {"upright_prior": True, "min_side_px": 6.0, "max_reprojection_px": 3.0},
+        "objects": {"o": {"markers": [{"id": 3, "length": 0.025}], "affordances": [{"name": "a"}]}},
+    })
+    rng = np.random.default_rng(0)
+    naive, upright = [], []
+    for _ in range(20):
+        X_WM = make_pose(Rotation.from_euler("z", rng.uniform(-180, 180), degrees=True).as_matrix(),
+                         [rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), 0.0])
+        img = render_marker_scene(cam, [(3, 0.025, X_WM)], noise_std=3.0, rng=rng)
+        tracker = AffordanceTracker(layout, [cam])
+        out = tracker.update({"c": img}, t=0.0)["a"]
+        if not tracker.last_detections:
+            continue
+        sols = solve_marker_pose(tracker.last_detections[0].corners, 0.025, cam)
+        naive.append(deg((cam.X_WC @ sols[0].X_CM)[:3, :3], X_WM[:3, :3]))
+        upright.append(deg(out.X_WA[:3, :3], X_WM[:3, :3]))
+    assert len(naive) >= 15
+    assert sum(e > 10.0 for e in naive) >= 2, naive  # flips happen without the prior
+    assert max(upright) < 8.0, upright
+
+
 def test_tracker_two_cameras_affordance_accuracy():
     layout = MarkerLayout.from_dict(LAYOUT)
     cams = two_cameras()

@@ -90,12 +90,14 @@ class ArucoMarkerDetector:
         self.dictionary_name = dictionary
         if parameters is None:
             params = cv2.aruco.DetectorParameters()
-            # Measured on exact synthetic renders (docs/perception.md): OpenCV's default
-            # sub-pixel window (0.3 of a module) shrinks the detected square by ~0.3 px,
-            # a depth bias of ~1 %; 0.7 of a module with more iterations halves it.
-            # APRILTAG refinement is more accurate still but costs ~75 ms per image.
+            # Measured (docs/perception.md) on exact synthetic and on MuJoCo renders:
+            # OpenCV's default sub-pixel window (0.3 of a module) shrinks the detected
+            # square by ~0.3 px, a ~1 % depth bias; 0.4 with more iterations reduces it
+            # on both, while larger windows (0.7) help synthetic images but pull corners
+            # toward the inner bits on rendered textures (rotation errors of 2 deg).
+            # APRILTAG refinement is more accurate but costs ~75 ms per image.
             params.cornerRefinementWinSize = 10
-            params.relativeCornerRefinmentWinSize = 0.7  # (sic) OpenCV's spelling
+            params.relativeCornerRefinmentWinSize = 0.4  # (sic) OpenCV's spelling
             params.cornerRefinementMaxIterations = 100
             params.cornerRefinementMinAccuracy = 0.01
         else:
