@@ -50,3 +50,48 @@ def test_sim_marker_perception_tracks_world_affordances():
     X_true = world.X_WO @ world.X_OM @ world.X_MA
     assert np.linalg.norm(out.X_WA[:3, 3] - X_true[:3, 3]) < 0.004
     assert set(perception.affordance_poses({"cup_handle": out})) == {"cup_handle"}
+
+
+def test_perceived_robot_replaces_truth_with_tracked_poses():
+    from dataclasses import dataclass, field
+
+    from afford.perception.sim_adapter import PerceivedRobot
+
+    @dataclass
+    class State:  # the fields the runner's RobotState has that matter here
+        t: float
+        affordances: dict
+        lost: frozenset = field(default_factory=frozenset)
+
+    world = FakeWorld()
+    truth = world.X_WO @ world.X_OM @ world.X_MA
+
+    class Inner:
+        def __init__(self):
+            self.t, self.commands = 0.0, []
+
+        def observe(self):
+            return State(self.t, {"cup_handle": truth, "saucer_center": np.eye(4)})
+
+        def command(self, X, g):
+            self.commands.append(g)
+
+        def evaluate(self, name):
+            return name == "ok"
+
+    inner = Inner()
+    robot = PerceivedRobot(inner, SimMarkerPerception(world, ("front",), max_unseen_s=0.2))
+    s = robot.observe()
+    assert set(s.affordances) == {"cup_handle"} and not s.lost
+    assert 0 < np.linalg.norm(s.affordances["cup_handle"][:3, 3] - truth[:3, 3]) < 0.004
+    robot.command(np.eye(4), 1.0)
+    assert inner.commands == [1.0] and robot.evaluate("ok")
+    # The marker disappears (e.g. occluded by the arm): held pose, then reported lost.
+    world.render = lambda cam: {cam: np.full((480, 640, 3), 110, np.uint8)}
+    inner.t = 0.1
+    assert not robot.observe().lost
+    inner.t = 0.5
+    s = robot.observe()
+    assert s.lost == {"cup_handle"} and "cup_handle" in s.affordances
+    keep = PerceivedRobot(inner, SimMarkerPerception(FakeWorld(), ("front",)), keep_untracked=True)
+    assert set(keep.observe().affordances) == {"cup_handle", "saucer_center"}

@@ -64,3 +64,47 @@ class SimMarkerPerception:
     def affordance_poses(self, tracked: dict[str, TrackedPose]) -> dict[str, np.ndarray]:
         """Last known ``X_WA`` of every affordance that was seen at least once."""
         return {k: v.X_WA for k, v in tracked.items() if v.X_WA is not None}
+
+
+def affordances_and_lost(tracked: dict[str, TrackedPose]) -> tuple[dict[str, np.ndarray], frozenset]:
+    """What a runner state needs: last known ``X_WA`` per affordance and the lost names."""
+    poses = {k: v.X_WA for k, v in tracked.items() if v.X_WA is not None}
+    return poses, frozenset(k for k, v in tracked.items() if v.lost)
+
+
+class PerceivedRobot:
+    """Wraps a robot/simulator adapter so that ``observe()`` reports *tracked*
+    affordance poses (and their loss) instead of ground truth.
+
+    ``robot.observe()`` must return a state with ``t`` and ``affordances`` (and
+    optionally ``lost``), e.g. ``afford.compose.robot.RobotState``; every other field
+    and ``command()`` pass through. Affordances the layout does not cover are dropped
+    unless ``keep_untracked`` (then they keep the inner robot's values).
+    """
+
+    def __init__(self, robot, perception: SimMarkerPerception, keep_untracked: bool = False):
+        self.robot = robot
+        self.perception = perception
+        self.keep_untracked = keep_untracked
+        self.last_tracked: dict[str, TrackedPose] = {}
+
+    def observe(self):
+        import dataclasses
+
+        state = self.robot.observe()
+        self.last_tracked = self.perception.update(float(state.t))
+        poses, lost = affordances_and_lost(self.last_tracked)
+        if self.keep_untracked:
+            poses = {**{k: v for k, v in state.affordances.items() if k not in self.last_tracked},
+                     **poses}
+        lost = frozenset(lost | set(getattr(state, "lost", frozenset())))
+        if dataclasses.is_dataclass(state):
+            return dataclasses.replace(state, affordances=poses, lost=lost)
+        state.affordances, state.lost = poses, lost
+        return state
+
+    def command(self, *args, **kwargs):
+        return self.robot.command(*args, **kwargs)
+
+    def __getattr__(self, name):  # evaluate(), close(), ... of the inner adapter
+        return getattr(self.robot, name)
