@@ -117,8 +117,8 @@ def test_single_marker_pose_accuracy():
         pos_err.append(np.linalg.norm(X_est[:3, 3] - X_WM[:3, 3]))
         rot_err.append(deg(X_est[:3, :3], X_WM[:3, :3]))
     # ~0.5 m from the camera, 5 cm marker (~60 px): a few millimetres, about a degree.
-    assert np.median(pos_err) < 0.004 and max(pos_err) < 0.008, pos_err
-    assert np.median(rot_err) < 1.0 and max(rot_err) < 2.0, rot_err
+    assert np.median(pos_err) < 0.0015 and max(pos_err) < 0.004, pos_err
+    assert np.median(rot_err) < 0.7 and max(rot_err) < 1.5, rot_err
 
 
 def test_choose_solution_prefers_prediction_over_reprojection():
@@ -136,31 +136,30 @@ def test_choose_solution_prefers_prediction_over_reprojection():
 def test_ambiguity_resolved_by_temporal_consistency():
     """A marker turning toward fronto-parallel far from the camera: per-frame lowest
     reprojection error picks the mirrored IPPE solution, the tracker does not."""
-    cam = PinholeCamera.from_fov(640, 480, 45, look_at([0, 0, 0.7], [0, 0, 0], up=(0, 1, 0)),
+    cam = PinholeCamera.from_fov(640, 480, 45, look_at([0, 0, 1.0], [0, 0, 0], up=(0, 1, 0)),
                                  name="top")
     layout_dict = {
         "tracker": {"max_reprojection_px": 3.0},
-        "objects": {"card": {"markers": [{"id": 3, "length": 0.04}],
+        "objects": {"card": {"markers": [{"id": 3, "length": 0.05}],
                              "affordances": [{"name": "card_centre"}]}},
     }
     layout = MarkerLayout.from_dict(layout_dict)
     tracker = AffordanceTracker(layout, [cam])
     rng = np.random.default_rng(0)
-    naive_err, tracked_err, images = [], [], []
-    tilts = list(np.linspace(30, 3, 10)) + [3.0] * 15
+    naive_err, tracked_err = [], []
+    tilts = list(np.linspace(30, 4, 10)) + [4.0] * 20
     for k, tilt in enumerate(tilts):
         X_WM = make_pose(Rotation.from_euler("xyz", [tilt, 0, 20], degrees=True).as_matrix(),
                          [0.02, 0.01, 0.0])
-        img = render_marker_scene(cam, [(3, 0.04, X_WM)], noise_std=3.0, rng=rng)
-        images.append(img)
+        img = render_marker_scene(cam, [(3, 0.05, X_WM)], noise_std=3.0, rng=rng)
         out = tracker.update({"top": img}, t=0.05 * k)["card_centre"]
         assert out.status == TRACKING
         tracked_err.append(deg(out.X_WA[:3, :3], X_WM[:3, :3]))
-        sols = solve_marker_pose(tracker.last_detections[0].corners, 0.04, cam)
+        sols = solve_marker_pose(tracker.last_detections[0].corners, 0.05, cam)
         naive_err.append(deg((cam.X_WC @ sols[0].X_CM)[:3, :3], X_WM[:3, :3]))
     naive_err, tracked_err = np.array(naive_err), np.array(tracked_err)
-    assert np.sum(naive_err[10:] > 6.0) >= 4, naive_err  # the ambiguity is real here
-    assert tracked_err.max() < 5.0, tracked_err
+    assert np.sum(naive_err[10:] > 6.0) >= 3, naive_err  # the ambiguity is real here
+    assert tracked_err.max() < 4.0, tracked_err
 
 
 def test_upright_prior_resolves_first_frame_ambiguity():
@@ -213,8 +212,8 @@ def test_tracker_two_cameras_affordance_accuracy():
             assert set(tp.cameras) <= {"left", "right"} and tp.cameras
             n_both += len(tp.cameras) == 2
     assert n_both >= 9  # of 18: fusion was exercised (steep views are sometimes missed)
-    assert np.median(pos_err) < 0.004 and max(pos_err) < 0.008, pos_err
-    assert np.median(rot_err) < 1.0 and max(rot_err) < 2.0, rot_err
+    assert np.median(pos_err) < 0.0015 and max(pos_err) < 0.004, pos_err
+    assert np.median(rot_err) < 0.7 and max(rot_err) < 1.5, rot_err
 
 
 def test_missing_marker_reports_tracking_loss():

@@ -85,5 +85,5 @@ def test_tracker_on_mujoco_renders():
     renderer.close()
     print("MuJoCo marker tracking error (mm):", np.round(1e3 * np.array(pos_err), 2).tolist(),
           "(deg):", np.round(rot_err, 2).tolist())
-    assert np.median(pos_err) < 0.004 and max(pos_err) < 0.008, pos_err
+    assert np.median(pos_err) < 0.0015 and max(pos_err) < 0.004, pos_err
     assert np.median(rot_err) < 1.0 and max(rot_err) < 1.5, rot_err

@@ -58,6 +58,8 @@ class MarkerDetection:
     marker_id: int
     corners: np.ndarray
     camera: str
+    # OpenCV's own corners when ``corners`` were re-estimated from the edges.
+    corners_opencv: np.ndarray | None = None
 
     @property
     def side_px(self) -> float:
@@ -72,10 +74,71 @@ class MarkerPoseSolution:
     reprojection_px: float
 
 
-class ArucoMarkerDetector:
-    """Thin wrapper over ``cv2.aruco.ArucoDetector`` with sub-pixel corner refinement."""
+def refine_corners_edges(gray, corners, n_samples: int = 12) -> np.ndarray:
+    """Re-estimate a marker's four corners as intersections of its four outer edges.
 
-    def __init__(self, dictionary: str = "DICT_4X4_50", corner_refinement: str = "subpix",
+    Why: OpenCV's sub-pixel corner refinement is made for chessboard X-corners; on the
+    L-corners of a marker it shrinks the square by ~0.3 px, a depth bias of ~1 % of the
+    distance for 30-60 px markers, and APRILTAG refinement costs ~75 ms per image. Here
+    each edge is sampled at ``n_samples`` points away from the corners; along the edge
+    normal the 50 % crossing between the outside (white quiet zone) and the inside
+    (black border) is located with sub-pixel interpolation (unbiased under symmetric
+    blur and anti-aliasing), a robust line (``cv2.fitLine``, Huber) is fitted per edge
+    and adjacent lines are intersected. Measured in docs/perception.md: 10x smaller
+    position error on synthetic and MuJoCo renders at ~1-2 ms per marker. Falls back to
+    the input corners when an edge has too little contrast or the result moves a
+    corner by more than 2 px.
+    """
+    g = np.asarray(gray, np.float32)
+    c = np.asarray(corners, np.float64).reshape(4, 2)
+    side = float(np.mean(np.linalg.norm(c - np.roll(c, -1, 0), axis=1)))
+    # Stay within the black border (one module = side / 6 for 4x4 markers).
+    hw = max(1.5, min(4.0, 0.8 * side / 6.0))
+    a, b = c, np.roll(c, -1, 0)  # edge i runs from corner i to corner i + 1
+    d = (b - a) / np.maximum(np.linalg.norm(b - a, axis=1, keepdims=True), 1e-9)
+    nrm = np.stack([-d[:, 1], d[:, 0]], 1)
+    nrm *= np.sign(np.einsum("ij,ij->i", c.mean(0) - a, nrm))[:, None]  # toward the inside
+    ts = np.linspace(0.15, 0.85, n_samples)
+    offs = np.linspace(-hw, hw, int(np.ceil(2 * hw / 0.25)) + 1)
+    base = a[:, None, :] + ts[None, :, None] * (b - a)[:, None, :]  # (4, S, 2)
+    P = base[:, :, None, :] + offs[None, None, :, None] * nrm[:, None, None, :]
+    prof = cv2.remap(g, P[..., 0].reshape(4 * n_samples, -1).astype(np.float32),
+                     P[..., 1].reshape(4 * n_samples, -1).astype(np.float32), cv2.INTER_LINEAR)
+    light, dark = prof[:, :3].mean(1), prof[:, -3:].mean(1)
+    sgn = prof - 0.5 * (light + dark)[:, None]
+    cross = (sgn[:, :-1] > 0) & (sgn[:, 1:] <= 0)
+    j = np.argmin(np.where(cross, np.abs(offs[:-1])[None], np.inf), axis=1)
+    r = np.arange(len(j))
+    step = sgn[r, j] - sgn[r, j + 1]
+    o = offs[j] + (offs[1] - offs[0]) * sgn[r, j] / np.where(step == 0, 1.0, step)
+    ok = (cross.any(1) & (light - dark > 20)).reshape(4, n_samples)
+    pts = (base.reshape(-1, 2) + o[:, None] * np.repeat(nrm, n_samples, 0)).reshape(4, n_samples, 2)
+    lines = []
+    for i in range(4):
+        if ok[i].sum() < 3:
+            return c
+        vx, vy, x0, y0 = cv2.fitLine(pts[i][ok[i]].astype(np.float32), cv2.DIST_HUBER, 0,
+                                     0.01, 0.01).ravel()
+        lines.append((np.array([x0, y0], float), np.array([vx, vy], float)))
+    out = np.zeros((4, 2))
+    for i in range(4):  # corner i joins edge i - 1 and edge i
+        (p1, d1), (p2, d2) = lines[i - 1], lines[i]
+        A = np.array([d1, -d2]).T
+        if abs(np.linalg.det(A)) < 1e-6:
+            return c
+        out[i] = p1 + np.linalg.solve(A, p2 - p1)[0] * d1
+    return c if np.abs(out - c).max() > 2.0 else out
+
+
+class ArucoMarkerDetector:
+    """``cv2.aruco.ArucoDetector`` plus corner refinement.
+
+    ``corner_refinement``: ``"edges"`` (default: OpenCV sub-pixel, then
+    :func:`refine_corners_edges`), or one of OpenCV's ``"none"``, ``"subpix"``,
+    ``"contour"``, ``"apriltag"``.
+    """
+
+    def __init__(self, dictionary: str = "DICT_4X4_50", corner_refinement: str = "edges",
                  parameters: cv2.aruco.DetectorParameters | None = None):
         refine = {
             "none": cv2.aruco.CORNER_REFINE_NONE,
@@ -83,11 +146,11 @@ class ArucoMarkerDetector:
             "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
             "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
         }
-        if corner_refinement not in refine:
-            raise ValueError(
-                f"corner_refinement must be one of {sorted(refine)}, got {corner_refinement!r}"
-            )
+        if corner_refinement not in (*refine, "edges"):
+            raise ValueError(f"corner_refinement must be one of {sorted((*refine, 'edges'))}, "
+                             f"got {corner_refinement!r}")
         self.dictionary_name = dictionary
+        self.edges = corner_refinement == "edges"
         if parameters is None:
             params = cv2.aruco.DetectorParameters()
             # Measured (docs/perception.md) on exact synthetic and on MuJoCo renders:
@@ -102,7 +165,7 @@ class ArucoMarkerDetector:
             params.cornerRefinementMinAccuracy = 0.01
         else:
             params = parameters
-        params.cornerRefinementMethod = refine[corner_refinement]
+        params.cornerRefinementMethod = refine["subpix" if self.edges else corner_refinement]
         self._detector = cv2.aruco.ArucoDetector(get_dictionary(dictionary), params)
 
     def detect(self, image, camera: str = "camera") -> list[MarkerDetection]:
@@ -116,10 +179,14 @@ class ArucoMarkerDetector:
         corners, ids, _ = self._detector.detectMarkers(img)
         if ids is None:
             return []
-        return [
-            MarkerDetection(int(i), np.asarray(c, dtype=np.float64).reshape(4, 2), camera)
-            for c, i in zip(corners, ids.ravel(), strict=True)
-        ]
+        out = []
+        for c, i in zip(corners, ids.ravel(), strict=True):
+            c = np.asarray(c, dtype=np.float64).reshape(4, 2)
+            if self.edges:
+                out.append(MarkerDetection(int(i), refine_corners_edges(img, c), camera, c))
+            else:
+                out.append(MarkerDetection(int(i), c, camera))
+        return out
 
 
 def solve_marker_pose(corners, length: float, camera: PinholeCamera) -> list[MarkerPoseSolution]:
@@ -191,6 +258,7 @@ __all__ = [
     "marker_corners_world",
     "marker_image",
     "marker_object_points",
+    "refine_corners_edges",
     "pose_distance",
     "reprojection_rms",
     "solve_marker_pose",

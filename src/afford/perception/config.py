@@ -109,12 +109,17 @@ class TrackerSettings:
     # Without history, pick the IPPE solution that keeps the object's z axis closest
     # to world up (objects standing on a table) instead of the lower reprojection error.
     upright_prior: bool = False
+    # Observations of one object farther than this from its best observation are
+    # dropped before fusion.
+    fusion_gate_deg: float = 3.0
+    fusion_gate_m: float = 0.01
 
     def __post_init__(self) -> None:
         if self.dictionary not in DICTIONARIES:
             raise ValueError(f"tracker.dictionary must be a cv2.aruco DICT_* name, got {self.dictionary!r}")
         for key in ("max_unseen_s", "max_reprojection_px", "min_side_px",
-                    "reprojection_scale_px", "max_rotation_jump_deg"):
+                    "reprojection_scale_px", "max_rotation_jump_deg", "fusion_gate_deg",
+                    "fusion_gate_m"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"tracker.{key} must be a finite number >= 0, got {v!r}")
@@ -203,7 +208,8 @@ class MarkerLayout:
         s = self.settings
         lines = ["[tracker]", f'dictionary = "{s.dictionary}"']
         for key in ("max_unseen_s", "max_reprojection_px", "min_side_px",
-                    "reprojection_scale_px", "max_rotation_jump_deg"):
+                    "reprojection_scale_px", "max_rotation_jump_deg", "fusion_gate_deg",
+                    "fusion_gate_m"):
             lines.append(f"{key} = {float(getattr(s, key))!r}")
         lines.append(f"upright_prior = {'true' if s.upright_prior else 'false'}")
         for obj in self.objects:

@@ -155,7 +155,16 @@ class AffordanceTracker:
                 spec = self.layout.markers.get(det.marker_id)
                 if spec is None or det.side_px < s.min_side_px:
                     continue
-                raw.append((cam, det, spec, solve_marker_pose(det.corners, spec.length, cam)))
+                sols = solve_marker_pose(det.corners, spec.length, cam)
+                if det.corners_opencv is not None:
+                    # Edge refinement can fail on a partly occluded or cut-off edge: its
+                    # corners then no longer fit a square (well-refined ones fit to
+                    # ~0.05 px). OpenCV's corners are biased but consistent; fall back.
+                    if sols[0].reprojection_px > 0.25:
+                        alt = solve_marker_pose(det.corners_opencv, spec.length, cam)
+                        if alt[0].reprojection_px < 0.5 * sols[0].reprojection_px:
+                            sols = alt
+                raw.append((cam, det, spec, sols))
 
         # Group by object; pick the IPPE solution per observation.
         obs: list[MarkerObservation] = []
@@ -215,6 +224,12 @@ class AffordanceTracker:
                 if rejected:
                     state.last_reject = rejected[0]
                 continue
+            # Gate against the best observation: a single bad view (wrong IPPE branch,
+            # a corrupted corner) must not drag the fused pose.
+            ref = max(good, key=lambda o: o.quality)
+            good = [o for o in good if o is ref or (
+                np.rad2deg(rotation_angle(o.X_WO[:3, :3], ref.X_WO[:3, :3])) <= s.fusion_gate_deg
+                and np.linalg.norm(o.X_WO[:3, 3] - ref.X_WO[:3, 3]) <= s.fusion_gate_m)]
             X_WO = average_poses([o.X_WO for o in good], [o.quality for o in good])
             if state.X_WO is not None:
                 jump = np.rad2deg(rotation_angle(state.X_WO[:3, :3], X_WO[:3, :3]))
