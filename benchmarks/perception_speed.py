@@ -164,6 +164,81 @@ def icp(frames: int) -> dict:
             "lost_frames": 0 if not est.lost else 1}
 
 
+# Affordances a sub-task's demonstrator follows every tick (must be tracked, else hold),
+# and ones it reads once when planning (must have been seen).
+NEEDS = {"T1": ("cup_handle",), "T2": ("saucer_center",)}
+NEEDS_ONCE = {"T1": (), "T2": ("cup_base",)}
+
+
+def rearrange(n_seeds: int, cameras: tuple[str, ...], image_size=(480, 640)) -> dict:
+    """Cup rearrangement (T1 grasp the cup by its handle, T2 place it on the saucer) run
+    by the scripted demonstrator, once on true affordance poses and once on poses from
+    the marker tracker (rendered cameras). While an affordance the sub-task needs is
+    lost, the arm holds its last target, as the runner does. A proxy for the paper's
+    markers-vs-ground-truth comparison, which used trained policies."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from afford.perception.sim_adapter import SimMarkerPerception
+    from afford.sim.demos import make_demonstrator
+    from afford.sim.rollout import SETTLE_TICKS
+    from afford.sim.tasks import SUBTASKS
+    from afford.sim.world import TeaWorld
+
+    env = TeaWorld(image_size=image_size)
+    tasks = ("T1", "T2")
+    rows = []
+    for seed in tqdm(range(n_seeds), desc=f"cup rearrangement {cameras}"):
+        for mode in ("truth", "markers"):
+            obs = env.reset(seed=seed, tasks=tasks)
+            rng = np.random.default_rng(seed)
+            perception = SimMarkerPerception(env, cameras, min_side_px=6.0, upright_prior=True) \
+                if mode == "markers" else None
+            outcome, held, errs = {}, 0, []
+            X, g = obs.X_WE.copy(), float(obs.gripper > 0.5)
+            for i, name in enumerate(tasks):
+                if i > 0:
+                    env.begin_subtask(name)
+                demo = make_demonstrator(name, rng=rng)
+                n = settle = 0
+                while n < SUBTASKS[name].max_steps:
+                    seen = obs
+                    if perception is not None:
+                        tracked = perception.update(obs.t)
+                        poses = {k: v.X_WA for k, v in tracked.items() if v.X_WA is not None}
+                        for k in NEEDS[name]:
+                            if k in poses and k in obs.affordances:
+                                errs.append(1e3 * np.linalg.norm(poses[k][:3, 3]
+                                                                 - obs.affordances[k][:3, 3]))
+                        lost = any(k not in poses or tracked[k].lost for k in NEEDS[name]) \
+                            or any(k not in poses for k in NEEDS_ONCE[name])
+                        seen = type(obs)(**{**obs.__dict__,
+                                            "affordances": {**obs.affordances, **poses}})
+                        if lost and not demo.done:
+                            held += 1
+                            obs, _ = env.step(X, g)  # hold, as the runner does
+                            n += 1
+                            continue
+                    if not demo.done:
+                        X, g = demo.act(seen)
+                    obs, _ = env.step(X, g)
+                    n += 1
+                    if demo.done:
+                        if env.subtask_success(name) or settle >= SETTLE_TICKS:
+                            break
+                        settle += 1
+                outcome[name] = env.outcome(name)
+                if outcome[name] != "success":
+                    break
+            rows.append({"seed": seed, "mode": mode, "outcomes": outcome,
+                         "success": all(outcome.get(t) == "success" for t in tasks),
+                         "held_ticks": held,
+                         "pos_err_mm_median": float(np.median(errs)) if errs else None})
+    summary = {m: sum(r["success"] for r in rows if r["mode"] == m) for m in ("truth", "markers")}
+    return {"cameras": list(cameras), "image_size": list(image_size), "seeds": n_seeds,
+            "successes": summary, "episodes": rows}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200)
@@ -171,6 +246,9 @@ def main() -> None:
     ap.add_argument("--teaworld", type=int, default=0, metavar="N",
                     help="also measure tracked vs true affordances in N TeaWorld scenes")
     ap.add_argument("--icp", type=int, default=0, metavar="N", help="also time N ICP frames")
+    ap.add_argument("--rearrange", type=int, default=0, metavar="N",
+                    help="also run N cup-rearrangement episodes, true vs marker-tracked poses")
+    ap.add_argument("--rearrange-size", default="480x640", help="render HxW for --rearrange")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     cv2.setNumThreads(1)
@@ -178,6 +256,9 @@ def main() -> None:
            "speed": [speed(args.frames, n) for n in (1, 4, 6)], "accuracy": accuracy(args.trials)}
     if args.icp:
         res["icp"] = icp(args.icp)
+    if args.rearrange:
+        h, w = (int(x) for x in args.rearrange_size.lower().split("x"))
+        res["rearrange"] = rearrange(args.rearrange, ("front", "side", "wrist"), (h, w))
     if args.teaworld:
         res["teaworld"] = [teaworld(args.teaworld, c) for c in (("front",), ("front", "side"))]
     print("\n| markers | ms / update (2 cams) | ms / image | Hz per camera |")
@@ -205,6 +286,16 @@ def main() -> None:
             pe = "-" if v["pos_mm_median"] is None else f"{v['pos_mm_median']:.1f}"
             re_ = "-" if v["rot_deg_median"] is None else f"{v['rot_deg_median']:.1f}"
             print(f"| {k} | {v['seen']}/{tw['scenes']} | {pe} | {re_} |")
+    if "rearrange" in res:
+        r = res["rearrange"]
+        print(f"\nCup rearrangement (T1+T2, scripted demonstrator), {r['seeds']} seeds, cameras "
+              f"{r['cameras']} at {r['image_size'][1]}x{r['image_size'][0]}: ground truth "
+              f"{r['successes']['truth']}/{r['seeds']}, marker tracking "
+              f"{r['successes']['markers']}/{r['seeds']}")
+        for e in r["episodes"]:
+            if e["mode"] == "markers":
+                print(f"  seed {e['seed']}: {e['outcomes']}, held {e['held_ticks']} ticks, "
+                      f"needed-affordance error median {e['pos_err_mm_median']} mm")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
