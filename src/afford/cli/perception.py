@@ -74,7 +74,8 @@ def _inspect(args) -> int:
         camera = PinholeCamera.load(args.camera) if args.camera else None
         if src.is_dir():
             rec = RecordingPlayer(src)
-            image, camera, t = rec[args.frame].color, camera or rec.camera, rec[args.frame].t
+            frame = rec[args.frame]
+            image, camera, t = frame.color, camera or rec.camera, frame.t
         elif src.is_file():
             image, t = _load_image(src), 0.0
         else:
