@@ -19,6 +19,7 @@ from afford.sim.controller import rotation_error
 from afford.sim.world import CONTROL_DT, _rotvec_to_matrix
 
 DOWN = np.array([0.0, 0.0, -1.0])
+SPOON_SCOOP = 0.125  # grasp point to scoop along the spoon (objects.SPOON_SCOOP_X)
 
 
 def _minjerk(s: float) -> float:
@@ -394,19 +395,39 @@ def _plan_t7(obs, rng, ctx):
         ang = phase0 + direction * 2 * np.pi * min(ctx["stir_k"], n_stir) / n_stir * revs
         return at_cup(o, -depth, stir_tilt, ang)
 
-    # lay the spoon on the saucer's rim ring, handle toward the robot (away from the
-    # teapot's side of the table), pointing at the cup
-    place_yaw = rng.uniform(-0.25, 0.25)
-    h_place = np.array([math.cos(place_yaw), math.sin(place_yaw), 0.0])
+    # lay the spoon along a chord of the saucer beside the cup so that the scoop and
+    # the spoon's centre of mass both rest on the saucer (the handle overhangs); no
+    # wrist turn; the chord keeps clear of the cup (whose radius the operator judges
+    # from the handle's distance) and of its handle
+    chord = rng.uniform(0.030, 0.034)  # half the scoop-to-COM distance (~0.064 m)
+    gap = rng.uniform(0.020, 0.024)
 
     def place(o, dz):
         c = o.affordances["saucer_center"][:3, 3]
-        p = c - h_place * rng_r + np.array([0, 0, dz])
-        return _spoon_pose_for_scoop(o, X_ES, p, h_place, 0.0)
+        if "spot" not in ctx:
+            axis = o.affordances["cup_center"][:3, 3].copy()
+            axis[2] = c[2]
+            handle = o.affordances["cup_handle"][:3, 3].copy()
+            handle[2] = c[2]
+            r_cup = np.linalg.norm(handle - axis) - 0.026  # handle sticks out >= 26 mm
+            right = np.array([h[1], -h[0], 0.0])
+            best = None
+            for sd in (right, -right):
+                mid = axis + sd * (r_cup + gap)  # chord middle, beside the cup
+                mid -= h * float((mid - c) @ h)  # centre the chord on the saucer
+                scoop, com = mid + h * chord, mid - h * chord
+                hand = scoop - h * SPOON_SCOOP
+                on = max(np.linalg.norm(scoop - c), np.linalg.norm(com - c))
+                clear = min(np.linalg.norm(handle - hand), np.linalg.norm(handle - mid))
+                score = clear - 10.0 * max(0.0, on - 0.078)
+                if best is None or score > best[0]:
+                    best = (score, scoop - c)
+            ctx["spot"] = best[1]
+        p = c + ctx["spot"] + np.array([0, 0, dz])
+        return _spoon_pose_for_scoop(o, X_ES, p, h, 0.0)
 
     from afford.sim import objects as ob
 
-    rng_r = rng.uniform(0.057, 0.063)
     rel_h = ob.SPOON_THICK / 2 + 0.003 + rng.uniform(0.0, 0.004)
     stir_phase = Phase(stir, 1.0, duration=stir_T, min_ticks=n_stir)
     stir_phase.track = True

@@ -52,7 +52,7 @@ START_BASE_SPREAD = {"ind": 0.0, "ood": 0.03}  # metres, only with a mobile base
 
 # footprint circles: (object, offset along its yaw, radius); pairs that may overlap
 # (the teapot's start and its place spot are never occupied at the same time)
-FOOTPRINT = {"cup": (0.02, 0.075), "saucer": (0.0, 0.08), "teapot": (0.0, 0.105),
+FOOTPRINT = {"cup": (0.02, 0.075), "saucer": (0.0, 0.092), "teapot": (0.0, 0.105),
              "place": (0.0, 0.085), "bowl": (0.0, 0.062), "spoon": (0.07, 0.075)}
 MAY_OVERLAP = {frozenset(("teapot", "place"))}
 

@@ -178,7 +178,7 @@ def cup_body(p: CupParams, pos, yaw: float, marker: str | None) -> str:
     </body>"""
 
 
-SAUCER_RADIUS = 0.078
+SAUCER_RADIUS = 0.09
 SAUCER_THICK = 0.010
 
 

@@ -222,18 +222,18 @@ def subtask_success(world, name: str) -> bool:
 
 
 def outcome(world, name: str) -> str:
-    """'success' if the predicate holds now; otherwise the first failure event since
-    ``name`` began (joint limit, drop, knock-over, table collision), else 'timeout'."""
-    if subtask_success(world, name):
-        return "success"
+    """The first failure event since ``name`` began (joint limit, drop, knock-over,
+    table collision: a real robot would have faulted or the scene is spoiled, so it
+    counts even if the end state looks right); otherwise 'success' if the predicate
+    holds now, else 'timeout'."""
     start = world._task_start.get(name, 0)
     first = {}
     for e, ticks in world._events_log.items():
         later = [t for t in ticks if t > start]
         if later:
             first[e] = later[0]
-    if not first:
-        return "timeout"
-    cls = {"joint_limit_violation": "joint_limit", "dropped": "dropped",
-           "knocked_over": "knocked_over", "table_collision": "table_collision"}
-    return cls[min(first, key=first.get)]
+    if first:
+        cls = {"joint_limit_violation": "joint_limit", "dropped": "dropped",
+               "knocked_over": "knocked_over", "table_collision": "table_collision"}
+        return cls[min(first, key=first.get)]
+    return "success" if subtask_success(world, name) else "timeout"

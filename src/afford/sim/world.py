@@ -343,6 +343,8 @@ class TeaWorld:
         q = d.qpos[:7]
         if np.any(q < panda.Q_MIN + JOINT_LIMIT_MARGIN) or np.any(q > panda.Q_MAX - JOINT_LIMIT_MARGIN):
             flags["joint_limit_violation"] = True
+        if np.any(np.abs(d.qvel[:7]) > panda.QD_MAX):  # Franka's joint velocity limits
+            flags["joint_limit_violation"] = True
         for o in ("cup", "saucer", "teapot", "bowl", "spoon"):
             if o == self.held:
                 continue
