@@ -121,3 +121,29 @@ def test_realsense_missing_gives_clear_error():
             RealSenseCamera()
     else:  # pragma: no cover - only where the SDK is installed (needs a device)
         pytest.skip("pyrealsense2 is installed; this checks the guard when it is missing")
+
+
+def test_inspect_draws_detections_from_a_saved_model(tmp_path, capsys):
+    """--detect loads Grounding DINO with from_pretrained: here a tiny random model saved
+    to a folder (the same call takes a hub name)."""
+    pytest.importorskip("transformers")
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import tiny_models
+
+    det = tiny_models.tiny_grounding_dino()
+    det.model.save_pretrained(tmp_path / "gd")
+    det.processor.save_pretrained(tmp_path / "gd")
+    scene(tmp_path)
+    rc = main(["perception", "inspect", str(tmp_path / "img.png"), "--detect", "cup",
+               "--detector-model", str(tmp_path / "gd"), "--box-threshold", "0.0",
+               "--out", str(tmp_path / "det.png")])
+    out = capsys.readouterr().out
+    assert rc == 0 and "detection(s) of 'cup'" in out
+    drawn = cv2.imread(str(tmp_path / "det.png"))[..., ::-1].astype(int)
+    assert (np.abs(drawn[..., 0] - drawn[..., 1]) > 100).any()  # magenta boxes on grey
+    assert main(["perception", "inspect", str(tmp_path / "img.png"), "--detect", "cup",
+                 "--detector-model", str(tmp_path / "missing")]) == 2
+    assert "cannot load detector" in capsys.readouterr().err

@@ -27,6 +27,11 @@ def register(subparsers) -> None:
     i.add_argument("--camera", help="camera JSON (PinholeCamera.save); recordings carry their own")
     i.add_argument("--frame", type=int, default=0, help="frame of a recording (default 0)")
     i.add_argument("--out", default=None, help="output PNG (default: SOURCE_inspect.png)")
+    i.add_argument("--detect", metavar="TEXT", default=None,
+                   help="also draw open-vocabulary detections of TEXT (Grounding DINO)")
+    i.add_argument("--detector-model", default=None,
+                   help="from_pretrained name or folder (default IDEA-Research/grounding-dino-tiny)")
+    i.add_argument("--box-threshold", type=float, default=0.35)
     i.set_defaults(func=_inspect)
 
     c = sub.add_parser("calibrate", help="marker-to-affordance transform from observations",
@@ -112,6 +117,23 @@ def _inspect(args) -> int:
                              f"quality {tp.quality:.2f}")
             else:
                 lines.append(f"{name}: {tp.status} ({tp.reason})")
+    if args.detect:
+        from afford.perception.markerfree import DEFAULT_DETECTOR, GroundingDinoDetector
+
+        try:
+            detector = GroundingDinoDetector.from_pretrained(
+                args.detector_model or DEFAULT_DETECTOR, box_threshold=args.box_threshold,
+                text_threshold=min(args.box_threshold, 0.25))
+        except OSError as exc:
+            return _fail("inspect", f"cannot load detector {args.detector_model!r}: {exc}")
+        found = detector.detect(image, args.detect)
+        for d in found[:10]:
+            x0, y0, x1, y1 = (int(round(v)) for v in d.box_xyxy)
+            cv2.rectangle(out, (x0, y0), (x1, y1), (255, 0, 255), 1)
+            cv2.putText(out, f"{args.detect} {d.score:.2f}", (x0, max(y0 - 3, 8)),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 0, 255), 1, cv2.LINE_AA)
+        lines.append(f"{len(found)} detection(s) of {args.detect!r}"
+                     + (f", best score {found[0].score:.2f}" if found else ""))
     dest = Path(args.out) if args.out else src.with_name(src.stem + "_inspect.png")
     if not cv2.imwrite(str(dest), out[..., ::-1]):
         return _fail("inspect", f"cannot write {str(dest)!r}")
