@@ -49,8 +49,8 @@ def test_dropped_cup_fails_t1_and_t2():
     obs = _run(env, make_demonstrator("T1", np.random.default_rng(2)), obs, 200)
     assert env.subtask_success("T1")
     X = obs.X_WE.copy()
-    X[2, 3] += 0.12
-    for _ in range(12):
+    for _ in range(12):  # lift 12 cm more, then hold
+        X[2, 3] += 0.01
         obs, _ = env.step(X, 1.0)
     for _ in range(15):  # let go high above the table
         obs, _ = env.step(X, 0.0)

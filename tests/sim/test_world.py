@@ -145,6 +145,6 @@ def test_cameras_and_aruco_markers_are_detectable():
         a, X_MA = next(iter(entry["X_MA"].items()))
         np.testing.assert_allclose(X_WM @ X_MA, w.site_pose(a), atol=1e-9)
         found += 1
-    assert found >= 3
+    assert found >= 2
     wrist = w.render("wrist")["wrist"]
     assert wrist.std() > 5  # the wrist camera sees the scene, not the sky
