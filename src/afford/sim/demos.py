@@ -149,10 +149,6 @@ def _offset(fn, dz=0.0, dp=None):
     return g
 
 
-def _hold_here(ctx, key):
-    return lambda obs: ctx[key]
-
-
 def _style(rng):
     """Per-episode operator style: speed factor, pauses, noise level."""
     return {
@@ -266,9 +262,6 @@ def _plan_pour(obs, rng, ctx):
         R = _rot_about(axis, tilt) @ R_S0
         return make_pose(R, p) @ X_SE
 
-    def tilt_goal(o):
-        return spout_goal(o, ctx["tilt"])
-
     def pour_goal(o):
         # tilt further until tea flows, hold while it flows, stop at the target amount
         flow = o.scene["tea_flow_ml_s"]
@@ -285,27 +278,20 @@ def _plan_pour(obs, rng, ctx):
     pour = Phase(pour_goal, 1.0, duration=20.0, min_ticks=1)
     pour.track = True
     pour.done_when = lambda o: o.scene["tea_in_cup_ml"] >= target_ml
-    ctx_tilt_set = Phase(lambda o: spout_goal(o, start_tilt), 1.0, speed=st["v"] * 0.5,
-                         ang_speed=0.6, min_ticks=8)
 
-    def set_start(o):
+    def start_tilt_goal(o):
         ctx["tilt"] = start_tilt
         return spout_goal(o, start_tilt)
-    ctx_tilt_set.goal = set_start
-    back_up = Phase(lambda o: spout_goal(o, 0.0), 1.0, duration=rng.uniform(1.0, 1.4),
-                    min_ticks=8)
-    settle = Phase(lambda o: spout_goal(o, 0.0), 1.0, duration=rng.uniform(0.5, 0.8),
-                   min_ticks=5)
-    settle.done_when = None
+
     return [
         Phase(_const(lift), 1.0, speed=st["v"] * 0.6, min_ticks=5),
-        Phase(lambda o: _offset(lambda oo: spout_goal(oo, 0.0), dz=0.05)(o), 1.0,
-              speed=st["v"], noise=st["noise"], min_ticks=10),
+        Phase(_offset(lambda o: spout_goal(o, 0.0), dz=0.05), 1.0, speed=st["v"],
+              noise=st["noise"], min_ticks=10),
         Phase(lambda o: spout_goal(o, 0.0), 1.0, speed=st["v"] * 0.5, min_ticks=6),
-        ctx_tilt_set,
+        Phase(start_tilt_goal, 1.0, speed=st["v"] * 0.5, ang_speed=0.6, min_ticks=8),
         pour,
-        back_up,
-        settle,
+        Phase(lambda o: spout_goal(o, 0.0), 1.0, duration=rng.uniform(1.0, 1.4), min_ticks=8),
+        Phase(lambda o: spout_goal(o, 0.0), 1.0, duration=rng.uniform(0.5, 0.8), min_ticks=5),
     ]
 
 
@@ -337,7 +323,6 @@ def _plan_t6(obs, rng, ctx):
 
     dip_tilt = math.radians(rng.uniform(23, 27))
     exit_tilt = math.radians(rng.uniform(14, 19))
-    sugar_z = None
 
     def at_bowl(o, dz, along, tilt):
         X_ES, h = spoon_ctx(o)
@@ -348,7 +333,6 @@ def _plan_t6(obs, rng, ctx):
     from afford.sim import objects as ob
 
     depth = ob.BOWL_HEIGHT - ob.BOWL_SUGAR_Z + rng.uniform(0.001, 0.004)
-    del sugar_z
     phases = grasp_plan + [
         Phase(lambda o: at_bowl(o, 0.07, -0.01, dip_tilt), 1.0, speed=st["v"],
               ang_speed=st["w"], noise=st["noise"], min_ticks=10),
