@@ -239,6 +239,92 @@ def rearrange(n_seeds: int, cameras: tuple[str, ...], image_size=(480, 640)) -> 
             "successes": summary, "episodes": rows}
 
 
+def _best_solution_error(sols, cam, X_true):
+    Xs = [cam.X_WC @ sol.X_CM for sol in sols]
+    X = min(Xs, key=lambda Y: rotation_angle(Y[:3, :3], X_true[:3, :3]))
+    return (1e3 * np.linalg.norm(X[:3, 3] - X_true[:3, 3]),
+            np.rad2deg(rotation_angle(X[:3, :3], X_true[:3, :3])))
+
+
+def refinement() -> list[dict]:
+    """Corner refinement variants on exact synthetic renders (0.45 and 0.6 m, 25 views
+    each) and on MuJoCo-rendered textured plates (tests/perception/test_markers_mujoco)."""
+    import os
+    import sys
+    from pathlib import Path
+
+    import mujoco
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "perception"))
+    import test_markers_mujoco as plates
+
+    from afford.perception.mujoco_camera import MujocoCameraRenderer
+
+    def params(rel):
+        p = cv2.aruco.DetectorParameters()
+        p.cornerRefinementWinSize, p.relativeCornerRefinmentWinSize = (5, 0.3) if rel is None \
+            else (10, rel)
+        if rel is not None:
+            p.cornerRefinementMaxIterations, p.cornerRefinementMinAccuracy = 100, 0.01
+        return p
+
+    variants = {
+        "opencv subpix, default window 0.3": ArucoMarkerDetector(corner_refinement="subpix",
+                                                                 parameters=params(None)),
+        "opencv subpix, window 0.4": ArucoMarkerDetector(corner_refinement="subpix",
+                                                         parameters=params(0.4)),
+        "opencv subpix, window 0.7": ArucoMarkerDetector(corner_refinement="subpix",
+                                                         parameters=params(0.7)),
+        "opencv apriltag": ArucoMarkerDetector(corner_refinement="apriltag"),
+        "edges (default)": ArucoMarkerDetector(),
+    }
+    model, data = plates.build()
+    renderer = MujocoCameraRenderer(model, 640, 480)
+    rows = []
+    for label, det in tqdm(variants.items(), desc="corner refinement"):
+        syn, tms = [], []
+        for dist in (0.45, 0.6):
+            rng = np.random.default_rng(1)
+            eye = np.array([0.3, -0.3, 0.8]) / np.linalg.norm([0.3, -0.3, 0.8]) * dist
+            cam = PinholeCamera.from_fov(640, 480, 45, look_at(eye, [0, 0, 0]))
+            for _ in range(25):
+                R = Rotation.from_euler("xyz", [rng.uniform(-25, 25), rng.uniform(-25, 25),
+                                                rng.uniform(-180, 180)], degrees=True).as_matrix()
+                X = make_pose(R, [rng.uniform(-0.04, 0.04), rng.uniform(-0.04, 0.04), 0.0])
+                img = render_marker_scene(cam, [(3, 0.05, X)], noise_std=2.0, rng=rng)
+                t0 = time.perf_counter()
+                d = det.detect(img)
+                tms.append(time.perf_counter() - t0)
+                if d:
+                    syn.append(_best_solution_error(solve_marker_pose(d[0].corners, 0.05, cam),
+                                                    cam, X))
+        mj = []
+        rng = np.random.default_rng(0)
+        for _ in range(6):
+            for j in range(2):
+                q = Rotation.from_euler("xyz", [rng.uniform(-15, 15), rng.uniform(-15, 15),
+                                                rng.uniform(-180, 180)], degrees=True).as_quat()
+                data.qpos[7 * j:7 * j + 7] = [-0.06 + 0.12 * j, 0, 0.02, q[3], q[0], q[1], q[2]]
+            mujoco.mj_forward(model, data)
+            for n in plates.CAMS:
+                out = renderer.render(data, n, depth=False, segmentation=False)
+                for d in det.detect(out.rgb):
+                    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM,
+                                            "card_a" if d.marker_id == 3 else "card_b")
+                    X = make_pose(data.geom_xmat[gid].reshape(3, 3), data.geom_xpos[gid]) \
+                        @ make_pose(np.eye(3), [0, 0, 0.002])
+                    mj.append(_best_solution_error(
+                        solve_marker_pose(d.corners, plates.L, out.camera), out.camera, X))
+        syn, mj = np.array(syn), np.array(mj)
+        rows.append({"variant": label, "synthetic_mm": float(np.median(syn[:, 0])),
+                     "synthetic_deg": float(np.median(syn[:, 1])),
+                     "mujoco_mm": float(np.median(mj[:, 0])), "mujoco_deg": float(np.median(mj[:, 1])),
+                     "ms_per_image_1_marker": 1e3 * float(np.median(tms))})
+    renderer.close()
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200)
@@ -249,6 +335,8 @@ def main() -> None:
     ap.add_argument("--rearrange", type=int, default=0, metavar="N",
                     help="also run N cup-rearrangement episodes, true vs marker-tracked poses")
     ap.add_argument("--rearrange-size", default="480x640", help="render HxW for --rearrange")
+    ap.add_argument("--refinement", action="store_true",
+                    help="also compare corner refinement variants (synthetic + MuJoCo renders)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     cv2.setNumThreads(1)
@@ -256,6 +344,8 @@ def main() -> None:
            "speed": [speed(args.frames, n) for n in (1, 4, 6)], "accuracy": accuracy(args.trials)}
     if args.icp:
         res["icp"] = icp(args.icp)
+    if args.refinement:
+        res["refinement"] = refinement()
     if args.rearrange:
         h, w = (int(x) for x in args.rearrange_size.lower().split("x"))
         res["rearrange"] = rearrange(args.rearrange, ("front", "side", "wrist"), (h, w))
@@ -286,6 +376,12 @@ def main() -> None:
             pe = "-" if v["pos_mm_median"] is None else f"{v['pos_mm_median']:.1f}"
             re_ = "-" if v["rot_deg_median"] is None else f"{v['rot_deg_median']:.1f}"
             print(f"| {k} | {v['seen']}/{tw['scenes']} | {pe} | {re_} |")
+    if "refinement" in res:
+        print("\n| corners | synthetic (mm, deg) | MuJoCo plates (mm, deg) | ms / image (1 marker) |")
+        print("|---|---|---|---|")
+        for r in res["refinement"]:
+            print(f"| {r['variant']} | {r['synthetic_mm']:.2f}, {r['synthetic_deg']:.2f} | "
+                  f"{r['mujoco_mm']:.2f}, {r['mujoco_deg']:.2f} | {r['ms_per_image_1_marker']:.2f} |")
     if "rearrange" in res:
         r = res["rearrange"]
         print(f"\nCup rearrangement (T1+T2, scripted demonstrator), {r['seeds']} seeds, cameras "
