@@ -319,3 +319,22 @@ def test_example_config_loads():
     assert set(layout.affordances) == {"cup_center", "cup_handle", "saucer_center",
                                        "teapot_handle", "teapot_spout"}
     assert layout.settings.upright_prior and layout.markers[3].length == 0.04
+
+
+def test_edge_refined_corners_are_unbiased():
+    from afford.perception.aruco import marker_corners_world, refine_corners_edges
+
+    cam, _ = two_cameras()
+    rng = np.random.default_rng(4)
+    err_cv, err_edges = [], []
+    for _ in range(8):
+        X_WM = random_object_pose(rng, tilt_deg=20)
+        img = render_marker_scene(cam, [(5, 0.05, X_WM)], noise_std=1.0, rng=rng)
+        det = ArucoMarkerDetector().detect(img)[0]
+        truth = cam.project(marker_corners_world(X_WM, 0.05))
+        err_cv.append(np.abs(det.corners_opencv - truth).max())
+        err_edges.append(np.abs(det.corners - truth).max())
+    assert np.median(err_edges) < 0.1 and np.median(err_edges) < 0.5 * np.median(err_cv)
+    # No contrast on the edges (a flat image): the input corners come back unchanged.
+    flat = np.full((480, 640), 128, np.uint8)
+    np.testing.assert_array_equal(refine_corners_edges(flat, truth), truth)

@@ -79,7 +79,7 @@ def refine_corners_edges(gray, corners, n_samples: int = 12) -> np.ndarray:
 
     Why: OpenCV's sub-pixel corner refinement is made for chessboard X-corners; on the
     L-corners of a marker it shrinks the square by ~0.3 px, a depth bias of ~1 % of the
-    distance for 30-60 px markers, and APRILTAG refinement costs ~75 ms per image. Here
+    distance for 30-60 px markers, and APRILTAG refinement costs 75-170 ms an image. Here
     each edge is sampled at ``n_samples`` points away from the corners; along the edge
     normal the 50 % crossing between the outside (white quiet zone) and the inside
     (black border) is located with sub-pixel interpolation (unbiased under symmetric
@@ -158,7 +158,7 @@ class ArucoMarkerDetector:
             # square by ~0.3 px, a ~1 % depth bias; 0.4 with more iterations reduces it
             # on both, while larger windows (0.7) help synthetic images but pull corners
             # toward the inner bits on rendered textures (rotation errors of 2 deg).
-            # APRILTAG refinement is more accurate but costs ~75 ms per image.
+            # APRILTAG refinement is more accurate but costs 75-170 ms per image.
             params.cornerRefinementWinSize = 10
             params.relativeCornerRefinmentWinSize = 0.4  # (sic) OpenCV's spelling
             params.cornerRefinementMaxIterations = 100
