@@ -224,3 +224,22 @@ def test_icp_open3d_backend_agrees(scene, model):
     assert not est.lost, est.reason
     assert np.linalg.norm(est.X_WO[:3, 3] - X_WO[:3, 3]) < 0.002
     assert deg(est.X_WO[:3, :3], X_WO[:3, :3]) < 1.0
+
+
+def test_icp_tracks_without_masks(scene, model):
+    """After a masked start, track from depth alone (ROI around the predicted surface)."""
+    tracker = ICPPoseTracker(model)
+    X_WO = pose([0.0, 0.0, 0.05], [0, 0, 20])
+    scene.set_pose(X_WO)
+    out, mask = scene.render("front")
+    tracker.initialize(RGBDFrame(out.rgb, out.depth, 0.0, out.camera), mask, X_WO)
+    errs = []
+    for k in range(1, 9):  # 4.5 mm and 1.5 deg per frame
+        X_WO = pose([0.004 * k, 0.002 * k, 0.05], [0, 0, 20 - 1.5 * k])
+        scene.set_pose(X_WO)
+        out, _ = scene.render("front")
+        est = tracker.track(RGBDFrame(out.rgb, out.depth, 0.1 * k, out.camera))
+        assert not est.lost, est.reason
+        errs.append((np.linalg.norm(est.X_WO[:3, 3] - X_WO[:3, 3]), deg(est.X_WO[:3, :3], X_WO[:3, :3])))
+    errs = np.array(errs)
+    assert errs[:, 0].max() < 0.0015 and errs[:, 1].max() < 2.5, errs

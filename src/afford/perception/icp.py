@@ -8,6 +8,11 @@ region around the predicted silhouette), and aligns the two with point-to-plane
 ICP (scipy cKDTree correspondences, linearised least squares; or open3d's
 ``registration_icp`` with ``backend="open3d"`` when open3d is installed).
 
+Without a mask, the object's depth points are those within ``roi_margin_m`` (1 cm) of
+the visible model surface at the last pose, so the object may move at most about that
+much between frames (a larger margin lets table points in and biases the fit); with a
+mask (e.g. from SAM) any motion within ICP's convergence basin (~2 cm, ~10 deg) is fine.
+
 Tracking loss is reported when the fitness (fraction of observed points with a
 model point within ``inlier_m``) drops below ``min_fitness``, the inlier RMSE is
 above ``max_rmse_m``, or too few depth points belong to the object.
@@ -193,7 +198,7 @@ class ICPPoseTracker:
     def __init__(self, model: ObjectModel, max_correspondence_m: float = 0.03,
                  inlier_m: float = 0.005, iterations: int = 30, min_fitness: float = 0.6,
                  max_rmse_m: float = 0.006, min_points: int = 50, stride: int = 2,
-                 roi_margin_m: float = 0.03, backend: str = "scipy", revisit: int = 1):
+                 roi_margin_m: float = 0.01, backend: str = "scipy", revisit: int = 1):
         if backend not in ("scipy", "open3d"):
             raise ValueError(f"backend must be 'scipy' or 'open3d', got {backend!r}")
         if backend == "open3d":
