@@ -332,6 +332,7 @@ def main() -> None:
     ap.add_argument("--teaworld", type=int, default=0, metavar="N",
                     help="also measure tracked vs true affordances in N TeaWorld scenes")
     ap.add_argument("--icp", type=int, default=0, metavar="N", help="also time N ICP frames")
+    ap.add_argument("--teaworld-size", default="480x640", help="render HxW for --teaworld")
     ap.add_argument("--rearrange", type=int, default=0, metavar="N",
                     help="also run N cup-rearrangement episodes, true vs marker-tracked poses")
     ap.add_argument("--rearrange-size", default="480x640", help="render HxW for --rearrange")
@@ -350,7 +351,8 @@ def main() -> None:
         h, w = (int(x) for x in args.rearrange_size.lower().split("x"))
         res["rearrange"] = rearrange(args.rearrange, ("front", "side", "wrist"), (h, w))
     if args.teaworld:
-        res["teaworld"] = [teaworld(args.teaworld, c) for c in (("front",), ("front", "side"))]
+        h, w = (int(x) for x in args.teaworld_size.lower().split("x"))
+        res["teaworld"] = [teaworld(args.teaworld, c, (h, w)) for c in (("front",), ("front", "side"))]
     print("\n| markers | ms / update (2 cams) | ms / image | Hz per camera |")
     print("|---|---|---|---|")
     for r in res["speed"]:
