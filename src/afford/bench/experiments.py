@@ -88,7 +88,8 @@ def _eval_job(args):
     hooks = tick_hooks(cell)
     outcomes, results = evaluate(spec, cell.layout, cell.episodes, seed0=cell.seed0, cup=cell.cup,
                                  teapot=cell.teapot, mobile_base=cell.mobile_base, progress=False,
-                                 keep_results="keep_steps" in cell.tags, **hooks)
+                                 keep_results="keep_steps" in cell.tags,
+                                 perception="markers" if "markers" in cell.tags else "truth", **hooks)
     record = {
         "cell": asdict(cell),
         "key": cell.key,

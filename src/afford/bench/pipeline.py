@@ -127,6 +127,31 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
                            "subtask": subtasks})
 
 
+MARKER_CAMERAS = ("front", "side", "wrist")
+MARKER_IMAGE_SIZE = (960, 1280)
+
+
+def marker_tracker(env):
+    """A fresh ArUco tracker on the world's cameras, as a ``SimRobot`` tracker callable.
+
+    Affordances without a marker (the table spot for the teapot) keep their
+    simulator pose; a lost marker reports its affordance as lost.
+    """
+    from afford.perception.sim_adapter import SimMarkerPerception, affordances_and_lost
+
+    # Settings measured in docs/perception.md: the sim's 2-3 cm markers need about
+    # 1280x960 images and a small minimum side to be found reliably.
+    perception = SimMarkerPerception(env, MARKER_CAMERAS, min_side_px=6.0, upright_prior=True)
+
+    def track(env, obs):
+        poses, lost = affordances_and_lost(perception.update(float(obs.t)))
+        merged = {k: v for k, v in obs.affordances.items() if k not in perception.layout.affordances}
+        merged.update(poses)
+        return merged, lost
+
+    return track
+
+
 class SeededPolicy:
     """A policy whose sampling noise is seeded per episode, so evaluations repeat exactly."""
 
@@ -155,12 +180,16 @@ class EpisodeOutcome:
 
 def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int = 0, teapot: int = 0,
              video: Path | None = None, keep_results: bool = False, progress: bool = True,
-             mobile_base: bool = False, on_tick=None, tracker=None):
+             mobile_base: bool = False, on_tick=None, perception: str = "truth"):
     """Run ``spec`` on ``episodes`` seeded layouts; returns ``(outcomes, run_results)``.
 
     ``run_results`` (the full per-step logs) are kept only with ``keep_results``;
-    ``video`` records the first episode from the front camera.
+    ``video`` records the first episode from the front camera. ``perception`` is
+    ``"truth"`` (simulator poses, the paper's marker-based setup idealised) or
+    ``"markers"`` (ArUco markers tracked in the rendered front and side cameras).
     """
+    if perception not in ("truth", "markers"):
+        raise ValueError(f"perception must be 'truth' or 'markers', got {perception!r}")
     from tqdm import tqdm
 
     from afford.compose import TaskRunner
@@ -170,13 +199,15 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
 
     loaded = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
               for s in spec.subtasks}
-    env = TeaWorld(layout=layout, cup=cup, teapot=teapot, mobile_base=mobile_base)
+    size = {"image_size": MARKER_IMAGE_SIZE} if perception == "markers" else {}
+    env = TeaWorld(layout=layout, cup=cup, teapot=teapot, mobile_base=mobile_base, **size)
     outcomes, results = [], []
     bar = tqdm(range(episodes), desc=f"eval {spec.name} {layout}", unit="ep", disable=not progress,
                leave=False)
     for i in bar:
         seed = seed0 + i
         obs = env.reset(seed=seed, tasks=spec.subtask_names)
+        tracker = marker_tracker(env) if perception == "markers" else None
         robot = SimRobot(env, obs, tracker=tracker, video_camera="front" if (video and i == 0) else None,
                          on_tick=on_tick)
         policies = {name: SeededPolicy(pol, seed) for name, pol in loaded.items()}

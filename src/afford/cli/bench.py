@@ -17,6 +17,7 @@ BENCH_MODULES = [
     "afford.bench.intra_category",
     "afford.bench.disturbance",
     "afford.bench.moving_base",
+    "afford.bench.perception",
     "afford.bench.policy",
 ]
 

@@ -1,0 +1,54 @@
+"""``afford bench perception``: cup rearrangement with ArUco-tracked affordance frames
+versus simulator ground truth (paper: markers 80%, ground truth 82%)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+NAME = "perception"
+HELP = "cup rearrangement with marker-tracked vs ground-truth affordance frames"
+
+
+def add_arguments(p) -> None:
+    from afford.bench.common import add_common_arguments
+
+    p.add_argument("--repr", default="oriented", help="representation (default oriented)")
+    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
+    p.add_argument("--layouts", default="ind,ood", help="layouts (default ind,ood)")
+    add_common_arguments(p)
+
+
+def run(args) -> int:
+    import sys
+
+    from afford.bench.common import TASK_GROUPS, cell_options, failure_counts, rate, split_list
+    from afford.bench.experiments import Cell, run_cells
+    from afford.bench.results import ResultTable
+
+    t0 = time.time()
+    try:
+        layouts = split_list(args.layouts, ("ind", "ood"), "layout")
+    except ValueError as exc:
+        print(f"afford bench {NAME}: {exc}", file=sys.stderr)
+        return 2
+    tasks = TASK_GROUPS["cup_rearrangement"][1]
+    opts = cell_options(args)
+    cells = {(src, lay): Cell(tasks, args.repr, args.demos, lay, args.episodes,
+                              tags=("markers",) if src == "markers" else (), **opts)
+             for src in ("truth", "markers") for lay in layouts}
+    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
+    table = ResultTable(NAME, "Cup rearrangement: ArUco-tracked vs ground-truth affordance frames",
+                        ["Affordance poses"] + [lay.upper() for lay in layouts] + ["failures", "Paper"])
+    for src, label, paper in (("truth", "simulator ground truth", "82%"),
+                              ("markers", "ArUco markers, 2 rendered cameras", "80%")):
+        fails: dict[str, int] = {}
+        for lay in layouts:
+            for k, v in failure_counts(records[(src, lay)]).items():
+                fails[k] = fails.get(k, 0) + v
+        table.rows.append([label] + [rate(records[(src, lay)]) for lay in layouts]
+                          + [", ".join(f"{k}: {v}" for k, v in fails.items()) or "-", paper])
+    table.notes.append("Same policies (trained on ground-truth demonstrations) and seeds in both rows. "
+                       "The paper's 82% is its Table 'Ablation Study' oriented-frame row, 80% its ArUco row.")
+    print(table.write(Path(args.out), time.time() - t0).read_text())
+    return 0
