@@ -325,6 +325,66 @@ def refinement() -> list[dict]:
     return rows
 
 
+def icp_teaworld(seed: int = 0, every: int = 2, camera: str = "front",
+                 image_size=(480, 640)) -> dict:
+    """Marker-free tracking of the cup in TeaWorld while the scripted demonstrator grasps
+    and places it (T1+T2): depth + segmentation mask of the cup from ``camera``, object
+    model from the cup's MuJoCo geoms, ICP started 1 cm / 5 deg off the true pose."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+
+    from afford.perception.icp import ICPPoseTracker, ObjectModel, RGBDFrame
+    from afford.perception.mujoco_camera import MujocoCameraRenderer
+    from afford.sim.demos import make_demonstrator
+    from afford.sim.world import TeaWorld
+
+    env = TeaWorld(image_size=image_size)
+    obs = env.reset(seed=seed, tasks=("T1", "T2"))
+    m = env.model
+    bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "cup")
+    cup_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == bid]
+    renderer = MujocoCameraRenderer(m, image_size[1], image_size[0])
+    tracker = ICPPoseTracker(ObjectModel.from_mujoco_body(m, "cup", groups=(0,)))
+    rng = np.random.default_rng(seed)
+    pe, re, lost, times, k = [], [], 0, [], 0
+    started = False
+    for name in ("T1", "T2"):
+        if name == "T2":
+            env.begin_subtask(name)
+        demo = make_demonstrator(name, rng=rng)
+        for _ in tqdm(range(150), desc=f"ICP on TeaWorld cup, {name}"):
+            X, g = demo.act(obs)
+            obs, _ = env.step(X, g)
+            k += 1
+            if k % every:
+                continue
+            r = renderer.render(env.data, camera)
+            mask = np.isin(r.segmentation, cup_geoms)
+            frame = RGBDFrame(r.rgb, r.depth, obs.t, r.camera)
+            X_true = env.body_pose("cup")
+            t0 = time.perf_counter()
+            if not started:
+                X0 = X_true @ make_pose(Rotation.from_euler("z", 5, degrees=True).as_matrix(),
+                                        [0.01, 0.0, 0.0])
+                est = tracker.initialize(frame, mask, X0)
+                started = True
+            else:
+                est = tracker.track(frame, mask)
+            times.append(time.perf_counter() - t0)
+            lost += est.lost
+            pe.append(1e3 * np.linalg.norm(tracker.X_WO[:3, 3] - X_true[:3, 3]))
+            re.append(np.rad2deg(rotation_angle(tracker.X_WO[:3, :3], X_true[:3, :3])))
+            if demo.done:
+                break
+    renderer.close()
+    return {"seed": seed, "frames": len(pe), "lost_frames": int(lost),
+            "ms_per_frame": 1e3 * float(np.median(times)),
+            "pos_err_mm_median": float(np.median(pe)), "pos_err_mm_p95": float(np.percentile(pe, 95)),
+            "rot_err_deg_median": float(np.median(re)), "rot_err_deg_p95": float(np.percentile(re, 95))}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200)
@@ -332,6 +392,8 @@ def main() -> None:
     ap.add_argument("--teaworld", type=int, default=0, metavar="N",
                     help="also measure tracked vs true affordances in N TeaWorld scenes")
     ap.add_argument("--icp", type=int, default=0, metavar="N", help="also time N ICP frames")
+    ap.add_argument("--icp-teaworld", action="store_true",
+                    help="also track the TeaWorld cup with ICP through a scripted T1+T2")
     ap.add_argument("--teaworld-size", default="480x640", help="render HxW for --teaworld")
     ap.add_argument("--rearrange", type=int, default=0, metavar="N",
                     help="also run N cup-rearrangement episodes, true vs marker-tracked poses")
@@ -347,6 +409,8 @@ def main() -> None:
         res["icp"] = icp(args.icp)
     if args.refinement:
         res["refinement"] = refinement()
+    if args.icp_teaworld:
+        res["icp_teaworld"] = icp_teaworld()
     if args.rearrange:
         h, w = (int(x) for x in args.rearrange_size.lower().split("x"))
         res["rearrange"] = rearrange(args.rearrange, ("front", "side", "wrist"), (h, w))
@@ -378,6 +442,12 @@ def main() -> None:
             pe = "-" if v["pos_mm_median"] is None else f"{v['pos_mm_median']:.1f}"
             re_ = "-" if v["rot_deg_median"] is None else f"{v['rot_deg_median']:.1f}"
             print(f"| {k} | {v['seen']}/{tw['scenes']} | {pe} | {re_} |")
+    if "icp_teaworld" in res:
+        r = res["icp_teaworld"]
+        print(f"\nICP on the TeaWorld cup (T1+T2, seed {r['seed']}, {r['frames']} frames): "
+              f"{r['ms_per_frame']:.1f} ms/frame, error median/p95 {r['pos_err_mm_median']:.2f}/"
+              f"{r['pos_err_mm_p95']:.2f} mm, {r['rot_err_deg_median']:.2f}/"
+              f"{r['rot_err_deg_p95']:.2f} deg, lost {r['lost_frames']} frames")
     if "refinement" in res:
         print("\n| corners | synthetic (mm, deg) | MuJoCo plates (mm, deg) | ms / image (1 marker) |")
         print("|---|---|---|---|")

@@ -243,3 +243,20 @@ def test_icp_tracks_without_masks(scene, model):
         errs.append((np.linalg.norm(est.X_WO[:3, 3] - X_WO[:3, 3]), deg(est.X_WO[:3, :3], X_WO[:3, :3])))
     errs = np.array(errs)
     assert errs[:, 0].max() < 0.0015 and errs[:, 1].max() < 2.5, errs
+
+
+def test_icp_recovers_from_a_jump_with_a_mask(scene, model):
+    """A 5 cm jump (e.g. the object lifted between frames) is outside ICP's basin; with a
+    mask the tracker re-seeds from the masked points and keeps tracking."""
+    tracker = ICPPoseTracker(model)
+    X_WO = pose([0.0, 0.0, 0.05], [0, 0, 20])
+    scene.set_pose(X_WO)
+    out, mask = scene.render("front")
+    tracker.initialize(RGBDFrame(out.rgb, out.depth, 0.0, out.camera), mask, X_WO)
+    X_WO = pose([0.04, 0.03, 0.05], [0, 0, 28])
+    scene.set_pose(X_WO)
+    out, mask = scene.render("front")
+    est = tracker.track(RGBDFrame(out.rgb, out.depth, 0.1, out.camera), mask)
+    assert not est.lost, est.reason
+    assert np.linalg.norm(est.X_WO[:3, 3] - X_WO[:3, 3]) < 0.002
+    assert deg(est.X_WO[:3, :3], X_WO[:3, :3]) < 1.0

@@ -110,6 +110,91 @@ class ObjectModel:
         return cls.from_mesh(np.concatenate(verts), np.concatenate(faces), n_points, seed)
 
 
+    @classmethod
+    def from_mujoco_body(cls, model, body: str | int, groups=(0, 1), n_points: int = 4000,
+                         seed: int = 0) -> ObjectModel:
+        """Surface samples of the geoms of one MuJoCo body, in the body frame.
+
+        Boxes, spheres, cylinders, capsules and meshes are supported; only geoms in
+        ``groups`` are used (e.g. leave out marker plates or visual-only liquid).
+        """
+        import mujoco
+
+        bid = body if isinstance(body, int) else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
+                                                                   body)
+        if bid < 0 or bid >= model.nbody:
+            raise ValueError(f"body {body!r} is not in the MuJoCo model")
+        G = mujoco.mjtGeom
+        verts, faces = [], []
+        for g in range(model.ngeom):
+            if model.geom_bodyid[g] != bid or model.geom_group[g] not in groups:
+                continue
+            t, size = model.geom_type[g], model.geom_size[g]
+            if t == G.mjGEOM_BOX:
+                v, f = box_mesh(size)
+            elif t == G.mjGEOM_SPHERE:
+                v, f = _capsule_mesh(size[0], 0.0)
+            elif t == G.mjGEOM_CAPSULE:
+                v, f = _capsule_mesh(size[0], size[1])
+            elif t == G.mjGEOM_CYLINDER:
+                v, f = _cylinder_mesh(size[0], size[1])
+            elif t == G.mjGEOM_MESH:
+                mid = model.geom_dataid[g]
+                va, nv = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+                fa, nf = model.mesh_faceadr[mid], model.mesh_facenum[mid]
+                v = np.asarray(model.mesh_vert[va:va + nv], dtype=np.float64)
+                f = np.asarray(model.mesh_face[fa:fa + nf], dtype=np.int64)
+            else:
+                continue  # planes, height fields: not object surfaces
+            q = model.geom_quat[g]
+            R = np.zeros(9)
+            mujoco.mju_quat2Mat(R, q)
+            faces.append(f + sum(len(x) for x in verts))
+            verts.append(v @ R.reshape(3, 3).T + model.geom_pos[g])
+        if not verts:
+            raise ValueError(f"body {body!r} has no box/sphere/capsule/cylinder/mesh geoms "
+                             f"in groups {tuple(groups)}")
+        return cls.from_mesh(np.concatenate(verts), np.concatenate(faces), n_points, seed)
+
+
+def _cylinder_mesh(radius: float, half_height: float, n: int = 32):
+    """Closed cylinder along z, outward winding."""
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring = np.stack([radius * np.cos(a), radius * np.sin(a)], 1)
+    V = np.concatenate([np.c_[ring, np.full(n, -half_height)], np.c_[ring, np.full(n, half_height)],
+                        [[0, 0, -half_height], [0, 0, half_height]]])
+    F = []
+    for i in range(n):
+        j = (i + 1) % n
+        F += [(i, j, n + j), (i, n + j, n + i), (2 * n, j, i), (2 * n + 1, n + i, n + j)]
+    return V, np.array(F)
+
+
+def _capsule_mesh(radius: float, half_height: float, n: int = 24, m: int = 8):
+    """Capsule along z (a sphere when half_height is 0): UV rings, outward winding."""
+    rings = []
+    for k in range(1, m + 1):  # lower hemisphere up to the equator, pole excluded
+        phi = -np.pi / 2 + np.pi / 2 * k / m
+        rings.append((radius * np.cos(phi), -half_height + radius * np.sin(phi)))
+    for k in range(0, m):  # upper hemisphere from the equator, pole excluded
+        phi = np.pi / 2 * k / m
+        rings.append((radius * np.cos(phi), half_height + radius * np.sin(phi)))
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    V = [np.c_[r * np.cos(a), r * np.sin(a), np.full(n, z)] for r, z in rings]
+    V = np.concatenate(V + [[[0, 0, -half_height - radius], [0, 0, half_height + radius]]])
+    L = len(rings)
+    bottom, top = L * n, L * n + 1
+    F = []
+    for r in range(L - 1):
+        for i in range(n):
+            j = (i + 1) % n
+            F += [(r * n + i, r * n + j, (r + 1) * n + j), (r * n + i, (r + 1) * n + j, (r + 1) * n + i)]
+    for i in range(n):
+        j = (i + 1) % n
+        F += [(bottom, j, i), (top, (L - 1) * n + i, (L - 1) * n + j)]
+    return V, np.array(F)
+
+
 def box_mesh(half_sizes) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and outward-wound triangles of an axis-aligned box centred at 0."""
     h = np.asarray(half_sizes, dtype=np.float64)
@@ -227,6 +312,7 @@ class ICPPoseTracker:
         self.backend = backend
         self.revisit = max(1, int(revisit))  # iterations between visibility re-renders
         self.X_WO: np.ndarray | None = None
+        self._X_prev: np.ndarray | None = None
         self.last: PoseEstimate | None = None
 
     # -------------------------------------------------------------- protocol
@@ -234,6 +320,7 @@ class ICPPoseTracker:
         if X_WO_init is None:
             raise ValueError("X_WO_init is needed (e.g. from detection + a coarse estimate)")
         self.X_WO = check_pose(X_WO_init, "X_WO_init").copy()
+        self._X_prev = None
         return self.track(frame, mask)
 
     def track(self, frame: RGBDFrame, mask=None) -> PoseEstimate:
@@ -251,19 +338,37 @@ class ICPPoseTracker:
                                f"{self.min_points}", len(obs))
             self.last = est
             return est
-        X_WO = self._align(obs, cam) if self.backend == "scipy" else self._align_open3d(obs, cam)
-        fitness, rmse = self._score(obs, X_WO, cam)
-        consistency, n_cons = depth_consistency(self.model, X_WO, cam, frame.depth, self.inlier_m)
-        lost, reason = False, ""
-        if fitness < self.min_fitness:
-            lost, reason = True, f"ICP fitness {fitness:.2f} < min_fitness {self.min_fitness}"
-        elif n_cons < self.min_points or consistency < self.min_fitness:
-            lost, reason = True, (f"render/depth consistency {consistency:.2f} over {n_cons} "
-                                  f"points < min_fitness {self.min_fitness} (occluded or wrong)")
-        elif rmse > self.max_rmse_m:
-            lost, reason = True, f"ICP rmse {1e3 * rmse:.1f} mm > max_rmse_m {1e3 * self.max_rmse_m:.1f} mm"
+        starts = [self.X_WO]
+        if self._X_prev is not None:  # constant-velocity prediction
+            starts.append(self.X_WO @ invert_pose(self._X_prev) @ self.X_WO)
+        if mask is not None:
+            # The object moved beyond ICP's basin (e.g. lifted quickly): re-seed the
+            # translation so the predicted visible surface sits on the masked points.
+            for X0 in list(starts):
+                vis, _ = visible_points(self.model, X0, cam)
+                if len(vis):
+                    X1 = X0.copy()
+                    X1[:3, 3] += obs.mean(0) - vis.mean(0)
+                    starts.append(X1)
+        for X0 in starts:  # the first start that tracks wins; later ones only when lost
+            X_WO = self._align(obs, cam, X0) if self.backend == "scipy" \
+                else self._align_open3d(obs, cam, X0)
+            fitness, rmse = self._score(obs, X_WO, cam)
+            consistency, n_cons = depth_consistency(self.model, X_WO, cam, frame.depth,
+                                                    self.inlier_m)
+            lost, reason = False, ""
+            if fitness < self.min_fitness:
+                lost, reason = True, f"ICP fitness {fitness:.2f} < min_fitness {self.min_fitness}"
+            elif n_cons < self.min_points or consistency < self.min_fitness:
+                lost, reason = True, (f"render/depth consistency {consistency:.2f} over {n_cons} "
+                                      f"points < min_fitness {self.min_fitness} (occluded or wrong)")
+            elif rmse > self.max_rmse_m:
+                lost, reason = True, (f"ICP rmse {1e3 * rmse:.1f} mm > max_rmse_m "
+                                      f"{1e3 * self.max_rmse_m:.1f} mm")
+            if not lost:
+                break
         if not lost:
-            self.X_WO = X_WO
+            self._X_prev, self.X_WO = self.X_WO, X_WO
         est = PoseEstimate(X_WO, frame.t, fitness, rmse, lost, reason, len(obs), consistency)
         self.last = est
         return est
@@ -276,8 +381,8 @@ class ICPPoseTracker:
         d, _ = cKDTree(vis).query(obs, distance_upper_bound=self.roi_margin_m)
         return obs[np.isfinite(d)]
 
-    def _align(self, obs, cam) -> np.ndarray:
-        X_WO = self.X_WO.copy()
+    def _align(self, obs, cam, X_start) -> np.ndarray:
+        X_WO = np.array(X_start, dtype=np.float64)
         thresh = self.max_corr
         for k in range(self.iterations):
             if k % self.revisit == 0:  # re-render the visible surface as the pose moves
@@ -303,20 +408,21 @@ class ICPPoseTracker:
     def _visible_index(self, X_WO, cam) -> np.ndarray:
         return visible_indices(self.model, X_WO, cam)
 
-    def _align_open3d(self, obs, cam) -> np.ndarray:
+    def _align_open3d(self, obs, cam, X_start) -> np.ndarray:
         import open3d as o3d
 
-        idx = self._visible_index(self.X_WO, cam)
+        X_start = np.array(X_start, dtype=np.float64)
+        idx = self._visible_index(X_start, cam)
         tgt = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(
-            transform_points(self.X_WO, self.model.points_O[idx])))
-        tgt.normals = o3d.utility.Vector3dVector(self.model.normals_O[idx] @ self.X_WO[:3, :3].T)
+            transform_points(X_start, self.model.points_O[idx])))
+        tgt.normals = o3d.utility.Vector3dVector(self.model.normals_O[idx] @ X_start[:3, :3].T)
         src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(obs))
         res = o3d.pipelines.registration.registration_icp(
             src, tgt, self.max_corr, np.eye(4),
             o3d.pipelines.registration.TransformationEstimationPointToPlane(),
             o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=self.iterations),
         )
-        return invert_pose(np.asarray(res.transformation)) @ self.X_WO
+        return invert_pose(np.asarray(res.transformation)) @ X_start
 
     def _score(self, obs, X_WO, cam) -> tuple[float, float]:
         vis, _ = visible_points(self.model, X_WO, cam)
