@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     env.reset(seed=0)
     m, d = env.model, env.data
     # 1. raw physics of the full scene (arm holding still under gravity compensation)
-    n_phys = 20 * SUBSTEPS
+    n_phys = 100 * SUBSTEPS
     t = time.process_time()
     for _ in range(n_phys):
         d.qfrc_applied[:7] = d.qfrc_bias[:7]
@@ -59,6 +59,7 @@ def main(argv=None) -> int:
     ctrl = n_phys / (time.process_time() - t)
     # 3. control ticks with the scripted demonstrator over the whole tea service
     done, t_run = 0, 0.0
+    wall0 = time.perf_counter()
     seed = 0
     bar = tqdm(total=args.ticks, desc="control ticks", file=sys.stderr, disable=None)
     while done < args.ticks:
@@ -79,10 +80,12 @@ def main(argv=None) -> int:
         seed += 1
     bar.close()
     ticks = done / t_run
+    wall = time.perf_counter() - wall0
     out = {
         "physics_steps_per_s": round(raw, 1),
         "physics_plus_controller_steps_per_s": round(ctrl, 1),
         "control_ticks_per_s": round(ticks, 1),
+        "control_ticks_per_wall_s_incl_resets": round(done / wall, 1),
         "physics_dt_s": args.physics_dt,
         "physics_steps_per_tick": SUBSTEPS,
         "ticks_timed": done,

@@ -112,3 +112,10 @@ def test_grasp_needs_both_fingers_on_the_handle():
         obs, _ = env.step(X, 1.0)
     assert env.held is None and obs.gripper > 0.95
     assert not env.subtask_success("T1")
+
+
+def test_demos_succeed_on_other_variants():
+    env = TeaWorld(layout="ood", cup=8, teapot=2)
+    r = run_demo_episode(env, ("T1", "T2", "T3", "T4"), seed=5)
+    assert r.success, r.outcomes
+    assert r.measures["tea_in_cup_ml"] >= 100
