@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from afford.sim import objects as ob
@@ -88,8 +89,6 @@ def stage_start(world, task: str, rng: np.random.Generator, attempts: int = 4):
             world.place_object("teapot", px, py, L.poses["teapot"][2])
             world.tea_pot_ml -= 150.0
             world.tea_poured_ml = world.tea_in_cup_ml = 150.0
-        import mujoco
-
         mujoco.mj_forward(world.model, world.data)
         world._update_visuals()
         ok = True

@@ -185,7 +185,6 @@ class TeaWorld:
         for o in GRASPABLE:
             d.eq_active[self.weld[o]] = 0
         self.held = None
-        cp = self.cup_params
         self.place_object("cup", *L.poses["cup"])
         self.place_object("saucer", *L.poses["saucer"])
         self.place_object("teapot", *L.poses["teapot"])
@@ -198,7 +197,6 @@ class TeaWorld:
         self.place_object("spoon", sx, sy, syaw, z=2 * ob.TRAY_HALF[2] + ob.SPOON_THICK / 2)
         px, py, _ = L.poses["place"]
         d.mocap_pos[self.place_mocap] = [px, py, 0.0005]
-        del cp
         # fluids, sugar and stirring state
         self.tea_pot_ml = self.teapot_params.capacity_ml
         self.tea_in_cup_ml = 0.0
