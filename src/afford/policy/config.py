@@ -65,6 +65,7 @@ class TrainConfig:
     weight_decay: float = 1e-6
     betas: tuple[float, float] = (0.95, 0.999)
     warmup_steps: int = 500
+    lr_schedule: str = "cosine"  # "cosine" (with warm-up, as Chi et al.) or "constant" (warm-up, then flat)
     ema_power: float = 0.75
     ema_max_decay: float = 0.9999
     checkpoint_every: int = 100  # epochs; a killed run loses at most this many
@@ -81,6 +82,10 @@ class TrainConfig:
                 raise ValueError(f"train {name} must be a positive integer, got {value!r}")
         if self.warmup_steps < 0:
             raise ValueError(f"train warmup_steps must be >= 0, got {self.warmup_steps}")
+        if self.lr_schedule not in ("cosine", "constant"):
+            raise ValueError(
+                f"train lr_schedule must be 'cosine' or 'constant', got {self.lr_schedule!r}"
+            )
         if not self.lr > 0:
             raise ValueError(f"train lr must be positive, got {self.lr}")
         if len(self.betas) != 2 or not all(0 <= b < 1 for b in self.betas):

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import torch
 
@@ -33,12 +31,13 @@ class Policy:
     returns the whole 16-step chunk.
     """
 
-    def __init__(self, model: ConditionalUnet1D, config: dict, device="cpu"):
+    def __init__(self, model: ConditionalUnet1D, config: dict, device="cpu", jit: bool = True):
         self.config = config
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         for p in self.model.parameters():
             p.requires_grad_(False)
+        self._net = self._trace(self.model) if jit else self.model
         norm = config["normalizer"]
         self.obs_normalizer = Normalizer.from_dict(norm["obs"])
         self.action_normalizer = Normalizer.from_dict(norm["actions"])
@@ -47,9 +46,30 @@ class Policy:
         self._sampler(None, None)  # build the default sampler once, at load time
         self._generator = torch.Generator(device=self.device).manual_seed(0)
 
+    def _trace(self, model):
+        """A frozen TorchScript trace: about half the per-call Python overhead of eager
+        mode at batch 1. Falls back to the eager module if tracing fails."""
+        import warnings
+
+        c = model.config
+        example = (
+            torch.zeros(1, self.action_horizon, c.action_dim, device=self.device),
+            torch.zeros(1, dtype=torch.long, device=self.device),
+            torch.zeros(1, c.cond_dim, device=self.device),
+        )
+        try:
+            with torch.inference_mode(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return torch.jit.freeze(torch.jit.trace(model, example))
+        except Exception as exc:  # any tracing failure: stay eager, just slower
+            warnings.warn(f"policy: TorchScript tracing failed ({exc}); using eager mode",
+                          stacklevel=3)
+            return model
+
     # -- loading -------------------------------------------------------------------
     @classmethod
-    def load(cls, path, expect_representation: str | None = None, device="cpu", weights="ema"):
+    def load(cls, path, expect_representation: str | None = None, device="cpu", weights="ema",
+             jit: bool = True):
         """Load ``path`` (a checkpoint directory or a training run directory).
 
         ``weights`` is ``"ema"`` (default, for evaluation) or ``"model"`` (raw).
@@ -69,7 +89,7 @@ class Policy:
         model = ConditionalUnet1D(NetworkConfig.from_dict(config["network"]))
         tensors = read_tensors(ckpt / WEIGHTS_FILE)
         load_state_checked(model, split_prefix(tensors, weights), weights, ckpt / WEIGHTS_FILE)
-        return cls(model, config, device=device)
+        return cls(model, config, device=device, jit=jit)
 
     # -- properties ------------------------------------------------------------------
     @property
@@ -167,7 +187,7 @@ class Policy:
                 device=self.device,
             )
             for t in timesteps:
-                eps = self.model(x, t, cond)
+                eps = self._net(x, t.expand(batch), cond)
                 x = scheduler.step(eps, t, x, generator=generator).prev_sample
         actions = self.action_normalizer.unnormalize(x.double().cpu().numpy())
         # Gripper command and self-progress live in [0, 1]; sampling noise can overshoot.
@@ -185,6 +205,32 @@ class Policy:
                                    sampler=sampler, steps=steps)
         start = self.obs_horizon - 1
         return chunk[..., start : start + self.action_execute, :]
+
+
+def build_policy_config(
+    representation: str,
+    network: NetworkConfig,
+    scheduler: SchedulerConfig,
+    obs_normalizer: Normalizer,
+    action_normalizer: Normalizer,
+    obs_horizon: int,
+    action_horizon: int,
+    action_execute: int,
+    **extra,
+) -> dict:
+    """The checkpoint config a :class:`Policy` needs (training adds provenance fields)."""
+    return {
+        "representation": representation,
+        "state_dim": obs_normalizer.dim,
+        "action_dim": action_normalizer.dim,
+        "obs_horizon": obs_horizon,
+        "action_horizon": action_horizon,
+        "action_execute": action_execute,
+        "network": network.to_dict(),
+        "scheduler": scheduler.to_dict(),
+        "normalizer": {"obs": obs_normalizer.to_dict(), "actions": action_normalizer.to_dict()},
+        **extra,
+    }
 
 
 def validate_config(config: dict, where) -> None:
@@ -225,6 +271,3 @@ def validate_config(config: dict, where) -> None:
             f"fit in action_horizon {config['action_horizon']} after obs_horizon {oh}"
         )
 
-
-def load_policy(path, expect_representation=None, device="cpu") -> Policy:
-    return Policy.load(Path(path), expect_representation=expect_representation, device=device)

@@ -162,10 +162,9 @@ class ConditionalUnet1D(nn.Module):
         return 2 ** (len(self.config.down_dims) - 1)
 
     def forward(self, sample: torch.Tensor, timestep, cond: torch.Tensor) -> torch.Tensor:
-        batch = sample.shape[0]
-        t = torch.as_tensor(timestep, device=sample.device)
+        t = timestep if torch.is_tensor(timestep) else torch.as_tensor(timestep, device=sample.device)
         if t.ndim == 0:
-            t = t.expand(batch)
+            t = t.expand(sample.shape[0])
         film = torch.cat([self.step_encoder(t), cond], dim=-1)
         x = sample.transpose(1, 2)  # (B, action_dim, T): convolve over time
         skips = []

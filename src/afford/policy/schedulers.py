@@ -35,7 +35,9 @@ def make_sampler(config: SchedulerConfig, sampler: str | None = None, steps: int
         scheduler = DDPMScheduler(**common)
         scheduler.set_timesteps(config.num_train_timesteps)
     elif sampler == "ddim":
-        scheduler = DDIMScheduler(**common, set_alpha_to_one=True, steps_offset=0)
+        # "trailing" starts at the last training step (pure noise); the default "leading"
+        # spacing would start at t=88 for 8 steps and denoise pure noise as if it were less noisy.
+        scheduler = DDIMScheduler(**common, set_alpha_to_one=True, timestep_spacing="trailing")
         n = config.num_inference_steps if steps is None else int(steps)
         if not 1 <= n <= config.num_train_timesteps:
             raise ValueError(f"ddim steps must be in [1, {config.num_train_timesteps}], got {n}")

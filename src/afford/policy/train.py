@@ -33,6 +33,7 @@ from afford.policy.checkpoint import (
     write_checkpoint,
 )
 from afford.policy.config import TrainConfig, get_preset
+from afford.policy.inference import build_policy_config
 from afford.policy.network import ConditionalUnet1D, count_parameters
 from afford.policy.schedulers import make_train_scheduler
 
@@ -106,7 +107,10 @@ def train_policy(
     (e.g. affordance and tool names from the dataset).
     """
     from accelerate import Accelerator
-    from diffusers.optimization import get_cosine_schedule_with_warmup
+    from diffusers.optimization import (
+        get_constant_schedule_with_warmup,
+        get_cosine_schedule_with_warmup,
+    )
     from diffusers.training_utils import EMAModel
     from tqdm.auto import tqdm
 
@@ -162,9 +166,12 @@ def train_policy(
     )
     steps_per_epoch = _steps_per_epoch(n, config.batch_size, world)
     total_steps = config.epochs * steps_per_epoch
-    lr_schedule = get_cosine_schedule_with_warmup(
-        optimizer, num_warmup_steps=config.warmup_steps, num_training_steps=total_steps
-    )
+    if config.lr_schedule == "cosine":
+        lr_schedule = get_cosine_schedule_with_warmup(
+            optimizer, num_warmup_steps=config.warmup_steps, num_training_steps=total_steps
+        )
+    else:
+        lr_schedule = get_constant_schedule_with_warmup(optimizer, config.warmup_steps)
     shuffle_gen = torch.Generator().manual_seed(seed)
     noise_gen = torch.Generator(device=device).manual_seed(seed * 1000 + 1 + rank)
     start_epoch, step, losses = 0, 0, []
@@ -193,27 +200,14 @@ def train_policy(
     raw_optimizer = optimizer.optimizer if hasattr(optimizer, "optimizer") else optimizer
     obs_t = torch.from_numpy(obs_norm.normalize(obs).reshape(n, -1).astype(np.float32)).to(device)
     act_t = torch.from_numpy(act_norm.normalize(actions).astype(np.float32)).to(device)
-    timesteps_max = config.scheduler.num_train_timesteps
 
-    policy_config = {
-        "representation": representation,
-        "task": task,
-        "state_dim": state_dim,
-        "action_dim": action_dim,
-        "obs_horizon": obs_horizon,
-        "action_horizon": action_horizon,
-        "action_execute": action_execute,
-        "network": net_config.to_dict(),
-        "scheduler": config.scheduler.to_dict(),
-        "normalizer": {"obs": obs_norm.to_dict(), "actions": act_norm.to_dict()},
-        "data_hash": data_hash,
-        "num_windows": n,
-        "preset": config.preset,
-        "train": config.to_dict(),
-        "seed": seed,
-        "parameters": count_parameters(raw_model),
+    policy_config = build_policy_config(
+        representation, net_config, config.scheduler, obs_norm, act_norm,
+        obs_horizon, action_horizon, action_execute,
+        task=task, data_hash=data_hash, num_windows=n, preset=config.preset,
+        train=config.to_dict(), seed=seed, parameters=count_parameters(raw_model),
         **(extra or {}),
-    }
+    )
 
     def save(epoch_done: int):
         if not accelerator.is_main_process:
@@ -241,13 +235,9 @@ def train_policy(
         for batch_idx in _batches(perm, config.batch_size, world):
             idx = batch_idx[rank::world]
             a0 = act_t[idx]
-            noise = torch.randn(a0.shape, generator=noise_gen, device=device)
-            t = torch.randint(0, timesteps_max, (a0.shape[0],), generator=noise_gen, device=device)
-            noisy = noise_scheduler.add_noise(a0, noise, t)
             with accelerator.autocast():
-                pred = model(noisy, t, obs_t[idx])
-                target = noise if config.scheduler.prediction_type == "epsilon" else a0
-                loss = torch.nn.functional.mse_loss(pred.float(), target)
+                loss = diffusion_loss(model, noise_scheduler, a0, obs_t[idx], noise_gen,
+                                      config.scheduler.prediction_type)
             accelerator.backward(loss)
             optimizer.step()
             lr_schedule.step()
@@ -277,6 +267,17 @@ def train_policy(
     accelerator.wait_for_everyone()
     return TrainResult(ckpt_dir, len(losses), step, time.perf_counter() - t_start, losses,
                        count_parameters(raw_model))
+
+
+def diffusion_loss(model, noise_scheduler, a0, cond, generator, prediction_type="epsilon"):
+    """DDPM loss of one batch: noise the clean chunks ``a0`` at random diffusion steps and
+    regress the noise (or the clean chunk for ``prediction_type="sample"``)."""
+    noise = torch.randn(a0.shape, generator=generator, device=a0.device)
+    t = torch.randint(0, noise_scheduler.config.num_train_timesteps, (a0.shape[0],),
+                      generator=generator, device=a0.device)
+    pred = model(noise_scheduler.add_noise(a0, noise, t), t, cond)
+    target = noise if prediction_type == "epsilon" else a0
+    return torch.nn.functional.mse_loss(pred.float(), target)
 
 
 def _steps_per_epoch(n, batch_size, world):

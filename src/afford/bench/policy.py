@@ -1,0 +1,142 @@
+"""``afford bench policy``: size and speed of the diffusion policy per preset.
+
+Measures, side by side in one run: parameter count (11-D actions, 2 x 16-D
+observations), one full training step at batch 256 (forward, backward, AdamW,
+EMA), and the latency of sampling one action chunk with DDPM (all 100 training
+steps) versus the fast sampler (DDIM), at batch 1 and batch 32. Weights are
+randomly initialised: speed does not depend on their values.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+NAME = "policy"
+HELP = "parameter count, training step time and sampling latency of the policy presets"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--presets", default="cpu,paper", help="comma-separated presets (default cpu,paper)")
+    p.add_argument("--batch-size", type=int, default=256, help="training batch (default 256)")
+    p.add_argument("--min-time", type=float, default=1.0,
+                   help="seconds each measurement repeats for, at least (default 1.0)")
+    p.add_argument("--state-dim", type=int, default=16, help="state dimension (default 16)")
+
+
+def _timeit(fn, min_time: float, min_reps: int = 3, warmup: int = 1) -> float:
+    """Median seconds per call over at least ``min_reps`` calls and ``min_time`` seconds."""
+    import statistics
+
+    for _ in range(warmup):
+        fn()
+    times = []
+    start = time.perf_counter()
+    while len(times) < min_reps or time.perf_counter() - start < min_time:
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16) -> dict:
+    import numpy as np
+    import torch
+    from diffusers.training_utils import EMAModel
+
+    from afford.data.normalize import Normalizer
+    from afford.frames import ACTION_DIM, ACTION_EXECUTE, ACTION_HORIZON, OBS_HISTORY
+    from afford.policy.config import get_preset
+    from afford.policy.inference import Policy, build_policy_config
+    from afford.policy.network import ConditionalUnet1D, count_parameters
+    from afford.policy.schedulers import make_train_scheduler
+    from afford.policy.train import diffusion_loss
+
+    cfg = get_preset(name)
+    net_cfg = cfg.network(action_dim=ACTION_DIM, cond_dim=OBS_HISTORY * state_dim)
+    torch.manual_seed(0)
+    model = ConditionalUnet1D(net_cfg)
+    params = count_parameters(model)
+
+    # One full training step, as train_policy runs it.
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, betas=cfg.betas,
+                            weight_decay=cfg.weight_decay)
+    ema = EMAModel(model.parameters(), decay=cfg.ema_max_decay, use_ema_warmup=True,
+                   power=cfg.ema_power, foreach=True)
+    sched = make_train_scheduler(cfg.scheduler)
+    gen = torch.Generator().manual_seed(0)
+    a0 = torch.rand(batch_size, ACTION_HORIZON, ACTION_DIM) * 2 - 1
+    cond = torch.rand(batch_size, OBS_HISTORY * state_dim) * 2 - 1
+
+    def step():
+        loss = diffusion_loss(model, sched, a0, cond, gen)
+        loss.backward()
+        opt.step()
+        opt.zero_grad(set_to_none=True)
+        ema.step(model.parameters())
+
+    model.train()
+    t_step = _timeit(step, min_time)
+
+    unit = Normalizer(low=-np.ones(state_dim), high=np.ones(state_dim))
+    config = build_policy_config(
+        "oriented", net_cfg, cfg.scheduler, unit,
+        Normalizer(low=-np.ones(ACTION_DIM), high=np.ones(ACTION_DIM)),
+        OBS_HISTORY, ACTION_HORIZON, ACTION_EXECUTE,
+    )
+    policy = Policy(model, config)
+    rng = np.random.default_rng(0)
+    out = {
+        "preset": name,
+        "parameters": params,
+        "down_dims": list(net_cfg.down_dims),
+        "train_step_ms": t_step * 1e3,
+        "train_batch": batch_size,
+        "train_samples_per_s": batch_size / t_step,
+        "fast_sampler": f"{cfg.scheduler.sampler}-{cfg.scheduler.num_inference_steps}",
+        "ddpm_steps": cfg.scheduler.num_train_timesteps,
+    }
+    for b in (1, 32):
+        obs = rng.uniform(-1, 1, (b, OBS_HISTORY, state_dim))
+        for key, sampler in (("ddpm", "ddpm"), ("fast", None)):
+            out[f"{key}_b{b}_ms"] = 1e3 * _timeit(
+                lambda obs=obs, sampler=sampler: policy.predict_chunk(obs, seed=0, sampler=sampler),
+                min_time,
+            )
+        out[f"ratio_b{b}"] = out[f"ddpm_b{b}_ms"] / out[f"fast_b{b}_ms"]
+    return out
+
+
+def run(args) -> int:
+    import sys
+
+    import torch
+
+    names = [n.strip() for n in args.presets.split(",") if n.strip()]
+    from afford.policy.config import PRESETS
+
+    for n in names:
+        if n not in PRESETS:
+            print(f"afford bench policy: error: unknown preset {n!r}; choose from {sorted(PRESETS)}",
+                  file=sys.stderr)
+            return 2
+    results = [bench_preset(n, args.batch_size, args.min_time, args.state_dim) for n in names]
+    meta = {"torch_threads": torch.get_num_threads(), "torch": torch.__version__}
+    if args.json:
+        print(json.dumps({"meta": meta, "results": results}, indent=2))
+        return 0
+    cols = ["preset", "params", f"train step b{args.batch_size} (ms)", "samples/s",
+            "sampler", "DDPM b1 (ms)", "fast b1 (ms)", "ratio b1", "DDPM b32 (ms)",
+            "fast b32 (ms)", "ratio b32"]
+    print("| " + " | ".join(cols) + " |")
+    print("|" + "---|" * len(cols))
+    for r in results:
+        row = [r["preset"], f"{r['parameters']:,}", f"{r['train_step_ms']:.0f}",
+               f"{r['train_samples_per_s']:.0f}", r["fast_sampler"],
+               f"{r['ddpm_b1_ms']:.1f}", f"{r['fast_b1_ms']:.2f}", f"{r['ratio_b1']:.1f}x",
+               f"{r['ddpm_b32_ms']:.1f}", f"{r['fast_b32_ms']:.2f}", f"{r['ratio_b32']:.1f}x"]
+        print("| " + " | ".join(row) + " |")
+    print(f"\ntorch {meta['torch']}, {meta['torch_threads']} threads; latency = one action chunk "
+          "(median), DDPM = all training steps, fast = the preset's default sampler")
+    return 0

@@ -1,0 +1,72 @@
+"""``afford train``: train one diffusion sub-policy on a demonstration dataset."""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "train",
+        help="train a diffusion sub-policy on a dataset (resumable checkpoints)",
+        description=(
+            "Train a state-based Diffusion Policy on the windows of one sub-task. Writes "
+            "OUT/checkpoint (safetensors weights + config.json) every --checkpoint-every "
+            "epochs and at the end; --resume continues exactly where a run stopped. "
+            "Use `accelerate launch -m afford train ...` for several GPUs."
+        ),
+    )
+    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--repr", dest="representation", default="oriented",
+                   help="state/action representation (default oriented)")
+    p.add_argument("--task", help="sub-task label (default: every segment; they must share an affordance)")
+    p.add_argument("--preset", default="cpu", help="cpu (minutes on a CPU) or paper (8.09M params, 4500 epochs)")
+    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--epochs", type=int, help="override the preset's epoch count")
+    p.add_argument("--batch-size", type=int, help="override the preset's batch size")
+    p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--noise-copies", type=int, default=0,
+                   help="noisy copies of each demo (the authors' code used 5)")
+    p.add_argument("--noise-sigma", type=float, default=0.01, help="pose noise of the copies (m / rad)")
+    p.add_argument("--subsample", type=int, default=1, help="keep every k-th step")
+    p.add_argument("--tensorboard", action="store_true", help="log to OUT/tensorboard (needs tensorboard)")
+    p.add_argument("--cpu", action="store_true", help="train on the CPU even if a GPU is present")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train)
+
+
+def _train(args) -> int:
+    from afford.data import load_training_windows
+    from afford.policy.config import get_preset
+    from afford.policy.train import train_policy
+
+    try:
+        overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
+                                       ("checkpoint_every", args.checkpoint_every)) if v is not None}
+        config = get_preset(args.preset, **overrides)
+        w = load_training_windows(
+            args.data, representation=args.representation, task=args.task,
+            noise_copies=args.noise_copies, noise_sigma=args.noise_sigma,
+            subsample=args.subsample, seed=args.seed,
+        )
+        print(f"afford train: {len(w.obs)} windows of task {w.task!r} ({w.affordance}/{w.tool}), "
+              f"representation {w.representation!r}, state dim {w.state_dim}, preset {args.preset!r}",
+              file=sys.stderr)
+        result = train_policy(
+            w.obs, w.actions, config, args.out, representation=w.representation,
+            data_hash=w.data_hash, task=w.task, seed=args.seed, resume=args.resume,
+            action_execute=w.action_execute, progress=not args.quiet,
+            tensorboard=args.tensorboard, cpu=args.cpu,
+            extra={"affordance": w.affordance, "tool": w.tool, "fps": w.fps,
+                   "subsample": w.subsample, "noise_copies": args.noise_copies,
+                   "dataset": str(args.data)},
+        )
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"afford train: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{result.checkpoint}: {result.epochs} epochs, {result.steps} steps, "
+          f"{result.parameters} parameters, final loss {result.final_loss:.4f}, "
+          f"{result.seconds:.1f} s this run")
+    return 0

@@ -1,0 +1,49 @@
+"""Tiny synthetic windows and tiny configs so that policy tests run in seconds."""
+
+import numpy as np
+import pytest
+
+from afford.policy.config import SchedulerConfig, TrainConfig
+
+
+def make_windows(n=6, state_dim=16, seed=0, horizon=16):
+    """``n`` windows whose action chunks are distinct smooth functions of the observation."""
+    rng = np.random.default_rng(seed)
+    obs = rng.uniform(-1, 1, size=(n, 2, state_dim)).astype(np.float32)
+    s = np.linspace(0.0, 1.0, horizon)
+    actions = np.zeros((n, horizon, 11), np.float32)
+    for i in range(n):
+        goal = rng.uniform(-1, 1, 9)
+        actions[i, :, :9] = obs[i, 1, :9] * (1 - s[:, None]) + goal * s[:, None]
+        actions[i, :, 9] = s > rng.uniform(0.2, 0.8)
+        actions[i, :, 10] = s
+    return obs, actions
+
+
+def tiny_config(**changes) -> TrainConfig:
+    cfg = TrainConfig(
+        preset="test",
+        down_dims=(16, 32),
+        step_embed_dim=16,
+        kernel_size=3,
+        n_groups=4,
+        scheduler=SchedulerConfig(num_inference_steps=8),
+        epochs=4,
+        batch_size=8,
+        lr=3e-3,
+        warmup_steps=2,
+        checkpoint_every=2,
+    )
+    return cfg.replace(**changes) if changes else cfg
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """A short training run (not converged) shared by the checkpoint/inference tests."""
+    from afford.policy.train import train_policy
+
+    obs, actions = make_windows()
+    out = tmp_path_factory.mktemp("policy") / "run"
+    result = train_policy(obs, actions, tiny_config(), out, representation="oriented",
+                          task="T1", progress=False)
+    return out, result, obs, actions

@@ -1,0 +1,166 @@
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from afford.policy import CheckpointError, Policy
+
+
+def test_checkpoint_holds_config_weights_and_training_state(tiny_run):
+    out, result, obs, actions = tiny_run
+    ckpt = out / "checkpoint"
+    assert {p.name for p in ckpt.iterdir()} >= {"config.json", "weights.safetensors",
+                                                 "train_state.safetensors", "train_state.json"}
+    cfg = json.loads((ckpt / "config.json").read_text())
+    assert cfg["representation"] == "oriented" and cfg["task"] == "T1"
+    assert (cfg["state_dim"], cfg["action_dim"], cfg["obs_horizon"]) == (16, 11, 2)
+    assert cfg["epoch"] == 4 and cfg["complete"] is True
+    assert cfg["step"] == result.steps
+    assert len(cfg["data_hash"]) >= 8
+    assert np.allclose(cfg["normalizer"]["obs"]["low"], obs.reshape(-1, 16).min(0))
+    assert np.allclose(cfg["normalizer"]["actions"]["high"], actions.reshape(-1, 11).max(0))
+    from safetensors.torch import load_file
+
+    w = load_file(str(ckpt / "weights.safetensors"))
+    ema = {k for k in w if k.startswith("ema.")}
+    raw = {k for k in w if k.startswith("model.")}
+    assert {k[4:] for k in ema} == {k[6:] for k in raw} and ema
+    # After a few steps the EMA differs from the raw weights.
+    assert any(not torch.equal(w[k], w["model." + k[4:]]) for k in ema)
+
+
+def test_load_and_act_shapes(tiny_run):
+    out, _, obs, _ = tiny_run
+    policy = Policy.load(out, expect_representation="oriented")
+    assert policy.representation == "oriented" and policy.state_dim == 16
+    assert policy.act(obs[0]).shape == (8, 11)
+    assert policy.act(obs).shape == (len(obs), 8, 11)
+    chunk = policy.predict_chunk(obs, seed=3)
+    assert chunk.shape == (len(obs), 16, 11)
+    # act returns the executed steps [obs_horizon - 1, +8) of the same chunk.
+    np.testing.assert_array_equal(policy.act(obs, seed=3), chunk[:, 1:9])
+    # Gripper and progress are clipped to [0, 1].
+    for k in (9, 10):
+        assert chunk[..., k].min() >= 0.0 and chunk[..., k].max() <= 1.0
+
+
+def test_save_load_gives_identical_outputs_under_a_fixed_seed(tiny_run, tmp_path):
+    out, _, obs, _ = tiny_run
+    copy = tmp_path / "copy"
+    shutil.copytree(out / "checkpoint", copy)
+    a = Policy.load(out).predict_chunk(obs, seed=7)
+    b = Policy.load(copy).predict_chunk(obs, seed=7)
+    np.testing.assert_array_equal(a, b)
+    # Eager and TorchScript paths agree; another seed gives another sample.
+    eager = Policy.load(copy, jit=False).predict_chunk(obs, seed=7)
+    np.testing.assert_allclose(a, eager, atol=1e-5)
+    assert not np.allclose(a, Policy.load(copy).predict_chunk(obs, seed=8))
+    # A torch.Generator works like a seed; DDPM sampling is reproducible too.
+    g = torch.Generator().manual_seed(7)
+    np.testing.assert_array_equal(a, Policy.load(copy).predict_chunk(obs, generator=g))
+    np.testing.assert_array_equal(
+        Policy.load(out).predict_chunk(obs[:2], seed=1, sampler="ddpm"),
+        Policy.load(copy).predict_chunk(obs[:2], seed=1, sampler="ddpm"),
+    )
+
+
+def test_batched_call_matches_its_rows(tiny_run):
+    """One call for B environments: each row depends only on its own observation."""
+    out, _, obs, _ = tiny_run
+    policy = Policy.load(out)
+    both = policy.predict_chunk(np.stack([obs[0], obs[1]]), seed=0)
+    swapped = policy.predict_chunk(np.stack([obs[1], obs[1]]), seed=0)
+    np.testing.assert_allclose(both[1], swapped[1], atol=1e-5)
+    assert not np.allclose(both[0], swapped[0])
+
+
+def test_wrong_inputs_to_act_name_the_problem(tiny_run):
+    out, _, obs, _ = tiny_run
+    policy = Policy.load(out)
+    with pytest.raises(ValueError, match="state dimension must be 16.*got 19"):
+        policy.act(np.zeros((2, 19)))
+    with pytest.raises(ValueError, match="obs_history must have shape"):
+        policy.act(np.zeros((3, 16)))
+    bad = obs[0].copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        policy.act(bad)
+    with pytest.raises(ValueError, match="sampler"):
+        policy.act(obs[0], sampler="euler")
+
+
+def test_expect_representation_mismatch(tiny_run):
+    out, *_ = tiny_run
+    with pytest.raises(CheckpointError, match="'oriented', expected 'global'"):
+        Policy.load(out, expect_representation="global")
+
+
+def test_missing_checkpoint(tmp_path):
+    with pytest.raises(CheckpointError, match="does not exist"):
+        Policy.load(tmp_path / "nope")
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        Policy.load(tmp_path)
+
+
+def _copy(tiny_run, tmp_path):
+    out, *_ = tiny_run
+    dst = tmp_path / "ckpt"
+    shutil.copytree(out / "checkpoint", dst)
+    return dst
+
+
+def test_corrupt_weights_file(tiny_run, tmp_path):
+    ckpt = _copy(tiny_run, tmp_path)
+    data = (ckpt / "weights.safetensors").read_bytes()
+    (ckpt / "weights.safetensors").write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        Policy.load(ckpt)
+    (ckpt / "weights.safetensors").unlink()
+    with pytest.raises(CheckpointError, match="missing"):
+        Policy.load(ckpt)
+
+
+def test_corrupt_config(tiny_run, tmp_path):
+    ckpt = _copy(tiny_run, tmp_path)
+    (ckpt / "config.json").write_text("{ not json")
+    with pytest.raises(CheckpointError, match="not valid JSON"):
+        Policy.load(ckpt)
+
+
+def _edit_config(ckpt, fn):
+    cfg = json.loads((ckpt / "config.json").read_text())
+    fn(cfg)
+    (ckpt / "config.json").write_text(json.dumps(cfg))
+
+
+def test_config_that_does_not_match_the_weights(tiny_run, tmp_path):
+    ckpt = _copy(tiny_run, tmp_path)
+    _edit_config(ckpt, lambda c: c["network"].update(down_dims=[16, 64]))
+    with pytest.raises(CheckpointError, match="do not match the network"):
+        Policy.load(ckpt)
+
+
+def test_config_with_inconsistent_dims(tiny_run, tmp_path):
+    ckpt = _copy(tiny_run, tmp_path)
+
+    def wrong_state_dim(c):
+        c["state_dim"] = 19
+
+    _edit_config(ckpt, wrong_state_dim)
+    with pytest.raises(CheckpointError, match="cond_dim"):
+        Policy.load(ckpt)
+
+
+def test_nan_weights_are_refused(tiny_run, tmp_path):
+    from safetensors.torch import load_file, save_file
+
+    ckpt = _copy(tiny_run, tmp_path)
+    w = load_file(str(ckpt / "weights.safetensors"))
+    key = next(k for k in w if k.startswith("ema."))
+    w[key] = torch.full_like(w[key], float("nan"))
+    save_file(w, str(ckpt / "weights.safetensors"))
+    with pytest.raises(CheckpointError, match="NaN"):
+        Policy.load(ckpt)
+    Policy.load(ckpt, weights="model")  # the raw weights are still fine

@@ -1,0 +1,110 @@
+import json
+
+import numpy as np
+import pytest
+from safetensors.torch import load_file
+
+from afford.policy import Policy
+from afford.policy.train import train_policy
+
+from .conftest import make_windows, tiny_config
+
+
+def test_overfits_a_tiny_dataset(tmp_path):
+    """4 distinct windows: the loss falls by a large factor and DDPM samples reproduce them."""
+    obs, actions = make_windows(n=4)
+    obs, actions = np.tile(obs, (16, 1, 1)), np.tile(actions, (16, 1, 1))  # 64 per batch
+    cfg = tiny_config(down_dims=(64, 128), step_embed_dim=64, kernel_size=5, n_groups=8,
+                      epochs=250, batch_size=64, lr=1e-3, warmup_steps=10,
+                      lr_schedule="constant", checkpoint_every=1000)
+    r = train_policy(obs, actions, cfg, tmp_path / "run", representation="oriented",
+                     progress=False)
+    assert r.steps == 250
+    assert np.mean(r.losses[-10:]) < r.losses[0] / 8, (r.losses[0], r.losses[-10:])
+    policy = Policy.load(tmp_path / "run", weights="model")
+    norm = policy.action_normalizer
+    target = norm.normalize(actions[:4])
+    sample = norm.normalize(policy.predict_chunk(obs[:4], seed=0, sampler="ddpm"))
+    err = np.abs(sample - target).mean()
+    baseline = np.abs(target - target.mean(0)).mean()  # predicting the mean chunk
+    assert err < 0.15 and err < 0.4 * baseline, (err, baseline)
+
+
+def _weights(run):
+    return load_file(str(run / "checkpoint" / "weights.safetensors"))
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    obs, actions = make_windows(n=20, seed=1)
+    cfg = tiny_config(epochs=6, checkpoint_every=2)
+    full = train_policy(obs, actions, cfg, tmp_path / "full", representation="oriented",
+                        progress=False)
+    # "Killed" after epoch 3: the last checkpoint is from epoch 2, epoch 3 is lost.
+    part = train_policy(obs, actions, cfg, tmp_path / "part", representation="oriented",
+                        progress=False, stop_after_epoch=3)
+    assert part.epochs == 3
+    saved = json.loads((tmp_path / "part" / "checkpoint" / "config.json").read_text())
+    assert saved["epoch"] == 2 and saved["complete"] is False
+    resumed = train_policy(obs, actions, cfg, tmp_path / "part", representation="oriented",
+                           progress=False, resume=True)
+    assert resumed.epochs == 6 and resumed.steps == full.steps
+    assert resumed.losses == full.losses
+    a, b = _weights(tmp_path / "full"), _weights(tmp_path / "part")
+    assert a.keys() == b.keys()
+    for k in a:
+        assert (a[k] == b[k]).all(), k
+    sa = load_file(str(tmp_path / "full" / "checkpoint" / "train_state.safetensors"))
+    sb = load_file(str(tmp_path / "part" / "checkpoint" / "train_state.safetensors"))
+    for k in sa:
+        assert (sa[k] == sb[k]).all(), k
+    # Resuming a finished run does nothing.
+    again = train_policy(obs, actions, cfg, tmp_path / "part", representation="oriented",
+                         progress=False, resume=True)
+    assert again.epochs == 6 and again.seconds == 0.0
+
+
+def test_refuses_to_overwrite_or_resume_with_other_settings(tmp_path, tiny_run):
+    out, _, obs, actions = tiny_run
+    with pytest.raises(ValueError, match="already holds a checkpoint"):
+        train_policy(obs, actions, tiny_config(), out, representation="oriented", progress=False)
+    with pytest.raises(ValueError, match="train.epochs 4 != 9"):
+        train_policy(obs, actions, tiny_config(epochs=9), out, representation="oriented",
+                     progress=False, resume=True)
+    with pytest.raises(ValueError, match="data_hash"):
+        train_policy(obs + 1, actions, tiny_config(), out, representation="oriented",
+                     progress=False, resume=True)
+    with pytest.raises(ValueError, match="representation"):
+        train_policy(obs, actions, tiny_config(), out, representation="global",
+                     progress=False, resume=True)
+
+
+@pytest.mark.parametrize(
+    "obs_shape, act_shape, match",
+    [
+        ((5, 2), (5, 16, 11), "obs must have shape"),
+        ((5, 2, 16), (4, 16, 11), "actions must have shape"),
+        ((5, 2, 16), (5, 13, 11), "divisible"),
+    ],
+)
+def test_bad_training_arrays(tmp_path, obs_shape, act_shape, match):
+    with pytest.raises(ValueError, match=match):
+        train_policy(np.zeros(obs_shape), np.zeros(act_shape), tiny_config(), tmp_path / "r",
+                     representation="oriented", progress=False)
+
+
+def test_nan_in_training_data(tmp_path):
+    obs, actions = make_windows(n=4)
+    actions[1, 2, 3] = np.nan
+    with pytest.raises(ValueError, match="actions contains NaN"):
+        train_policy(obs, actions, tiny_config(), tmp_path / "r", representation="oriented",
+                     progress=False)
+
+
+def test_unknown_representation_and_preset(tmp_path):
+    obs, actions = make_windows(n=4)
+    with pytest.raises(ValueError, match="representation must be one of"):
+        train_policy(obs, actions, tiny_config(), tmp_path / "r", representation="polar",
+                     progress=False)
+    with pytest.raises(ValueError, match="unknown preset 'fast'"):
+        train_policy(obs, actions, "fast", tmp_path / "r", representation="oriented",
+                     progress=False)
