@@ -380,35 +380,46 @@ def _plan_t7(obs, rng, ctx):
         return at_cup(o, -depth, stir_tilt, ang)
 
     # lay the spoon along a chord of the saucer beside the cup so that the scoop and
-    # the spoon's centre of mass both rest on the saucer (the handle overhangs); no
-    # wrist turn; the chord keeps clear of the cup (whose radius the operator judges
-    # from the handle's distance) and of its handle
+    # the spoon's centre of mass both rest on the saucer (the handle overhangs). The
+    # operator picks the side of the cup and a small turn of the spoon that keep the
+    # spoon clear of the cup (radius judged from the handle's distance) and its handle,
+    # and the hand clear of the teapot.
     chord = rng.uniform(0.030, 0.034)  # half the scoop-to-COM distance (~0.064 m)
     gap = rng.uniform(0.020, 0.024)
+
+    def choose_spot(o, c):
+        axis = o.affordances["cup_center"][:3, 3].copy()
+        axis[2] = c[2]
+        handle = o.affordances["cup_handle"][:3, 3].copy()
+        handle[2] = c[2]
+        r_cup = np.linalg.norm(handle - axis) - 0.026  # a handle sticks out >= 26 mm
+        pot = [o.affordances["teapot_base"][:3, 3], o.tools["teapot_spout"][:3, 3],
+               o.affordances["teapot_handle"][:3, 3]]
+        pot = [np.array([q[0], q[1], c[2]]) for q in pot]
+        best = None
+        for turn in (0.0, 0.35, -0.35, 0.7, -0.7):
+            hd = _rot_about([0, 0, 1], turn) @ h
+            right = np.array([hd[1], -hd[0], 0.0])
+            for sd in (right, -right):
+                mid = axis + sd * (r_cup + gap)  # chord middle, beside the cup
+                mid -= hd * float((mid - c) @ hd)  # centre the chord on the saucer
+                scoop, com = mid + hd * chord, mid - hd * chord
+                hand = scoop - hd * SPOON_SCOOP
+                on = max(np.linalg.norm(scoop - c), np.linalg.norm(com - c))
+                cup_clear = min(np.linalg.norm(handle - hand), np.linalg.norm(handle - mid))
+                pot_clear = min(np.linalg.norm(q - hand) for q in pot)
+                score = (min(cup_clear, 0.08) + min(pot_clear, 0.16) - 0.02 * abs(turn)
+                         - 10.0 * max(0.0, on - 0.076))
+                if best is None or score > best[0]:
+                    best = (score, scoop - c, hd)
+        return best[1], best[2]
 
     def place(o, dz):
         c = o.affordances["saucer_center"][:3, 3]
         if "spot" not in ctx:
-            axis = o.affordances["cup_center"][:3, 3].copy()
-            axis[2] = c[2]
-            handle = o.affordances["cup_handle"][:3, 3].copy()
-            handle[2] = c[2]
-            r_cup = np.linalg.norm(handle - axis) - 0.026  # handle sticks out >= 26 mm
-            right = np.array([h[1], -h[0], 0.0])
-            best = None
-            for sd in (right, -right):
-                mid = axis + sd * (r_cup + gap)  # chord middle, beside the cup
-                mid -= h * float((mid - c) @ h)  # centre the chord on the saucer
-                scoop, com = mid + h * chord, mid - h * chord
-                hand = scoop - h * SPOON_SCOOP
-                on = max(np.linalg.norm(scoop - c), np.linalg.norm(com - c))
-                clear = min(np.linalg.norm(handle - hand), np.linalg.norm(handle - mid))
-                score = clear - 10.0 * max(0.0, on - 0.078)
-                if best is None or score > best[0]:
-                    best = (score, scoop - c)
-            ctx["spot"] = best[1]
+            ctx["spot"], ctx["heading"] = choose_spot(o, c)
         p = c + ctx["spot"] + np.array([0, 0, dz])
-        return _spoon_pose_for_scoop(o, X_ES, p, h, 0.0)
+        return _spoon_pose_for_scoop(o, X_ES, p, ctx["heading"], 0.0)
 
     from afford.sim import objects as ob
 
@@ -424,8 +435,8 @@ def _plan_t7(obs, rng, ctx):
               min_ticks=8),
         stir_phase,
         Phase(lambda o: at_cup(o, 0.05, stir_tilt), 1.0, speed=st["v"] * 0.4, min_ticks=8),
-        Phase(lambda o: place(o, 0.06), 1.0, speed=st["v"], ang_speed=st["w"],
-              noise=st["noise"], min_ticks=10),
+        Phase(lambda o: place(o, 0.06), 1.0, speed=st["v"], ang_speed=0.45,
+              noise=st["noise"], min_ticks=12),
         Phase(lambda o: place(o, rel_h), 1.0, speed=st["v"] * 0.4, min_ticks=8),
         Phase(lambda o: place(o, rel_h), lambda a: 1 - a, duration=rng.uniform(0.4, 0.7),
               min_ticks=4),
