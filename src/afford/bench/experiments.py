@@ -152,6 +152,44 @@ def _map(fn, jobs, workers: int, desc: str, progress: bool, backend: str = "loca
     return out
 
 
+def train_policies(cache, recipes: dict, workers: int | None = None, progress: bool = True,
+                   backend: str = "local") -> dict:
+    """Train ``{recipe: data_dir}`` in parallel (one torch thread each); ``{recipe: policy_dir}``.
+
+    Worker processes train silently; the bar here follows their epochs through
+    the checkpoints they write.
+    """
+    workers = workers or max(1, (os.cpu_count() or 1))
+    jobs = [(str(cache), str(d), r) for r, d in recipes.items()]
+    if backend != "local" or workers <= 1 or len(jobs) <= 1:
+        return dict(zip(recipes, _map(_train_job, jobs, workers, "train", progress, backend), strict=True))
+    from tqdm import tqdm
+
+    from afford.policy import get_preset
+
+    total = sum(r.epochs or get_preset(r.preset).epochs for r in recipes)
+    bar = tqdm(total=total, desc=f"train {len(jobs)} policies", unit="epoch", disable=not progress)
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        futures = [pool.submit(_train_job, j) for j in jobs]
+        while not all(f.done() for f in futures):
+            time.sleep(2.0)
+            bar.n = sum(_epochs_done(Path(cache) / "policies" / r.name) for r in recipes)
+            bar.refresh()
+        out = [f.result() for f in futures]
+    bar.n = total
+    bar.close()
+    return dict(zip(recipes, out, strict=True))
+
+
+def _epochs_done(policy_dir: Path) -> int:
+    for name in ("checkpoint", "checkpoint.old"):
+        try:
+            return int(json.loads((policy_dir / name / "config.json").read_text()).get("epoch", 0))
+        except (OSError, ValueError):
+            continue
+    return 0
+
+
 def load_cell(cache, cell: Cell) -> dict | None:
     path = Path(cache) / "cells" / f"{cell.key}.json"
     if path.is_file():
@@ -186,8 +224,7 @@ def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bo
     for c in todo:
         for t, r in c.recipes().items():
             recipes[r] = data_dirs[c.datasets()[t]]
-    jobs = [(cache, d, r) for r, d in recipes.items()]
-    policy_dirs = dict(zip(recipes, _map(_train_job, jobs, workers, "train", progress, backend), strict=True))
+    policy_dirs = train_policies(cache, recipes, workers, progress, backend)
     eval_jobs = [(cache, c, {t: policy_dirs[r] for t, r in c.recipes().items()}) for c in todo]
     _map(_eval_job, eval_jobs, workers, "evaluate", progress, backend)
     return [load_cell(cache, c) for c in cells]

@@ -36,7 +36,8 @@ def register(subparsers) -> None:
 
 
 def _run(args) -> int:
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
+    from afford.bench.experiments import train_policies
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, evaluate, make_spec
     from afford.bench.stats import format_rate
     from afford.compose.report import plot_progress
     from afford.data.summary import plot_funnel
@@ -58,11 +59,12 @@ def _run(args) -> int:
     timings["record"] = time.time() - t
     funnel = plot_funnel(data, out / "funnel.png", task="T1")
 
-    t = stage(f"2/3 train one {args.repr} diffusion policy per sub-task (cpu preset)")
-    policies = {}
-    for task in TASKS:
-        policies[task] = ensure_policy(cache, data, PolicyRecipe(task, args.repr, args.demos, epochs=args.epochs))
-        print(f"  {task}: {policies[task]}")
+    t = stage(f"2/3 train one {args.repr} diffusion policy per sub-task (cpu preset, in parallel)")
+    recipes = {PolicyRecipe(task, args.repr, args.demos, epochs=args.epochs): data for task in TASKS}
+    trained = train_policies(cache, recipes)
+    policies = {recipe.task: Path(path) for recipe, path in trained.items()}
+    for task, path in policies.items():
+        print(f"  {task}: {path}")
     timings["train"] = time.time() - t
 
     t = stage(f"3/3 compose by self-progress: {args.episodes} episodes on ind and ood layouts")
