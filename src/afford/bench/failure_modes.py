@@ -37,8 +37,6 @@ def classify(reason: str) -> str:
 
 
 def run(args) -> int:
-    import sys
-
     from afford.bench.common import (
         REPR_LABELS,
         TASK_GROUPS,
@@ -52,12 +50,8 @@ def run(args) -> int:
     from afford.frames import ALL_REPRESENTATIONS
 
     t0 = time.time()
-    try:
-        reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
-        layouts = split_list(args.layouts, ("ind", "ood"), "layout")
-    except ValueError as exc:
-        print(f"afford bench {NAME}: {exc}", file=sys.stderr)
-        return 2
+    reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
+    layouts = split_list(args.layouts, ("ind", "ood"), "layout")
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
     cells = [Cell(tasks, r, args.demos, lay, args.episodes, **opts) for r in reprs for lay in layouts]

@@ -24,8 +24,6 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    import sys
-
     from afford.bench.common import (
         REPR_LABELS,
         TASK_GROUPS,
@@ -38,11 +36,7 @@ def run(args) -> int:
     from afford.bench.results import ResultTable
 
     t0 = time.time()
-    try:
-        tasks = split_list(args.tasks, TASK_GROUPS, "task")
-    except ValueError as exc:
-        print(f"afford bench {NAME}: {exc}", file=sys.stderr)
-        return 2
+    tasks = split_list(args.tasks, TASK_GROUPS, "task")
     reprs, layouts = ("oriented", "oriented_gravity"), ("ind", "ood")
     opts = cell_options(args)
     cells = {(t, r, lay): Cell(TASK_GROUPS[t][1], r, args.demos, lay, args.episodes, **opts)

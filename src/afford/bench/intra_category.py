@@ -41,20 +41,14 @@ def parse_variants(text: str, count: int, what: str) -> list[int]:
 
 
 def run(args) -> int:
-    import sys
-
     from afford.bench.common import TASK_GROUPS, cell_options, rate
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
     t0 = time.time()
-    try:
-        cups = parse_variants(args.cups, CUP_VARIANTS, "cup")
-        teapots = parse_variants(args.teapots, TEAPOT_VARIANTS, "teapot")
-    except ValueError as exc:
-        print(f"afford bench {NAME}: {exc}", file=sys.stderr)
-        return 2
+    cups = parse_variants(args.cups, CUP_VARIANTS, "cup")
+    teapots = parse_variants(args.teapots, TEAPOT_VARIANTS, "teapot")
     opts = cell_options(args)
     rows = [("cup_rearrangement", "cup", c, Cell(TASK_GROUPS["cup_rearrangement"][1], args.repr, args.demos,
                                                  args.layout, args.episodes, cup=c, **opts)) for c in cups]

@@ -20,18 +20,12 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    import sys
-
     from afford.bench.common import TASK_GROUPS, cell_options, failure_counts, rate, split_list
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
 
     t0 = time.time()
-    try:
-        layouts = split_list(args.layouts, ("ind", "ood"), "layout")
-    except ValueError as exc:
-        print(f"afford bench {NAME}: {exc}", file=sys.stderr)
-        return 2
+    layouts = split_list(args.layouts, ("ind", "ood"), "layout")
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
     cells = {(src, lay): Cell(tasks, args.repr, args.demos, lay, args.episodes,

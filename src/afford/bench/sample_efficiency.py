@@ -30,8 +30,6 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    import sys
-
     from afford.bench.common import (
         REPR_LABELS,
         TASK_GROUPS,
@@ -45,13 +43,9 @@ def run(args) -> int:
     from afford.frames import ALL_REPRESENTATIONS
 
     t0 = time.time()
-    try:
-        counts = [int(n) for n in split_list(args.demos, what="demo count")]
-        reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
-        tasks = TASK_GROUPS[split_list(args.task, TASK_GROUPS, "task")[0]][1]
-    except ValueError as exc:
-        print(f"afford bench {NAME}: {exc}", file=sys.stderr)
-        return 2
+    counts = [int(n) for n in split_list(args.demos, what="demo count")]
+    reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
+    tasks = TASK_GROUPS[split_list(args.task, TASK_GROUPS, "task")[0]][1]
     opts = cell_options(args)
     cells = {(r, n): Cell(tasks, r, n, args.layout, args.episodes, **opts) for r in reprs for n in counts}
     records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))

@@ -44,8 +44,6 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    import sys
-
     from afford.bench.common import (
         REPR_LABELS,
         TASK_GROUPS,
@@ -59,13 +57,9 @@ def run(args) -> int:
     from afford.frames import ALL_REPRESENTATIONS
 
     t0 = time.time()
-    try:
-        tasks = split_list(args.tasks, TASK_GROUPS, "task")
-        reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
-        layouts = split_list(args.layouts, ("ind", "ood"), "layout")
-    except ValueError as exc:
-        print(f"afford bench table1: {exc}", file=sys.stderr)
-        return 2
+    tasks = split_list(args.tasks, TASK_GROUPS, "task")
+    reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
+    layouts = split_list(args.layouts, ("ind", "ood"), "layout")
     opts = cell_options(args)
     cells = {(t, r, lay): Cell(TASK_GROUPS[t][1], r, args.demos, lay, args.episodes, **opts)
              for t in tasks for r in reprs for lay in layouts}

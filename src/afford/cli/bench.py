@@ -6,7 +6,9 @@ Add a bench by writing a module with ``NAME``, ``HELP``, ``add_arguments(parser)
 
 from __future__ import annotations
 
+import argparse
 import importlib
+import sys
 
 # One line per bench module, in the order they appear in --help.
 BENCH_MODULES = [
@@ -27,6 +29,20 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="bench_command", metavar="BENCH", required=True)
     for name in BENCH_MODULES:
         module = importlib.import_module(name)
-        b = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        b = sub.add_parser(module.NAME, help=module.HELP, description=module.__doc__ or module.HELP,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
         module.add_arguments(b)
-        b.set_defaults(func=module.run)
+        b.set_defaults(func=_guarded(module))
+
+
+def _guarded(module):
+    """Bad arguments (unknown task, representation, ...) become one clear line and exit 2."""
+
+    def run(args) -> int:
+        try:
+            return module.run(args)
+        except ValueError as exc:
+            print(f"afford bench {module.NAME}: {exc}", file=sys.stderr)
+            return 2
+
+    return run
