@@ -71,3 +71,34 @@ def test_bench_rejects_unknown_names(tmp_path, capsys):
     assert "unknown task ['T9']" in capsys.readouterr().err
     assert main(["bench", "table1", "--reprs", "pixels", "--cache", str(tmp_path)]) == 2
     assert "unknown representation ['pixels']" in capsys.readouterr().err
+
+
+def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys):
+    """`afford run --spec cup_rearrangement --runs DIR` finds policies trained into DIR/T1, DIR/T2."""
+    import shutil
+
+    from afford.bench.common import TINY_OVERRIDES
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+
+    data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
+    runs = tmp_path / "runs"
+    for t in ("T1", "T2"):
+        src = ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, overrides=TINY_OVERRIDES),
+                            progress=False)
+        shutil.copytree(src, runs / t)
+    out = tmp_path / "out"
+    argv = ["run", "--spec", "cup_rearrangement", "--runs", str(runs), "--episodes", "1",
+            "--out", str(out), "--json"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["episodes"] == 1 and summary["successes"] == 0
+    assert sum(summary["outcome_classes"].values()) == 1
+    assert (out / "progress.png").is_file() and (out / "episodes" / "seed100000.csv").is_file()
+    # a spec whose checkpoints were trained for another representation is refused at load
+    from afford.compose import builtin_spec_path
+
+    spec = tmp_path / "global.toml"
+    spec.write_text(builtin_spec_path("cup_rearrangement").read_text()
+                    .replace('representation = "oriented"', 'representation = "global"'))
+    assert main(["run", "--spec", str(spec), "--runs", str(runs), "--episodes", "1"]) == 2
+    assert "trained for representation 'oriented'" in capsys.readouterr().err
