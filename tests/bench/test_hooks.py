@@ -1,0 +1,41 @@
+"""The world manipulations the disturbance and moving-base benches apply."""
+
+import numpy as np
+
+from afford.bench.disturbance import make_disturbance, progress_dropped
+from afford.bench.moving_base import make_base_motion
+from afford.sim import TeaWorld
+
+
+def test_disturbance_moves_and_turns_the_cup_once():
+    env = TeaWorld(layout="ind")
+    obs = env.reset(seed=3, tasks=("T1",))
+    hook = make_disturbance(at_s=0.0)
+    X0 = env.body_pose("cup")
+    hook(env, obs)
+    obs, _ = env.step(obs.X_WE, 0.0)
+    X1 = env.body_pose("cup")
+    assert np.linalg.norm(X1[:2, 3] - X0[:2, 3]) > 0.03
+    yaw = lambda X: np.arctan2(X[1, 0], X[0, 0])  # noqa: E731
+    turn = (yaw(X1) - yaw(X0) + np.pi) % (2 * np.pi) - np.pi
+    assert abs(turn - np.radians(50)) < np.radians(3)
+    hook(env, obs)  # only once
+    np.testing.assert_allclose(env.body_pose("cup")[:3, 3], X1[:3, 3], atol=2e-3)
+
+
+def test_base_motion_moves_the_base():
+    env = TeaWorld(layout="ind", mobile_base=True)
+    obs = env.reset(seed=3, tasks=("T1",))
+    hook = make_base_motion()
+    X_WB0 = obs.X_WB.copy()
+    for _ in range(10):
+        hook(env, obs)
+        obs, _ = env.step(obs.X_WE, 0.0)
+    assert np.linalg.norm(obs.X_WB[:3, 3] - X_WB0[:3, 3]) > 0.005
+
+
+def test_progress_drop_detector():
+    rising = [(0.1 * k, "T1", 0.02 * k) for k in range(60)]
+    assert not progress_dropped(rising, 3.0)
+    dip = [(t, s, p - 0.3 if 3.0 <= t < 4.0 else p) for t, s, p in rising]
+    assert progress_dropped(dip, 3.0)
