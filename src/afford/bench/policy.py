@@ -22,6 +22,8 @@ def add_arguments(p) -> None:
     p.add_argument("--batch-size", type=int, default=256, help="training batch (default 256)")
     p.add_argument("--min-time", type=float, default=1.0,
                    help="seconds each measurement repeats for, at least (default 1.0)")
+    p.add_argument("--repeats", type=int, default=5,
+                   help="calls each measurement makes, at least (default 5)")
     p.add_argument("--state-dim", type=int, default=16, help="state dimension (default 16)")
 
 
@@ -40,7 +42,7 @@ def _timeit(fn, min_time: float, min_reps: int = 3, warmup: int = 1) -> float:
     return statistics.median(times)
 
 
-def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16) -> dict:
+def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=5) -> dict:
     import numpy as np
     import torch
     from diffusers.training_utils import EMAModel
@@ -77,7 +79,7 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16) -> dict:
         ema.step(model.parameters())
 
     model.train()
-    t_step = _timeit(step, min_time)
+    t_step = _timeit(step, min_time, repeats)
 
     unit = Normalizer(low=-np.ones(state_dim), high=np.ones(state_dim))
     config = build_policy_config(
@@ -103,6 +105,7 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16) -> dict:
             out[f"{key}_b{b}_ms"] = 1e3 * _timeit(
                 lambda obs=obs, sampler=sampler: policy.predict_chunk(obs, seed=0, sampler=sampler),
                 min_time,
+                repeats,
             )
         out[f"ratio_b{b}"] = out[f"ddpm_b{b}_ms"] / out[f"fast_b{b}_ms"]
     return out
@@ -121,8 +124,10 @@ def run(args) -> int:
             print(f"afford bench policy: error: unknown preset {n!r}; choose from {sorted(PRESETS)}",
                   file=sys.stderr)
             return 2
-    results = [bench_preset(n, args.batch_size, args.min_time, args.state_dim) for n in names]
-    meta = {"torch_threads": torch.get_num_threads(), "torch": torch.__version__}
+    results = [bench_preset(n, args.batch_size, args.min_time, args.state_dim, args.repeats)
+               for n in names]
+    meta = {"torch_threads": torch.get_num_threads(), "torch": torch.__version__,
+            "note": "median of >= repeats calls and >= min_time s; random weights"}
     if args.json:
         print(json.dumps({"meta": meta, "results": results}, indent=2))
         return 0

@@ -130,7 +130,9 @@ def _from_dict(cls, d, what):
 
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(preset="paper"),
-    # Tuned on ~1200 windows (10 demos): see docs/policy.md for the measurements.
+    # Measured on ~1200 windows (10 demos), see docs/policy.md: in a CPU budget of a few
+    # minutes, more small-batch updates at a 10x higher lr beat fewer batch-256 ones, and
+    # widths below 64 learn the denoiser far more slowly.
     "cpu": TrainConfig(
         preset="cpu",
         down_dims=(64, 128),
@@ -138,11 +140,11 @@ PRESETS: dict[str, TrainConfig] = {
         kernel_size=5,
         n_groups=8,
         scheduler=SchedulerConfig(num_inference_steps=8),
-        epochs=300,
-        batch_size=256,
+        epochs=100,
+        batch_size=64,
         lr=1e-3,
         warmup_steps=50,
-        checkpoint_every=25,
+        checkpoint_every=10,
     ),
 }
 

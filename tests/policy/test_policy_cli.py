@@ -1,0 +1,49 @@
+import json
+
+import numpy as np
+
+from afford.cli.main import main
+from afford.data import load_training_windows, make_synthetic_episode, write_episodes
+from afford.policy import Policy
+
+
+def test_afford_train_end_to_end(tmp_path, capsys):
+    data = tmp_path / "data"
+    write_episodes(data, [make_synthetic_episode(i, tasks=("T1",), steps_per_task=30)
+                          for i in range(3)])
+    out = tmp_path / "run"
+    args = ["train", "--data", str(data), "--repr", "oriented", "--preset", "cpu",
+            "--out", str(out), "--task", "T1", "--epochs", "2", "--quiet"]
+    assert main(args) == 0
+    assert "2 epochs" in capsys.readouterr().out
+    policy = Policy.load(out, expect_representation="oriented")
+    w = load_training_windows(data, representation="oriented", task="T1")
+    assert policy.config["data_hash"] == w.data_hash
+    assert policy.config["affordance"] == w.affordance and policy.task == "T1"
+    assert policy.act(w.obs[:3]).shape == (3, 8, 11)
+    # Same command again: refuses to overwrite; --resume of a finished run is a no-op.
+    assert main(args) == 2
+    assert "already holds a checkpoint" in capsys.readouterr().err
+    assert main(args + ["--resume"]) == 0
+    assert "already complete" in capsys.readouterr().err
+    assert main(args[:-2] + ["5", "--quiet", "--resume"]) == 2
+    assert "train.epochs 2 != 5" in capsys.readouterr().err
+
+
+def test_afford_train_bad_input(tmp_path, capsys):
+    assert main(["train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "r")]) == 2
+    assert "afford train: error" in capsys.readouterr().err
+    assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "r"),
+                 "--preset", "huge"]) == 2
+    assert "unknown preset 'huge'" in capsys.readouterr().err
+
+
+def test_afford_bench_policy_json(capsys):
+    assert main(["bench", "policy", "--presets", "cpu", "--min-time", "0", "--repeats", "1", "--batch-size", "16",
+                 "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)["results"][0]
+    assert res["preset"] == "cpu" and res["parameters"] > 0
+    for b in (1, 32):
+        # 100 DDPM network calls versus the few of the fast sampler, measured in one run.
+        assert res[f"ddpm_b{b}_ms"] > res[f"fast_b{b}_ms"] > 0
+        assert np.isclose(res[f"ratio_b{b}"], res[f"ddpm_b{b}_ms"] / res[f"fast_b{b}_ms"])
