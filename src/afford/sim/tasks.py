@@ -139,14 +139,22 @@ def _speed(world, o: str) -> float:
     return float(np.linalg.norm(world.data.qvel[v:v + 3]))
 
 
+PAD_TOUCH_TOL = 0.0015  # m; a pad within this of the grasp geometry still holds it
+
+
+def _pad_near(world, pad: int, geoms) -> bool:
+    m, d = world.model, world.data
+    return any(mujoco.mj_geomDistance(m, d, pad, g, 0.01, None) < PAD_TOUCH_TOL
+               for g in geoms)
+
+
 def _held_by_handle(world, o: str) -> bool:
-    """Weld on and both pads still touching the grasp geometry."""
+    """Weld on and both pads still on the grasp geometry (contact, or within 1.5 mm:
+    MuJoCo drops a contact at the slightest separation while the weld holds)."""
     if world.held != o:
         return False
-    g1, g2 = world._contact_geoms()
     gs = world.grasp_geoms[o]
-    return world._pad_touches(g1, g2, world.pad[0], gs) and world._pad_touches(
-        g1, g2, world.pad[1], gs)
+    return _pad_near(world, world.pad[0], gs) and _pad_near(world, world.pad[1], gs)
 
 
 def _resting_released(world, o: str, support: str, pairs) -> bool:
