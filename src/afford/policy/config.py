@@ -27,6 +27,11 @@ class SchedulerConfig:
     clip_sample: bool = True
     sampler: str = "ddim"  # fast sampler used by default at inference
     num_inference_steps: int = 10
+    # Stochastic DDIM (eta=1) with diffusers' default "leading" spacing: on policies trained
+    # for minutes it came within 3 mm of DDPM-100 where deterministic DDIM (eta=0) was 4x
+    # worse (docs/policy.md).
+    ddim_eta: float = 1.0
+    timestep_spacing: str = "leading"
 
     def __post_init__(self):
         if self.sampler not in SAMPLERS:
@@ -35,6 +40,13 @@ class SchedulerConfig:
             raise ValueError(
                 f"scheduler num_inference_steps must be in [1, {self.num_train_timesteps}], "
                 f"got {self.num_inference_steps}"
+            )
+        if not 0.0 <= self.ddim_eta <= 1.0:
+            raise ValueError(f"scheduler ddim_eta must be in [0, 1], got {self.ddim_eta}")
+        if self.timestep_spacing not in ("leading", "trailing", "linspace"):
+            raise ValueError(
+                "scheduler timestep_spacing must be 'leading', 'trailing' or 'linspace', "
+                f"got {self.timestep_spacing!r}"
             )
         if self.prediction_type not in ("epsilon", "sample"):
             raise ValueError(

@@ -135,8 +135,8 @@ class Policy:
     def _sampler(self, sampler, steps):
         key = (sampler or self.scheduler_config.sampler, steps)
         if key not in self._samplers:
-            scheduler, timesteps = make_sampler(self.scheduler_config, sampler, steps)
-            self._samplers[key] = (scheduler, [t.to(self.device) for t in timesteps])
+            scheduler, timesteps, kwargs = make_sampler(self.scheduler_config, sampler, steps)
+            self._samplers[key] = (scheduler, [t.to(self.device) for t in timesteps], kwargs)
         return self._samplers[key]
 
     def _check_obs(self, obs_history) -> tuple[np.ndarray, bool]:
@@ -176,7 +176,7 @@ class Policy:
             generator = torch.Generator(device=self.device).manual_seed(int(seed))
         elif generator is None:
             generator = self._generator
-        scheduler, timesteps = self._sampler(sampler, steps)
+        scheduler, timesteps, step_kwargs = self._sampler(sampler, steps)
         batch = obs.shape[0]
         with torch.inference_mode():
             cond = torch.from_numpy(self.obs_normalizer.normalize(obs).reshape(batch, -1))
@@ -188,7 +188,7 @@ class Policy:
             )
             for t in timesteps:
                 eps = self._net(x, t.expand(batch), cond)
-                x = scheduler.step(eps, t, x, generator=generator).prev_sample
+                x = scheduler.step(eps, t, x, generator=generator, **step_kwargs).prev_sample
         actions = self.action_normalizer.unnormalize(x.double().cpu().numpy())
         # Gripper command and self-progress live in [0, 1]; sampling noise can overshoot.
         np.clip(actions[..., ACTION_GRIPPER], 0.0, 1.0, out=actions[..., ACTION_GRIPPER])

@@ -17,10 +17,11 @@ def make_train_scheduler(config: SchedulerConfig):
 
 
 def make_sampler(config: SchedulerConfig, sampler: str | None = None, steps: int | None = None):
-    """A scheduler with its timesteps already set: ``(scheduler, timesteps)``.
+    """A scheduler with its timesteps already set: ``(scheduler, timesteps, step_kwargs)``.
 
     ``ddpm`` always runs every training step (the reference, slow sampler);
-    ``ddim`` runs ``steps`` (default ``config.num_inference_steps``) deterministic steps.
+    ``ddim`` runs ``steps`` (default ``config.num_inference_steps``) steps with
+    ``eta=config.ddim_eta`` (0: deterministic DDIM, 1: as much fresh noise as DDPM).
     """
     from diffusers import DDIMScheduler, DDPMScheduler
 
@@ -35,13 +36,13 @@ def make_sampler(config: SchedulerConfig, sampler: str | None = None, steps: int
         scheduler = DDPMScheduler(**common)
         scheduler.set_timesteps(config.num_train_timesteps)
     elif sampler == "ddim":
-        # "trailing" starts at the last training step (pure noise); the default "leading"
-        # spacing would start at t=88 for 8 steps and denoise pure noise as if it were less noisy.
-        scheduler = DDIMScheduler(**common, set_alpha_to_one=True, timestep_spacing="trailing")
+        scheduler = DDIMScheduler(**common, set_alpha_to_one=True,
+                                  timestep_spacing=config.timestep_spacing)
         n = config.num_inference_steps if steps is None else int(steps)
         if not 1 <= n <= config.num_train_timesteps:
             raise ValueError(f"ddim steps must be in [1, {config.num_train_timesteps}], got {n}")
         scheduler.set_timesteps(n)
     else:
         raise ValueError(f"sampler must be 'ddim' or 'ddpm', got {sampler!r}")
-    return scheduler, scheduler.timesteps.clone()
+    step_kwargs = {"eta": config.ddim_eta} if sampler == "ddim" else {}
+    return scheduler, scheduler.timesteps.clone(), step_kwargs
