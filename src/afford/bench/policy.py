@@ -25,6 +25,13 @@ def add_arguments(p) -> None:
     p.add_argument("--repeats", type=int, default=5,
                    help="calls each measurement makes, at least (default 5)")
     p.add_argument("--state-dim", type=int, default=16, help="state dimension (default 16)")
+    p.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
+    p.add_argument("--quality", action="store_true",
+                   help="instead: train the first preset on 10 synthetic demos and report the "
+                        "sampled actions' errors per sampler on those and 2 held-out demos")
+    p.add_argument("--epochs", type=int, help="with --quality: override the preset's epochs")
+    p.add_argument("--out", default=".cache/afford-bench-policy",
+                   help="with --quality: run directory (resumable; default %(default)s)")
 
 
 def _timeit(fn, min_time: float, min_reps: int = 3, warmup: int = 1) -> float:
@@ -111,11 +118,22 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=
     return out
 
 
+def _load():
+    import os
+
+    try:
+        return round(os.getloadavg()[0], 1)
+    except OSError:
+        return None
+
+
 def run(args) -> int:
     import sys
 
     import torch
 
+    if args.threads:
+        torch.set_num_threads(args.threads)
     names = [n.strip() for n in args.presets.split(",") if n.strip()]
     from afford.policy.config import PRESETS
 
@@ -124,9 +142,12 @@ def run(args) -> int:
             print(f"afford bench policy: error: unknown preset {n!r}; choose from {sorted(PRESETS)}",
                   file=sys.stderr)
             return 2
+    if args.quality:
+        return _quality(args, names[0])
     results = [bench_preset(n, args.batch_size, args.min_time, args.state_dim, args.repeats)
                for n in names]
     meta = {"torch_threads": torch.get_num_threads(), "torch": torch.__version__,
+            "load_average_1min": _load(),
             "note": "median of >= repeats calls and >= min_time s; random weights"}
     if args.json:
         print(json.dumps({"meta": meta, "results": results}, indent=2))
@@ -142,6 +163,75 @@ def run(args) -> int:
                f"{r['ddpm_b1_ms']:.1f}", f"{r['fast_b1_ms']:.2f}", f"{r['ratio_b1']:.1f}x",
                f"{r['ddpm_b32_ms']:.1f}", f"{r['fast_b32_ms']:.2f}", f"{r['ratio_b32']:.1f}x"]
         print("| " + " | ".join(row) + " |")
-    print(f"\ntorch {meta['torch']}, {meta['torch_threads']} threads; latency = one action chunk "
-          "(median), DDPM = all training steps, fast = the preset's default sampler")
+    print(f"\ntorch {meta['torch']}, {meta['torch_threads']} threads, load average "
+          f"{meta['load_average_1min']} when done; latency = one action chunk (median), "
+          "DDPM = all training steps, fast = the preset's default sampler")
+    return 0
+
+
+SAMPLERS = (("ddpm", "ddpm", None, None), ("ddim-8 eta=1", "ddim", 8, 1.0),
+            ("ddim-16 eta=1", "ddim", 16, 1.0), ("ddim-8 eta=0", "ddim", 8, 0.0))
+
+
+def _errors(actions_pred, actions_true):
+    import numpy as np
+
+    p, t = actions_pred[:, 1:9], actions_true[:, 1:9]  # the executed steps
+    return {
+        "pos_mm": float(np.linalg.norm(p[..., :3] - t[..., :3], axis=-1).mean() * 1e3),
+        "rot6d": float(np.abs(p[..., 3:9] - t[..., 3:9]).mean()),
+        "gripper": float(np.abs(p[..., 9] - t[..., 9]).mean()),
+        "progress": float(np.abs(p[..., 10] - t[..., 10]).mean()),
+    }
+
+
+def _quality(args, preset: str) -> int:
+    """Train ``preset`` on 10 synthetic T1 demos; errors of each sampler on train/held-out."""
+    import dataclasses
+    import time as _time
+
+    import numpy as np
+
+    from afford.data import load_training_windows, make_synthetic_episode
+    from afford.policy import Policy, get_preset, train_policy
+    from afford.policy.checkpoint import CheckpointError, read_config, resolve_checkpoint
+
+    episodes = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=(110, 140))
+                for i in range(12)]
+    train = load_training_windows(episodes[:10], representation="oriented", task="T1")
+    held = load_training_windows(episodes[10:], representation="oriented", task="T1")
+    cfg = get_preset(preset, **({"epochs": args.epochs} if args.epochs else {}))
+    t0 = _time.perf_counter()
+    try:
+        done = read_config(resolve_checkpoint(args.out)).get("complete")
+    except CheckpointError:
+        done = False
+    if not done:
+        r = train_policy(train.obs, train.actions, cfg, args.out, representation="oriented",
+                         data_hash=train.data_hash, task="T1", resume=True, cpu=True)
+        train_s = r.seconds
+    else:
+        train_s = None
+    policy = Policy.load(args.out)
+    rows = []
+    subset = np.arange(0, len(train.obs), 6)
+    for label, sampler, steps, eta in SAMPLERS:
+        for split, w, idx in (("train", train, subset), ("held-out", held, slice(None))):
+            pred = policy.predict_chunk(w.obs[idx], seed=0, sampler=sampler, steps=steps, eta=eta)
+            rows.append({"sampler": label, "split": split, **_errors(pred, w.actions[idx])})
+    result = {"preset": preset, "config": dataclasses.asdict(cfg), "windows": len(train.obs),
+              "train_seconds_this_call": train_s, "wall_s": _time.perf_counter() - t0,
+              "final_loss": read_config(resolve_checkpoint(args.out)).get("final_loss"),
+              "rows": rows}
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"preset {preset}: {len(train.obs)} windows from 10 synthetic demos, final loss "
+          f"{result['final_loss']:.4f}, training {train_s if train_s is None else round(train_s)} s "
+          "this call")
+    print("| sampler | split | position (mm) | rot6d | gripper | progress |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['sampler']} | {r['split']} | {r['pos_mm']:.1f} | {r['rot6d']:.3f} | "
+              f"{r['gripper']:.3f} | {r['progress']:.3f} |")
     return 0

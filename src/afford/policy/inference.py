@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -132,10 +134,13 @@ class Policy:
         )
 
     # -- sampling ------------------------------------------------------------------
-    def _sampler(self, sampler, steps):
-        key = (sampler or self.scheduler_config.sampler, steps)
+    def _sampler(self, sampler, steps, eta=None):
+        key = (sampler or self.scheduler_config.sampler, steps, eta)
         if key not in self._samplers:
-            scheduler, timesteps, kwargs = make_sampler(self.scheduler_config, sampler, steps)
+            config = self.scheduler_config
+            if eta is not None:
+                config = dataclasses.replace(config, ddim_eta=float(eta))
+            scheduler, timesteps, kwargs = make_sampler(config, sampler, steps)
             self._samplers[key] = (scheduler, [t.to(self.device) for t in timesteps], kwargs)
         return self._samplers[key]
 
@@ -161,13 +166,15 @@ class Policy:
             raise ValueError("obs_history contains NaN or inf")
         return obs, single
 
-    def predict_chunk(self, obs_history, seed=None, generator=None, sampler=None, steps=None):
+    def predict_chunk(self, obs_history, seed=None, generator=None, sampler=None, steps=None,
+                      eta=None):
         """The full ``(B, 16, 11)`` (or ``(16, 11)``) raw action chunk.
 
         ``seed`` (int) or ``generator`` (a ``torch.Generator`` on the policy's device)
         makes sampling reproducible; without either the policy's own generator
         (seeded 0 at load) advances. ``sampler`` is ``"ddim"`` (fast, default) or
-        ``"ddpm"`` (all 100 training steps); ``steps`` overrides the DDIM step count.
+        ``"ddpm"`` (all 100 training steps); ``steps`` and ``eta`` override the DDIM step
+        count and noise (0 deterministic, 1 default).
         """
         obs, single = self._check_obs(obs_history)
         if seed is not None and generator is not None:
@@ -176,7 +183,7 @@ class Policy:
             generator = torch.Generator(device=self.device).manual_seed(int(seed))
         elif generator is None:
             generator = self._generator
-        scheduler, timesteps, step_kwargs = self._sampler(sampler, steps)
+        scheduler, timesteps, step_kwargs = self._sampler(sampler, steps, eta)
         batch = obs.shape[0]
         with torch.inference_mode():
             cond = torch.from_numpy(self.obs_normalizer.normalize(obs).reshape(batch, -1))
@@ -195,14 +202,14 @@ class Policy:
         np.clip(actions[..., ACTION_PROGRESS], 0.0, 1.0, out=actions[..., ACTION_PROGRESS])
         return actions[0] if single else actions
 
-    def act(self, obs_history, seed=None, generator=None, sampler=None, steps=None):
+    def act(self, obs_history, seed=None, generator=None, sampler=None, steps=None, eta=None):
         """The executed steps of the chunk: ``(8, 11)`` or ``(B, 8, 11)``.
 
         The chunk starts at the first observation (Diffusion Policy alignment), so
         the executed steps start at index ``obs_horizon - 1``, the current step.
         """
         chunk = self.predict_chunk(obs_history, seed=seed, generator=generator,
-                                   sampler=sampler, steps=steps)
+                                   sampler=sampler, steps=steps, eta=eta)
         start = self.obs_horizon - 1
         return chunk[..., start : start + self.action_execute, :]
 
