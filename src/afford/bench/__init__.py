@@ -1,5 +1,6 @@
 """Experiments and micro-benchmarks behind ``afford bench <name>``.
 
-Each bench module exposes ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``
-and is listed in ``afford.cli.bench.BENCH_MODULES``; heavy imports stay inside ``run``.
+A module that is a bench sub-command exposes ``NAME``, ``HELP``, ``add_arguments(parser)``
+and ``run(args) -> int`` and is listed in ``afford.cli.bench.BENCH_MODULES``; heavy imports
+stay inside ``run``. Other modules here are helpers shared by the experiments.
 """
