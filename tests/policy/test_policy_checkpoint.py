@@ -164,3 +164,39 @@ def test_nan_weights_are_refused(tiny_run, tmp_path):
     with pytest.raises(CheckpointError, match="NaN"):
         Policy.load(ckpt)
     Policy.load(ckpt, weights="model")  # the raw weights are still fine
+
+
+def test_loading_needs_no_training_code(tiny_run):
+    """Policy.load + act in a fresh interpreter import neither accelerate nor the trainer."""
+    import subprocess
+    import sys
+
+    out, *_ = tiny_run
+    code = (
+        "import sys, numpy as np\n"
+        "from afford.policy import Policy\n"
+        f"p = Policy.load({str(out)!r})\n"
+        "p.act(np.zeros((2, 16)))\n"
+        "print(sorted(m for m in ('accelerate', 'afford.policy.train') if m in sys.modules))\n"
+    )
+    import os
+    from pathlib import Path
+
+    import afford
+
+    env = dict(os.environ)
+    src = str(Path(afford.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([src, env.get("PYTHONPATH", "")])
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True, env=env)
+    assert res.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_kill_between_renames_leaves_a_loadable_checkpoint(tiny_run, tmp_path):
+    """``checkpoint`` moved to ``checkpoint.old`` and not yet replaced: readers use the old one."""
+    out, *_ = tiny_run
+    run = tmp_path / "run"
+    shutil.copytree(out / "checkpoint", run / "checkpoint.old")
+    (run / "checkpoint.tmp").mkdir()  # a half-written new checkpoint is ignored
+    policy = Policy.load(run)
+    assert policy.config["epoch"] == 4
