@@ -108,3 +108,14 @@ def test_unknown_representation_and_preset(tmp_path):
     with pytest.raises(ValueError, match="unknown preset 'fast'"):
         train_policy(obs, actions, "fast", tmp_path / "r", representation="oriented",
                      progress=False)
+
+
+def test_baseline_state_dim_19(tmp_path):
+    obs, actions = make_windows(n=6, state_dim=19)
+    train_policy(obs, actions, tiny_config(epochs=1), tmp_path / "g", representation="global",
+                 progress=False)
+    policy = Policy.load(tmp_path / "g", expect_representation="global")
+    assert policy.state_dim == 19 and policy.model.config.cond_dim == 38
+    assert policy.act(obs[:2]).shape == (2, 8, 11)
+    with pytest.raises(ValueError, match="must be 19 for representation 'global'"):
+        policy.act(np.zeros((2, 16)))
