@@ -50,3 +50,13 @@ def test_variant_lists():
         parse_variants("10-12", 12, "cup")
     with pytest.raises(ValueError, match="bad cup variant list"):
         parse_variants("a-b", 12, "cup")
+
+
+def test_failure_reason_names_the_failed_sub_task_and_its_outcome():
+    from afford.bench.pipeline import failure_reason
+
+    assert failure_reason({"T1": "success", "T2": "success"}, "completed") is None
+    assert failure_reason({"T1": "success", "T2": "knocked_over"}, "completed") == "T2: knocked_over"
+    assert failure_reason({"T1": "joint_limit"}, "T1: time_limit") == "T1: joint_limit"
+    assert failure_reason({"T1": "timeout"}, "T1: stopped: 20 consecutive refused actions (x)") == (
+        "T1: timeout (stopped after refused actions)")

@@ -102,11 +102,12 @@ def bar_plot(groups: list[str], series: dict[str, list[dict]], path: Path, title
 
 def failure_counts(record: dict) -> dict[str, int]:
     """Failure classes of a cell: the sim outcome of the sub-task that failed."""
+    from afford.bench.pipeline import failure_reason
+
     counts: dict[str, int] = {}
     for o in record["outcomes"]:
         if o["success"]:
             continue
-        failed = [v for v in o["outcomes"].values() if v != "success"]
-        why = failed[-1] if failed else o["stop_reason"]
+        why = failure_reason(o["outcomes"], o["stop_reason"]).split(": ", 1)[1]
         counts[why] = counts.get(why, 0) + 1
     return counts

@@ -167,6 +167,21 @@ class SeededPolicy:
         return self.policy.act(obs_history, generator=self.generator)
 
 
+def failure_reason(outcomes: dict, stop_reason: str) -> str | None:
+    """Why an episode failed: the first failed sub-task and its simulator outcome class.
+
+    ``outcomes`` maps sub-task -> outcome class (``"success"``, ``"timeout"``,
+    ``"joint_limit"``, ...); a run the safety filter stopped says so.
+    """
+    failed = [(k, v) for k, v in outcomes.items() if v != "success"]
+    if not failed and stop_reason == "completed":
+        return None
+    name, outcome = failed[0] if failed else (stop_reason.split(":")[0], "not reached")
+    if "refused" in stop_reason:
+        return f"{name}: {outcome} (stopped after refused actions)"
+    return f"{name}: {outcome}"
+
+
 @dataclass
 class EpisodeOutcome:
     seed: int
@@ -176,6 +191,10 @@ class EpisodeOutcome:
     switch_times: dict  # sub-task -> seconds from start when it switched
     events: dict  # sim event counts (joint limits, collisions, ...)
     refusals: int
+
+    @property
+    def failure(self) -> str | None:
+        return None if self.success else failure_reason(self.outcomes, self.stop_reason)
 
 
 def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int = 0, teapot: int = 0,

@@ -81,7 +81,7 @@ def _run(args) -> int:
         failures = {}
         for o in outcomes:
             if not o.success:
-                failures[o.stop_reason] = failures.get(o.stop_reason, 0) + 1
+                failures[o.failure] = failures.get(o.failure, 0) + 1
         rows.append((layout, format_rate(wins, len(outcomes)), format_rate(t1, len(outcomes)), failures))
         print(f"  {layout}: cup rearrangement {format_rate(wins, len(outcomes))}")
     timings["evaluate"] = time.time() - t

@@ -73,8 +73,7 @@ def _run(args) -> int:
     wins = sum(o.success for o in outcomes)
     classes: dict[str, int] = {}
     for o in outcomes:
-        key = "success" if o.success else o.stop_reason if o.stop_reason != "completed" else (
-            ", ".join(f"{k}: {v}" for k, v in o.outcomes.items() if v != "success"))
+        key = "success" if o.success else o.failure
         classes[key] = classes.get(key, 0) + 1
     summary = {
         "spec": spec.name, "layout": args.layout, "episodes": len(outcomes), "successes": wins,
