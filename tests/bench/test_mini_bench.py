@@ -49,7 +49,7 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
     from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
 
     data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
-    policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, overrides=TINY_OVERRIDES),
+    policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=TINY_OVERRIDES),
                                  progress=False) for t in ("T1", "T2")}
     # A very low threshold makes even an untrained progress head switch, so both run.
     spec = make_spec(["T1", "T2"], policies, "oriented", thresholds={"T1": 0.02, "T2": 0.02})
@@ -83,7 +83,7 @@ def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys):
     data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
     runs = tmp_path / "runs"
     for t in ("T1", "T2"):
-        src = ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, overrides=TINY_OVERRIDES),
+        src = ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=TINY_OVERRIDES),
                             progress=False)
         shutil.copytree(src, runs / t)
     out = tmp_path / "out"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from afford.bench.pipeline import NOISE_COPIES
 from afford.bench.stats import format_rate, wilson_interval
 
 TASK_GROUPS = {
@@ -39,14 +40,16 @@ def add_common_arguments(p, episodes: int = 20) -> None:
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
     p.add_argument("--epochs", type=int, default=None, help="override the training preset's epochs")
     p.add_argument("--preset", default="cpu", help="policy preset (default cpu)")
+    p.add_argument("--noise-copies", type=int, default=NOISE_COPIES,
+                   help=f"noisy copies of every training window (default {NOISE_COPIES}, as the authors)")
     p.add_argument("--tiny", action="store_true",
                    help="tiny networks and 2 training epochs: checks the machinery, not the method")
 
 
 def cell_options(args) -> dict:
     if args.tiny:
-        return {"preset": args.preset, "epochs": args.epochs or 2, "overrides": TINY_OVERRIDES}
-    return {"preset": args.preset, "epochs": args.epochs}
+        return {"preset": args.preset, "epochs": args.epochs or 2, "overrides": TINY_OVERRIDES, "noise_copies": 0}
+    return {"preset": args.preset, "epochs": args.epochs, "noise_copies": args.noise_copies}
 
 
 def split_list(value: str, known=None, what="value") -> list[str]:

@@ -18,7 +18,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from afford.bench.pipeline import EVAL_SEED0, PolicyRecipe
+from afford.bench.pipeline import EVAL_SEED0, NOISE_COPIES, PolicyRecipe
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,7 @@ class Cell:
     preset: str = "cpu"
     epochs: int | None = None
     overrides: tuple = ()
+    noise_copies: int = NOISE_COPIES
     seed0: int = EVAL_SEED0
     tags: tuple = field(default=(), compare=True)  # free-form labels, e.g. ("disturbance",)
 
@@ -48,6 +49,8 @@ class Cell:
             parts.append("base")
         if self.epochs:
             parts.append(f"e{self.epochs}")
+        if self.noise_copies != NOISE_COPIES:
+            parts.append(f"n{self.noise_copies}")
         parts += [f"{k}{v}" for k, v in self.overrides] + list(self.tags)
         return "-".join(str(p).replace(" ", "").replace("(", "").replace(")", "").replace(",", "x")
                         for p in parts)
@@ -55,7 +58,8 @@ class Cell:
     def recipes(self) -> dict[str, PolicyRecipe]:
         tag = "" if (self.train_cup, self.train_teapot) == (0, 0) else f"c{self.train_cup}p{self.train_teapot}"
         return {t: PolicyRecipe(t, self.representation, self.demos, self.preset, self.epochs,
-                                overrides=self.overrides, data_tag=tag) for t in self.tasks}
+                                noise_copies=self.noise_copies, overrides=self.overrides, data_tag=tag)
+                for t in self.tasks}
 
     def datasets(self) -> dict[str, tuple]:
         """Sub-task -> (tasks, cup, teapot): the recording its policy learns from."""

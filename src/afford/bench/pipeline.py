@@ -21,6 +21,10 @@ from pathlib import Path
 
 EVAL_SEED0 = 100_000
 DEMO_SEED0 = 0
+# Every training window also enters as 5 noisy copies (sigma 0.01 m / rad on the observed
+# poses), as in the authors' code. Measured on T1 with the cpu preset (10 demos, 10 ind
+# episodes): 3/10 grasps without the copies, 7/10 with them (docs/bench.md).
+NOISE_COPIES = 5
 
 
 def _tag(tasks: Sequence[str]) -> str:
@@ -57,14 +61,14 @@ class PolicyRecipe:
     preset: str = "cpu"
     epochs: int | None = None
     seed: int = 0
-    noise_copies: int = 0
+    noise_copies: int = NOISE_COPIES
     overrides: tuple = ()  # extra TrainConfig fields as (name, value) pairs, e.g. tiny test networks
     data_tag: str = ""  # names the recording when it is not the default one (object variants)
 
     @property
     def name(self) -> str:
         epochs = f"-e{self.epochs}" if self.epochs else ""
-        noise = f"-n{self.noise_copies}" if self.noise_copies else ""
+        noise = f"-n{self.noise_copies}" if self.noise_copies != NOISE_COPIES else ""
         extra = "".join(f"-{k}{_short(v)}" for k, v in self.overrides)
         data = f"-{self.data_tag}" if self.data_tag else ""
         return (f"{self.task}-{self.representation}-{self.demos}demos{data}-{self.preset}{epochs}{noise}"

@@ -31,6 +31,8 @@ def register(subparsers) -> None:
     p.add_argument("--episodes", type=int, default=10, help="evaluation episodes per layout (default 10)")
     p.add_argument("--repr", default="oriented", help="state/action representation (default oriented)")
     p.add_argument("--epochs", type=int, default=None, help="override the cpu preset's epochs")
+    p.add_argument("--noise-copies", type=int, default=None,
+                   help="noisy copies of every training window (default 5, as the authors)")
     p.add_argument("--no-video", action="store_true", help="skip the rollout video")
     p.set_defaults(func=_run)
 
@@ -60,7 +62,8 @@ def _run(args) -> int:
     funnel = plot_funnel(data, out / "funnel.png", task="T1")
 
     t = stage(f"2/3 train one {args.repr} diffusion policy per sub-task (cpu preset, in parallel)")
-    recipes = {PolicyRecipe(task, args.repr, args.demos, epochs=args.epochs): data for task in TASKS}
+    noise = {} if args.noise_copies is None else {"noise_copies": args.noise_copies}
+    recipes = {PolicyRecipe(task, args.repr, args.demos, epochs=args.epochs, **noise): data for task in TASKS}
     trained = train_policies(cache, recipes)
     policies = {recipe.task: Path(path) for recipe, path in trained.items()}
     for task, path in policies.items():

@@ -9,7 +9,7 @@ A spec is a TOML file::
     [safety]
     workspace_min = [-0.2, -0.8, -0.05]  # world frame, metres
     workspace_max = [1.0, 0.8, 0.9]
-    max_step = 0.08                      # largest EE jump between two ticks, metres
+    max_step = 0.05                      # largest target-to-EE distance, metres
 
     [[subtask]]
     name = "T1"
@@ -54,7 +54,7 @@ class SubTaskStep:
 class SafetyLimits:
     workspace_min: np.ndarray = field(default_factory=lambda: np.array([-1.5, -1.5, -0.05]))
     workspace_max: np.ndarray = field(default_factory=lambda: np.array([1.5, 1.5, 1.5]))
-    max_step: float = 0.10
+    max_step: float = 0.05  # metres; the scripted demonstrations never exceed 0.035
     max_refusals: int = 20  # consecutive refused actions before the run is stopped
 
 
