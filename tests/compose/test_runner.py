@@ -72,7 +72,9 @@ def test_anchored_rotation_does_not_follow_the_object():
     d0 = np.linalg.norm(p_WT0 - p_WA0)
     x_O = (p_WT0 - p_WA0) / d0  # the anchored funnel axis
     action = np.r_[d0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0]  # "stay where the tool started, seen from O"
-    result = TaskRunner(spec(n=1, time_limit=2.0), {"S1": ScriptedPolicy([0.0], action=action)}).run(robot)
+    # R_OE = I turns the EE onto the anchored frame's axes: allow that turn here
+    s = spec(n=1, time_limit=2.0, safety={"max_turn": 3.2})
+    result = TaskRunner(s, {"S1": ScriptedPolicy([0.0], action=action)}).run(robot)
     assert len(result.steps) == 20 and all(s.status == "ok" for s in result.steps)
     for k, log in enumerate(result.steps):
         t_pred = (k // 8) * 0.8  # a chunk is decoded with the object origin at prediction time
@@ -145,3 +147,13 @@ def test_logs_and_progress_plot_are_written(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
     with pytest.raises(ValueError, match="no executed steps"):
         plot_progress([], tmp_path / "empty.png")
+
+
+def test_refuses_targets_that_turn_too_far():
+    from afford.compose import SafetyFilter
+    from afford.compose.spec import SafetyLimits
+
+    X = make_pose(np.eye(3), [0.3, 0.0, 0.4])
+    f = SafetyFilter(SafetyLimits(max_turn=0.35))
+    assert f.check(make_pose(rotation_z(0.3), [0.3, 0.0, 0.4]), 0.0, X) is None
+    assert "turns 0.50 rad > max_turn 0.35 rad" in f.check(make_pose(rotation_z(0.5), [0.3, 0.0, 0.4]), 0.0, X)

@@ -19,7 +19,7 @@ import numpy as np
 
 from afford.compose.robot import Robot, RobotState, SubPolicy
 from afford.compose.spec import SafetyLimits, TaskSpec
-from afford.frames import OBS_HISTORY, invert_pose, make_representation
+from afford.frames import OBS_HISTORY, invert_pose, make_representation, rotation_angle
 
 
 @dataclass
@@ -96,6 +96,9 @@ class SafetyFilter:
         jump = float(np.linalg.norm(p - X_WE_now[:3, 3]))
         if jump > self.limits.max_step:
             return f"target jumps {jump:.3f} m > max_step {self.limits.max_step:.3f} m"
+        turn = float(rotation_angle(X_WE_target[:3, :3], X_WE_now[:3, :3]))
+        if turn > self.limits.max_turn:
+            return f"target turns {turn:.2f} rad > max_turn {self.limits.max_turn:.2f} rad"
         return None
 
 

@@ -10,6 +10,7 @@ A spec is a TOML file::
     workspace_min = [-0.2, -0.8, -0.05]  # world frame, metres
     workspace_max = [1.0, 0.8, 0.9]
     max_step = 0.05                      # largest target-to-EE distance, metres
+    max_turn = 0.35                      # largest target-to-EE rotation, radians
 
     [[subtask]]
     name = "T1"
@@ -55,6 +56,7 @@ class SafetyLimits:
     workspace_min: np.ndarray = field(default_factory=lambda: np.array([-1.5, -1.5, -0.05]))
     workspace_max: np.ndarray = field(default_factory=lambda: np.array([1.5, 1.5, 1.5]))
     max_step: float = 0.05  # metres; the scripted demonstrations never exceed 0.035
+    max_turn: float = 0.35  # radians between target and EE orientation (demonstrations: <= 0.18)
     max_refusals: int = 20  # consecutive refused actions before the run is stopped
 
 
@@ -144,6 +146,7 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
         workspace_min=_vector3(raw_safety.get("workspace_min", defaults.workspace_min), "workspace_min", where),
         workspace_max=_vector3(raw_safety.get("workspace_max", defaults.workspace_max), "workspace_max", where),
         max_step=float(raw_safety.get("max_step", defaults.max_step)),
+        max_turn=float(raw_safety.get("max_turn", defaults.max_turn)),
         max_refusals=int(raw_safety.get("max_refusals", defaults.max_refusals)),
     )
     if np.any(safety.workspace_min >= safety.workspace_max):
