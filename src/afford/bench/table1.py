@@ -44,50 +44,52 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from afford.bench.common import (
-        REPR_LABELS,
-        TASK_GROUPS,
-        bar_plot,
-        cell_options,
-        rate,
-        split_list,
-    )
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
+    from afford.bench.common import TASK_GROUPS, split_list
     from afford.frames import ALL_REPRESENTATIONS
 
+    note = ("Paper numbers are the real-robot results of Rana et al. (CoRL 2025), Table 1, for the oriented "
+            "affordance frame; the paper's end-effector and global numbers are in `afford.bench.table1.PAPER`. "
+            "Baselines also receive the target object's position.")
+    path = representation_table(
+        args, NAME, "Table 1 in simulation: success rates (95% Wilson intervals)",
+        tasks=split_list(args.tasks, TASK_GROUPS, "task"),
+        reprs=split_list(args.reprs, ALL_REPRESENTATIONS, "representation"),
+        layouts=split_list(args.layouts, ("ind", "ood"), "layout"),
+        paper=PAPER["oriented"], note=note)
+    print(path.read_text())
+    return 0
+
+
+def representation_table(args, name: str, title: str, tasks, reprs, layouts, paper: dict | None,
+                         note: str) -> Path:
+    """Rows of tasks x columns of representation and layout, with per-layout bar plots."""
+    from afford.bench.common import REPR_LABELS, TASK_GROUPS, bar_plot, cell_options, rate
+    from afford.bench.experiments import Cell, run_cells
+    from afford.bench.results import ResultTable
+
     t0 = time.time()
-    tasks = split_list(args.tasks, TASK_GROUPS, "task")
-    reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
-    layouts = split_list(args.layouts, ("ind", "ood"), "layout")
     opts = cell_options(args)
     cells = {(t, r, lay): Cell(TASK_GROUPS[t][1], r, args.demos, lay, args.episodes, **opts)
              for t in tasks for r in reprs for lay in layouts}
     records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
-
     columns = ["Task", "Demos"] + [f"{REPR_LABELS[r]} {lay.upper()}" for r in reprs for lay in layouts]
-    columns += [f"Paper ours {lay.upper()}" for lay in layouts]
-    table = ResultTable(NAME, "Table 1 in simulation: success rates (95% Wilson intervals)", columns)
+    if paper:
+        columns += [f"Paper ours {lay.upper()}" for lay in layouts]
+    table = ResultTable(name, title, columns)
     for t in tasks:
         row = [TASK_GROUPS[t][0], args.demos] + [rate(records[(t, r, lay)]) for r in reprs for lay in layouts]
-        paper = PAPER["oriented"].get(t)
-        row += [f"{paper[layouts_index(lay)]:.1f}%" if paper else "-" for lay in layouts]
+        if paper:
+            row += [f"{paper[t][layouts_index(lay)]:.1f}%" if t in paper else "-" for lay in layouts]
         table.rows.append(row)
-    table.notes.append(
-        "Paper numbers are the real-robot results of Rana et al. (CoRL 2025), Table 1, for the oriented "
-        "affordance frame; the paper's end-effector and global numbers are in `afford.bench.table1.PAPER`. "
-        "Baselines also receive the target object's position. Success is judged by the simulator's "
-        f"predicates; {args.episodes} episodes per cell, evaluation seeds shared by every representation."
-    )
+    table.notes.append(f"{note} Success is judged by the simulator's predicates; {args.episodes} episodes "
+                       "per cell, evaluation seeds shared by every representation.")
     out = Path(args.out)
     for lay in layouts:
-        png = out / f"{NAME}_{lay}.png"
-        bar_plot([t for t in tasks], {REPR_LABELS[r]: [records[(t, r, lay)] for t in tasks] for r in reprs},
-                 png, f"Table 1, {lay.upper()} layouts")
+        png = out / f"{name}_{lay}.png"
+        bar_plot(list(tasks), {REPR_LABELS[r]: [records[(t, r, lay)] for t in tasks] for r in reprs},
+                 png, f"{title.split(':')[0]}, {lay.upper()} layouts")
         table.plots.append(png.name)
-    path = table.write(out, time.time() - t0)
-    print(path.read_text())
-    return 0
+    return table.write(out, time.time() - t0)
 
 
 def layouts_index(layout: str) -> int:
