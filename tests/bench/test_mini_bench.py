@@ -51,8 +51,10 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
     data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
     policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=TINY_OVERRIDES),
                                  progress=False) for t in ("T1", "T2")}
-    # A very low threshold makes even an untrained progress head switch, so both run.
-    spec = make_spec(["T1", "T2"], policies, "oriented", thresholds={"T1": 0.02, "T2": 0.02})
+    # A very low threshold makes even an untrained progress head switch, so both run; the
+    # safety limits are opened so that the untrained policy's wild targets are executed.
+    spec = make_spec(["T1", "T2"], policies, "oriented", thresholds={"T1": 0.02, "T2": 0.02},
+                     safety={"max_step": 2.0, "max_turn": 3.2})
     outcomes, results = evaluate(spec, "ind", 1, keep_results=True, progress=False)
     result = results[0]
     assert [s.name for s in result.subtasks] == ["T1", "T2"]

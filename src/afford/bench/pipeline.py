@@ -114,7 +114,8 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True) 
 
 
 def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation: str,
-              thresholds: dict[str, float] | None = None, name: str | None = None):
+              thresholds: dict[str, float] | None = None, name: str | None = None,
+              safety: dict | None = None):
     """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names."""
     from afford.compose import spec_from_dict
     from afford.sim import CONTROL_DT, SUBTASKS
@@ -128,7 +129,7 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
             "time_limit": s.max_steps * CONTROL_DT,
         })
     return spec_from_dict({"name": name or _tag(tasks), "representation": representation,
-                           "subtask": subtasks})
+                           "subtask": subtasks, "safety": safety or {}})
 
 
 MARKER_CAMERAS = ("front", "side", "wrist")
