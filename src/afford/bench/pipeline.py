@@ -4,8 +4,9 @@ Every artefact lives under one cache folder and is named by what made it:
 
 * ``demos/<tasks>-<layout>-s<seed>``: a scripted recording (``afford.data.record``
   resumes it episode by episode);
-* ``policies/<task>-<repr>-<n>demos-<preset>[-e<epochs>]-s<seed>``: a trained
-  sub-policy (``train_policy(..., resume=True)`` continues a killed run);
+* ``policies/<task>-<repr>-<n>demos-<preset>[-<non-default options>]-s<seed>``
+  (:attr:`PolicyRecipe.name`): a trained sub-policy (``train_policy(..., resume=True)``
+  continues a killed run);
 * finished evaluation cells are cached by the caller (``afford.bench.experiments``).
 
 Evaluation episodes use seeds from ``EVAL_SEED0`` on, disjoint from the
