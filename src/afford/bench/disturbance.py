@@ -85,7 +85,8 @@ def run(args) -> int:
         runs.append(r)
     if runs:
         png = plot_progress(runs, out / "disturbance.png", title="T1 progress with a disturbance",
-                            markers=[DISTURB_AT_S])
+                            markers=[DISTURB_AT_S],
+                            successes=[o["outcomes"].get("T1") == "success" for o in rec_dist["outcomes"]])
         table.plots.append(png.name)
     print(table.write(out, time.time() - t0).read_text())
     return 0

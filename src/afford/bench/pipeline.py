@@ -44,10 +44,16 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
                  cup: int = 0, teapot: int = 0, progress: bool = True) -> Path:
     """A dataset of ``demos`` successful scripted episodes of ``tasks`` (recorded once)."""
     from afford.data.record import record_demonstrations
+    from afford.data.storage import read_episodes_meta
     from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator
 
     objects = "" if (cup, teapot) == (0, 0) else f"-c{cup}p{teapot}"
     out = Path(cache) / "demos" / f"{_tag(tasks)}-{layout}{objects}-s{seed}"
+    # Complete already: answer without taking the writer's lock, so that benches
+    # sharing one cache can read the same recording at the same time.
+    rows = read_episodes_meta(out)
+    if sum(bool(r["success"]) for r in rows if list(r["tasks"]) == list(tasks)) >= demos:
+        return out
     env = TeaWorld(layout=layout, cup=cup, teapot=teapot)
     record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos,
                           fps=1.0 / CONTROL_DT, seed=seed, layout=layout, progress=progress)

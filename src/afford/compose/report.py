@@ -31,12 +31,14 @@ def write_result_json(result: RunResult, path) -> Path:
 
 
 def plot_progress(results: list[RunResult], path, thresholds: dict[str, float] | None = None,
-                  title: str = "Predicted self-progress", markers: list[float] | None = None) -> Path:
+                  title: str = "Predicted self-progress", markers: list[float] | None = None,
+                  successes: list[bool] | None = None) -> Path:
     """Predicted progress over time, one panel per sub-task, every run overlaid.
 
     Time is measured from each sub-task's own start; the dashed line is the
     switching threshold. ``markers`` (seconds from run start) draw grey dotted
-    verticals, e.g. when a disturbance happened.
+    verticals, e.g. when a disturbance happened. ``successes`` overrides each
+    run's own verdict for the colour (for runs rebuilt from logged steps).
     """
     import matplotlib
 
@@ -52,12 +54,13 @@ def plot_progress(results: list[RunResult], path, thresholds: dict[str, float] |
         raise ValueError("no executed steps to plot")
     fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 3.0), squeeze=False, sharey=True)
     for ax, name in zip(axes[0], names, strict=True):
-        for r in results:
+        for k, r in enumerate(results):
             steps = [s for s in r.steps if s.subtask == name]
             if not steps:
                 continue
             t0 = steps[0].t
-            ok = r.success if r.success is not None else r.completed
+            ok = successes[k] if successes is not None else (
+                r.success if r.success is not None else r.completed)
             ax.plot([s.t - t0 for s in steps], [s.progress for s in steps],
                     color="tab:green" if ok else "tab:red", alpha=0.6, lw=1.2)
         if thresholds and name in thresholds:
