@@ -35,7 +35,7 @@ def run(args) -> int:
     table = ResultTable(NAME, "Cup rearrangement: ArUco-tracked vs ground-truth affordance frames",
                         ["Affordance poses"] + [lay.upper() for lay in layouts] + ["failures", "Paper"])
     for src, label, paper in (("truth", "simulator ground truth", "82%"),
-                              ("markers", "ArUco markers, 2 rendered cameras", "80%")):
+                              ("markers", "ArUco markers, front+side+wrist cameras at 1280x960", "80%")):
         fails: dict[str, int] = {}
         for lay in layouts:
             for k, v in failure_counts(records[(src, lay)]).items():
