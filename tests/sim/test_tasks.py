@@ -119,3 +119,28 @@ def test_demos_succeed_on_other_variants():
     r = run_demo_episode(env, ("T1", "T2", "T3", "T4"), seed=5)
     assert r.success, r.outcomes
     assert r.measures["tea_in_cup_ml"] >= 100
+
+
+def test_spoon_stands_in_the_bowl_until_grasped():
+    """T6's start: the teaspoon stands still in the sugar until the gripper takes it;
+    only lifting it out level enough loads the sugar."""
+    env = TeaWorld(layout="ood")
+    obs = env.reset(seed=5, tasks=("T6",))
+    X_scoop0 = obs.tools["spoon_scoop"].copy()
+    bowl = obs.affordances["bowl_center"][:3, 3]
+    assert np.hypot(*(X_scoop0[:2, 3] - bowl[:2])) < 0.03  # scoop inside the bowl
+    assert X_scoop0[2, 3] < bowl[2] - 0.01  # below the rim, in the sugar
+    obs, _ = env.step(obs.X_WE, 0.0)  # the soft weld sags about 2 mm, 1 deg, at once
+    X_scoop1 = obs.tools["spoon_scoop"].copy()
+    np.testing.assert_allclose(X_scoop1, X_scoop0, atol=0.03)
+    for _ in range(30):  # the arm holds still: the spoon must not slide or tip further
+        obs, _ = env.step(obs.X_WE, 0.0)
+    X = obs.tools["spoon_scoop"]
+    assert np.linalg.norm(X[:3, 3] - X_scoop1[:3, 3]) < 1e-3
+    turn = np.arccos(np.clip((np.trace(X_scoop1[:3, :3].T @ X[:3, :3]) - 1) / 2, -1, 1))
+    assert turn < np.radians(0.5)
+    assert not env.sugar_loaded and env.held is None
+    r = run_demo_episode(env, ("T6",), seed=5)
+    assert r.success, r.outcomes
+    assert env.held == "spoon" and env.sugar_loaded
+    assert not env.data.eq_active[env.sugar_weld]  # the sugar let go of the spoon

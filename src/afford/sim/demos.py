@@ -165,10 +165,27 @@ def _pause(ctx, rng, st, gripper):
 
 
 # ---------------------------------------------------------------- T1 / T3: handle grasps
-def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6):
+def _tilt_to_normal(X_grasp: np.ndarray, X_WA: np.ndarray) -> np.ndarray:
+    """Tip a top-down grasp so the gripper points along -z of A (the smallest turn)."""
+    down = X_grasp[:3, 2]
+    target = -X_WA[:3, 2]
+    axis = np.cross(down, target)
+    s, c = np.linalg.norm(axis), float(down @ target)
+    if s < 1e-9:
+        return X_grasp
+    X = X_grasp.copy()
+    X[:3, :3] = _rotvec_to_matrix(axis / s * math.atan2(s, c)) @ X_grasp[:3, :3]
+    return X
+
+
+def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
+    """Grasp the handle A from above; ``normal`` tips the gripper onto A's z (the
+    standing spoon), so the object sits in the hand as if it had been lying flat."""
     def plan(obs, rng, ctx):
         st = _style(rng)
         X_grasp0 = topdown_grasp(obs.affordances[aff], obs.X_WE, yaw_bias)
+        if normal:
+            X_grasp0 = _tilt_to_normal(X_grasp0, obs.affordances[aff])
         dz = rng.uniform(-0.003, 0.003)
 
         def grasp(o):
@@ -308,44 +325,9 @@ def _spoon_pose_for_scoop(o, X_ES, p_scoop, heading, tilt):
 
 
 def _plan_t6(obs, rng, ctx):
-    st = _style(rng)
-    grasp_plan = _plan_handle_grasp("spoon_handle")(obs, rng, ctx)
-    # the grasp phases end with a lift; after that, scoop sugar
-    state = {}
-
-    def spoon_ctx(o):
-        if "X_ES" not in state:
-            state["X_ES"] = invert_pose(o.X_WE) @ o.tools["spoon_scoop"]
-            hd = o.tools["spoon_scoop"][:3, 0].copy()
-            hd[2] = 0
-            state["h"] = hd / np.linalg.norm(hd)
-        return state["X_ES"], state["h"]
-
-    dip_tilt = math.radians(rng.uniform(23, 27))
-    exit_tilt = math.radians(rng.uniform(14, 19))
-
-    def at_bowl(o, dz, along, tilt):
-        X_ES, h = spoon_ctx(o)
-        c = o.affordances["bowl_center"][:3, 3]
-        p = c + along * h + np.array([0, 0, dz])
-        return _spoon_pose_for_scoop(o, X_ES, p, h, tilt)
-
-    from afford.sim import objects as ob
-
-    depth = ob.BOWL_HEIGHT - ob.BOWL_SUGAR_Z + rng.uniform(0.001, 0.004)
-    phases = grasp_plan + [
-        Phase(lambda o: at_bowl(o, 0.07, -0.01, dip_tilt), 1.0, speed=st["v"],
-              ang_speed=st["w"], noise=st["noise"], min_ticks=10),
-        Phase(lambda o: at_bowl(o, 0.02, -0.01, dip_tilt), 1.0, speed=st["v"] * 0.5,
-              min_ticks=5),
-        Phase(lambda o: at_bowl(o, -depth, -0.01, dip_tilt), 1.0, speed=st["v"] * 0.35,
-              min_ticks=6),
-        Phase(lambda o: at_bowl(o, -depth + 0.004, 0.012, exit_tilt), 1.0,
-              duration=rng.uniform(0.8, 1.2), min_ticks=6),
-        Phase(lambda o: at_bowl(o, 0.06, 0.012, exit_tilt), 1.0, speed=st["v"] * 0.4,
-              min_ticks=8),
-    ]
-    return phases
+    # grasp the standing spoon square to its flat side and lift it straight up: the
+    # scoop leaves the sugar level enough (< 30 degrees) to keep its load
+    return _plan_handle_grasp("spoon_handle", normal=True)(obs, rng, ctx)
 
 
 def _plan_t7(obs, rng, ctx):

@@ -4,7 +4,9 @@ yaws and robot start poses ("ood").
 World frame: table top at z = 0, robot base at the origin facing +x. Every entry is
 (x range, y range, yaw range) in metres / radians; yaws are the object body's yaw
 (the cup's handle points along its body +x, the teapot's spout along its +x and
-its handle along -x, the spoon's scoop along its +x).
+its handle along -x). The teaspoon stands in the sugar bowl: only its heading
+(the yaw of its scoop) is drawn, and its entry in a layout is the grasp point's
+(x, y) with that heading.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from afford.sim import objects as ob
 from afford.sim import panda
 
 LAYOUTS = ("ind", "ood")
@@ -33,7 +36,6 @@ REGIONS = {
         "teapot": Region((0.42, 0.48), (-0.36, -0.30), (D(75), D(105))),
         "place": Region((0.38, 0.44), (-0.34, -0.28), (0.0, 0.0)),
         "bowl": Region((0.56, 0.62), (0.26, 0.32), (D(150), D(210))),
-        "spoon": Region((0.36, 0.42), (0.24, 0.30), (D(80), D(100))),
     },
     "ood": {
         "cup": Region((0.38, 0.44), (0.14, 0.20),
@@ -42,9 +44,10 @@ REGIONS = {
         "teapot": Region((0.48, 0.53), (-0.40, -0.36), ((D(55), D(72)), (D(108), D(120)))),
         "place": Region((0.46, 0.52), (-0.38, -0.34), (0.0, 0.0)),
         "bowl": Region((0.50, 0.55), (0.32, 0.36), (D(130), D(230))),
-        "spoon": Region((0.30, 0.34), (0.28, 0.33), ((D(65), D(78)), (D(102), D(115)))),
     },
 }
+# heading of the teaspoon standing in the bowl (scoop toward the far side of the bowl)
+SPOON_HEADING = {"ind": (D(80), D(100)), "ood": ((D(65), D(78)), (D(102), D(115)))}
 # joint-space perturbation of the robot's start pose (uniform, radians)
 START_Q_SPREAD = {"ind": 0.04, "ood": 0.22}
 START_BASE_SPREAD = {"ind": 0.0, "ood": 0.03}  # metres, only with a mobile base
@@ -53,8 +56,8 @@ START_BASE_SPREAD = {"ind": 0.0, "ood": 0.03}  # metres, only with a mobile base
 # footprint circles: (object, offset along its yaw, radius); pairs that may overlap
 # (the teapot's start and its place spot are never occupied at the same time)
 FOOTPRINT = {"cup": (0.02, 0.075), "saucer": (0.0, 0.092), "teapot": (0.0, 0.105),
-             "place": (0.0, 0.085), "bowl": (0.0, 0.062), "spoon": (0.07, 0.075)}
-MAY_OVERLAP = {frozenset(("teapot", "place"))}
+             "place": (0.0, 0.085), "bowl": (0.0, 0.062), "spoon": (0.0, 0.035)}
+MAY_OVERLAP = {frozenset(("teapot", "place")), frozenset(("bowl", "spoon"))}
 
 
 def _clear(poses: dict) -> bool:
@@ -97,6 +100,9 @@ def sample_layout(layout: str, rng: np.random.Generator, mobile_base: bool = Fal
         poses = {}
         for name, r in reg.items():
             poses[name] = (_uniform(rng, r.x), _uniform(rng, r.y), _yaw(rng, r.yaw))
+        heading = _yaw(rng, SPOON_HEADING[layout])
+        X_WS = ob.spoon_rest_pose(poses["bowl"][0], poses["bowl"][1], heading)
+        poses["spoon"] = (float(X_WS[0, 3]), float(X_WS[1, 3]), heading)
         if _clear(poses):
             break
     else:  # pragma: no cover - the regions are chosen so this cannot happen

@@ -260,11 +260,32 @@ def bowl_body(pos, yaw: float, marker: str | None) -> str:
 
 SPOON_SCOOP_X = 0.125
 SPOON_THICK = 0.008
-TRAY_HALF = (0.05, 0.03, 0.01)
+# The teaspoon starts standing in the sugar bowl, as in the paper's T6 ("pick up the
+# teaspoon with sugar"): scoop buried in the sugar near the far wall, shaft leaning
+# over the near rim, handle outside the bowl where a top-down grasp clears the rim.
+SPOON_REST_PITCH = np.radians(22.0)  # scoop lower than the handle
+SPOON_REST_SCOOP_OFFSET = 0.02  # scoop centre from the bowl axis, toward the far wall
+SPOON_REST_SCOOP_Z = 0.024  # scoop site height above the bowl's base (sugar at 0.028)
+
+
+def spoon_rest_pose(bowl_x: float, bowl_y: float, heading: float) -> np.ndarray:
+    """World pose (4x4) of the spoon's body (grasp point) standing in the bowl with
+    its scoop toward ``heading`` (yaw, radians); the bowl's base is on the table."""
+    c, s = np.cos(heading), np.sin(heading)
+    cp, sp = np.cos(SPOON_REST_PITCH), np.sin(SPOON_REST_PITCH)
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])  # +pitch tips x downward
+    R = Rz @ Ry
+    p_scoop = np.array([bowl_x + SPOON_REST_SCOOP_OFFSET * c, bowl_y + SPOON_REST_SCOOP_OFFSET * s,
+                        SPOON_REST_SCOOP_Z])
+    X = np.eye(4)
+    X[:3, :3] = R
+    X[:3, 3] = p_scoop - R @ np.array([SPOON_SCOOP_X, 0.0, 0.002])
+    return X
 
 
 def spoon_body(pos, yaw: float) -> str:
-    """Spoon lying on its tray; body origin = grasp point, x toward the scoop."""
+    """Teaspoon; body origin = grasp point, x toward the scoop."""
     rgba = "0.75 0.75 0.78 1"
     return f"""
     <body name="spoon" pos="{_f(pos)}" euler="0 0 {yaw:.8g}">
@@ -278,16 +299,6 @@ def spoon_body(pos, yaw: float) -> str:
       <site name="spoon_handle" pos="0 0 0" size="0.003"/>
       <site name="spoon_scoop" pos="{SPOON_SCOOP_X} 0 0.002" size="0.003"/>
     </body>"""
-
-
-def tray_body(spoon_pos, yaw: float) -> str:
-    """Static block under the spoon; the handle overhangs it so fingers clear it."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    cx = 0.085
-    p = np.array([spoon_pos[0] + c * cx, spoon_pos[1] + s * cx, TRAY_HALF[2]])
-    return (f'<body name="tray" pos="{_f(p)}" euler="0 0 {yaw:.8g}">'
-            f'<geom name="tray_g" type="box" size="{_f(TRAY_HALF)}" contype="1" '
-            f'conaffinity="6" rgba="0.5 0.35 0.25 1"/></body>')
 
 
 AFFORDANCE_SITES = (

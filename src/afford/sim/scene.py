@@ -64,6 +64,9 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
         f'<weld name="grasp_{o}" body1="hand" body2="{o}" active="false" '
         f'relpose="0 0 0 1 0 0 0" solref="0.004 1"/>' for o in GRASPABLE
     )
+    # the sugar holds the standing teaspoon until the gripper takes it (world._attach)
+    welds += ('<weld name="sugar_holds_spoon" body1="bowl" body2="spoon" active="false" '
+              'relpose="0 0 0 1 0 0 0" solref="0.004 1"/>')
     xml = f"""
 <mujoco model="teaworld">
   <compiler angle="radian" autolimits="true"/>
@@ -104,10 +107,6 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
     <body name="place_spot" mocap="true" pos="{_f(far[0])}">
       <geom class="vis" type="cylinder" size="0.05 0.0005" rgba="0.2 0.6 0.2 0.5"/>
       <site name="teapot_place" pos="0 0 0" size="0.003"/>
-    </body>
-    <body name="tray" mocap="true" pos="{_f(far[1])}">
-      <geom name="tray_g" type="box" size="{_f(ob.TRAY_HALF)}" contype="1" conaffinity="6"
-            rgba="0.5 0.35 0.25 1"/>
     </body>
     {ob.cup_body(cp, far[2], 0.0, mat.get("cup"))}
     {ob.saucer_body(far[3], 0.0, mat.get("saucer"))}

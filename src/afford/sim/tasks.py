@@ -34,8 +34,8 @@ SUBTASKS = {
                       "cup_center", "teapot_spout", "cup", 300, 0.9),
     "T5": SubTaskSpec("T5", "place the teapot upright on the marked table spot and release it",
                       "teapot_place", "ee", "table", 200, 0.9),
-    "T6": SubTaskSpec("T6", "grasp the teaspoon and scoop sugar from the sugar bowl",
-                      "bowl_center", "spoon_scoop", "bowl", 300, 0.9),
+    "T6": SubTaskSpec("T6", "pick up the teaspoon with sugar standing in the sugar bowl",
+                      "spoon_handle", "ee", "spoon", 200, 0.9),
     "T7": SubTaskSpec("T7", "put the sugar into the cup, stir, and place the spoon on the saucer",
                       "cup_center", "spoon_scoop", "cup", 400, 0.9),
 }

@@ -118,7 +118,7 @@ class TeaWorld:
             if i < 0:
                 raise ValueError(f"model has no site {n!r}")
         self.body = {n: name2id(m, B, n) for n in
-                     ("hand", "base", "cup", "saucer", "teapot", "bowl", "spoon", "tray",
+                     ("hand", "base", "cup", "saucer", "teapot", "bowl", "spoon",
                       "place_spot")}
         self.qadr = {n: m.jnt_qposadr[name2id(m, J, f"{n}_free")]
                      for n in ("cup", "saucer", "teapot", "bowl", "spoon")}
@@ -132,6 +132,7 @@ class TeaWorld:
             "spoon": {name2id(m, G, "spoon_shaft")},
         }
         self.weld = {o: name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"grasp_{o}") for o in GRASPABLE}
+        self.sugar_weld = name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "sugar_holds_spoon")
         robot_bodies = set()
         for b in range(m.nbody):
             root = b
@@ -142,11 +143,10 @@ class TeaWorld:
         self.robot_bodies = robot_bodies
         self.robot_geom = np.array([m.geom_bodyid[g] in robot_bodies for g in range(m.ngeom)])
         self.static_geom = np.zeros(m.ngeom, bool)
-        for n in ("table", "floor", "tray_g"):
+        for n in ("table", "floor"):
             self.static_geom[name2id(m, G, n)] = True
         self.drop_mocap = [m.body_mocapid[name2id(m, B, f"drop{i}")] for i in range(N_DROPS)]
         self.base_mocap = m.body_mocapid[self.body["base"]]
-        self.tray_mocap = m.body_mocapid[self.body["tray"]]
         self.place_mocap = m.body_mocapid[self.body["place_spot"]]
         self.cup_tea_geom = name2id(m, G, "cup_tea")
         self.spoon_sugar_geom = name2id(m, G, "spoon_sugar")
@@ -189,12 +189,7 @@ class TeaWorld:
         self.place_object("saucer", *L.poses["saucer"])
         self.place_object("teapot", *L.poses["teapot"])
         self.place_object("bowl", *L.poses["bowl"])
-        sx, sy, syaw = L.poses["spoon"]
-        tray_c = np.array([sx + 0.085 * math.cos(syaw), sy + 0.085 * math.sin(syaw),
-                           ob.TRAY_HALF[2]])
-        d.mocap_pos[self.tray_mocap] = tray_c
-        d.mocap_quat[self.tray_mocap] = _yaw_quat(syaw)
-        self.place_object("spoon", sx, sy, syaw, z=2 * ob.TRAY_HALF[2] + ob.SPOON_THICK / 2)
+        self._stand_spoon_in_bowl()
         px, py, _ = L.poses["place"]
         d.mocap_pos[self.place_mocap] = [px, py, 0.0005]
         # fluids, sugar and stirring state
@@ -222,6 +217,25 @@ class TeaWorld:
         self.controller.q_rest[6] = panda.Q_HOME[6]
         self.controller.payload_body, self.controller.payload_mass = -1, 0.0
         self._update_visuals()
+
+    def _stand_spoon_in_bowl(self):
+        """Stand the teaspoon in the sugar bowl, held there by the sugar weld."""
+        d = self.data
+        bx, by, _ = self.layout_sample.poses["bowl"]
+        X_WS = ob.spoon_rest_pose(bx, by, self.layout_sample.poses["spoon"][2])
+        a, v = self.qadr["spoon"], self.dadr["spoon"]
+        d.qpos[a:a + 3] = X_WS[:3, 3]
+        d.qpos[a + 3:a + 7] = _quat_from_matrix(X_WS[:3, :3])
+        d.qvel[v:v + 6] = 0.0
+        X_WB = np.eye(4)
+        X_WB[:3, :3] = _rotvec_to_matrix(np.array([0.0, 0.0, self.layout_sample.poses["bowl"][2]]))
+        X_WB[:3, 3] = [bx, by, 1e-4]  # as place_object puts it
+        X_BS = np.linalg.inv(X_WB) @ X_WS
+        e = self.sugar_weld
+        self.model.eq_data[e, 3:6] = X_BS[:3, 3]
+        self.model.eq_data[e, 6:10] = _quat_from_matrix(X_BS[:3, :3])
+        self.model.eq_data[e, 10] = 1.0
+        d.eq_active[e] = 1
 
     def place_object(self, name: str, x: float, y: float, yaw: float, z: float = 0.0):
         """Teleport a free object (base-centre pose) and zero its velocity."""
@@ -371,6 +385,8 @@ class TeaWorld:
         m.eq_data[e, 6:10] = _quat_from_matrix(X_HO[:3, :3])
         m.eq_data[e, 10] = 1.0
         d.eq_active[e] = 1
+        if o == "spoon":
+            d.eq_active[self.sugar_weld] = 0
         self.held = o
         self.controller.payload_body, self.controller.payload_mass = obody, self.masses[o]
 
