@@ -43,7 +43,24 @@ def add_arguments(p) -> None:
 
     p.add_argument("--repr", default="oriented", help="representation (default oriented)")
     p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
+    p.add_argument("--at", type=float, default=DISTURB_AT_S,
+                   help=f"seconds into T1 when the cup is moved (default {DISTURB_AT_S:g})")
+    p.add_argument("--shift", default=",".join(f"{v * 100:g}" for v in SHIFT_M),
+                   help="how far the cup is pushed, 'dx,dy' in centimetres, world frame "
+                        f"(default {','.join(f'{v * 100:g}' for v in SHIFT_M)})")
+    p.add_argument("--turn", type=float, default=float(np.degrees(TURN_RAD)),
+                   help=f"how far the cup is turned back, degrees (default {np.degrees(TURN_RAD):.0f})")
     add_common_arguments(p)
+
+
+def _disturbance(args) -> tuple:
+    try:
+        dx, dy = (float(v) / 100 for v in args.shift.split(","))
+    except ValueError as exc:
+        raise ValueError(f"--shift must be 'dx,dy' in centimetres, got {args.shift!r}") from exc
+    if args.at < 0:
+        raise ValueError(f"--at must be >= 0 seconds, got {args.at}")
+    return (float(args.at), dx, dy, float(np.radians(args.turn)))
 
 
 def progress_dropped(trace, at_s: float, window: float = 2.0, drop: float = 0.1) -> bool:
@@ -64,12 +81,16 @@ def run(args) -> int:
     t0 = time.time()
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
+    at, dx, dy, turn = disturbance = _disturbance(args)
     plain = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("keep_steps",), **opts)
-    disturbed = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("disturbance", "keep_steps"), **opts)
+    disturbed = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("keep_steps",),
+                     disturbance=disturbance, **opts)
     rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers)
-    dropped = [progress_dropped(tr, DISTURB_AT_S) for tr in rec_dist.get("progress", [])]
+    dropped = [progress_dropped(tr, at) for tr in rec_dist.get("progress", [])]
     t1_ok = sum(o["outcomes"].get("T1") == "success" for o in rec_dist["outcomes"])
-    table = ResultTable(NAME, "Disturbance during T1 (cup moved 4 cm and turned back 50 degrees at t = 3 s)",
+    what = (f"cup moved {np.hypot(dx, dy) * 100:.0f} cm and turned back {np.degrees(turn):.0f} degrees "
+            f"at t = {at:g} s")
+    table = ResultTable(NAME, f"Disturbance during T1 ({what})",
                         ["Condition", "Cup rearrangement", "T1 grasp", "Progress dropped"])
     t1_plain = sum(o["outcomes"].get("T1") == "success" for o in rec_plain["outcomes"])
     table.rows.append(["undisturbed", rate(rec_plain), format_rate(t1_plain, rec_plain["episodes"]), "-"])
@@ -85,7 +106,7 @@ def run(args) -> int:
         runs.append(r)
     if runs:
         png = plot_progress(runs, out / "disturbance.png", title="T1 progress with a disturbance",
-                            markers=[DISTURB_AT_S],
+                            markers=[at],
                             successes=[o["outcomes"].get("T1") == "success" for o in rec_dist["outcomes"]])
         table.plots.append(png.name)
     print(table.write(out, time.time() - t0).read_text())

@@ -12,6 +12,7 @@ them when rerun, and trained policies and recordings are reused as well.
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -38,7 +39,9 @@ class Cell:
     overrides: tuple = ()
     noise_copies: int = NOISE_COPIES
     seed0: int = EVAL_SEED0
-    tags: tuple = field(default=(), compare=True)  # free-form labels, e.g. ("disturbance",)
+    tags: tuple = field(default=(), compare=True)  # free-form labels, e.g. ("keep_steps",)
+    # move the cup once during T1: (at_s, dx_m, dy_m, turn_rad); () for no disturbance
+    disturbance: tuple = ()
 
     @property
     def key(self) -> str:
@@ -51,6 +54,9 @@ class Cell:
             parts.append(f"e{self.epochs}")
         if self.noise_copies != NOISE_COPIES:
             parts.append(f"n{self.noise_copies}")
+        if self.disturbance:
+            at, dx, dy, turn = self.disturbance
+            parts.append(f"dist{at:g}s{dx * 100:g}x{dy * 100:g}cm{math.degrees(turn):.0f}deg")
         parts += [f"{k}{v}" for k, v in self.overrides] + list(self.tags)
         return "-".join(str(p).replace(" ", "").replace("(", "").replace(")", "").replace(",", "x")
                         for p in parts)
@@ -114,10 +120,11 @@ def _eval_job(args):
 
 def tick_hooks(cell: Cell) -> dict:
     """Per-tick world manipulations named by a cell's tags."""
-    if "disturbance" in cell.tags:  # move the cup back part-way through T1
+    if cell.disturbance:  # move the cup back part-way through T1
         from afford.bench.disturbance import make_disturbance
 
-        return {"on_tick": make_disturbance()}
+        at, dx, dy, turn = cell.disturbance
+        return {"on_tick": make_disturbance(at_s=at, shift=(dx, dy), turn=turn)}
     if "base_motion" in cell.tags:  # drive the mobile base during execution
         from afford.bench.moving_base import make_base_motion
 
