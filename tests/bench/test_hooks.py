@@ -21,6 +21,11 @@ def test_disturbance_moves_and_turns_the_cup_once():
     assert abs(turn - np.radians(50)) < np.radians(3)
     hook(env, obs)  # only once
     np.testing.assert_allclose(env.body_pose("cup")[:3, 3], X1[:3, 3], atol=2e-3)
+    obs = env.reset(seed=4, tasks=("T1",))  # the next episode of the same cell
+    X2 = env.body_pose("cup")
+    hook(env, obs)
+    env.step(obs.X_WE, 0.0)
+    assert np.linalg.norm(env.body_pose("cup")[:2, 3] - X2[:2, 3]) > 0.03  # disturbed again
 
 
 def test_base_motion_moves_the_base():

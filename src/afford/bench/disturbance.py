@@ -22,10 +22,15 @@ TURN_RAD = np.radians(50.0)
 
 
 def make_disturbance(at_s: float = DISTURB_AT_S, shift=SHIFT_M, turn: float = TURN_RAD):
-    """An ``on_tick(env, obs)`` hook that moves the cup once, unless it is already held."""
-    state = {"done": False}
+    """An ``on_tick(env, obs)`` hook that moves the cup once per episode, unless it is
+    already held. One hook serves every episode of a cell: time running backwards
+    means a new episode began."""
+    state = {"done": False, "t": -1.0}
 
     def on_tick(env, obs):
+        if obs.t < state["t"]:
+            state["done"] = False
+        state["t"] = obs.t
         if state["done"] or obs.t < at_s:
             return
         state["done"] = True
