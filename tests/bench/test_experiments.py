@@ -18,6 +18,7 @@ def test_cell_keys_name_everything_that_changes_the_result():
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, tags=("keep_steps",)),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(3.0, 0.03, -0.03, 0.87)),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87)),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, on_jump="clamp"),
         Cell(("T1",), "oriented", 10, "ind", 20),
     ]
     keys = {a.key} | {c.key for c in variants}

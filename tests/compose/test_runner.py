@@ -157,3 +157,37 @@ def test_refuses_targets_that_turn_too_far():
     f = SafetyFilter(SafetyLimits(max_turn=0.35))
     assert f.check(make_pose(rotation_z(0.3), [0.3, 0.0, 0.4]), 0.0, X) is None
     assert "turns 0.50 rad > max_turn 0.35 rad" in f.check(make_pose(rotation_z(0.5), [0.3, 0.0, 0.4]), 0.0, X)
+
+
+def test_clamp_pulls_far_targets_in_along_the_line_and_the_geodesic():
+    from afford.compose import SafetyFilter
+
+    f = SafetyFilter(SafetyLimits(max_step=0.05, max_turn=0.35, on_jump="clamp"))
+    X_now = make_pose(np.eye(3), [0.3, 0.0, 0.4])
+    far = make_pose(rotation_z(1.0), [0.3, 0.3, 0.0])  # 0.5 m away, turned 1 rad about z
+    X, note = f.clamp(far, X_now)
+    assert "jump 0.500 m" in note and "turn 1.00 rad" in note
+    step = X[:3, 3] - X_now[:3, 3]
+    assert np.linalg.norm(step) == pytest.approx(0.05, rel=1e-5)
+    np.testing.assert_allclose(step / np.linalg.norm(step), [0.0, 0.6, -0.8], atol=1e-12)
+    np.testing.assert_allclose(X[:3, :3], rotation_z(0.35), atol=1e-5)  # same axis, max_turn
+    assert f.check(X, 0.0, X_now) is None  # lands inside the limits
+    near = make_pose(rotation_z(0.1), [0.31, 0.0, 0.4])
+    X, note = f.clamp(near, X_now)
+    assert note is None and np.array_equal(X, near)
+
+
+def test_clamp_mode_moves_toward_a_far_target_instead_of_stopping():
+    s = spec(n=1, time_limit=1.0, safety={"max_step": 0.05, "max_refusals": 3, "on_jump": "clamp"})
+    robot = FakeRobot(obj_pose())
+    jump = np.r_[0.4, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0]  # 7 cm from the EE and turned 2.3 rad
+    result = TaskRunner(s, {"S1": ScriptedPolicy([0.0], action=jump)}).run(robot)
+    assert not [e for e in result.events if e["event"] == "refused"]
+    assert result.stop_reason == "S1: time_limit"
+    assert result.steps[0].status == "clamped jump 0.072 m, turn 2.26 rad"
+    assert result.steps[1].status.startswith("clamped turn")  # the rest of the turn
+    ee = np.array([st.ee for st in result.steps])
+    steps = np.linalg.norm(np.diff(np.vstack([[0.3, 0.0, 0.4], ee]), axis=0), axis=1)
+    assert np.all(steps <= 0.05 + 1e-4) and steps[0] == pytest.approx(0.05, abs=1e-4)  # logs: 0.01 mm
+    with pytest.raises(ValueError, match="on_jump must be one of"):
+        spec(n=1, safety={"on_jump": "ignore"})

@@ -42,14 +42,19 @@ def add_common_arguments(p, episodes: int = 20) -> None:
     p.add_argument("--preset", default="cpu", help="policy preset (default cpu)")
     p.add_argument("--noise-copies", type=int, default=NOISE_COPIES,
                    help=f"noisy copies of every training window (default {NOISE_COPIES}, as the authors)")
+    p.add_argument("--on-jump", choices=("refuse", "clamp"), default="refuse",
+                   help="what the safety filter does with a target beyond max_step/max_turn: refuse it "
+                        "(hold and re-plan; default) or clamp it (move at most max_step toward it)")
     p.add_argument("--tiny", action="store_true",
                    help="tiny networks and 2 training epochs: checks the machinery, not the method")
 
 
 def cell_options(args) -> dict:
     if args.tiny:
-        return {"preset": args.preset, "epochs": args.epochs or 2, "overrides": TINY_OVERRIDES, "noise_copies": 0}
-    return {"preset": args.preset, "epochs": args.epochs, "noise_copies": args.noise_copies}
+        return {"preset": args.preset, "epochs": args.epochs or 2, "overrides": TINY_OVERRIDES, "noise_copies": 0,
+                "on_jump": args.on_jump}
+    return {"preset": args.preset, "epochs": args.epochs, "noise_copies": args.noise_copies,
+            "on_jump": args.on_jump}
 
 
 def split_list(value: str, known=None, what="value") -> list[str]:

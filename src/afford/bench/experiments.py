@@ -42,6 +42,7 @@ class Cell:
     tags: tuple = field(default=(), compare=True)  # free-form labels, e.g. ("keep_steps",)
     # move the cup once during T1: (at_s, dx_m, dy_m, turn_rad); () for no disturbance
     disturbance: tuple = ()
+    on_jump: str = "refuse"  # the safety filter's answer to far targets (compose.SafetyLimits)
 
     @property
     def key(self) -> str:
@@ -57,6 +58,8 @@ class Cell:
         if self.disturbance:
             at, dx, dy, turn = self.disturbance
             parts.append(f"dist{at:g}s{dx * 100:g}x{dy * 100:g}cm{math.degrees(turn):.0f}deg")
+        if self.on_jump != "refuse":
+            parts.append(self.on_jump)
         parts += [f"{k}{v}" for k, v in self.overrides] + list(self.tags)
         return "-".join(str(p).replace(" ", "").replace("(", "").replace(")", "").replace(",", "x")
                         for p in parts)
@@ -94,7 +97,8 @@ def _eval_job(args):
 
     limit_threads(1)
     t0 = time.time()
-    spec = make_spec(cell.tasks, {t: Path(p) for t, p in policy_dirs.items()}, cell.representation)
+    spec = make_spec(cell.tasks, {t: Path(p) for t, p in policy_dirs.items()}, cell.representation,
+                     safety={"on_jump": cell.on_jump})
     hooks = tick_hooks(cell)
     outcomes, results = evaluate(spec, cell.layout, cell.episodes, seed0=cell.seed0, cup=cell.cup,
                                  teapot=cell.teapot, mobile_base=cell.mobile_base, progress=False,

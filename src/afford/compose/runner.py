@@ -16,6 +16,7 @@ from collections import deque
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from afford.compose.robot import Robot, RobotState, SubPolicy
 from afford.compose.spec import SafetyLimits, TaskSpec
@@ -81,10 +82,33 @@ class RunResult:
 
 
 class SafetyFilter:
-    """Refuses targets that are NaN, outside the workspace or too far from the EE."""
+    """Refuses targets that are NaN, outside the workspace or too far from the EE
+    (with ``on_jump = "clamp"``, :meth:`clamp` first pulls far targets in)."""
 
     def __init__(self, limits: SafetyLimits):
         self.limits = limits
+
+    def clamp(self, X_WE_target: np.ndarray, X_WE_now: np.ndarray) -> tuple[np.ndarray, str | None]:
+        """The target moved at most ``max_step`` and turned at most ``max_turn`` away
+        from the EE, along the straight line and the geodesic toward it, and a note
+        saying what was clamped (``None`` if nothing)."""
+        if not np.all(np.isfinite(X_WE_target)):
+            return X_WE_target, None  # refused by check()
+        X = X_WE_target.copy()
+        notes = []
+        inside = 1.0 - 1e-6  # land just inside the limits, so check() cannot refuse on rounding
+        p_now = X_WE_now[:3, 3]
+        jump = float(np.linalg.norm(X[:3, 3] - p_now))
+        if jump > self.limits.max_step:
+            X[:3, 3] = p_now + (X[:3, 3] - p_now) * (inside * self.limits.max_step / jump)
+            notes.append(f"jump {jump:.3f} m")
+        R_now = X_WE_now[:3, :3]
+        turn = float(rotation_angle(X[:3, :3], R_now))
+        if turn > self.limits.max_turn:
+            rotvec = Rotation.from_matrix(R_now.T @ X[:3, :3]).as_rotvec()
+            X[:3, :3] = R_now @ Rotation.from_rotvec(rotvec * (inside * self.limits.max_turn / turn)).as_matrix()
+            notes.append(f"turn {turn:.2f} rad")
+        return X, ("clamped " + ", ".join(notes)) if notes else None
 
     def check(self, X_WE_target: np.ndarray, gripper: float, X_WE_now: np.ndarray) -> str | None:
         """``None`` if the action may be sent, else the reason it is refused."""
@@ -171,6 +195,9 @@ class TaskRunner:
                 chunk = [(np.full((4, 4), np.nan), np.nan, np.nan)]
             for target, grip, progress in chunk:
                 grip, progress = float(grip), float(progress)
+                clamped = None
+                if self.spec.safety.on_jump == "clamp":
+                    target, clamped = self.safety.clamp(target, state.X_WE)
                 reason = self.safety.check(target, grip, state.X_WE)
                 if reason is not None:
                     refusals += 1
@@ -191,7 +218,7 @@ class TaskRunner:
                 state = robot.observe()
                 history.append(self._encode(anchor, state, step))
                 max_progress = max(max_progress, progress)
-                self._log(result, state, step.name, progress, grip, target, "ok", on_step)
+                self._log(result, state, step.name, progress, grip, target, clamped or "ok", on_step)
                 above = above + 1 if progress >= step.threshold else 0
                 if above >= step.debounce:
                     return state, SubTaskResult(step.name, t0, state.t, True, "progress", max_progress=max_progress)

@@ -11,6 +11,7 @@ A spec is a TOML file::
     workspace_max = [1.0, 0.8, 0.9]
     max_step = 0.05                      # largest target-to-EE distance, metres
     max_turn = 0.35                      # largest target-to-EE rotation, radians
+    on_jump = "refuse"                   # or "clamp": move max_step/max_turn toward it
 
     [[subtask]]
     name = "T1"
@@ -58,6 +59,12 @@ class SafetyLimits:
     max_step: float = 0.05  # metres; the scripted demonstrations never exceed 0.035
     max_turn: float = 0.35  # radians between target and EE orientation (demonstrations: <= 0.18)
     max_refusals: int = 20  # consecutive refused actions before the run is stopped
+    # What a target beyond max_step/max_turn gets: "refuse" (hold, re-plan) or "clamp"
+    # (move at most max_step/max_turn toward it, like LeRobot's max_relative_target).
+    on_jump: str = "refuse"
+
+
+ON_JUMP = ("refuse", "clamp")
 
 
 @dataclass(frozen=True)
@@ -148,7 +155,10 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
         max_step=float(raw_safety.get("max_step", defaults.max_step)),
         max_turn=float(raw_safety.get("max_turn", defaults.max_turn)),
         max_refusals=int(raw_safety.get("max_refusals", defaults.max_refusals)),
+        on_jump=str(raw_safety.get("on_jump", defaults.on_jump)),
     )
+    if safety.on_jump not in ON_JUMP:
+        raise ValueError(f"{where}safety.on_jump must be one of {ON_JUMP}, got {safety.on_jump!r}")
     if np.any(safety.workspace_min >= safety.workspace_max):
         raise ValueError(f"{where}workspace_min must be below workspace_max in every axis")
     rate = float(data.get("rate_hz", 10.0))
