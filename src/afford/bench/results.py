@@ -43,7 +43,7 @@ def machine_description() -> str:
 
 def command_line() -> str:
     argv = list(sys.argv)
-    if argv and argv[0].endswith(("afford", "__main__.py")):
+    if argv and argv[0].endswith(("afford", "__main__.py", "afford/cli/main.py")):  # every way in
         argv[0] = "afford"
     return " ".join(shlex.quote(a) for a in argv)
 
