@@ -15,3 +15,16 @@ def test_run_rejects_bad_arguments(tmp_path, capsys):
 def test_demo_rejects_bad_counts(tmp_path, capsys):
     assert main(["demo", "--demos", "0", "--out", str(tmp_path / "r"), "--cache", str(tmp_path / "c")]) == 2
     assert "--demos and --episodes must be >= 1" in capsys.readouterr().err
+
+
+def test_demo_runs_end_to_end_in_miniature(tmp_path, capsys):
+    """The README's main job, shrunk: record, train, compose on both layouts, report."""
+    out = tmp_path / "report"
+    args = ["demo", "--demos", "2", "--episodes", "1", "--epochs", "1", "--noise-copies", "0",
+            "--out", str(out), "--cache", str(tmp_path / "cache")]
+    assert main(args) == 0
+    report = (out / "README.md").read_text()
+    assert "ind" in report and "ood" in report and "Wilson" in report
+    assert (out / "progress_ind.png").stat().st_size > 5000
+    assert (out / "progress_ood.png").stat().st_size > 5000
+    assert (out / "rollout_ind.mp4").stat().st_size > 1000
