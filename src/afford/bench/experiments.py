@@ -123,7 +123,7 @@ def _eval_job(args):
 
 
 def tick_hooks(cell: Cell) -> dict:
-    """Per-tick world manipulations named by a cell's tags."""
+    """Per-tick world manipulations a cell asks for (its disturbance, a moving base)."""
     if cell.disturbance:  # move the cup back part-way through T1
         from afford.bench.disturbance import make_disturbance
 
