@@ -227,15 +227,19 @@ class TeaWorld:
         d.qpos[a:a + 3] = X_WS[:3, 3]
         d.qpos[a + 3:a + 7] = _quat_from_matrix(X_WS[:3, :3])
         d.qvel[v:v + 6] = 0.0
-        X_WB = np.eye(4)
-        X_WB[:3, :3] = _rotvec_to_matrix(np.array([0.0, 0.0, self.layout_sample.poses["bowl"][2]]))
-        X_WB[:3, 3] = [bx, by, 1e-4]  # as place_object puts it
-        X_BS = np.linalg.inv(X_WB) @ X_WS
-        e = self.sugar_weld
-        self.model.eq_data[e, 3:6] = X_BS[:3, 3]
-        self.model.eq_data[e, 6:10] = _quat_from_matrix(X_BS[:3, :3])
+        b = self.qadr["bowl"]  # the bowl was just placed: its pose is in qpos, not yet in xpos
+        R_WB = np.zeros(9)
+        mujoco.mju_quat2Mat(R_WB, d.qpos[b + 3:b + 7])
+        X_WB = make_pose(R_WB.reshape(3, 3), d.qpos[b:b + 3])
+        self._weld(self.sugar_weld, np.linalg.inv(X_WB) @ X_WS)
+
+    def _weld(self, e: int, X_12: np.ndarray):
+        """Switch weld ``e`` on, holding body2 at pose ``X_12`` in body1's frame."""
+        # weld data: anchor (3), relpose pos (3), relpose quat (4), torquescale
+        self.model.eq_data[e, 3:6] = X_12[:3, 3]
+        self.model.eq_data[e, 6:10] = _quat_from_matrix(X_12[:3, :3])
         self.model.eq_data[e, 10] = 1.0
-        d.eq_active[e] = 1
+        self.data.eq_active[e] = 1
 
     def place_object(self, name: str, x: float, y: float, yaw: float, z: float = 0.0):
         """Teleport a free object (base-centre pose) and zero its velocity."""
@@ -374,17 +378,11 @@ class TeaWorld:
         return False
 
     def _attach(self, o: str):
-        m, d = self.model, self.data
+        d = self.data
         hb, obody = self.body["hand"], self.body[o]
         X_WH = make_pose(d.xmat[hb].reshape(3, 3), d.xpos[hb])
         X_WO = make_pose(d.xmat[obody].reshape(3, 3), d.xpos[obody])
-        X_HO = np.linalg.inv(X_WH) @ X_WO
-        e = self.weld[o]
-        # weld data: anchor (3), relpose pos (3), relpose quat (4), torquescale
-        m.eq_data[e, 3:6] = X_HO[:3, 3]
-        m.eq_data[e, 6:10] = _quat_from_matrix(X_HO[:3, :3])
-        m.eq_data[e, 10] = 1.0
-        d.eq_active[e] = 1
+        self._weld(self.weld[o], np.linalg.inv(X_WH) @ X_WO)
         if o == "spoon":
             d.eq_active[self.sugar_weld] = 0
         self.held = o
