@@ -83,10 +83,16 @@ class RunResult:
 
 class SafetyFilter:
     """Refuses targets that are NaN, outside the workspace or too far from the EE
-    (with ``on_jump = "clamp"``, :meth:`clamp` first pulls far targets in)."""
+    (with ``on_jump = "clamp"``, :meth:`limit` first pulls far targets in)."""
 
     def __init__(self, limits: SafetyLimits):
         self.limits = limits
+
+    def limit(self, X_WE_target: np.ndarray, X_WE_now: np.ndarray) -> tuple[np.ndarray, str | None]:
+        """The target as ``on_jump`` lets it through to :meth:`check`, and a note if clamped."""
+        if self.limits.on_jump == "clamp":
+            return self.clamp(X_WE_target, X_WE_now)
+        return X_WE_target, None
 
     def clamp(self, X_WE_target: np.ndarray, X_WE_now: np.ndarray) -> tuple[np.ndarray, str | None]:
         """The target moved at most ``max_step`` and turned at most ``max_turn`` away
@@ -195,9 +201,7 @@ class TaskRunner:
                 chunk = [(np.full((4, 4), np.nan), np.nan, np.nan)]
             for target, grip, progress in chunk:
                 grip, progress = float(grip), float(progress)
-                clamped = None
-                if self.spec.safety.on_jump == "clamp":
-                    target, clamped = self.safety.clamp(target, state.X_WE)
+                target, clamped = self.safety.limit(target, state.X_WE)
                 reason = self.safety.check(target, grip, state.X_WE)
                 if reason is not None:
                     refusals += 1
