@@ -28,3 +28,12 @@ def test_demo_runs_end_to_end_in_miniature(tmp_path, capsys):
     assert (out / "progress_ind.png").stat().st_size > 5000
     assert (out / "progress_ood.png").stat().st_size > 5000
     assert (out / "rollout_ind.mp4").stat().st_size > 1000
+
+
+def test_bench_disturbance_rejects_a_bad_shift_or_time(tmp_path, capsys):
+    common = ["--cache", str(tmp_path / "c"), "--out", str(tmp_path / "r")]
+    assert main(["bench", "disturbance", "--shift", "4", *common]) == 2
+    assert "--shift must be 'dx,dy' in centimetres, got '4'" in capsys.readouterr().err
+    assert main(["bench", "disturbance", "--at", "-1", *common]) == 2
+    assert "--at must be >= 0 seconds, got -1.0" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()  # refused before any work
