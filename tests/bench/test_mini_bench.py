@@ -104,3 +104,26 @@ def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys):
                     .replace('representation = "oriented"', 'representation = "global"'))
     assert main(["run", "--spec", str(spec), "--runs", str(runs), "--episodes", "1"]) == 2
     assert "trained for representation 'oriented'" in capsys.readouterr().err
+
+
+def test_miniature_sample_efficiency_gives_every_count_the_same_steps(cache, tmp_path):
+    argv = ["bench", "sample-efficiency", "--task", "T1", "--reprs", "oriented", "--layouts", "ind",
+            "--demos", "2,1", "--episodes", "1", "--tiny", "--workers", "1",
+            "--cache", str(cache), "--out", str(tmp_path)]
+    assert main(argv) == 0
+    rows = list(csv.reader((tmp_path / "sample_efficiency.csv").open()))
+    assert rows[0] == ["Demos", "Epochs", "Oriented affordance (ours) (ind)"]
+    # the smallest count trains the --tiny epochs (2); twice the demos, half the epochs
+    assert [r[:2] for r in rows[1:]] == [["1", "2"], ["2", "1"]]
+    assert all(r[2].endswith("/1)") for r in rows[1:])
+    trained = {p.parent.parent.name.split("-n0-")[0]: json.loads(p.read_text())["epoch"]
+               for p in (cache / "policies").glob("T1-oriented-*demos-*/checkpoint/config.json")}
+    assert trained["T1-oriented-1demos-cpu-e2"] == 2 and trained["T1-oriented-2demos-cpu-e1"] == 1
+    assert (tmp_path / "sample_efficiency_ind.png").stat().st_size > 1000
+
+
+def test_sample_efficiency_refuses_bad_counts(tmp_path, capsys):
+    assert main(["bench", "sample-efficiency", "--demos", "10,x", "--cache", str(tmp_path)]) == 2
+    assert "--demos wants whole numbers" in capsys.readouterr().err
+    assert main(["bench", "sample-efficiency", "--demos", "0,10", "--cache", str(tmp_path)]) == 2
+    assert "at least 1" in capsys.readouterr().err

@@ -4,6 +4,12 @@ Cup rearrangement (T1+T2) with the oriented and the non-oriented affordance
 frame trained on 10, 20, 30 and 50 demonstrations per sub-task (paper Fig.
 "Additional Comparisons" b). Every count trains on the first N episodes of one
 recording, so the data sets are nested.
+
+By default every policy gets the same number of optimiser steps (``--budget
+steps``): the smallest count trains for the preset's epochs and a count k times
+larger for 1/k of them, so the sweep compares data, not compute, and its cost
+stays at one policy per point. ``--budget epochs`` keeps the preset's epochs for
+every count (the paper's setting), at k times the training time.
 """
 
 from __future__ import annotations
@@ -25,7 +31,10 @@ def add_arguments(p) -> None:
     p.add_argument("--demos", default="10,20,30,50", help="demonstration counts (default 10,20,30,50)")
     p.add_argument("--reprs", default="oriented,affordance", help="representations (default oriented,affordance)")
     p.add_argument("--task", default="cup_rearrangement", help="task row (default cup_rearrangement)")
-    p.add_argument("--layout", default="ood", choices=["ind", "ood"], help="evaluation layout (default ood)")
+    p.add_argument("--layouts", default="ind,ood", help="evaluation layouts (default ind,ood)")
+    p.add_argument("--budget", choices=("steps", "epochs"), default="steps",
+                   help="steps: every count trains for the same number of optimiser steps (default); "
+                        "epochs: every count trains for the preset's epochs")
     add_common_arguments(p)
 
 
@@ -41,26 +50,65 @@ def run(args) -> int:
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
     from afford.frames import ALL_REPRESENTATIONS
+    from afford.policy import get_preset
 
     t0 = time.time()
-    counts = [int(n) for n in split_list(args.demos, what="demo count")]
+    counts = demo_counts(args.demos)
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
+    layouts = split_list(args.layouts, ("ind", "ood"), "layout")
     tasks = TASK_GROUPS[split_list(args.task, TASK_GROUPS, "task")[0]][1]
     opts = cell_options(args)
-    cells = {(r, n): Cell(tasks, r, n, args.layout, args.episodes, **opts) for r in reprs for n in counts}
+    epochs = {n: opts["epochs"] for n in counts}
+    if args.budget == "steps":
+        epochs = equal_step_epochs(counts, opts["epochs"], get_preset(args.preset).epochs)
+    cells = {(r, n, lay): Cell(tasks, r, n, lay, args.episodes, **{**opts, "epochs": epochs[n]})
+             for r in reprs for n in counts for lay in layouts}
     records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
-    table = ResultTable(NAME.replace("-", "_"), f"Sample efficiency: {args.task} ({args.layout}) vs demonstrations",
-                        ["Demos"] + [REPR_LABELS[r] for r in reprs])
+    table = ResultTable(NAME.replace("-", "_"), f"Sample efficiency: {args.task} vs demonstrations",
+                        ["Demos", "Epochs"] + [f"{REPR_LABELS[r]} ({lay})" for r in reprs for lay in layouts])
     for n in counts:
-        table.rows.append([n] + [rate(records[(r, n)]) for r in reprs])
+        table.rows.append([n, epochs[n] or get_preset(args.preset).epochs]
+                          + [rate(records[(r, n, lay)]) for r in reprs for lay in layouts])
+    table.notes.append(f"Training budget: {BUDGET_NOTES[args.budget]}")
     table.notes.append(PAPER_NOTE)
     out = Path(args.out)
-    png = out / "sample_efficiency.png"
-    _plot(counts, {REPR_LABELS[r]: [rate_interval(records[(r, n)]) for n in counts] for r in reprs}, png,
-          f"{args.task}, {args.layout}")
-    table.plots.append(png.name)
+    for lay in layouts:
+        png = out / f"sample_efficiency_{lay}.png"
+        _plot(counts, {REPR_LABELS[r]: [rate_interval(records[(r, n, lay)]) for n in counts] for r in reprs},
+              png, f"{args.task}, {lay}")
+        table.plots.append(png.name)
     print(table.write(out, time.time() - t0).read_text())
     return 0
+
+
+BUDGET_NOTES = {
+    "steps": "the same number of optimiser steps for every count (the smallest count trains for the "
+             "preset's epochs, a count k times larger for 1/k of them).",
+    "epochs": "the preset's epochs for every count, so larger counts train for proportionally longer.",
+}
+
+
+def demo_counts(value: str) -> list[int]:
+    from afford.bench.common import split_list
+
+    try:
+        counts = sorted({int(n) for n in split_list(value, what="demo count")})
+    except ValueError as exc:
+        raise ValueError(f"--demos wants whole numbers like 10,20,30,50 (got {value!r})") from exc
+    if counts[0] < 1:
+        raise ValueError(f"--demos counts must be at least 1 (got {value!r})")
+    return counts
+
+
+def equal_step_epochs(counts: list[int], epochs: int | None, preset_epochs: int) -> dict[int, int | None]:
+    """Epochs per count giving every count about the smallest count's optimiser steps.
+
+    The smallest count keeps ``epochs`` (``None``: the preset's, so its cached policy
+    is shared with the other benches); a count k times larger trains 1/k of them.
+    """
+    smallest = min(counts)
+    base = epochs or preset_epochs
+    return {n: epochs if n == smallest else max(1, round(base * smallest / n)) for n in counts}
 
 
 def _plot(counts, series, path: Path, title: str) -> None:
