@@ -16,14 +16,17 @@ def test_cell_keys_name_everything_that_changes_the_result():
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, cup=3),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, mobile_base=True),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, tags=("keep_steps",)),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(3.0, 0.03, -0.03, 0.87)),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87)),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(3.0, 0.03, -0.03, 0.87, "world")),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "world")),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "approach")),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, on_jump="clamp"),
         Cell(("T1",), "oriented", 10, "ind", 20),
     ]
     keys = {a.key} | {c.key for c in variants}
     assert len(keys) == len(variants) + 1
     assert "/" not in a.key and " " not in a.key
+    # the world frame, the first one offered, keeps the keys cells were cached under before frames existed
+    assert variants[7].key.endswith("dist3s3x-3cm50deg")
 
 
 def test_policies_are_shared_between_cells_that_need_the_same_training():

@@ -1,6 +1,7 @@
 """The world manipulations the disturbance and moving-base benches apply."""
 
 import numpy as np
+import pytest
 
 from afford.bench.disturbance import make_disturbance, progress_dropped
 from afford.bench.moving_base import make_base_motion
@@ -21,11 +22,20 @@ def test_disturbance_moves_and_turns_the_cup_once():
     assert abs(turn - np.radians(50)) < np.radians(3)
     hook(env, obs)  # only once
     np.testing.assert_allclose(env.body_pose("cup")[:3, 3], X1[:3, 3], atol=2e-3)
-    obs = env.reset(seed=4, tasks=("T1",))  # the next episode of the same cell
-    X2 = env.body_pose("cup")
-    hook(env, obs)
+
+
+def test_approach_frame_pushes_the_cup_straight_away_from_the_gripper():
+    env = TeaWorld(layout="ind")
+    obs = env.reset(seed=3, tasks=("T1",))
+    X0 = env.body_pose("cup")
+    away = X0[:2, 3] - obs.X_WE[:2, 3]
+    make_disturbance(at_s=0.0, shift=(0.05, 0.0), turn=0.0, frame="approach")(env, obs)
     env.step(obs.X_WE, 0.0)
-    assert np.linalg.norm(env.body_pose("cup")[:2, 3] - X2[:2, 3]) > 0.03  # disturbed again
+    moved = env.body_pose("cup")[:2, 3] - X0[:2, 3]
+    assert np.linalg.norm(moved) == pytest.approx(0.05, abs=0.005)
+    assert moved @ away / (np.linalg.norm(moved) * np.linalg.norm(away)) > 0.99
+    with pytest.raises(ValueError, match="unknown shift frame 'robot'"):
+        make_disturbance(frame="robot")
 
 
 def test_base_motion_moves_the_base():

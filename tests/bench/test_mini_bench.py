@@ -68,6 +68,32 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
     assert outcomes[0].success is False and result.subtasks[0].success is False
 
 
+def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache):
+    from dataclasses import replace
+
+    from afford.bench.common import TINY_OVERRIDES
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
+
+    data = ensure_demos(cache, ["T1"], 2, progress=False)
+    policy = ensure_policy(cache, data, PolicyRecipe("T1", "oriented", 2, epochs=2, noise_copies=0,
+                                                     overrides=TINY_OVERRIDES), progress=False)
+    seen = []  # (hook number, episode start time) of every tick
+
+    def make_on_tick():
+        number = len({n for n, _ in seen}) if seen else 0
+
+        def on_tick(env, obs):
+            seen.append((number, round(obs.t, 3)))
+        return on_tick
+
+    spec = make_spec(["T1"], {"T1": policy}, "oriented", safety={"max_step": 2.0, "max_turn": 3.2})
+    spec = replace(spec, subtasks=(replace(spec.subtasks[0], time_limit=0.5),))  # short episodes
+    evaluate(spec, "ind", 2, progress=False, make_on_tick=make_on_tick)
+    hooks = sorted({n for n, _ in seen})
+    assert hooks == [0, 1]  # one hook per episode, and each saw its own episode from its start
+    assert all(min(t for n, t in seen if n == h) < 0.2 for h in hooks)
+
+
 def test_bench_rejects_unknown_names(tmp_path, capsys):
     assert main(["bench", "table1", "--tasks", "T9", "--cache", str(tmp_path)]) == 2
     assert "unknown task ['T9']" in capsys.readouterr().err

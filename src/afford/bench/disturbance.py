@@ -5,6 +5,11 @@ centimetres and turned back by a sizeable yaw, as the human does in the paper's
 disturbance figure. Predicted self-progress should drop and recover as the
 robot redoes the task. Reports success with and without the disturbance on the
 same seeds, how often progress dropped, and plots progress over time.
+
+The push is given in the world frame (``--shift-frame world``) or along the
+gripper's approach (``--shift-frame approach``: x away from the gripper, y to
+its left), which undoes part of the approach without changing which side of the
+cup the gripper is on -- the plainest "partial reset" of T1.
 """
 
 from __future__ import annotations
@@ -19,26 +24,31 @@ HELP = "move and turn the cup back during T1: progress should drop and recover"
 DISTURB_AT_S = 3.0  # seconds into the episode
 SHIFT_M = (0.03, -0.03)
 TURN_RAD = np.radians(50.0)
+SHIFT_FRAMES = ("world", "approach")
 
 
-def make_disturbance(at_s: float = DISTURB_AT_S, shift=SHIFT_M, turn: float = TURN_RAD):
-    """An ``on_tick(env, obs)`` hook that moves the cup once per episode, unless it is
-    already held. One hook serves every episode of a cell: time running backwards
-    means a new episode began."""
-    state = {"done": False, "t": -1.0}
+def make_disturbance(at_s: float = DISTURB_AT_S, shift=SHIFT_M, turn: float = TURN_RAD, frame: str = "world"):
+    """An ``on_tick(env, obs)`` hook for one episode: at ``at_s`` it pushes the cup by
+    ``shift`` (in ``frame``) and turns it by ``turn``, unless the cup is already held."""
+    if frame not in SHIFT_FRAMES:
+        raise ValueError(f"unknown shift frame {frame!r}; choose from {SHIFT_FRAMES}")
+    done = False
 
     def on_tick(env, obs):
-        if obs.t < state["t"]:
-            state["done"] = False
-        state["t"] = obs.t
-        if state["done"] or obs.t < at_s:
+        nonlocal done
+        if done or obs.t < at_s:
             return
-        state["done"] = True
+        done = True
         if obs.gripper > 0.5:  # already grasped: a human would not yank it out of the hand
             return
         X = env.body_pose("cup")
+        dx, dy = shift
+        if frame == "approach":  # x: from the gripper toward the cup, horizontally
+            away = X[:2, 3] - obs.X_WE[:2, 3]
+            away /= max(np.linalg.norm(away), 1e-9)
+            dx, dy = dx * away + dy * np.array([-away[1], away[0]])
         yaw = float(np.arctan2(X[1, 0], X[0, 0]))
-        env.place_object("cup", X[0, 3] + shift[0], X[1, 3] + shift[1], yaw + turn)
+        env.place_object("cup", X[0, 3] + dx, X[1, 3] + dy, yaw + turn)
 
     return on_tick
 
@@ -53,6 +63,8 @@ def add_arguments(p) -> None:
     p.add_argument("--shift", default=",".join(f"{v * 100:g}" for v in SHIFT_M),
                    help="how far the cup is pushed, 'dx,dy' in centimetres, world frame "
                         f"(default {','.join(f'{v * 100:g}' for v in SHIFT_M)})")
+    p.add_argument("--shift-frame", choices=SHIFT_FRAMES, default="world",
+                   help="frame of --shift: world, or approach (x away from the gripper, y to its left)")
     p.add_argument("--turn", type=float, default=float(np.degrees(TURN_RAD)),
                    help=f"how far the cup is turned back, degrees (default {np.degrees(TURN_RAD):.0f})")
     add_common_arguments(p)
@@ -65,7 +77,7 @@ def _disturbance(args) -> tuple:
         raise ValueError(f"--shift must be 'dx,dy' in centimetres, got {args.shift!r}") from exc
     if args.at < 0:
         raise ValueError(f"--at must be >= 0 seconds, got {args.at}")
-    return (float(args.at), dx, dy, float(np.radians(args.turn)))
+    return (float(args.at), dx, dy, float(np.radians(args.turn)), args.shift_frame)
 
 
 def progress_dropped(trace, at_s: float, window: float = 2.0, drop: float = 0.1) -> bool:
@@ -86,14 +98,15 @@ def run(args) -> int:
     t0 = time.time()
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
-    at, dx, dy, turn = disturbance = _disturbance(args)
+    at, dx, dy, turn, frame = disturbance = _disturbance(args)
     plain = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("keep_steps",), **opts)
     disturbed = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("keep_steps",),
                      disturbance=disturbance, **opts)
     rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers)
     dropped = [progress_dropped(tr, at) for tr in rec_dist.get("progress", [])]
     t1_ok = sum(o["outcomes"].get("T1") == "success" for o in rec_dist["outcomes"])
-    what = (f"cup moved {np.hypot(dx, dy) * 100:.0f} cm and turned back {np.degrees(turn):.0f} degrees "
+    along = " away from the gripper" if frame == "approach" and dy == 0 else ""
+    what = (f"cup moved {np.hypot(dx, dy) * 100:.0f} cm{along} and turned back {np.degrees(turn):.0f} degrees "
             f"at t = {at:g} s")
     table = ResultTable(NAME, f"Disturbance during T1 ({what})",
                         ["Condition", "Cup rearrangement", "T1 grasp", "Progress dropped"])

@@ -40,7 +40,7 @@ class Cell:
     noise_copies: int = NOISE_COPIES
     seed0: int = EVAL_SEED0
     tags: tuple = field(default=(), compare=True)  # free-form labels, e.g. ("keep_steps",)
-    # move the cup once during T1: (at_s, dx_m, dy_m, turn_rad); () for no disturbance
+    # move the cup once during T1: (at_s, dx_m, dy_m, turn_rad, shift_frame); () for none
     disturbance: tuple = ()
     on_jump: str = "refuse"  # the safety filter's answer to far targets (compose.SafetyLimits)
 
@@ -56,8 +56,9 @@ class Cell:
         if self.noise_copies != NOISE_COPIES:
             parts.append(f"n{self.noise_copies}")
         if self.disturbance:
-            at, dx, dy, turn = self.disturbance
-            parts.append(f"dist{at:g}s{dx * 100:g}x{dy * 100:g}cm{math.degrees(turn):.0f}deg")
+            at, dx, dy, turn, frame = self.disturbance
+            frame = "" if frame == "world" else frame
+            parts.append(f"dist{at:g}s{dx * 100:g}x{dy * 100:g}cm{math.degrees(turn):.0f}deg{frame}")
         if self.on_jump != "refuse":
             parts.append(self.on_jump)
         parts += [f"{k}{v}" for k, v in self.overrides] + list(self.tags)
@@ -99,11 +100,11 @@ def _eval_job(args):
     t0 = time.time()
     spec = make_spec(cell.tasks, {t: Path(p) for t, p in policy_dirs.items()}, cell.representation,
                      safety={"on_jump": cell.on_jump})
-    hooks = tick_hooks(cell)
     outcomes, results = evaluate(spec, cell.layout, cell.episodes, seed0=cell.seed0, cup=cell.cup,
                                  teapot=cell.teapot, mobile_base=cell.mobile_base, progress=False,
                                  keep_results="keep_steps" in cell.tags,
-                                 perception="markers" if "markers" in cell.tags else "truth", **hooks)
+                                 perception="markers" if "markers" in cell.tags else "truth",
+                                 make_on_tick=tick_hook_factory(cell))
     record = {
         "cell": asdict(cell),
         "key": cell.key,
@@ -122,18 +123,20 @@ def _eval_job(args):
     return record
 
 
-def tick_hooks(cell: Cell) -> dict:
-    """Per-tick world manipulations a cell asks for (its disturbance, a moving base)."""
+def tick_hook_factory(cell: Cell):
+    """Builds each episode's per-tick world manipulation (disturbance, moving base), or None."""
+    from functools import partial
+
     if cell.disturbance:  # move the cup back part-way through T1
         from afford.bench.disturbance import make_disturbance
 
-        at, dx, dy, turn = cell.disturbance
-        return {"on_tick": make_disturbance(at_s=at, shift=(dx, dy), turn=turn)}
+        at, dx, dy, turn, frame = cell.disturbance
+        return partial(make_disturbance, at_s=at, shift=(dx, dy), turn=turn, frame=frame)
     if "base_motion" in cell.tags:  # drive the mobile base during execution
         from afford.bench.moving_base import make_base_motion
 
-        return {"on_tick": make_base_motion()}
-    return {}
+        return make_base_motion
+    return None
 
 
 def _pool(workers: int, backend: str):

@@ -211,13 +211,15 @@ class EpisodeOutcome:
 
 def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int = 0, teapot: int = 0,
              video: Path | None = None, keep_results: bool = False, progress: bool = True,
-             mobile_base: bool = False, on_tick=None, perception: str = "truth"):
+             mobile_base: bool = False, make_on_tick=None, perception: str = "truth"):
     """Run ``spec`` on ``episodes`` seeded layouts; returns ``(outcomes, run_results)``.
 
     ``run_results`` (the full per-step logs) are kept only with ``keep_results``;
     ``video`` records the first episode from the front camera. ``perception`` is
     ``"truth"`` (simulator poses, the paper's marker-based setup idealised) or
     ``"markers"`` (ArUco markers tracked in the rendered front and side cameras).
+    ``make_on_tick()``, when given, builds each episode's own ``on_tick(env, obs)``
+    hook (a disturbance, a moving base), so hooks may keep per-episode state.
     """
     if perception not in ("truth", "markers"):
         raise ValueError(f"perception must be 'truth' or 'markers', got {perception!r}")
@@ -240,7 +242,7 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
         obs = env.reset(seed=seed, tasks=spec.subtask_names)
         tracker = marker_tracker(env) if perception == "markers" else None
         robot = SimRobot(env, obs, tracker=tracker, video_camera="front" if (video and i == 0) else None,
-                         on_tick=on_tick)
+                         on_tick=make_on_tick() if make_on_tick else None)
         policies = {name: SeededPolicy(pol, seed) for name, pol in loaded.items()}
         runner = TaskRunner(spec, policies, evaluate=robot.evaluate)
         result = runner.run(robot)
