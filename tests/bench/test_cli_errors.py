@@ -37,3 +37,12 @@ def test_bench_disturbance_rejects_a_bad_shift_or_time(tmp_path, capsys):
     assert main(["bench", "disturbance", "--at", "-1", *common]) == 2
     assert "--at must be >= 0 seconds, got -1.0" in capsys.readouterr().err
     assert not (tmp_path / "c").exists()  # refused before any work
+
+
+def test_bench_threshold_must_lie_between_0_and_1(tmp_path, capsys):
+    import pytest
+
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "table1", "--threshold", "1.5", "--cache", str(tmp_path / "c")])
+    assert exc.value.code == 2
+    assert "--threshold: must be a number between 0 and 1, got '1.5'" in capsys.readouterr().err

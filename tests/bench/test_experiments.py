@@ -20,6 +20,7 @@ def test_cell_keys_name_everything_that_changes_the_result():
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "world")),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "approach")),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, on_jump="clamp"),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, threshold=0.95),
         Cell(("T1",), "oriented", 10, "ind", 20),
     ]
     keys = {a.key} | {c.key for c in variants}
@@ -27,6 +28,16 @@ def test_cell_keys_name_everything_that_changes_the_result():
     assert "/" not in a.key and " " not in a.key
     # the world frame, the first one offered, keeps the keys cells were cached under before frames existed
     assert variants[7].key.endswith("dist3s3x-3cm50deg")
+
+
+def test_a_cell_spec_carries_its_threshold_and_safety_mode(tmp_path):
+    from afford.bench.experiments import cell_spec
+
+    dirs = {"T1": tmp_path / "T1", "T2": tmp_path / "T2"}
+    spec = cell_spec(Cell(("T1", "T2"), "oriented", threshold=0.95, on_jump="clamp"), dirs)
+    assert [s.threshold for s in spec.subtasks] == [0.95, 0.95]
+    assert spec.safety.on_jump == "clamp" and spec.subtasks[1].policy == tmp_path / "T2"
+    assert [s.threshold for s in cell_spec(Cell(("T1",), "oriented"), dirs).subtasks] == [0.9]
 
 
 def test_policies_are_shared_between_cells_that_need_the_same_training():

@@ -45,16 +45,31 @@ def add_common_arguments(p, episodes: int = 20) -> None:
     p.add_argument("--on-jump", choices=("refuse", "clamp"), default="refuse",
                    help="what the safety filter does with a target beyond max_step/max_turn: refuse it "
                         "(hold and re-plan; default) or clamp it (move at most max_step toward it)")
+    p.add_argument("--threshold", type=_unit_interval, default=None,
+                   help="progress threshold that switches every sub-task (default: each sub-task's own, "
+                        "afford.sim.SUBTASKS)")
     p.add_argument("--tiny", action="store_true",
                    help="tiny networks and 2 training epochs: checks the machinery, not the method")
 
 
+def _unit_interval(value: str) -> float:
+    import argparse
+
+    try:
+        x = float(value)
+    except ValueError:
+        x = float("nan")
+    if not 0.0 < x < 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number between 0 and 1, got {value!r}")
+    return x
+
+
 def cell_options(args) -> dict:
+    common = {"on_jump": args.on_jump, "threshold": args.threshold}
     if args.tiny:
         return {"preset": args.preset, "epochs": args.epochs or 2, "overrides": TINY_OVERRIDES, "noise_copies": 0,
-                "on_jump": args.on_jump}
-    return {"preset": args.preset, "epochs": args.epochs, "noise_copies": args.noise_copies,
-            "on_jump": args.on_jump}
+                **common}
+    return {"preset": args.preset, "epochs": args.epochs, "noise_copies": args.noise_copies, **common}
 
 
 def split_list(value: str, known=None, what="value") -> list[str]:

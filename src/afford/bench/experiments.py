@@ -43,6 +43,7 @@ class Cell:
     # move the cup once during T1: (at_s, dx_m, dy_m, turn_rad, shift_frame); () for none
     disturbance: tuple = ()
     on_jump: str = "refuse"  # the safety filter's answer to far targets (compose.SafetyLimits)
+    threshold: float | None = None  # progress switch threshold of every sub-task; None: the sim's own
 
     @property
     def key(self) -> str:
@@ -61,6 +62,8 @@ class Cell:
             parts.append(f"dist{at:g}s{dx * 100:g}x{dy * 100:g}cm{math.degrees(turn):.0f}deg{frame}")
         if self.on_jump != "refuse":
             parts.append(self.on_jump)
+        if self.threshold is not None:
+            parts.append(f"th{self.threshold:g}")
         parts += [f"{k}{v}" for k, v in self.overrides] + list(self.tags)
         return "-".join(str(p).replace(" ", "").replace("(", "").replace(")", "").replace(",", "x")
                         for p in parts)
@@ -94,12 +97,11 @@ def _train_job(args):
 
 def _eval_job(args):
     cache, cell, policy_dirs = args
-    from afford.bench.pipeline import evaluate, limit_threads, make_spec
+    from afford.bench.pipeline import evaluate, limit_threads
 
     limit_threads(1)
     t0 = time.time()
-    spec = make_spec(cell.tasks, {t: Path(p) for t, p in policy_dirs.items()}, cell.representation,
-                     safety={"on_jump": cell.on_jump})
+    spec = cell_spec(cell, policy_dirs)
     outcomes, results = evaluate(spec, cell.layout, cell.episodes, seed0=cell.seed0, cup=cell.cup,
                                  teapot=cell.teapot, mobile_base=cell.mobile_base, progress=False,
                                  keep_results="keep_steps" in cell.tags,
@@ -121,6 +123,15 @@ def _eval_job(args):
     tmp.write_text(json.dumps(record))
     os.replace(tmp, path)  # a cell is either complete on disk or absent
     return record
+
+
+def cell_spec(cell: Cell, policy_dirs: dict):
+    """The task spec a cell runs: its sub-tasks, policies, switch thresholds and safety mode."""
+    from afford.bench.pipeline import make_spec
+
+    thresholds = None if cell.threshold is None else dict.fromkeys(cell.tasks, cell.threshold)
+    return make_spec(cell.tasks, {t: Path(p) for t, p in policy_dirs.items()}, cell.representation,
+                     thresholds=thresholds, safety={"on_jump": cell.on_jump})
 
 
 def tick_hook_factory(cell: Cell):
