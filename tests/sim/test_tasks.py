@@ -31,6 +31,17 @@ def test_isolated_subtask_start_conditions(task, layout):
     assert env.held == held
     r = run_demo_episode(env, (task,), seed=3)
     assert r.success, r.outcomes
+    # the predicate starts to hold late in the demonstration, not before the last phase
+    assert 0.6 < r.holds_from[task] <= 1.0
+
+
+def test_holds_from_is_the_share_of_ticks_done_when_success_starts_to_last():
+    from afford.sim.rollout import _holds_from
+
+    assert _holds_from([False, False, True, True]) == 0.75
+    assert _holds_from([True, False, True, True]) == 0.75  # a success that came and went counts from its return
+    assert _holds_from([True, True]) == 0.5
+    assert _holds_from([True, False]) is None and _holds_from([]) is None
 
 
 def _run(env, demo, obs, n, edit=None):

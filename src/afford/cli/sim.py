@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 
 
@@ -40,6 +41,19 @@ def _parse_tasks(text: str):
         return TASK_ORDER
     parts = [t.strip().upper() for t in text.replace(",", "+").split("+") if t.strip()]
     return tuple(parts)
+
+
+def _holds_line(name: str, fractions: list) -> str:
+    """When the predicate starts to hold, as a share of the demonstration: the lowest
+    progress threshold that does not switch before the sub-task is done."""
+    done = sorted(f for f in fractions if f is not None)
+    if not done:
+        return f"{name}: success never held before the demonstration ended"
+    late = len(fractions) - len(done)
+    tail = f"; {late} only after it ended" if late else ""
+    return (f"{name}: success holds from {100 * statistics.median(done):.0f}% of the demonstration "
+            f"(median; {100 * done[0]:.0f}-{100 * done[-1]:.0f}%{tail}): lower progress thresholds "
+            "switch before it is done")
 
 
 def _demo(args) -> int:
@@ -103,6 +117,8 @@ def _demo(args) -> int:
         print(f"{summary['task']} {args.layout}: {n_ok}/{len(results)} successful "
               f"({100 * summary['success_rate']:.1f}%)")
         print("outcomes: " + ", ".join(f"{k}={v}" for k, v in classes.items() if v))
+        for name in tasks:
+            print(_holds_line(name, [r.holds_from.get(name) for r in results if name in r.holds_from]))
         print(f"{ticks} control ticks in {wall:.1f} s ({summary['ticks_per_s']} ticks/s, "
               f"resets included)")
         if args.video:
