@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from afford.bench.disturbance import make_disturbance, progress_dropped
+from afford.bench.disturbance import make_disturbance, progress_change, progress_dropped
 from afford.bench.moving_base import make_base_motion
 from afford.sim import TeaWorld
 
@@ -54,3 +54,11 @@ def test_progress_drop_detector():
     assert not progress_dropped(rising, 3.0)
     dip = [(t, s, p - 0.3 if 3.0 <= t < 4.0 else p) for t, s, p in rising]
     assert progress_dropped(dip, 3.0)
+
+
+def test_progress_change_pairs_a_disturbed_run_with_its_undisturbed_twin():
+    plain = [(0.1 * k, "T1", 0.02 * k) for k in range(60)]
+    lowered = [(t, s, p - 0.2 if t >= 3.0 else p) for t, s, p in plain]
+    assert progress_change(lowered, plain, 3.0) == pytest.approx(-0.2)
+    assert progress_change(plain, plain, 3.0) == pytest.approx(0.0)
+    assert progress_change([(t, "T2", p) for t, _, p in plain], plain, 3.0) is None  # no T1 after the push

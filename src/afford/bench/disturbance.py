@@ -87,6 +87,21 @@ def progress_dropped(trace, at_s: float, window: float = 2.0, drop: float = 0.1)
     return bool(before and after and min(after) < np.mean(before) - drop)
 
 
+def progress_change(trace, plain_trace, at_s: float, window: float = 2.0) -> float | None:
+    """Mean T1 progress in the ``window`` s after the disturbance minus the same seed's
+    undisturbed run over the same times (negative: the disturbance lowered progress).
+
+    Both runs are identical up to ``at_s`` (same seed, same sampling noise), so this pairs
+    out the episode-to-episode spread that an absolute drop detector has to fight.
+    """
+    def mean_after(tr):
+        vals = [p for t, s, p in tr if s == "T1" and at_s <= t < at_s + window]
+        return float(np.mean(vals)) if vals else None
+
+    a, b = mean_after(trace), mean_after(plain_trace)
+    return None if a is None or b is None else a - b
+
+
 def run(args) -> int:
     from afford.bench.common import TASK_GROUPS, cell_options, rate
     from afford.bench.experiments import Cell, run_cells
@@ -104,16 +119,25 @@ def run(args) -> int:
                      disturbance=disturbance, **opts)
     rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers)
     dropped = [progress_dropped(tr, at) for tr in rec_dist.get("progress", [])]
+    changes = [c for c in (progress_change(a, b, at) for a, b in zip(rec_dist.get("progress", []),
+                                                                   rec_plain.get("progress", []), strict=True))
+               if c is not None]
     t1_ok = sum(o["outcomes"].get("T1") == "success" for o in rec_dist["outcomes"])
     along = " away from the gripper" if frame == "approach" and dy == 0 else ""
-    what = (f"cup moved {np.hypot(dx, dy) * 100:.0f} cm{along} and turned back {np.degrees(turn):.0f} degrees "
-            f"at t = {at:g} s")
+    turned = f" and turned back {np.degrees(turn):.0f} degrees" if turn else ""
+    what = f"cup moved {np.hypot(dx, dy) * 100:.0f} cm{along}{turned} at t = {at:g} s"
     table = ResultTable(NAME, f"Disturbance during T1 ({what})",
-                        ["Condition", "Cup rearrangement", "T1 grasp", "Progress dropped"])
+                        ["Condition", "Cup rearrangement", "T1 grasp", "Progress dropped",
+                         "Progress vs undisturbed"])
     t1_plain = sum(o["outcomes"].get("T1") == "success" for o in rec_plain["outcomes"])
-    table.rows.append(["undisturbed", rate(rec_plain), format_rate(t1_plain, rec_plain["episodes"]), "-"])
+    table.rows.append(["undisturbed", rate(rec_plain), format_rate(t1_plain, rec_plain["episodes"]), "-", "-"])
+    change = (f"{np.median(changes):+.3f} [{min(changes):+.3f}, {max(changes):+.3f}]" if changes else "-")
     table.rows.append(["disturbed", rate(rec_dist), format_rate(t1_ok, rec_dist["episodes"]),
-                       format_rate(sum(dropped), max(1, len(dropped)))])
+                       format_rate(sum(dropped), max(1, len(dropped))), change])
+    table.notes.append("Progress dropped: T1's predicted progress fell 0.1 below its mean over the second "
+                       "before the disturbance within 2 s after it. Progress vs undisturbed: mean progress "
+                       "over those 2 s minus the same seed's undisturbed run (median [min, max] over "
+                       "episodes; the two runs are identical until the disturbance).")
     table.notes.append("Paper (real robot): progress 'immediately decreases as the task is partially reset and "
                        "gradually increases as the robot proceeds'; no success rate is reported.")
     out = Path(args.out)
