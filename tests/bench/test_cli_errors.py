@@ -46,3 +46,14 @@ def test_bench_threshold_must_lie_between_0_and_1(tmp_path, capsys):
         main(["bench", "table1", "--threshold", "1.5", "--cache", str(tmp_path / "c")])
     assert exc.value.code == 2
     assert "--threshold: must be a number between 0 and 1, got '1.5'" in capsys.readouterr().err
+
+
+def test_bench_on_jump_choices_are_the_specs():
+    import argparse
+
+    from afford.bench.common import add_common_arguments
+    from afford.compose.spec import ON_JUMP
+
+    p = argparse.ArgumentParser()
+    add_common_arguments(p)
+    assert tuple(next(a for a in p._actions if a.dest == "on_jump").choices) == ON_JUMP

@@ -77,10 +77,12 @@ def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache):
     data = ensure_demos(cache, ["T1"], 2, progress=False)
     policy = ensure_policy(cache, data, PolicyRecipe("T1", "oriented", 2, epochs=2, noise_copies=0,
                                                      overrides=TINY_OVERRIDES), progress=False)
-    seen = []  # (hook number, episode start time) of every tick
+    seen = []  # (hook number, episode time) of every tick
+    made = []  # hook numbers, in the order evaluate asked for them
 
     def make_on_tick():
-        number = len({n for n, _ in seen}) if seen else 0
+        number = len(made)
+        made.append(number)
 
         def on_tick(env, obs):
             seen.append((number, round(obs.t, 3)))

@@ -42,6 +42,8 @@ def add_common_arguments(p, episodes: int = 20) -> None:
     p.add_argument("--preset", default="cpu", help="policy preset (default cpu)")
     p.add_argument("--noise-copies", type=int, default=NOISE_COPIES,
                    help=f"noisy copies of every training window (default {NOISE_COPIES}, as the authors)")
+    # afford.compose.spec.ON_JUMP, spelled out: importing afford.compose here would add
+    # ~1.7 s to building every CLI parser (tests/bench/test_cli_errors.py keeps them equal)
     p.add_argument("--on-jump", choices=("refuse", "clamp"), default="refuse",
                    help="what the safety filter does with a target beyond max_step/max_turn: refuse it "
                         "(hold and re-plan; default) or clamp it (move at most max_step toward it)")

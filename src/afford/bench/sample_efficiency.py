@@ -58,16 +58,18 @@ def run(args) -> int:
     layouts = split_list(args.layouts, ("ind", "ood"), "layout")
     tasks = TASK_GROUPS[split_list(args.task, TASK_GROUPS, "task")[0]][1]
     opts = cell_options(args)
-    epochs = {n: opts["epochs"] for n in counts}
+    preset_epochs = get_preset(args.preset).epochs
     if args.budget == "steps":
-        epochs = equal_step_epochs(counts, opts["epochs"], get_preset(args.preset).epochs)
+        epochs = equal_step_epochs(counts, opts["epochs"], preset_epochs)
+    else:
+        epochs = dict.fromkeys(counts, opts["epochs"])
     cells = {(r, n, lay): Cell(tasks, r, n, lay, args.episodes, **{**opts, "epochs": epochs[n]})
              for r in reprs for n in counts for lay in layouts}
     records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
     table = ResultTable(NAME.replace("-", "_"), f"Sample efficiency: {args.task} vs demonstrations",
                         ["Demos", "Epochs"] + [f"{REPR_LABELS[r]} ({lay})" for r in reprs for lay in layouts])
     for n in counts:
-        table.rows.append([n, epochs[n] or get_preset(args.preset).epochs]
+        table.rows.append([n, epochs[n] or preset_epochs]
                           + [rate(records[(r, n, lay)]) for r in reprs for lay in layouts])
     table.notes.append(f"Training budget: {BUDGET_NOTES[args.budget]}")
     table.notes.append(PAPER_NOTE)
