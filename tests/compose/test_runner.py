@@ -42,6 +42,17 @@ def test_switches_exactly_when_progress_crosses_the_threshold():
     assert p1.calls == 2 and p2.calls == 2
 
 
+def test_the_robot_hears_when_each_subtask_begins():
+    class Announced(FakeRobot):
+        def begin_subtask(self, name):
+            self.begun = [*getattr(self, "begun", []), (name, self.t)]
+
+    robot = Announced(obj_pose())
+    p1, p2 = ScriptedPolicy([0.05 * k for k in range(40)]), ScriptedPolicy([0.0] * 8 + [1.0] * 8)
+    TaskRunner(spec(), {"S1": p1, "S2": p2}).run(robot)
+    assert robot.begun == [("S1", 0.0), ("S2", pytest.approx(1.1))]
+
+
 def test_debounce_needs_consecutive_steps_above_threshold():
     progress = [0.0, 0.6, 0.0, 0.0, 0.6, 0.6, 0.6, 0.0] + [0.0] * 30
     data = spec(n=1).subtasks[0]

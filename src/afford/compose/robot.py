@@ -13,8 +13,11 @@ A real-robot adapter implements :class:`Robot`:
   a real adapter sleeps to hold the rate, e.g. 10 Hz). A Cartesian impedance
   controller behind it tracks the target.
 
-Nothing else is required; ``evaluate(subtask)`` is optional and only used where
-success can be judged by the machine (the simulator's success predicates).
+Nothing else is required. Two methods are optional: ``begin_subtask(name)``,
+called when the runner starts each sub-task (the simulator uses it to attribute
+failure events to the sub-task running at the time; a real adapter may log it),
+and ``evaluate(subtask)``, used where success can be judged by the machine (the
+simulator's success predicates).
 """
 
 from __future__ import annotations

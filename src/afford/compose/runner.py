@@ -158,6 +158,8 @@ class TaskRunner:
         # Initial scan: every affordance the spec needs must be visible before moving.
         self.spec.validate_frames(state.affordances, state.tools)
         for step in self.spec.subtasks:
+            if hasattr(robot, "begin_subtask"):  # optional: lets the robot attribute what follows
+                robot.begin_subtask(step.name)
             state, sub = self._run_subtask(robot, state, step, result, on_step)
             if self.evaluate is not None:
                 sub.success = bool(self.evaluate(step.name))

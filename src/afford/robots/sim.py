@@ -56,6 +56,9 @@ class SimRobot:
         if self.video_camera:
             self.frames.append(self.env.render(self.video_camera)[self.video_camera])
 
+    def begin_subtask(self, name: str) -> None:
+        self.env.begin_subtask(name)  # failure events count for the sub-task now running
+
     def evaluate(self, subtask: str) -> bool:
         return bool(self.env.subtask_success(subtask))
 

@@ -258,6 +258,11 @@ class TeaWorld:
         self._task_start[name] = self.tick
         self._started = True
 
+    def subtask_start_time(self, name: str) -> float | None:
+        """Seconds from reset at which sub-task ``name`` began, or None if it has not."""
+        tick = self._task_start.get(name)
+        return None if tick is None else tick * CONTROL_DT
+
     def subtask_success(self, name: str) -> bool:
         """Whether sub-task ``name``'s success predicate holds in the current state."""
         from afford.sim.tasks import subtask_success
