@@ -16,9 +16,10 @@ def test_cell_keys_name_everything_that_changes_the_result():
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, cup=3),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, mobile_base=True),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, tags=("keep_steps",)),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(3.0, 0.03, -0.03, 0.87, "world")),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "world")),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "approach")),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(3.0, 0.03, -0.03, 0.87, "world", "T1")),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "world", "T1")),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "approach", "T1")),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "approach", "T2")),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, on_jump="clamp"),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, threshold=0.95),
         Cell(("T1",), "oriented", 10, "ind", 20),
@@ -26,8 +27,9 @@ def test_cell_keys_name_everything_that_changes_the_result():
     keys = {a.key} | {c.key for c in variants}
     assert len(keys) == len(variants) + 1
     assert "/" not in a.key and " " not in a.key
-    # the world frame, the first one offered, keeps the keys cells were cached under before frames existed
+    # T1 in the world frame, the first disturbance offered, keeps the keys cells were cached under
     assert variants[7].key.endswith("dist3s3x-3cm50deg")
+    assert "distT24s" in variants[10].key
 
 
 def test_a_cell_spec_carries_its_threshold_and_safety_mode(tmp_path):

@@ -38,6 +38,33 @@ def test_approach_frame_pushes_the_cup_straight_away_from_the_gripper():
         make_disturbance(frame="robot")
 
 
+def test_t2_disturbance_pushes_the_saucer_away_and_waits_for_its_subtask():
+    env = TeaWorld(layout="ind")
+    obs = env.reset(seed=3, tasks=("T1",))
+    saucer0 = env.body_pose("saucer")
+    make_disturbance(at_s=0.0, subtask="T2")(env, obs)  # T1 is running: nothing happens
+    np.testing.assert_allclose(env.body_pose("saucer"), saucer0)
+
+    obs = env.reset(seed=3, tasks=("T2",))  # staged: the cup is already in the hand
+    assert obs.scene["held"] == "cup" and obs.gripper > 0.5
+    hook = make_disturbance(at_s=0.5, subtask="T2")  # defaults: 12 cm away from the gripper
+    X0, cup0 = env.body_pose("saucer"), env.body_pose("cup")
+    away = X0[:2, 3] - obs.X_WE[:2, 3]
+    for _ in range(4):  # 0.4 s into T2: too early
+        obs, _ = env.step(obs.X_WE, 1.0)
+        hook(env, obs)
+    np.testing.assert_allclose(env.body_pose("saucer")[:3, 3], X0[:3, 3], atol=1e-3)
+    obs, _ = env.step(obs.X_WE, 1.0)
+    hook(env, obs)
+    env.step(obs.X_WE, 1.0)
+    moved = env.body_pose("saucer")[:2, 3] - X0[:2, 3]
+    assert np.linalg.norm(moved) == pytest.approx(0.12, abs=0.005)
+    assert moved @ away / (np.linalg.norm(moved) * np.linalg.norm(away)) > 0.99
+    assert np.linalg.norm(env.body_pose("cup")[:3, 3] - cup0[:3, 3]) < 0.01  # the held cup stays in the hand
+    with pytest.raises(ValueError, match="no disturbance for sub-task 'T5'"):
+        make_disturbance(subtask="T5")
+
+
 def test_base_motion_moves_the_base():
     env = TeaWorld(layout="ind", mobile_base=True)
     obs = env.reset(seed=3, tasks=("T1",))
@@ -54,6 +81,12 @@ def test_progress_drop_detector():
     assert not progress_dropped(rising, 3.0)
     dip = [(t, s, p - 0.3 if 3.0 <= t < 4.0 else p) for t, s, p in rising]
     assert progress_dropped(dip, 3.0)
+    # progress rising steeply and set back by 0.2 -- to where it stood a second earlier -- is a drop
+    steep = [(0.1 * k, "T1", 0.04 * k - (0.2 if k >= 30 else 0.0)) for k in range(50)]
+    assert progress_dropped(steep, 3.0)
+    later = [(t + 5.0, "T2", p) for t, _, p in dip]  # the same dip in a sub-task that began at 5 s
+    assert progress_dropped(later, 3.0, "T2", start=5.0)
+    assert not progress_dropped(later, 3.0, "T2", start=0.0)
 
 
 def test_progress_change_pairs_a_disturbed_run_with_its_undisturbed_twin():

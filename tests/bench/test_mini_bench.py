@@ -8,8 +8,10 @@ result files), not the method.
 import csv
 import json
 
+import numpy as np
 import pytest
 
+from afford.bench.disturbance import make_disturbance
 from afford.cli.main import main
 
 pytestmark = pytest.mark.slow
@@ -45,6 +47,8 @@ def test_miniature_table1_runs_end_to_end_and_resumes(cache, tmp_path):
 
 
 def test_composite_switches_sub_policies_on_the_simulator(cache):
+    from dataclasses import replace
+
     from afford.bench.common import TINY_OVERRIDES
     from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
 
@@ -53,9 +57,20 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
                                  progress=False) for t in ("T1", "T2")}
     # A very low threshold makes even an untrained progress head switch, so both run; the
     # safety limits are opened so that the untrained policy's wild targets are executed.
-    spec = make_spec(["T1", "T2"], policies, "oriented", thresholds={"T1": 0.02, "T2": 0.02},
+    spec = make_spec(["T1", "T2"], policies, "oriented", thresholds={"T1": 0.02, "T2": 0.999},
                      safety={"max_step": 2.0, "max_turn": 3.2})
-    outcomes, results = evaluate(spec, "ind", 1, keep_results=True, progress=False)
+    spec = replace(spec, subtasks=(spec.subtasks[0], replace(spec.subtasks[1], time_limit=1.0)))  # T2 runs 1 s
+    ticks = []  # (sub-task the simulator is told is running, saucer position) after every tick
+
+    def make_on_tick():  # the T2 disturbance, fired on T2's first tick
+        push = make_disturbance(at_s=0.0, subtask="T2")
+
+        def on_tick(env, obs):
+            push(env, obs)
+            ticks.append((obs.task, env.body_pose("saucer")[:2, 3].copy()))
+        return on_tick
+
+    outcomes, results = evaluate(spec, "ind", 1, keep_results=True, progress=False, make_on_tick=make_on_tick)
     result = results[0]
     assert [s.name for s in result.subtasks] == ["T1", "T2"]
     assert result.subtasks[0].switched and result.subtasks[0].reason == "progress"
@@ -66,6 +81,13 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
     assert outcomes[0].switch_times["T1"] == pytest.approx(result.subtasks[0].end_time, abs=0.01)
     # success is judged by the simulator's predicates, not assumed
     assert outcomes[0].success is False and result.subtasks[0].success is False
+    # the runner tells the simulator when T2 begins, and the T2 disturbance moved the saucer once, then
+    tasks = [t for t, _ in ticks]
+    n1 = tasks.index("T2")
+    assert set(tasks[:n1]) == {"T1"} and set(tasks[n1:]) == {"T2"}
+    jumps = np.linalg.norm(np.diff([p for _, p in ticks], axis=0), axis=1)
+    assert jumps[n1] == pytest.approx(0.12, abs=0.01)  # seen one tick after the push
+    assert np.delete(jumps, n1).max(initial=0.0) < 0.01
 
 
 def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache):
@@ -155,3 +177,16 @@ def test_sample_efficiency_refuses_bad_counts(tmp_path, capsys):
     assert "--demos wants whole numbers" in capsys.readouterr().err
     assert main(["bench", "sample-efficiency", "--demos", "0,10", "--cache", str(tmp_path)]) == 2
     assert "at least 1" in capsys.readouterr().err
+
+
+def test_miniature_disturbance_bench_writes_its_table_and_plot(cache, tmp_path):
+    argv = ["bench", "disturbance", "--subtask", "T2", "--at", "0", "--episodes", "1", "--demos", "2",
+            "--tiny", "--workers", "1", "--cache", str(cache), "--out", str(tmp_path)]
+    assert main(argv) == 0
+    rows = list(csv.reader((tmp_path / "disturbance_T2.csv").open()))
+    assert rows[0] == ["Condition", "T2 success", "Disturbed", "Progress dropped", "Recovered",
+                       "Progress vs undisturbed"]
+    assert [r[0] for r in rows[1:]] == ["undisturbed", "disturbed"]
+    assert rows[2][2] == "1/1"  # pushed on T2's first tick, so the one episode was disturbed
+    assert "saucer moved 12 cm away from the gripper 0 s into T2" in (tmp_path / "disturbance_T2.md").read_text()
+    assert (tmp_path / "disturbance_T2.png").stat().st_size > 1000

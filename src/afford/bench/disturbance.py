@@ -1,54 +1,99 @@
-"""``afford bench disturbance``: the cup is moved and turned back mid-task.
+"""``afford bench disturbance``: an object is moved back part-way through a sub-task.
 
-Part-way through T1 (rotate and grasp the cup) the cup is pushed a few
-centimetres and turned back by a sizeable yaw, as the human does in the paper's
-disturbance figure. Predicted self-progress should drop and recover as the
-robot redoes the task. Reports success with and without the disturbance on the
-same seeds, how often progress dropped, and plots progress over time.
+Part-way through a sub-task of cup rearrangement a human moves its target object,
+as in the paper's disturbance figure; predicted self-progress should drop and
+recover as the robot redoes the task. Reports success with and without the
+disturbance on the same seeds, how often progress dropped, how often the
+sub-task then still succeeded, and plots progress over time.
+
+* ``--subtask T1`` (rotate and grasp the cup): the cup is pushed and turned back.
+* ``--subtask T2`` (place the held cup on the saucer): the saucer is pushed away
+  from the gripper while the cup is carried to it. T2 runs alone, from the
+  simulator's staged start with the cup already in the hand.
+
+T2 is the one where a push along the table can truly undo progress: its
+demonstrations carry the cup 9-17 cm above the saucer while closing 17-29 cm
+horizontally, so with the saucer pushed away the cup is where an earlier moment
+of a demonstration had it. T1's demonstrations come down from 44-46 cm above the
+handle, so no move of the cup along the table puts the gripper back on that
+path: the push makes a state the demonstrations never had rather than an
+earlier one (numbers from the cached demonstrations; see the README).
 
 The push is given in the world frame (``--shift-frame world``) or along the
 gripper's approach (``--shift-frame approach``: x away from the gripper, y to
 its left), which undoes part of the approach without changing which side of the
-cup the gripper is on -- the plainest "partial reset" of T1.
+object the gripper is on.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 NAME = "disturbance"
-HELP = "move and turn the cup back during T1: progress should drop and recover"
-DISTURB_AT_S = 3.0  # seconds into the episode
-SHIFT_M = (0.03, -0.03)
-TURN_RAD = np.radians(50.0)
+HELP = "move the target object back part-way through a sub-task: progress should drop and recover"
 SHIFT_FRAMES = ("world", "approach")
 
 
-def make_disturbance(at_s: float = DISTURB_AT_S, shift=SHIFT_M, turn: float = TURN_RAD, frame: str = "world"):
-    """An ``on_tick(env, obs)`` hook for one episode: at ``at_s`` it pushes the cup by
-    ``shift`` (in ``frame``) and turns it by ``turn``, unless the cup is already held."""
+@dataclass(frozen=True)
+class Setting:
+    """What a disturbance of one sub-task moves, and its default push."""
+
+    obj: str  # the sub-task's target object (a body of afford.sim.TeaWorld)
+    at_s: float  # seconds after the sub-task begins
+    shift: tuple[float, float]  # metres, in ``frame``
+    turn_deg: float  # yaw added to the object
+    frame: str
+    grasped: bool  # the sub-task closes the gripper on this object
+    tasks: tuple[str, ...]  # what is run: the sub-task alone or a composite that has it
+
+
+SETTINGS = {
+    # T1 opens cup rearrangement, so the composite shows whether the whole task survives.
+    "T1": Setting("cup", 3.0, (0.03, -0.03), 50.0, "world", grasped=True, tasks=("T1", "T2")),
+    # T2 alone starts with the cup already in the hand (the simulator stages it with the
+    # scripted T1): every episode is disturbed, not only those whose learned T1 grasp held.
+    "T2": Setting("saucer", 3.0, (0.12, 0.0), 0.0, "approach", grasped=False, tasks=("T2",)),
+}
+
+
+def make_disturbance(at_s: float | None = None, shift=None, turn: float | None = None,
+                     frame: str | None = None, subtask: str = "T1"):
+    """An ``on_tick(env, obs)`` hook for one episode: ``at_s`` seconds after ``subtask``
+    begins it pushes the sub-task's target object by ``shift`` (in ``frame``) and turns it
+    by ``turn`` radians (unset arguments take :data:`SETTINGS`' defaults). It leaves the
+    object alone if it is in the hand or the gripper is closing on it: a human would not
+    yank it out of the hand."""
+    if subtask not in SETTINGS:
+        raise ValueError(f"no disturbance for sub-task {subtask!r}; choose from {tuple(SETTINGS)}")
+    s = SETTINGS[subtask]
+    at_s = s.at_s if at_s is None else at_s
+    dx, dy = s.shift if shift is None else shift
+    turn = np.radians(s.turn_deg) if turn is None else turn
+    frame = s.frame if frame is None else frame
     if frame not in SHIFT_FRAMES:
         raise ValueError(f"unknown shift frame {frame!r}; choose from {SHIFT_FRAMES}")
     done = False
 
     def on_tick(env, obs):
         nonlocal done
-        if done or obs.t < at_s:
+        start = env.subtask_start_time(subtask) if obs.task == subtask else None
+        if done or start is None or obs.t - start < at_s:
             return
         done = True
-        if obs.gripper > 0.5:  # already grasped: a human would not yank it out of the hand
+        if obs.scene.get("held") == s.obj or (s.grasped and obs.gripper > 0.5):
             return
-        X = env.body_pose("cup")
-        dx, dy = shift
-        if frame == "approach":  # x: from the gripper toward the cup, horizontally
+        X = env.body_pose(s.obj)
+        push = np.array([dx, dy])
+        if frame == "approach":  # x: from the gripper toward the object, horizontally
             away = X[:2, 3] - obs.X_WE[:2, 3]
             away /= max(np.linalg.norm(away), 1e-9)
-            dx, dy = dx * away + dy * np.array([-away[1], away[0]])
+            push = dx * away + dy * np.array([-away[1], away[0]])
         yaw = float(np.arctan2(X[1, 0], X[0, 0]))
-        env.place_object("cup", X[0, 3] + dx, X[1, 3] + dy, yaw + turn)
+        env.place_object(s.obj, X[0, 3] + push[0], X[1, 3] + push[1], yaw + turn)
 
     return on_tick
 
@@ -56,100 +101,193 @@ def make_disturbance(at_s: float = DISTURB_AT_S, shift=SHIFT_M, turn: float = TU
 def add_arguments(p) -> None:
     from afford.bench.common import add_common_arguments
 
+    def defaults(field, fmt):
+        return ", ".join(f"{k} {fmt(getattr(s, field))}" for k, s in SETTINGS.items())
+
+    p.add_argument("--subtask", choices=tuple(SETTINGS), default="T1",
+                   help="the sub-task disturbed: T1 (the cup is moved while the gripper comes to its "
+                        "handle) or T2 (the saucer is moved while the held cup is carried to it); "
+                        "default T1")
     p.add_argument("--repr", default="oriented", help="representation (default oriented)")
     p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    p.add_argument("--at", type=float, default=DISTURB_AT_S,
-                   help=f"seconds into T1 when the cup is moved (default {DISTURB_AT_S:g})")
-    p.add_argument("--shift", default=",".join(f"{v * 100:g}" for v in SHIFT_M),
-                   help="how far the cup is pushed, 'dx,dy' in centimetres, world frame "
-                        f"(default {','.join(f'{v * 100:g}' for v in SHIFT_M)})")
-    p.add_argument("--shift-frame", choices=SHIFT_FRAMES, default="world",
-                   help="frame of --shift: world, or approach (x away from the gripper, y to its left)")
-    p.add_argument("--turn", type=float, default=float(np.degrees(TURN_RAD)),
-                   help=f"how far the cup is turned back, degrees (default {np.degrees(TURN_RAD):.0f})")
+    p.add_argument("--at", type=float, default=None,
+                   help=f"seconds into the sub-task when the object is moved (default {defaults('at_s', str)})")
+    p.add_argument("--shift", default=None,
+                   help="how far the object is pushed, 'dx,dy' in centimetres, in --shift-frame (default "
+                        + defaults("shift", lambda v: ",".join(f"{x * 100:g}" for x in v)) + ")")
+    p.add_argument("--shift-frame", choices=SHIFT_FRAMES, default=None,
+                   help="frame of --shift: world, or approach (x away from the gripper, y to its left); "
+                        f"default {defaults('frame', str)}")
+    p.add_argument("--turn", type=float, default=None,
+                   help=f"how far the object is turned, degrees (default {defaults('turn_deg', lambda v: f'{v:g}')})")
     add_common_arguments(p)
 
 
 def _disturbance(args) -> tuple:
-    try:
-        dx, dy = (float(v) / 100 for v in args.shift.split(","))
-    except ValueError as exc:
-        raise ValueError(f"--shift must be 'dx,dy' in centimetres, got {args.shift!r}") from exc
-    if args.at < 0:
+    """The cell's disturbance: (at_s, dx_m, dy_m, turn_rad, frame, subtask)."""
+    s = SETTINGS[args.subtask]
+    dx, dy = s.shift
+    if args.shift is not None:
+        try:
+            dx, dy = (float(v) / 100 for v in args.shift.split(","))
+        except ValueError as exc:
+            raise ValueError(f"--shift must be 'dx,dy' in centimetres, got {args.shift!r}") from exc
+    at = s.at_s if args.at is None else float(args.at)
+    if at < 0:
         raise ValueError(f"--at must be >= 0 seconds, got {args.at}")
-    return (float(args.at), dx, dy, float(np.radians(args.turn)), args.shift_frame)
+    turn = np.radians(s.turn_deg if args.turn is None else args.turn)
+    return (at, dx, dy, float(turn), args.shift_frame or s.frame, args.subtask)
 
 
-def progress_dropped(trace, at_s: float, window: float = 2.0, drop: float = 0.1) -> bool:
-    """Did T1's predicted progress fall by ``drop`` within ``window`` s after the disturbance?"""
-    before = [p for t, s, p in trace if s == "T1" and at_s - 1.0 <= t < at_s]
-    after = [p for t, s, p in trace if s == "T1" and at_s <= t < at_s + window]
-    return bool(before and after and min(after) < np.mean(before) - drop)
+def _after(trace, subtask, start, lo, hi):
+    return [p for t, s, p in trace if s == subtask and lo <= t - start < hi]
 
 
-def progress_change(trace, plain_trace, at_s: float, window: float = 2.0) -> float | None:
-    """Mean T1 progress in the ``window`` s after the disturbance minus the same seed's
-    undisturbed run over the same times (negative: the disturbance lowered progress).
+def progress_dropped(trace, at_s: float, subtask: str = "T1", start: float = 0.0,
+                     window: float = 2.0, drop: float = 0.1) -> bool:
+    """Did ``subtask``'s predicted progress fall ``drop`` below its last value before the
+    disturbance (``at_s`` after the sub-task's ``start``) within ``window`` s after it?
 
-    Both runs are identical up to ``at_s`` (same seed, same sampling noise), so this pairs
-    out the episode-to-episode spread that an absolute drop detector has to fight.
+    Measured against the value at the push, not a mean over the second before: progress
+    rises steeply there, and a mean would hide a drop back to where it stood a second ago.
     """
-    def mean_after(tr):
-        vals = [p for t, s, p in tr if s == "T1" and at_s <= t < at_s + window]
-        return float(np.mean(vals)) if vals else None
+    before = _after(trace, subtask, start, -np.inf, at_s)
+    after = _after(trace, subtask, start, at_s, at_s + window)
+    return bool(before and after and min(after) <= before[-1] - drop)
 
-    a, b = mean_after(trace), mean_after(plain_trace)
-    return None if a is None or b is None else a - b
+
+def progress_change(trace, plain_trace, at_s: float, subtask: str = "T1", start: float = 0.0,
+                    window: float = 2.0) -> float | None:
+    """Mean ``subtask`` progress in the ``window`` s after the disturbance minus the same
+    seed's undisturbed run over the same times (negative: the disturbance lowered progress).
+
+    Both runs are identical up to the disturbance (same seed, same sampling noise), so this
+    pairs out the episode-to-episode spread that an absolute drop detector has to fight.
+    """
+    a = _after(trace, subtask, start, at_s, at_s + window)
+    b = _after(plain_trace, subtask, start, at_s, at_s + window)
+    return float(np.mean(a) - np.mean(b)) if a and b else None
+
+
+def subtask_start(outcome: dict, tasks, subtask: str) -> float | None:
+    """When ``subtask`` began in an episode: 0 for the first, else the previous one's switch."""
+    i = list(tasks).index(subtask)
+    return 0.0 if i == 0 else outcome["switch_times"].get(tasks[i - 1])
+
+
+@dataclass
+class Curve:
+    """One disturbed episode's progress and its undisturbed twin's: (times, progress) each,
+    time counted from the start of the disturbed sub-task."""
+
+    disturbed: tuple[list[float], list[float]]
+    plain: tuple[list[float], list[float]]
+    success: bool  # the disturbed sub-task still succeeded
+    dropped: bool
+
+
+def _relative(trace, subtask, start):
+    steps = [(t - start, p) for t, s, p in trace if s == subtask]
+    return [t for t, _ in steps], [p for _, p in steps]
+
+
+def plot_disturbance(curves: list[Curve], at_s: float, path: Path, subtask: str, what: str) -> Path:
+    """Left: a few episodes beside their undisturbed twins (the paper's figure); right: every
+    disturbed episode, green where the sub-task still succeeded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_pairs, ax_all) = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    examples = ([c for c in curves if c.dropped] + [c for c in curves if not c.dropped])[:4]
+    for c, color in zip(examples, plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False):
+        ax_pairs.plot(*c.plain, color=color, ls="--", lw=1.0, alpha=0.7)
+        ax_pairs.plot(*c.disturbed, color=color, lw=1.6)
+    ax_pairs.plot([], [], color="k", lw=1.6, label="disturbed")
+    ax_pairs.plot([], [], color="k", ls="--", lw=1.0, label="same seed, undisturbed")
+    ax_pairs.legend(fontsize=8, loc="lower right")
+    ax_pairs.set_title(f"{len(examples)} episodes and their undisturbed twins", fontsize=10)
+    for c in curves:
+        ax_all.plot(*c.disturbed, color="tab:green" if c.success else "tab:red", alpha=0.5, lw=1.0)
+    ax_all.set_title(f"all {len(curves)} disturbed episodes (green: {subtask} succeeded)", fontsize=10)
+    for ax in (ax_pairs, ax_all):
+        ax.axvline(at_s, ls=":", color="grey")
+        ax.set_xlabel(f"time in {subtask} [s]")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    ax_pairs.set_ylabel("predicted progress")
+    fig.suptitle(f"Self-progress with a disturbance: {what} (dotted line)", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def run(args) -> int:
-    from afford.bench.common import TASK_GROUPS, cell_options, rate
+    from afford.bench.common import cell_options, rate
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
     from afford.bench.stats import format_rate
-    from afford.compose.report import plot_progress
-    from afford.compose.runner import RunResult, StepLog
 
     t0 = time.time()
-    tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
-    at, dx, dy, turn, frame = disturbance = _disturbance(args)
+    at, dx, dy, turn, frame, sub = disturbance = _disturbance(args)
+    s = SETTINGS[sub]
+    tasks = s.tasks
     plain = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("keep_steps",), **opts)
     disturbed = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("keep_steps",),
                      disturbance=disturbance, **opts)
     rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers)
-    dropped = [progress_dropped(tr, at) for tr in rec_dist.get("progress", [])]
-    changes = [c for c in (progress_change(a, b, at) for a, b in zip(rec_dist.get("progress", []),
-                                                                   rec_plain.get("progress", []), strict=True))
-               if c is not None]
-    t1_ok = sum(o["outcomes"].get("T1") == "success" for o in rec_dist["outcomes"])
+    reached, dropped, twin_dropped, recovered, changes, curves = 0, 0, 0, 0, [], []
+    for out, trace, plain_trace in zip(rec_dist["outcomes"], rec_dist.get("progress", []),
+                                       rec_plain.get("progress", []), strict=True):
+        start = subtask_start(out, tasks, sub)
+        if start is None or not _after(trace, sub, start, at, np.inf):
+            continue  # the sub-task never ran until the disturbance
+        reached += 1
+        ok = out["outcomes"].get(sub) == "success"
+        fell = progress_dropped(trace, at, sub, start)
+        dropped += fell
+        recovered += fell and ok
+        twin_dropped += progress_dropped(plain_trace, at, sub, start)  # how often it happens anyway
+        change = progress_change(trace, plain_trace, at, sub, start)
+        if change is not None:
+            changes.append(change)
+        curves.append(Curve(_relative(trace, sub, start), _relative(plain_trace, sub, start), ok, fell))
     along = " away from the gripper" if frame == "approach" and dy == 0 else ""
-    turned = f" and turned back {np.degrees(turn):.0f} degrees" if turn else ""
-    what = f"cup moved {np.hypot(dx, dy) * 100:.0f} cm{along}{turned} at t = {at:g} s"
-    table = ResultTable(NAME, f"Disturbance during T1 ({what})",
-                        ["Condition", "Cup rearrangement", "T1 grasp", "Progress dropped",
-                         "Progress vs undisturbed"])
-    t1_plain = sum(o["outcomes"].get("T1") == "success" for o in rec_plain["outcomes"])
-    table.rows.append(["undisturbed", rate(rec_plain), format_rate(t1_plain, rec_plain["episodes"]), "-", "-"])
-    change = (f"{np.median(changes):+.3f} [{min(changes):+.3f}, {max(changes):+.3f}]" if changes else "-")
-    table.rows.append(["disturbed", rate(rec_dist), format_rate(t1_ok, rec_dist["episodes"]),
-                       format_rate(sum(dropped), max(1, len(dropped))), change])
-    table.notes.append("Progress dropped: T1's predicted progress fell 0.1 below its mean over the second "
-                       "before the disturbance within 2 s after it. Progress vs undisturbed: mean progress "
-                       "over those 2 s minus the same seed's undisturbed run (median [min, max] over "
-                       "episodes; the two runs are identical until the disturbance).")
+    turned = f" and turned {np.degrees(turn):.0f} degrees" if turn else ""
+    what = f"{s.obj} moved {np.hypot(dx, dy) * 100:.0f} cm{along}{turned} {at:g} s into {sub}"
+    composite = [f"{'+'.join(tasks)} success"] if len(tasks) > 1 else []
+    table = ResultTable(NAME if sub == "T1" else f"{NAME}_{sub}", f"Disturbance during {sub} ({what})",
+                        ["Condition", *composite, f"{sub} success", "Disturbed", "Progress dropped",
+                         "Recovered", "Progress vs undisturbed"])
+
+    def rates(rec):
+        sub_ok = sum(o["outcomes"].get(sub) == "success" for o in rec["outcomes"])
+        return [rate(rec)] * bool(composite) + [format_rate(sub_ok, rec["episodes"])]
+
+    n = max(1, reached)
+    table.rows.append(["undisturbed", *rates(rec_plain), "-", format_rate(twin_dropped, n), "-", "-"])
+    change = f"{np.median(changes):+.3f} [{min(changes):+.3f}, {max(changes):+.3f}]" if changes else "-"
+    table.rows.append(["disturbed", *rates(rec_dist), f"{reached}/{rec_dist['episodes']}",
+                       format_rate(dropped, n), format_rate(recovered, dropped) if dropped else "-", change])
+    table.notes.append(f"Disturbed: episodes in which {sub} was still running {at:g} s after it began. "
+                       f"Progress dropped: {sub}'s predicted progress fell 0.1 or more below its last value "
+                       "before the disturbance within 2 s after it; the undisturbed row applies the same test "
+                       "to each disturbed episode's undisturbed twin, at the same moment (how often the "
+                       "chunk-to-chunk ripple alone looks like a drop). Recovered: of the drops, how many "
+                       f"still finished {sub} successfully. Progress vs undisturbed: mean progress over those "
+                       "2 s minus the twin's (median [min, max] over episodes; the two runs are identical "
+                       "until the disturbance).")
+    if tasks == (sub,) and sub != "T1":
+        table.notes.append(f"{sub} runs alone: the simulator stages its start with the scripted demonstrator "
+                           "(the cup already in the hand), as Table 1's single sub-task rows do.")
     table.notes.append("Paper (real robot): progress 'immediately decreases as the task is partially reset and "
                        "gradually increases as the robot proceeds'; no success rate is reported.")
-    out = Path(args.out)
-    runs = []
-    for trace in rec_dist.get("progress", []):
-        r = RunResult(spec="cup_rearrangement")
-        r.steps = [StepLog(t, s, p, 0.0, [0, 0, 0], [0, 0, 0], "ok") for t, s, p in trace if s == "T1"]
-        runs.append(r)
-    if runs:
-        png = plot_progress(runs, out / "disturbance.png", title="T1 progress with a disturbance",
-                            markers=[at],
-                            successes=[o["outcomes"].get("T1") == "success" for o in rec_dist["outcomes"]])
+    if curves:
+        png = plot_disturbance(curves, at, Path(args.out) / f"{table.name}.png", sub, what)
         table.plots.append(png.name)
-    print(table.write(out, time.time() - t0).read_text())
+    print(table.write(Path(args.out), time.time() - t0).read_text())
     return 0

@@ -40,7 +40,8 @@ class Cell:
     noise_copies: int = NOISE_COPIES
     seed0: int = EVAL_SEED0
     tags: tuple = field(default=(), compare=True)  # free-form labels, e.g. ("keep_steps",)
-    # move the cup once during T1: (at_s, dx_m, dy_m, turn_rad, shift_frame); () for none
+    # move a sub-task's target object once (afford.bench.disturbance):
+    # (at_s, dx_m, dy_m, turn_rad, shift_frame, subtask); () for none
     disturbance: tuple = ()
     on_jump: str = "refuse"  # the safety filter's answer to far targets (compose.SafetyLimits)
     threshold: float | None = None  # progress switch threshold of every sub-task; None: the sim's own
@@ -57,9 +58,10 @@ class Cell:
         if self.noise_copies != NOISE_COPIES:
             parts.append(f"n{self.noise_copies}")
         if self.disturbance:
-            at, dx, dy, turn, frame = self.disturbance
+            at, dx, dy, turn, frame, sub = self.disturbance
             frame = "" if frame == "world" else frame
-            parts.append(f"dist{at:g}s{dx * 100:g}x{dy * 100:g}cm{math.degrees(turn):.0f}deg{frame}")
+            sub = "" if sub == "T1" else sub  # T1 was the only one at first: its keys stay
+            parts.append(f"dist{sub}{at:g}s{dx * 100:g}x{dy * 100:g}cm{math.degrees(turn):.0f}deg{frame}")
         if self.on_jump != "refuse":
             parts.append(self.on_jump)
         if self.threshold is not None:
@@ -138,11 +140,11 @@ def tick_hook_factory(cell: Cell):
     """Builds each episode's per-tick world manipulation (disturbance, moving base), or None."""
     from functools import partial
 
-    if cell.disturbance:  # move the cup back part-way through T1
+    if cell.disturbance:  # move the target object back part-way through a sub-task
         from afford.bench.disturbance import make_disturbance
 
-        at, dx, dy, turn, frame = cell.disturbance
-        return partial(make_disturbance, at_s=at, shift=(dx, dy), turn=turn, frame=frame)
+        at, dx, dy, turn, frame, sub = cell.disturbance
+        return partial(make_disturbance, at_s=at, shift=(dx, dy), turn=turn, frame=frame, subtask=sub)
     if "base_motion" in cell.tags:  # drive the mobile base during execution
         from afford.bench.moving_base import make_base_motion
 
