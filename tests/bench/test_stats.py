@@ -47,3 +47,13 @@ def test_result_table_records_provenance(tmp_path):
     assert "afford bench x" in md and "git commit:" in md and "cores" in md and "1.5 min" in md
     assert "| T1 | 80% |" in md
     assert (tmp_path / "demo.csv").read_text().splitlines() == ["task,success", "T1,80%"]
+
+
+def test_result_table_states_the_cells_own_time(tmp_path):
+    """A rerun from the cache takes seconds; the file still says what the cells cost."""
+    from afford.bench.results import ResultTable
+
+    table = ResultTable("demo", "A table", ["task"], command="afford bench x")
+    md = table.write(tmp_path, wall_time_s=3, records=[{"wall_s": 120.0}, {"wall_s": 240.0}]).read_text()
+    assert "wall time: 0.1 min this run; evaluating its 2 cells took 6.0 min of worker time" in md
+    assert "worker time" not in table.write(tmp_path, wall_time_s=3).read_text()

@@ -289,5 +289,5 @@ def run(args) -> int:
     if curves:
         png = plot_disturbance(curves, at, Path(args.out) / f"{table.name}.png", sub, what)
         table.plots.append(png.name)
-    print(table.write(Path(args.out), time.time() - t0).read_text())
+    print(table.write(Path(args.out), time.time() - t0, [rec_plain, rec_dist]).read_text())
     return 0

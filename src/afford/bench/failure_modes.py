@@ -78,5 +78,5 @@ def run(args) -> int:
         f"Pooled over layouts {', '.join(layouts)} ({args.episodes} episodes each). Shares are of the failed "
         "episodes. Ground-truth affordance poses, so no tracking errors can occur here."
     )
-    print(table.write(Path(args.out), time.time() - t0).read_text())
+    print(table.write(Path(args.out), time.time() - t0, records).read_text())
     return 0

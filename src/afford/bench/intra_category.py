@@ -65,5 +65,5 @@ def run(args) -> int:
         paper = "8/10" if task == "cup_rearrangement" else "3/3"
         table.notes.append(f"{TASK_GROUPS[task][0]}: {sum(flags)}/{len(flags)} unseen objects solved in at least "
                            f"half their episodes (paper, one trial each: {paper}).")
-    print(table.write(Path(args.out), time.time() - t0).read_text())
+    print(table.write(Path(args.out), time.time() - t0, records).read_text())
     return 0

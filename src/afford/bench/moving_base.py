@@ -56,5 +56,5 @@ def run(args) -> int:
     table.rows.append([f"moving (<= {SPEED:.2f} m/s, {TURN:.2f} rad/s)", rate(rec_moving), rec_moving["episodes"]])
     table.notes.append("Same policies (trained with a fixed base) and the same seeds in both rows. "
                        "Paper: task performance is maintained regardless of the moving base (qualitative).")
-    print(table.write(Path(args.out), time.time() - t0).read_text())
+    print(table.write(Path(args.out), time.time() - t0, [rec_still, rec_moving]).read_text())
     return 0

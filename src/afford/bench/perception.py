@@ -44,5 +44,5 @@ def run(args) -> int:
                           + [", ".join(f"{k}: {v}" for k, v in fails.items()) or "-", paper])
     table.notes.append("Same policies (trained on ground-truth demonstrations) and seeds in both rows. "
                        "The paper's 82% is its Table 'Ablation Study' oriented-frame row, 80% its ArUco row.")
-    print(table.write(Path(args.out), time.time() - t0).read_text())
+    print(table.write(Path(args.out), time.time() - t0, records.values()).read_text())
     return 0

@@ -60,7 +60,10 @@ class ResultTable:
     plots: list[str] = field(default_factory=list)  # file names next to the .md
     command: str = field(default_factory=command_line)
 
-    def write(self, out_dir, wall_time_s: float) -> Path:
+    def write(self, out_dir, wall_time_s: float, records=()) -> Path:
+        """Writes ``<name>.csv`` and ``<name>.md``; ``records`` are the cells the rows came from
+        (``afford.bench.experiments.run_cells``), whose own evaluation time is stated too: a
+        rerun that finds every cell cached takes seconds, which alone would say nothing."""
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         with (out_dir / f"{self.name}.csv").open("w", newline="") as f:
@@ -74,7 +77,7 @@ class ResultTable:
             f"- machine: {machine_description()}",
             f"- git commit: {git_commit()}",
             f"- finished: {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
-            f"- wall time: {wall_time_s / 60:.1f} min",
+            f"- wall time: {wall_time_s / 60:.1f} min{_cell_time(records)}",
             "",
             "| " + " | ".join(self.columns) + " |",
             "|" + "---|" * len(self.columns),
@@ -87,3 +90,11 @@ class ResultTable:
         path = out_dir / f"{self.name}.md"
         path.write_text("\n".join(lines) + "\n")
         return path
+
+
+def _cell_time(records) -> str:
+    seconds = [r["wall_s"] for r in records if "wall_s" in r]
+    if not seconds:
+        return ""
+    return (f" this run; evaluating its {len(seconds)} cells took {sum(seconds) / 60:.1f} min of worker time "
+            "when they ran (cached cells, policies and recordings are reused)")

@@ -79,7 +79,7 @@ def run(args) -> int:
         _plot(counts, {REPR_LABELS[r]: [rate_interval(records[(r, n, lay)]) for n in counts] for r in reprs},
               png, f"{args.task}, {lay}")
         table.plots.append(png.name)
-    print(table.write(out, time.time() - t0).read_text())
+    print(table.write(out, time.time() - t0, records.values()).read_text())
     return 0
 
 

@@ -89,7 +89,7 @@ def representation_table(args, name: str, title: str, tasks, reprs, layouts, pap
         bar_plot(list(tasks), {REPR_LABELS[r]: [records[(t, r, lay)] for t in tasks] for r in reprs},
                  png, f"{title.split(':')[0]}, {lay.upper()} layouts")
         table.plots.append(png.name)
-    return table.write(out, time.time() - t0)
+    return table.write(out, time.time() - t0, records.values())
 
 
 def layouts_index(layout: str) -> int:
