@@ -10,7 +10,7 @@ from afford.sim import SUBTASKS, TASK_ORDER, TeaWorld, make_demonstrator
 from afford.sim.rollout import run_demo_episode
 
 
-@pytest.mark.parametrize("layout, seed", [("ind", 0), ("ind", 1), ("ood", 0), ("ood", 1)])
+@pytest.mark.parametrize("layout, seed", [("ind", 0), ("ind", 1), ("ood", 0), ("ood", 1), ("sector", 2)])
 def test_full_tea_service_demo_succeeds(layout, seed):
     """All seven sub-tasks in sequence, each from where the previous one ended."""
     env = TeaWorld(layout=layout)

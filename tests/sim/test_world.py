@@ -94,6 +94,31 @@ def test_layouts_are_seeded_and_differ():
     assert np.abs(np.array(p_ind) - np.array(p_ood)).max() > 0.02
 
 
+def test_sector_layout_is_the_ind_scene_turned_about_the_base():
+    """Same seed: every object turned by one angle of 25-35 degrees (either way) about the
+    robot base, so distances and relative yaws between objects are kept; the robot is not moved."""
+    from afford.sim.layouts import sample_layout
+
+    turns = []
+    for seed in range(6):
+        ind = sample_layout("ind", np.random.default_rng(seed))
+        sector = sample_layout("sector", np.random.default_rng(seed))
+        turn = {n: np.angle(complex(*sector.poses[n][:2]) / complex(*ind.poses[n][:2])) for n in ind.poses}
+        assert np.ptp(list(turn.values())) < 1e-9, turn  # one rigid turn
+        for n, (x, y, yaw) in ind.poses.items():
+            assert np.hypot(x, y) == pytest.approx(np.hypot(*sector.poses[n][:2]))
+            assert sector.poses[n][2] - yaw == pytest.approx(turn["cup"])
+        np.testing.assert_array_equal(sector.q0, ind.q0)
+        turns.append(np.degrees(turn["cup"]))
+    assert all(25 <= abs(t) <= 35 for t in turns), turns
+    assert min(turns) < 0 < max(turns)
+    # the world places the objects where the layout says
+    env = TeaWorld(layout="sector")
+    env.reset(seed=0)
+    cup = sample_layout("sector", np.random.default_rng(0)).poses["cup"]
+    assert np.hypot(*(env.body_pose("cup")[:2, 3] - cup[:2])) < 0.01
+
+
 def test_mobile_base_moves_the_arm_and_keeps_tracking():
     w = TeaWorld(mobile_base=True)
     obs = w.reset(seed=0)

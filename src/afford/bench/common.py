@@ -21,6 +21,8 @@ TASK_GROUPS = {
     "add_sugar": ("(T6+T7) add sugar", ("T6", "T7")),
     "serve_tea": ("(T1..T7) serve tea", ("T1", "T2", "T3", "T4", "T5", "T6", "T7")),
 }
+# afford.sim.LAYOUTS, spelled out so that building the CLI does not import MuJoCo (a test keeps them equal)
+LAYOUTS = ("ind", "ood", "sector")
 REPR_LABELS = {
     "oriented": "Oriented affordance (ours)",
     "oriented_gravity": "Oriented, gravity-aligned",

@@ -38,6 +38,7 @@ def classify(reason: str) -> str:
 
 def run(args) -> int:
     from afford.bench.common import (
+        LAYOUTS,
         REPR_LABELS,
         TASK_GROUPS,
         cell_options,
@@ -51,7 +52,7 @@ def run(args) -> int:
 
     t0 = time.time()
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
-    layouts = split_list(args.layouts, ("ind", "ood"), "layout")
+    layouts = split_list(args.layouts, LAYOUTS, "layout")
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
     cells = [Cell(tasks, r, args.demos, lay, args.episodes, **opts) for r in reprs for lay in layouts]

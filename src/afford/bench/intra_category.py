@@ -12,12 +12,12 @@ HELP = "train on cup 0 / teapot 0, evaluate on every unseen cup and teapot varia
 
 
 def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+    from afford.bench.common import LAYOUTS, add_common_arguments
 
     p.add_argument("--cups", default="1-10", help="unseen cup variants, a range or list (default 1-10)")
     p.add_argument("--teapots", default="1-3", help="unseen teapot variants (default 1-3)")
     p.add_argument("--repr", default="oriented", help="representation (default oriented)")
-    p.add_argument("--layout", default="ind", choices=["ind", "ood"], help="layout (default ind)")
+    p.add_argument("--layout", default="ind", choices=LAYOUTS, help="layout (default ind)")
     p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
     add_common_arguments(p, episodes=5)
 

@@ -30,11 +30,11 @@ def make_base_motion(speed: float = SPEED, turn: float = TURN, period_s: float =
 
 
 def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+    from afford.bench.common import LAYOUTS, add_common_arguments
 
     p.add_argument("--repr", default="oriented", help="representation (default oriented)")
     p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    p.add_argument("--layout", default="ind", choices=["ind", "ood"], help="layout (default ind)")
+    p.add_argument("--layout", default="ind", choices=LAYOUTS, help="layout (default ind)")
     add_common_arguments(p)
 
 

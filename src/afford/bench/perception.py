@@ -20,12 +20,19 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from afford.bench.common import TASK_GROUPS, cell_options, failure_counts, rate, split_list
+    from afford.bench.common import (
+        LAYOUTS,
+        TASK_GROUPS,
+        cell_options,
+        failure_counts,
+        rate,
+        split_list,
+    )
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
 
     t0 = time.time()
-    layouts = split_list(args.layouts, ("ind", "ood"), "layout")
+    layouts = split_list(args.layouts, LAYOUTS, "layout")
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
     cells = {(src, lay): Cell(tasks, args.repr, args.demos, lay, args.episodes,

@@ -40,6 +40,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from afford.bench.common import (
+        LAYOUTS,
         REPR_LABELS,
         TASK_GROUPS,
         cell_options,
@@ -55,7 +56,7 @@ def run(args) -> int:
     t0 = time.time()
     counts = demo_counts(args.demos)
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
-    layouts = split_list(args.layouts, ("ind", "ood"), "layout")
+    layouts = split_list(args.layouts, LAYOUTS, "layout")
     tasks = TASK_GROUPS[split_list(args.task, TASK_GROUPS, "task")[0]][1]
     opts = cell_options(args)
     preset_epochs = get_preset(args.preset).epochs

@@ -29,6 +29,9 @@ PAPER = {
                "cup_rearrangement": (36.4, 0.0), "utilise_teapot": (45.5, 0.0),
                "add_sugar": (63.6, 0.0), "serve_tea": (0.0, 0.0)},
 }
+# The paper's held-out set moves the objects to other parts of the workspace: our "sector" layout;
+# "ood" is compared with it too.
+PAPER_LAYOUT = {"ind": "IND", "ood": "OOD", "sector": "OOD"}
 DEFAULT_TASKS = "T1,T2,T3,T4,T5,T6,T7,cup_rearrangement,utilise_teapot,add_sugar,serve_tea"
 DEFAULT_REPRS = "oriented,end_effector,global,affordance"
 
@@ -44,7 +47,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from afford.bench.common import TASK_GROUPS, split_list
+    from afford.bench.common import LAYOUTS, TASK_GROUPS, split_list
     from afford.frames import ALL_REPRESENTATIONS
 
     note = ("Paper numbers are the real-robot results of Rana et al. (CoRL 2025), Table 1, for the oriented "
@@ -54,7 +57,7 @@ def run(args) -> int:
         args, NAME, "Table 1 in simulation: success rates (95% Wilson intervals)",
         tasks=split_list(args.tasks, TASK_GROUPS, "task"),
         reprs=split_list(args.reprs, ALL_REPRESENTATIONS, "representation"),
-        layouts=split_list(args.layouts, ("ind", "ood"), "layout"),
+        layouts=split_list(args.layouts, LAYOUTS, "layout"),
         paper=PAPER["oriented"], note=note)
     print(path.read_text())
     return 0
@@ -73,13 +76,14 @@ def representation_table(args, name: str, title: str, tasks, reprs, layouts, pap
              for t in tasks for r in reprs for lay in layouts}
     records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
     columns = ["Task", "Demos"] + [f"{REPR_LABELS[r]} {lay.upper()}" for r in reprs for lay in layouts]
+    paper_columns = list(dict.fromkeys(PAPER_LAYOUT[lay] for lay in layouts))  # ood and sector share OOD
     if paper:
-        columns += [f"Paper ours {lay.upper()}" for lay in layouts]
+        columns += [f"Paper ours {lay}" for lay in paper_columns]
     table = ResultTable(name, title, columns)
     for t in tasks:
         row = [TASK_GROUPS[t][0], args.demos] + [rate(records[(t, r, lay)]) for r in reprs for lay in layouts]
         if paper:
-            row += [f"{paper[t][layouts_index(lay)]:.1f}%" if t in paper else "-" for lay in layouts]
+            row += [f"{paper[t][('IND', 'OOD').index(lay)]:.1f}%" if t in paper else "-" for lay in paper_columns]
         table.rows.append(row)
     table.notes.append(f"{note} Success is judged by the simulator's predicates; {args.episodes} episodes "
                        "per cell, evaluation seeds shared by every representation.")
@@ -90,7 +94,3 @@ def representation_table(args, name: str, title: str, tasks, reprs, layouts, pap
                  png, f"{title.split(':')[0]}, {lay.upper()} layouts")
         table.plots.append(png.name)
     return table.write(out, time.time() - t0, records.values())
-
-
-def layouts_index(layout: str) -> int:
-    return 0 if layout == "ind" else 1

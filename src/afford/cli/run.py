@@ -22,7 +22,9 @@ def register(subparsers) -> None:
                    help="a spec file, or a built-in spec name (cup_rearrangement, utilise_teapot, "
                         "add_sugar, serve_tea)")
     p.add_argument("--runs", default="runs", help="folder replacing {runs} in the spec's policy paths")
-    p.add_argument("--layout", default="ind", choices=["ind", "ood"], help="object/robot layout")
+    p.add_argument("--layout", default="ind", choices=["ind", "ood", "sector"],  # = afford.sim.LAYOUTS
+                   help="ind: the demonstrations' region; ood: held-out positions, yaws and start poses; "
+                        "sector: the ind scene turned 25-35 degrees about the robot base (default ind)")
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes (default 20)")
     p.add_argument("--seed", type=int, default=100_000, help="seed of the first episode")
     p.add_argument("--cup", type=int, default=0, help="cup variant (intra-category experiments)")

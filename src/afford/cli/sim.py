@@ -21,7 +21,8 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="sim_command", metavar="SIM_COMMAND")
     d = sub.add_parser("demo", help="run the scripted demonstrator and report outcomes")
     d.add_argument("--task", default="T1", help="T1..T7, 'T1+T2' style composites, or 'all'")
-    d.add_argument("--layout", default="ind", help="ind | ood (default ind)")
+    d.add_argument("--layout", default="ind", choices=["ind", "ood", "sector"],  # = afford.sim.LAYOUTS
+                   help="ind | ood | sector (default ind)")
     d.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
     d.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
     d.add_argument("--cup", type=int, default=0, help="cup variant index (default 0)")

@@ -1,5 +1,13 @@
-"""Seeded object layouts: the demonstration region ("ind") and held-out regions,
-yaws and robot start poses ("ood").
+"""Seeded object layouts: the demonstration region ("ind"), held-out regions,
+yaws and robot start poses ("ood"), and the demonstration scene moved to another
+part of the robot's workspace ("sector").
+
+"ood" keeps every object within about 10 cm of its demonstration region and
+mostly changes object yaws. "sector" is the paper's kind of held-out set
+("we ... place the objects in different parts of the robot workspace"): the
+episode's "ind" scene, drawn from the same seed, turned as a whole about the
+robot base by 25-35 degrees either way, so every object keeps its pose relative to
+the others and only where the scene lies relative to the robot changes.
 
 World frame: table top at z = 0, robot base at the origin facing +x. Every entry is
 (x range, y range, yaw range) in metres / radians; yaws are the object body's yaw
@@ -18,7 +26,7 @@ import numpy as np
 from afford.sim import objects as ob
 from afford.sim import panda
 
-LAYOUTS = ("ind", "ood")
+LAYOUTS = ("ind", "ood", "sector")
 D = np.radians
 
 
@@ -51,6 +59,7 @@ SPOON_HEADING = {"ind": (D(80), D(100)), "ood": ((D(65), D(78)), (D(102), D(115)
 # joint-space perturbation of the robot's start pose (uniform, radians)
 START_Q_SPREAD = {"ind": 0.04, "ood": 0.22}
 START_BASE_SPREAD = {"ind": 0.0, "ood": 0.03}  # metres, only with a mobile base
+SECTOR_TURN = (D(25), D(35))  # "sector": the ind scene turned about the base, either way
 
 
 # footprint circles: (object, offset along its yaw, radius); pairs that may overlap
@@ -95,6 +104,10 @@ def _yaw(rng, spec):
 def sample_layout(layout: str, rng: np.random.Generator, mobile_base: bool = False) -> Layout:
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+    if layout == "sector":
+        L = sample_layout("ind", rng, mobile_base)  # same seed: the episode's ind twin ...
+        turn = _uniform(rng, SECTOR_TURN) * (1 if rng.random() < 0.5 else -1)
+        return turned_layout(L, turn)  # ... turned about the robot base
     reg = REGIONS[layout]
     for _ in range(1000):
         poses = {}
@@ -113,3 +126,13 @@ def sample_layout(layout: str, rng: np.random.Generator, mobile_base: bool = Fal
     b = START_BASE_SPREAD[layout] if mobile_base else 0.0
     base = (float(rng.uniform(-b, b)), float(rng.uniform(-b, b)), 0.0)
     return Layout(poses, q0, base)
+
+
+def turned_layout(L: Layout, turn: float) -> Layout:
+    """``L`` with every object turned by ``turn`` (radians) about the robot base's vertical
+    axis (the world origin); the robot's start pose is kept. A rigid turn keeps the
+    layout collision-free."""
+    c, s = np.cos(turn), np.sin(turn)
+    # (the spoon's rest pose in the bowl turns with the bowl and its heading, so it turns too)
+    poses = {n: (float(c * x - s * y), float(s * x + c * y), yaw + turn) for n, (x, y, yaw) in L.poses.items()}
+    return Layout(poses, L.q0, L.base)
