@@ -17,6 +17,7 @@ BENCH_MODULES = [
     "afford.bench.failure_modes",
     "afford.bench.frame_variant",
     "afford.bench.intra_category",
+    "afford.bench.start_states",
     "afford.bench.disturbance",
     "afford.bench.moving_base",
     "afford.bench.perception",

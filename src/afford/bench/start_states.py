@@ -1,0 +1,113 @@
+"""``afford bench start-states``: how new is each evaluation start, seen in each frame?
+
+A policy generalises to a held-out layout when the state it starts from there looks
+like a demonstrated one. This bench answers that without training anything: for
+each representation it expresses the start of every evaluation episode in that
+frame and measures how far it lies from the nearest demonstration start (the
+``--demos`` in-distribution seeds that ``afford bench`` records), component by
+component of the state: the tool's and the target affordance's rotations (degrees)
+and positions (cm). A representation that makes a
+held-out layout look like the demonstrations shows small numbers there.
+
+The frames are the representations' own code (``Representation.anchor`` and
+``reference``), so what is measured is what the policies are given.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "start-states"
+HELP = "how far each evaluation start lies from the nearest demonstration start, in each frame"
+DEFAULT_REPRS = "oriented,oriented_gravity,affordance,end_effector,global"
+
+
+def add_arguments(p) -> None:
+    from afford.bench.common import LAYOUTS
+
+    p.add_argument("--task", default="T1", help="sub-task whose start states are compared (default T1)")
+    p.add_argument("--reprs", default=DEFAULT_REPRS, help=f"representations (default {DEFAULT_REPRS})")
+    p.add_argument("--layouts", default=",".join(LAYOUTS), help=f"evaluation layouts (default {','.join(LAYOUTS)})")
+    p.add_argument("--demos", type=int, default=10, help="demonstration starts to compare with (default 10)")
+    p.add_argument("--episodes", type=int, default=20, help="evaluation starts per layout (default 20)")
+    p.add_argument("--out", default="results", help="folder for start_states.md/.csv (default results)")
+
+
+def start_poses(task: str, layout: str, seeds) -> list[dict]:
+    """World poses at the start of ``task`` for each seed: tool ``X_WT``, target ``X_WA``, ``X_WE``."""
+    from afford.sim import SUBTASKS, TeaWorld
+
+    spec = SUBTASKS[task]
+    env = TeaWorld(layout=layout, markers=False)
+    out = []
+    for seed in seeds:
+        obs = env.reset(seed=int(seed), tasks=(task,))
+        out.append({"X_WT": obs.tools[spec.tool], "X_WA": obs.affordances[spec.affordance], "X_WE": obs.X_WE})
+    return out
+
+
+def in_frame(representation: str, poses: dict) -> tuple[np.ndarray, ...]:
+    """(R_RT, R_RA, p_RT, p_RA): the tool's and target's rotations and positions in the
+    representation's reference frame at the sub-task's start (where it is anchored)."""
+    from afford.frames import invert_pose, make_representation
+
+    rep = make_representation(representation)
+    X_WT, X_WA, X_WE = poses["X_WT"], poses["X_WA"], poses["X_WE"]
+    X_RW = invert_pose(rep.reference(rep.anchor(X_WA, X_WT[:3, 3]), X_WA, X_WE))
+    X_RT, X_RA = X_RW @ X_WT, X_RW @ X_WA
+    return X_RT[:3, :3], X_RA[:3, :3], X_RT[:3, 3], X_RA[:3, 3]
+
+
+def nearest_distances(starts: list, demos: list) -> np.ndarray:
+    """(n, 4): per start, the distance to the nearest demonstration start in tool and target
+    rotation (deg) and tool and target position (cm), each minimised on its own."""
+    from afford.frames import rotation_angle
+
+    out = np.empty((len(starts), 4))
+    for i, (R_T, R_A, p_T, p_A) in enumerate(starts):
+        out[i] = [min(np.degrees(rotation_angle(R_T, d[0])) for d in demos),
+                  min(np.degrees(rotation_angle(R_A, d[1])) for d in demos),
+                  min(100 * np.linalg.norm(p_T - d[2]) for d in demos),
+                  min(100 * np.linalg.norm(p_A - d[3]) for d in demos)]
+    return out
+
+
+def run(args) -> int:
+    from afford.bench.common import LAYOUTS, REPR_LABELS, split_list
+    from afford.bench.pipeline import DEMO_SEED0, EVAL_SEED0
+    from afford.bench.results import ResultTable
+    from afford.frames import ALL_REPRESENTATIONS
+    from afford.sim import SUBTASKS
+
+    if args.task not in SUBTASKS:
+        raise ValueError(f"unknown sub-task {args.task!r}; choose from {sorted(SUBTASKS)}")
+    for name in ("demos", "episodes"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    t0 = time.time()
+    reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
+    layouts = split_list(args.layouts, LAYOUTS, "layout")
+    demo_poses = start_poses(args.task, "ind", range(DEMO_SEED0, DEMO_SEED0 + args.demos))
+    eval_poses = {lay: start_poses(args.task, lay, range(EVAL_SEED0, EVAL_SEED0 + args.episodes))
+                  for lay in layouts}
+    spec = SUBTASKS[args.task]
+    table = ResultTable(NAME.replace("-", "_"),
+                        f"Start states of {args.task} against the nearest demonstration start "
+                        "(median [max] over evaluation episodes)",
+                        ["Frame", "Layout", f"{spec.tool} rotation (deg)", f"{spec.affordance} rotation (deg)",
+                         f"{spec.tool} position (cm)", f"{spec.affordance} position (cm)"])
+    for r in reprs:
+        demos = [in_frame(r, p) for p in demo_poses]
+        for lay in layouts:
+            d = nearest_distances([in_frame(r, p) for p in eval_poses[lay]], demos)
+            table.rows.append([REPR_LABELS[r], lay, *[f"{np.median(c):.1f} [{c.max():.1f}]" for c in d.T]])
+    table.notes.append(
+        f"Demonstration starts: ind seeds {DEMO_SEED0}-{DEMO_SEED0 + args.demos - 1}, as `afford bench` records "
+        f"them; evaluation starts: seeds {EVAL_SEED0}-{EVAL_SEED0 + args.episodes - 1} of each layout, as it "
+        "evaluates them. Each component's distance is to its own nearest demonstration start. The oriented "
+        "frames leave the target's position out of the state (it is their origin), the baselines include it.")
+    print(table.write(Path(args.out), time.time() - t0).read_text())
+    return 0
