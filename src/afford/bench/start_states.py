@@ -6,8 +6,8 @@ each representation it expresses the start of every evaluation episode in that
 frame and measures how far it lies from the nearest demonstration start (the
 ``--demos`` in-distribution seeds that ``afford bench`` records), component by
 component of the state: the tool's and the target affordance's rotations (degrees)
-and positions (cm). A representation that makes a
-held-out layout look like the demonstrations shows small numbers there.
+and positions (cm). A representation that makes a held-out layout look like the
+demonstrations shows small numbers there.
 
 The frames are the representations' own code (``Representation.anchor`` and
 ``reference``), so what is measured is what the policies are given.
