@@ -62,13 +62,11 @@ def test_bench_on_jump_choices_are_the_specs():
 def test_layout_choices_are_the_simulators():
     """The parsers spell the layout names out (importing afford.sim would load MuJoCo)."""
     from afford.bench.common import LAYOUTS
+    from afford.bench.table1 import PAPER_LAYOUT
     from afford.cli.main import build_parser
     from afford.sim import LAYOUTS as SIM_LAYOUTS
 
-    assert LAYOUTS == SIM_LAYOUTS
-    from afford.bench.table1 import PAPER_LAYOUT
-
-    assert tuple(PAPER_LAYOUT) == SIM_LAYOUTS
+    assert LAYOUTS == tuple(PAPER_LAYOUT) == SIM_LAYOUTS
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command").choices
     run_layout = next(a for a in sub["run"]._actions if a.dest == "layout")

@@ -11,13 +11,13 @@ def test_a_start_is_at_distance_zero_from_itself_and_frames_fix_what_they_anchor
     for r in ("oriented", "affordance", "end_effector", "global"):
         starts = [in_frame(r, p) for p in poses]
         np.testing.assert_allclose(nearest_distances(starts, starts), 0.0, atol=1e-4)
-    ee = np.array([c for p in poses for c in [in_frame("end_effector", p)[2]]])
+    ee = np.array([in_frame("end_effector", p)[2] for p in poses])
     np.testing.assert_allclose(ee, 0.0, atol=1e-9)  # the end-effector frame is the tool's own
     handle = np.array([in_frame("oriented", p)[3] for p in poses])
     np.testing.assert_allclose(handle, 0.0, atol=1e-9)  # the oriented frame's origin is the handle
 
 
-def test_sector_moves_the_cup_in_the_world_but_not_in_the_affordance_frames(tmp_path, capsys):
+def test_sector_moves_the_cup_in_the_world_but_not_in_the_affordance_frames(tmp_path):
     """The turned scene puts the cup 10+ cm from every demonstrated place in the world frame,
     while its pose in the object-anchored frames does not change at all."""
     assert main(["bench", "start-states", "--reprs", "global,affordance", "--layouts", "sector",
