@@ -4,16 +4,17 @@ import numpy as np
 
 from afford.bench.start_states import in_frame, nearest_distances, start_poses
 from afford.cli.main import main
+from afford.frames import make_representation
 
 
 def test_a_start_is_at_distance_zero_from_itself_and_frames_fix_what_they_anchor():
     poses = start_poses("T1", "sector", [100_000, 100_001])
     for r in ("oriented", "affordance", "end_effector", "global"):
-        starts = [in_frame(r, p) for p in poses]
+        starts = [in_frame(make_representation(r), p) for p in poses]
         np.testing.assert_allclose(nearest_distances(starts, starts), 0.0, atol=1e-4)
-    ee = np.array([in_frame("end_effector", p)[2] for p in poses])
+    ee = np.array([in_frame(make_representation("end_effector"), p)[2] for p in poses])
     np.testing.assert_allclose(ee, 0.0, atol=1e-9)  # the end-effector frame is the tool's own
-    handle = np.array([in_frame("oriented", p)[3] for p in poses])
+    handle = np.array([in_frame(make_representation("oriented"), p)[3] for p in poses])
     np.testing.assert_allclose(handle, 0.0, atol=1e-9)  # the oriented frame's origin is the handle
 
 

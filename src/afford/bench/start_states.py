@@ -49,12 +49,12 @@ def start_poses(task: str, layout: str, seeds) -> list[dict]:
     return out
 
 
-def in_frame(representation: str, poses: dict) -> tuple[np.ndarray, ...]:
+def in_frame(rep, poses: dict) -> tuple[np.ndarray, ...]:
     """(R_RT, R_RA, p_RT, p_RA): the tool's and target's rotations and positions in the
-    representation's reference frame at the sub-task's start (where it is anchored)."""
-    from afford.frames import invert_pose, make_representation
+    reference frame of ``rep`` (an ``afford.frames.Representation``) at the sub-task's
+    start (where it is anchored)."""
+    from afford.frames import invert_pose
 
-    rep = make_representation(representation)
     X_WT, X_WA, X_WE = poses["X_WT"], poses["X_WA"], poses["X_WE"]
     X_RW = invert_pose(rep.reference(rep.anchor(X_WA, X_WT[:3, 3]), X_WA, X_WE))
     X_RT, X_RA = X_RW @ X_WT, X_RW @ X_WA
@@ -79,7 +79,7 @@ def run(args) -> int:
     from afford.bench.common import LAYOUTS, REPR_LABELS, split_list
     from afford.bench.pipeline import DEMO_SEED0, EVAL_SEED0
     from afford.bench.results import ResultTable
-    from afford.frames import ALL_REPRESENTATIONS
+    from afford.frames import ALL_REPRESENTATIONS, make_representation
     from afford.sim import SUBTASKS
 
     if args.task not in SUBTASKS:
@@ -100,9 +100,10 @@ def run(args) -> int:
                         ["Frame", "Layout", f"{spec.tool} rotation (deg)", f"{spec.affordance} rotation (deg)",
                          f"{spec.tool} position (cm)", f"{spec.affordance} position (cm)"])
     for r in reprs:
-        demos = [in_frame(r, p) for p in demo_poses]
+        rep = make_representation(r)
+        demos = [in_frame(rep, p) for p in demo_poses]
         for lay in layouts:
-            d = nearest_distances([in_frame(r, p) for p in eval_poses[lay]], demos)
+            d = nearest_distances([in_frame(rep, p) for p in eval_poses[lay]], demos)
             table.rows.append([REPR_LABELS[r], lay, *[f"{np.median(c):.1f} [{c.max():.1f}]" for c in d.T]])
     table.notes.append(
         f"Demonstration starts: ind seeds {DEMO_SEED0}-{DEMO_SEED0 + args.demos - 1}, as `afford bench` records "
