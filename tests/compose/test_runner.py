@@ -84,7 +84,7 @@ def test_anchored_rotation_does_not_follow_the_object():
     x_O = (p_WT0 - p_WA0) / d0  # the anchored funnel axis
     action = np.r_[d0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0]  # "stay where the tool started, seen from O"
     # R_OE = I turns the EE onto the anchored frame's axes: allow that turn here
-    s = spec(n=1, time_limit=2.0, safety={"max_turn": 3.2})
+    s = spec(n=1, time_limit=2.0, safety={"max_turn": np.pi})
     result = TaskRunner(s, {"S1": ScriptedPolicy([0.0], action=action)}).run(robot)
     assert len(result.steps) == 20 and all(s.status == "ok" for s in result.steps)
     for k, log in enumerate(result.steps):
@@ -99,7 +99,7 @@ def test_refuses_nan_out_of_workspace_and_jumps():
         (np.r_[5.0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0], "outside the workspace"),
         (np.r_[0.4, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0], "jumps"),
     ]:
-        s = spec(n=1, safety={"max_step": 0.05, "max_refusals": 3})
+        s = spec(n=1, safety={"max_step": 0.05, "max_refusals": 3, "on_jump": "refuse"})
         robot = FakeRobot(obj_pose())
         result = TaskRunner(s, {"S1": ScriptedPolicy([0.0], action=bad)}).run(robot)
         refused = [e for e in result.events if e["event"] == "refused"]

@@ -3,6 +3,7 @@ from pathlib import Path
 import pytest
 
 from afford.compose import load_spec, spec_from_dict
+from afford.compose.spec import SpecError
 
 GOOD = """
 name = "two"
@@ -47,7 +48,7 @@ def test_load_resolves_paths_and_reads_fields(tmp_path):
         (lambda d: d.update(subtask=[]), "at least one"),
         (lambda d: d["subtask"][0].pop("affordance"), "missing affordance"),
         (lambda d: d["subtask"][0].update(threshold=1.5), "threshold must be in"),
-        (lambda d: d["subtask"][0].update(colour="red"), "unknown keys"),
+        (lambda d: d["subtask"][0].update(colour="red"), "unknown key .colour."),
         (lambda d: d["subtask"].append(dict(d["subtask"][0])), "names repeat"),
         (lambda d: d.update(safety={"workspace_min": [0, 0, 0], "workspace_max": [1, -1, 1]}), "below"),
         (lambda d: d.update(safety={"workspace_min": [0, 0]}), "three finite numbers"),
@@ -64,7 +65,7 @@ def test_bad_specs_fail_with_a_clear_error(mutate, match):
 
 
 def test_missing_and_malformed_files(tmp_path):
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(SpecError, match="task spec not found"):
         load_spec(tmp_path / "nope.toml")
     bad = tmp_path / "bad.toml"
     bad.write_text("name = ")

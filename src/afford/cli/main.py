@@ -2,6 +2,11 @@
 
 Every sub-command module exposes ``register(subparsers)``; heavy imports (torch,
 MuJoCo) happen inside the handlers so that ``afford --help`` stays instant.
+
+Exit codes: 0 success; 2 (``afford.errors.EXIT_USAGE``) a user error -- a bad
+argument, spec, checkpoint or dataset -- printed as one line on stderr; 1 a check
+that ran and found problems (``afford dataset check``) or an internal error, which
+keeps its traceback; 130 interrupted.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ import importlib
 import sys
 
 from afford import __version__
+from afford.errors import EXIT_USAGE, InputError
 
 # One line per sub-command module, in the order they appear in --help.
 COMMAND_MODULES = [
@@ -25,8 +31,16 @@ COMMAND_MODULES = [
 ]
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one line (``afford run: error: ...``), exit 2."""
+
+    def error(self, message):
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="afford",
         description=(
             "Teach a robot arm long-horizon tasks from ~10 demonstrations per sub-task "
@@ -49,9 +63,19 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
+    except InputError as exc:  # bad input, not a bug: one line, no traceback
+        print(f"{_command_name(args)}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print("afford: interrupted", file=sys.stderr)
         return 130
+
+
+def _command_name(args) -> str:
+    words = ["afford", getattr(args, "command", None)]
+    for key in ("bench_command", "dataset_command", "sim_command", "perception_command"):
+        words.append(getattr(args, key, None))
+    return " ".join(w for w in words if w)
 
 
 if __name__ == "__main__":

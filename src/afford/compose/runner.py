@@ -20,7 +20,14 @@ from scipy.spatial.transform import Rotation
 
 from afford.compose.robot import Robot, RobotState, SubPolicy
 from afford.compose.spec import SafetyLimits, TaskSpec
-from afford.frames import OBS_HISTORY, invert_pose, make_representation, rotation_angle
+from afford.frames import (
+    ACTION_DIM,
+    OBS_HISTORY,
+    check_pose,
+    invert_pose,
+    make_representation,
+    rotation_angle,
+)
 
 
 @dataclass
@@ -83,7 +90,7 @@ class RunResult:
 
 class SafetyFilter:
     """Refuses targets that are NaN, outside the workspace or too far from the EE
-    (with ``on_jump = "clamp"``, :meth:`limit` first pulls far targets in)."""
+    (with ``on_jump = "clamp"``, the default, :meth:`limit` first pulls far targets in)."""
 
     def __init__(self, limits: SafetyLimits):
         self.limits = limits
@@ -98,14 +105,14 @@ class SafetyFilter:
         """The target moved at most ``max_step`` and turned at most ``max_turn`` away
         from the EE, along the straight line and the geodesic toward it, and a note
         saying what was clamped (``None`` if nothing)."""
-        if not np.all(np.isfinite(X_WE_target)):
+        if not np.all(np.isfinite(X_WE_target)) or _pose_problem(X_WE_target, "target"):
             return X_WE_target, None  # refused by check()
         X = X_WE_target.copy()
         notes = []
         inside = 1.0 - 1e-6  # land just inside the limits, so check() cannot refuse on rounding
         p_now = X_WE_now[:3, 3]
         jump = float(np.linalg.norm(X[:3, 3] - p_now))
-        if jump > self.limits.max_step:
+        if jump > self.limits.max_step and np.isfinite(jump):
             X[:3, 3] = p_now + (X[:3, 3] - p_now) * (inside * self.limits.max_step / jump)
             notes.append(f"jump {jump:.3f} m")
         R_now = X_WE_now[:3, :3]
@@ -116,10 +123,14 @@ class SafetyFilter:
             notes.append(f"turn {turn:.2f} rad")
         return X, ("clamped " + ", ".join(notes)) if notes else None
 
-    def check(self, X_WE_target: np.ndarray, gripper: float, X_WE_now: np.ndarray) -> str | None:
+    def check(self, X_WE_target: np.ndarray, gripper: float, X_WE_now: np.ndarray,
+              progress: float = 0.0) -> str | None:
         """``None`` if the action may be sent, else the reason it is refused."""
-        if not (np.all(np.isfinite(X_WE_target)) and np.isfinite(gripper)):
+        if not (np.all(np.isfinite(X_WE_target)) and np.isfinite(gripper) and np.isfinite(progress)):
             return "non-finite action"
+        problem = _pose_problem(X_WE_target, "target")
+        if problem:
+            return problem
         p = X_WE_target[:3, 3]
         if np.any(p < self.limits.workspace_min) or np.any(p > self.limits.workspace_max):
             return f"target {np.round(p, 3).tolist()} outside the workspace"
@@ -132,8 +143,66 @@ class SafetyFilter:
         return None
 
 
+def _pose_problem(X, name: str) -> str | None:
+    """What is wrong with ``X`` as a rigid transform, or ``None``."""
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # huge finite values: refused, quietly
+            check_pose(X, name)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def observation_problem(state, step) -> str | None:
+    """What makes ``state`` unusable for ``step`` (NaN or malformed poses, a missing frame), or
+    ``None``. The runner holds and counts a refusal instead of encoding such a state."""
+    try:
+        if not np.isfinite(float(state.t)):
+            return f"observation time is {state.t!r}"
+        if not np.isfinite(float(state.gripper)):
+            return f"observed gripper is {state.gripper!r}"
+        for name, X in (("X_WE", state.X_WE), ("X_WB", state.X_WB)):
+            problem = _pose_problem(X, f"observed {name}")
+            if problem:
+                return problem
+        if step.tool not in state.tools:
+            return f"tool {step.tool!r} missing from the observation"
+        problem = _pose_problem(state.tools[step.tool], f"observed tool {step.tool!r}")
+        if problem:
+            return problem
+        if step.affordance in state.lost:
+            return None  # held as "tracking lost", not refused
+        if step.affordance not in state.affordances:
+            return f"affordance {step.affordance!r} missing from the observation"
+        return _pose_problem(state.affordances[step.affordance], f"observed affordance {step.affordance!r}")
+    except (TypeError, ValueError, AttributeError, KeyError) as exc:
+        return f"malformed observation: {type(exc).__name__}: {exc}"
+
+
+def _as_chunk(raw) -> tuple[np.ndarray | None, str | None]:
+    """The policy's output as a float64 (n >= 1, 11) array, or the reason it is refused."""
+    try:
+        actions = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        return None, f"malformed policy output: {exc}"
+    if actions.ndim != 2 or actions.shape[0] < 1 or actions.shape[1] != ACTION_DIM:
+        return None, f"malformed policy output: shape {actions.shape}, expected (n >= 1, {ACTION_DIM})"
+    if not np.all(np.isfinite(actions)):
+        return None, "non-finite action"
+    return actions, None
+
+
 class TaskRunner:
-    """Runs a :class:`TaskSpec` on a :class:`Robot` with one policy per sub-task."""
+    """Runs a :class:`TaskSpec` on a :class:`Robot` with one policy per sub-task.
+
+    Whatever the policy or the robot returns, the loop neither raises nor sends a
+    non-finite, out-of-workspace or too-far target: a malformed action or observation
+    is a refusal (hold, log the reason, re-plan), ``max_refusals`` consecutive refusals
+    stop the run, and every sub-task ends by its time limit, counted both in the
+    robot's clock and in control ticks at ``rate_hz`` (so a robot whose clock stalls or
+    reads NaN still stops). Gripper commands are clamped to [0, 1], binarised at 0.5
+    and latched: at most ``gripper_changes`` open/close changes per sub-task.
+    """
 
     def __init__(self, spec: TaskSpec, policies: dict[str, SubPolicy], evaluate=None):
         missing = [s.name for s in spec.subtasks if s.name not in policies]
@@ -156,7 +225,10 @@ class TaskRunner:
         result = RunResult(spec=self.spec.name)
         state = robot.observe()
         # Initial scan: every affordance the spec needs must be visible before moving.
-        self.spec.validate_frames(state.affordances, state.tools)
+        if isinstance(getattr(state, "affordances", None), dict) and isinstance(getattr(state, "tools", None), dict):
+            self.spec.validate_frames(state.affordances, state.tools)
+        self._safe_X_BE = None  # the last pose commanded or observed valid: where a hold holds
+        self._gripper = None  # the latched gripper command (0 or 1)
         for step in self.spec.subtasks:
             if hasattr(robot, "begin_subtask"):  # optional: lets the robot attribute what follows
                 robot.begin_subtask(step.name)
@@ -168,80 +240,182 @@ class TaskRunner:
                 break
         return result
 
-    def _encode(self, anchor, state: RobotState, step) -> np.ndarray:
-        return self.representation.encode_state(
-            anchor, state.tools[step.tool], state.gripper, state.affordances[step.affordance], state.X_WE
-        )
+    def _encode(self, anchor, state: RobotState, step) -> np.ndarray | None:
+        try:
+            obs = self.representation.encode_state(
+                anchor, state.tools[step.tool], state.gripper, state.affordances[step.affordance], state.X_WE
+            )
+        except ValueError:
+            return None
+        return obs if np.all(np.isfinite(obs)) else None
+
+    def _hold(self, robot, state, valid: bool) -> None:
+        """Command the current pose (or, if the observation is unusable, the last safe one)."""
+        if valid:
+            self._safe_X_BE = invert_pose(state.X_WB) @ state.X_WE
+            if self._gripper is None:
+                self._gripper = float(state.gripper > 0.5)
+        if self._safe_X_BE is not None:
+            robot.command(self._safe_X_BE.copy(), self._gripper)
 
     def _run_subtask(self, robot, state: RobotState, step, result: RunResult, on_step):
         policy = self.policies[step.name]
         rep = self.representation
-        X_WA = state.affordances[step.affordance]
-        anchor = rep.anchor(X_WA, state.tools[step.tool][:3, 3])
-        first = self._encode(anchor, state, step)
-        history = deque([first] * OBS_HISTORY, maxlen=OBS_HISTORY)
-        t0 = state.t
-        above = 0
-        refusals = 0
+        dt = 1.0 / self.spec.rate_hz
+        t0 = None
+        ticks = 0  # control ticks spent in this sub-task (holds, refusals and moves)
+        anchor = history = None
+        above = refusals = changes = 0
+        allowed_changes = self.spec.gripper_changes(step)
         max_progress = 0.0
-        last_gripper = float(state.gripper > 0.5)
+
+        def now() -> float:
+            t = _finite_time(state)
+            return t if t is not None else (t0 if t0 is not None else 0.0) + ticks * dt
+
+        def elapsed() -> float:
+            t = _finite_time(state)
+            robot_clock = t - t0 if (t is not None and t0 is not None) else 0.0
+            return max(robot_clock, ticks * dt)
+
+        def done(switched: bool, reason: str) -> tuple:
+            start = t0 if t0 is not None else now()
+            return state, SubTaskResult(step.name, start, now(), switched, reason, max_progress=max_progress)
+
+        def refuse(reason: str, progress: float, grip: float, target):
+            nonlocal refusals, state, ticks
+            refusals += 1
+            result.events.append({"t": now(), "subtask": step.name, "event": "refused", "reason": reason})
+            if refusals >= self.spec.safety.max_refusals:
+                why = f"stopped: {refusals} consecutive refused actions (last: {reason})"
+                result.events.append({"t": now(), "subtask": step.name, "event": "stop", "reason": why})
+                return done(False, why)
+            # Hold still for this tick, then re-plan from the new observation.
+            self._hold(robot, state, observation_problem(state, step) is None)
+            ticks += 1
+            state = robot.observe()
+            self._log(result, state, step.name, progress, grip, target, f"refused: {reason}", on_step)
+            return None
+
+        t0 = _finite_time(state)
         while True:
-            if state.t - t0 >= step.time_limit:
-                return state, SubTaskResult(step.name, t0, state.t, False, "time_limit", max_progress=max_progress)
+            if elapsed() >= step.time_limit:
+                return done(False, "time_limit")
+            problem = observation_problem(state, step)
+            if problem is not None:
+                stop = refuse(problem, 0.0, self._gripper or 0.0, np.full((4, 4), np.nan))
+                if stop:
+                    return stop
+                continue
+            if t0 is None:
+                t0 = _finite_time(state) - ticks * dt
+            if self._gripper is None:
+                self._gripper = float(state.gripper > 0.5)
             if step.affordance in state.lost:
                 # Lost tracking: hold still where we are until the frame is found again.
-                result.events.append({"t": state.t, "subtask": step.name, "event": "hold", "reason": "tracking lost"})
-                robot.command(invert_pose(state.X_WB) @ state.X_WE, last_gripper)
+                result.events.append({"t": now(), "subtask": step.name, "event": "hold", "reason": "tracking lost"})
+                held = state.X_WE
+                self._hold(robot, state, True)
+                ticks += 1
                 state = robot.observe()
-                self._log(result, state, step.name, 0.0, last_gripper, state.X_WE, "hold: tracking lost", on_step)
+                self._log(result, state, step.name, 0.0, self._gripper, held, "hold: tracking lost", on_step)
                 continue
-            actions = np.asarray(policy.act(np.stack(history)), dtype=np.float64)
-            if np.all(np.isfinite(actions)):
-                decoded = rep.decode_actions(anchor, actions, state.affordances[step.affordance], state.X_WE)
-                chunk = zip(decoded.X_WE, decoded.gripper, decoded.progress, strict=True)
-            else:  # refused below, without decoding garbage
-                chunk = [(np.full((4, 4), np.nan), np.nan, np.nan)]
+            if anchor is None:
+                try:
+                    anchor = rep.anchor(state.affordances[step.affordance], state.tools[step.tool][:3, 3])
+                except ValueError as exc:
+                    stop = refuse(f"cannot anchor the frame: {exc}", 0.0, self._gripper, state.X_WE)
+                    if stop:
+                        return stop
+                    continue
+            encoded = self._encode(anchor, state, step)
+            if encoded is None:
+                stop = refuse("observation cannot be encoded in the anchored frame", 0.0, self._gripper, state.X_WE)
+                if stop:
+                    return stop
+                continue
+            if history is None:
+                history = deque([encoded] * OBS_HISTORY, maxlen=OBS_HISTORY)
+            actions, problem = _as_chunk(policy.act(np.stack(history)))
+            chunk = []
+            if problem is None:
+                try:
+                    decoded = rep.decode_actions(anchor, actions, state.affordances[step.affordance], state.X_WE)
+                    chunk = list(zip(decoded.X_WE, decoded.gripper, decoded.progress, strict=True))
+                except ValueError as exc:  # e.g. a degenerate 6D rotation
+                    problem = f"undecodable action: {exc}"
+            if problem is not None:
+                stop = refuse(problem, float("nan"), float("nan"), np.full((4, 4), np.nan))
+                if stop:
+                    return stop
+                continue
             for target, grip, progress in chunk:
                 grip, progress = float(grip), float(progress)
                 target, clamped = self.safety.limit(target, state.X_WE)
-                reason = self.safety.check(target, grip, state.X_WE)
+                reason = self.safety.check(target, grip, state.X_WE, progress)
+                if reason is None and hasattr(robot, "check_target"):  # e.g. joint limits, via IK
+                    reason = robot.check_target(invert_pose(state.X_WB) @ target)
                 if reason is not None:
-                    refusals += 1
-                    result.events.append({"t": state.t, "subtask": step.name, "event": "refused", "reason": reason})
-                    if refusals >= self.spec.safety.max_refusals:
-                        why = f"stopped: {refusals} consecutive refused actions (last: {reason})"
-                        result.events.append({"t": state.t, "subtask": step.name, "event": "stop", "reason": why})
-                        return state, SubTaskResult(step.name, t0, state.t, False, why, max_progress=max_progress)
-                    # Hold still for this tick, then re-plan from the new observation.
-                    robot.command(invert_pose(state.X_WB) @ state.X_WE, last_gripper)
-                    state = robot.observe()
-                    history.append(self._encode(anchor, state, step))
-                    self._log(result, state, step.name, progress, grip, target, f"refused: {reason}", on_step)
+                    stop = refuse(reason, progress, grip, target)
+                    if stop:
+                        return stop
+                    encoded = self._encode(anchor, state, step) if observation_problem(state, step) is None else None
+                    if encoded is not None:
+                        history.append(encoded)
                     break
                 refusals = 0
-                last_gripper = grip
-                robot.command(invert_pose(state.X_WB) @ target, grip)
+                wanted = 1.0 if min(max(grip, 0.0), 1.0) >= 0.5 else 0.0  # clamp, binarise
+                if wanted != self._gripper and changes < allowed_changes:
+                    changes += 1
+                    self._gripper = wanted
+                    result.events.append({"t": now(), "subtask": step.name, "event": "gripper",
+                                          "reason": "close" if wanted else "open"})
+                self._safe_X_BE = invert_pose(state.X_WB) @ target
+                robot.command(self._safe_X_BE.copy(), self._gripper)
+                ticks += 1
                 state = robot.observe()
-                history.append(self._encode(anchor, state, step))
                 max_progress = max(max_progress, progress)
-                self._log(result, state, step.name, progress, grip, target, clamped or "ok", on_step)
+                self._log(result, state, step.name, progress, self._gripper, target, clamped or "ok", on_step)
                 above = above + 1 if progress >= step.threshold else 0
                 if above >= step.debounce:
-                    return state, SubTaskResult(step.name, t0, state.t, True, "progress", max_progress=max_progress)
-                if state.t - t0 >= step.time_limit or step.affordance in state.lost:
+                    return done(True, "progress")
+                if observation_problem(state, step) is not None:
+                    break
+                encoded = self._encode(anchor, state, step)
+                if encoded is None:
+                    break
+                history.append(encoded)
+                if elapsed() >= step.time_limit or step.affordance in state.lost:
                     break
 
     @staticmethod
     def _log(result, state, name, progress, grip, target, status, on_step):
+        try:
+            ee = np.asarray(state.X_WE, dtype=np.float64)[:3, 3].round(5).tolist()
+            t = float(state.t)
+        except (TypeError, ValueError, IndexError, AttributeError):
+            ee, t = [float("nan")] * 3, float("nan")
+        try:
+            target_p = np.asarray(target, dtype=np.float64)[:3, 3].round(5).tolist()
+        except (TypeError, ValueError, IndexError):
+            target_p = [float("nan")] * 3
         log = StepLog(
-            t=float(state.t),
+            t=t,
             subtask=name,
             progress=float(progress),
             gripper_cmd=float(grip),
-            target=np.asarray(target)[:3, 3].round(5).tolist(),
-            ee=state.X_WE[:3, 3].round(5).tolist(),
+            target=target_p,
+            ee=ee,
             status=status,
         )
         result.steps.append(log)
         if on_step is not None:
             on_step(log)
+
+
+def _finite_time(state) -> float | None:
+    try:
+        t = float(state.t)
+    except (TypeError, ValueError, AttributeError):
+        return None
+    return t if np.isfinite(t) else None

@@ -11,7 +11,8 @@ A spec is a TOML file::
     workspace_max = [1.0, 0.8, 0.9]
     max_step = 0.05                      # largest target-to-EE distance, metres
     max_turn = 0.35                      # largest target-to-EE rotation, radians
-    on_jump = "refuse"                   # or "clamp": move max_step/max_turn toward it
+    on_jump = "clamp"                    # or "refuse": hold and re-plan instead
+    gripper_changes = 1                  # gripper open/close changes allowed per sub-task
 
     [[subtask]]
     name = "T1"
@@ -28,6 +29,10 @@ shipped spec can point at wherever the user trained.
 
 from __future__ import annotations
 
+import difflib
+import math
+import numbers
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,7 +43,12 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
+from afford.errors import InputError
 from afford.frames import ALL_REPRESENTATIONS
+
+
+class SpecError(InputError):
+    """A task spec that cannot be run: the message names the file, the field and the fault."""
 
 
 @dataclass(frozen=True)
@@ -50,6 +60,9 @@ class SubTaskStep:
     threshold: float
     time_limit: float = 60.0
     debounce: int = 1  # consecutive executed steps above threshold before switching
+    # Gripper open/close changes the runner lets through in this sub-task (the command is
+    # binarised at 0.5 and latched, as the authors do); None: the spec's [safety] value.
+    gripper_changes: int | None = None
 
 
 @dataclass(frozen=True)
@@ -59,12 +72,36 @@ class SafetyLimits:
     max_step: float = 0.05  # metres; the scripted demonstrations never exceed 0.035
     max_turn: float = 0.35  # radians between target and EE orientation (demonstrations: <= 0.18)
     max_refusals: int = 20  # consecutive refused actions before the run is stopped
-    # What a target beyond max_step/max_turn gets: "refuse" (hold, re-plan) or "clamp"
-    # (move at most max_step/max_turn toward it, like LeRobot's max_relative_target).
-    on_jump: str = "refuse"
+    # What a target beyond max_step/max_turn gets: "clamp" (move at most max_step/max_turn
+    # toward it, at a bounded speed, as a Cartesian impedance controller approaches a far
+    # target; LeRobot's max_relative_target) or "refuse" (hold, re-plan).
+    on_jump: str = "clamp"
+    gripper_changes: int = 1  # per sub-task, unless the sub-task says otherwise
+
+    def __post_init__(self):
+        # Every way of building limits (a spec file, a bench, a robot adapter) is checked alike.
+        for key in ("workspace_min", "workspace_max"):
+            object.__setattr__(self, key, _vector3(getattr(self, key), f"safety.{key}", ""))
+        _check_safety(self, "")
 
 
-ON_JUMP = ("refuse", "clamp")
+ON_JUMP = ("clamp", "refuse")
+# Ranges a spec may choose from; outside them the spec is refused, never silently run.
+MAX_STEP_RANGE = (1e-4, 0.5)  # metres per tick
+MAX_TURN_RANGE = (1e-4, math.pi)  # radians per tick
+MAX_REFUSALS_RANGE = (1, 10_000)
+RATE_RANGE = (0.1, 1000.0)  # Hz
+TIME_LIMIT_RANGE = (0.01, 24 * 3600.0)  # seconds
+DEBOUNCE_RANGE = (1, 1000)
+GRIPPER_CHANGES_RANGE = (0, 1000)
+WORKSPACE_LIMIT = 100.0  # metres from the world origin
+
+TOP_KEYS = ("name", "representation", "rate_hz", "safety", "subtask")
+SAFETY_KEYS = ("workspace_min", "workspace_max", "max_step", "max_turn", "max_refusals", "on_jump",
+               "gripper_changes")
+SUBTASK_KEYS = ("name", "policy", "affordance", "tool", "threshold", "time_limit", "debounce",
+                "gripper_changes")
+SUBTASK_REQUIRED = ("name", "policy", "affordance", "tool", "threshold")
 
 
 @dataclass(frozen=True)
@@ -80,95 +117,156 @@ class TaskSpec:
     def subtask_names(self) -> tuple[str, ...]:
         return tuple(s.name for s in self.subtasks)
 
+    @property
+    def file_name(self) -> str:
+        """The spec's name made safe for a file or folder name (no separators, no '..')."""
+        return safe_file_name(self.name)
+
+    def gripper_changes(self, step: SubTaskStep) -> int:
+        return self.safety.gripper_changes if step.gripper_changes is None else step.gripper_changes
+
     def validate_frames(self, affordances, tools) -> None:
-        """Raise if a sub-task names an affordance or tool the robot does not provide."""
+        """Raise :class:`SpecError` if a sub-task names an affordance or tool the robot lacks."""
         for step in self.subtasks:
-            if step.affordance not in affordances:
-                raise ValueError(
-                    f"{self._where()}sub-task {step.name!r}: unknown affordance {step.affordance!r}; "
-                    f"known: {sorted(affordances)}"
-                )
-            if step.tool not in tools:
-                raise ValueError(
-                    f"{self._where()}sub-task {step.name!r}: unknown tool {step.tool!r}; known: {sorted(tools)}"
-                )
+            for what, name, known in (("affordance", step.affordance, affordances), ("tool", step.tool, tools)):
+                if name not in known:
+                    raise SpecError(f"{self._where()}sub-task {step.name!r}: unknown {what} {name!r}"
+                                    f"{did_you_mean(name, known)}; known: {sorted(known)}")
 
     def _where(self) -> str:
         return f"{self.source}: " if self.source else ""
 
 
+def safe_file_name(name: str) -> str:
+    """``name`` with everything but letters, digits, '.', '_' and '-' replaced by '_', never
+    empty, '.' or '..': safe to join under an output folder."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]", "_", str(name)).strip(".") or "task"
+    return cleaned[:100]
+
+
+def did_you_mean(word: str, choices) -> str:
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _reject_unknown(table: dict, allowed, what: str, where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            raise SpecError(f"{where}unknown key {key!r} in {what}{did_you_mean(key, allowed)}; "
+                            f"allowed: {', '.join(allowed)}")
+
+
+def _number(value, what: str, where: str, lo: float, hi: float, integer: bool = False):
+    """``value`` as a finite float (or int) in [lo, hi], else a SpecError naming ``what``."""
+    kind = "a whole number" if integer else "a number"
+    ok_type = isinstance(value, numbers.Integral if integer else numbers.Real)
+    if isinstance(value, bool) or not ok_type:
+        raise SpecError(f"{where}{what} must be {kind} in [{lo:g}, {hi:g}], got {value!r}")
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise SpecError(f"{where}{what} must be {kind} in [{lo:g}, {hi:g}], got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def _text(value, what: str, where: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise SpecError(f"{where}{what} must be a non-empty string, got {value!r}")
+    return value
+
+
 def _vector3(value, what: str, where: str) -> np.ndarray:
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not (isinstance(value, (list, tuple)) and len(value) == 3
+            and all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in value)):
+        raise SpecError(f"{where}{what} must be three finite numbers, got {value!r}")
     arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{where}{what} must be three finite numbers, got {value!r}")
+    if not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > WORKSPACE_LIMIT):
+        raise SpecError(f"{where}{what} must be three finite numbers within {WORKSPACE_LIMIT:g} m, "
+                        f"got {value!r}")
     return arr
 
 
+def _check_safety(limits: SafetyLimits, where: str) -> None:
+    if np.any(np.asarray(limits.workspace_min) >= np.asarray(limits.workspace_max)):
+        raise SpecError(f"{where}safety.workspace_min must be below workspace_max in every axis")
+    _number(limits.max_step, "safety.max_step (metres)", where, *MAX_STEP_RANGE)
+    _number(limits.max_turn, "safety.max_turn (radians)", where, *MAX_TURN_RANGE)
+    _number(limits.max_refusals, "safety.max_refusals", where, *MAX_REFUSALS_RANGE, integer=True)
+    _number(limits.gripper_changes, "safety.gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True)
+    if limits.on_jump not in ON_JUMP:
+        raise SpecError(f"{where}safety.on_jump must be one of {ON_JUMP}, got {limits.on_jump!r}"
+                        f"{did_you_mean(limits.on_jump, ON_JUMP)}")
+
+
 def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None = None) -> TaskSpec:
+    """Validate a spec's parsed TOML (or an equivalent dict) into a :class:`TaskSpec`.
+
+    Every field is type- and range-checked, unknown keys are refused with the nearest
+    valid name suggested; any fault raises :class:`SpecError` naming the field.
+    """
     where = f"{source}: " if source else ""
     base = source.parent if source else Path.cwd()
+    if not isinstance(data, dict):
+        raise SpecError(f"{where}a spec must be a table of keys, got {type(data).__name__}")
+    _reject_unknown(data, TOP_KEYS, "the spec", where)
     rep = data.get("representation", "oriented")
     if rep not in ALL_REPRESENTATIONS:
-        raise ValueError(f"{where}unknown representation {rep!r}; choose one of {ALL_REPRESENTATIONS}")
+        raise SpecError(f"{where}unknown representation {rep!r}{did_you_mean(rep, ALL_REPRESENTATIONS)}; "
+                        f"choose one of {ALL_REPRESENTATIONS}")
     raw_steps = data.get("subtask")
     if not raw_steps or not isinstance(raw_steps, list):
-        raise ValueError(f"{where}a spec needs at least one [[subtask]] table")
+        raise SpecError(f"{where}a spec needs at least one [[subtask]] table")
     steps = []
     for i, raw in enumerate(raw_steps):
-        missing = [k for k in ("name", "policy", "affordance", "tool", "threshold") if k not in raw]
+        if not isinstance(raw, dict):
+            raise SpecError(f"{where}subtask #{i + 1} must be a [[subtask]] table, got {raw!r}")
+        missing = [k for k in SUBTASK_REQUIRED if k not in raw]
         if missing:
-            raise ValueError(f"{where}subtask #{i + 1} is missing {', '.join(missing)}")
-        unknown = set(raw) - {"name", "policy", "affordance", "tool", "threshold", "time_limit", "debounce"}
-        if unknown:
-            raise ValueError(f"{where}subtask {raw['name']!r} has unknown keys {sorted(unknown)}")
-        threshold = float(raw["threshold"])
-        if not 0.0 < threshold <= 1.0:
-            raise ValueError(f"{where}subtask {raw['name']!r}: threshold must be in (0, 1], got {threshold}")
-        policy = str(raw["policy"])
+            raise SpecError(f"{where}subtask #{i + 1} is missing {', '.join(missing)}")
+        name = _text(raw["name"], f"subtask #{i + 1} name", where)
+        at = f"subtask {name!r}"
+        _reject_unknown(raw, SUBTASK_KEYS, at, where)
+        threshold = raw["threshold"]
+        if not (isinstance(threshold, numbers.Real) and not isinstance(threshold, bool) and 0.0 < threshold <= 1.0):
+            raise SpecError(f"{where}{at} threshold must be in (0, 1], got {threshold!r}")
+        policy = _text(raw["policy"], f"{at} policy", where)
         if "{runs}" in policy:  # relative to runs_dir (or ./runs), not to the spec file
             policy_path = Path(policy.replace("{runs}", str(runs_dir if runs_dir is not None else "runs")))
         else:
             policy_path = Path(policy) if Path(policy).is_absolute() else base / policy
-        time_limit = float(raw.get("time_limit", 60.0))
-        debounce = int(raw.get("debounce", 1))
-        if time_limit <= 0 or debounce < 1:
-            raise ValueError(f"{where}subtask {raw['name']!r}: time_limit must be > 0 and debounce >= 1")
+        changes = raw.get("gripper_changes")
         steps.append(
             SubTaskStep(
-                name=str(raw["name"]),
+                name=name,
                 policy=policy_path,
-                affordance=str(raw["affordance"]),
-                tool=str(raw["tool"]),
-                threshold=threshold,
-                time_limit=time_limit,
-                debounce=debounce,
+                affordance=_text(raw["affordance"], f"{at} affordance", where),
+                tool=_text(raw["tool"], f"{at} tool", where),
+                threshold=float(threshold),
+                time_limit=_number(raw.get("time_limit", 60.0), f"{at} time_limit (seconds)", where,
+                                   *TIME_LIMIT_RANGE),
+                debounce=_number(raw.get("debounce", 1), f"{at} debounce", where, *DEBOUNCE_RANGE, integer=True),
+                gripper_changes=None if changes is None else _number(
+                    changes, f"{at} gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True),
             )
         )
     names = [s.name for s in steps]
     if len(set(names)) != len(names):
-        raise ValueError(f"{where}sub-task names repeat: {names}")
+        raise SpecError(f"{where}sub-task names repeat: {names}")
     raw_safety = data.get("safety", {})
+    if not isinstance(raw_safety, dict):
+        raise SpecError(f"{where}safety must be a [safety] table, got {raw_safety!r}")
+    _reject_unknown(raw_safety, SAFETY_KEYS, "[safety]", where)
     defaults = SafetyLimits()
-    safety = SafetyLimits(
-        workspace_min=_vector3(raw_safety.get("workspace_min", defaults.workspace_min), "workspace_min", where),
-        workspace_max=_vector3(raw_safety.get("workspace_max", defaults.workspace_max), "workspace_max", where),
-        max_step=float(raw_safety.get("max_step", defaults.max_step)),
-        max_turn=float(raw_safety.get("max_turn", defaults.max_turn)),
-        max_refusals=int(raw_safety.get("max_refusals", defaults.max_refusals)),
-        on_jump=str(raw_safety.get("on_jump", defaults.on_jump)),
-    )
-    if safety.on_jump not in ON_JUMP:
-        raise ValueError(f"{where}safety.on_jump must be one of {ON_JUMP}, got {safety.on_jump!r}")
-    if np.any(safety.workspace_min >= safety.workspace_max):
-        raise ValueError(f"{where}workspace_min must be below workspace_max in every axis")
-    rate = float(data.get("rate_hz", 10.0))
-    if rate <= 0:
-        raise ValueError(f"{where}rate_hz must be positive, got {rate}")
+    try:
+        safety = SafetyLimits(**{k: raw_safety.get(k, getattr(defaults, k)) for k in SAFETY_KEYS})
+    except SpecError as exc:
+        raise SpecError(f"{where}{exc}") from None
+    name = _text(data.get("name", source.stem if source else "task"), "name", where)
     return TaskSpec(
-        name=str(data.get("name", source.stem if source else "task")),
+        name=name,
         subtasks=tuple(steps),
         representation=rep,
-        rate_hz=rate,
+        rate_hz=_number(data.get("rate_hz", 10.0), "rate_hz", where, *RATE_RANGE),
         safety=safety,
         source=source,
     )
@@ -182,11 +280,11 @@ def load_spec(path, runs_dir=None, check_checkpoints: bool = True) -> TaskSpec:
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"task spec not found: {path}")
+        raise SpecError(f"task spec not found: {path}")
     try:
         data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc}") from exc
     spec = spec_from_dict(data, source=path, runs_dir=Path(runs_dir) if runs_dir else None)
     if check_checkpoints:
         from afford.policy.checkpoint import read_config, resolve_checkpoint
@@ -195,7 +293,7 @@ def load_spec(path, runs_dir=None, check_checkpoints: bool = True) -> TaskSpec:
             config = read_config(resolve_checkpoint(step.policy))
             rep = config.get("representation")
             if rep != spec.representation:
-                raise ValueError(
+                raise SpecError(
                     f"{path}: sub-task {step.name!r}: checkpoint {step.policy} was trained for "
                     f"representation {rep!r}, but the spec runs {spec.representation!r}"
                 )
@@ -208,5 +306,5 @@ def builtin_spec_path(name: str) -> Path:
     path = root / f"{name}.toml"
     if not path.is_file():
         known = sorted(p.stem for p in root.glob("*.toml"))
-        raise ValueError(f"no built-in spec {name!r}; built-in specs: {known}")
+        raise SpecError(f"no built-in spec {name!r}{did_you_mean(name, known)}; built-in specs: {known}")
     return path

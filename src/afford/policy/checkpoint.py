@@ -18,6 +18,8 @@ import os
 import shutil
 from pathlib import Path
 
+from afford.errors import InputError
+
 FORMAT = "afford.policy.checkpoint"
 VERSION = 1
 CONFIG_FILE = "config.json"
@@ -27,7 +29,7 @@ STATE_JSON = "train_state.json"
 LATEST = "checkpoint"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint is missing, corrupt, or does not match what the caller needs."""
 
 
