@@ -9,8 +9,16 @@ and what is wrong. ``afford`` prints it as one line on stderr and exits with
 
 from __future__ import annotations
 
+import difflib
+
 EXIT_USAGE = 2  # argparse uses 2 for bad arguments too: one code for every user error
 
 
 class InputError(ValueError):
     """Bad input from the user (argument, file, spec), not a bug in afford."""
+
+
+def did_you_mean(word, choices) -> str:
+    """`` (did you mean 'x'?)`` for the nearest of ``choices`` to ``word``, or ``""``."""
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from afford.bench.pipeline import NOISE_COPIES
 from afford.bench.stats import format_rate, wilson_interval
+from afford.errors import InputError
 
 TASK_GROUPS = {
     # name: (label, sub-tasks)
@@ -79,11 +80,11 @@ def cell_options(args) -> dict:
 def split_list(value: str, known=None, what="value") -> list[str]:
     items = [v.strip() for v in value.split(",") if v.strip()]
     if not items:
-        raise ValueError(f"empty {what} list")
+        raise InputError(f"empty {what} list")
     if known is not None:
         bad = [v for v in items if v not in known]
         if bad:
-            raise ValueError(f"unknown {what} {bad}; choose from {sorted(known)}")
+            raise InputError(f"unknown {what} {bad}; choose from {sorted(known)}")
     return items
 
 

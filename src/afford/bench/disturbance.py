@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from afford.errors import InputError
+
 NAME = "disturbance"
 HELP = "move the target object back part-way through a sub-task: progress should drop and recover"
 SHIFT_FRAMES = ("world", "approach")
@@ -68,14 +70,14 @@ def make_disturbance(at_s: float | None = None, shift=None, turn: float | None =
     object alone if it is in the hand or the gripper is closing on it: a human would not
     yank it out of the hand."""
     if subtask not in SETTINGS:
-        raise ValueError(f"no disturbance for sub-task {subtask!r}; choose from {tuple(SETTINGS)}")
+        raise InputError(f"no disturbance for sub-task {subtask!r}; choose from {tuple(SETTINGS)}")
     s = SETTINGS[subtask]
     at_s = s.at_s if at_s is None else at_s
     dx, dy = s.shift if shift is None else shift
     turn = np.radians(s.turn_deg) if turn is None else turn
     frame = s.frame if frame is None else frame
     if frame not in SHIFT_FRAMES:
-        raise ValueError(f"unknown shift frame {frame!r}; choose from {SHIFT_FRAMES}")
+        raise InputError(f"unknown shift frame {frame!r}; choose from {SHIFT_FRAMES}")
     done = False
 
     def on_tick(env, obs):
@@ -131,10 +133,10 @@ def _disturbance(args) -> tuple:
         try:
             dx, dy = (float(v) / 100 for v in args.shift.split(","))
         except ValueError as exc:
-            raise ValueError(f"--shift must be 'dx,dy' in centimetres, got {args.shift!r}") from exc
+            raise InputError(f"--shift must be 'dx,dy' in centimetres, got {args.shift!r}") from exc
     at = s.at_s if args.at is None else float(args.at)
     if at < 0:
-        raise ValueError(f"--at must be >= 0 seconds, got {args.at}")
+        raise InputError(f"--at must be >= 0 seconds, got {args.at}")
     turn = np.radians(s.turn_deg if args.turn is None else args.turn)
     return (at, dx, dy, float(turn), args.shift_frame or s.frame, args.subtask)
 

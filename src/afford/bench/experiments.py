@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from afford.bench.pipeline import EVAL_SEED0, NOISE_COPIES, PolicyRecipe
+from afford.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -157,7 +158,7 @@ def _pool(workers: int, backend: str):
         try:
             from ray.util.multiprocessing import Pool
         except ImportError as exc:
-            raise ValueError("the ray backend needs Ray: pip install 'afford[ray]'") from exc
+            raise InputError("the ray backend needs Ray: pip install 'afford[ray]'") from exc
         return Pool(processes=workers)  # a Ray cluster if one is configured, else local
     return ProcessPoolExecutor(max_workers=workers)
 
@@ -239,7 +240,7 @@ def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bo
     cache = str(cache)
     backend = backend or os.environ.get("AFFORD_BENCH_BACKEND", "local")
     if backend not in ("local", "ray"):
-        raise ValueError(f"unknown bench backend {backend!r}; choose 'local' or 'ray'")
+        raise InputError(f"unknown bench backend {backend!r}; choose 'local' or 'ray'")
     workers = workers or max(1, (os.cpu_count() or 1))
     todo = [c for c in cells if load_cell(cache, c) is None]
     # One recording per (tasks, objects), as long as the largest demo count asks for;

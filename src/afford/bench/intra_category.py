@@ -7,6 +7,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from afford.errors import InputError
+
 NAME = "intra-category"
 HELP = "train on cup 0 / teapot 0, evaluate on every unseen cup and teapot variant"
 
@@ -32,11 +34,11 @@ def parse_variants(text: str, count: int, what: str) -> list[int]:
         try:
             rng = range(int(lo), int(hi or lo) + 1)
         except ValueError as exc:
-            raise ValueError(f"bad {what} variant list {text!r}") from exc
+            raise InputError(f"bad {what} variant list {text!r}") from exc
         out += list(rng)
     bad = [v for v in out if not 0 <= v < count]
     if bad or not out:
-        raise ValueError(f"{what} variants must be in 0..{count - 1}, got {text!r}")
+        raise InputError(f"{what} variants must be in 0..{count - 1}, got {text!r}")
     return out
 
 

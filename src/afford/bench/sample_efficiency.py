@@ -17,6 +17,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from afford.errors import InputError
+
 NAME = "sample-efficiency"
 HELP = "success vs number of demonstrations, oriented vs non-oriented frame (cup rearrangement)"
 PAPER_NOTE = (
@@ -97,9 +99,9 @@ def demo_counts(value: str) -> list[int]:
     try:
         counts = sorted({int(n) for n in split_list(value, what="demo count")})
     except ValueError as exc:
-        raise ValueError(f"--demos wants whole numbers like 10,20,30,50 (got {value!r})") from exc
+        raise InputError(f"--demos wants whole numbers like 10,20,30,50 (got {value!r})") from exc
     if counts[0] < 1:
-        raise ValueError(f"--demos counts must be at least 1 (got {value!r})")
+        raise InputError(f"--demos counts must be at least 1 (got {value!r})")
     return counts
 
 

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from afford.errors import InputError
+
 NAME = "start-states"
 HELP = "how far each evaluation start lies from the nearest demonstration start, in each frame"
 DEFAULT_REPRS = "oriented,oriented_gravity,affordance,end_effector,global"
@@ -83,10 +85,10 @@ def run(args) -> int:
     from afford.sim import SUBTASKS
 
     if args.task not in SUBTASKS:
-        raise ValueError(f"unknown sub-task {args.task!r}; choose from {sorted(SUBTASKS)}")
+        raise InputError(f"unknown sub-task {args.task!r}; choose from {sorted(SUBTASKS)}")
     for name in ("demos", "episodes"):
         if getattr(args, name) < 1:
-            raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
+            raise InputError(f"--{name} must be >= 1, got {getattr(args, name)}")
     t0 = time.time()
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
     layouts = split_list(args.layouts, LAYOUTS, "layout")

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import sys
+import math
+
+from afford.errors import InputError
 
 # One line per bench module, in the order they appear in --help.
 BENCH_MODULES = [
@@ -36,14 +38,31 @@ def register(subparsers) -> None:
         b.set_defaults(func=_guarded(module))
 
 
+# Counts every bench that has them must get at least this; checked before any work starts.
+AT_LEAST = {"episodes": 1, "demos": 1, "workers": 1, "epochs": 1, "batch_size": 1, "repeats": 1,
+            "state_dim": 1, "threads": 1, "noise_copies": 0}
+POSITIVE_SECONDS = ("min_time",)
+
+
+def check_counts(args) -> None:
+    """Refuse a count below its minimum (``--episodes 0``, ``--batch-size 0``) as an InputError."""
+    for name, low in AT_LEAST.items():
+        value = getattr(args, name, None)
+        if isinstance(value, int) and value < low:
+            raise InputError(f"--{name.replace('_', '-')} must be >= {low}, got {value}")
+    for name in POSITIVE_SECONDS:
+        value = getattr(args, name, None)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise InputError(f"--{name.replace('_', '-')} must be a finite number > 0, got {value}")
+
+
 def _guarded(module):
-    """Bad arguments (unknown task, representation, ...) become one clear line and exit 2."""
+    """Bad counts are refused up front; a bench's own argument checks raise InputError,
+    which ``afford`` prints as one line (exit 2). Any other exception is a bug and keeps
+    its traceback."""
 
     def run(args) -> int:
-        try:
-            return module.run(args)
-        except ValueError as exc:
-            print(f"afford bench {module.NAME}: {exc}", file=sys.stderr)
-            return 2
+        check_counts(args)
+        return module.run(args)
 
     return run

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from afford.cli.args import nonnegative_int, output_dir, positive_int
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -12,11 +14,11 @@ def register(subparsers) -> None:
     )
     p.add_argument("--task", required=True,
                    help="sub-task, or comma-separated sub-tasks recorded in one episode (T1,T2)")
-    p.add_argument("--demos", type=int, default=10, help="successful demonstrations wanted (default 10)")
+    p.add_argument("--demos", type=positive_int, default=10, help="successful demonstrations wanted (default 10)")
     p.add_argument("--layout", default="ind", help="world layout (default ind)")
     p.add_argument("--out", required=True, help="dataset directory (created, or resumed)")
-    p.add_argument("--seed", type=int, default=0, help="first seed; attempt k uses seed+k (default 0)")
-    p.add_argument("--max-attempts", type=int, default=None,
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="first seed; attempt k uses seed+k (default 0)")
+    p.add_argument("--max-attempts", type=positive_int, default=None,
                    help="give up after this many attempts in this run (default 3*demos+10)")
     p.add_argument("--images", action="store_true",
                    help="also store the world's colour camera frames (as MP4 per camera)")
@@ -33,6 +35,7 @@ def _run(args) -> int:
         print(f"afford collect: unknown --task {args.task!r}; choose from {sorted(SUBTASKS)}",
               file=sys.stderr)
         return 2
+    output_dir(args.out)
     try:
         env = TeaWorld(layout=args.layout)
         res = record_demonstrations(
@@ -41,7 +44,7 @@ def _run(args) -> int:
         )
     except ValueError as exc:
         print(f"afford collect: {exc}", file=sys.stderr)
-        return 1
+        return 2
     if res.existing:
         print(f"{args.out}: {res.existing} demonstrations were already there (resumed)")
     print(f"{args.out}: recorded {len(res.recorded)} demonstrations (seeds {res.recorded}); "

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
+from afford.cli.args import nonnegative_int, positive_float
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("dataset", help="check, summarise or import demonstration datasets")
@@ -12,7 +14,7 @@ def register(subparsers) -> None:
 
     c = sub.add_parser("check", help="validate a dataset; one line per problem, non-zero exit if any")
     c.add_argument("dir", help="dataset directory")
-    c.add_argument("--max-per-kind", type=int, default=5,
+    c.add_argument("--max-per-kind", type=nonnegative_int, default=5,
                    help="per-step problems printed per episode/field/kind before summarising (default 5)")
     c.set_defaults(func=_check)
 
@@ -28,7 +30,7 @@ def register(subparsers) -> None:
     m = sub.add_parser("import", help="convert per-step CSV / JSON-lines / npz recordings (see docs/data.md)")
     m.add_argument("sources", nargs="+", help="recording files")
     m.add_argument("--out", required=True, help="dataset directory (created or appended to)")
-    m.add_argument("--fps", type=float, required=True, help="control rate of the recordings (Hz)")
+    m.add_argument("--fps", type=positive_float, required=True, help="control rate of the recordings (Hz)")
     m.add_argument("--subtask", action="append", required=True, metavar="LABEL=AFFORDANCE:TOOL",
                    help="declare a sub-task label and its affordance and tool frame names (repeatable)")
     m.add_argument("--format", choices=("csv", "jsonl", "npz"), help="default: from the file suffix")

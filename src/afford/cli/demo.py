@@ -10,9 +10,11 @@ interrupted demo resumes where it stopped.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
+
+from afford.cli.args import nonnegative_int, output_dir, positive_int
+from afford.errors import InputError, did_you_mean
 
 TASKS = ("T1", "T2")
 
@@ -27,11 +29,11 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="report", help="report folder (default ./report)")
     p.add_argument("--cache", default=".cache/afford-demo",
                    help="recordings and trained policies, reused by later runs (default .cache/afford-demo)")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    p.add_argument("--episodes", type=int, default=10, help="evaluation episodes per layout (default 10)")
+    p.add_argument("--demos", type=positive_int, default=10, help="demonstrations per sub-task (default 10)")
+    p.add_argument("--episodes", type=positive_int, default=10, help="evaluation episodes per layout (default 10)")
     p.add_argument("--repr", default="oriented", help="state/action representation (default oriented)")
-    p.add_argument("--epochs", type=int, default=None, help="override the cpu preset's epochs")
-    p.add_argument("--noise-copies", type=int, default=None,
+    p.add_argument("--epochs", type=positive_int, default=None, help="override the cpu preset's epochs")
+    p.add_argument("--noise-copies", type=nonnegative_int, default=None,
                    help="noisy copies of every training window (default 5, as the authors)")
     p.add_argument("--no-video", action="store_true", help="skip the rollout video")
     p.set_defaults(func=_run)
@@ -43,11 +45,12 @@ def _run(args) -> int:
     from afford.bench.stats import format_rate
     from afford.compose.report import plot_progress
     from afford.data.summary import plot_funnel
+    from afford.frames import ALL_REPRESENTATIONS
 
-    if args.demos < 1 or args.episodes < 1:
-        print("afford demo: --demos and --episodes must be >= 1", file=sys.stderr)
-        return 2
-    out, cache = Path(args.out), Path(args.cache)
+    if args.repr not in ALL_REPRESENTATIONS:  # refused now, not in a training worker later
+        raise InputError(f"unknown --repr {args.repr!r}{did_you_mean(args.repr, ALL_REPRESENTATIONS)}; "
+                         f"choose from {ALL_REPRESENTATIONS}")
+    out, cache = output_dir(args.out), output_dir(args.cache, "--cache")
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     t_start = time.time()

@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from afford.cli.args import output_file
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("perception", help="inspect marker tracking, calibrate markers")
@@ -161,6 +163,8 @@ def _calibrate(args) -> int:
     X_WM, X_WA = [], []
     for k, o in enumerate(obs):
         try:
+            if not isinstance(o, dict):
+                raise ValueError(f"must be an object with image, camera and X_WA, got {o!r:.80}")
             missing = [f for f in ("image", "camera", "X_WA") if f not in o]
             if missing:
                 raise ValueError(f"is missing {missing}")
@@ -188,7 +192,7 @@ def _calibrate(args) -> int:
     print(f"residuals: {np.round(cal.residual_mm, 2).tolist()} mm, "
           f"{np.round(cal.residual_deg, 2).tolist()} deg")
     if args.out:
-        Path(args.out).write_text(toml)
+        output_file(args.out, "--out").write_text(toml)
         print(f"wrote {args.out}")
     else:
         print(toml)

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
+
+from afford.cli.args import nonnegative_int, output_dir, output_file, positive_int
+from afford.errors import InputError
 
 
 def register(subparsers) -> None:
@@ -25,12 +27,13 @@ def register(subparsers) -> None:
     p.add_argument("--layout", default="ind", choices=["ind", "ood", "sector"],  # = afford.sim.LAYOUTS
                    help="ind: the demonstrations' region; ood: held-out positions, yaws and start poses; "
                         "sector: the ind scene turned 25-35 degrees about the robot base (default ind)")
-    p.add_argument("--episodes", type=int, default=20, help="evaluation episodes (default 20)")
-    p.add_argument("--seed", type=int, default=100_000, help="seed of the first episode")
-    p.add_argument("--cup", type=int, default=0, help="cup variant (intra-category experiments)")
-    p.add_argument("--teapot", type=int, default=0, help="teapot variant")
+    p.add_argument("--episodes", type=positive_int, default=20, help="evaluation episodes (default 20)")
+    p.add_argument("--seed", type=nonnegative_int, default=100_000, help="seed of the first episode")
+    p.add_argument("--cup", type=nonnegative_int, default=0, help="cup variant (intra-category experiments)")
+    p.add_argument("--teapot", type=nonnegative_int, default=0, help="teapot variant")
     p.add_argument("--mobile-base", action="store_true", help="put the arm on a planar mobile base")
-    p.add_argument("--out", default=None, help="folder for step logs and plots (default runs/run-<spec>)")
+    p.add_argument("--out", default=None,
+                   help="folder for step logs and plots (default RUNS/run-<spec name>-<layout>)")
     p.add_argument("--video", default=None, help="write an MP4 of the first episode")
     p.add_argument("--json", action="store_true", help="print one machine-readable JSON object")
     p.set_defaults(func=_run)
@@ -50,20 +53,18 @@ def _run(args) -> int:
     from afford.bench.stats import format_rate
     from afford.compose import load_spec
     from afford.compose.report import plot_progress, write_result_json, write_step_log
-    from afford.policy.checkpoint import CheckpointError
+    from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
-    if args.episodes < 1:
-        print(f"afford run: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
-        return 2
-    try:
-        spec = load_spec(_resolve_spec(args.spec), runs_dir=args.runs)
-    except (ValueError, FileNotFoundError, CheckpointError) as exc:
-        print(f"afford run: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out or Path(args.runs) / f"run-{spec.name}-{args.layout}")
+    for flag, value, count in (("--cup", args.cup, CUP_VARIANTS), ("--teapot", args.teapot, TEAPOT_VARIANTS)):
+        if value >= count:
+            raise InputError(f"{flag} must be a variant in 0..{count - 1}, got {value}")
+    spec = load_spec(_resolve_spec(args.spec), runs_dir=args.runs)  # SpecError/CheckpointError: one line
+    # The spec's name is the user's text: only its sanitised form goes into a path.
+    out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.layout}")
+    video = output_file(args.video, "--video") if args.video else None
     outcomes, results = evaluate(
         spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
-        video=Path(args.video) if args.video else None, keep_results=True, progress=not args.json,
+        video=video, keep_results=True, progress=not args.json,
         mobile_base=args.mobile_base,
     )
     for o, r in zip(outcomes, results, strict=True):

@@ -13,6 +13,8 @@ import json
 import statistics
 import sys
 
+from afford.cli.args import nonnegative_int, output_file, positive_float, positive_int
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("sim", help="the simulated tea-serving world",
@@ -23,11 +25,11 @@ def register(subparsers) -> None:
     d.add_argument("--task", default="T1", help="T1..T7, 'T1+T2' style composites, or 'all'")
     d.add_argument("--layout", default="ind", choices=["ind", "ood", "sector"],  # = afford.sim.LAYOUTS
                    help="ind | ood | sector (default ind)")
-    d.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
-    d.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
-    d.add_argument("--cup", type=int, default=0, help="cup variant index (default 0)")
-    d.add_argument("--teapot", type=int, default=0, help="teapot variant index (default 0)")
-    d.add_argument("--physics-dt", type=float, default=0.002,
+    d.add_argument("--episodes", type=positive_int, default=20, help="number of episodes (default 20)")
+    d.add_argument("--seed", type=nonnegative_int, default=0, help="first episode seed (default 0)")
+    d.add_argument("--cup", type=nonnegative_int, default=0, help="cup variant index (default 0)")
+    d.add_argument("--teapot", type=nonnegative_int, default=0, help="teapot variant index (default 0)")
+    d.add_argument("--physics-dt", type=positive_float, default=0.002,
                    help="physics step in s (default 0.002; 0.004 runs about twice as fast)")
     d.add_argument("--video", default=None, help="write an mp4 of the episodes (front camera)")
     d.add_argument("--json", action="store_true", help="print one JSON object, per-episode")
@@ -83,7 +85,7 @@ def _demo(args) -> int:
     if args.video:
         import imageio.v2 as imageio
 
-        writer = imageio.get_writer(args.video, fps=10, macro_block_size=1)
+        writer = imageio.get_writer(output_file(args.video, "--video"), fps=10, macro_block_size=1)
 
     def hook(e, obs):
         writer.append_data(e.render("front")["front"])

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from afford.cli.args import nonnegative_float, nonnegative_int, output_dir, positive_int
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -22,15 +24,15 @@ def register(subparsers) -> None:
     p.add_argument("--task", help="sub-task label (default: every segment; they must share an affordance)")
     p.add_argument("--preset", default="cpu", help="cpu (minutes on a CPU) or paper (8.09M params, 4500 epochs)")
     p.add_argument("--out", required=True, help="run directory")
-    p.add_argument("--epochs", type=int, help="override the preset's epoch count")
-    p.add_argument("--batch-size", type=int, help="override the preset's batch size")
-    p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--epochs", type=positive_int, help="override the preset's epoch count")
+    p.add_argument("--batch-size", type=positive_int, help="override the preset's batch size")
+    p.add_argument("--checkpoint-every", type=positive_int, help="epochs between checkpoints")
+    p.add_argument("--seed", type=nonnegative_int, default=0)
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
-    p.add_argument("--noise-copies", type=int, default=0,
+    p.add_argument("--noise-copies", type=nonnegative_int, default=0,
                    help="noisy copies of each demo (the authors' code used 5)")
-    p.add_argument("--noise-sigma", type=float, default=0.01, help="pose noise of the copies (m / rad)")
-    p.add_argument("--subsample", type=int, default=1, help="keep every k-th step")
+    p.add_argument("--noise-sigma", type=nonnegative_float, default=0.01, help="pose noise of the copies (m / rad)")
+    p.add_argument("--subsample", type=positive_int, default=1, help="keep every k-th step")
     p.add_argument("--tensorboard", action="store_true", help="log to OUT/tensorboard (needs tensorboard)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even if a GPU is present")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -42,6 +44,7 @@ def _train(args) -> int:
     from afford.policy.config import get_preset
     from afford.policy.train import train_policy
 
+    output_dir(args.out)
     try:
         overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
                                        ("checkpoint_every", args.checkpoint_every)) if v is not None}

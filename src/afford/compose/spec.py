@@ -29,7 +29,6 @@ shipped spec can point at wherever the user trained.
 
 from __future__ import annotations
 
-import difflib
 import math
 import numbers
 import re
@@ -43,7 +42,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from afford.errors import InputError
+from afford.errors import InputError, did_you_mean
 from afford.frames import ALL_REPRESENTATIONS
 
 
@@ -142,11 +141,6 @@ def safe_file_name(name: str) -> str:
     empty, '.' or '..': safe to join under an output folder."""
     cleaned = re.sub(r"[^A-Za-z0-9._-]", "_", str(name)).strip(".") or "task"
     return cleaned[:100]
-
-
-def did_you_mean(word: str, choices) -> str:
-    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def _reject_unknown(table: dict, allowed, what: str, where: str) -> None:

@@ -77,6 +77,9 @@ def _read_info(root: Path, rep: _Report) -> dict | None:
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         rep.add(f"{INFO_PATH} is not valid JSON ({exc})")
         return None
+    if not isinstance(info, dict):
+        rep.add(f"{INFO_PATH} must be a JSON object, got {type(info).__name__}")
+        return None
     if info.get("format") != FORMAT_NAME:
         rep.add(f"{INFO_PATH}: format is {info.get('format')!r}, expected {FORMAT_NAME!r}")
     fps = info.get("fps")
@@ -192,7 +195,11 @@ def _check_episode(root: Path, row: dict, info: dict, rep: _Report) -> None:
     videos = [k for k, v in info["features"].items() if isinstance(v, dict) and v.get("dtype") == "video"]
     names = set(table.column_names)
     for key in videos:
-        vpath = root / video_relpath(key, ep)
+        try:
+            vpath = root / video_relpath(key, ep)
+        except ValueError as exc:
+            rep.add(str(exc), ep, None, key)
+            continue
         if not vpath.exists():
             rep.add(f"video {vpath.relative_to(root)} is missing", ep, None, key)
             continue

@@ -131,9 +131,12 @@ def _read_table(path: Path, fmt: str) -> dict[str, np.ndarray]:
             for n, line in enumerate(f, 1):
                 if line.strip():
                     try:
-                        records.append(json.loads(line))
+                        record = json.loads(line)
                     except json.JSONDecodeError as exc:
                         raise ValueError(f"line {n} is not JSON ({exc})") from exc
+                    if not isinstance(record, dict):
+                        raise ValueError(f"line {n} must be a JSON object, got {type(record).__name__}")
+                    records.append(record)
         df = pd.DataFrame.from_records(records)
     else:
         # No pickles from user files: store labels as np.array(labels, dtype=str).

@@ -27,6 +27,7 @@ import contextlib
 import fcntl
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -62,7 +63,13 @@ def data_relpath(index: int) -> str:
     return DATA_PATH.format(chunk_index=index // CHUNK_SIZE, file_index=index % CHUNK_SIZE)
 
 
+SAFE_KEY = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,99}")
+
+
 def video_relpath(key: str, index: int) -> str:
+    # The key comes from info.json: a '/' or '..' in it must not lead outside the dataset.
+    if not isinstance(key, str) or not SAFE_KEY.fullmatch(key) or ".." in key:
+        raise ValueError(f"video feature key {key!r} is not a safe file name (letters, digits, '._-')")
     return VIDEO_PATH.format(video_key=key, chunk_index=index // CHUNK_SIZE, file_index=index % CHUNK_SIZE)
 
 
@@ -245,9 +252,12 @@ def read_info(root) -> dict:
     if not path.exists():
         raise ValueError(f"{root}: not a dataset (missing {INFO_PATH})")
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+        info = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: invalid JSON ({exc})") from exc
+    if not isinstance(info, dict):
+        raise ValueError(f"{path}: must be a JSON object, got {type(info).__name__}")
+    return info
 
 
 class DatasetWriter:
@@ -270,6 +280,19 @@ class DatasetWriter:
         self.info = self._load_or_init_info(fps)
         self.episodes = read_episodes_meta(self.root)
         self._recover()
+        if self.episodes and not (self.root / INFO_PATH).exists():
+            self._rebuild_info()
+
+    def _rebuild_info(self):
+        """Episodes are listed but info.json is gone (a crash before it landed): rebuild it on
+        disk from the first episode, so the dataset reads back as it was reported."""
+        if any((self.root / "videos").glob("*")):
+            raise ValueError(f"{self.root}: {INFO_PATH} is missing and the dataset has videos; "
+                             "restore it from a backup or record into a new folder")
+        ep = episode_from_table(pq.read_table(self.root / data_relpath(self.episodes[0]["episode_index"])))
+        self.info["fps"] = float(ep.fps) if self.info["fps"] is None else self.info["fps"]
+        self.info["features"] = episode_features(ep)
+        self._write_meta()
 
     # -- setup ---------------------------------------------------------------------
     def _load_or_init_info(self, fps):

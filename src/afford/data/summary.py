@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from afford.data.storage import Dataset
+from afford.data.windows import subtask_frames
 from afford.frames import make_representation
 
 
@@ -25,6 +26,7 @@ def dataset_summary(root) -> dict:
     for ep in ds:
         lengths.append(ep.length)
         for label, s, e in ep.segments():
+            subtask_frames(ep, label)  # a sub-task naming an unrecorded frame: ValueError, not KeyError
             d = per_task.setdefault(label, {"segments": 0, "steps": [], "affordance": ep.subtasks[label]["affordance"],
                                             "tool": ep.subtasks[label]["tool"], "path_m": []})
             d["segments"] += 1

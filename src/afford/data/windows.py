@@ -204,7 +204,7 @@ def load_training_windows(
         raise ValueError(f"task {task!r} has no segments; labels in the dataset: {labels}")
     pairs = {}
     for ep, (label, _, _) in chosen:
-        spec = ep.subtasks[label]
+        spec = subtask_frames(ep, label)
         pairs.setdefault((spec["affordance"], spec["tool"]), set()).add(label)
     if len(pairs) > 1:
         raise ValueError(
@@ -288,3 +288,15 @@ def load_training_windows(
         segment_lengths=seg_lengths,
         tasks=sorted(labels),
     )
+
+
+def subtask_frames(ep, label: str) -> dict:
+    """The sub-task's affordance/tool names, checked to be recorded in the episode."""
+    spec = ep.subtasks.get(label)
+    if not isinstance(spec, dict) or not {"affordance", "tool"} <= set(spec):
+        raise ValueError(f"episode {ep.index}: sub-task {label!r} does not name its affordance and tool")
+    for what, names in (("affordance", ep.affordances), ("tool", ep.tools)):
+        if spec[what] not in names:
+            raise ValueError(f"episode {ep.index}: sub-task {label!r} names {what} {spec[what]!r}, "
+                             f"which the episode does not record (recorded: {sorted(names)})")
+    return spec

@@ -329,6 +329,9 @@ def _restore(ckpt, model, optimizer, lr_schedule, ema, shuffle_gen, noise_gen, d
         state_json = json.loads((ckpt / STATE_JSON).read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise CheckpointError(f"training state {str(ckpt / STATE_JSON)!r} is unreadable: {exc}") from exc
+    missing = [k for k in ("ema", "lr_schedule", "optimizer", "epoch", "step", "losses") if not isinstance(state_json, dict) or k not in state_json]
+    if missing:
+        raise CheckpointError(f"training state {str(ckpt / STATE_JSON)!r} lacks {missing}: cannot resume")
     tensors = read_tensors(ckpt / STATE_FILE)
     ema_sd = dict(state_json["ema"])
     ema_sd["shadow_params"] = [ema_state[k].to(device) for k in names]

@@ -1,0 +1,70 @@
+"""Argument types and output-path checks shared by the commands.
+
+A bad value is refused while the arguments are parsed (one line, exit 2), before any
+work starts; an output folder that cannot be one is an :class:`afford.errors.InputError`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from afford.errors import InputError
+
+
+def int_at_least(low: int):
+    """An argparse ``type``: a whole number >= ``low``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number >= {low}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    parse.__name__ = f"int>={low}"
+    return parse
+
+
+positive_int = int_at_least(1)
+nonnegative_int = int_at_least(0)
+
+
+def nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    value = nonnegative_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def output_dir(path, flag: str = "--out") -> Path:
+    """``path`` as an output folder: refused if something other than a folder is there."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{flag} {str(path)!r} is a file, not a folder")
+    for parent in path.parents:
+        if parent.exists() and not parent.is_dir():
+            raise InputError(f"{flag} {str(path)!r}: {str(parent)!r} is a file, not a folder")
+    return path
+
+
+def output_file(path, flag: str) -> Path:
+    """``path`` as an output file whose folder is created if missing."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{flag} {str(path)!r} is a folder, not a file")
+    output_dir(path.parent, flag).mkdir(parents=True, exist_ok=True)
+    return path
