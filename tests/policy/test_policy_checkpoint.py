@@ -161,9 +161,31 @@ def test_nan_weights_are_refused(tiny_run, tmp_path):
     key = next(k for k in w if k.startswith("ema."))
     w[key] = torch.full_like(w[key], float("nan"))
     save_file(w, str(ckpt / "weights.safetensors"))
+    with pytest.raises(CheckpointError, match="SHA-256 does not match"):
+        Policy.load(ckpt)
+    _drop_hashes(ckpt)  # as a checkpoint written before hashes were recorded
     with pytest.raises(CheckpointError, match="NaN"):
         Policy.load(ckpt)
     Policy.load(ckpt, weights="model")  # the raw weights are still fine
+
+
+def _drop_hashes(ckpt):
+    import json
+
+    config = json.loads((ckpt / "config.json").read_text())
+    config.pop("sha256")
+    (ckpt / "config.json").write_text(json.dumps(config))
+
+
+def test_flipped_bytes_in_the_weights_are_refused_by_their_hash(tiny_run, tmp_path):
+    ckpt = _copy(tiny_run, tmp_path)
+    file = ckpt / "weights.safetensors"
+    data = bytearray(file.read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + 64] = bytes(b ^ 0xFF for b in data[mid:mid + 64])  # still a loadable file
+    file.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="weights.safetensors.*SHA-256 does not match"):
+        Policy.load(ckpt)
 
 
 def test_loading_needs_no_training_code(tiny_run):

@@ -5,6 +5,9 @@ and the raw weights (``model.*``). A checkpoint written during training also has
 ``train_state.safetensors`` + ``train_state.json`` (optimiser, LR schedule, EMA
 counters, RNG, step) so that ``--resume`` continues exactly.
 
+``config.json`` records the SHA-256 of each safetensors file (``"sha256"``); a file whose
+content no longer matches -- flipped bytes, a partial copy -- is refused on load.
+
 A run directory keeps its latest checkpoint in ``<run>/checkpoint``. It is
 replaced atomically (write ``checkpoint.tmp``, move the old one to
 ``checkpoint.old``, rename), so a run killed at any moment leaves a readable
@@ -13,6 +16,7 @@ checkpoint at most one interval old.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -69,13 +73,27 @@ def read_config(ckpt_dir: Path) -> dict:
     return config
 
 
+def file_sha256(file) -> str:
+    digest = hashlib.sha256()
+    with open(file, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def read_tensors(file: Path) -> dict:
+    """The tensors of a checkpoint's safetensors file, after checking its recorded SHA-256
+    (checkpoints written before hashes were recorded load without the check)."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
     file = Path(file)
     if not file.is_file():
         raise CheckpointError(f"checkpoint file {str(file)!r} is missing")
+    expected = (read_config(file.parent).get("sha256") or {}).get(file.name)
+    if expected is not None and file_sha256(file) != expected:
+        raise CheckpointError(f"checkpoint file {str(file)!r} is corrupt: its SHA-256 does not match "
+                              f"the one recorded in {CONFIG_FILE}")
     try:
         return load_file(str(file))
     except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
@@ -127,13 +145,15 @@ def write_checkpoint(ckpt_dir, config: dict, weights: dict, state_tensors=None, 
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
-    config = {"format": FORMAT, "version": VERSION, **config}
     save_file({k: v.detach().contiguous().cpu() for k, v in weights.items()}, str(tmp / WEIGHTS_FILE),
               metadata={"format": FORMAT})
+    hashes = {WEIGHTS_FILE: file_sha256(tmp / WEIGHTS_FILE)}
     if state_tensors is not None:
         save_file({k: v.detach().contiguous().cpu() for k, v in state_tensors.items()},
                   str(tmp / STATE_FILE), metadata={"format": FORMAT})
+        hashes[STATE_FILE] = file_sha256(tmp / STATE_FILE)
         _write_json(tmp / STATE_JSON, state_json or {})
+    config = {"format": FORMAT, "version": VERSION, **config, "sha256": hashes}
     _write_json(tmp / CONFIG_FILE, config)  # last: its presence marks a complete checkpoint
     if ckpt_dir.exists():
         if old.exists():
