@@ -191,3 +191,32 @@ def test_camera_frames_are_stored_as_video(tmp_path):
     (tmp_path / "videos/image.front/chunk-000/file-000.mp4").unlink()
     assert [str(p) for p in check_dataset(tmp_path)] == [
         "episode 0, field image.front: video videos/image.front/chunk-000/file-000.mp4 is missing"]
+
+
+def test_a_lost_info_json_is_rebuilt_on_disk_when_the_writer_resumes(tmp_path):
+    """A crash between the episode list and info.json landing: the next writer rebuilds
+    info.json, so `dataset check` agrees with what the recorder reports (issue 20)."""
+    from afford.data.check import check_dataset
+    from afford.data.storage import DatasetWriter
+    from afford.data.synthetic import make_synthetic_episode
+
+    root = tmp_path / "ds"
+    with DatasetWriter(root) as w:
+        for i in range(2):
+            w.add_episode(make_synthetic_episode(i, tasks=("T1",), steps_per_task=(30, 40)))
+    (root / "meta" / "info.json").unlink()
+    with DatasetWriter(root) as w:
+        assert len(w.episodes) == 2
+    assert (root / "meta" / "info.json").is_file()
+    assert check_dataset(root) == []
+
+
+def test_a_video_key_from_info_json_cannot_leave_the_dataset():
+    import pytest
+
+    from afford.data.storage import video_relpath
+
+    assert video_relpath("image.front", 3).startswith("videos/image.front/")
+    for key in ("../../outside", "a/b", "..", ""):
+        with pytest.raises(ValueError, match="not a safe file name"):
+            video_relpath(key, 0)

@@ -41,10 +41,16 @@ def register(subparsers) -> None:
 
 def _train(args) -> int:
     from afford.data import load_training_windows
+    from afford.data.check import check_dataset
+    from afford.errors import InputError
     from afford.policy.config import get_preset
     from afford.policy.train import train_policy
 
     output_dir(args.out)
+    problems = check_dataset(args.data, max_per_kind=1)  # train only on what `dataset check` accepts
+    if problems:
+        raise InputError(f"--data {args.data}: {len(problems)} problem(s), first: {problems[0]} "
+                         f"(see `afford dataset check {args.data}`)")
     try:
         overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
                                        ("checkpoint_every", args.checkpoint_every)) if v is not None}

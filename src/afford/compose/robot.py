@@ -13,11 +13,13 @@ A real-robot adapter implements :class:`Robot`:
   a real adapter sleeps to hold the rate, e.g. 10 Hz). A Cartesian impedance
   controller behind it tracks the target.
 
-Nothing else is required. Two methods are optional: ``begin_subtask(name)``,
+Nothing else is required. Three methods are optional: ``begin_subtask(name)``,
 called when the runner starts each sub-task (the simulator uses it to attribute
 failure events to the sub-task running at the time; a real adapter may log it),
-and ``evaluate(subtask)``, used where success can be judged by the machine (the
-simulator's success predicates).
+``evaluate(subtask)``, used where success can be judged by the machine (the
+simulator's success predicates), and ``check_target(X_BE_target) -> str | None``,
+asked before each target is sent: a reason (a joint limit its IK would cross, say)
+makes the runner refuse the target and hold.
 """
 
 from __future__ import annotations

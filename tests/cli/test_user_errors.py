@@ -1,0 +1,202 @@
+"""Every command, fed bad input: exit code 2, one line on stderr naming the input and what
+is wrong, no traceback, and nothing written outside the output folder (issue 20)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from afford.cli.main import main
+from afford.errors import EXIT_USAGE
+
+SPEC = """
+name = "{name}"
+representation = "oriented"
+{top}
+[safety]
+{safety}
+[[subtask]]
+name = "T1"
+policy = "{{runs}}/T1"
+affordance = "{affordance}"
+tool = "ee"
+threshold = {threshold}
+"""
+
+
+def write_spec(folder: Path, name="x", top="", safety="", affordance="cup_handle", threshold="0.9") -> str:
+    path = folder / "spec.toml"
+    path.write_text(SPEC.format(name=name, top=top, safety=safety, affordance=affordance, threshold=threshold))
+    return str(path)
+
+
+def fake_checkpoint(runs: Path, task="T1", weights=b"not safetensors"):
+    ckpt = runs / task / "checkpoint"
+    ckpt.mkdir(parents=True)
+    (ckpt / "config.json").write_text(json.dumps({"format": "afford.policy.checkpoint", "version": 1,
+                                                  "representation": "oriented"}))
+    (ckpt / "weights.safetensors").write_bytes(weights)
+
+
+def files(root: Path) -> set:
+    return {p for p in root.rglob("*") if p.is_file()}
+
+
+# (name, argv built from the work folder, expected stderr fragment)
+CASES = [
+    ("run: nan max_step", lambda w: ["run", "--spec", write_spec(w, safety="max_step = nan"), "--runs", str(w)],
+     "safety.max_step (metres) must be a number in [0.0001, 0.5], got nan"),
+    ("run: negative max_step", lambda w: ["run", "--spec", write_spec(w, safety="max_step = -0.1")],
+     "safety.max_step (metres) must be a number"),
+    ("run: max_refusals 0", lambda w: ["run", "--spec", write_spec(w, safety="max_refusals = 0")],
+     "safety.max_refusals must be a whole number in [1, 10000], got 0"),
+    ("run: misspelled safety key", lambda w: ["run", "--spec", write_spec(w, safety="max_stepp = 0.001")],
+     "unknown key 'max_stepp' in [safety] (did you mean 'max_step'?)"),
+    ("run: misspelled top key", lambda w: ["run", "--spec", write_spec(w, top='representaton = "global"')],
+     "unknown key 'representaton' in the spec (did you mean 'representation'?)"),
+    ("run: threshold list", lambda w: ["run", "--spec", write_spec(w, threshold="[0.5]")],
+     "threshold must be in (0, 1], got [0.5]"),
+    ("run: safety not a table", lambda w: ["run", "--spec", _spec_text(w, 'safety = 5\n' + _one_subtask(''))],
+     "safety must be a [safety] table, got 5"),
+    ("run: subtask not a table", lambda w: ["run", "--spec", _spec_text(w, "subtask = [1]")],
+     "subtask #1 must be a [[subtask]] table, got 1"),
+    ("run: nan time_limit", lambda w: ["run", "--spec", _spec_text(w, _one_subtask("time_limit = nan"))],
+     "time_limit (seconds) must be a number"),
+    ("run: missing spec file", lambda w: ["run", "--spec", str(w / "nope.toml")], "task spec not found"),
+    ("run: corrupt checkpoint config", lambda w: _corrupt_config(w), "is not valid JSON"),
+    ("run: corrupt weights", lambda w: _corrupt_weights(w), "checkpoint"),
+    ("run: --cup 99", lambda w: ["run", "--spec", "cup_rearrangement", "--cup", "99"],
+     "--cup must be a variant in 0..11, got 99"),
+    ("run: --seed -5", lambda w: ["run", "--spec", "cup_rearrangement", "--seed", "-5"],
+     "argument --seed: must be >= 0, got -5"),
+    ("run: --out is a file", lambda w: _out_is_file(w, ["run", "--spec", _good_spec(w), "--runs", str(w / "runs")]),
+     "is a file, not a folder"),
+    ("run: misspelled built-in spec", lambda w: ["run", "--spec", "cup_rearangement"],
+     "no built-in spec 'cup_rearangement' (did you mean 'cup_rearrangement'?)"),
+    ("collect: --seed -1", lambda w: ["collect", "--task", "T1", "--out", str(w / "d"), "--seed", "-1"],
+     "argument --seed: must be >= 0, got -1"),
+    ("collect: --demos 0", lambda w: ["collect", "--task", "T1", "--out", str(w / "d"), "--demos", "0"],
+     "argument --demos: must be >= 1, got 0"),
+    ("collect: --out is a file", lambda w: _out_is_file(w, ["collect", "--task", "T1"]), "is a file, not a folder"),
+    ("train: --out is a file", lambda w: _out_is_file(w, ["train", "--data", str(w)]), "is a file, not a folder"),
+    ("train: not a dataset", lambda w: ["train", "--data", str(w / "none"), "--out", str(w / "o")],
+     "is not a directory"),
+    ("train: --batch-size 0", lambda w: ["train", "--data", str(w), "--out", str(w / "o"), "--batch-size", "0"],
+     "argument --batch-size: must be >= 1, got 0"),
+    ("dataset check: --max-per-kind -1", lambda w: ["dataset", "check", str(w), "--max-per-kind", "-1"],
+     "argument --max-per-kind: must be >= 0, got -1"),
+    ("dataset info: info.json a list", lambda w: ["dataset", "info", _info_json(w, "[1, 2]")],
+     "must be a JSON object, got list"),
+    ("dataset import: non-object line", lambda w: ["dataset", "import", _jsonl(w, "[1, 2]\n"), "--out", str(w / "o"),
+                                                   "--fps", "10", "--subtask", "T1=cup_handle:ee"],
+     "line 1 must be a JSON object, got list"),
+    ("sim demo: --episodes 0", lambda w: ["sim", "demo", "--episodes", "0"], "argument --episodes: must be >= 1"),
+    ("demo: --repr bogus", lambda w: ["demo", "--repr", "bogus", "--out", str(w / "r"), "--cache", str(w / "c")],
+     "unknown --repr 'bogus'"),
+    ("perception calibrate: non-dict", lambda w: ["perception", "calibrate", "--observations", _obs(w, "[5]"),
+                                                  "--marker-id", "1", "--marker-length", "0.04"],
+     "observation 0: must be an object with image, camera and X_WA, got 5"),
+    ("bench: --episodes 0", lambda w: ["bench", "table1", "--episodes", "0", "--cache", str(w / "c"),
+                                       "--out", str(w / "r")], "--episodes must be >= 1, got 0"),
+    ("bench: --demos 0", lambda w: ["bench", "failure-modes", "--demos", "0", "--cache", str(w / "c"),
+                                    "--out", str(w / "r")], "--demos must be >= 1, got 0"),
+    ("bench policy: --batch-size 0", lambda w: ["bench", "policy", "--batch-size", "0"],
+     "--batch-size must be >= 1, got 0"),
+    ("bench: unknown task", lambda w: ["bench", "table1", "--tasks", "T9", "--cache", str(w / "c"),
+                                       "--out", str(w / "r")], "unknown task ['T9']"),
+]
+
+
+def _spec_text(w: Path, body: str) -> str:
+    path = w / "spec.toml"
+    path.write_text(f'name = "x"\n{body}\n')
+    return str(path)
+
+
+def _one_subtask(extra: str) -> str:
+    return ('[[subtask]]\nname = "T1"\npolicy = "p"\naffordance = "cup_handle"\ntool = "ee"\n'
+            f"threshold = 0.9\n{extra}")
+
+
+def _good_spec(w: Path) -> str:
+    fake_checkpoint(w / "runs")
+    return write_spec(w)
+
+
+def _corrupt_config(w: Path) -> list:
+    ckpt = w / "runs" / "T1" / "checkpoint"
+    ckpt.mkdir(parents=True)
+    (ckpt / "config.json").write_text("{broken")
+    return ["run", "--spec", write_spec(w), "--runs", str(w / "runs")]
+
+
+def _corrupt_weights(w: Path) -> list:
+    return ["run", "--spec", _good_spec(w), "--runs", str(w / "runs"), "--out", str(w / "out")]
+
+
+def _out_is_file(w: Path, argv: list) -> list:
+    (w / "taken").write_text("a file")
+    return [*argv, "--out", str(w / "taken")]
+
+
+def _info_json(w: Path, text: str) -> str:
+    (w / "ds" / "meta").mkdir(parents=True)
+    (w / "ds" / "meta" / "info.json").write_text(text)
+    return str(w / "ds")
+
+
+def _jsonl(w: Path, text: str) -> str:
+    (w / "rec.jsonl").write_text(text)
+    return str(w / "rec.jsonl")
+
+
+def _obs(w: Path, text: str) -> str:
+    (w / "obs.json").write_text(text)
+    return str(w / "obs.json")
+
+
+@pytest.mark.parametrize("name, argv, message", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(name, argv, message, tmp_path, monkeypatch, capsys):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    args = argv(work)
+    before = files(tmp_path)
+    try:
+        rc = main(args)
+    except SystemExit as exc:  # argparse refuses while parsing
+        rc = exc.code
+    err = capsys.readouterr().err
+    assert rc == EXIT_USAGE, err
+    assert message in err, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert files(tmp_path) == before  # refused before anything was written
+
+
+def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeypatch, capsys):
+    """name = "x/../../ESCAPED": the logs land in a folder with a sanitised name, inside --runs."""
+    from afford.bench import pipeline
+    from afford.compose import RunResult, StepLog
+
+    def fake_evaluate(spec, layout, episodes, **kw):
+        result = RunResult(spec=spec.name, steps=[StepLog(0.0, "T1", 0.1, 0.0, [0, 0, 0], [0, 0, 0], "ok")])
+        return [pipeline.EpisodeOutcome(0, False, "T1: time_limit", {}, {}, {}, 0)], [result]
+
+    monkeypatch.setattr(pipeline, "evaluate", fake_evaluate)
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    fake_checkpoint(work / "runs")
+    spec = write_spec(work, name="x/../../ESCAPED")
+    assert main(["run", "--spec", spec, "--runs", "runs", "--episodes", "1"]) == 0
+    written = files(tmp_path) - {work / "spec.toml"}
+    out = (work / "runs" / "run-x_.._.._ESCAPED-ind").resolve()
+    assert all(out in p.resolve().parents or p.resolve().parent == (work / "runs" / "T1" / "checkpoint").resolve()
+               for p in written), sorted(map(str, written))
+    assert (out / "summary.json").is_file()
+
+
+def test_exit_codes_are_documented():
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert "exit code 2" in readme
