@@ -3,9 +3,16 @@
 from afford.cli.main import main
 
 
+def _rc(argv):
+    try:
+        return main(argv)
+    except SystemExit as exc:  # refused while parsing the arguments
+        return exc.code
+
+
 def test_run_rejects_bad_arguments(tmp_path, capsys):
-    assert main(["run", "--spec", "cup_rearrangement", "--episodes", "0"]) == 2
-    assert "--episodes must be >= 1" in capsys.readouterr().err
+    assert _rc(["run", "--spec", "cup_rearrangement", "--episodes", "0"]) == 2
+    assert "argument --episodes: must be >= 1" in capsys.readouterr().err
     assert main(["run", "--spec", "tea_party", "--runs", str(tmp_path)]) == 2
     assert "no built-in spec 'tea_party'" in capsys.readouterr().err
     assert main(["run", "--spec", "cup_rearrangement", "--runs", str(tmp_path)]) == 2
@@ -13,8 +20,8 @@ def test_run_rejects_bad_arguments(tmp_path, capsys):
 
 
 def test_demo_rejects_bad_counts(tmp_path, capsys):
-    assert main(["demo", "--demos", "0", "--out", str(tmp_path / "r"), "--cache", str(tmp_path / "c")]) == 2
-    assert "--demos and --episodes must be >= 1" in capsys.readouterr().err
+    assert _rc(["demo", "--demos", "0", "--out", str(tmp_path / "r"), "--cache", str(tmp_path / "c")]) == 2
+    assert "argument --demos: must be >= 1, got 0" in capsys.readouterr().err
 
 
 def test_demo_runs_end_to_end_in_miniature(tmp_path, capsys):

@@ -32,7 +32,7 @@ def test_afford_train_end_to_end(tmp_path, capsys):
 
 def test_afford_train_bad_input(tmp_path, capsys):
     assert main(["train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "r")]) == 2
-    assert "afford train: error" in capsys.readouterr().err
+    assert "afford train: error: --data " in (err := capsys.readouterr().err) and "is not a directory" in err
     assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "r"),
                  "--preset", "huge"]) == 2
     assert "unknown preset 'huge'" in capsys.readouterr().err

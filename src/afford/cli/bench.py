@@ -41,7 +41,7 @@ def register(subparsers) -> None:
 # Counts every bench that has them must get at least this; checked before any work starts.
 AT_LEAST = {"episodes": 1, "demos": 1, "workers": 1, "epochs": 1, "batch_size": 1, "repeats": 1,
             "state_dim": 1, "threads": 1, "noise_copies": 0}
-POSITIVE_SECONDS = ("min_time",)
+NONNEGATIVE_SECONDS = ("min_time",)
 
 
 def check_counts(args) -> None:
@@ -50,10 +50,10 @@ def check_counts(args) -> None:
         value = getattr(args, name, None)
         if isinstance(value, int) and value < low:
             raise InputError(f"--{name.replace('_', '-')} must be >= {low}, got {value}")
-    for name in POSITIVE_SECONDS:
+    for name in NONNEGATIVE_SECONDS:
         value = getattr(args, name, None)
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise InputError(f"--{name.replace('_', '-')} must be a finite number > 0, got {value}")
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise InputError(f"--{name.replace('_', '-')} must be a finite number >= 0, got {value}")
 
 
 def _guarded(module):

@@ -70,9 +70,11 @@ def _run(args) -> int:
     for o, r in zip(outcomes, results, strict=True):
         write_step_log(r, out / "episodes" / f"seed{o.seed}.csv")
         write_result_json(r, out / "episodes" / f"seed{o.seed}.json")
-    plot = plot_progress(results, out / "progress.png",
-                         thresholds={s.name: s.threshold for s in spec.subtasks},
-                         title=f"{spec.name} ({args.layout})")
+    plot = None  # every episode may have stopped before its first executed step (max_refusals = 1)
+    if any(r.steps for r in results):
+        plot = plot_progress(results, out / "progress.png",
+                             thresholds={s.name: s.threshold for s in spec.subtasks},
+                             title=f"{spec.name} ({args.layout})")
     wins = sum(o.success for o in outcomes)
     classes: dict[str, int] = {}
     for o in outcomes:
@@ -81,7 +83,7 @@ def _run(args) -> int:
     summary = {
         "spec": spec.name, "layout": args.layout, "episodes": len(outcomes), "successes": wins,
         "success_rate": wins / len(outcomes), "outcome_classes": classes,
-        "episodes_detail": [o.__dict__ for o in outcomes], "logs": str(out), "progress_plot": str(plot),
+        "episodes_detail": [o.__dict__ for o in outcomes], "logs": str(out), "progress_plot": str(plot) if plot else None,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if args.json:
@@ -95,5 +97,5 @@ def _run(args) -> int:
         if times:
             print(f"  {step.name} switched in {len(times)}/{len(outcomes)} episodes, "
                   f"median at {sorted(times)[len(times) // 2]:.1f} s")
-    print(f"logs: {out}/episodes, progress plot: {plot}" + (f", video: {args.video}" if args.video else ""))
+    print(f"logs: {out}/episodes, progress plot: {plot or 'none (no executed steps)'}" + (f", video: {args.video}" if args.video else ""))
     return 0

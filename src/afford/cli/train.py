@@ -47,14 +47,14 @@ def _train(args) -> int:
     from afford.policy.train import train_policy
 
     output_dir(args.out)
-    problems = check_dataset(args.data, max_per_kind=1)  # train only on what `dataset check` accepts
-    if problems:
-        raise InputError(f"--data {args.data}: {len(problems)} problem(s), first: {problems[0]} "
-                         f"(see `afford dataset check {args.data}`)")
     try:
         overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
                                        ("checkpoint_every", args.checkpoint_every)) if v is not None}
         config = get_preset(args.preset, **overrides)
+        problems = check_dataset(args.data, max_per_kind=1)  # train only on what `dataset check` accepts
+        if problems:
+            raise InputError(f"--data {args.data}: {len(problems)} problem(s), first: {problems[0]} "
+                             f"(see `afford dataset check {args.data}`)")
         w = load_training_windows(
             args.data, representation=args.representation, task=args.task,
             noise_copies=args.noise_copies, noise_sigma=args.noise_sigma,

@@ -84,7 +84,7 @@ class SafetyLimits:
         _check_safety(self, "")
 
 
-ON_JUMP = ("clamp", "refuse")
+ON_JUMP = ("refuse", "clamp")
 # Ranges a spec may choose from; outside them the spec is refused, never silently run.
 MAX_STEP_RANGE = (1e-4, 0.5)  # metres per tick
 MAX_TURN_RANGE = (1e-4, math.pi)  # radians per tick

@@ -56,6 +56,13 @@ class SimRobot:
         if self.video_camera:
             self.frames.append(self.env.render(self.video_camera)[self.video_camera])
 
+    def check_target(self, X_BE_target) -> str | None:
+        """Refuse a target the arm would reach only by driving a joint past its limit
+        (``afford.robots.panda_limits``; the runner asks before sending each target)."""
+        from afford.robots.panda_limits import joint_limit_problem
+
+        return joint_limit_problem(self.obs.q, X_BE_target)
+
     def begin_subtask(self, name: str) -> None:
         self.env.begin_subtask(name)  # failure events count for the sub-task now running
 
