@@ -44,8 +44,11 @@ def nonnegative_float(text: str) -> float:
 
 
 def positive_float(text: str) -> float:
-    value = nonnegative_float(text)
-    if value <= 0:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
     return value
 

@@ -45,7 +45,13 @@ NONNEGATIVE_SECONDS = ("min_time",)
 
 
 def check_counts(args) -> None:
-    """Refuse a count below its minimum (``--episodes 0``, ``--batch-size 0``) as an InputError."""
+    """Refuse a count below its minimum (``--episodes 0``, ``--batch-size 0``) or an output
+    folder that is a file, as an InputError."""
+    from afford.cli.args import output_dir
+
+    for flag in ("cache", "out"):
+        if isinstance(getattr(args, flag, None), str):
+            output_dir(getattr(args, flag), f"--{flag}")
     for name, low in AT_LEAST.items():
         value = getattr(args, name, None)
         if isinstance(value, int) and value < low:

@@ -203,7 +203,7 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
     if not isinstance(data, dict):
         raise SpecError(f"{where}a spec must be a table of keys, got {type(data).__name__}")
     _reject_unknown(data, TOP_KEYS, "the spec", where)
-    rep = data.get("representation", "oriented")
+    rep = _text(data.get("representation", "oriented"), "representation", where)
     if rep not in ALL_REPRESENTATIONS:
         raise SpecError(f"{where}unknown representation {rep!r}{did_you_mean(rep, ALL_REPRESENTATIONS)}; "
                         f"choose one of {ALL_REPRESENTATIONS}")
