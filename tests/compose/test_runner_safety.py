@@ -201,7 +201,7 @@ def glitches(draw):
         min_size=1, max_size=40))
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(chunk_list=st.lists(chunks(), min_size=1, max_size=6), glitch_list=glitches(),
        on_jump=st.sampled_from(["clamp", "refuse"]), max_refusals=st.integers(1, 30))
 def test_property_runner_never_raises_never_sends_bad_commands_always_ends(chunk_list, glitch_list, on_jump,

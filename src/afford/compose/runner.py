@@ -23,7 +23,6 @@ from afford.compose.spec import SafetyLimits, TaskSpec
 from afford.frames import (
     ACTION_DIM,
     OBS_HISTORY,
-    check_pose,
     invert_pose,
     make_representation,
     rotation_angle,
@@ -143,14 +142,30 @@ class SafetyFilter:
         return None
 
 
-def _pose_problem(X, name: str) -> str | None:
-    """What is wrong with ``X`` as a rigid transform, or ``None``."""
+def _pose_problem(X, name: str, tol: float = 1e-6) -> str | None:
+    """What is wrong with ``X`` as a rigid transform, or ``None`` (``frames.check_pose``'s
+    tests, written out for one 4x4 pose: the runner asks several times a tick)."""
     try:
-        with np.errstate(over="ignore", invalid="ignore"):  # huge finite values: refused, quietly
-            check_pose(X, name)
-    except ValueError as exc:
-        return str(exc)
+        X = np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError):
+        return f"{name} must be numeric"
+    if X.shape != (4, 4):
+        return f"{name} must have shape (4, 4), got {X.shape}"
+    with np.errstate(over="ignore", invalid="ignore"):  # huge finite values: refused, quietly
+        if not np.isfinite(X).all():
+            return f"{name} contains NaN or inf"
+        if abs(X[3, 0]) + abs(X[3, 1]) + abs(X[3, 2]) + abs(X[3, 3] - 1.0) > tol:
+            return f"{name} bottom row must be [0, 0, 0, 1]"
+        R = X[:3, :3]
+        err = np.abs(R.T @ R - _EYE3).max()
+        if not err <= tol:
+            return f"{name} rotation is not orthonormal (max |R^T R - I| = {err:.3g})"
+        if np.linalg.det(R) < 0:
+            return f"{name} rotation is a reflection, not a rotation"
     return None
+
+
+_EYE3 = np.eye(3)
 
 
 def observation_problem(state, step) -> str | None:
@@ -282,8 +297,13 @@ class TaskRunner:
             start = t0 if t0 is not None else now()
             return state, SubTaskResult(step.name, start, now(), switched, reason, max_progress=max_progress)
 
+        def observe():
+            nonlocal state, state_problem
+            state = robot.observe()
+            state_problem = observation_problem(state, step)  # once per observation
+
         def refuse(reason: str, progress: float, grip: float, target):
-            nonlocal refusals, state, ticks
+            nonlocal refusals, ticks
             refusals += 1
             result.events.append({"t": now(), "subtask": step.name, "event": "refused", "reason": reason})
             if refusals >= self.spec.safety.max_refusals:
@@ -291,19 +311,19 @@ class TaskRunner:
                 result.events.append({"t": now(), "subtask": step.name, "event": "stop", "reason": why})
                 return done(False, why)
             # Hold still for this tick, then re-plan from the new observation.
-            self._hold(robot, state, observation_problem(state, step) is None)
+            self._hold(robot, state, state_problem is None)
             ticks += 1
-            state = robot.observe()
+            observe()
             self._log(result, state, step.name, progress, grip, target, f"refused: {reason}", on_step)
             return None
 
+        state_problem = observation_problem(state, step)
         t0 = _finite_time(state)
         while True:
             if elapsed() >= step.time_limit:
                 return done(False, "time_limit")
-            problem = observation_problem(state, step)
-            if problem is not None:
-                stop = refuse(problem, 0.0, self._gripper or 0.0, np.full((4, 4), np.nan))
+            if state_problem is not None:
+                stop = refuse(state_problem, 0.0, self._gripper or 0.0, np.full((4, 4), np.nan))
                 if stop:
                     return stop
                 continue
@@ -317,7 +337,7 @@ class TaskRunner:
                 held = state.X_WE
                 self._hold(robot, state, True)
                 ticks += 1
-                state = robot.observe()
+                observe()
                 self._log(result, state, step.name, 0.0, self._gripper, held, "hold: tracking lost", on_step)
                 continue
             if anchor is None:
@@ -340,7 +360,9 @@ class TaskRunner:
             chunk = []
             if problem is None:
                 try:
-                    decoded = rep.decode_actions(anchor, actions, state.affordances[step.affordance], state.X_WE)
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        decoded = rep.decode_actions(anchor, actions, state.affordances[step.affordance],
+                                                     state.X_WE)
                     chunk = list(zip(decoded.X_WE, decoded.gripper, decoded.progress, strict=True))
                 except ValueError as exc:  # e.g. a degenerate 6D rotation
                     problem = f"undecodable action: {exc}"
@@ -351,15 +373,16 @@ class TaskRunner:
                 continue
             for target, grip, progress in chunk:
                 grip, progress = float(grip), float(progress)
-                target, clamped = self.safety.limit(target, state.X_WE)
-                reason = self.safety.check(target, grip, state.X_WE, progress)
+                with np.errstate(over="ignore", invalid="ignore"):  # huge values are refused, quietly
+                    target, clamped = self.safety.limit(target, state.X_WE)
+                    reason = self.safety.check(target, grip, state.X_WE, progress)
                 if reason is None and hasattr(robot, "check_target"):  # e.g. joint limits, via IK
                     reason = robot.check_target(invert_pose(state.X_WB) @ target)
                 if reason is not None:
                     stop = refuse(reason, progress, grip, target)
                     if stop:
                         return stop
-                    encoded = self._encode(anchor, state, step) if observation_problem(state, step) is None else None
+                    encoded = self._encode(anchor, state, step) if state_problem is None else None
                     if encoded is not None:
                         history.append(encoded)
                     break
@@ -373,13 +396,13 @@ class TaskRunner:
                 self._safe_X_BE = invert_pose(state.X_WB) @ target
                 robot.command(self._safe_X_BE.copy(), self._gripper)
                 ticks += 1
-                state = robot.observe()
+                observe()
                 max_progress = max(max_progress, progress)
                 self._log(result, state, step.name, progress, self._gripper, target, clamped or "ok", on_step)
                 above = above + 1 if progress >= step.threshold else 0
                 if above >= step.debounce:
                     return done(True, "progress")
-                if observation_problem(state, step) is not None:
+                if state_problem is not None:
                     break
                 encoded = self._encode(anchor, state, step)
                 if encoded is None:

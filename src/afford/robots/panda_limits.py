@@ -20,16 +20,24 @@ MARGIN = np.radians(0.5)  # as the simulator's joint-limit monitor
 DAMPING = 0.01
 
 
+# The constant parts of each DH row (RotX(alpha) TransX(a), and TransZ(d)) and of the hand.
+_BEFORE = [panda._rx(alpha) @ panda._tx(a) for a, _, alpha in panda.DH]
+_AFTER = [panda._tz(d) for _, d, _ in panda.DH]
+_HAND = panda._tz(panda.FLANGE_D) @ panda._rz(-np.pi / 4) @ panda._tz(panda.TCP_OFFSET)
+
+
 def _frames(q: np.ndarray):
     """Joint axes and origins (base frame) of joints 1..7, and the TCP pose."""
     X = np.eye(4)
     axes, origins = np.empty((7, 3)), np.empty((7, 3))
-    for i, ((a, d, alpha), theta) in enumerate(zip(panda.DH, q, strict=True)):
-        X = X @ panda._rx(alpha) @ panda._tx(a)
+    Rz = np.eye(4)
+    for i, theta in enumerate(q):
+        X = X @ _BEFORE[i]
         axes[i], origins[i] = X[:3, 2], X[:3, 3]  # joint i turns about this z
-        X = X @ panda._rz(theta) @ panda._tz(d)
-    X = X @ panda._tz(panda.FLANGE_D) @ panda._rz(-np.pi / 4) @ panda._tz(panda.TCP_OFFSET)
-    return axes, origins, X
+        c, s = np.cos(theta), np.sin(theta)
+        Rz[0, 0], Rz[0, 1], Rz[1, 0], Rz[1, 1] = c, -s, s, c
+        X = X @ Rz @ _AFTER[i]
+    return axes, origins, X @ _HAND
 
 
 def joint_step(q_now, X_BE_target) -> np.ndarray:
