@@ -171,3 +171,17 @@ def test_episode_selection_and_normalizers(root):
     y = act_n.normalize(full.actions.astype(np.float64))
     assert y.min() >= -1 - 1e-9 and y.max() <= 1 + 1e-9
     assert obs_n.dim == full.state_dim and act_n.dim == 11
+
+
+def test_a_subtask_naming_an_unrecorded_tool_is_a_clear_error():
+    """Metadata edited after recording (the writer refuses such an episode): a ValueError
+    naming the frame, not a KeyError from deep inside."""
+    import pytest
+
+    from afford.data import load_training_windows
+    from afford.data.synthetic import make_synthetic_episode
+
+    ep = make_synthetic_episode(0, tasks=("T1",), steps_per_task=(30, 40))
+    ep.subtasks["T1"] = {**ep.subtasks["T1"], "tool": "laser"}
+    with pytest.raises(ValueError, match="names tool 'laser', which the episode does not record"):
+        load_training_windows([ep], task="T1")

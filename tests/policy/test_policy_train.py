@@ -119,3 +119,19 @@ def test_baseline_state_dim_19(tmp_path):
     assert policy.act(obs[:2]).shape == (2, 8, 11)
     with pytest.raises(ValueError, match="must be 19 for representation 'global'"):
         policy.act(np.zeros((2, 16)))
+
+
+def test_a_training_state_without_its_fields_cannot_be_resumed(tmp_path, tiny_run):
+    import shutil
+
+    from afford.policy.checkpoint import CheckpointError
+
+    out, _, obs, actions = tiny_run
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    state = run / "checkpoint" / "train_state.json"
+    data = json.loads(state.read_text())
+    data.pop("ema")
+    state.write_text(json.dumps(data))
+    with pytest.raises(CheckpointError, match=r"lacks \['ema'\]: cannot resume"):
+        train_policy(obs, actions, tiny_config(), run, representation="oriented", progress=False, resume=True)
