@@ -56,9 +56,10 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
     policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=TINY_OVERRIDES),
                                  progress=False) for t in ("T1", "T2")}
     # A very low threshold makes even an untrained progress head switch, so both run; the
-    # safety limits are opened so that the untrained policy's wild targets are executed.
+    # safety limits are opened (to the widest a spec allows) so that the untrained policy's wild
+    # targets are executed.
     spec = make_spec(["T1", "T2"], policies, "oriented", thresholds={"T1": 0.02, "T2": 0.999},
-                     safety={"max_step": 2.0, "max_turn": 3.2})
+                     safety={"max_step": 0.5, "max_turn": 3.14})
     spec = replace(spec, subtasks=(spec.subtasks[0], replace(spec.subtasks[1], time_limit=1.0)))  # T2 runs 1 s
     ticks = []  # (sub-task the simulator is told is running, saucer position) after every tick
 
@@ -110,7 +111,7 @@ def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache):
             seen.append((number, round(obs.t, 3)))
         return on_tick
 
-    spec = make_spec(["T1"], {"T1": policy}, "oriented", safety={"max_step": 2.0, "max_turn": 3.2})
+    spec = make_spec(["T1"], {"T1": policy}, "oriented", safety={"max_step": 0.5, "max_turn": 3.14})
     spec = replace(spec, subtasks=(replace(spec.subtasks[0], time_limit=0.5),))  # short episodes
     evaluate(spec, "ind", 2, progress=False, make_on_tick=make_on_tick)
     hooks = sorted({n for n, _ in seen})
