@@ -73,7 +73,7 @@ def test_rigid_motion_of_the_whole_scene(seed, name):
     X_WA, X_WT, X_WE, X_WE_target, g, gc = scene(seed)
     rng = np.random.default_rng(seed + 1)
     G = random_pose(rng, scale=1.0)
-    if name == "oriented_gravity":  # gravity-aligned: invariant to motions that keep "up"
+    if name == "oriented":  # gravity-aligned: invariant to motions that keep "up"
         G = make_pose(rotation_z(rng.uniform(-np.pi, np.pi)), rng.normal(size=3))
     _, s0, a0 = encode(rep, X_WA, X_WT, X_WE, X_WE_target, g, gc)
     _, s1, a1 = encode(rep, G @ X_WA, G @ X_WT, G @ X_WE, G @ X_WE_target, g, gc)
@@ -85,8 +85,8 @@ def test_rigid_motion_of_the_whole_scene(seed, name):
         np.testing.assert_allclose(a1, a0, atol=1e-9)
 
 
-def test_oriented_state_places_the_tool_on_the_funnel_axis_whatever_the_bearing():
-    rep = make_representation("oriented")
+def test_oriented_paper_state_places_the_tool_on_the_funnel_axis_whatever_the_bearing():
+    rep = make_representation("oriented_paper")
     X_WA = make_pose(np.eye(3), [0.6, 0.0, 0.05])
     for bearing in np.linspace(-np.pi, np.pi, 9):
         p_WT = X_WA[:3, 3] + 0.3 * np.array([np.cos(bearing), np.sin(bearing), 0.5])
@@ -94,6 +94,24 @@ def test_oriented_state_places_the_tool_on_the_funnel_axis_whatever_the_bearing(
         anchor = rep.anchor(X_WA, p_WT)
         state = rep.encode_state(anchor, X_WT, 0.0, X_WA, X_WT)
         np.testing.assert_allclose(state[:3], [np.linalg.norm(p_WT - X_WA[:3, 3]), 0, 0], atol=1e-12)
+
+
+def test_oriented_default_is_gravity_aligned_and_the_paper_variant_keeps_its_name():
+    """``oriented`` turns about world z only: the tool lies in its x-z plane, z stays up."""
+    rep = make_representation("oriented")
+    assert rep.variant == "gravity" and make_representation("oriented_paper").variant == "paper"
+    X_WA = make_pose(rotation_z(0.7), [0.6, 0.0, 0.05])
+    for bearing in np.linspace(-np.pi, np.pi, 9):
+        p_WT = X_WA[:3, 3] + 0.3 * np.array([np.cos(bearing), np.sin(bearing), 0.5])
+        anchor = rep.anchor(X_WA, p_WT)
+        np.testing.assert_allclose(anchor.R_WR[:, 2], [0, 0, 1], atol=1e-12)
+        state = rep.encode_state(anchor, make_pose(np.eye(3), p_WT), 0.0, X_WA, make_pose(np.eye(3), p_WT))
+        np.testing.assert_allclose(state[:3], [0.3, 0, 0.15], atol=1e-12)
+
+
+def test_old_representation_name_is_refused_with_its_new_name():
+    with pytest.raises(ValueError, match="'oriented_gravity' was renamed.*now called 'oriented'"):
+        make_representation("oriented_gravity")
 
 
 def test_oriented_frame_origin_follows_a_moving_target_but_not_its_rotation():

@@ -24,8 +24,8 @@ TASK_GROUPS = {
 # afford.sim.LAYOUTS, spelled out so that building the CLI does not import MuJoCo (a test keeps them equal)
 LAYOUTS = ("ind", "ood", "sector")
 REPR_LABELS = {
-    "oriented": "Oriented affordance (ours)",
-    "oriented_gravity": "Oriented, gravity-aligned",
+    "oriented": "Oriented affordance, gravity-aligned (ours)",
+    "oriented_paper": "Oriented, paper's minimal rotation",
     "affordance": "Non-oriented affordance",
     "end_effector": "End effector",
     "global": "Global",

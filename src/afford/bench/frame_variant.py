@@ -26,7 +26,7 @@ def run(args) -> int:
 
     path = representation_table(
         args, NAME.replace("-", "_"), "Oriented frame variants: minimal rotation vs gravity-aligned",
-        tasks=split_list(args.tasks, TASK_GROUPS, "task"), reprs=("oriented", "oriented_gravity"),
+        tasks=split_list(args.tasks, TASK_GROUPS, "task"), reprs=("oriented_paper", "oriented"),
         layouts=("ind", "ood"), paper=None,
         note="Not in the paper: its text uses the minimal rotation, its released code the yaw-only turn.")
     print(path.read_text())

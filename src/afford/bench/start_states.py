@@ -22,7 +22,7 @@ import numpy as np
 
 NAME = "start-states"
 HELP = "how far each evaluation start lies from the nearest demonstration start, in each frame"
-DEFAULT_REPRS = "oriented,oriented_gravity,affordance,end_effector,global"
+DEFAULT_REPRS = "oriented,oriented_paper,affordance,end_effector,global"
 
 
 def add_arguments(p) -> None:

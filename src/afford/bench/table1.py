@@ -33,7 +33,7 @@ PAPER = {
 # "ood" is compared with it too.
 PAPER_LAYOUT = {"ind": "IND", "ood": "OOD", "sector": "OOD"}
 DEFAULT_TASKS = "T1,T2,T3,T4,T5,T6,T7,cup_rearrangement,utilise_teapot,add_sugar,serve_tea"
-DEFAULT_REPRS = "oriented,end_effector,global,affordance"
+DEFAULT_REPRS = "oriented,oriented_paper,end_effector,global,affordance"
 
 
 def add_arguments(p) -> None:

@@ -3,13 +3,20 @@
 Every representation expresses poses in one *reference frame* R and differs
 only in how R is chosen (``reference``):
 
-=================  ===========================================================
-``oriented``       R_WO anchored toward the tool at t0, origin follows p_WA(t)
-``oriented_gravity`` as ``oriented``, turned about world z only (released code)
-``affordance``     R_WA(t0) anchored (no R_align), origin follows p_WA(t)
-``end_effector``   the end-effector frame E at the observation time
-``global``         the world frame W
-=================  ===========================================================
+==================  ==========================================================
+``oriented``        R_WO anchored toward the tool at t0, turned about world z
+                    only (gravity-aligned, as the authors' released code);
+                    origin follows p_WA(t)
+``oriented_paper``  as ``oriented``, with Algorithm 1's minimal rotation
+``affordance``      R_WA(t0) anchored (no R_align), origin follows p_WA(t)
+``end_effector``    the end-effector frame E at the observation time
+``global``          the world frame W
+==================  ==========================================================
+
+``oriented`` is the gravity-aligned variant because the minimal rotation keeps a
+twist about the funnel axis that follows a symmetric object's arbitrary yaw (the
+saucer); measured in Table 1 (T2 16/20 vs 9/20). The paper's variant stays as the
+ablation ``oriented_paper``.
 
 State (16-D): ``p_RT`` (3), ``R_RT`` as 6D (6), gripper state (1), ``R_RA`` as
 6D (6). Baselines (every representation but the oriented ones) append the target
@@ -35,7 +42,12 @@ ACTION_HORIZON = 16  # predicted per chunk
 ACTION_EXECUTE = 8  # executed per chunk (receding horizon)
 OBS_HISTORY = 2
 REPRESENTATIONS = ("oriented", "affordance", "end_effector", "global")
-ALL_REPRESENTATIONS = REPRESENTATIONS + ("oriented_gravity",)
+ALL_REPRESENTATIONS = REPRESENTATIONS + ("oriented_paper",)
+# Names that meant something else before: a clear error instead of a silent change of frame.
+RENAMED_REPRESENTATIONS = {
+    "oriented_gravity": "the gravity-aligned frame is now called 'oriented' "
+                        "(the paper's minimal rotation is 'oriented_paper')",
+}
 
 # Slices of an action step, for readers of raw action arrays.
 ACTION_POSITION = slice(0, 3)
@@ -164,13 +176,13 @@ class Representation:
 
 
 class OrientedRepresentation(Representation):
-    """Ours: the oriented affordance frame (paper variant or gravity-aligned)."""
+    """Ours: the oriented affordance frame (gravity-aligned by default, or the paper's)."""
 
     includes_target_position = False
 
-    def __init__(self, variant: str = "paper"):
+    def __init__(self, variant: str = "gravity"):
         self.variant = variant
-        self.name = "oriented" if variant == "paper" else f"oriented_{variant}"
+        self.name = "oriented" if variant == "gravity" else f"oriented_{variant}"
 
     def _anchor_rotation(self, X_WA, p_WT):
         return OrientedAffordanceFrame.anchor(X_WA, p_WT, variant=self.variant).R_WO
@@ -212,12 +224,14 @@ class GlobalRepresentation(Representation):
 def make_representation(name: str) -> Representation:
     """Representation by name: one of ``ALL_REPRESENTATIONS``."""
     factories = {
-        "oriented": lambda: OrientedRepresentation("paper"),
-        "oriented_gravity": lambda: OrientedRepresentation("gravity"),
+        "oriented": lambda: OrientedRepresentation("gravity"),
+        "oriented_paper": lambda: OrientedRepresentation("paper"),
         "affordance": AffordanceRepresentation,
         "end_effector": EndEffectorRepresentation,
         "global": GlobalRepresentation,
     }
+    if name in RENAMED_REPRESENTATIONS:
+        raise ValueError(f"representation {name!r} was renamed: {RENAMED_REPRESENTATIONS[name]}")
     if name not in factories:
         raise ValueError(f"unknown representation {name!r}; choose one of {ALL_REPRESENTATIONS}")
     return factories[name]()
