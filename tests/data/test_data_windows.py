@@ -39,7 +39,7 @@ def test_window_indices_follow_diffusion_policy():
 @pytest.mark.parametrize("rep_name", ALL_REPRESENTATIONS)
 def test_shapes_and_decode_to_recorded_targets(root, rep_name):
     root, eps = root
-    w = load_training_windows(root, representation=rep_name, task="T2")
+    w = load_training_windows(root, representation=rep_name, task="T2", noise_copies=0)
     rep = make_representation(rep_name)
     lengths = [_segment(ep, "T2")[1] - _segment(ep, "T2")[0] for ep in eps]
     N = sum(L - 7 for L in lengths)  # starts -1 .. L-9
@@ -62,7 +62,7 @@ def test_shapes_and_decode_to_recorded_targets(root, rep_name):
 @pytest.mark.parametrize("rep_name", ["oriented", "end_effector"])
 def test_states_match_an_independent_encoding(root, rep_name):
     root, eps = root
-    w = load_training_windows(root, representation=rep_name, task="T1")
+    w = load_training_windows(root, representation=rep_name, task="T1", noise_copies=0)
     rep = make_representation(rep_name)
     ep = eps[1]
     s, e = _segment(ep, "T1")
@@ -79,7 +79,7 @@ def test_states_match_an_independent_encoding(root, rep_name):
 
 def test_padding_repeats_first_and_last_steps(root):
     root, eps = root
-    w = load_training_windows(root, representation="oriented", task="T1")
+    w = load_training_windows(root, representation="oriented", task="T1", noise_copies=0)
     ep = eps[0]
     s, e = _segment(ep, "T1")
     L = e - s
@@ -100,26 +100,27 @@ def test_padding_repeats_first_and_last_steps(root):
 def test_task_selection_errors(root):
     root, _ = root
     with pytest.raises(ValueError, match="different affordance/tool.*cup_rim/spout"):
-        load_training_windows(root, task=None)
+        load_training_windows(root, task=None, noise_copies=0)
     with pytest.raises(ValueError, match=r"task 'T7' has no segments; labels in the dataset: \['T1', 'T2'\]"):
-        load_training_windows(root, task="T7")
+        load_training_windows(root, task="T7", noise_copies=0)
     with pytest.raises(ValueError, match="unknown representation 'polar'"):
-        load_training_windows(root, representation="polar", task="T1")
+        load_training_windows(root, representation="polar", task="T1", noise_copies=0)
     with pytest.raises(ValueError, match="subsample must be an integer >= 1"):
-        load_training_windows(root, task="T1", subsample=0)
+        load_training_windows(root, task="T1", subsample=0, noise_copies=0)
 
 
 def test_task_none_on_single_subtask_dataset(tmp_path):
     write_episodes(tmp_path, [make_synthetic_episode(i, steps_per_task=20) for i in range(2)])
-    w = load_training_windows(tmp_path)
+    w = load_training_windows(tmp_path, noise_copies=0)
     assert w.task is None and w.tasks == ["T1"] and len(w) == 2 * (20 - 7)
 
 
 def test_noisy_copies(root):
     root, eps = root
-    clean = load_training_windows(root, task="T2")
+    clean = load_training_windows(root, task="T2", noise_copies=0)
     w = load_training_windows(root, task="T2", noise_copies=5, noise_sigma=0.01, seed=1)
     assert len(w) == 6 * len(clean)
+    assert len(load_training_windows(root, task="T2", seed=1)) == len(w)  # 5 copies: the recipe's default
     c0 = w.copy_index == 0
     np.testing.assert_array_equal(w.obs[c0], clean.obs)
     np.testing.assert_array_equal(w.actions[c0], clean.actions)
@@ -130,12 +131,15 @@ def test_noisy_copies(root):
     np.testing.assert_allclose(dec.X_WE, clean.decode(slice(None)).X_WE, atol=2e-5)
     again = load_training_windows(root, task="T2", noise_copies=5, noise_sigma=0.01, seed=1)
     np.testing.assert_array_equal(again.obs, w.obs)
-    assert w.data_hash == clean.data_hash
+    # The copies are part of what the policy learns from: another recipe, another hash (issue 16).
+    assert w.data_hash != clean.data_hash
+    assert load_training_windows(root, task="T2", noise_copies=5, noise_sigma=0.02, seed=1).data_hash != w.data_hash
+    assert load_training_windows(root, task="T2", noise_copies=5, noise_sigma=0.01, seed=2).data_hash != w.data_hash
 
 
 def test_subsampling_keeps_every_phase(root):
     root, eps = root
-    w = load_training_windows(root, task="T1", subsample=2)
+    w = load_training_windows(root, task="T1", subsample=2, noise_copies=0)
     assert w.fps == 5.0 and w.subsample == 2
     lengths = [len(range(_segment(ep, "T1")[0] + p, _segment(ep, "T1")[1], 2)) for ep in eps for p in (0, 1)]
     assert len(w) == sum(L - 7 for L in lengths)
@@ -152,21 +156,21 @@ def test_data_hash_tracks_content(tmp_path):
     ep = make_synthetic_episode(0, steps_per_task=20)
     ep.gripper_cmd[3] = 0.5
     write_episodes(b, [ep])
-    ha = load_training_windows(a, "oriented").data_hash
-    assert ha == load_training_windows(a, "global").data_hash
-    assert ha != load_training_windows(b, "oriented").data_hash
+    ha = load_training_windows(a, "oriented", noise_copies=0).data_hash
+    assert ha == load_training_windows(a, "global", noise_copies=0).data_hash
+    assert ha != load_training_windows(b, "oriented", noise_copies=0).data_hash
 
 
 def test_episode_selection_and_normalizers(root):
     root, eps = root
-    full = load_training_windows(root, task="T1")
-    two = load_training_windows(root, task="T1", episodes=2)
+    full = load_training_windows(root, task="T1", noise_copies=0)
+    two = load_training_windows(root, task="T1", episodes=2, noise_copies=0)
     assert set(two.episode_index) == {0, 1}
     np.testing.assert_array_equal(two.obs, full.obs[full.episode_index < 2])
-    only = load_training_windows(root, task="T1", episodes=[2])
+    only = load_training_windows(root, task="T1", episodes=[2], noise_copies=0)
     assert set(only.episode_index) == {2} and only.data_hash != full.data_hash
     with pytest.raises(ValueError, match=r"episodes \[7\] are not among"):
-        load_training_windows(root, task="T1", episodes=[7])
+        load_training_windows(root, task="T1", episodes=[7], noise_copies=0)
     obs_n, act_n = full.normalizers()
     y = act_n.normalize(full.actions.astype(np.float64))
     assert y.min() >= -1 - 1e-9 and y.max() <= 1 + 1e-9

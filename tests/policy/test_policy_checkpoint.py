@@ -19,8 +19,15 @@ def test_checkpoint_holds_config_weights_and_training_state(tiny_run):
     assert cfg["epoch"] == 4 and cfg["complete"] is True
     assert cfg["step"] == result.steps
     assert len(cfg["data_hash"]) >= 8
-    assert np.allclose(cfg["normalizer"]["obs"]["low"], obs.reshape(-1, 16).min(0))
-    assert np.allclose(cfg["normalizer"]["actions"]["high"], actions.reshape(-1, 11).max(0))
+    # The normaliser: positions with the recipe's margin, 6D rotations unscaled, gripper and
+    # progress on [0, 1]; the data recipe travels with the training config.
+    act = cfg["normalizer"]["actions"]
+    assert act["kinds"] == ["position"] * 3 + ["rot6d"] * 6 + ["unit"] * 2 and act["margin"] == 0.2
+    span = actions[..., :3].reshape(-1, 3).max(0) - actions[..., :3].reshape(-1, 3).min(0)
+    assert np.allclose(act["high"][:3], actions[..., :3].reshape(-1, 3).max(0) + 0.2 * span)
+    assert act["low"][3:] == [-1.0] * 6 + [0.0] * 2 and act["high"][3:] == [1.0] * 8
+    assert cfg["normalizer"]["obs"]["kinds"][9] == "unit"
+    assert cfg["train"]["data"]["noise_copies"] == 5 and cfg["train"]["data"]["obs_horizon"] == 2
     from safetensors.torch import load_file
 
     w = load_file(str(ckpt / "weights.safetensors"))
@@ -150,6 +157,21 @@ def test_config_with_inconsistent_dims(tiny_run, tmp_path):
 
     _edit_config(ckpt, wrong_state_dim)
     with pytest.raises(CheckpointError, match="cond_dim"):
+        Policy.load(ckpt)
+
+
+def test_mismatched_or_old_normaliser_is_refused_on_load(tiny_run, tmp_path):
+    ckpt = _copy(tiny_run, tmp_path)
+
+    def scale_rotations(c):  # a normaliser that min-max scales the 6D rotation of the actions
+        c["normalizer"]["actions"]["kinds"][3:9] = ["range"] * 6
+
+    _edit_config(ckpt, scale_rotations)
+    with pytest.raises(CheckpointError, match="mismatched normaliser.*3: 'range' \\(expected 'rot6d'\\)"):
+        Policy.load(ckpt)
+    ckpt = _copy(tiny_run, tmp_path / "b")
+    _edit_config(ckpt, lambda c: [c["normalizer"][k].pop("kinds") for k in ("obs", "actions")])
+    with pytest.raises(CheckpointError, match="no 'kinds'.*retrain"):
         Policy.load(ckpt)
 
 

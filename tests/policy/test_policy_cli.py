@@ -28,6 +28,9 @@ def test_afford_train_end_to_end(tmp_path, capsys):
     assert "already complete" in capsys.readouterr().err
     assert main(args[:-2] + ["5", "--quiet", "--resume"]) == 2
     assert "train.epochs 2 != 5" in capsys.readouterr().err
+    # Another data recipe is refused by name (issue 16), and so are windows of another recipe.
+    assert main(args + ["--resume", "--noise-copies", "0"]) == 2
+    assert "train.data.noise_copies 5 != 0" in capsys.readouterr().err
 
 
 def test_afford_train_bad_input(tmp_path, capsys):

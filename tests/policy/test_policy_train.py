@@ -78,18 +78,51 @@ def test_refuses_to_overwrite_or_resume_with_other_settings(tmp_path, tiny_run):
                      progress=False, resume=True)
 
 
+def test_resume_with_another_data_recipe_is_refused_naming_the_field(tiny_run):
+    """Issue 16: --resume with another --noise-copies used to carry on without a word."""
+    out, _, obs, actions = tiny_run
+    with pytest.raises(ValueError, match=r"train\.data\.noise_copies 5 != 0"):
+        train_policy(obs, actions, tiny_config(data={"noise_copies": 0}), out, representation="oriented",
+                     progress=False, resume=True)
+    with pytest.raises(ValueError, match=r"train\.data\.position_margin 0\.2 != 0\.5"):
+        train_policy(obs, actions, tiny_config(data={"position_margin": 0.5}), out,
+                     representation="oriented", progress=False, resume=True)
+
+
+def test_train_on_windows_refuses_windows_of_another_recipe(tmp_path):
+    from afford.data import load_training_windows, make_synthetic_episode
+    from afford.policy.train import train_on_windows
+
+    eps = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=24) for i in range(2)]
+    w = load_training_windows(eps, "oriented", task="T1", noise_copies=0)
+    with pytest.raises(ValueError, match="another data recipe.*data.noise_copies 5 != 0"):
+        train_on_windows(w, tiny_config(), tmp_path / "r", progress=False)
+    r = train_on_windows(w, tiny_config(epochs=1, data={"noise_copies": 0}), tmp_path / "r", progress=False)
+    cfg = json.loads((r.checkpoint / "config.json").read_text())
+    assert cfg["train"]["data"]["noise_copies"] == 0 and cfg["data_hash"] == w.data_hash
+    assert cfg["affordance"] == w.affordance and cfg["task"] == "T1"
+
+
 @pytest.mark.parametrize(
     "obs_shape, act_shape, match",
     [
         ((5, 2), (5, 16, 11), "obs must have shape"),
         ((5, 2, 16), (4, 16, 11), "actions must have shape"),
-        ((5, 2, 16), (5, 13, 11), "divisible"),
+        ((5, 2, 16), (5, 12, 11), "action_horizon 12, but the config's data recipe says 2 and 16"),
+        ((5, 3, 16), (5, 16, 11), "obs_horizon 3"),
+        ((5, 2, 19), (5, 16, 11), "state dim 19.*'oriented' has 16"),
     ],
 )
 def test_bad_training_arrays(tmp_path, obs_shape, act_shape, match):
     with pytest.raises(ValueError, match=match):
         train_policy(np.zeros(obs_shape), np.zeros(act_shape), tiny_config(), tmp_path / "r",
                      representation="oriented", progress=False)
+
+
+def test_chunk_length_must_suit_the_network(tmp_path):
+    with pytest.raises(ValueError, match="divisible"):
+        train_policy(np.zeros((5, 2, 16)), np.zeros((5, 13, 11)), tiny_config(data={"action_horizon": 13}),
+                     tmp_path / "r", representation="oriented", progress=False)
 
 
 def test_nan_in_training_data(tmp_path):

@@ -20,12 +20,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+# Every training window also enters as noisy copies; the number is the data recipe's
+# default (afford.data.recipe, 5 as in the authors' code), re-exported for the benches.
+from afford.data.recipe import NOISE_COPIES
+
 EVAL_SEED0 = 100_000
 DEMO_SEED0 = 0
-# Every training window also enters as 5 noisy copies (sigma 0.01 m / rad on the observed
-# poses), as in the authors' code. Measured on T1 with the cpu preset (10 demos, 10 ind
-# episodes): 3/10 grasps without the copies, 7/10 with them (docs/bench.md).
-NOISE_COPIES = 5
 
 
 def _tag(tasks: Sequence[str]) -> str:
@@ -93,8 +93,9 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True) 
     from dataclasses import replace
 
     from afford.data import load_training_windows
-    from afford.policy import get_preset, train_policy
+    from afford.policy import get_preset
     from afford.policy.checkpoint import CheckpointError, read_config, resolve_checkpoint
+    from afford.policy.train import train_on_windows
 
     out = Path(cache) / "policies" / recipe.name
     config = get_preset(recipe.preset)
@@ -102,6 +103,7 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True) 
         config = replace(config, epochs=int(recipe.epochs))
     if recipe.overrides:
         config = replace(config, **dict(recipe.overrides))
+    config = config.replace(data={"noise_copies": recipe.noise_copies})
     try:
         if read_config(resolve_checkpoint(out)).get("complete"):
             return out
@@ -110,13 +112,10 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True) 
     # A recording may hold more episodes than this recipe asks for (sample-efficiency sweeps
     # extend one recording): train on its first ``demos`` episodes.
     windows = load_training_windows(data_dir, representation=recipe.representation, task=recipe.task,
-                                    noise_copies=recipe.noise_copies, seed=recipe.seed,
-                                    episodes=recipe.demos)
-    train_policy(windows.obs, windows.actions, config, out, representation=recipe.representation,
-                 data_hash=windows.data_hash, task=recipe.task, seed=recipe.seed,
-                 resume=(out / "checkpoint").exists() or (out / "checkpoint.old").exists(),
-                 progress=progress, cpu=True,
-                 extra={"affordance": windows.affordance, "tool": windows.tool, "demos": recipe.demos})
+                                    recipe=config.data, seed=recipe.seed, episodes=recipe.demos)
+    train_on_windows(windows, config, out, seed=recipe.seed,
+                     resume=(out / "checkpoint").exists() or (out / "checkpoint.old").exists(),
+                     progress=progress, cpu=True, extra={"demos": recipe.demos})
     return out
 
 

@@ -193,22 +193,23 @@ def _quality(args, preset: str) -> int:
     import numpy as np
 
     from afford.data import load_training_windows, make_synthetic_episode
-    from afford.policy import Policy, get_preset, train_policy
+    from afford.policy import Policy, get_preset
     from afford.policy.checkpoint import CheckpointError, read_config, resolve_checkpoint
+    from afford.policy.train import train_on_windows
 
+    # Clean windows (no noisy copies): this bench measures fitting, not robustness.
+    cfg = get_preset(preset, data={"noise_copies": 0}, **({"epochs": args.epochs} if args.epochs else {}))
     episodes = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=(110, 140))
                 for i in range(12)]
-    train = load_training_windows(episodes[:10], representation="oriented", task="T1")
-    held = load_training_windows(episodes[10:], representation="oriented", task="T1")
-    cfg = get_preset(preset, **({"epochs": args.epochs} if args.epochs else {}))
+    train = load_training_windows(episodes[:10], representation="oriented", task="T1", recipe=cfg.data)
+    held = load_training_windows(episodes[10:], representation="oriented", task="T1", recipe=cfg.data)
     t0 = _time.perf_counter()
     try:
         done = read_config(resolve_checkpoint(args.out)).get("complete")
     except CheckpointError:
         done = False
     if not done:
-        r = train_policy(train.obs, train.actions, cfg, args.out, representation="oriented",
-                         data_hash=train.data_hash, task="T1", resume=True, cpu=True)
+        r = train_on_windows(train, cfg, args.out, resume=True, cpu=True)
         train_s = r.seconds
     else:
         train_s = None

@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from afford.data.recipe import NOISE_COPIES
+
 TASKS = ("T1", "T2")
 
 
@@ -32,7 +34,7 @@ def register(subparsers) -> None:
     p.add_argument("--repr", default="oriented", help="state/action representation (default oriented)")
     p.add_argument("--epochs", type=int, default=None, help="override the cpu preset's epochs")
     p.add_argument("--noise-copies", type=int, default=None,
-                   help="noisy copies of every training window (default 5, as the authors)")
+                   help=f"noisy copies of every training window (default {NOISE_COPIES}, the data recipe's)")
     p.add_argument("--no-video", action="store_true", help="skip the rollout video")
     p.set_defaults(func=_run)
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from afford.data.recipe import NOISE_COPIES, NOISE_SIGMA, POSITION_MARGIN
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -27,10 +29,17 @@ def register(subparsers) -> None:
     p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
-    p.add_argument("--noise-copies", type=int, default=0,
-                   help="noisy copies of each demo (the authors' code used 5)")
-    p.add_argument("--noise-sigma", type=float, default=0.01, help="pose noise of the copies (m / rad)")
-    p.add_argument("--subsample", type=int, default=1, help="keep every k-th step")
+    # The data recipe (afford.data.DataRecipe); its defaults are the only defaults.
+    p.add_argument("--noise-copies", type=int,
+                   help=f"noisy copies of each demo (default {NOISE_COPIES}, as the authors' code)")
+    p.add_argument("--noise-sigma", type=float,
+                   help=f"pose noise of the copies, m / rad (default {NOISE_SIGMA})")
+    p.add_argument("--subsample", type=int, help="keep every k-th step (default 1)")
+    p.add_argument("--obs-horizon", type=int, help="observations the policy sees (default 2)")
+    p.add_argument("--action-execute", type=int, help="actions executed per 16-step chunk (default 8)")
+    p.add_argument("--position-margin", type=float,
+                   help=f"normaliser room around the demonstrated positions, as a fraction of their "
+                        f"span (default {POSITION_MARGIN})")
     p.add_argument("--tensorboard", action="store_true", help="log to OUT/tensorboard (needs tensorboard)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even if a GPU is present")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -40,28 +49,24 @@ def register(subparsers) -> None:
 def _train(args) -> int:
     from afford.data import load_training_windows
     from afford.policy.config import get_preset
-    from afford.policy.train import train_policy
+    from afford.policy.train import train_on_windows
 
     try:
         overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
                                        ("checkpoint_every", args.checkpoint_every)) if v is not None}
-        config = get_preset(args.preset, **overrides)
-        w = load_training_windows(
-            args.data, representation=args.representation, task=args.task,
-            noise_copies=args.noise_copies, noise_sigma=args.noise_sigma,
-            subsample=args.subsample, seed=args.seed,
-        )
+        data = {k: v for k, v in (("noise_copies", args.noise_copies), ("noise_sigma", args.noise_sigma),
+                                  ("subsample", args.subsample), ("obs_horizon", args.obs_horizon),
+                                  ("action_execute", args.action_execute),
+                                  ("position_margin", args.position_margin)) if v is not None}
+        config = get_preset(args.preset, **overrides, **({"data": data} if data else {}))
+        w = load_training_windows(args.data, representation=args.representation, task=args.task,
+                                  recipe=config.data, seed=args.seed)
         print(f"afford train: {len(w.obs)} windows of task {w.task!r} ({w.affordance}/{w.tool}), "
-              f"representation {w.representation!r}, state dim {w.state_dim}, preset {args.preset!r}",
-              file=sys.stderr)
-        result = train_policy(
-            w.obs, w.actions, config, args.out, representation=w.representation,
-            data_hash=w.data_hash, task=w.task, seed=args.seed, resume=args.resume,
-            action_execute=w.action_execute, progress=not args.quiet,
-            tensorboard=args.tensorboard, cpu=args.cpu,
-            extra={"affordance": w.affordance, "tool": w.tool, "fps": w.fps,
-                   "subsample": w.subsample, "noise_copies": args.noise_copies,
-                   "dataset": str(args.data)},
+              f"representation {w.representation!r}, state dim {w.state_dim}, preset {args.preset!r}, "
+              f"{config.data.noise_copies} noisy copies", file=sys.stderr)
+        result = train_on_windows(
+            w, config, args.out, seed=args.seed, resume=args.resume, progress=not args.quiet,
+            tensorboard=args.tensorboard, cpu=args.cpu, extra={"dataset": str(args.data)},
         )
     except (ValueError, FileNotFoundError) as exc:
         print(f"afford train: error: {exc}", file=sys.stderr)

@@ -37,7 +37,7 @@ def main(argv=None) -> int:
         tc = time.perf_counter() - t
         assert not problems, problems[:3]
         t = time.perf_counter()
-        w = load_training_windows(root, "oriented", task="T2")
+        w = load_training_windows(root, "oriented", task="T2", noise_copies=0)
         tl = time.perf_counter() - t
         t = time.perf_counter()
         w5 = load_training_windows(root, "oriented", task="T2", noise_copies=5)

@@ -14,6 +14,8 @@ one demonstration of that sub-task. For a segment of L steps:
   (``[t-1 .. t+14]``), encoded with the reference poses ``X_WA(t)``, ``X_WE(t)``
   of the latest observation step ``t``; the runner executes ``actions[1:9]``.
 
+What is cut, and how, is one :class:`afford.data.DataRecipe` (noisy copies,
+subsampling, horizons, normaliser margin); its defaults are the only defaults.
 Noisy copies (``noise_copies``, as the authors' code did with 5 copies and
 sigma 0.01) perturb the *observed* world poses (EE, tool, affordance) of a
 segment, step by step, with Gaussian position noise of ``noise_sigma`` metres and
@@ -22,6 +24,9 @@ and the action reference are recomputed from the noisy poses while the action
 targets stay the recorded ones, mimicking tracking noise at run time.
 Temporal subsampling (``subsample=k``) keeps every k-th step; each of the k
 phases becomes its own sequence so no recorded step is dropped.
+
+``data_hash`` covers the clean segments, the recipe and the noise seed, so windows
+cut by another recipe never share a hash.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from scipy.spatial.transform import Rotation
 
 from afford.data.episode import Episode
 from afford.data.normalize import Normalizer
+from afford.data.recipe import DataRecipe
 from afford.frames import (
     ACTION_EXECUTE,
     ACTION_HORIZON,
@@ -78,13 +84,18 @@ class TrainingWindows:
     action_execute: int = ACTION_EXECUTE
     segment_lengths: list[int] = field(default_factory=list)
     tasks: list[str] = field(default_factory=list)  # sub-task labels included
+    recipe: DataRecipe = field(default_factory=DataRecipe)  # what cut these windows
 
     def __len__(self) -> int:
         return int(self.obs.shape[0])
 
     def normalizers(self) -> tuple[Normalizer, Normalizer]:
-        """Min-max normalisers fitted on ``obs`` and ``actions`` (per last dimension)."""
-        return Normalizer.fit(self.obs), Normalizer.fit(self.actions)
+        """The normalisers a policy trains with: positions scaled with the recipe's margin,
+        6D rotations as they are, gripper and progress on the fixed [0, 1]."""
+        rep = make_representation(self.representation)
+        margin = self.recipe.position_margin
+        return (Normalizer.fit(self.obs, rep.state_fields, margin),
+                Normalizer.fit(self.actions, rep.action_fields, margin))
 
     def decode(self, i) -> DecodedActions:
         """World-frame EE targets of window(s) ``i`` (int, slice or index array)."""
@@ -149,36 +160,27 @@ def load_training_windows(
     path,
     representation: str = "oriented",
     task: str | None = None,
-    obs_horizon: int = OBS_HISTORY,
-    action_horizon: int = ACTION_HORIZON,
-    noise_copies: int = 0,
-    noise_sigma: float = 0.01,
-    subsample: int = 1,
+    recipe: DataRecipe | None = None,
     seed: int = 0,
-    action_execute: int = ACTION_EXECUTE,
     only_success: bool = True,
     episodes=None,
+    **recipe_fields,
 ) -> TrainingWindows:
     """Training windows of ``task`` (None: every segment; they must share an affordance).
 
     ``path`` is a dataset directory, a ``Dataset``, or a list of ``Episode``.
-    Failed episodes are skipped unless ``only_success=False``. ``episodes``
-    limits the demonstrations used: an int keeps the first n (after the success
-    filter), a sequence keeps those episode indices.
+    ``recipe`` (default ``DataRecipe()``) says how to cut them; keyword fields
+    (``noise_copies=0``, ``obs_horizon=3``, ...) override single fields of it.
+    ``seed`` seeds the noisy copies. Failed episodes are skipped unless
+    ``only_success=False``. ``episodes`` limits the demonstrations used: an int
+    keeps the first n (after the success filter), a sequence keeps those episode
+    indices.
     """
     rep = make_representation(representation)
-    for name, v, lo in (("obs_horizon", obs_horizon, 1), ("action_horizon", action_horizon, 1),
-                        ("action_execute", action_execute, 1), ("subsample", subsample, 1),
-                        ("noise_copies", noise_copies, 0)):
-        if int(v) != v or v < lo:
-            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
-    if obs_horizon > action_horizon or action_execute > action_horizon:
-        raise ValueError(
-            f"obs_horizon ({obs_horizon}) and action_execute ({action_execute}) must not exceed "
-            f"action_horizon ({action_horizon})"
-        )
-    if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
-        raise ValueError(f"noise_sigma must be >= 0, got {noise_sigma!r}")
+    recipe = (recipe or DataRecipe()).replace(**recipe_fields)
+    obs_horizon, action_horizon = recipe.obs_horizon, recipe.action_horizon
+    action_execute, subsample = recipe.action_execute, recipe.subsample
+    noise_copies, noise_sigma = recipe.noise_copies, recipe.noise_sigma
     selection = episodes
     episodes, fps = _as_episodes(path)
     if only_success:
@@ -216,6 +218,8 @@ def load_training_windows(
     pad_before, pad_after = obs_horizon - 1, action_execute - 1
     rng = np.random.default_rng(seed)
     h = hashlib.sha256()
+    # The recipe and the noise seed change the windows as much as the recording does.
+    h.update(f"{sorted(recipe.to_dict().items())}|seed={int(seed) if noise_copies else 0}|".encode())
     out = {k: [] for k in ("obs", "act", "ep", "step", "seg", "copy", "XA", "XE")}
     anchors: list[Anchor] = []
     seg_lengths: list[int] = []
@@ -287,4 +291,5 @@ def load_training_windows(
         action_execute=int(action_execute),
         segment_lengths=seg_lengths,
         tasks=sorted(labels),
+        recipe=recipe,
     )

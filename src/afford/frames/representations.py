@@ -55,6 +55,13 @@ ACTION_ROT6D = slice(3, 9)
 ACTION_GRIPPER = 9
 ACTION_PROGRESS = 10
 
+# What each dimension of a state or action step holds (the normaliser scales each kind
+# its own way, afford.data.normalize): a position in metres, an entry of a 6D rotation
+# (already in [-1, 1]), or a quantity defined on [0, 1] (gripper, progress).
+POSITION, ROT6D, UNIT = "position", "rot6d", "unit"
+FIELD_KINDS = (POSITION, ROT6D, UNIT)
+ACTION_FIELDS = (POSITION,) * 3 + (ROT6D,) * 6 + (UNIT, UNIT)
+
 
 @dataclass(frozen=True)
 class Anchor:
@@ -91,6 +98,16 @@ class Representation:
     @property
     def action_dim(self) -> int:
         return ACTION_DIM
+
+    @property
+    def state_fields(self) -> tuple[str, ...]:
+        """The kind of each state dimension: ``p_RT``, ``R_RT``, gripper, ``R_RA`` [, ``p_RA``]."""
+        fields = (POSITION,) * 3 + (ROT6D,) * 6 + (UNIT,) + (ROT6D,) * 6
+        return fields + ((POSITION,) * 3 if self.includes_target_position else ())
+
+    @property
+    def action_fields(self) -> tuple[str, ...]:
+        return ACTION_FIELDS
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"

@@ -5,6 +5,10 @@ epochs) with U-Net widths chosen so that the network has 8.09M parameters for
 11-D actions and a 32-D condition (the paper reports 8.08M). ``cpu``: a small
 network and a higher learning rate so that one sub-task policy from ~10 demos
 trains in a few minutes on 2 CPU cores and samples a chunk in a few ms.
+
+``TrainConfig.data`` is the data recipe (:class:`afford.data.DataRecipe`: noisy
+copies, sigma, subsampling, horizons, normaliser margin). Both presets use its
+defaults (5 noisy copies, as the authors' code and every reported result).
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import asdict, dataclass, field, fields
 
+from afford.data.recipe import DataRecipe
 from afford.policy.network import NetworkConfig
 
 SAMPLERS = ("ddim", "ddpm")
@@ -82,12 +87,17 @@ class TrainConfig:
     ema_max_decay: float = 0.9999
     checkpoint_every: int = 100  # epochs; a killed run loses at most this many
     mixed_precision: str = "no"  # passed to accelerate ("no", "fp16", "bf16")
+    data: DataRecipe = field(default_factory=DataRecipe)  # how the windows are cut
 
     def __post_init__(self):
         object.__setattr__(self, "down_dims", tuple(int(d) for d in self.down_dims))
         object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))
         if isinstance(self.scheduler, dict):
             object.__setattr__(self, "scheduler", SchedulerConfig.from_dict(self.scheduler))
+        if isinstance(self.data, dict):
+            object.__setattr__(self, "data", DataRecipe.from_dict(self.data))
+        if not isinstance(self.data, DataRecipe):
+            raise ValueError(f"train data must be a DataRecipe, got {type(self.data).__name__}")
         for name in ("epochs", "batch_size", "checkpoint_every"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
@@ -118,6 +128,12 @@ class TrainConfig:
         )
 
     def replace(self, **changes) -> TrainConfig:
+        """A copy with ``changes``; ``data=`` takes a DataRecipe or a dict of its fields to change."""
+        if isinstance(changes.get("data"), dict):
+            changes["data"] = self.data.replace(**changes["data"])
+        unknown = sorted(set(changes) - {f.name for f in fields(self)})
+        if unknown:
+            raise ValueError(f"train config has no fields {unknown}")
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:

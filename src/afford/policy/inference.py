@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from afford.data.normalize import Normalizer
-from afford.frames.representations import ACTION_GRIPPER, ACTION_PROGRESS
+from afford.frames.representations import ACTION_GRIPPER, ACTION_PROGRESS, make_representation
 from afford.policy.checkpoint import (
     WEIGHTS_FILE,
     CheckpointError,
@@ -250,10 +250,18 @@ def validate_config(config: dict, where) -> None:
     try:
         net = NetworkConfig.from_dict(config["network"])
         SchedulerConfig.from_dict(config["scheduler"])
-        obs_norm = Normalizer.from_dict(config["normalizer"]["obs"])
-        act_norm = Normalizer.from_dict(config["normalizer"]["actions"])
+        rep = make_representation(config["representation"])
     except (ValueError, TypeError, KeyError) as exc:
         raise CheckpointError(f"checkpoint config in {str(where)!r} is malformed: {exc}") from exc
+    # The normaliser must scale each dimension as this code does for the representation
+    # (positions with a margin, 6D rotations unscaled, gripper/progress on [0, 1]).
+    try:
+        obs_norm = Normalizer.from_dict(config["normalizer"]["obs"])
+        act_norm = Normalizer.from_dict(config["normalizer"]["actions"])
+        obs_norm.check_layout(rep.state_fields, f"obs normaliser for representation {rep.name!r}")
+        act_norm.check_layout(rep.action_fields, "action normaliser")
+    except (ValueError, TypeError, KeyError) as exc:
+        raise CheckpointError(f"checkpoint {str(where)!r} has a mismatched normaliser: {exc}") from exc
     sd, ad, oh = config["state_dim"], config["action_dim"], config["obs_horizon"]
     checks = [
         ("network.action_dim", net.action_dim, ad),

@@ -5,6 +5,13 @@ several (``accelerate launch``); with several processes ``batch_size`` is the
 global batch, split across them. Randomness comes from two explicit generators
 (shuffling, diffusion noise) that are checkpointed with the optimiser, LR
 schedule and EMA, so a resumed run reproduces an uninterrupted one exactly.
+
+The config's data recipe (``config.data``) is stored in the checkpoint with the
+rest of the config; resuming with any other value of any field (a data-recipe
+field, a hyper-parameter), other data or another normaliser is refused with the
+field named. :func:`train_on_windows` trains on the windows of
+:func:`afford.data.load_training_windows` and checks that they were cut by the
+config's recipe.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import numpy as np
 import torch
 
 from afford.data.normalize import Normalizer
-from afford.frames.representations import ACTION_EXECUTE, ALL_REPRESENTATIONS
+from afford.frames.representations import ALL_REPRESENTATIONS, make_representation
 from afford.policy.checkpoint import (
     LATEST,
     STATE_FILE,
@@ -91,7 +98,6 @@ def train_policy(
     task: str | None = None,
     seed: int = 0,
     resume: bool = False,
-    action_execute: int = ACTION_EXECUTE,
     progress: bool = True,
     tensorboard: bool = False,
     cpu: bool = False,
@@ -101,7 +107,7 @@ def train_policy(
     """Train a policy on windows ``obs (N, 2, D)`` -> ``actions (N, 16, 11)`` (raw units).
 
     Writes ``out_dir/checkpoint`` every ``config.checkpoint_every`` epochs and at the
-    end. ``resume=True`` continues from it (the data and config must match);
+    end. ``resume=True`` continues from it (the data, config and normaliser must match);
     ``stop_after_epoch`` ends the call early, as a kill after that epoch would
     (used to test resuming). ``extra`` is copied into the checkpoint config
     (e.g. affordance and tool names from the dataset).
@@ -119,6 +125,21 @@ def train_policy(
     obs, actions = _check_arrays(obs, actions, representation)
     n, obs_horizon, state_dim = obs.shape
     _, action_horizon, action_dim = actions.shape
+    recipe = config.data
+    if (obs_horizon, action_horizon) != (recipe.obs_horizon, recipe.action_horizon):
+        raise ValueError(
+            f"windows have obs_horizon {obs_horizon} and action_horizon {action_horizon}, but the "
+            f"config's data recipe says {recipe.obs_horizon} and {recipe.action_horizon}"
+        )
+    action_execute = recipe.action_execute
+    rep = make_representation(representation)
+    if (state_dim, action_dim) != (rep.state_dim, rep.action_dim):
+        raise ValueError(
+            f"windows have state dim {state_dim} and action dim {action_dim}; representation "
+            f"{representation!r} has {rep.state_dim} and {rep.action_dim}"
+        )
+    fitted = (Normalizer.fit(obs, rep.state_fields, recipe.position_margin),
+              Normalizer.fit(actions, rep.action_fields, recipe.position_margin))
     data_hash = data_hash or hash_arrays(obs, actions)
     out_dir = Path(out_dir)
     ckpt_dir = out_dir / LATEST
@@ -145,10 +166,9 @@ def train_policy(
         saved = read_config(resume_from)
         _check_resume_compatible(saved, config, representation, data_hash, obs.shape, actions.shape,
                                  seed, resume_from)
-        obs_norm = Normalizer.from_dict(saved["normalizer"]["obs"])
-        act_norm = Normalizer.from_dict(saved["normalizer"]["actions"])
+        obs_norm, act_norm = _saved_normalizers(saved, fitted, resume_from)
     else:
-        obs_norm, act_norm = Normalizer.fit(obs), Normalizer.fit(actions)
+        obs_norm, act_norm = fitted
 
     net_config = config.network(action_dim=action_dim, cond_dim=obs_horizon * state_dim)
     torch.manual_seed(seed)  # deterministic initial weights
@@ -355,6 +375,47 @@ def _restore(ckpt, model, optimizer, lr_schedule, ema, shuffle_gen, noise_gen, d
     return int(state_json["epoch"]), int(state_json["step"]), list(state_json["losses"])
 
 
+def train_on_windows(windows, config: TrainConfig | str, out_dir, seed: int = 0, extra: dict | None = None,
+                     **kwargs) -> TrainResult:
+    """:func:`train_policy` on :class:`afford.data.TrainingWindows`, which must have been cut by
+    ``config.data`` (so the checkpoint's recipe is the one that made its windows)."""
+    if isinstance(config, str):
+        config = get_preset(config)
+    differences = config.data.differences(windows.recipe)
+    if differences:
+        raise ValueError("the windows were cut by another data recipe than the config's: "
+                         + "; ".join(f"data.{d}" for d in differences))
+    info = {"affordance": windows.affordance, "tool": windows.tool, "fps": windows.fps, **(extra or {})}
+    return train_policy(windows.obs, windows.actions, config, out_dir, representation=windows.representation,
+                        data_hash=windows.data_hash, task=windows.task, seed=seed, extra=info, **kwargs)
+
+
+def _saved_normalizers(saved, fitted, where):
+    """The checkpoint's normalisers, refused unless they are the ones this data and recipe give."""
+    try:
+        stored = (Normalizer.from_dict(saved["normalizer"]["obs"]),
+                  Normalizer.from_dict(saved["normalizer"]["actions"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"cannot resume from {str(where)!r}: its normaliser is unusable: {exc}") from exc
+    for what, old, new in zip(("obs", "actions"), stored, fitted, strict=True):
+        if not old.same_as(new):
+            raise CheckpointError(
+                f"cannot resume from {str(where)!r}: its {what} normaliser (kinds, margin or range) "
+                "differs from the one this data and recipe give"
+            )
+    return stored
+
+
+def _flat(d: dict, prefix: str) -> dict:
+    out = {}
+    for key, value in d.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
 def _check_resume_compatible(saved, config, representation, data_hash, obs_shape, act_shape, seed,
                              where):
     problems = []
@@ -369,10 +430,11 @@ def _check_resume_compatible(saved, config, representation, data_hash, obs_shape
             f"dims (state {saved.get('state_dim')}, action {saved.get('action_dim')}) != "
             f"({obs_shape[2]}, {act_shape[2]})"
         )
-    saved_train = saved.get("train", {})
-    for key, value in config.to_dict().items():
-        if saved_train.get(key) != value:
-            problems.append(f"train.{key} {saved_train.get(key)!r} != {value!r}")
+    # Field by field, nested ones too, so that the message names e.g. train.data.noise_copies.
+    saved_train = _flat(saved.get("train", {}), "train.")
+    for key, value in _flat(config.to_dict(), "train.").items():
+        if saved_train.get(key, "(absent)") != value:
+            problems.append(f"{key} {saved_train.get(key, '(absent)')!r} != {value!r}")
     if problems:
         raise ValueError(
             f"cannot resume from {str(where)!r}: it was trained with different settings: "

@@ -1,0 +1,83 @@
+"""The data recipe: how recorded demonstrations become training windows.
+
+One typed value, :class:`DataRecipe`, holds every choice that changes the windows a
+policy learns from (noisy copies, their sigma, temporal subsampling, observation
+history, chunk length, executed steps, the position margin of the normaliser). It
+lives inside the training config (``TrainConfig.data``), so it is written into every
+checkpoint, enters the windows' data hash and is compared field by field when a run
+resumes. Its defaults are the only defaults: ``afford train``, ``afford demo``, the
+benches and :func:`afford.data.load_training_windows` all read them from here.
+
+Default ``noise_copies = 5`` (sigma 0.01 m / rad on the observed poses): what the
+authors' code does, and what every result reported in the README used. Measured on
+T1 with the ``cpu`` preset (10 demos, 10 ind episodes): 3/10 grasps without the
+copies, 7/10 with them (docs/bench.md).
+
+Imports only the frames' constants (numpy), so the command line can show these
+defaults without importing the data stack.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import asdict, dataclass
+
+from afford.frames.representations import ACTION_EXECUTE, ACTION_HORIZON, OBS_HISTORY
+
+NOISE_COPIES = 5
+NOISE_SIGMA = 0.01
+POSITION_MARGIN = 0.2  # afford.data.normalize.DEFAULT_POSITION_MARGIN
+
+
+@dataclass(frozen=True)
+class DataRecipe:
+    """How windows are cut from demonstrations (see the module doc)."""
+
+    noise_copies: int = NOISE_COPIES  # noisy copies of each demonstration, besides the clean one
+    noise_sigma: float = NOISE_SIGMA  # metres / radians of the copies' pose noise
+    subsample: int = 1  # keep every k-th step (each phase becomes its own sequence)
+    obs_horizon: int = OBS_HISTORY  # observations the policy is conditioned on
+    action_horizon: int = ACTION_HORIZON  # actions predicted per chunk
+    action_execute: int = ACTION_EXECUTE  # actions executed per chunk
+    position_margin: float = POSITION_MARGIN  # normaliser room around the demonstrated positions
+
+    def __post_init__(self):
+        for name, lo in (("noise_copies", 0), ("subsample", 1), ("obs_horizon", 1),
+                         ("action_horizon", 1), ("action_execute", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+                raise ValueError(f"data {name} must be an integer >= {lo}, got {value!r}")
+        for name in ("noise_sigma", "position_margin"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value < 0:
+                raise ValueError(f"data {name} must be a number >= 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if self.obs_horizon > self.action_horizon:
+            raise ValueError(f"data obs_horizon ({self.obs_horizon}) must not exceed action_horizon "
+                             f"({self.action_horizon})")
+        if self.action_execute > self.action_horizon - self.obs_horizon + 1:
+            raise ValueError(
+                f"data action_execute ({self.action_execute}) does not fit action_horizon "
+                f"({self.action_horizon}) after obs_horizon ({self.obs_horizon})")
+
+    def replace(self, **changes) -> DataRecipe:
+        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
+        if unknown:
+            raise ValueError(f"data recipe has no fields {unknown}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d) -> DataRecipe:
+        if not isinstance(d, dict):
+            raise ValueError(f"data recipe must be a mapping, got {type(d).__name__}")
+        return cls().replace(**d)
+
+    def differences(self, other: DataRecipe) -> list[str]:
+        """``"field: mine != other's"`` for every field that differs."""
+        a, b = self.to_dict(), other.to_dict()
+        return [f"{k} {a[k]!r} != {b[k]!r}" for k in a if a[k] != b[k]]
