@@ -39,8 +39,8 @@ def test_collect_composite_task_splits_by_subtask(tmp_path, capsys):
     ep = Dataset(out).episode(0)
     assert [s[0] for s in ep.segments()] == ["T1", "T2"] and ep.success
     assert ep.subtasks["T2"] == {"affordance": "saucer_center", "tool": "ee"}
-    w1 = load_training_windows(out, task="T1")
-    w2 = load_training_windows(out, task="T2")
+    w1 = load_training_windows(out, task="T1", noise_copies=0)
+    w2 = load_training_windows(out, task="T2", noise_copies=0)
     assert (w1.affordance, w2.affordance) == ("cup_handle", "saucer_center")
     assert len(w1) + len(w2) == ep.length - 2 * 7
 

@@ -69,7 +69,8 @@ class PolicyRecipe:
     epochs: int | None = None
     seed: int = 0
     noise_copies: int = NOISE_COPIES
-    overrides: tuple = ()  # extra TrainConfig fields as (name, value) pairs, e.g. tiny test networks
+    overrides: tuple = ()  # extra TrainConfig fields as (name, value) pairs, e.g. tiny test networks;
+    # "data.<field>" names a data-recipe field, e.g. ("data.obs_horizon", 3)
     data_tag: str = ""  # names the recording when it is not the default one (object variants)
 
     @property
@@ -101,9 +102,12 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True) 
     config = get_preset(recipe.preset)
     if recipe.epochs:
         config = replace(config, epochs=int(recipe.epochs))
-    if recipe.overrides:
-        config = replace(config, **dict(recipe.overrides))
-    config = config.replace(data={"noise_copies": recipe.noise_copies})
+    # Overrides name TrainConfig fields, or data-recipe fields as "data.<field>".
+    data = {k[len("data."):]: v for k, v in recipe.overrides if k.startswith("data.")}
+    train = {k: v for k, v in recipe.overrides if not k.startswith("data.")}
+    if train:
+        config = replace(config, **train)
+    config = config.replace(data={"noise_copies": recipe.noise_copies, **data})
     try:
         if read_config(resolve_checkpoint(out)).get("complete"):
             return out
@@ -122,16 +126,21 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True) 
 def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation: str,
               thresholds: dict[str, float] | None = None, name: str | None = None,
               safety: dict | None = None):
-    """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names."""
+    """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names.
+
+    Each sub-task switches at ``thresholds[t]`` if given, else at the threshold of the
+    shipped specs (derived from the demonstrations, ``afford sim thresholds``)."""
     from afford.compose import spec_from_dict
+    from afford.compose.thresholds import shipped_thresholds
     from afford.sim import CONTROL_DT, SUBTASKS
 
+    shipped = shipped_thresholds()
     subtasks = []
     for t in tasks:
         s = SUBTASKS[t]
         subtasks.append({
             "name": t, "policy": str(policy_dirs[t]), "affordance": s.affordance, "tool": s.tool,
-            "threshold": (thresholds or {}).get(t, s.progress_threshold),
+            "threshold": (thresholds or {}).get(t, shipped.get(t, s.progress_threshold)),
             "time_limit": s.max_steps * CONTROL_DT,
         })
     return spec_from_dict({"name": name or _tag(tasks), "representation": representation,
@@ -172,6 +181,7 @@ class SeededPolicy:
         self.policy = policy
         self.representation = policy.representation
         self.state_dim = policy.state_dim
+        self.obs_horizon = policy.obs_horizon
         self.generator = torch.Generator().manual_seed(int(seed))
 
     def act(self, obs_history):

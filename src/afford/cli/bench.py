@@ -21,6 +21,7 @@ BENCH_MODULES = [
     "afford.bench.disturbance",
     "afford.bench.moving_base",
     "afford.bench.perception",
+    "afford.bench.recipe",
     "afford.bench.policy",
 ]
 

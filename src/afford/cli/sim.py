@@ -4,6 +4,11 @@
 runs the scripted demonstrator and prints the success rate and outcome classes.
 ``--task`` takes one sub-task or consecutive ones joined by '+' or ',' (T1+T2, T3+T4+T5,
 all); a composite starts each sub-task where the previous one ended.
+
+``afford sim thresholds --tasks all --demos 10 [--write]`` derives each sub-task's
+progress switch threshold from the demonstrations (when its success predicate
+starts to hold, ``afford.sim.thresholds``) and, with ``--write``, writes them into
+the shipped specs (or the ``--specs`` files given).
 """
 
 from __future__ import annotations
@@ -32,6 +37,17 @@ def register(subparsers) -> None:
     d.add_argument("--video", default=None, help="write an mp4 of the episodes (front camera)")
     d.add_argument("--json", action="store_true", help="print one JSON object, per-episode")
     d.set_defaults(func=_demo)
+    t = sub.add_parser("thresholds", help="derive per-sub-task switch thresholds from the demonstrations")
+    t.add_argument("--tasks", default="all", help="sub-tasks, comma-separated, or 'all' (default all)")
+    t.add_argument("--demos", type=int, default=10,
+                   help="demonstrations per sub-task, seeds from --seed on, as recorded for training (default 10)")
+    t.add_argument("--seed", type=int, default=0, help="first demonstration seed (default 0)")
+    t.add_argument("--layout", default="ind", choices=["ind", "ood", "sector"], help="layout (default ind)")
+    t.add_argument("--write", action="store_true", help="write the thresholds into the specs")
+    t.add_argument("--specs", nargs="*", default=None,
+                   help="spec files to write into (default: the shipped specs, src/afford/specs/*.toml)")
+    t.add_argument("--json", action="store_true", help="print one JSON object")
+    t.set_defaults(func=_thresholds)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
 
 
@@ -124,4 +140,38 @@ def _demo(args) -> int:
               f"resets included)")
         if args.video:
             print(f"video: {args.video}")
+    return 0
+
+
+def _thresholds(args) -> int:
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from afford.compose.thresholds import SPECS_DIR, write_thresholds
+    from afford.sim.tasks import check_tasks
+    from afford.sim.thresholds import derive_thresholds
+
+    try:
+        tasks = check_tasks(_parse_tasks(args.tasks))
+        estimates = derive_thresholds(tasks, demos=args.demos, layout=args.layout, seed=args.seed,
+                                      progress=not args.json)
+    except ValueError as exc:
+        print(f"afford sim thresholds: {exc}", file=sys.stderr)
+        return 2
+    values = {k: e.threshold for k, e in estimates.items()}
+    if args.json:
+        print(json.dumps({k: {"threshold": e.threshold, "holds_from": list(e.holds_from), "demos": e.demos}
+                          for k, e in estimates.items()}))
+    else:
+        for e in estimates.values():
+            print(f"{e.task}: threshold {e.threshold:.2f} (success holds from at latest "
+                  f"{100 * e.latest:.0f}% of {len(e.holds_from)}/{e.demos} successful demonstrations)")
+    if args.write:
+        from pathlib import Path
+
+        paths = [Path(p) for p in args.specs] if args.specs else sorted(SPECS_DIR.glob("*.toml"))
+        note = f"derived: afford sim thresholds --demos {args.demos} --layout {args.layout}"
+        for path in paths:
+            changed = write_thresholds(path, values, note=note)
+            print(f"{path}: {', '.join(changed) or 'nothing to change'}", file=sys.stderr)
     return 0

@@ -179,7 +179,8 @@ class TaskRunner:
         X_WA = state.affordances[step.affordance]
         anchor = rep.anchor(X_WA, state.tools[step.tool][:3, 3])
         first = self._encode(anchor, state, step)
-        history = deque([first] * OBS_HISTORY, maxlen=OBS_HISTORY)
+        horizon = int(getattr(policy, "obs_horizon", OBS_HISTORY))  # the policy's own data recipe
+        history = deque([first] * horizon, maxlen=horizon)
         t0 = state.t
         above = 0
         refusals = 0

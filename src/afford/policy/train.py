@@ -237,15 +237,19 @@ def train_policy(
         state_tensors, state_json = _train_state(raw_optimizer, lr_schedule, ema, shuffle_gen,
                                                  noise_gen)
         state_json.update(epoch=epoch_done, step=step, losses=losses)
+        # Training wall time up to this checkpoint, over every call of a resumed run
+        # (``afford bench recipe`` plots success against it).
+        seconds = prior_seconds + time.perf_counter() - t_start
         cfg = dict(policy_config, epoch=epoch_done, step=step,
                    complete=epoch_done >= config.epochs,
-                   final_loss=losses[-1] if losses else None)
+                   final_loss=losses[-1] if losses else None, train_seconds=round(seconds, 2))
         write_checkpoint(ckpt_dir, cfg, weights, state_tensors, state_json)
 
     writer = _tensorboard_writer(out_dir) if tensorboard and accelerator.is_main_process else None
     bar = tqdm(total=config.epochs, initial=start_epoch, desc="train", unit="epoch",
                disable=not (progress and accelerator.is_main_process), dynamic_ncols=True)
     t_start = time.perf_counter()
+    prior_seconds = float(saved.get("train_seconds") or 0.0) if resume_from is not None else 0.0
     model.train()
     for epoch in range(start_epoch, config.epochs):
         t_epoch = time.perf_counter()

@@ -1,0 +1,46 @@
+"""``afford bench recipe``: the variants it trains, the plateau pick, and a miniature run."""
+
+import csv
+import json
+
+import pytest
+
+from afford.bench.recipe import Variant, cheapest_at_plateau, variants
+from afford.cli.main import main
+
+
+def test_one_factor_at_a_time_around_the_preset():
+    found = variants("cpu", budgets=[50, 100], widths=[(64, 128), (32, 64)], obs_horizons=[2, 3],
+                     executes=[8, 14])
+    assert [v.label for v in found] == ["cpu preset", "50 epochs", "widths 32x64", "obs history 3", "execute 14"]
+    assert found[1] == Variant("50 epochs", epochs=50)
+    assert found[3].overrides == (("data.obs_horizon", 3),)
+
+
+def test_cheapest_variant_within_the_best_ones_interval():
+    rows = [{"variant": "big", "train_s": 600, "successes": 19, "episodes": 20},
+            {"variant": "mid", "train_s": 300, "successes": 17, "episodes": 20},
+            {"variant": "small", "train_s": 100, "successes": 8, "episodes": 20}]
+    assert cheapest_at_plateau(rows)["variant"] == "mid"  # 17/20 is above 19/20's lower bound (0.76)
+    rows[1]["successes"] = 14
+    assert cheapest_at_plateau(rows)["variant"] == "big"
+
+
+@pytest.mark.slow
+def test_miniature_recipe_bench(tmp_path):
+    cache = tmp_path / "cache"
+    argv = ["bench", "recipe", "--tasks", "T1", "--layouts", "ind", "--episodes", "1", "--demos", "2",
+            "--tiny", "--workers", "1", "--budgets", "1", "--widths", "8x16", "--obs-horizons", "3",
+            "--executes", "14", "--cache", str(cache), "--out", str(tmp_path)]
+    assert main(argv) == 0
+    rows = list(csv.reader((tmp_path / "recipe.csv").open()))
+    assert rows[0] == ["Sub-task", "Variant", "Train min", "Success (ind)"]
+    assert [r[1] for r in rows[1:]] == ["cpu preset", "1 epochs", "widths 8x16", "obs history 3", "execute 14"]
+    assert all(float(r[2]) >= 0 for r in rows[1:]) and all(r[3].endswith("/1)") for r in rows[1:])
+    assert "cheapest variant at the plateau" in (tmp_path / "recipe.md").read_text()
+    assert (tmp_path / "recipe_ind.png").stat().st_size > 1000
+    # The recipe fields reached the checkpoints: another history, another chunk execution.
+    configs = [json.loads(p.read_text()) for p in (cache / "policies").glob("*/checkpoint/config.json")]
+    assert sorted(c["obs_horizon"] for c in configs) == [2, 2, 2, 2, 3]
+    assert sorted(c["action_execute"] for c in configs) == [8, 8, 8, 8, 14]
+    assert sorted(c["network"]["down_dims"][0] for c in configs) == [8, 16, 16, 16, 16]
