@@ -5,7 +5,12 @@ import shutil
 import pytest
 
 from afford.compose.spec import load_spec
-from afford.compose.thresholds import SPECS_DIR, shipped_thresholds, spec_thresholds, write_thresholds
+from afford.compose.thresholds import (
+    SPECS_DIR,
+    shipped_thresholds,
+    spec_thresholds,
+    write_thresholds,
+)
 from afford.sim.thresholds import threshold_from_holds
 
 
