@@ -73,7 +73,8 @@ def test_time_limit_stops_a_subtask_that_never_finishes():
 
 
 def test_anchored_rotation_does_not_follow_the_object():
-    """A constant action in O gives targets that follow p_WA(t) but not R_WA(t)."""
+    """A constant action in O gives targets that follow p_WA(t) but not R_WA(t) (the paper's
+    frame, whose x axis points straight at the tool's start)."""
 
     def spin_and_slide(t, aff):
         aff["obj"] = make_pose(rotation_z(0.3 * t), [0.6 + 0.01 * t, 0.1, 0.05])
@@ -84,8 +85,9 @@ def test_anchored_rotation_does_not_follow_the_object():
     x_O = (p_WT0 - p_WA0) / d0  # the anchored funnel axis
     action = np.r_[d0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0]  # "stay where the tool started, seen from O"
     # R_OE = I turns the EE onto the anchored frame's axes: allow that turn here
-    s = spec(n=1, time_limit=2.0, safety={"max_turn": 3.2})
-    result = TaskRunner(s, {"S1": ScriptedPolicy([0.0], action=action)}).run(robot)
+    s = spec(n=1, time_limit=2.0, safety={"max_turn": 3.2}, representation="oriented_paper")
+    policy = ScriptedPolicy([0.0], action=action, representation="oriented_paper")
+    result = TaskRunner(s, {"S1": policy}).run(robot)
     assert len(result.steps) == 20 and all(s.status == "ok" for s in result.steps)
     for k, log in enumerate(result.steps):
         t_pred = (k // 8) * 0.8  # a chunk is decoded with the object origin at prediction time
@@ -189,10 +191,12 @@ def test_clamp_pulls_far_targets_in_along_the_line_and_the_geodesic():
 
 
 def test_clamp_mode_moves_toward_a_far_target_instead_of_stopping():
-    s = spec(n=1, time_limit=1.0, safety={"max_step": 0.05, "max_refusals": 3, "on_jump": "clamp"})
+    s = spec(n=1, time_limit=1.0, safety={"max_step": 0.05, "max_refusals": 3, "on_jump": "clamp"},
+             representation="oriented_paper")
     robot = FakeRobot(obj_pose())
     jump = np.r_[0.4, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0]  # 7 cm from the EE and turned 2.3 rad
-    result = TaskRunner(s, {"S1": ScriptedPolicy([0.0], action=jump)}).run(robot)
+    policy = ScriptedPolicy([0.0], action=jump, representation="oriented_paper")
+    result = TaskRunner(s, {"S1": policy}).run(robot)
     assert not [e for e in result.events if e["event"] == "refused"]
     assert result.stop_reason == "S1: time_limit"
     assert result.steps[0].status == "clamped jump 0.072 m, turn 2.26 rad"
