@@ -11,8 +11,9 @@ from afford.cli.main import main
 
 def test_one_factor_at_a_time_around_the_preset():
     found = variants("cpu", budgets=[50, 100], widths=[(64, 128), (32, 64)], obs_horizons=[2, 3],
-                     executes=[8, 14])
-    assert [v.label for v in found] == ["cpu preset", "50 epochs", "widths 32x64", "obs history 3", "execute 14"]
+                     executes=[8, 14], margins=[0.2, 0.5])
+    assert [v.label for v in found] == ["cpu preset", "50 epochs", "widths 32x64", "obs history 3", "execute 14",
+                                        "margin 0.5"]
     assert found[1] == Variant("50 epochs", epochs=50)
     assert found[3].overrides == (("data.obs_horizon", 3),)
 
@@ -31,7 +32,7 @@ def test_miniature_recipe_bench(tmp_path):
     cache = tmp_path / "cache"
     argv = ["bench", "recipe", "--tasks", "T1", "--layouts", "ind", "--episodes", "1", "--demos", "2",
             "--tiny", "--workers", "1", "--budgets", "1", "--widths", "8x16", "--obs-horizons", "3",
-            "--executes", "14", "--cache", str(cache), "--out", str(tmp_path)]
+            "--executes", "14", "--margins", "0.2", "--cache", str(cache), "--out", str(tmp_path)]
     assert main(argv) == 0
     rows = list(csv.reader((tmp_path / "recipe.csv").open()))
     assert rows[0] == ["Sub-task", "Variant", "Train min", "Success (ind)"]

@@ -2,8 +2,9 @@
 
 Each sub-task (``--tasks``) is trained around the ``cpu`` preset, one factor at a
 time: step budgets (``--budgets``, epochs), U-Net widths (``--widths``), the
-observation history (``--obs-horizons``, 2 vs 3) and the executed steps per chunk
-(``--executes``, 8 vs 14); every variant is evaluated on the same seeds. The table
+observation history (``--obs-horizons``, 2 vs 3), the executed steps per chunk
+(``--executes``, 8 vs 14) and the normaliser's position margin (``--margins``);
+every variant is evaluated on the same seeds. The table
 gives each variant's training wall time (``train_seconds`` of its checkpoint: with
 ``--workers`` > 1 policies train side by side, one core each) and success per
 layout; the plot puts success against training minutes. The note names, per
@@ -34,6 +35,8 @@ def add_arguments(p) -> None:
                    help="U-Net widths to try, levels joined by x (default 32x64,64x128,128x256)")
     p.add_argument("--obs-horizons", default="2,3", help="observation histories to try (default 2,3)")
     p.add_argument("--executes", default="8,14", help="executed steps per 16-step chunk to try (default 8,14)")
+    p.add_argument("--margins", default="0.2,0.5",
+                   help="normaliser position margins to try, share of the span per side (default 0.2,0.5)")
     add_common_arguments(p)
 
 
@@ -44,7 +47,7 @@ class Variant:
     overrides: tuple = ()  # TrainConfig fields, "data.<field>" for the data recipe
 
 
-def variants(preset: str, budgets, widths, obs_horizons, executes) -> list[Variant]:
+def variants(preset: str, budgets, widths, obs_horizons, executes, margins=()) -> list[Variant]:
     """The preset, then one factor changed at a time; a value equal to the preset's is the preset."""
     from afford.data.recipe import DataRecipe
     from afford.policy import get_preset
@@ -58,6 +61,8 @@ def variants(preset: str, budgets, widths, obs_horizons, executes) -> list[Varia
             for h in obs_horizons if h != data.obs_horizon]
     out += [Variant(f"execute {k}", overrides=(("data.action_execute", k),))
             for k in executes if k != data.action_execute]
+    out += [Variant(f"margin {m:g}", overrides=(("data.position_margin", float(m)),))
+            for m in margins if float(m) != data.position_margin]
     return out
 
 
@@ -81,6 +86,18 @@ def _ints(value: str, what: str) -> list[int]:
         raise ValueError(f"{what} wants whole numbers separated by commas (got {value!r})") from exc
     if min(out) < 1:
         raise ValueError(f"{what} must be at least 1 (got {value!r})")
+    return out
+
+
+def _floats(value: str, what: str) -> list[float]:
+    from afford.bench.common import split_list
+
+    try:
+        out = [float(v) for v in split_list(value, what=what)]
+    except ValueError as exc:
+        raise ValueError(f"{what} wants numbers separated by commas (got {value!r})") from exc
+    if min(out) < 0:
+        raise ValueError(f"{what} must be >= 0 (got {value!r})")
     return out
 
 
@@ -113,7 +130,8 @@ def run(args) -> int:
     layouts = split_list(args.layouts, LAYOUTS, "layout")
     opts = cell_options(args)
     found = variants(args.preset, _ints(args.budgets, "--budgets"), _widths(args.widths),
-                     _ints(args.obs_horizons, "--obs-horizons"), _ints(args.executes, "--executes"))
+                     _ints(args.obs_horizons, "--obs-horizons"), _ints(args.executes, "--executes"),
+                     _floats(args.margins, "--margins"))
     cells = {}
     for task in tasks:
         for v in found:
