@@ -20,6 +20,7 @@ __all__ = [
     "TrainConfig",
     "count_parameters",
     "get_preset",
+    "train_on_windows",
     "train_policy",
 ]
 
@@ -27,5 +28,12 @@ __all__ = [
 def train_policy(*args, **kwargs):
     """See :func:`afford.policy.train.train_policy` (imported lazily: it pulls in accelerate)."""
     from afford.policy.train import train_policy as _train
+
+    return _train(*args, **kwargs)
+
+
+def train_on_windows(*args, **kwargs):
+    """See :func:`afford.policy.train.train_on_windows` (imported lazily, as ``train_policy``)."""
+    from afford.policy.train import train_on_windows as _train
 
     return _train(*args, **kwargs)
