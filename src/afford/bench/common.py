@@ -24,7 +24,7 @@ TASK_GROUPS = {
 # afford.sim.LAYOUTS, spelled out so that building the CLI does not import MuJoCo (a test keeps them equal)
 LAYOUTS = ("ind", "ood", "sector")
 REPR_LABELS = {
-    "oriented": "Oriented affordance, gravity-aligned (ours)",
+    "oriented": "Oriented affordance (ours)",  # gravity-aligned
     "oriented_paper": "Oriented, paper's minimal rotation",
     "affordance": "Non-oriented affordance",
     "end_effector": "End effector",
