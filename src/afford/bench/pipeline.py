@@ -20,12 +20,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+# Every training window also enters as noisy copies; the number is the data recipe's
+# default (afford.data.recipe, 5 as in the authors' code), re-exported for the benches.
+from afford.data.recipe import NOISE_COPIES
+
 EVAL_SEED0 = 100_000
 DEMO_SEED0 = 0
-# Every training window also enters as 5 noisy copies (sigma 0.01 m / rad on the observed
-# poses), as in the authors' code. Measured on T1 with the cpu preset (10 demos, 10 ind
-# episodes): 3/10 grasps without the copies, 7/10 with them (docs/bench.md).
-NOISE_COPIES = 5
 
 
 def _tag(tasks: Sequence[str]) -> str:
@@ -69,7 +69,8 @@ class PolicyRecipe:
     epochs: int | None = None
     seed: int = 0
     noise_copies: int = NOISE_COPIES
-    overrides: tuple = ()  # extra TrainConfig fields as (name, value) pairs, e.g. tiny test networks
+    overrides: tuple = ()  # extra TrainConfig fields as (name, value) pairs, e.g. tiny test networks;
+    # "data.<field>" names a data-recipe field, e.g. ("data.obs_horizon", 3)
     data_tag: str = ""  # names the recording when it is not the default one (object variants)
 
     @property
@@ -93,15 +94,20 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True) 
     from dataclasses import replace
 
     from afford.data import load_training_windows
-    from afford.policy import get_preset, train_policy
+    from afford.policy import get_preset
     from afford.policy.checkpoint import CheckpointError, read_config, resolve_checkpoint
+    from afford.policy.train import train_on_windows
 
     out = Path(cache) / "policies" / recipe.name
     config = get_preset(recipe.preset)
     if recipe.epochs:
         config = replace(config, epochs=int(recipe.epochs))
-    if recipe.overrides:
-        config = replace(config, **dict(recipe.overrides))
+    # Overrides name TrainConfig fields, or data-recipe fields as "data.<field>".
+    data = {k[len("data."):]: v for k, v in recipe.overrides if k.startswith("data.")}
+    train = {k: v for k, v in recipe.overrides if not k.startswith("data.")}
+    if train:
+        config = replace(config, **train)
+    config = config.replace(data={"noise_copies": recipe.noise_copies, **data})
     try:
         if read_config(resolve_checkpoint(out)).get("complete"):
             return out
@@ -110,29 +116,31 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True) 
     # A recording may hold more episodes than this recipe asks for (sample-efficiency sweeps
     # extend one recording): train on its first ``demos`` episodes.
     windows = load_training_windows(data_dir, representation=recipe.representation, task=recipe.task,
-                                    noise_copies=recipe.noise_copies, seed=recipe.seed,
-                                    episodes=recipe.demos)
-    train_policy(windows.obs, windows.actions, config, out, representation=recipe.representation,
-                 data_hash=windows.data_hash, task=recipe.task, seed=recipe.seed,
-                 resume=(out / "checkpoint").exists() or (out / "checkpoint.old").exists(),
-                 progress=progress, cpu=True,
-                 extra={"affordance": windows.affordance, "tool": windows.tool, "demos": recipe.demos})
+                                    recipe=config.data, seed=recipe.seed, episodes=recipe.demos)
+    train_on_windows(windows, config, out, seed=recipe.seed,
+                     resume=(out / "checkpoint").exists() or (out / "checkpoint.old").exists(),
+                     progress=progress, cpu=True, extra={"demos": recipe.demos})
     return out
 
 
 def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation: str,
               thresholds: dict[str, float] | None = None, name: str | None = None,
               safety: dict | None = None):
-    """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names."""
+    """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names.
+
+    Each sub-task switches at ``thresholds[t]`` if given, else at the threshold of the
+    shipped specs (derived from the demonstrations, ``afford sim thresholds``)."""
     from afford.compose import spec_from_dict
+    from afford.compose.thresholds import shipped_thresholds
     from afford.sim import CONTROL_DT, SUBTASKS
 
+    shipped = shipped_thresholds()
     subtasks = []
     for t in tasks:
         s = SUBTASKS[t]
         subtasks.append({
             "name": t, "policy": str(policy_dirs[t]), "affordance": s.affordance, "tool": s.tool,
-            "threshold": (thresholds or {}).get(t, s.progress_threshold),
+            "threshold": (thresholds or {}).get(t, shipped.get(t, s.progress_threshold)),
             "time_limit": s.max_steps * CONTROL_DT,
         })
     return spec_from_dict({"name": name or _tag(tasks), "representation": representation,
@@ -173,6 +181,7 @@ class SeededPolicy:
         self.policy = policy
         self.representation = policy.representation
         self.state_dim = policy.state_dim
+        self.obs_horizon = policy.obs_horizon
         self.generator = torch.Generator().manual_seed(int(seed))
 
     def act(self, obs_history):

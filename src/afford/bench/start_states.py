@@ -24,7 +24,7 @@ from afford.errors import InputError
 
 NAME = "start-states"
 HELP = "how far each evaluation start lies from the nearest demonstration start, in each frame"
-DEFAULT_REPRS = "oriented,oriented_gravity,affordance,end_effector,global"
+DEFAULT_REPRS = "oriented,oriented_paper,affordance,end_effector,global"
 
 
 def add_arguments(p) -> None:

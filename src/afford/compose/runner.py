@@ -282,6 +282,7 @@ class TaskRunner:
         anchor = history = None
         above = refusals = changes = 0
         allowed_changes = self.spec.gripper_changes(step)
+        horizon = int(getattr(policy, "obs_horizon", OBS_HISTORY))  # the policy's own data recipe
         max_progress = 0.0
 
         def now() -> float:
@@ -355,7 +356,7 @@ class TaskRunner:
                     return stop
                 continue
             if history is None:
-                history = deque([encoded] * OBS_HISTORY, maxlen=OBS_HISTORY)
+                history = deque([encoded] * horizon, maxlen=horizon)
             actions, problem = _as_chunk(policy.act(np.stack(history)))
             chunk = []
             if problem is None:
