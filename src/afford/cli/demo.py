@@ -14,8 +14,8 @@ import time
 from pathlib import Path
 
 from afford.cli.args import nonnegative_int, output_dir, positive_int
-from afford.errors import InputError, did_you_mean
 from afford.data.recipe import NOISE_COPIES
+from afford.errors import InputError, did_you_mean
 
 TASKS = ("T1", "T2")
 
