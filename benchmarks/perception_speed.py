@@ -105,7 +105,7 @@ def teaworld(n_scenes: int, cameras: tuple[str, ...], image_size=(480, 640)) -> 
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     from afford.perception.sim_adapter import SimMarkerPerception
-    from afford.sim.world import TeaWorld
+    from afford.sim import TeaWorld
 
     env = TeaWorld(image_size=image_size)
     per_aff: dict[str, dict] = {}
@@ -170,6 +170,39 @@ NEEDS = {"T1": ("cup_handle",), "T2": ("saucer_center",)}
 NEEDS_ONCE = {"T1": (), "T2": ("cup_base",)}
 
 
+class _TrackedDemo:
+    """The demonstrator acting on tracked affordance poses (or the truth without
+    ``stats["perception"]``); while an affordance it needs is lost it holds its last command,
+    as the runner does. Tracking errors are sampled on the ticks it acts."""
+
+    def __init__(self, demo, name, stats):
+        self.demo, self.name, self.stats = demo, name, stats
+
+    @property
+    def done(self) -> bool:
+        return self.demo.done
+
+    def act(self, obs):
+        st = self.stats
+        if st["last"] is None:
+            st["last"] = (obs.X_WE.copy(), float(obs.gripper > 0.5))
+        seen = obs
+        if st["perception"] is not None:
+            tracked = st["perception"].update(obs.t)
+            poses = {k: v.X_WA for k, v in tracked.items() if v.X_WA is not None}
+            for k in NEEDS[self.name]:
+                if k in poses and k in obs.affordances:
+                    st["errs"].append(1e3 * np.linalg.norm(poses[k][:3, 3] - obs.affordances[k][:3, 3]))
+            lost = any(k not in poses or tracked[k].lost for k in NEEDS[self.name]) \
+                or any(k not in poses for k in NEEDS_ONCE[self.name])
+            if lost:
+                st["held"] += 1
+                return st["last"]
+            seen = type(obs)(**{**obs.__dict__, "affordances": {**obs.affordances, **poses}})
+        st["last"] = self.demo.act(seen)
+        return st["last"]
+
+
 def rearrange(n_seeds: int, cameras: tuple[str, ...], image_size=(480, 640)) -> dict:
     """Cup rearrangement (T1 grasp the cup by its handle, T2 place it on the saucer) run
     by the scripted demonstrator, once on true affordance poses and once on poses from
@@ -180,58 +213,29 @@ def rearrange(n_seeds: int, cameras: tuple[str, ...], image_size=(480, 640)) -> 
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     from afford.perception.sim_adapter import SimMarkerPerception
+    from afford.sim import TeaWorld
     from afford.sim.demos import make_demonstrator
-    from afford.sim.rollout import SETTLE_TICKS
-    from afford.sim.tasks import SUBTASKS
-    from afford.sim.world import TeaWorld
+    from afford.sim.rollout import run_episode
 
     env = TeaWorld(image_size=image_size)
     tasks = ("T1", "T2")
     rows = []
     for seed in tqdm(range(n_seeds), desc=f"cup rearrangement {cameras}"):
         for mode in ("truth", "markers"):
-            obs = env.reset(seed=seed, tasks=tasks)
-            rng = np.random.default_rng(seed)
-            perception = SimMarkerPerception(env, cameras, min_side_px=6.0, upright_prior=True) \
-                if mode == "markers" else None
-            outcome, held, errs = {}, 0, []
-            X, g = obs.X_WE.copy(), float(obs.gripper > 0.5)
-            for i, name in enumerate(tasks):
-                if i > 0:
-                    env.begin_subtask(name)
-                demo = make_demonstrator(name, rng=rng)
-                n = settle = 0
-                while n < SUBTASKS[name].max_steps:
-                    seen = obs
-                    if perception is not None:
-                        tracked = perception.update(obs.t)
-                        poses = {k: v.X_WA for k, v in tracked.items() if v.X_WA is not None}
-                        for k in NEEDS[name]:
-                            if k in poses and k in obs.affordances:
-                                errs.append(1e3 * np.linalg.norm(poses[k][:3, 3]
-                                                                 - obs.affordances[k][:3, 3]))
-                        lost = any(k not in poses or tracked[k].lost for k in NEEDS[name]) \
-                            or any(k not in poses for k in NEEDS_ONCE[name])
-                        seen = type(obs)(**{**obs.__dict__,
-                                            "affordances": {**obs.affordances, **poses}})
-                        if lost and not demo.done:
-                            held += 1
-                            obs, _ = env.step(X, g)  # hold, as the runner does
-                            n += 1
-                            continue
-                    if not demo.done:
-                        X, g = demo.act(seen)
-                    obs, _ = env.step(X, g)
-                    n += 1
-                    if demo.done:
-                        if env.subtask_success(name) or settle >= SETTLE_TICKS:
-                            break
-                        settle += 1
-                outcome[name] = env.outcome(name)
-                if outcome[name] != "success":
-                    break
+            stats = {"held": 0, "errs": [], "last": None, "perception": None}
+
+            def start(_obs, mode=mode, stats=stats):  # perception sees the reset scene
+                if mode == "markers":
+                    stats["perception"] = SimMarkerPerception(env, cameras, min_side_px=6.0,
+                                                              upright_prior=True)
+
+            def actor(name, rng, stats=stats):
+                return _TrackedDemo(make_demonstrator(name, rng=rng), name, stats)
+
+            r = run_episode(env, tasks, seed, make_actor=actor, on_reset=start)
+            outcome, held, errs = r.outcomes, stats["held"], stats["errs"]
             rows.append({"seed": seed, "mode": mode, "outcomes": outcome,
-                         "success": all(outcome.get(t) == "success" for t in tasks),
+                         "success": r.success,
                          "held_ticks": held,
                          "pos_err_mm_median": float(np.median(errs)) if errs else None})
     summary = {m: sum(r["success"] for r in rows if r["mode"] == m) for m in ("truth", "markers")}
@@ -337,47 +341,42 @@ def icp_teaworld(seed: int = 0, every: int = 2, camera: str = "front",
 
     from afford.perception.icp import ICPPoseTracker, ObjectModel, RGBDFrame
     from afford.perception.mujoco_camera import MujocoCameraRenderer
-    from afford.sim.demos import make_demonstrator
-    from afford.sim.world import TeaWorld
+    from afford.sim import TeaWorld
+    from afford.sim.rollout import run_episode
 
     env = TeaWorld(image_size=image_size)
-    obs = env.reset(seed=seed, tasks=("T1", "T2"))
+    env.reset(seed=seed, tasks=("T1", "T2"))
     m = env.model
     bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "cup")
     cup_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == bid]
     renderer = MujocoCameraRenderer(m, image_size[1], image_size[0])
     tracker = ICPPoseTracker(ObjectModel.from_mujoco_body(m, "cup", groups=(0,)))
-    rng = np.random.default_rng(seed)
-    pe, re, lost, times, k = [], [], 0, [], 0
-    started = False
-    for name in ("T1", "T2"):
-        if name == "T2":
-            env.begin_subtask(name)
-        demo = make_demonstrator(name, rng=rng)
-        for _ in tqdm(range(150), desc=f"ICP on TeaWorld cup, {name}"):
-            X, g = demo.act(obs)
-            obs, _ = env.step(X, g)
-            k += 1
-            if k % every:
-                continue
-            r = renderer.render(env.data, camera)
-            mask = np.isin(r.segmentation, cup_geoms)
-            frame = RGBDFrame(r.rgb, r.depth, obs.t, r.camera)
-            X_true = env.body_pose("cup")
-            t0 = time.perf_counter()
-            if not started:
-                X0 = X_true @ make_pose(Rotation.from_euler("z", 5, degrees=True).as_matrix(),
-                                        [0.01, 0.0, 0.0])
-                est = tracker.initialize(frame, mask, X0)
-                started = True
-            else:
-                est = tracker.track(frame, mask)
-            times.append(time.perf_counter() - t0)
-            lost += est.lost
-            pe.append(1e3 * np.linalg.norm(tracker.X_WO[:3, 3] - X_true[:3, 3]))
-            re.append(np.rad2deg(rotation_angle(tracker.X_WO[:3, :3], X_true[:3, :3])))
-            if demo.done:
-                break
+    pe, re, times = [], [], []
+    st = {"k": 0, "lost": 0, "started": False}
+
+    def measure(_name, _obs, _X, _g, obs):
+        st["k"] += 1
+        if st["k"] % every:
+            return
+        r = renderer.render(env.data, camera)
+        mask = np.isin(r.segmentation, cup_geoms)
+        frame = RGBDFrame(r.rgb, r.depth, obs.t, r.camera)
+        X_true = env.body_pose("cup")
+        t0 = time.perf_counter()
+        if not st["started"]:
+            X0 = X_true @ make_pose(Rotation.from_euler("z", 5, degrees=True).as_matrix(),
+                                    [0.01, 0.0, 0.0])
+            est = tracker.initialize(frame, mask, X0)
+            st["started"] = True
+        else:
+            est = tracker.track(frame, mask)
+        times.append(time.perf_counter() - t0)
+        st["lost"] += est.lost
+        pe.append(1e3 * np.linalg.norm(tracker.X_WO[:3, 3] - X_true[:3, 3]))
+        re.append(np.rad2deg(rotation_angle(tracker.X_WO[:3, :3], X_true[:3, :3])))
+
+    run_episode(env, ("T1", "T2"), seed, on_step=measure)
+    lost = st["lost"]
     renderer.close()
     return {"seed": seed, "frames": len(pe), "lost_frames": int(lost),
             "ms_per_frame": 1e3 * float(np.median(times)),

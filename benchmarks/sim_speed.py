@@ -35,7 +35,9 @@ def main(argv=None) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from afford.sim import TASK_ORDER, TeaWorld, make_demonstrator
+    from afford.sim import TASK_ORDER, TeaWorld
+    from afford.sim.rollout import run_episode
+
     env = TeaWorld(layout="ind", physics_dt=args.physics_dt)
     SUBSTEPS = env.substeps
     env.reset(seed=0)
@@ -57,26 +59,22 @@ def main(argv=None) -> int:
         d.ctrl[:7] = env.controller.torque(d, p, R, z, z)
         mujoco.mj_step(m, d)
     ctrl = n_phys / (time.process_time() - t)
-    # 3. control ticks with the scripted demonstrator over the whole tea service
+    # 3. control ticks with the scripted demonstrator over the whole tea service, through
+    # the one rollout loop (whole episodes, so the count may pass --ticks a little)
     done, t_run = 0, 0.0
     wall0 = time.perf_counter()
     seed = 0
     bar = tqdm(total=args.ticks, desc="control ticks", file=sys.stderr, disable=None)
+
+    def count(*_):
+        nonlocal done
+        done += 1
+        bar.update(1)
+
     while done < args.ticks:
-        obs = env.reset(seed=seed, tasks=TASK_ORDER)
-        for name in TASK_ORDER:
-            if name != "T1":
-                env.begin_subtask(name)
-            demo = make_demonstrator(name, rng=np.random.default_rng(seed))
-            while not demo.done and done < args.ticks:
-                t = time.process_time()
-                Xt, g = demo.act(obs)
-                obs, _ = env.step(Xt, g)
-                t_run += time.process_time() - t
-                done += 1
-                bar.update(1)
-            if done >= args.ticks:
-                break
+        t = time.process_time()
+        run_episode(env, TASK_ORDER, seed, on_step=count)
+        t_run += time.process_time() - t
         seed += 1
     bar.close()
     ticks = done / t_run

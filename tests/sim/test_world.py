@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from afford.sim import SUBTASKS, TeaWorld, make_demonstrator
-from afford.sim.world import CONTROL_DT
+from afford.sim.catalog import CONTROL_DT
 
 
 @pytest.fixture(scope="module")

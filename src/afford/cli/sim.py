@@ -13,6 +13,8 @@ import json
 import statistics
 import sys
 
+from afford.sim.catalog import LAYOUTS, OUTCOMES, TASK_ORDER, check_tasks
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("sim", help="the simulated tea-serving world",
@@ -21,7 +23,7 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="sim_command", metavar="SIM_COMMAND")
     d = sub.add_parser("demo", help="run the scripted demonstrator and report outcomes")
     d.add_argument("--task", default="T1", help="T1..T7, 'T1+T2' style composites, or 'all'")
-    d.add_argument("--layout", default="ind", choices=["ind", "ood", "sector"],  # = afford.sim.LAYOUTS
+    d.add_argument("--layout", default="ind", choices=LAYOUTS,
                    help="ind | ood | sector (default ind)")
     d.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
     d.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
@@ -36,8 +38,6 @@ def register(subparsers) -> None:
 
 
 def _parse_tasks(text: str):
-    from afford.sim import TASK_ORDER
-
     if text.strip().lower() == "all":
         return TASK_ORDER
     parts = [t.strip().upper() for t in text.replace(",", "+").split("+") if t.strip()]
@@ -64,9 +64,8 @@ def _demo(args) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from tqdm import tqdm
 
-    from afford.sim import TeaWorld
+    from afford.sim import TeaWorld  # loads MuJoCo: not at CLI start-up
     from afford.sim.rollout import run_demo_episode
-    from afford.sim.tasks import OUTCOMES, check_tasks
 
     try:
         tasks = check_tasks(_parse_tasks(args.task))

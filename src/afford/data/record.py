@@ -25,6 +25,7 @@ import numpy as np
 
 from afford.data.episode import EpisodeBuilder
 from afford.data.storage import DatasetWriter
+from afford.sim.rollout import run_episode
 
 COLLECT_LOG = "meta/collect.json"
 
@@ -62,56 +63,37 @@ def _rgb(images) -> dict:
 
 def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[str], seed: int,
                    fps: float, layout: str = "", images: bool = False):
-    """Run one scripted demonstration of ``tasks`` (in order); returns ``(episode, success)``.
+    """Run one scripted demonstration of ``tasks`` (in order) through the one rollout
+    loop (``afford.sim.rollout``: its stopping rule, settle ticks and success);
+    returns ``(episode, success)``. Every tick is stored, settle ticks included.
 
-    ``subtask_specs[name]`` needs ``affordance``, ``tool`` and ``max_steps``. With
-    ``images`` the world is asked to render (``render=True``) and its colour
-    frames are stored as video.
+    ``subtask_specs[name]`` needs ``affordance``, ``tool`` and ``max_steps``. With ``images`` the
+    world is asked to render (``render=True``) and its colour frames are stored as
+    video.
     """
-    rng = np.random.default_rng(seed)
-    render = {"render": True} if images else {}
-    obs = env.reset(seed=seed, tasks=tuple(tasks), **render)
     b = EpisodeBuilder(fps, {t: {"affordance": subtask_specs[t].affordance,
                                   "tool": subtask_specs[t].tool} for t in tasks})
-    t0 = float(obs.t)
-    outcomes: dict[str, str] = {}
-    success = True
-    for k, name in enumerate(tasks):
-        if k > 0 and hasattr(env, "begin_subtask"):
-            env.begin_subtask(name)  # the world attributes failure events per sub-task
-        demo = make_demonstrator(name, rng)
-        limit = int(subtask_specs[name].max_steps)
-        n = 0
-        timed_out = False
-        while not demo.done:
-            if n >= limit:
-                timed_out = True
-                break
-            X_WE_target, gripper_cmd = demo.act(obs)
-            if X_WE_target is None:  # finished without a further command
-                break
-            b.add_step(
-                timestamp=float(obs.t) - t0, X_WE=obs.X_WE, X_WE_target=X_WE_target,
-                gripper=obs.gripper, gripper_cmd=gripper_cmd, tools=obs.tools,
-                affordances=obs.affordances, subtask=name, q=getattr(obs, "q", None),
-                X_WB=getattr(obs, "X_WB", None),
-                images=_rgb(getattr(obs, "images", None)) if images else None,
-            )
-            obs, _info = env.step(X_WE_target, gripper_cmd, **render)
-            n += 1
-        # Judged when the sub-task ends: a later sub-task may undo its end state
-        # (the cup grasped in T1 is released in T2).
-        ok = not timed_out and bool(env.subtask_success(name))
-        outcomes[name] = "demonstrator exceeded max_steps" if timed_out else str(env.outcome(name))
-        if not ok:
-            success = False
-            break
+    t0 = []  # the reset observation's time
+
+    def add(name, obs, X_WE_target, gripper_cmd, _next_obs):
+        b.add_step(
+            timestamp=float(obs.t) - t0[0], X_WE=obs.X_WE, X_WE_target=X_WE_target,
+            gripper=obs.gripper, gripper_cmd=gripper_cmd, tools=obs.tools,
+            affordances=obs.affordances, subtask=name, q=getattr(obs, "q", None),
+            X_WB=getattr(obs, "X_WB", None),
+            images=_rgb(getattr(obs, "images", None)) if images else None,
+        )
+
+    r = run_episode(env, tuple(tasks), seed, make_actor=make_demonstrator,
+                    on_reset=lambda obs: t0.append(float(obs.t)), on_step=add,
+                    step_kwargs={"render": True} if images else None,
+                    max_steps={t: int(subtask_specs[t].max_steps) for t in tasks})
     if len(b) == 0:
         raise ValueError(f"seed {seed}: the demonstrator of {tasks} produced no steps")
-    outcome = "success" if success else "; ".join(f"{t}: {o}" for t, o in outcomes.items())
-    ep = b.finish(tasks=list(tasks), outcome=outcome, success=success, layout=layout, seed=seed,
-                  extra={"outcomes": outcomes})
-    return ep, success
+    outcome = "success" if r.success else "; ".join(f"{t}: {o}" for t, o in r.outcomes.items())
+    ep = b.finish(tasks=list(tasks), outcome=outcome, success=r.success, layout=layout, seed=seed,
+                  extra={"outcomes": r.outcomes})
+    return ep, r.success
 
 
 def record_demonstrations(

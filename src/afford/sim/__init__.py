@@ -1,32 +1,42 @@
 """MuJoCo tea-serving world: the project's own Panda model, an operational-space
 controller tracking 10 Hz end-effector targets, the tea set with procedural
 variants, the seven sub-tasks with simulator-state success predicates, seeded
-layouts and scripted demonstrators. See docs/sim.md."""
+layouts and scripted demonstrators. See docs/sim.md.
 
+The package imports lazily (PEP 562): ``afford.sim.catalog`` (names and numbers),
+``afford.sim.layouts``, ``afford.sim.demos`` and ``afford.sim.rollout`` load
+without MuJoCo; MuJoCo loads with the first name that needs it (``TeaWorld``).
+"""
+
+import importlib
 import os
 
 # headless rendering unless the caller chose a backend (must precede the mujoco import)
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-from afford.sim.demos import Demonstrator, make_demonstrator
-from afford.sim.layouts import LAYOUTS
-from afford.sim.objects import CUP_VARIANTS, TEAPOT_VARIANTS
-from afford.sim.tasks import OUTCOMES, SUBTASKS, TASK_ORDER, SubTaskSpec
-from afford.sim.world import CONTROL_DT, PHYSICS_DT, Observation, TeaWorld
+_HOME = {
+    "CONTROL_DT": "catalog", "LAYOUTS": "catalog", "OUTCOMES": "catalog",
+    "SETTLE_TICKS": "catalog", "SUBTASKS": "catalog", "TASK_ORDER": "catalog",
+    "SubTaskSpec": "catalog", "check_tasks": "catalog",
+    "CUP_VARIANTS": "objects", "TEAPOT_VARIANTS": "objects",
+    "Demonstrator": "demos", "make_demonstrator": "demos",
+    "EpisodeResult": "rollout", "run_episode": "rollout", "run_subtask": "rollout",
+    "PHYSICS_DT": "scene",
+    "Observation": "world", "TeaPhysics": "world",
+    "TeaWorld": "episode",
+}
 
-__all__ = [
-    "CONTROL_DT",
-    "CUP_VARIANTS",
-    "LAYOUTS",
-    "OUTCOMES",
-    "PHYSICS_DT",
-    "SUBTASKS",
-    "TASK_ORDER",
-    "TEAPOT_VARIANTS",
-    "Demonstrator",
-    "Observation",
-    "SubTaskSpec",
-    "TeaWorld",
-    "make_demonstrator",
-]
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str):
+    if name in _HOME:
+        value = getattr(importlib.import_module(f"afford.sim.{_HOME[name]}"), name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
+    raise AttributeError(f"module 'afford.sim' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *_HOME})

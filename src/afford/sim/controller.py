@@ -13,23 +13,8 @@ import math
 import mujoco
 import numpy as np
 
+from afford.frames.so3 import rotation_error
 from afford.sim import panda
-
-
-def rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """World-frame rotation vector taking ``R`` to ``R_target`` (log map)."""
-    R_err = R_target @ R.T
-    cos = min(1.0, max(-1.0, (R_err[0, 0] + R_err[1, 1] + R_err[2, 2] - 1.0) / 2.0))
-    angle = math.acos(cos)
-    v = np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0], R_err[1, 0] - R_err[0, 1]])
-    if angle < 1e-6:
-        return 0.5 * v
-    if math.pi - angle < 1e-4:
-        # near a half turn the antisymmetric part vanishes; use the symmetric part
-        axis = np.sqrt(np.clip((np.diag(R_err) + 1.0) / 2.0, 0.0, None))
-        axis *= np.sign(v + (v == 0))
-        return angle * axis / max(np.linalg.norm(axis), 1e-12)
-    return angle / (2.0 * math.sin(angle)) * v
 
 
 class OSCController:

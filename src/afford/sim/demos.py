@@ -14,9 +14,10 @@ import math
 
 import numpy as np
 
-from afford.frames import invert_pose, make_pose
-from afford.sim.controller import rotation_error
-from afford.sim.world import CONTROL_DT, _rotvec_to_matrix
+from afford.frames import invert_pose, make_pose, so3
+from afford.frames.so3 import rotation_error
+from afford.sim import objects as ob
+from afford.sim.catalog import CONTROL_DT
 
 DOWN = np.array([0.0, 0.0, -1.0])
 SPOON_SCOOP = 0.125  # grasp point to scoop along the spoon (objects.SPOON_SCOOP_X)
@@ -28,14 +29,8 @@ def _minjerk(s: float) -> float:
 
 
 def _interp(X0, X1, a: float) -> np.ndarray:
-    r = rotation_error(X1[:3, :3], X0[:3, :3])
-    R = _rotvec_to_matrix(a * r) @ X0[:3, :3]
+    R = so3.interpolate(X0[:3, :3], X1[:3, :3], a)
     return make_pose(R, X0[:3, 3] + a * (X1[:3, 3] - X0[:3, 3]))
-
-
-def _rot_about(axis, angle) -> np.ndarray:
-    axis = np.asarray(axis, float)
-    return _rotvec_to_matrix(axis / np.linalg.norm(axis) * angle)
 
 
 def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6) -> np.ndarray:
@@ -174,7 +169,7 @@ def _tilt_to_normal(X_grasp: np.ndarray, X_WA: np.ndarray) -> np.ndarray:
     if s < 1e-9:
         return X_grasp
     X = X_grasp.copy()
-    X[:3, :3] = _rotvec_to_matrix(axis / s * math.atan2(s, c)) @ X_grasp[:3, :3]
+    X[:3, :3] = so3.exp(axis / s * math.atan2(s, c)) @ X_grasp[:3, :3]
     return X
 
 
@@ -276,7 +271,7 @@ def _plan_pour(obs, rng, ctx):
 
     def spout_goal(o, tilt):
         p = o.affordances["cup_center"][:3, 3] - back * h + np.array([0, 0, above])
-        R = _rot_about(axis, tilt) @ R_S0
+        R = so3.rotation_about(axis, tilt) @ R_S0
         return make_pose(R, p) @ X_SE
 
     def pour_goal(o):
@@ -320,7 +315,7 @@ def _spoon_pose_for_scoop(o, X_ES, p_scoop, heading, tilt):
     x = heading / np.linalg.norm(heading)
     y = np.cross(z, x)
     R0 = np.column_stack([x, y, z])
-    R = _rot_about(y, tilt) @ R0
+    R = so3.rotation_about(y, tilt) @ R0
     return make_pose(R, p_scoop) @ invert_pose(X_ES)
 
 
@@ -380,7 +375,7 @@ def _plan_t7(obs, rng, ctx):
         pot = [np.array([q[0], q[1], c[2]]) for q in pot]
         best = None
         for turn in (0.0, 0.35, -0.35, 0.7, -0.7):
-            hd = _rot_about([0, 0, 1], turn) @ h
+            hd = so3.rotation_about([0, 0, 1], turn) @ h
             right = np.array([hd[1], -hd[0], 0.0])
             for sd in (right, -right):
                 mid = axis + sd * (r_cup + gap)  # chord middle, beside the cup
@@ -402,8 +397,6 @@ def _plan_t7(obs, rng, ctx):
             ctx["spot"], ctx["heading"] = choose_spot(o, c)
         p = c + ctx["spot"] + np.array([0, 0, dz])
         return _spoon_pose_for_scoop(o, X_ES, p, ctx["heading"], 0.0)
-
-    from afford.sim import objects as ob
 
     rel_h = ob.SPOON_THICK / 2 + 0.003 + rng.uniform(0.0, 0.004)
     stir_phase = Phase(stir, 1.0, duration=stir_T, min_ticks=n_stir)

@@ -25,8 +25,8 @@ import numpy as np
 
 from afford.sim import objects as ob
 from afford.sim import panda
+from afford.sim.catalog import LAYOUTS
 
-LAYOUTS = ("ind", "ood", "sector")
 D = np.radians
 
 

@@ -1,10 +1,13 @@
-"""``TeaWorld``: the simulated tea-serving environment (gymnasium-style reset/step).
+"""``TeaPhysics``: the tea-serving scene's physics, and nothing about tasks.
 
-One ``step`` is one 10 Hz control tick: the end-effector (TCP) pose target is
+It places objects (``reset_scene`` from a layout sample, ``place_object``), advances
+one 10 Hz control tick per ``step`` (the end-effector (TCP) pose target is
 interpolated from the previous target over the tick and tracked by the
-operational-space controller at the physics rate (500 Hz). Everything that decides
-success (grasps, placements, poured tea, sugar, stirring) is read from the
-simulator's state; see ``afford.sim.tasks`` for the predicates.
+operational-space controller at the physics rate, 500 Hz) and returns that tick's
+failure flags, observes and renders. Grasps, tea, sugar and stirring are simulated
+here; what counts as a sub-task's success is ``afford.sim.tasks``, and episodes
+(reset with staging, sub-task starts, the event log, outcomes) are
+``afford.sim.episode.TeaWorld``.
 """
 
 from __future__ import annotations
@@ -15,15 +18,15 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from afford.frames import check_pose, make_pose
+from afford.frames import check_pose, make_pose, so3
 from afford.sim import objects as ob
 from afford.sim import panda
-from afford.sim.controller import OSCController, rotation_error
-from afford.sim.layouts import LAYOUTS, sample_layout
+from afford.sim.catalog import CONTROL_DT, EVENT_NAMES
+from afford.sim.controller import OSCController
+from afford.sim.layouts import Layout
 from afford.sim.markers import MARKER_DICT, MARKERS
 from afford.sim.scene import CAMERAS, GRASPABLE, N_DROPS, PHYSICS_DT, build_scene
 
-CONTROL_DT = 0.1
 SUBSTEPS = int(round(CONTROL_DT / PHYSICS_DT))  # for the default physics_dt
 MONITOR_HZ = 100.0  # contact/event checks per simulated second
 JOINT_LIMIT_MARGIN = np.radians(0.5)
@@ -33,7 +36,6 @@ MAX_LIN_SPEED = 1.0  # m/s
 MAX_ANG_SPEED = 2.0  # rad/s
 SPOUT_AREA = np.pi * 0.006**2
 SPOUT_CD = 0.8
-EVENT_NAMES = ("joint_limit_violation", "dropped", "knocked_over", "table_collision")
 UPRIGHT_OBJECTS = ("cup", "saucer", "teapot", "bowl")
 
 
@@ -52,15 +54,6 @@ class Observation:
     scene: dict = field(default_factory=dict)
 
 
-def _rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
-    angle = np.linalg.norm(r)
-    if angle < 1e-12:
-        return np.eye(3)
-    k = r / angle
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
-
-
 def _quat_from_matrix(R) -> np.ndarray:
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).ravel())
@@ -71,16 +64,12 @@ def _yaw_quat(yaw: float) -> np.ndarray:
     return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
 
 
-class TeaWorld:
-    """The tea-serving world. See ``docs/sim.md`` for the full interface."""
+class TeaPhysics:
+    """The tea-serving scene's physics. See ``docs/sim.md`` for the full interface."""
 
-    def __init__(self, layout: str = "ind", cup: int = 0, teapot: int = 0,
-                 mobile_base: bool = False, seed: int | None = None, markers: bool = True,
-                 robot_xml: str | None = None, image_size: tuple = (240, 320),
-                 physics_dt: float = PHYSICS_DT):
-        if layout not in LAYOUTS:
-            raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
-        self.layout = layout
+    def __init__(self, cup: int = 0, teapot: int = 0, mobile_base: bool = False,
+                 markers: bool = True, robot_xml: str | None = None,
+                 image_size: tuple = (240, 320), physics_dt: float = PHYSICS_DT):
         self.cup_params = ob.cup_params(cup)
         self.teapot_params = ob.teapot_params(teapot)
         self.cup_variant, self.teapot_variant = int(cup), int(teapot)
@@ -99,12 +88,11 @@ class TeaWorld:
         self.data = mujoco.MjData(self.model)
         self.image_size = tuple(image_size)
         self._renderer = None
-        self._seed_seq = np.random.SeedSequence(seed)
         self._index()
         self.controller = OSCController(self.model)
-        self.tasks: tuple = ()
-        self.current_task = ""
-        self._started = False
+        self.layout_sample: Layout | None = None
+        self._target = None  # (p, R) of the last TCP target; None until reset_scene
+        self.tick = 0
 
     # ------------------------------------------------------------------ model
     def _index(self):
@@ -154,26 +142,12 @@ class TeaWorld:
         self.masses = {o: float(m.body_subtreemass[self.body[o]]) for o in GRASPABLE}
 
     # ------------------------------------------------------------------ reset
-    def reset(self, seed: int | None = None, tasks=("T1",), render: bool = False) -> Observation:
-        from afford.sim.tasks import check_tasks, stage_start
-
-        tasks = check_tasks(tasks)
-        if seed is None:
-            seed = int(self._seed_seq.spawn(1)[0].generate_state(1)[0])
-        elif not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
-        self.seed = int(seed)
-        rng = np.random.default_rng(self.seed)
-        self.layout_sample = sample_layout(self.layout, rng, self.mobile_base)
-        self.tasks = tasks
-        stage_start(self, tasks[0], rng)
-        self.begin_subtask(tasks[0])
-        return self.observe(render)
-
-    def _reset_physics(self):
+    def reset_scene(self, sample: Layout):
+        """Reset the physics to the layout ``sample`` (robot start pose, objects, base,
+        the marked spot; tea in the pot, no sugar, no stirring) with the clock at 0."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        L = self.layout_sample
+        self.layout_sample = L = sample
         bx, by, byaw = L.base
         d.mocap_pos[self.base_mocap] = [bx, by, 0.0]
         d.mocap_quat[self.base_mocap] = _yaw_quat(byaw)
@@ -208,8 +182,6 @@ class TeaWorld:
         self.stir_angle = 0.0
         self._stir_last = None
         self.tick = 0
-        self._events_log = {e: [] for e in EVENT_NAMES}
-        self._task_start = {}
         mujoco.mj_forward(m, d)
         X = self.site_pose("tcp")
         self._target = (X[:3, 3].copy(), X[:3, :3].copy())
@@ -248,38 +220,28 @@ class TeaWorld:
         self.data.qpos[a + 3:a + 7] = _yaw_quat(yaw)
         self.data.qvel[v:v + 6] = 0.0
 
-    def begin_subtask(self, name: str):
-        """Mark the start of sub-task ``name`` (events are attributed from here on)."""
-        from afford.sim.tasks import SUBTASKS
+    def fill_cup(self, ml: float):
+        """Move ``ml`` of tea from the pot into the cup as if poured (for staging)."""
+        self.tea_pot_ml -= ml
+        self.tea_poured_ml += ml
+        self.tea_in_cup_ml += ml
 
-        if name not in SUBTASKS:
-            raise ValueError(f"unknown sub-task {name!r}; expected one of {tuple(SUBTASKS)}")
-        self.current_task = name
-        self._task_start[name] = self.tick
-        self._started = True
+    def forward(self):
+        """Recompute positions, contacts and visuals after objects were placed."""
+        mujoco.mj_forward(self.model, self.data)
+        self._update_visuals()
 
-    def subtask_start_time(self, name: str) -> float | None:
-        """Seconds from reset at which sub-task ``name`` began, or None if it has not."""
-        tick = self._task_start.get(name)
-        return None if tick is None else tick * CONTROL_DT
-
-    def subtask_success(self, name: str) -> bool:
-        """Whether sub-task ``name``'s success predicate holds in the current state."""
-        from afford.sim.tasks import subtask_success
-
-        return subtask_success(self, name)
-
-    def outcome(self, name: str) -> str:
-        """'success' | 'timeout' | 'joint_limit' | 'dropped' | 'knocked_over' |
-        'table_collision' for sub-task ``name`` (see ``afford.sim.tasks.outcome``)."""
-        from afford.sim.tasks import outcome
-
-        return outcome(self, name)
+    def restart_clock(self):
+        """Count time from 0 again (observations' ``t``), e.g. after staging."""
+        self.tick = 0
 
     # ------------------------------------------------------------------ step
-    def step(self, X_WE_target, gripper_cmd, render: bool = False):
-        if not self._started:
-            raise RuntimeError("call reset() before step()")
+    def step(self, X_WE_target, gripper_cmd) -> dict:
+        """One control tick toward ``X_WE_target`` (4x4 world TCP pose) with
+        ``gripper_cmd`` in [0, 1] (1 = close); returns the tick's failure flags
+        (``EVENT_NAMES`` -> bool)."""
+        if self._target is None:
+            raise RuntimeError("call reset_scene() before step()")
         X = check_pose(X_WE_target, "X_WE_target", tol=1e-4)
         try:
             g = float(gripper_cmd)
@@ -287,26 +249,13 @@ class TeaWorld:
             raise ValueError(f"gripper_cmd must be a number in [0, 1], got {gripper_cmd!r}") from exc
         if not np.isfinite(g) or g < -1e-9 or g > 1 + 1e-9:
             raise ValueError(f"gripper_cmd must be a number in [0, 1], got {gripper_cmd!r}")
-        events = self._advance(X, g)
-        obs = self.observe(render)
-        info = {
-            "events": events,
-            "tick": self.tick,
-            "held": self.held,
-            "tea_in_cup_ml": self.tea_in_cup_ml,
-            "tea_spilled_ml": self.tea_spilled_ml,
-            "sugar_loaded": self.sugar_loaded,
-            "sugar_in_cup": self.sugar_in_cup,
-            "stir_revolutions": self.stir_revolutions,
-            "tracking_error_m": float(np.linalg.norm(X[:3, 3] - obs.X_WE[:3, 3])),
-        }
-        return obs, info
+        return self._advance(X, g)
 
     def _advance(self, X: np.ndarray, g: float) -> dict:
         m, d = self.model, self.data
         p0, R0 = self._target
         p1, R1 = X[:3, 3].copy(), X[:3, :3].copy()
-        r = rotation_error(R1, R0)  # R1 = exp(r) R0
+        r = so3.rotation_error(R1, R0)  # R1 = exp(r) R0
         v_t, w_t = (p1 - p0) / CONTROL_DT, r / CONTROL_DT
         # feed-forward capped near Franka's Cartesian limits: a jumpy target is pulled
         # toward with bounded speed instead of being chased at any speed
@@ -325,7 +274,7 @@ class TeaWorld:
         for k in range(self.substeps):
             s = (k + 1) / self.substeps
             p_t = p0 + s * (p1 - p0)
-            R_t = _rotvec_to_matrix(s * r) @ R0
+            R_t = so3.exp(s * r) @ R0
             d.ctrl[:7] = self.controller.torque(d, p_t, R_t, v_t, w_t)
             if self._base_cmd is not None or self._base_goal is not None:
                 self._move_base_step()
@@ -335,9 +284,6 @@ class TeaWorld:
         self._target = (p1, R1)
         self._tea_tick()
         self.tick += 1
-        for e, on in flags.items():
-            if on:
-                self._events_log[e].append(self.tick)
         self._update_visuals()
         return flags
 
@@ -496,6 +442,11 @@ class TeaWorld:
             self._stir_last = None
 
     @property
+    def tea_in_flight(self) -> bool:
+        """Whether poured tea is still falling (drops between the spout and where they land)."""
+        return bool(len(self._drops_vol))
+
+    @property
     def stir_revolutions(self) -> int:
         return int(abs(self.stir_angle) // (2 * np.pi))
 
@@ -564,7 +515,7 @@ class TeaWorld:
         qf = self.data.qpos[self.finger_q]
         return float(np.clip(1.0 - qf.sum() / (2 * panda.FINGER_TRAVEL), 0.0, 1.0))
 
-    def observe(self, render: bool = False) -> Observation:
+    def observe(self, render: bool = False, task: str = "") -> Observation:
         X_WE = self.site_pose("tcp")
         aff = {n: self.site_pose(n) for n in (*ob.AFFORDANCE_SITES, "teapot_place")}
         tools = {"ee": X_WE.copy(), **{n: self.site_pose(n) for n in ob.TOOL_SITES}}
@@ -574,10 +525,10 @@ class TeaWorld:
                 images.update(self.render(cam, depth=True))
         return Observation(t=self.tick * CONTROL_DT, X_WE=X_WE, gripper=self.gripper,
                            q=self.data.qpos[:7].copy(), X_WB=self.site_pose("base"),
-                           affordances=aff, tools=tools, images=images, task=self.current_task,
+                           affordances=aff, tools=tools, images=images, task=task,
                            scene={"tea_in_cup_ml": self.tea_in_cup_ml,
                                   "tea_spilled_ml": self.tea_spilled_ml,
-                                  "tea_flowing": bool(len(self._drops_vol)),
+                                  "tea_flowing": self.tea_in_flight,
                                   "tea_flow_ml_s": self.tea_flow_ml_s,
                                   "sugar_loaded": self.sugar_loaded,
                                   "sugar_in_cup": self.sugar_in_cup,

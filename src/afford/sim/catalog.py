@@ -1,0 +1,70 @@
+"""The simulator's names and numbers, importable without MuJoCo: the control tick,
+the seven sub-tasks, the layouts, the failure events and outcome classes, and the
+one success rule of a rollout. Parsers, specs and benches read them from here
+instead of spelling them out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+CONTROL_DT = 0.1  # s: one control tick (10 Hz), what ``TeaWorld.step`` advances
+LAYOUTS = ("ind", "ood", "sector")  # see afford.sim.layouts
+# The one success rule of every rollout (afford.sim.rollout): once the actor is done it
+# holds its last command for at most this many ticks (within the sub-task's step
+# budget) until the success predicate holds; the sub-task is then judged by ``outcome``.
+SETTLE_TICKS = 10
+
+
+@dataclass(frozen=True)
+class SubTaskSpec:
+    name: str
+    description: str
+    affordance: str  # key of Observation.affordances the sub-task acts on
+    tool: str  # key of Observation.tools
+    target_object: str
+    max_steps: int  # 10 Hz ticks a policy gets before the attempt counts as a timeout
+    progress_threshold: float  # suggested switch threshold for composition
+
+
+SUBTASKS = {
+    "T1": SubTaskSpec("T1", "rotate the gripper to the handle and grasp the cup by its handle",
+                      "cup_handle", "ee", "cup", 200, 0.9),
+    "T2": SubTaskSpec("T2", "place the cup upright on the saucer and release it",
+                      "saucer_center", "ee", "saucer", 200, 0.9),
+    "T3": SubTaskSpec("T3", "rotate the gripper to the teapot handle and grasp the teapot",
+                      "teapot_handle", "ee", "teapot", 200, 0.9),
+    "T4": SubTaskSpec("T4", "pour tea from the spout into the cup without spilling",
+                      "cup_center", "teapot_spout", "cup", 300, 0.9),
+    "T5": SubTaskSpec("T5", "place the teapot upright on the marked table spot and release it",
+                      "teapot_place", "ee", "table", 200, 0.9),
+    "T6": SubTaskSpec("T6", "pick up the teaspoon with sugar standing in the sugar bowl",
+                      "spoon_handle", "ee", "spoon", 200, 0.9),
+    "T7": SubTaskSpec("T7", "put the sugar into the cup, stir, and place the spoon on the saucer",
+                      "cup_center", "spoon_scoop", "cup", 400, 0.9),
+}
+TASK_ORDER = tuple(SUBTASKS)
+
+# per-tick failure flags of ``TeaWorld.step`` and the outcome class each one gives
+EVENT_OUTCOME = {"joint_limit_violation": "joint_limit", "dropped": "dropped",
+                 "knocked_over": "knocked_over", "table_collision": "table_collision"}
+EVENT_NAMES = tuple(EVENT_OUTCOME)
+OUTCOMES = ("success", "timeout", *EVENT_OUTCOME.values())
+
+
+def check_tasks(tasks) -> tuple:
+    """``tasks`` as a tuple of consecutive sub-task names; ``ValueError`` naming what is wrong."""
+    if isinstance(tasks, str):
+        tasks = (tasks,)
+    try:
+        tasks = tuple(tasks)
+    except TypeError as exc:
+        raise ValueError(f"tasks must be a sequence of sub-task names, got {tasks!r}") from exc
+    if not tasks:
+        raise ValueError("tasks must name at least one sub-task")
+    for t in tasks:
+        if t not in SUBTASKS:
+            raise ValueError(f"unknown sub-task {t!r} in tasks; expected names from {TASK_ORDER}")
+    idx = [TASK_ORDER.index(t) for t in tasks]
+    if idx != list(range(idx[0], idx[0] + len(idx))):
+        raise ValueError(f"tasks must be consecutive sub-tasks in order {TASK_ORDER}, got {tasks}")
+    return tasks

@@ -1,0 +1,185 @@
+"""``TeaWorld``: episodes in the tea world (gymnasium-style reset/step).
+
+The episode owns what the physics does not: the layout and seeds, ``reset`` with the
+start condition of the first sub-task (staged through the one rollout loop,
+``afford.sim.rollout``), sub-task starts, the log of failure events and each
+sub-task's outcome. The scene itself is a :class:`afford.sim.world.TeaPhysics`
+(``env.physics``); its public interface (``render``, ``camera_info``,
+``marker_layout``, ``move_base``, ``site_pose``, ``held``, ``tea_in_cup_ml``, ...)
+is read through the episode too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from afford.sim import objects as ob
+from afford.sim import tasks as predicates
+from afford.sim.catalog import (
+    CONTROL_DT,
+    EVENT_NAMES,
+    EVENT_OUTCOME,
+    LAYOUTS,
+    SUBTASKS,
+    TASK_ORDER,
+    check_tasks,
+)
+from afford.sim.demos import make_demonstrator
+from afford.sim.layouts import sample_layout
+from afford.sim.rollout import run_subtask
+from afford.sim.scene import PHYSICS_DT
+from afford.sim.world import Observation, TeaPhysics
+
+# held prerequisites of a sub-task, produced by running these sub-tasks' demonstrators
+WARMUP = {"T2": ("T1",), "T4": ("T3",), "T5": ("T3", "T4"), "T7": ("T6",)}
+STAGED_TEA_ML = 150.0  # tea in the cup when T3..T5 count as done
+
+
+class TeaWorld:
+    """Episodes of the tea-serving world. See ``docs/sim.md`` for the full interface."""
+
+    def __init__(self, layout: str = "ind", cup: int = 0, teapot: int = 0,
+                 mobile_base: bool = False, seed: int | None = None, markers: bool = True,
+                 robot_xml: str | None = None, image_size: tuple = (240, 320),
+                 physics_dt: float = PHYSICS_DT):
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+        self.layout = layout
+        self.physics = TeaPhysics(cup=cup, teapot=teapot, mobile_base=mobile_base,
+                                  markers=markers, robot_xml=robot_xml, image_size=image_size,
+                                  physics_dt=physics_dt)
+        self._seed_seq = np.random.SeedSequence(seed)
+        self.seed: int | None = None
+        self.tasks: tuple = ()
+        self.current_task = ""
+        self._started = False
+        self._clear_log()
+
+    def __getattr__(self, name: str):
+        # the physics' public interface; private names stay private
+        if name.startswith("_") or name == "physics":
+            raise AttributeError(name)
+        return getattr(self.physics, name)
+
+    def _clear_log(self):
+        self._events = {e: [] for e in EVENT_NAMES}  # event -> ticks at which it was flagged
+        self._task_start = {}  # sub-task -> tick at which it began
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None, tasks=("T1",), render: bool = False) -> Observation:
+        tasks = check_tasks(tasks)
+        if seed is None:
+            seed = int(self._seed_seq.spawn(1)[0].generate_state(1)[0])
+        elif not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
+        self.seed = int(seed)
+        rng = np.random.default_rng(self.seed)
+        sample = sample_layout(self.layout, rng, self.physics.mobile_base)
+        self.tasks = tasks
+        self._stage(tasks[0], sample, rng)
+        self.begin_subtask(tasks[0])
+        return self.observe(render)
+
+    def _stage(self, task: str, sample, rng: np.random.Generator, attempts: int = 4):
+        """Bring the world to the start condition of ``task``.
+
+        Resting prerequisites are staged by placing objects where earlier sub-tasks
+        leave them (cup on the saucer, teapot on its spot, tea in the cup); held
+        prerequisites are produced by running the earlier sub-tasks' demonstrators
+        through the one rollout loop (``WARMUP``), with the ticks then discarded. If
+        such a warm-up fails, it is retried from a fresh staging with the next seed.
+        """
+        k = TASK_ORDER.index(task)
+        phys = self.physics
+        for _attempt in range(attempts):
+            phys.reset_scene(sample)
+            self._clear_log()
+            if k >= 2:  # T1+T2 done: cup upright on the saucer
+                sx, sy, _ = sample.poses["saucer"]
+                phys.place_object("cup", sx, sy, sample.poses["cup"][2], z=ob.SAUCER_THICK)
+            if k >= 5:  # T3..T5 done: teapot on its spot, tea in the cup
+                px, py, _ = sample.poses["place"]
+                phys.place_object("teapot", px, py, sample.poses["teapot"][2])
+                phys.fill_cup(STAGED_TEA_ML)
+            phys.forward()
+            ok = True
+            sub = np.random.default_rng(rng.integers(2**63))
+            for w in WARMUP.get(task, ()):
+                self.begin_subtask(w)
+                run = run_subtask(self, w, make_demonstrator(w, rng=sub), self.observe())
+                if not run.success:
+                    ok = False
+                    break
+            if ok:
+                phys.restart_clock()
+                self._clear_log()
+                return
+        raise RuntimeError(f"could not reach the start condition of {task} in {attempts} attempts")
+
+    # ------------------------------------------------------------------ sub-tasks
+    def begin_subtask(self, name: str):
+        """Mark the start of sub-task ``name`` (events are attributed from here on)."""
+        if name not in SUBTASKS:
+            raise ValueError(f"unknown sub-task {name!r}; expected one of {tuple(SUBTASKS)}")
+        self.current_task = name
+        self._task_start[name] = self.physics.tick
+        self._started = True
+
+    def subtask_start_time(self, name: str) -> float | None:
+        """Seconds from reset at which sub-task ``name`` began, or None if it has not."""
+        tick = self._task_start.get(name)
+        return None if tick is None else tick * CONTROL_DT
+
+    def subtask_success(self, name: str) -> bool:
+        """Whether sub-task ``name``'s success predicate holds in the current state."""
+        return predicates.subtask_success(self.physics, name)
+
+    def outcome(self, name: str) -> str:
+        """The first failure event since ``name`` began (joint limit, drop, knock-over,
+        table collision: a real robot would have faulted or the scene is spoiled, so it
+        counts even if the end state looks right); otherwise 'success' if the predicate
+        holds now, else 'timeout'."""
+        start = self._task_start.get(name, 0)
+        first = {}
+        for e, ticks in self._events.items():
+            later = [t for t in ticks if t > start]
+            if later:
+                first[e] = later[0]
+        if first:
+            return EVENT_OUTCOME[min(first, key=first.get)]
+        return "success" if self.subtask_success(name) else "timeout"
+
+    def measures(self) -> dict:
+        """What an episode report shows of the tea and sugar."""
+        p = self.physics
+        return {"tea_in_cup_ml": round(p.tea_in_cup_ml, 2),
+                "tea_spilled_ml": round(p.tea_spilled_ml, 2),
+                "sugar_in_cup": p.sugar_in_cup, "stir_revolutions": p.stir_revolutions}
+
+    # ------------------------------------------------------------------ step
+    def observe(self, render: bool = False) -> Observation:
+        return self.physics.observe(render, task=self.current_task)
+
+    def step(self, X_WE_target, gripper_cmd, render: bool = False):
+        """One 10 Hz control tick; returns ``(obs, info)`` (see docs/sim.md)."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        p = self.physics
+        events = p.step(X_WE_target, gripper_cmd)
+        for e, on in events.items():
+            if on:
+                self._events[e].append(p.tick)
+        obs = self.observe(render)
+        X = np.asarray(X_WE_target, dtype=np.float64)
+        info = {
+            "events": events,
+            "tick": p.tick,
+            "held": p.held,
+            "tea_in_cup_ml": p.tea_in_cup_ml,
+            "tea_spilled_ml": p.tea_spilled_ml,
+            "sugar_loaded": p.sugar_loaded,
+            "sugar_in_cup": p.sugar_in_cup,
+            "stir_revolutions": p.stir_revolutions,
+            "tracking_error_m": float(np.linalg.norm(X[:3, 3] - obs.X_WE[:3, 3])),
+        }
+        return obs, info
