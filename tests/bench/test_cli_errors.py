@@ -48,28 +48,8 @@ def test_bench_threshold_must_lie_between_0_and_1(tmp_path, capsys):
     assert "--threshold: must be a number between 0 and 1, got '1.5'" in capsys.readouterr().err
 
 
-def test_bench_on_jump_choices_are_the_specs():
-    import argparse
-
-    from afford.bench.common import add_common_arguments
-    from afford.compose.spec import ON_JUMP
-
-    p = argparse.ArgumentParser()
-    add_common_arguments(p)
-    assert tuple(next(a for a in p._actions if a.dest == "on_jump").choices) == ON_JUMP
-
-
-def test_layout_choices_are_the_simulators():
-    """The parsers spell the layout names out (importing afford.sim would load MuJoCo)."""
-    from afford.bench.common import LAYOUTS
+def test_table1_names_a_paper_column_for_every_layout():
     from afford.bench.table1 import PAPER_LAYOUT
-    from afford.cli.main import build_parser
-    from afford.sim import LAYOUTS as SIM_LAYOUTS
+    from afford.sim.catalog import LAYOUTS
 
-    assert LAYOUTS == tuple(PAPER_LAYOUT) == SIM_LAYOUTS
-    parser = build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command").choices
-    run_layout = next(a for a in sub["run"]._actions if a.dest == "layout")
-    sim = next(a for a in sub["sim"]._actions if a.dest and a.choices and "demo" in a.choices).choices["demo"]
-    sim_layout = next(a for a in sim._actions if a.dest == "layout")
-    assert tuple(run_layout.choices) == tuple(sim_layout.choices) == SIM_LAYOUTS
+    assert tuple(PAPER_LAYOUT) == LAYOUTS

@@ -6,6 +6,8 @@ from pathlib import Path
 
 from afford.bench.pipeline import NOISE_COPIES
 from afford.bench.stats import format_rate, wilson_interval
+from afford.compose.spec import ON_JUMP
+from afford.sim.catalog import LAYOUTS  # noqa: F401  (the benches read the layout names from here)
 
 TASK_GROUPS = {
     # name: (label, sub-tasks)
@@ -21,8 +23,6 @@ TASK_GROUPS = {
     "add_sugar": ("(T6+T7) add sugar", ("T6", "T7")),
     "serve_tea": ("(T1..T7) serve tea", ("T1", "T2", "T3", "T4", "T5", "T6", "T7")),
 }
-# afford.sim.LAYOUTS, spelled out so that building the CLI does not import MuJoCo (a test keeps them equal)
-LAYOUTS = ("ind", "ood", "sector")
 REPR_LABELS = {
     "oriented": "Oriented affordance (ours)",
     "oriented_gravity": "Oriented, gravity-aligned",
@@ -44,9 +44,7 @@ def add_common_arguments(p, episodes: int = 20) -> None:
     p.add_argument("--preset", default="cpu", help="policy preset (default cpu)")
     p.add_argument("--noise-copies", type=int, default=NOISE_COPIES,
                    help=f"noisy copies of every training window (default {NOISE_COPIES}, as the authors)")
-    # afford.compose.spec.ON_JUMP, spelled out: importing afford.compose here would add
-    # ~1.7 s to building every CLI parser (tests/bench/test_cli_errors.py keeps them equal)
-    p.add_argument("--on-jump", choices=("refuse", "clamp"), default="refuse",
+    p.add_argument("--on-jump", choices=ON_JUMP, default="refuse",
                    help="what the safety filter does with a target beyond max_step/max_turn: refuse it "
                         "(hold and re-plan; default) or clamp it (move at most max_step toward it)")
     p.add_argument("--threshold", type=_unit_interval, default=None,

@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+from afford.sim.catalog import LAYOUTS
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -22,7 +24,7 @@ def register(subparsers) -> None:
                    help="a spec file, or a built-in spec name (cup_rearrangement, utilise_teapot, "
                         "add_sugar, serve_tea)")
     p.add_argument("--runs", default="runs", help="folder replacing {runs} in the spec's policy paths")
-    p.add_argument("--layout", default="ind", choices=["ind", "ood", "sector"],  # = afford.sim.LAYOUTS
+    p.add_argument("--layout", default="ind", choices=LAYOUTS,
                    help="ind: the demonstrations' region; ood: held-out positions, yaws and start poses; "
                         "sector: the ind scene turned 25-35 degrees about the robot base (default ind)")
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes (default 20)")

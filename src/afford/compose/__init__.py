@@ -1,30 +1,29 @@
 """Composition runtime: task specs, the progress-arbitrated run loop, safety
-limits and the Robot interface that a simulator or a real robot implements."""
+limits and the Robot interface that a simulator or a real robot implements.
 
-from afford.compose.robot import Robot, RobotState, SubPolicy
-from afford.compose.runner import RunResult, SafetyFilter, StepLog, SubTaskResult, TaskRunner
-from afford.compose.spec import (
-    SafetyLimits,
-    SubTaskStep,
-    TaskSpec,
-    builtin_spec_path,
-    load_spec,
-    spec_from_dict,
-)
+The package imports lazily (PEP 562): ``afford.compose.spec`` (and its names, e.g.
+``ON_JUMP`` for the CLI's parsers) loads without the runner and its scipy."""
 
-__all__ = [
-    "Robot",
-    "RobotState",
-    "RunResult",
-    "SafetyFilter",
-    "SafetyLimits",
-    "StepLog",
-    "SubPolicy",
-    "SubTaskResult",
-    "SubTaskStep",
-    "TaskRunner",
-    "TaskSpec",
-    "builtin_spec_path",
-    "load_spec",
-    "spec_from_dict",
-]
+import importlib
+
+_HOME = {
+    "Robot": "robot", "RobotState": "robot", "SubPolicy": "robot",
+    "RunResult": "runner", "SafetyFilter": "runner", "StepLog": "runner",
+    "SubTaskResult": "runner", "TaskRunner": "runner",
+    "SafetyLimits": "spec", "SubTaskStep": "spec", "TaskSpec": "spec",
+    "builtin_spec_path": "spec", "load_spec": "spec", "spec_from_dict": "spec",
+}
+
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str):
+    if name in _HOME:
+        value = getattr(importlib.import_module(f"afford.compose.{_HOME[name]}"), name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
+    raise AttributeError(f"module 'afford.compose' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *_HOME})

@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from afford.compose.rate import at_rate
 from afford.compose.robot import Robot, RobotState, SubPolicy
 from afford.compose.spec import SafetyLimits, TaskSpec
 from afford.frames import OBS_HISTORY, invert_pose, make_representation, rotation_angle
@@ -153,6 +154,7 @@ class TaskRunner:
         self.evaluate = evaluate  # optional callable(subtask_name) -> bool
 
     def run(self, robot: Robot, on_step=None) -> RunResult:
+        robot = at_rate(robot, self.spec.rate_hz)  # each target lasts one period of the spec's rate
         result = RunResult(spec=self.spec.name)
         state = robot.observe()
         # Initial scan: every affordance the spec needs must be visible before moving.

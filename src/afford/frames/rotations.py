@@ -8,25 +8,27 @@ differentiable, so a loss can be taken on decoded rotations.
 
 from __future__ import annotations
 
-import numpy as np
+import sys
 
-try:  # torch is a dependency, but the geometry core must not need it to import.
-    import torch
-except ImportError:  # pragma: no cover
-    torch = None
+import numpy as np
 
 _EPS = 1e-12
 
 
-def _is_torch(x) -> bool:
-    return torch is not None and isinstance(x, torch.Tensor)
+def _torch_of(x):
+    """torch, if ``x`` is a torch tensor, else None. The geometry core never imports
+    torch itself (it costs seconds at start-up): a tensor can only exist once some
+    caller has imported it."""
+    torch = sys.modules.get("torch")
+    return torch if torch is not None and isinstance(x, torch.Tensor) else None
 
 
 def rot6d_from_matrix(R):
     """(..., 3, 3) -> (..., 6): first column of R followed by its second column."""
     if R.shape[-2:] != (3, 3):
         raise ValueError(f"R must have shape (..., 3, 3), got {tuple(R.shape)}")
-    if _is_torch(R):
+    torch = _torch_of(R)
+    if torch is not None:
         return torch.cat([R[..., :, 0], R[..., :, 1]], dim=-1)
     R = np.asarray(R)
     return np.concatenate([R[..., :, 0], R[..., :, 1]], axis=-1)
@@ -40,7 +42,8 @@ def matrix_from_rot6d(v):
     """
     if v.shape[-1] != 6:
         raise ValueError(f"6D rotation must have shape (..., 6), got {tuple(v.shape)}")
-    if _is_torch(v):
+    torch = _torch_of(v)
+    if torch is not None:
         a1, a2 = v[..., 0:3], v[..., 3:6]
         b1 = a1 / a1.norm(dim=-1, keepdim=True).clamp_min(_EPS)
         a2p = a2 - (b1 * a2).sum(-1, keepdim=True) * b1

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from afford.compose.robot import RobotState
+from afford.sim.catalog import CONTROL_DT
 
 
 class SimRobot:
@@ -17,6 +18,8 @@ class SimRobot:
     marker-based perception pipeline provides one). ``video_camera`` records an
     RGB frame per control tick for :meth:`save_video`.
     """
+
+    control_dt = CONTROL_DT  # one command() = one tick of the world (the runner paces rate_hz on it)
 
     def __init__(self, env, obs, tracker=None, video_camera: str | None = None, on_tick=None):
         self.env = env
