@@ -1,0 +1,135 @@
+"""The shape of the code: no module of afford imports another in a cycle (counting
+every import: top-level, function-level and the lazy names of a PEP 562 package,
+``_HOME``), and the names the CLI needs load without MuJoCo or torch."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import afford
+
+ROOT = Path(afford.__file__).resolve().parent
+
+
+def module_names() -> dict[str, Path]:
+    out = {}
+    for path in ROOT.rglob("*.py"):
+        parts = ("afford", *path.relative_to(ROOT).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+def _lazy_homes(tree: ast.Module, package: str) -> set[str]:
+    """Submodules named as values of a module-level ``_HOME`` dict (lazy package)."""
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "_HOME" for t in node.targets) \
+                and isinstance(node.value, ast.Dict):
+            return {f"{package}.{v.value}" for v in node.value.values if isinstance(v, ast.Constant)}
+    return set()
+
+
+def import_graph() -> dict[str, set[str]]:
+    modules = module_names()
+    graph = {}
+    for name, path in modules.items():
+        tree = ast.parse(path.read_text(), str(path))
+        is_package = path.name == "__init__.py"
+        package = name if is_package else name.rpartition(".")[0]
+        targets = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                targets.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*up, base] if base else up)
+                # ``from pkg import sub`` needs the submodule ``pkg.sub`` (its package
+                # loads with it anyway); ``from mod import name`` needs ``mod``
+                for a in node.names:
+                    sub = f"{base}.{a.name}"
+                    targets.add(sub if sub in modules else base)
+        if is_package:
+            targets |= _lazy_homes(tree, name)
+        graph[name] = {t for t in targets if t in modules and t != name}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The graph's strongly connected components with more than one module
+    (Tarjan's algorithm): every set of modules that import each other in a cycle."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found = []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(found)
+
+
+# The bench engine and its experiments import each other (issue 16, problem 4: typed
+# bench hooks, done in parallel); delete this allowance when that lands.
+KNOWN_CYCLES = [["afford.bench.disturbance", "afford.bench.experiments", "afford.bench.moving_base"]]
+
+
+def test_the_graph_sees_function_level_and_lazy_imports():
+    g = import_graph()
+    assert "afford.sim.episode" in g["afford.sim"]  # lazy: TeaWorld
+    assert "afford.sim.world" in g["afford.sim.episode"]  # top level
+    assert "afford.sim" in g["afford.cli.sim"] or "afford.sim.rollout" in g["afford.cli.sim"]  # in _demo()
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_module_imports_another_in_a_cycle():
+    found = [c for c in cycles(import_graph()) if c not in KNOWN_CYCLES]
+    assert not found, "modules that import each other: " + "; ".join(" <-> ".join(c) for c in found)
+
+
+def _loaded_after(code: str) -> set[str]:
+    out = subprocess.run([sys.executable, "-c", code + "\nimport sys\nprint(' '.join(sys.modules))"],
+                         capture_output=True, text=True, check=True)
+    return set(out.stdout.split())
+
+
+def test_the_simulators_names_layouts_and_rollout_load_without_mujoco():
+    loaded = _loaded_after("from afford.sim.catalog import LAYOUTS, SUBTASKS, CONTROL_DT\n"
+                           "import afford.sim.layouts, afford.sim.rollout, afford.sim.demos\n"
+                           "from afford.sim import TASK_ORDER")
+    assert "afford.sim.rollout" in loaded
+    assert "mujoco" not in loaded and "torch" not in loaded
+
+
+def test_building_the_cli_loads_neither_mujoco_nor_torch():
+    loaded = _loaded_after("from afford.cli.main import build_parser\nbuild_parser()")
+    assert "afford.sim.catalog" in loaded and "afford.compose.spec" in loaded  # the real names
+    assert not {"mujoco", "torch", "afford.sim.world", "afford.compose.runner"} & loaded
