@@ -1,7 +1,8 @@
-"""Geometry core: SE(3) helpers, 6D rotations, the oriented affordance frame and
-the state/action representations. Pure numpy (float64); no training, no MuJoCo,
-no files."""
+"""Geometry core: SE(3) helpers, SO(3) exp/log (``so3``), 6D rotations, the oriented
+affordance frame and the state/action representations. Pure numpy (float64); no
+training, no MuJoCo, no files (torch only for tensors a caller passes in)."""
 
+from afford.frames import so3
 from afford.frames.oriented import VARIANTS, OrientedAffordanceFrame, align_rotation
 from afford.frames.representations import (
     ACTION_DIM,
@@ -54,5 +55,6 @@ __all__ = [
     "rot6d_from_matrix",
     "rotation_angle",
     "rotation_z",
+    "so3",
     "transform_points",
 ]
