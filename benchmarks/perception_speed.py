@@ -133,14 +133,10 @@ def teaworld(n_scenes: int, cameras: tuple[str, ...], image_size=(480, 640)) -> 
 def icp(frames: int) -> dict:
     """ICP tracking of the test 'mug' (three boxes) in 320x240 MuJoCo renders."""
     import os
-    import sys
-    from pathlib import Path
 
     os.environ.setdefault("MUJOCO_GL", "egl")
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "perception"))
-    from mj_scene import MugScene, mug_boxes_in_O, pose
-
     from afford.perception.icp import ICPPoseTracker, ObjectModel, RGBDFrame
+    from afford.perception.mujoco_scenes import MugScene, mug_boxes_in_O, pose
 
     scene = MugScene()
     tracker = ICPPoseTracker(ObjectModel.from_boxes(mug_boxes_in_O(), 4000))
@@ -252,17 +248,13 @@ def _best_solution_error(sols, cam, X_true):
 
 def refinement() -> list[dict]:
     """Corner refinement variants on exact synthetic renders (0.45 and 0.6 m, 25 views
-    each) and on MuJoCo-rendered textured plates (tests/perception/test_markers_mujoco)."""
+    each) and on MuJoCo-rendered textured plates (afford.perception.mujoco_scenes)."""
     import os
-    import sys
-    from pathlib import Path
 
+    os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo loads
     import mujoco
 
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "perception"))
-    import test_markers_mujoco as plates
-
+    from afford.perception import mujoco_scenes as plates
     from afford.perception.mujoco_camera import MujocoCameraRenderer
 
     def params(rel):

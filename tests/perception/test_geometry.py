@@ -2,14 +2,8 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))  # the suite runs with --import-mode=importlib
-from mj_scene import CAMERAS, MugScene, mug_boxes_in_O, pose  # noqa: E402
 
 from afford.frames import invert_pose, rotation_angle, transform_points
 from afford.perception.geometry import (
@@ -18,6 +12,7 @@ from afford.perception.geometry import (
     rigid_transform_from_points,
 )
 from afford.perception.icp import FoundationPoseAdapter, ICPPoseTracker, ObjectModel, RGBDFrame
+from afford.perception.mujoco_scenes import CAMERAS, MugScene, mug_boxes_in_O, pose
 
 
 def deg(R_a, R_b):

@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))  # the suite runs with --import-mode=importlib
-from mj_scene import MugScene, mug_boxes_in_O, pose  # noqa: E402
+from afford.perception.mujoco_scenes import MugScene, mug_boxes_in_O, pose
 
 torch = pytest.importorskip("torch")
 transformers = pytest.importorskip("transformers")

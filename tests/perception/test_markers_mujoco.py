@@ -6,47 +6,14 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from afford.frames import make_pose, rotation_angle  # noqa: E402
-from afford.perception import AffordanceTracker, MarkerLayout, look_at  # noqa: E402
-from afford.perception.aruco import marker_image  # noqa: E402
+from afford.perception import AffordanceTracker, MarkerLayout  # noqa: E402
 from afford.perception.mujoco_camera import MujocoCameraRenderer  # noqa: E402
-
-L, N_PX, MARGIN = 0.05, 120, 20  # black square (m), texture pixels, white quiet zone
-CAMS = {"left": look_at([0.3, -0.25, 0.45], [0, 0, 0]), "right": look_at([-0.25, -0.3, 0.45], [0, 0, 0])}
-IDS = {"card_a": 3, "card_b": 8}
-
-
-def _xyaxes(X):
-    return " ".join(f"{v:.9f}" for v in (*X[:3, 0], *(-X[:3, 1])))
-
-
-def build():
-    assets, bodies, textures = {}, [], []
-    half = L / 2 * (N_PX + 2 * MARGIN) / N_PX
-    for name, mid in IDS.items():
-        ok, buf = cv2.imencode(".png", marker_image(mid, N_PX, white_margin=MARGIN))
-        assets[f"{name}.png"] = buf.tobytes()
-        textures.append(f'<texture name="{name}" type="2d" file="{name}.png"/>'
-                        f'<material name="{name}" texture="{name}"/>')
-        # MuJoCo maps a 2d texture onto the box's +z face with image x along geom x and
-        # image up along geom y: the marker frame is the geom frame on that face.
-        bodies.append(f'<body name="{name}"><freejoint/><geom name="{name}" type="box" '
-                      f'size="{half} {half} 0.002" material="{name}"/></body>')
-    cams = "".join(f'<camera name="{n}" pos="{X[0, 3]} {X[1, 3]} {X[2, 3]}" xyaxes="{_xyaxes(X)}" '
-                   f'fovy="45"/>' for n, X in CAMS.items())
-    xml = f"""<mujoco><option gravity="0 0 0"/>
-      <visual><global offwidth="640" offheight="480"/><quality shadowsize="0"/>
-        <headlight ambient="0.6 0.6 0.6" diffuse="0.3 0.3 0.3"/></visual>
-      <asset>{''.join(textures)}</asset>
-      <worldbody><geom type="plane" size="1 1 0.01" rgba="0.4 0.4 0.4 1"/>{''.join(bodies)}{cams}
-      </worldbody></mujoco>"""
-    model = mujoco.MjModel.from_xml_string(xml, assets=assets)
-    return model, mujoco.MjData(model)
+from afford.perception.mujoco_scenes import CAMS, IDS, L, build  # noqa: E402
 
 
 def test_tracker_on_mujoco_renders():

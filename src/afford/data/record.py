@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from afford.data.episode import EpisodeBuilder
 from afford.data.storage import DatasetWriter
@@ -117,8 +118,6 @@ def record_demonstrations(
     layout or base seed) or when ``max_attempts`` (default ``3 * demos + 10``)
     new attempts did not suffice.
     """
-    from tqdm import tqdm
-
     tasks = list(tasks)
     unknown = [t for t in tasks if t not in subtask_specs]
     if unknown:

@@ -8,6 +8,7 @@ origin, which is what makes 10 demonstrations enough.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -48,8 +49,6 @@ def dataset_summary(root) -> dict:
     collect = None
     log_path = Path(root) / "meta" / "collect.json"
     if log_path.exists():
-        import json
-
         attempts = json.loads(log_path.read_text()).get("attempts", [])
         failed = [a for a in attempts if not a.get("success")]
         collect = {"attempts": len(attempts), "failed": len(failed),

@@ -9,6 +9,8 @@ tracked affordance poses, so the runner can use them instead of ground truth.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from afford.perception.camera import PinholeCamera
@@ -89,8 +91,6 @@ class PerceivedRobot:
         self.last_tracked: dict[str, TrackedPose] = {}
 
     def observe(self):
-        import dataclasses
-
         state = self.robot.observe()
         self.last_tracked = self.perception.update(float(state.t))
         poses, lost = affordances_and_lost(self.last_tracked)

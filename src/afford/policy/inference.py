@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import torch
@@ -51,8 +52,6 @@ class Policy:
     def _trace(self, model):
         """A frozen TorchScript trace: about half the per-call Python overhead of eager
         mode at batch 1. Falls back to the eager module if tracing fails."""
-        import warnings
-
         c = model.config
         example = (
             torch.zeros(1, self.action_horizon, c.action_dim, device=self.device),

@@ -66,7 +66,7 @@ class SimRobot:
         return bool(self.env.subtask_success(subtask))
 
     def save_video(self, path, fps: float = 10.0) -> Path:
-        import imageio.v3 as iio
+        import imageio.v3 as iio  # only for videos (imageio loads ffmpeg plugins)
 
         if not self.frames:
             raise ValueError("no frames recorded: create the SimRobot with video_camera=...")

@@ -23,7 +23,7 @@ _PIXELS_PER_CELL = 16
 def marker_png(marker_id: int) -> bytes:
     """PNG bytes of marker ``marker_id`` with a one-cell white border (6x6 cells +
     border = 8 cells across, so the black square is 6/8 of the texture width)."""
-    import cv2
+    import cv2  # only to draw the textures: the physics loads without OpenCV
 
     dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
     inner = 6 * _PIXELS_PER_CELL

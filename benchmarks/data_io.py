@@ -1,6 +1,6 @@
 """Measure dataset write/read/check/window speed on synthetic episodes.
 
-    PYTHONPATH=src OMP_NUM_THREADS=1 python -m afford.data.bench_io --episodes 50 --steps 200
+    PYTHONPATH=src OMP_NUM_THREADS=1 python benchmarks/data_io.py --episodes 50 --steps 200
 """
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from afford.data import Dataset, load_training_windows, make_synthetic_episode, write_episodes
+from afford.data.check import check_dataset
+
 
 def main(argv=None) -> int:
-    from afford.data import Dataset, load_training_windows, make_synthetic_episode, write_episodes
-    from afford.data.check import check_dataset
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--steps", type=int, default=200, help="steps per episode (2 sub-tasks)")
