@@ -133,3 +133,19 @@ def test_building_the_cli_loads_neither_mujoco_nor_torch():
     loaded = _loaded_after("from afford.cli.main import build_parser\nbuild_parser()")
     assert "afford.sim.catalog" in loaded and "afford.compose.spec" in loaded  # the real names
     assert not {"mujoco", "torch", "afford.sim.world", "afford.compose.runner"} & loaded
+
+
+def test_the_physics_knows_nothing_of_tasks_episodes_or_demonstrators():
+    g = import_graph()
+
+    def reach(start):
+        seen, todo = set(), [start]
+        while todo:
+            for m in g[todo.pop()] - seen:
+                seen.add(m)
+                todo.append(m)
+        return seen
+
+    assert not {"afford.sim.tasks", "afford.sim.episode", "afford.sim.demos", "afford.sim.rollout"} \
+        & reach("afford.sim.world")
+    assert "afford.sim.episode" not in reach("afford.sim.tasks")

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -9,6 +12,7 @@ from afford.perception.mujoco_scenes import MugScene, mug_boxes_in_O, pose
 
 torch = pytest.importorskip("torch")
 transformers = pytest.importorskip("transformers")
+sys.path.insert(0, str(Path(__file__).parent))  # the suite runs with --import-mode=importlib
 import tiny_models  # noqa: E402
 
 from afford.frames import invert_pose, rotation_angle, transform_points  # noqa: E402
