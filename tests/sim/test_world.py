@@ -173,3 +173,15 @@ def test_cameras_and_aruco_markers_are_detectable():
     assert found >= 2
     wrist = w.render("wrist")["wrist"]
     assert wrist.std() > 5  # the wrist camera sees the scene, not the sky
+
+
+def test_the_episode_reads_the_physics_but_does_not_shadow_or_reach_into_it(world):
+    world.reset(seed=0)
+    assert world.held is world.physics.held and world.tick == world.physics.tick == 0
+    with pytest.raises(AttributeError, match="'held' is the physics' state"):
+        world.held = "cup"
+    with pytest.raises(AttributeError):
+        world._drops_vol  # noqa: B018 (private to the physics)
+    events = world.physics.step(world.observe().X_WE, 0.0)  # the physics: flags, no outcome
+    assert set(events) == {"joint_limit_violation", "dropped", "knocked_over", "table_collision"}
+    assert not hasattr(world.physics, "outcome")

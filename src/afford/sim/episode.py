@@ -61,6 +61,13 @@ class TeaWorld:
             raise AttributeError(name)
         return getattr(self.physics, name)
 
+    def __setattr__(self, name: str, value):
+        # a physics attribute set here would only hide the physics' own, silently
+        physics = self.__dict__.get("physics")
+        if physics is not None and name not in self.__dict__ and hasattr(physics, name):
+            raise AttributeError(f"{name!r} is the physics' state: set env.physics.{name}")
+        object.__setattr__(self, name, value)
+
     def _clear_log(self):
         self._events = {e: [] for e in EVENT_NAMES}  # event -> ticks at which it was flagged
         self._task_start = {}  # sub-task -> tick at which it began
