@@ -60,7 +60,7 @@ def main(argv=None) -> int:
         mujoco.mj_step(m, d)
     ctrl = n_phys / (time.process_time() - t)
     # 3. control ticks with the scripted demonstrator over the whole tea service, through
-    # the one rollout loop (whole episodes, so the count may pass --ticks a little)
+    # the one rollout loop: whole episodes of about 640 ticks, so the count may pass --ticks
     done, t_run = 0, 0.0
     wall0 = time.perf_counter()
     seed = 0
