@@ -19,6 +19,7 @@ import statistics
 import sys
 
 from afford.cli.args import nonnegative_int, output_file, positive_float, positive_int
+from afford.sim.catalog import LAYOUTS, OUTCOMES, TASK_ORDER, check_tasks
 
 
 def register(subparsers) -> None:
@@ -28,7 +29,7 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="sim_command", metavar="SIM_COMMAND")
     d = sub.add_parser("demo", help="run the scripted demonstrator and report outcomes")
     d.add_argument("--task", default="T1", help="T1..T7, 'T1+T2' style composites, or 'all'")
-    d.add_argument("--layout", default="ind", choices=["ind", "ood", "sector"],  # = afford.sim.LAYOUTS
+    d.add_argument("--layout", default="ind", choices=LAYOUTS,
                    help="ind | ood | sector (default ind)")
     d.add_argument("--episodes", type=positive_int, default=20, help="number of episodes (default 20)")
     d.add_argument("--seed", type=nonnegative_int, default=0, help="first episode seed (default 0)")
@@ -54,8 +55,6 @@ def register(subparsers) -> None:
 
 
 def _parse_tasks(text: str):
-    from afford.sim import TASK_ORDER
-
     if text.strip().lower() == "all":
         return TASK_ORDER
     parts = [t.strip().upper() for t in text.replace(",", "+").split("+") if t.strip()]
@@ -82,9 +81,8 @@ def _demo(args) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from tqdm import tqdm
 
-    from afford.sim import TeaWorld
+    from afford.sim import TeaWorld  # loads MuJoCo: not at CLI start-up
     from afford.sim.rollout import run_demo_episode
-    from afford.sim.tasks import OUTCOMES, check_tasks
 
     try:
         tasks = check_tasks(_parse_tasks(args.task))

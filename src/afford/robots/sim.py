@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from afford.compose.robot import RobotState
+from afford.sim.catalog import CONTROL_DT
 
 
 class SimRobot:
@@ -17,6 +18,8 @@ class SimRobot:
     marker-based perception pipeline provides one). ``video_camera`` records an
     RGB frame per control tick for :meth:`save_video`.
     """
+
+    control_dt = CONTROL_DT  # one command() = one tick of the world (the runner paces rate_hz on it)
 
     def __init__(self, env, obs, tracker=None, video_camera: str | None = None, on_tick=None):
         self.env = env
@@ -70,7 +73,7 @@ class SimRobot:
         return bool(self.env.subtask_success(subtask))
 
     def save_video(self, path, fps: float = 10.0) -> Path:
-        import imageio.v3 as iio
+        import imageio.v3 as iio  # only for videos (imageio loads ffmpeg plugins)
 
         if not self.frames:
             raise ValueError("no frames recorded: create the SimRobot with video_camera=...")
