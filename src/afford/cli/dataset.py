@@ -57,7 +57,7 @@ def _info(args) -> int:
     from afford.data.summary import dataset_summary, format_summary, plot_funnel
 
     try:
-        s = dataset_summary(args.dir)
+        s = dataset_summary(args.dir, representation=args.representation)
         print(json.dumps(s, indent=2) if args.json else format_summary(s))
         if args.plot:
             out = plot_funnel(args.dir, args.plot, task=args.task, representation=args.representation)

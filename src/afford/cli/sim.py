@@ -4,6 +4,9 @@
 runs the scripted demonstrator and prints the success rate and outcome classes.
 ``--task`` takes one sub-task or consecutive ones joined by '+' or ',' (T1+T2, T3+T4+T5,
 all); a composite starts each sub-task where the previous one ended.
+
+``afford sim layouts --out layouts.png [--samples 300]`` draws a top view of where each
+layout puts the objects (docs/sim.md shows it).
 """
 
 from __future__ import annotations
@@ -24,7 +27,8 @@ def register(subparsers) -> None:
     d = sub.add_parser("demo", help="run the scripted demonstrator and report outcomes")
     d.add_argument("--task", default="T1", help="T1..T7, 'T1+T2' style composites, or 'all'")
     d.add_argument("--layout", default="ind", choices=LAYOUTS,
-                   help="ind | ood | sector (default ind)")
+                   help="ind (the demonstrations), ood (the paper's held-out set) or a robustness "
+                        "set: start_noise, yaw_extrap, sector (default ind; see docs/sim.md)")
     d.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
     d.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
     d.add_argument("--cup", type=int, default=0, help="cup variant index (default 0)")
@@ -34,7 +38,22 @@ def register(subparsers) -> None:
     d.add_argument("--video", default=None, help="write an mp4 of the episodes (front camera)")
     d.add_argument("--json", action="store_true", help="print one JSON object, per-episode")
     d.set_defaults(func=_demo)
+    lay = sub.add_parser("layouts", help="top view of every layout's object regions (PNG)")
+    lay.add_argument("--out", default="layouts.png", help="output PNG (default layouts.png)")
+    lay.add_argument("--samples", type=int, default=300,
+                     help="layouts drawn per panel (default 300)")
+    lay.set_defaults(func=_layouts)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
+
+
+def _layouts(args) -> int:
+    from afford.sim.layout_figure import plot_layouts
+
+    if args.samples < 1:
+        print(f"afford sim layouts: --samples must be >= 1, got {args.samples}", file=sys.stderr)
+        return 2
+    print(f"wrote {plot_layouts(args.out, samples=args.samples)}")
+    return 0
 
 
 def _parse_tasks(text: str):

@@ -14,11 +14,53 @@ from pathlib import Path
 import numpy as np
 
 from afford.data.storage import Dataset
-from afford.frames import make_representation
+from afford.frames import make_representation, matrix_from_rot6d
 
 
-def dataset_summary(root) -> dict:
-    """Counts, durations and per-sub-task segment statistics of a dataset."""
+def _nn_median(P: np.ndarray, R: np.ndarray) -> tuple[float, float]:
+    """Median over demonstrations of the distance to the nearest *other* demonstration:
+    (position in metres, rotation in degrees), each on its own nearest neighbour."""
+    if len(P) < 2:
+        return float("nan"), float("nan")
+    dp = np.linalg.norm(P[:, None] - P[None], axis=-1)
+    cos = (np.einsum("aij,bij->ab", R, R) - 1.0) / 2.0  # trace(R_a^T R_b) = 1 + 2 cos
+    dr = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    np.fill_diagonal(dp, np.inf)
+    np.fill_diagonal(dr, np.inf)
+    return float(np.median(dp.min(axis=1))), float(np.median(dr.min(axis=1)))
+
+
+def demo_spread(root, representation: str = "oriented") -> dict:
+    """How consistent the demonstrations of each sub-task are, seen in the policy's frame:
+    the median nearest-neighbour distance between demonstrations' start tool poses and
+    between their end tool poses (position in cm, rotation in degrees). Ten demos that
+    each did something else (a grasp from the other side, a stir the other way) show up
+    as a large end spread before any training."""
+    ds = Dataset(root)
+    rep = make_representation(representation)
+    poses: dict[str, dict[str, list]] = {}
+    for ep in ds:
+        for label, s, e in ep.segments():
+            spec = ep.subtasks[label]
+            X_WT = ep.tools[spec["tool"]][s:e]
+            X_WA = ep.affordances[spec["affordance"]][s:e]
+            anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
+            st = rep.encode_state(anchor, X_WT, ep.gripper[s:e], X_WA, ep.X_WE[s:e])
+            d = poses.setdefault(label, {"p0": [], "R0": [], "p1": [], "R1": []})
+            for k, i in (("0", 0), ("1", -1)):
+                d["p" + k].append(st[i, :3])
+                d["R" + k].append(matrix_from_rot6d(st[i, 3:9]))
+    out = {}
+    for label, d in sorted(poses.items()):
+        p0, r0 = _nn_median(np.asarray(d["p0"]), np.asarray(d["R0"]))
+        p1, r1 = _nn_median(np.asarray(d["p1"]), np.asarray(d["R1"]))
+        out[label] = {"start_cm": 100 * p0, "start_deg": r0, "end_cm": 100 * p1, "end_deg": r1}
+    return {"representation": rep.name, "subtasks": out}
+
+
+def dataset_summary(root, representation: str = "oriented") -> dict:
+    """Counts, durations and per-sub-task segment statistics of a dataset, with the
+    demonstrations' spread in ``representation``'s frame (:func:`demo_spread`)."""
     ds = Dataset(root)
     fps = ds.fps
     per_task: dict[str, dict] = {}
@@ -66,6 +108,7 @@ def dataset_summary(root) -> dict:
         "seeds": [r["seed"] for r in ds.episodes],
         "features": sorted(ds.info.get("features") or {}),
         "subtasks": tasks,
+        "spread": demo_spread(root, representation) if lengths else None,
     }
 
 
@@ -88,6 +131,14 @@ def format_summary(s: dict) -> str:
             f"{t['steps_mean']:>10.1f} [{t['steps_min']}, {t['steps_max']}]"
             f"{t['seconds_mean']:>9.2f}  {t['tool_path_m_mean']:>13.3f}"
         )
+    sp = s.get("spread")
+    if sp:
+        lines.append(f"demonstration spread in the {sp['representation']} frame (median distance to the "
+                     "nearest other demonstration's tool pose):")
+        lines.append("sub-task  start (cm, deg)   end (cm, deg)")
+        for label, t in sp["subtasks"].items():
+            lines.append(f"{label:<9} {t['start_cm']:>5.1f} {t['start_deg']:>6.1f}    "
+                         f"{t['end_cm']:>5.1f} {t['end_deg']:>6.1f}")
     return "\n".join(lines)
 
 

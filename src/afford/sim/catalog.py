@@ -8,7 +8,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 CONTROL_DT = 0.1  # s: one control tick (10 Hz), what ``TeaWorld.step`` advances
-LAYOUTS = ("ind", "ood", "sector")  # see afford.sim.layouts
+# see afford.sim.layouts: the demonstrations, the paper's held-out set, robustness sets
+LAYOUTS = ("ind", "ood", "start_noise", "yaw_extrap", "sector")
+PAPER_OOD = ("ood",)  # the layouts Table 1's OOD column stands for
+ROBUSTNESS = ("start_noise", "yaw_extrap", "sector")  # reported apart from the paper's OOD
 # The one success rule of every rollout (afford.sim.rollout): once the actor is done it
 # holds its last command for at most this many ticks (within the sub-task's step
 # budget) until the success predicate holds; the sub-task is then judged by ``outcome``.

@@ -18,6 +18,7 @@ from afford.frames import invert_pose, make_pose, so3
 from afford.frames.so3 import rotation_error
 from afford.sim import objects as ob
 from afford.sim.catalog import CONTROL_DT
+from afford.sim.layouts import TURNED_HANDLE
 
 DOWN = np.array([0.0, 0.0, -1.0])
 SPOON_SCOOP = 0.125  # grasp point to scoop along the spoon (objects.SPOON_SCOOP_X)
@@ -213,6 +214,111 @@ def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
     return plan
 
 
+def _wrap(a: float) -> float:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _handle_bearing(obs, aff: str, center: str) -> float:
+    """Direction (world yaw) from the object's axis to its handle."""
+    d = obs.affordances[aff][:3, 3] - obs.affordances[center][:3, 3]
+    return math.atan2(d[1], d[0])
+
+
+HOOK_GRIP = 0.35  # gripper command while the open fingers drag the handle (< 0.5: no grasp)
+HOOK_LEAD = math.radians(14)  # the fingers run this far ahead of the handle they push
+TURN_SPEED = 0.6  # rad/s of the dragged handle about the object's axis
+TURN_DONE = math.radians(4)  # the turn ends once the handle is this close to its goal
+
+
+def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.6):
+    """Rotate and grasp (T1, T3): straddle the handle's outer bar with the open fingers,
+    drag it round the object's axis (by contact: the gripper stays below the grasp
+    command, so nothing welds) until it points where ``layouts.TURNED_HANDLE`` says,
+    then close on it and lift.
+
+    The strategy is one continuous rule, the same in every demonstration: the shorter
+    way round, and of the two finger orientations the one that keeps joint 7 inside its
+    range over the whole sweep and ends nearest the comfortable wrist yaw (bearing +
+    ``yaw_bias``)."""
+    def plan(obs, rng, ctx):
+        st = _style(rng)
+        c0 = obs.affordances[center][:3, 3]
+        bearing = math.atan2(c0[1], c0[0])
+        phi0 = _handle_bearing(obs, aff, center)
+        goal = bearing + TURNED_HANDLE[obj] + rng.uniform(-0.08, 0.08)
+        delta = _wrap(goal - phi0)
+        ctx["goal"] = phi0 + delta
+        r_bar = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2]))
+        sgn = 1.0 if delta >= 0 else -1.0
+
+        def finger_yaw(phi, s):
+            yE = s * np.array([-math.sin(phi), math.cos(phi), 0.0])
+            xE = np.cross(yE, DOWN)
+            return math.atan2(xE[1], xE[0])
+
+        best = None
+        for s in (1.0, -1.0):
+            # joint 7 of the down-pointing hand: 45 deg at the homed start's yaw (the bearing)
+            q7_start = math.radians(45) - _wrap(finger_yaw(phi0, s) - bearing)
+            q7_end = q7_start - delta
+            margin = math.radians(155) - max(abs(q7_start), abs(q7_end))
+            cost = abs(_wrap(finger_yaw(phi0 + delta, s) - bearing - yaw_bias))
+            key = (margin < 0, -margin if margin < 0 else cost)
+            if best is None or key < best[0]:
+                best = (key, s)
+        side_sign = best[1]
+
+        def at(o, phi, dz=0.0):
+            c = o.affordances[center][:3, 3]
+            p = c + r_bar * np.array([math.cos(phi), math.sin(phi), 0.0])
+            p[2] = o.affordances[aff][2, 3] + dz
+            yE = side_sign * np.array([-math.sin(phi), math.cos(phi), 0.0])
+            return make_pose(np.column_stack([np.cross(yE, DOWN), yE, DOWN]), p)
+
+        ctx["phi"] = phi0
+
+        def drag(o):
+            rem = ctx["goal"] + sgn * HOOK_LEAD - ctx["phi"]
+            ctx["phi"] += float(np.clip(rem, -TURN_SPEED * CONTROL_DT, TURN_SPEED * CONTROL_DT))
+            return at(o, ctx["phi"])
+
+        def grasp(o):
+            X = at(o, _handle_bearing(o, aff, center))
+            X[2, 3] += dz
+            return X
+
+        dz = rng.uniform(-0.003, 0.003)
+        pre_h = rng.uniform(0.07, 0.12)
+        side = rng.normal(0, 0.01, 3)
+        side[2] = 0
+        lift = rng.uniform(0.06, 0.10)
+        turn = Phase(drag, HOOK_GRIP, duration=abs(delta) / TURN_SPEED + 4.0, min_ticks=3)
+        turn.track = True
+        turn.done_when = lambda o: abs(_wrap(_handle_bearing(o, aff, center) - ctx["goal"])) < TURN_DONE
+        phases = [
+            Phase(_offset(lambda o: at(o, phi0), dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
+                  ang_speed=st["w"], noise=st["noise"], min_ticks=12),
+            Phase(lambda o: at(o, phi0, pre_h), 0.0, speed=st["v"] * 0.6, min_ticks=5),
+            _pause(ctx, rng, st, 0.0),
+            Phase(lambda o: at(o, phi0), 0.0, duration=pre_h / (st["v"] * 0.45), min_ticks=8),
+            Phase(lambda o: at(o, phi0), lambda a: HOOK_GRIP * a, duration=0.4, min_ticks=3),
+            turn,
+            Phase(grasp, HOOK_GRIP, duration=rng.uniform(0.6, 0.9), min_ticks=6),
+            Phase(grasp, lambda a: HOOK_GRIP + (1 - HOOK_GRIP) * a,
+                  duration=rng.uniform(0.5, 0.8), min_ticks=4),
+            Phase(grasp, 1.0, duration=rng.uniform(0.2, 0.4), min_ticks=2),
+        ]
+
+        def lifted(o):
+            X = ctx.setdefault("lift_from", o.X_WE.copy()).copy()
+            X[2, 3] += lift
+            return X
+        phases.append(Phase(lifted, 1.0, duration=lift / (st["v"] * 0.5), min_ticks=8))
+        phases.append(Phase(lifted, 1.0, duration=rng.uniform(0.2, 0.6), min_ticks=2))
+        return phases
+    return plan
+
+
 # ---------------------------------------------------------------- T2 / T5: placements
 def _plan_place(obj_base: str, target: str, clearance: float, max_off: float):
     def plan(obs, rng, ctx):
@@ -337,8 +443,11 @@ def _plan_t7(obs, rng, ctx):
     radius = rng.uniform(0.007, 0.009)
     revs = rng.uniform(2.4, 3.0)
     period = rng.uniform(1.2, 1.6)
-    direction = rng.choice([-1.0, 1.0])
-    phase0 = rng.uniform(0, 2 * np.pi)
+    # one stirring strategy for every demonstration: counter-clockwise seen from above,
+    # starting on the side of the cup the spoon comes from (the oriented frame's +x)
+    direction = 1.0
+    to_tool = obs.tools["spoon_scoop"][:2, 3] - obs.affordances["cup_center"][:2, 3]
+    phase0 = math.atan2(to_tool[1], to_tool[0]) + rng.uniform(-0.2, 0.2)
 
     def at_cup(o, dz, tilt, ang=None):
         c = o.affordances["cup_center"][:3, 3].copy()
@@ -421,9 +530,9 @@ def _plan_t7(obs, rng, ctx):
 
 
 PLANNERS = {
-    "T1": _plan_handle_grasp("cup_handle"),
+    "T1": _plan_rotate_and_grasp("cup_handle", "cup_base", "cup"),
     "T2": _plan_place("cup_base", "saucer_center", clearance=0.006, max_off=0.006),
-    "T3": _plan_handle_grasp("teapot_handle", yaw_bias=0.6 + np.pi / 2),
+    "T3": _plan_rotate_and_grasp("teapot_handle", "teapot_base", "teapot", yaw_bias=0.6 + np.pi / 2),
     "T4": _plan_pour,
     "T5": _plan_place("teapot_base", "teapot_place", clearance=0.006, max_off=0.01),
     "T6": _plan_t6,

@@ -25,7 +25,7 @@ from afford.sim.catalog import (
     check_tasks,
 )
 from afford.sim.demos import make_demonstrator
-from afford.sim.layouts import sample_layout
+from afford.sim.layouts import HOME_OBJECT, home_q, sample_layout, turned_yaw
 from afford.sim.rollout import run_subtask
 from afford.sim.scene import PHYSICS_DT
 from afford.sim.world import Observation, TeaPhysics
@@ -83,6 +83,9 @@ class TeaWorld:
         rng = np.random.default_rng(self.seed)
         sample = sample_layout(self.layout, rng, self.physics.mobile_base)
         self.tasks = tasks
+        # the homed start, facing the first object (as the authors' robot does before
+        # every episode); later sub-tasks of a composite start where the last one ended
+        self.q0 = home_q(sample, HOME_OBJECT[tasks[0]])
         self._stage(tasks[0], sample, rng)
         self.begin_subtask(tasks[0])
         return self.observe(render)
@@ -91,7 +94,8 @@ class TeaWorld:
         """Bring the world to the start condition of ``task``.
 
         Resting prerequisites are staged by placing objects where earlier sub-tasks
-        leave them (cup on the saucer, teapot on its spot, tea in the cup); held
+        leave them (cup on the saucer, teapot on its spot, tea in the cup; the cup's and
+        the teapot's handles turned as T1 and T3 leave them); held
         prerequisites are produced by running the earlier sub-tasks' demonstrators
         through the one rollout loop (``WARMUP``), with the ticks then discarded. If
         such a warm-up fails, it is retried from a fresh staging with the next seed.
@@ -99,14 +103,14 @@ class TeaWorld:
         k = TASK_ORDER.index(task)
         phys = self.physics
         for _attempt in range(attempts):
-            phys.reset_scene(sample)
+            phys.reset_scene(sample, self.q0)
             self._clear_log()
             if k >= 2:  # T1+T2 done: cup upright on the saucer
                 sx, sy, _ = sample.poses["saucer"]
-                phys.place_object("cup", sx, sy, sample.poses["cup"][2], z=ob.SAUCER_THICK)
+                phys.place_object("cup", sx, sy, turned_yaw(sample, "cup"), z=ob.SAUCER_THICK)
             if k >= 5:  # T3..T5 done: teapot on its spot, tea in the cup
                 px, py, _ = sample.poses["place"]
-                phys.place_object("teapot", px, py, sample.poses["teapot"][2])
+                phys.place_object("teapot", px, py, turned_yaw(sample, "teapot"))
                 phys.fill_cup(STAGED_TEA_ML)
             phys.forward()
             ok = True

@@ -1,70 +1,108 @@
-"""Seeded object layouts: the demonstration region ("ind"), held-out regions,
-yaws and robot start poses ("ood"), and the demonstration scene moved to another
-part of the robot's workspace ("sector").
+"""Seeded object layouts, the robot's homed start, and the held-out sets.
 
-"ood" keeps every object within about 10 cm of its demonstration region and
-mostly changes object yaws. "sector" is the paper's kind of held-out set
-("we ... place the objects in different parts of the robot workspace"): the
-episode's "ind" scene, drawn from the same seed, turned as a whole about the
-robot base by 25-35 degrees either way, so every object keeps its pose relative to
-the others and only where the scene lies relative to the robot changes.
+The tea set is an *arrangement*: every object has a region given in polar
+coordinates about the robot base (distance, bearing relative to the arrangement's
+heading) and a yaw relative to its own bearing, so that turning or moving the whole
+arrangement keeps every object's pose relative to the robot's line of sight. The
+layouts differ only in where the arrangement lies:
 
-World frame: table top at z = 0, robot base at the origin facing +x. Every entry is
-(x range, y range, yaw range) in metres / radians; yaws are the object body's yaw
-(the cup's handle points along its body +x, the teapot's spout along its +x and
-its handle along -x). The teaspoon stands in the sugar bowl: only its heading
-(the yaw of its scoop) is drawn, and its entry in a layout is the grasp point's
-(x, y) with that heading.
+* ``ind`` (the demonstrations): heading within 8 degrees of straight ahead, the
+  nominal distance (within 1 cm).
+* ``ood`` (the paper's held-out set, Fig. "start-config": objects in parts of the
+  workspace the demonstrations never used): the arrangement turned 22-40 degrees to
+  the left or the right, or moved 6-8.5 cm nearer, or 5-7 cm farther: every object's
+  (distance, bearing) region is disjoint from its demonstration region. Object yaws
+  relative to the bearing stay inside the demonstrated ranges; the cup and the
+  teapot, which T1 and T3 turn by their handles, take any yaw in every layout.
+
+Robustness sets (extra tests, reported separately from the paper's OOD column):
+
+* ``start_noise``: the ``ind`` scene with every robot joint of the homed start
+  perturbed by up to 0.22 rad (the demonstrations: 0.04 rad).
+* ``yaw_extrap``: the ``ind`` scene with the sugar bowl's and the teaspoon's headings
+  10-35 degrees beyond their demonstrated ranges (the cup's and the teapot's yaws
+  cover the whole circle in every layout, so they have no outside).
+* ``sector``: the ``ind`` scene turned 25-35 degrees about the robot base while the
+  robot starts homed on the *unturned* scene, so the gripper's start is not homed on
+  the first object (the pre-homing protocol).
+
+The homed start follows the authors' real-robot recipe: joints
+``[bearing to the first object, 0, 0, -110, 0, 110, 45]`` degrees, which puts the
+gripper pointing down about 38 cm above the table over the object's bearing, plus
+the layout's small joint spread. Which object is "first" is the caller's choice
+(``home_q``); ``afford.sim.world.TeaWorld`` homes on the first sub-task it runs.
+
+World frame: table top at z = 0, robot base at the origin facing +x. Object yaws are
+the body's yaw (the cup's handle points along its body +x, the teapot's spout along
+its +x and its handle along -x). The teaspoon stands in the sugar bowl: only its
+heading is drawn, and its entry in a layout is the grasp point's (x, y) with that
+heading.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from afford.sim import objects as ob
-from afford.sim import panda
-from afford.sim.catalog import LAYOUTS
+from afford.sim.catalog import LAYOUTS, PAPER_OOD, ROBUSTNESS
 
 D = np.radians
+ANY_YAW = (-np.pi, np.pi)
 
 
 @dataclass(frozen=True)
 class Region:
-    x: tuple
-    y: tuple
-    yaw: tuple  # one range, or a tuple of ranges to choose from
+    r: tuple  # distance from the robot base, metres
+    bearing: tuple  # bearing relative to the arrangement's heading, radians
+    yaw: tuple  # yaw relative to the object's own bearing (a range, or ANY_YAW)
 
 
-REGIONS = {
-    "ind": {
-        "cup": Region((0.44, 0.52), (0.08, 0.16), (D(135), D(225))),
-        "saucer": Region((0.50, 0.57), (-0.08, 0.0), (-np.pi, np.pi)),
-        "teapot": Region((0.42, 0.48), (-0.36, -0.30), (D(75), D(105))),
-        "place": Region((0.38, 0.44), (-0.34, -0.28), (0.0, 0.0)),
-        "bowl": Region((0.56, 0.62), (0.26, 0.32), (D(150), D(210))),
-    },
-    "ood": {
-        "cup": Region((0.38, 0.44), (0.14, 0.20),
-                      ((D(95), D(130)), (D(230), D(265)))),
-        "saucer": Region((0.43, 0.49), (-0.14, -0.08), (-np.pi, np.pi)),
-        "teapot": Region((0.48, 0.53), (-0.40, -0.36), ((D(55), D(72)), (D(108), D(120)))),
-        "place": Region((0.46, 0.52), (-0.38, -0.34), (0.0, 0.0)),
-        "bowl": Region((0.50, 0.55), (0.32, 0.36), (D(130), D(230))),
-    },
+# the arrangement at heading 0 and nominal distance; every object clear of the others
+# for any yaw of the cup and the teapot (their handles sweep a circle when turned)
+ARRANGEMENT = {
+    "cup": Region((0.51, 0.54), (D(13), D(19)), ANY_YAW),
+    "saucer": Region((0.53, 0.56), (D(-12), D(-7)), ANY_YAW),
+    "teapot": Region((0.52, 0.55), (D(-44), D(-39)), ANY_YAW),
+    "place": Region((0.46, 0.49), (D(-30), D(-26)), (0.0, 0.0)),
+    "bowl": Region((0.64, 0.67), (D(31), D(35)), (D(125), D(185))),
 }
-# heading of the teaspoon standing in the bowl (scoop toward the far side of the bowl)
-SPOON_HEADING = {"ind": (D(80), D(100)), "ood": ((D(65), D(78)), (D(102), D(115)))}
-# joint-space perturbation of the robot's start pose (uniform, radians)
-START_Q_SPREAD = {"ind": 0.04, "ood": 0.22}
+# heading of the teaspoon standing in the bowl, relative to the bowl's bearing
+SPOON_HEADING = (D(55), D(75))
+YAW_EXTRAP = (D(10), D(35))  # yaw_extrap: bowl and spoon headings this far beyond their range
+IND_HEADING = (D(-8), D(8))
+IND_SHIFT = (-0.01, 0.01)  # metres along the bearing
+# ood: (heading range, radial shift range); one is drawn per episode, left and right
+# turns twice as often as the nearer and farther placements
+OOD_PLACEMENTS = (
+    ((D(22), D(40)), IND_SHIFT),
+    ((D(-40), D(-22)), IND_SHIFT),
+    ((D(22), D(40)), IND_SHIFT),
+    ((D(-40), D(-22)), IND_SHIFT),
+    (IND_HEADING, (-0.085, -0.06)),
+    (IND_HEADING, (0.05, 0.07)),
+)
+SECTOR_TURN = (D(25), D(35))
+# where T1 and T3 turn a handle to before grasping it: the handle's direction from the
+# object's axis, relative to the object's bearing from the robot base. The cup's handle
+# comes round to face the robot; the teapot's to its right-hand side, spout toward the
+# cup, as the pour (T4) needs.
+TURNED_HANDLE = {"cup": np.pi, "teapot": D(-55)}
+START_Q_SPREAD = {"ind": 0.04, "ood": 0.04, "start_noise": 0.22, "yaw_extrap": 0.04,
+                  "sector": 0.04}
 START_BASE_SPREAD = {"ind": 0.0, "ood": 0.03}  # metres, only with a mobile base
-SECTOR_TURN = (D(25), D(35))  # "sector": the ind scene turned about the base, either way
-
+HOME_JOINTS = np.array([0.0, 0.0, 0.0, D(-110), 0.0, D(110), D(45)])  # joint 1: the bearing
+# the object the homed arm faces: the first sub-task's target, or the object of the
+# sub-task whose demonstration stages it (T2 starts from T1's grasp, and so on)
+HOME_OBJECT = {"T1": "cup", "T2": "cup", "T3": "teapot", "T4": "teapot", "T5": "teapot",
+               "T6": "spoon", "T7": "spoon"}
 
 # footprint circles: (object, offset along its yaw, radius); pairs that may overlap
-# (the teapot's start and its place spot are never occupied at the same time)
-FOOTPRINT = {"cup": (0.02, 0.075), "saucer": (0.0, 0.092), "teapot": (0.0, 0.105),
+# (the teapot's start and its place spot are never occupied at the same time). The
+# cup's and the teapot's circles hold the handle (and spout) at any yaw.
+FOOTPRINT = {"cup": (0.0, 0.095), "saucer": (0.0, 0.092), "teapot": (0.0, 0.14),
              "place": (0.0, 0.085), "bowl": (0.0, 0.062), "spoon": (0.0, 0.035)}
 MAY_OVERLAP = {frozenset(("teapot", "place")), frozenset(("bowl", "spoon"))}
 
@@ -87,52 +125,102 @@ def _clear(poses: dict) -> bool:
 @dataclass
 class Layout:
     poses: dict  # object -> (x, y, yaw)
-    q0: np.ndarray
+    q_spread: np.ndarray  # per-joint offset added to the homed start
     base: tuple  # (x, y, yaw) of the robot base
+    heading: float = 0.0  # the arrangement's heading (radians)
+    shift: float = 0.0  # the arrangement's radial shift (metres)
+    home_turn: float = 0.0  # sector: the scene's turn the homed start does not see
 
 
-def _uniform(rng, r):
+def _uniform(rng, r) -> float:
     return float(rng.uniform(r[0], r[1]))
 
 
-def _yaw(rng, spec):
-    if isinstance(spec[0], tuple):
-        spec = spec[int(rng.integers(len(spec)))]
-    return _uniform(rng, spec)
+def _arrangement(rng, heading: float, shift: float, extrap: bool = False) -> dict | None:
+    poses = {}
+    for name, reg in ARRANGEMENT.items():
+        r = _uniform(rng, reg.r) + shift
+        b = heading + _uniform(rng, reg.bearing)
+        yaw = b + (_outside(rng, reg.yaw) if extrap and name == "bowl" else _uniform(rng, reg.yaw))
+        poses[name] = (r * math.cos(b), r * math.sin(b), float(yaw))
+    bx, by, _ = poses["bowl"]
+    heading_s = math.atan2(by, bx) + (_outside(rng, SPOON_HEADING) if extrap
+                                      else _uniform(rng, SPOON_HEADING))
+    X_WS = ob.spoon_rest_pose(bx, by, heading_s)
+    poses["spoon"] = (float(X_WS[0, 3]), float(X_WS[1, 3]), float(heading_s))
+    return poses if _clear(poses) else None
+
+
+def _outside(rng, r) -> float:
+    """A value beyond one end of range ``r`` by YAW_EXTRAP."""
+    m = _uniform(rng, YAW_EXTRAP)
+    return r[1] + m if rng.random() < 0.5 else r[0] - m
 
 
 def sample_layout(layout: str, rng: np.random.Generator, mobile_base: bool = False) -> Layout:
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
-    if layout == "sector":
-        L = sample_layout("ind", rng, mobile_base)  # same seed: the episode's ind twin ...
-        turn = _uniform(rng, SECTOR_TURN) * (1 if rng.random() < 0.5 else -1)
-        return turned_layout(L, turn)  # ... turned about the robot base
-    reg = REGIONS[layout]
+    if layout == "ood":
+        heading_r, shift_r = OOD_PLACEMENTS[int(rng.integers(len(OOD_PLACEMENTS)))]
+    else:
+        heading_r, shift_r = IND_HEADING, IND_SHIFT
     for _ in range(1000):
-        poses = {}
-        for name, r in reg.items():
-            poses[name] = (_uniform(rng, r.x), _uniform(rng, r.y), _yaw(rng, r.yaw))
-        heading = _yaw(rng, SPOON_HEADING[layout])
-        X_WS = ob.spoon_rest_pose(poses["bowl"][0], poses["bowl"][1], heading)
-        poses["spoon"] = (float(X_WS[0, 3]), float(X_WS[1, 3]), heading)
-        if _clear(poses):
+        heading, shift = _uniform(rng, heading_r), _uniform(rng, shift_r)
+        poses = _arrangement(rng, heading, shift, extrap=layout == "yaw_extrap")
+        if poses is not None:
             break
     else:  # pragma: no cover - the regions are chosen so this cannot happen
         raise RuntimeError(f"no collision-free {layout} layout found")
     s = START_Q_SPREAD[layout]
-    q0 = panda.Q_HOME + rng.uniform(-s, s, size=7)
-    q0[5] = max(q0[5], 1.3)  # keep the wrist clear of its lower limit region
-    b = START_BASE_SPREAD[layout] if mobile_base else 0.0
+    q_spread = rng.uniform(-s, s, size=7)
+    b = START_BASE_SPREAD.get(layout, 0.0) if mobile_base else 0.0
     base = (float(rng.uniform(-b, b)), float(rng.uniform(-b, b)), 0.0)
-    return Layout(poses, q0, base)
+    L = Layout(poses, q_spread, base, heading, shift)
+    if layout == "sector":
+        turn = _uniform(rng, SECTOR_TURN) * (1 if rng.random() < 0.5 else -1)
+        L = turned_layout(L, turn, keep_home=True)
+    return L
 
 
-def turned_layout(L: Layout, turn: float) -> Layout:
-    """``L`` with every object turned by ``turn`` (radians) about the robot base's vertical
-    axis (the world origin); the robot's start pose is kept. A rigid turn keeps the
-    layout collision-free."""
+def turned_layout(L: Layout, turn: float, keep_home: bool = False) -> Layout:
+    """``L`` with every object turned by ``turn`` (radians) about the robot base's
+    vertical axis (the world origin). A rigid turn keeps the layout collision-free.
+    ``keep_home``: the homed start still faces where the first object was."""
     c, s = np.cos(turn), np.sin(turn)
     # (the spoon's rest pose in the bowl turns with the bowl and its heading, so it turns too)
-    poses = {n: (float(c * x - s * y), float(s * x + c * y), yaw + turn) for n, (x, y, yaw) in L.poses.items()}
-    return Layout(poses, L.q0, L.base)
+    poses = {n: (float(c * x - s * y), float(s * x + c * y), yaw + turn)
+             for n, (x, y, yaw) in L.poses.items()}
+    home_turn = L.home_turn + (turn if keep_home else 0.0)
+    return Layout(poses, L.q_spread, L.base, L.heading + turn, L.shift, home_turn)
+
+
+def home_q(L: Layout, first_object: str) -> np.ndarray:
+    """The homed start facing ``first_object`` (its bearing from the robot base, less
+    what a ``sector`` turn hid from the homing), plus the layout's joint spread."""
+    if first_object not in L.poses:
+        raise ValueError(f"no object {first_object!r} in the layout; expected one of {tuple(L.poses)}")
+    x, y, _ = L.poses[first_object]
+    bx, by, byaw = L.base
+    q = HOME_JOINTS.copy()
+    q[0] = (math.atan2(y - by, x - bx) - byaw - L.home_turn + np.pi) % (2 * np.pi) - np.pi
+    return q + L.q_spread
+
+
+def turned_yaw(L: Layout, name: str) -> float:
+    """The body yaw an object has once T1/T3 turned its handle to ``TURNED_HANDLE``
+    (for staging the later sub-tasks of an episode without running T1/T3)."""
+    x, y, _ = L.poses[name]
+    handle = math.atan2(y, x) + TURNED_HANDLE[name]
+    return float(handle if name == "cup" else handle + np.pi)  # the teapot's handle is along -x
+
+
+def relative_yaw(L: Layout, name: str) -> float:
+    """An object's yaw relative to its bearing from the robot base (radians, wrapped)."""
+    x, y, yaw = L.poses[name]
+    return float((yaw - math.atan2(y, x) + np.pi) % (2 * np.pi) - np.pi)
+
+
+def polar(L: Layout, name: str) -> tuple:
+    """(distance, bearing relative to straight ahead) of an object, for region tests."""
+    x, y, _ = L.poses[name]
+    return float(math.hypot(x, y)), float(math.atan2(y, x))

@@ -142,9 +142,10 @@ class TeaPhysics:
         self.masses = {o: float(m.body_subtreemass[self.body[o]]) for o in GRASPABLE}
 
     # ------------------------------------------------------------------ reset
-    def reset_scene(self, sample: Layout):
-        """Reset the physics to the layout ``sample`` (robot start pose, objects, base,
-        the marked spot; tea in the pot, no sugar, no stirring) with the clock at 0."""
+    def reset_scene(self, sample: Layout, q0: np.ndarray):
+        """Reset the physics to the layout ``sample`` with the arm at joints ``q0``
+        (objects, base, the marked spot; tea in the pot, no sugar, no stirring) with the
+        clock at 0."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         self.layout_sample = L = sample
@@ -153,7 +154,7 @@ class TeaPhysics:
         d.mocap_quat[self.base_mocap] = _yaw_quat(byaw)
         self._base_cmd = None  # (vx, vy, wz) in the base frame, or None
         self._base_goal = None
-        d.qpos[:7] = L.q0
+        d.qpos[:7] = q0
         d.qpos[self.finger_q] = panda.FINGER_TRAVEL
         d.ctrl[7] = panda.FINGER_TRAVEL
         for o in GRASPABLE:
@@ -185,7 +186,7 @@ class TeaPhysics:
         mujoco.mj_forward(m, d)
         X = self.site_pose("tcp")
         self._target = (X[:3, 3].copy(), X[:3, :3].copy())
-        self.controller.q_rest = L.q0.copy()
+        self.controller.q_rest = np.array(q0, dtype=np.float64)
         self.controller.q_rest[6] = panda.Q_HOME[6]
         self.controller.payload_body, self.controller.payload_mass = -1, 0.0
         self._update_visuals()
