@@ -89,14 +89,14 @@ def test_layouts_are_seeded_and_differ():
     p_ind = [ind.reset(seed=s).affordances["cup_handle"][:3, 3] for s in range(5)]
     p_ood = [ood.reset(seed=s).affordances["cup_handle"][:3, 3] for s in range(5)]
     assert len({tuple(np.round(p, 6)) for p in p_ind}) == 5
-    # the ood cup region is disjoint from the ind one in x
-    assert max(p[0] for p in p_ood) < min(p[0] for p in p_ind) + 0.05
+    # (tests/sim/test_layouts.py checks that the ood regions are disjoint from the ind ones)
     assert np.abs(np.array(p_ind) - np.array(p_ood)).max() > 0.02
 
 
 def test_sector_layout_is_the_ind_scene_turned_about_the_base():
     """Same seed: every object turned by one angle of 25-35 degrees (either way) about the
-    robot base, so distances and relative yaws between objects are kept; the robot is not moved."""
+    robot base, so distances and relative yaws between objects are kept; the homed start
+    does not see the turn."""
     from afford.sim.layouts import sample_layout
 
     turns = []
@@ -108,7 +108,8 @@ def test_sector_layout_is_the_ind_scene_turned_about_the_base():
         for n, (x, y, yaw) in ind.poses.items():
             assert np.hypot(x, y) == pytest.approx(np.hypot(*sector.poses[n][:2]))
             assert sector.poses[n][2] - yaw == pytest.approx(turn["cup"])
-        np.testing.assert_array_equal(sector.q0, ind.q0)
+        np.testing.assert_array_equal(sector.q_spread, ind.q_spread)
+        assert sector.home_turn == pytest.approx(turn["cup"])
         turns.append(np.degrees(turn["cup"]))
     assert all(25 <= abs(t) <= 35 for t in turns), turns
     assert min(turns) < 0 < max(turns)

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from afford.sim import objects as ob
-from afford.sim.catalog import LAYOUTS, PAPER_OOD, ROBUSTNESS
+from afford.sim.catalog import LAYOUTS
 
 D = np.radians
 ANY_YAW = (-np.pi, np.pi)
