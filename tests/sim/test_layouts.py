@@ -7,11 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from afford.sim.catalog import LAYOUTS, PAPER_OOD, ROBUSTNESS
 from afford.sim.layouts import (
     ARRANGEMENT,
-    LAYOUTS,
-    PAPER_OOD,
-    ROBUSTNESS,
     SPOON_HEADING,
     TURNED_HANDLE,
     home_q,

@@ -30,12 +30,13 @@ class SubTaskSpec:
 
 
 SUBTASKS = {
-    "T1": SubTaskSpec("T1", "rotate the gripper to the handle and grasp the cup by its handle",
-                      "cup_handle", "ee", "cup", 200, 0.9),
+    "T1": SubTaskSpec("T1", "rotate and grasp: turn the cup by its handle until the handle "
+                      "faces the robot, then grasp it", "cup_handle", "ee", "cup", 300, 0.9),
     "T2": SubTaskSpec("T2", "place the cup upright on the saucer and release it",
                       "saucer_center", "ee", "saucer", 200, 0.9),
-    "T3": SubTaskSpec("T3", "rotate the gripper to the teapot handle and grasp the teapot",
-                      "teapot_handle", "ee", "teapot", 200, 0.9),
+    "T3": SubTaskSpec("T3", "rotate and grasp: turn the teapot by its handle until the spout "
+                      "faces the cup's side, then grasp the handle", "teapot_handle", "ee",
+                      "teapot", 300, 0.9),
     "T4": SubTaskSpec("T4", "pour tea from the spout into the cup without spilling",
                       "cup_center", "teapot_spout", "cup", 300, 0.9),
     "T5": SubTaskSpec("T5", "place the teapot upright on the marked table spot and release it",

@@ -34,12 +34,32 @@ def _interp(X0, X1, a: float) -> np.ndarray:
     return make_pose(R, X0[:3, 3] + a * (X1[:3, 3] - X0[:3, 3]))
 
 
-def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6) -> np.ndarray:
+def _yaw(X: np.ndarray) -> float:
+    return math.atan2(X[1, 0], X[0, 0])
+
+
+def predicted_q7(q7_now: float, X_WE: np.ndarray, yaw: float) -> float:
+    """Joint 7 after a down-pointing hand turns the short way from ``X_WE``'s yaw to
+    ``yaw`` (joint 7 turns the hand about its down-pointing axis: +q7 is -yaw)."""
+    return q7_now - ((yaw - _yaw(X_WE) + np.pi) % (2 * np.pi) - np.pi)
+
+
+def comfortable_q7(yaw_bias: float) -> float:
+    """Joint 7 at the comfortable wrist yaw (bearing + ``yaw_bias``) of the homed arm,
+    whose joint 7 is 45 degrees with the hand's x on the bearing."""
+    return math.pi / 4 - yaw_bias
+
+
+def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6,
+                  q7: float | None = None) -> np.ndarray:
     """Gripper pointing down at A's origin, fingers closing along A's (horizontal) y.
 
     Of the two symmetric solutions, take the one whose yaw is closest to the arm's
     comfortable wrist yaw (radial bearing + ``yaw_bias``), which keeps joint 7
-    mid-range; a larger bias leaves joint 7 room for a later tilt (pouring)."""
+    mid-range; a larger bias leaves joint 7 room for a later tilt (pouring). Given the
+    present joint 7 (``q7``), the choice is made in joint space instead: the branch
+    whose joint 7 after the turn is nearest the comfortable one, which differs from
+    the yaw rule when earlier sub-tasks left the wrist wound up."""
     y = X_WA[:3, 1].copy()
     y[2] = 0.0
     y /= np.linalg.norm(y)
@@ -49,7 +69,10 @@ def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6) -> 
         yE = s * y
         xE = np.cross(yE, DOWN)
         yaw = math.atan2(xE[1], xE[0])
-        cost = abs((yaw - (bearing + yaw_bias) + np.pi) % (2 * np.pi) - np.pi)
+        if q7 is None:
+            cost = abs((yaw - (bearing + yaw_bias) + np.pi) % (2 * np.pi) - np.pi)
+        else:
+            cost = abs(predicted_q7(q7, X_WE, yaw) - comfortable_q7(yaw_bias))
         if cost < best_cost:
             best, best_cost = np.column_stack([xE, yE, DOWN]), cost
     return make_pose(best, X_WA[:3, 3])
@@ -174,9 +197,18 @@ def _tilt_to_normal(X_grasp: np.ndarray, X_WA: np.ndarray) -> np.ndarray:
     return X
 
 
+def homed_over(X_WA: np.ndarray, z: float = 0.30) -> np.ndarray:
+    """The homed start's hand (pointing down, x along the bearing) over A at height ``z``."""
+    b = math.atan2(X_WA[1, 3], X_WA[0, 3])
+    x = np.array([math.cos(b), math.sin(b), 0.0])
+    return make_pose(np.column_stack([x, np.cross(DOWN, x), DOWN]), [X_WA[0, 3], X_WA[1, 3], z])
+
+
 def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
     """Grasp the handle A from above; ``normal`` tips the gripper onto A's z (the
-    standing spoon), so the object sits in the hand as if it had been lying flat."""
+    standing spoon), so the object sits in the hand as if it had been lying flat.
+    The hand first comes over A as at the homed start, so the grasp is made from the
+    same posture whatever an earlier sub-task left (a composite's wrist may be wound)."""
     def plan(obs, rng, ctx):
         st = _style(rng)
         X_grasp0 = topdown_grasp(obs.affordances[aff], obs.X_WE, yaw_bias)
@@ -194,7 +226,9 @@ def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
         side = rng.normal(0, 0.01, 3)
         side[2] = 0
         lift = rng.uniform(0.06, 0.10)
+        over = homed_over(obs.affordances[aff])
         phases = [
+            Phase(_const(over), 0.0, speed=st["v"], ang_speed=st["w"], min_ticks=5),
             Phase(_offset(grasp, dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
                   ang_speed=st["w"], noise=st["noise"], min_ticks=12),
             Phase(_offset(grasp, dz=pre_h), 0.0, speed=st["v"] * 0.6, min_ticks=5),
@@ -258,11 +292,10 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
 
         best = None
         for s in (1.0, -1.0):
-            # joint 7 of the down-pointing hand: 45 deg at the homed start's yaw (the bearing)
-            q7_start = math.radians(45) - _wrap(finger_yaw(phi0, s) - bearing)
-            q7_end = q7_start - delta
+            q7_start = predicted_q7(float(obs.q[6]), obs.X_WE, finger_yaw(phi0, s))
+            q7_end = q7_start - delta  # the hand turns with the handle
             margin = math.radians(155) - max(abs(q7_start), abs(q7_end))
-            cost = abs(_wrap(finger_yaw(phi0 + delta, s) - bearing - yaw_bias))
+            cost = abs(q7_end - comfortable_q7(yaw_bias))
             key = (margin < 0, -margin if margin < 0 else cost)
             if best is None or key < best[0]:
                 best = (key, s)
@@ -351,10 +384,15 @@ def _plan_place(obj_base: str, target: str, clearance: float, max_off: float):
         ]
 
         def retreat(o):
-            X = ctx.setdefault("retreat_from", o.X_WE.copy()).copy()
-            X[2, 3] += ctx.setdefault("retreat_h", rng.uniform(0.07, 0.11))
-            return X
-        phases.append(Phase(retreat, 0.0, duration=rng.uniform(1.0, 1.5), min_ticks=8))
+            # lift off and unwind the wrist to the homed start's joint 7 (the hand is
+            # empty now), as an operator does before the next grasp
+            if "retreat_from" not in ctx:
+                X0 = o.X_WE.copy()
+                X0[:3, :3] = so3.rotation_about([0, 0, 1], float(o.q[6]) - math.pi / 4) @ X0[:3, :3]
+                X0[2, 3] += rng.uniform(0.07, 0.11)
+                ctx["retreat_from"] = X0
+            return ctx["retreat_from"].copy()
+        phases.append(Phase(retreat, 0.0, speed=0.07, ang_speed=0.9, min_ticks=10))
         return phases
     return plan
 

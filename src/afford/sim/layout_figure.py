@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from afford.sim.layouts import LAYOUTS, ROBUSTNESS, sample_layout
+from afford.sim.catalog import LAYOUTS, ROBUSTNESS
+from afford.sim.layouts import sample_layout
 
 COLOURS = {"cup": "tab:blue", "saucer": "tab:orange", "teapot": "tab:green",
            "place": "tab:olive", "bowl": "tab:purple", "spoon": "tab:pink"}
