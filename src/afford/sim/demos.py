@@ -353,11 +353,20 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
 
 
 # ---------------------------------------------------------------- T2 / T5: placements
+WRIST_EASY = math.radians(100)  # |joint 7| a placement keeps the wrist within while carrying
+
+
 def _plan_place(obj_base: str, target: str, clearance: float, max_off: float):
+    """Carry the held object over ``target``, lower it, release it, lift off and unwind
+    the wrist. The grasp is kept, but a wrist wound past WRIST_EASY by the grasp (a
+    long rotate-and-grasp) is eased back by turning the held object about the vertical,
+    which placing on a round saucer or a spot allows."""
     def plan(obs, rng, ctx):
         st = _style(rng)
         X_EB = invert_pose(obs.X_WE) @ obs.affordances[obj_base]  # EE -> object base
-        R_E = obs.X_WE[:3, :3].copy()
+        q7 = float(obs.q[6])
+        ease = math.copysign(max(0.0, abs(q7) - WRIST_EASY), q7)  # +yaw turns joint 7 down
+        R_E = so3.rotation_about([0, 0, 1], ease) @ obs.X_WE[:3, :3]
         off = rng.uniform(-max_off, max_off, 3)
         off[2] = 0
         hover = rng.uniform(0.05, 0.09)
@@ -384,15 +393,21 @@ def _plan_place(obj_base: str, target: str, clearance: float, max_off: float):
         ]
 
         def retreat(o):
-            # lift off and unwind the wrist to the homed start's joint 7 (the hand is
-            # empty now), as an operator does before the next grasp
-            if "retreat_from" not in ctx:
-                X0 = o.X_WE.copy()
-                X0[:3, :3] = so3.rotation_about([0, 0, 1], float(o.q[6]) - math.pi / 4) @ X0[:3, :3]
-                X0[2, 3] += rng.uniform(0.07, 0.11)
-                ctx["retreat_from"] = X0
-            return ctx["retreat_from"].copy()
-        phases.append(Phase(retreat, 0.0, speed=0.07, ang_speed=0.9, min_ticks=10))
+            X = ctx.setdefault("retreat_from", o.X_WE.copy()).copy()
+            X[2, 3] += ctx.setdefault("retreat_h", rng.uniform(0.07, 0.11))
+            return X
+
+        def unwind(o):
+            # clear of the object, turn the empty hand back to the homed start's joint 7,
+            # as an operator does before the next grasp
+            if "unwind_to" not in ctx:
+                X = retreat(o)
+                turn = float(o.q[6]) - math.pi / 4
+                X[:3, :3] = so3.rotation_about([0, 0, 1], turn) @ X[:3, :3]
+                ctx["unwind_to"] = X
+            return ctx["unwind_to"].copy()
+        phases.append(Phase(retreat, 0.0, duration=rng.uniform(1.0, 1.5), min_ticks=8))
+        phases.append(Phase(unwind, 0.0, ang_speed=0.9, min_ticks=3))
         return phases
     return plan
 
