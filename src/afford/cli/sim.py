@@ -9,6 +9,9 @@ all); a composite starts each sub-task where the previous one ended.
 progress switch threshold from the demonstrations (when its success predicate
 starts to hold, ``afford.sim.thresholds``) and, with ``--write``, writes them into
 the shipped specs (or the ``--specs`` files given).
+
+``afford sim layouts --out layouts.png [--samples 300]`` draws a top view of where each
+layout puts the objects (docs/sim.md shows it).
 """
 
 from __future__ import annotations
@@ -30,7 +33,8 @@ def register(subparsers) -> None:
     d = sub.add_parser("demo", help="run the scripted demonstrator and report outcomes")
     d.add_argument("--task", default="T1", help="T1..T7, 'T1+T2' style composites, or 'all'")
     d.add_argument("--layout", default="ind", choices=LAYOUTS,
-                   help="ind | ood | sector (default ind)")
+                   help="ind (the demonstrations), ood (the paper's held-out set) or a robustness "
+                        "set: start_noise, yaw_extrap, sector (default ind; see docs/sim.md)")
     d.add_argument("--episodes", type=positive_int, default=20, help="number of episodes (default 20)")
     d.add_argument("--seed", type=nonnegative_int, default=0, help="first episode seed (default 0)")
     d.add_argument("--cup", type=nonnegative_int, default=0, help="cup variant index (default 0)")
@@ -42,16 +46,28 @@ def register(subparsers) -> None:
     d.set_defaults(func=_demo)
     t = sub.add_parser("thresholds", help="derive per-sub-task switch thresholds from the demonstrations")
     t.add_argument("--tasks", default="all", help="sub-tasks, comma-separated, or 'all' (default all)")
-    t.add_argument("--demos", type=int, default=10,
+    t.add_argument("--demos", type=positive_int, default=10,
                    help="demonstrations per sub-task, seeds from --seed on, as recorded for training (default 10)")
-    t.add_argument("--seed", type=int, default=0, help="first demonstration seed (default 0)")
-    t.add_argument("--layout", default="ind", choices=["ind", "ood", "sector"], help="layout (default ind)")
+    t.add_argument("--seed", type=nonnegative_int, default=0, help="first demonstration seed (default 0)")
+    t.add_argument("--layout", default="ind", choices=LAYOUTS, help="layout (default ind)")
     t.add_argument("--write", action="store_true", help="write the thresholds into the specs")
     t.add_argument("--specs", nargs="*", default=None,
                    help="spec files to write into (default: the shipped specs, src/afford/specs/*.toml)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=_thresholds)
+    lay = sub.add_parser("layouts", help="top view of every layout's object regions (PNG)")
+    lay.add_argument("--out", default="layouts.png", help="output PNG (default layouts.png)")
+    lay.add_argument("--samples", type=positive_int, default=300,
+                     help="layouts drawn per panel (default 300)")
+    lay.set_defaults(func=_layouts)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
+
+
+def _layouts(args) -> int:
+    from afford.sim.layout_figure import plot_layouts
+
+    print(f"wrote {plot_layouts(args.out, samples=args.samples)}")
+    return 0
 
 
 def _parse_tasks(text: str):

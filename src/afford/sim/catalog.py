@@ -8,7 +8,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 CONTROL_DT = 0.1  # s: one control tick (10 Hz), what ``TeaWorld.step`` advances
-LAYOUTS = ("ind", "ood", "sector")  # see afford.sim.layouts
+# see afford.sim.layouts: the demonstrations, the paper's held-out set, robustness sets
+LAYOUTS = ("ind", "ood", "start_noise", "yaw_extrap", "sector")
+PAPER_OOD = ("ood",)  # the layouts Table 1's OOD column stands for
+ROBUSTNESS = ("start_noise", "yaw_extrap", "sector")  # reported apart from the paper's OOD
 # The one success rule of every rollout (afford.sim.rollout): once the actor is done it
 # holds its last command for at most this many ticks (within the sub-task's step
 # budget) until the success predicate holds; the sub-task is then judged by ``outcome``.
@@ -27,12 +30,13 @@ class SubTaskSpec:
 
 
 SUBTASKS = {
-    "T1": SubTaskSpec("T1", "rotate the gripper to the handle and grasp the cup by its handle",
-                      "cup_handle", "ee", "cup", 200, 0.9),
+    "T1": SubTaskSpec("T1", "rotate and grasp: turn the cup by its handle until the handle "
+                      "faces the robot, then grasp it", "cup_handle", "ee", "cup", 300, 0.9),
     "T2": SubTaskSpec("T2", "place the cup upright on the saucer and release it",
                       "saucer_center", "ee", "saucer", 200, 0.9),
-    "T3": SubTaskSpec("T3", "rotate the gripper to the teapot handle and grasp the teapot",
-                      "teapot_handle", "ee", "teapot", 200, 0.9),
+    "T3": SubTaskSpec("T3", "rotate and grasp: turn the teapot by its handle until the spout "
+                      "faces the cup's side, then grasp the handle", "teapot_handle", "ee",
+                      "teapot", 300, 0.9),
     "T4": SubTaskSpec("T4", "pour tea from the spout into the cup without spilling",
                       "cup_center", "teapot_spout", "cup", 300, 0.9),
     "T5": SubTaskSpec("T5", "place the teapot upright on the marked table spot and release it",

@@ -18,6 +18,7 @@ from afford.frames import invert_pose, make_pose, so3
 from afford.frames.so3 import rotation_error
 from afford.sim import objects as ob
 from afford.sim.catalog import CONTROL_DT
+from afford.sim.layouts import TURNED_HANDLE
 
 DOWN = np.array([0.0, 0.0, -1.0])
 SPOON_SCOOP = 0.125  # grasp point to scoop along the spoon (objects.SPOON_SCOOP_X)
@@ -33,12 +34,32 @@ def _interp(X0, X1, a: float) -> np.ndarray:
     return make_pose(R, X0[:3, 3] + a * (X1[:3, 3] - X0[:3, 3]))
 
 
-def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6) -> np.ndarray:
+def _yaw(X: np.ndarray) -> float:
+    return math.atan2(X[1, 0], X[0, 0])
+
+
+def predicted_q7(q7_now: float, X_WE: np.ndarray, yaw: float) -> float:
+    """Joint 7 after a down-pointing hand turns the short way from ``X_WE``'s yaw to
+    ``yaw`` (joint 7 turns the hand about its down-pointing axis: +q7 is -yaw)."""
+    return q7_now - ((yaw - _yaw(X_WE) + np.pi) % (2 * np.pi) - np.pi)
+
+
+def comfortable_q7(yaw_bias: float) -> float:
+    """Joint 7 at the comfortable wrist yaw (bearing + ``yaw_bias``) of the homed arm,
+    whose joint 7 is 45 degrees with the hand's x on the bearing."""
+    return math.pi / 4 - yaw_bias
+
+
+def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6,
+                  q7: float | None = None) -> np.ndarray:
     """Gripper pointing down at A's origin, fingers closing along A's (horizontal) y.
 
     Of the two symmetric solutions, take the one whose yaw is closest to the arm's
     comfortable wrist yaw (radial bearing + ``yaw_bias``), which keeps joint 7
-    mid-range; a larger bias leaves joint 7 room for a later tilt (pouring)."""
+    mid-range; a larger bias leaves joint 7 room for a later tilt (pouring). Given the
+    present joint 7 (``q7``), the choice is made in joint space instead: the branch
+    whose joint 7 after the turn is nearest the comfortable one, which differs from
+    the yaw rule when earlier sub-tasks left the wrist wound up."""
     y = X_WA[:3, 1].copy()
     y[2] = 0.0
     y /= np.linalg.norm(y)
@@ -48,7 +69,10 @@ def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6) -> 
         yE = s * y
         xE = np.cross(yE, DOWN)
         yaw = math.atan2(xE[1], xE[0])
-        cost = abs((yaw - (bearing + yaw_bias) + np.pi) % (2 * np.pi) - np.pi)
+        if q7 is None:
+            cost = abs((yaw - (bearing + yaw_bias) + np.pi) % (2 * np.pi) - np.pi)
+        else:
+            cost = abs(predicted_q7(q7, X_WE, yaw) - comfortable_q7(yaw_bias))
         if cost < best_cost:
             best, best_cost = np.column_stack([xE, yE, DOWN]), cost
     return make_pose(best, X_WA[:3, 3])
@@ -173,9 +197,18 @@ def _tilt_to_normal(X_grasp: np.ndarray, X_WA: np.ndarray) -> np.ndarray:
     return X
 
 
+def homed_over(X_WA: np.ndarray, z: float = 0.30) -> np.ndarray:
+    """The homed start's hand (pointing down, x along the bearing) over A at height ``z``."""
+    b = math.atan2(X_WA[1, 3], X_WA[0, 3])
+    x = np.array([math.cos(b), math.sin(b), 0.0])
+    return make_pose(np.column_stack([x, np.cross(DOWN, x), DOWN]), [X_WA[0, 3], X_WA[1, 3], z])
+
+
 def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
     """Grasp the handle A from above; ``normal`` tips the gripper onto A's z (the
-    standing spoon), so the object sits in the hand as if it had been lying flat."""
+    standing spoon), so the object sits in the hand as if it had been lying flat.
+    The hand first comes over A as at the homed start, so the grasp is made from the
+    same posture whatever an earlier sub-task left (a composite's wrist may be wound)."""
     def plan(obs, rng, ctx):
         st = _style(rng)
         X_grasp0 = topdown_grasp(obs.affordances[aff], obs.X_WE, yaw_bias)
@@ -193,7 +226,9 @@ def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
         side = rng.normal(0, 0.01, 3)
         side[2] = 0
         lift = rng.uniform(0.06, 0.10)
+        over = homed_over(obs.affordances[aff])
         phases = [
+            Phase(_const(over), 0.0, speed=st["v"], ang_speed=st["w"], min_ticks=5),
             Phase(_offset(grasp, dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
                   ang_speed=st["w"], noise=st["noise"], min_ticks=12),
             Phase(_offset(grasp, dz=pre_h), 0.0, speed=st["v"] * 0.6, min_ticks=5),
@@ -213,12 +248,125 @@ def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
     return plan
 
 
+def _wrap(a: float) -> float:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _handle_bearing(obs, aff: str, center: str) -> float:
+    """Direction (world yaw) from the object's axis to its handle."""
+    d = obs.affordances[aff][:3, 3] - obs.affordances[center][:3, 3]
+    return math.atan2(d[1], d[0])
+
+
+HOOK_GRIP = 0.35  # gripper command while the open fingers drag the handle (< 0.5: no grasp)
+HOOK_LEAD = math.radians(14)  # the fingers run this far ahead of the handle they push
+TURN_SPEED = 0.6  # rad/s of the dragged handle about the object's axis
+TURN_DONE = math.radians(4)  # the turn ends once the handle is this close to its goal
+
+
+def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.6):
+    """Rotate and grasp (T1, T3): straddle the handle's outer bar with the open fingers,
+    drag it round the object's axis (by contact: the gripper stays below the grasp
+    command, so nothing welds) until it points where ``layouts.TURNED_HANDLE`` says,
+    then close on it and lift.
+
+    The strategy is one continuous rule, the same in every demonstration: the shorter
+    way round, and of the two finger orientations the one that keeps joint 7 inside its
+    range over the whole sweep and ends nearest the comfortable wrist yaw (bearing +
+    ``yaw_bias``)."""
+    def plan(obs, rng, ctx):
+        st = _style(rng)
+        c0 = obs.affordances[center][:3, 3]
+        bearing = math.atan2(c0[1], c0[0])
+        phi0 = _handle_bearing(obs, aff, center)
+        goal = bearing + TURNED_HANDLE[obj] + rng.uniform(-0.08, 0.08)
+        delta = _wrap(goal - phi0)
+        ctx["goal"] = phi0 + delta
+        r_bar = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2]))
+        sgn = 1.0 if delta >= 0 else -1.0
+
+        def finger_yaw(phi, s):
+            yE = s * np.array([-math.sin(phi), math.cos(phi), 0.0])
+            xE = np.cross(yE, DOWN)
+            return math.atan2(xE[1], xE[0])
+
+        best = None
+        for s in (1.0, -1.0):
+            q7_start = predicted_q7(float(obs.q[6]), obs.X_WE, finger_yaw(phi0, s))
+            q7_end = q7_start - delta  # the hand turns with the handle
+            margin = math.radians(155) - max(abs(q7_start), abs(q7_end))
+            cost = abs(q7_end - comfortable_q7(yaw_bias))
+            key = (margin < 0, -margin if margin < 0 else cost)
+            if best is None or key < best[0]:
+                best = (key, s)
+        side_sign = best[1]
+
+        def at(o, phi, dz=0.0):
+            c = o.affordances[center][:3, 3]
+            p = c + r_bar * np.array([math.cos(phi), math.sin(phi), 0.0])
+            p[2] = o.affordances[aff][2, 3] + dz
+            yE = side_sign * np.array([-math.sin(phi), math.cos(phi), 0.0])
+            return make_pose(np.column_stack([np.cross(yE, DOWN), yE, DOWN]), p)
+
+        ctx["phi"] = phi0
+
+        def drag(o):
+            rem = ctx["goal"] + sgn * HOOK_LEAD - ctx["phi"]
+            ctx["phi"] += float(np.clip(rem, -TURN_SPEED * CONTROL_DT, TURN_SPEED * CONTROL_DT))
+            return at(o, ctx["phi"])
+
+        def grasp(o):
+            X = at(o, _handle_bearing(o, aff, center))
+            X[2, 3] += dz
+            return X
+
+        dz = rng.uniform(-0.003, 0.003)
+        pre_h = rng.uniform(0.07, 0.12)
+        side = rng.normal(0, 0.01, 3)
+        side[2] = 0
+        lift = rng.uniform(0.06, 0.10)
+        turn = Phase(drag, HOOK_GRIP, duration=abs(delta) / TURN_SPEED + 4.0, min_ticks=3)
+        turn.track = True
+        turn.done_when = lambda o: abs(_wrap(_handle_bearing(o, aff, center) - ctx["goal"])) < TURN_DONE
+        phases = [
+            Phase(_offset(lambda o: at(o, phi0), dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
+                  ang_speed=st["w"], noise=st["noise"], min_ticks=12),
+            Phase(lambda o: at(o, phi0, pre_h), 0.0, speed=st["v"] * 0.6, min_ticks=5),
+            _pause(ctx, rng, st, 0.0),
+            Phase(lambda o: at(o, phi0), 0.0, duration=pre_h / (st["v"] * 0.45), min_ticks=8),
+            Phase(lambda o: at(o, phi0), lambda a: HOOK_GRIP * a, duration=0.4, min_ticks=3),
+            turn,
+            Phase(grasp, HOOK_GRIP, duration=rng.uniform(0.6, 0.9), min_ticks=6),
+            Phase(grasp, lambda a: HOOK_GRIP + (1 - HOOK_GRIP) * a,
+                  duration=rng.uniform(0.5, 0.8), min_ticks=4),
+            Phase(grasp, 1.0, duration=rng.uniform(0.2, 0.4), min_ticks=2),
+        ]
+
+        def lifted(o):
+            X = ctx.setdefault("lift_from", o.X_WE.copy()).copy()
+            X[2, 3] += lift
+            return X
+        phases.append(Phase(lifted, 1.0, duration=lift / (st["v"] * 0.5), min_ticks=8))
+        phases.append(Phase(lifted, 1.0, duration=rng.uniform(0.2, 0.6), min_ticks=2))
+        return phases
+    return plan
+
+
 # ---------------------------------------------------------------- T2 / T5: placements
+WRIST_EASY = math.radians(100)  # |joint 7| a placement keeps the wrist within while carrying
+
+
 def _plan_place(obj_base: str, target: str, clearance: float, max_off: float):
+    """Carry the held object over ``target``, lower it, release it, lift off and unwind
+    the wrist. The grasp is kept, but a wrist wound past WRIST_EASY by the grasp (a
+    long rotate-and-grasp) is eased back by turning the held object about the vertical,
+    which placing on a round saucer or a spot allows."""
     def plan(obs, rng, ctx):
         st = _style(rng)
         X_EB = invert_pose(obs.X_WE) @ obs.affordances[obj_base]  # EE -> object base
-        R_E = obs.X_WE[:3, :3].copy()
+        q7 = float(obs.q[6])
+        ease = math.copysign(max(0.0, abs(q7) - WRIST_EASY), q7)  # +yaw turns joint 7 down
+        R_E = so3.rotation_about([0, 0, 1], ease) @ obs.X_WE[:3, :3]
         off = rng.uniform(-max_off, max_off, 3)
         off[2] = 0
         hover = rng.uniform(0.05, 0.09)
@@ -248,7 +396,18 @@ def _plan_place(obj_base: str, target: str, clearance: float, max_off: float):
             X = ctx.setdefault("retreat_from", o.X_WE.copy()).copy()
             X[2, 3] += ctx.setdefault("retreat_h", rng.uniform(0.07, 0.11))
             return X
+
+        def unwind(o):
+            # clear of the object, turn the empty hand back to the homed start's joint 7,
+            # as an operator does before the next grasp
+            if "unwind_to" not in ctx:
+                X = retreat(o)
+                turn = float(o.q[6]) - math.pi / 4
+                X[:3, :3] = so3.rotation_about([0, 0, 1], turn) @ X[:3, :3]
+                ctx["unwind_to"] = X
+            return ctx["unwind_to"].copy()
         phases.append(Phase(retreat, 0.0, duration=rng.uniform(1.0, 1.5), min_ticks=8))
+        phases.append(Phase(unwind, 0.0, ang_speed=0.9, min_ticks=3))
         return phases
     return plan
 
@@ -337,8 +496,11 @@ def _plan_t7(obs, rng, ctx):
     radius = rng.uniform(0.007, 0.009)
     revs = rng.uniform(2.4, 3.0)
     period = rng.uniform(1.2, 1.6)
-    direction = rng.choice([-1.0, 1.0])
-    phase0 = rng.uniform(0, 2 * np.pi)
+    # one stirring strategy for every demonstration: counter-clockwise seen from above,
+    # starting on the side of the cup the spoon comes from (the oriented frame's +x)
+    direction = 1.0
+    to_tool = obs.tools["spoon_scoop"][:2, 3] - obs.affordances["cup_center"][:2, 3]
+    phase0 = math.atan2(to_tool[1], to_tool[0]) + rng.uniform(-0.2, 0.2)
 
     def at_cup(o, dz, tilt, ang=None):
         c = o.affordances["cup_center"][:3, 3].copy()
@@ -421,9 +583,9 @@ def _plan_t7(obs, rng, ctx):
 
 
 PLANNERS = {
-    "T1": _plan_handle_grasp("cup_handle"),
+    "T1": _plan_rotate_and_grasp("cup_handle", "cup_base", "cup"),
     "T2": _plan_place("cup_base", "saucer_center", clearance=0.006, max_off=0.006),
-    "T3": _plan_handle_grasp("teapot_handle", yaw_bias=0.6 + np.pi / 2),
+    "T3": _plan_rotate_and_grasp("teapot_handle", "teapot_base", "teapot", yaw_bias=0.6 + np.pi / 2),
     "T4": _plan_pour,
     "T5": _plan_place("teapot_base", "teapot_place", clearance=0.006, max_off=0.01),
     "T6": _plan_t6,
