@@ -59,4 +59,7 @@ def test_table1_names_a_paper_column_for_every_layout():
     from afford.bench.table1 import PAPER_LAYOUT
     from afford.sim.catalog import LAYOUTS
 
+    from afford.sim.catalog import PAPER_OOD
+
     assert tuple(PAPER_LAYOUT) == LAYOUTS
+    assert [lay for lay, col in PAPER_LAYOUT.items() if col == "OOD"] == list(PAPER_OOD)

@@ -29,9 +29,9 @@ PAPER = {
                "cup_rearrangement": (36.4, 0.0), "utilise_teapot": (45.5, 0.0),
                "add_sugar": (63.6, 0.0), "serve_tea": (0.0, 0.0)},
 }
-# The paper's held-out set moves the objects to other parts of the workspace: our "sector" layout;
-# "ood" is compared with it too.
-PAPER_LAYOUT = {"ind": "IND", "ood": "OOD", "sector": "OOD"}
+# The paper's held-out set moves the objects to other parts of the workspace: our "ood" layout.
+# The robustness sets (start_noise, yaw_extrap, sector) have no column in the paper.
+PAPER_LAYOUT = {"ind": "IND", "ood": "OOD", "start_noise": None, "yaw_extrap": None, "sector": None}
 DEFAULT_TASKS = "T1,T2,T3,T4,T5,T6,T7,cup_rearrangement,utilise_teapot,add_sugar,serve_tea"
 DEFAULT_REPRS = "oriented,oriented_paper,end_effector,global,affordance"
 
@@ -76,7 +76,7 @@ def representation_table(args, name: str, title: str, tasks, reprs, layouts, pap
              for t in tasks for r in reprs for lay in layouts}
     records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
     columns = ["Task", "Demos"] + [f"{REPR_LABELS[r]} {lay.upper()}" for r in reprs for lay in layouts]
-    paper_columns = list(dict.fromkeys(PAPER_LAYOUT[lay] for lay in layouts))  # ood and sector share OOD
+    paper_columns = [c for c in dict.fromkeys(PAPER_LAYOUT[lay] for lay in layouts) if c]
     if paper:
         columns += [f"Paper ours {lay}" for lay in paper_columns]
     table = ResultTable(name, title, columns)

@@ -26,8 +26,9 @@ def register(subparsers) -> None:
                         "add_sugar, serve_tea)")
     p.add_argument("--runs", default="runs", help="folder replacing {runs} in the spec's policy paths")
     p.add_argument("--layout", default="ind", choices=LAYOUTS,
-                   help="ind: the demonstrations' region; ood: held-out positions, yaws and start poses; "
-                        "sector: the ind scene turned 25-35 degrees about the robot base (default ind)")
+                   help="ind (the demonstrations), ood (the paper's held-out set: the tea set in other "
+                        "parts of the workspace) or a robustness set: start_noise, yaw_extrap, sector "
+                        "(default ind; see docs/sim.md)")
     p.add_argument("--episodes", type=positive_int, default=20, help="evaluation episodes (default 20)")
     p.add_argument("--seed", type=nonnegative_int, default=100_000, help="seed of the first episode")
     p.add_argument("--cup", type=nonnegative_int, default=0, help="cup variant (intra-category experiments)")
