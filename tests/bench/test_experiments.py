@@ -1,35 +1,74 @@
 import importlib.util
+from dataclasses import fields, replace
 
 import pytest
 
-from afford.bench.experiments import Cell, _pool, run_cells
-from afford.bench.intra_category import parse_variants
+from afford.bench.experiments import Cell, _ray, run_cells
+from afford.bench.hooks import BaseMotion, Disturbance
+from afford.bench.intra_category import objects_solved, parse_variants
+from afford.evaluation import EVAL_SEED0
 
 
 def test_cell_keys_name_everything_that_changes_the_result():
     a = Cell(("T1", "T2"), "oriented", 10, "ind", 20)
+    t1 = Disturbance.default("T1")
     variants = [
         Cell(("T1", "T2"), "global", 10, "ind", 20),
         Cell(("T1", "T2"), "oriented", 20, "ind", 20),
         Cell(("T1", "T2"), "oriented", 10, "ood", 20),
         Cell(("T1", "T2"), "oriented", 10, "ind", 5),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, cup=3),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, teapot=1),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, train_cup=2),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, mobile_base=True),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, tags=("keep_steps",)),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(3.0, 0.03, -0.03, 0.87, "world", "T1")),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "world", "T1")),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "approach", "T1")),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=(4.0, 0.03, -0.03, 0.87, "approach", "T2")),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, mobile_base=True, base_motion=BaseMotion()),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, mobile_base=True, base_motion=BaseMotion(speed=0.02)),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, keep_steps=True),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, perception="markers"),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, seed0=200_000),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, preset="paper"),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, epochs=3),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, noise_copies=0),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, overrides=(("n_groups", 4),)),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=t1),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, at_s=4.0)),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, frame="approach")),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, shift=(0.03, 0.0))),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, turn_rad=0.0)),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=Disturbance.default("T2")),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, on_jump="clamp"),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, threshold=0.95),
         Cell(("T1",), "oriented", 10, "ind", 20),
     ]
     keys = {a.key} | {c.key for c in variants}
     assert len(keys) == len(variants) + 1
-    assert "/" not in a.key and " " not in a.key
-    # T1 in the world frame, the first disturbance offered, keeps the keys cells were cached under
-    assert variants[7].key.endswith("dist3s3x-3cm50deg")
-    assert "distT24s" in variants[10].key
+    assert "/" not in a.key and " " not in a.key and a.key.startswith("T1+T2-oriented-10d-ind-20ep-")
+    # every field of the cell is part of its identity, so a new field cannot be left out of the key
+    assert set(a.identity()) == {f.name for f in fields(Cell)}
+    # equal settings give equal keys, however they were spelt
+    assert Cell(["T1"], "oriented", threshold=1).key == Cell(("T1",), "oriented", threshold=1.0).key
+    assert replace(t1, shift=[0.03, -0.03]) == t1
+
+
+def test_the_first_evaluation_seed_changes_the_key_and_the_episodes_run():
+    base, later = Cell(("T1",), "oriented"), Cell(("T1",), "oriented", seed0=EVAL_SEED0 + 7)
+    assert base.key != later.key
+    assert base.seed0 == EVAL_SEED0 and later.seed0 == EVAL_SEED0 + 7  # _eval_job passes it to evaluate()
+
+
+def test_cells_refuse_settings_that_cannot_run():
+    with pytest.raises(ValueError, match="perception must be one of"):
+        Cell(("T1",), "oriented", perception="lidar")
+    with pytest.raises(ValueError, match="on_jump must be one of"):
+        Cell(("T1",), "oriented", on_jump="ignore")
+    with pytest.raises(ValueError, match="base_motion needs mobile_base"):
+        Cell(("T1",), "oriented", base_motion=BaseMotion())
+    with pytest.raises(ValueError, match="disturbance of T2 needs it among the tasks"):
+        Cell(("T1",), "oriented", disturbance=Disturbance.default("T2"))
+    with pytest.raises(ValueError, match="no disturbance for sub-task 'T5'"):
+        Disturbance.default("T5")
+    with pytest.raises(ValueError, match=">= 0 seconds"):
+        Disturbance.default("T1", at_s=-1.0)
 
 
 def test_a_cell_spec_carries_its_threshold_and_safety_mode(tmp_path):
@@ -60,7 +99,7 @@ def test_backends(tmp_path, monkeypatch):
         run_cells(tmp_path, [])
     if importlib.util.find_spec("ray") is None:
         with pytest.raises(ValueError, match=r"pip install 'afford\[ray\]'"):
-            _pool(2, "ray")
+            _ray()
 
 
 def test_variant_lists():
@@ -72,10 +111,46 @@ def test_variant_lists():
 
 
 def test_failure_reason_names_the_failed_sub_task_and_its_outcome():
-    from afford.bench.pipeline import failure_reason
+    from afford.evaluation import failure_reason
 
     assert failure_reason({"T1": "success", "T2": "success"}, "completed") is None
     assert failure_reason({"T1": "success", "T2": "knocked_over"}, "completed") == "T2: knocked_over"
     assert failure_reason({"T1": "joint_limit"}, "T1: time_limit") == "T1: joint_limit"
     assert failure_reason({"T1": "timeout"}, "T1: stopped: 20 consecutive refused actions (x)") == (
         "T1: timeout (stopped after refused actions)")
+
+
+def _record(k, n, *failures):
+    """A cell record with ``k`` successes of ``n`` and the given (outcomes, stop_reason) failures."""
+    outcomes = [{"success": True, "outcomes": {}, "stop_reason": "completed"}] * k
+    outcomes += [{"success": False, "outcomes": o, "stop_reason": r} for o, r in failures]
+    assert len(outcomes) == n
+    return {"successes": k, "episodes": n, "outcomes": outcomes}
+
+
+def test_failure_modes_class_safety_stops_apart_from_stagnation():
+    from afford.bench.failure_modes import LABELS, classify, failure_shares, share_cells
+
+    refused = "T1: stopped: 20 consecutive refused actions (x)"
+    records = [
+        _record(1, 4, ({"T1": "joint_limit"}, "T1: time_limit"), ({"T1": "timeout"}, "T1: time_limit"),
+                ({"T1": "timeout"}, refused)),
+        _record(0, 2, ({"T1": "success", "T2": "knocked_over"}, "completed"), ({"T1": "timeout"}, refused)),
+    ]
+    assert classify("T1: timeout (stopped after refused actions)") == "safety stop"
+    assert classify("T1: timeout") == "out of distribution" and classify("T2: joint_limit") == "joint limit"
+    wins, n, classes = failure_shares(records)
+    assert (wins, n) == (1, 6)
+    assert classes == {"joint limit": 1, "out of distribution": 1, "safety stop": 2, "knocked_over": 1}
+    cells = share_cells(wins, n, classes)
+    assert dict(zip(LABELS, cells, strict=False)) == {
+        "joint limit": "20.0%", "out of distribution": "20.0%", "tracking error": "0.0%", "safety stop": "40.0%"}
+    assert cells[-1] == "knocked_over: 1"
+
+
+def test_intra_category_counts_objects_solved_in_at_least_half_their_episodes():
+    records = [_record(k, 5, *[({"T1": "timeout"}, "T1: time_limit")] * (5 - k)) for k in (3, 2, 0, 5)]
+    tasks = ["cup_rearrangement", "cup_rearrangement", "cup_rearrangement", "utilise_teapot"]
+    assert objects_solved(tasks, records) == {"cup_rearrangement": (1, 3), "utilise_teapot": (1, 1)}
+    assert objects_solved(["add_sugar"], [_record(1, 2, ({"T6": "timeout"}, "T6: time_limit"))]) == {
+        "add_sugar": (1, 1)}  # exactly half counts

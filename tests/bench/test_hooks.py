@@ -3,9 +3,13 @@
 import numpy as np
 import pytest
 
-from afford.bench.disturbance import make_disturbance, progress_change, progress_dropped
-from afford.bench.moving_base import make_base_motion
+from afford.bench.disturbance import progress_change, progress_dropped
+from afford.bench.hooks import BaseMotion, Disturbance
 from afford.sim import TeaWorld
+
+
+def make_disturbance(subtask="T1", **changes):
+    return Disturbance.default(subtask, **changes)()
 
 
 def test_disturbance_moves_and_turns_the_cup_once():
@@ -29,7 +33,7 @@ def test_approach_frame_pushes_the_cup_straight_away_from_the_gripper():
     obs = env.reset(seed=3, tasks=("T1",))
     X0 = env.body_pose("cup")
     away = X0[:2, 3] - obs.X_WE[:2, 3]
-    make_disturbance(at_s=0.0, shift=(0.05, 0.0), turn=0.0, frame="approach")(env, obs)
+    make_disturbance(at_s=0.0, shift=(0.05, 0.0), turn_rad=0.0, frame="approach")(env, obs)
     env.step(obs.X_WE, 0.0)
     moved = env.body_pose("cup")[:2, 3] - X0[:2, 3]
     assert np.linalg.norm(moved) == pytest.approx(0.05, abs=0.005)
@@ -68,7 +72,7 @@ def test_t2_disturbance_pushes_the_saucer_away_and_waits_for_its_subtask():
 def test_base_motion_moves_the_base():
     env = TeaWorld(layout="ind", mobile_base=True)
     obs = env.reset(seed=3, tasks=("T1",))
-    hook = make_base_motion()
+    hook = BaseMotion()()
     X_WB0 = obs.X_WB.copy()
     for _ in range(10):
         hook(env, obs)

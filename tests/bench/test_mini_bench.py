@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-from afford.bench.disturbance import make_disturbance
+from afford.bench.hooks import Disturbance
 from afford.cli.main import main
 
 pytestmark = pytest.mark.slow
@@ -50,7 +50,8 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
     from dataclasses import replace
 
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+    from afford.evaluation import evaluate, make_spec
 
     data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
     policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=TINY_OVERRIDES),
@@ -63,7 +64,7 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
     ticks = []  # (sub-task the simulator is told is running, saucer position) after every tick
 
     def make_on_tick():  # the T2 disturbance, fired on T2's first tick
-        push = make_disturbance(at_s=0.0, subtask="T2")
+        push = Disturbance.default("T2", at_s=0.0)()
 
         def on_tick(env, obs):
             push(env, obs)
@@ -94,7 +95,8 @@ def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache):
     from dataclasses import replace
 
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+    from afford.evaluation import evaluate, make_spec
 
     data = ensure_demos(cache, ["T1"], 2, progress=False)
     policy = ensure_policy(cache, data, PolicyRecipe("T1", "oriented", 2, epochs=2, noise_copies=0,

@@ -54,6 +54,23 @@ def add_common_arguments(p, episodes: int = 20) -> None:
                         "afford.sim.SUBTASKS)")
     p.add_argument("--tiny", action="store_true",
                    help="tiny networks and 2 training epochs: checks the machinery, not the method")
+    add_provenance_arguments(p)
+    p.add_argument("--reuse-stale", action="store_true",
+                   help="reuse cached cells, policies and recordings made by other code than today's "
+                        "(the results file says how many); default: make them again")
+
+
+def add_provenance_arguments(p) -> None:
+    p.add_argument("--allow-dirty", action="store_true",
+                   help="write into the repository's results/ although the tree has uncommitted changes "
+                        "(the file says so); default: refuse")
+
+
+def check_output(args) -> None:
+    """Refuse, before any work, a bench that could not write its results (afford.bench.provenance)."""
+    from afford.bench.provenance import check_clean_results
+
+    check_clean_results(args.out, args.allow_dirty)
 
 
 def _unit_interval(value: str) -> float:
@@ -129,7 +146,7 @@ def bar_plot(groups: list[str], series: dict[str, list[dict]], path: Path, title
 
 def failure_counts(record: dict) -> dict[str, int]:
     """Failure classes of a cell: the sim outcome of the sub-task that failed."""
-    from afford.bench.pipeline import failure_reason
+    from afford.evaluation import failure_reason
 
     counts: dict[str, int] = {}
     for o in record["outcomes"]:

@@ -28,83 +28,24 @@ object the gripper is on.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from afford.bench.hooks import SHIFT_FRAMES, TARGETS, Disturbance
+
 NAME = "disturbance"
 HELP = "move the target object back part-way through a sub-task: progress should drop and recover"
-SHIFT_FRAMES = ("world", "approach")
-
-
-@dataclass(frozen=True)
-class Setting:
-    """What a disturbance of one sub-task moves, and its default push."""
-
-    obj: str  # the sub-task's target object (a body of afford.sim.TeaWorld)
-    at_s: float  # seconds after the sub-task begins
-    shift: tuple[float, float]  # metres, in ``frame``
-    turn_deg: float  # yaw added to the object
-    frame: str
-    grasped: bool  # the sub-task closes the gripper on this object
-    tasks: tuple[str, ...]  # what is run: the sub-task alone or a composite that has it
-
-
-SETTINGS = {
-    # T1 opens cup rearrangement, so the composite shows whether the whole task survives.
-    "T1": Setting("cup", 3.0, (0.03, -0.03), 50.0, "world", grasped=True, tasks=("T1", "T2")),
-    # T2 alone starts with the cup already in the hand (the simulator stages it with the
-    # scripted T1): every episode is disturbed, not only those whose learned T1 grasp held.
-    "T2": Setting("saucer", 3.0, (0.12, 0.0), 0.0, "approach", grasped=False, tasks=("T2",)),
-}
-
-
-def make_disturbance(at_s: float | None = None, shift=None, turn: float | None = None,
-                     frame: str | None = None, subtask: str = "T1"):
-    """An ``on_tick(env, obs)`` hook for one episode: ``at_s`` seconds after ``subtask``
-    begins it pushes the sub-task's target object by ``shift`` (in ``frame``) and turns it
-    by ``turn`` radians (unset arguments take :data:`SETTINGS`' defaults). It leaves the
-    object alone if it is in the hand or the gripper is closing on it: a human would not
-    yank it out of the hand."""
-    if subtask not in SETTINGS:
-        raise ValueError(f"no disturbance for sub-task {subtask!r}; choose from {tuple(SETTINGS)}")
-    s = SETTINGS[subtask]
-    at_s = s.at_s if at_s is None else at_s
-    dx, dy = s.shift if shift is None else shift
-    turn = np.radians(s.turn_deg) if turn is None else turn
-    frame = s.frame if frame is None else frame
-    if frame not in SHIFT_FRAMES:
-        raise ValueError(f"unknown shift frame {frame!r}; choose from {SHIFT_FRAMES}")
-    done = False
-
-    def on_tick(env, obs):
-        nonlocal done
-        start = env.subtask_start_time(subtask) if obs.task == subtask else None
-        if done or start is None or obs.t - start < at_s:
-            return
-        done = True
-        if obs.scene.get("held") == s.obj or (s.grasped and obs.gripper > 0.5):
-            return
-        X = env.body_pose(s.obj)
-        push = np.array([dx, dy])
-        if frame == "approach":  # x: from the gripper toward the object, horizontally
-            away = X[:2, 3] - obs.X_WE[:2, 3]
-            away /= max(np.linalg.norm(away), 1e-9)
-            push = dx * away + dy * np.array([-away[1], away[0]])
-        yaw = float(np.arctan2(X[1, 0], X[0, 0]))
-        env.place_object(s.obj, X[0, 3] + push[0], X[1, 3] + push[1], yaw + turn)
-
-    return on_tick
 
 
 def add_arguments(p) -> None:
     from afford.bench.common import add_common_arguments
 
     def defaults(field, fmt):
-        return ", ".join(f"{k} {fmt(getattr(s, field))}" for k, s in SETTINGS.items())
+        return ", ".join(f"{k} {fmt(getattr(s, field))}" for k, s in TARGETS.items())
 
-    p.add_argument("--subtask", choices=tuple(SETTINGS), default="T1",
+    p.add_argument("--subtask", choices=tuple(TARGETS), default="T1",
                    help="the sub-task disturbed: T1 (the cup is moved while the gripper comes to its "
                         "handle) or T2 (the saucer is moved while the held cup is carried to it); "
                         "default T1")
@@ -123,20 +64,19 @@ def add_arguments(p) -> None:
     add_common_arguments(p)
 
 
-def _disturbance(args) -> tuple:
-    """The cell's disturbance: (at_s, dx_m, dy_m, turn_rad, frame, subtask)."""
-    s = SETTINGS[args.subtask]
-    dx, dy = s.shift
+def disturbance_from_args(args) -> Disturbance:
+    """The cell's disturbance: the sub-task's default push with the given options applied."""
+    shift = None
     if args.shift is not None:
         try:
             dx, dy = (float(v) / 100 for v in args.shift.split(","))
         except ValueError as exc:
             raise ValueError(f"--shift must be 'dx,dy' in centimetres, got {args.shift!r}") from exc
-    at = s.at_s if args.at is None else float(args.at)
-    if at < 0:
+        shift = (dx, dy)
+    if args.at is not None and not args.at >= 0:
         raise ValueError(f"--at must be >= 0 seconds, got {args.at}")
-    turn = np.radians(s.turn_deg if args.turn is None else args.turn)
-    return (at, dx, dy, float(turn), args.shift_frame or s.frame, args.subtask)
+    turn = None if args.turn is None else float(np.radians(args.turn))
+    return Disturbance.default(args.subtask, at_s=args.at, shift=shift, turn_rad=turn, frame=args.shift_frame)
 
 
 def _after(trace, subtask, start, lo, hi):
@@ -225,37 +165,66 @@ def plot_disturbance(curves: list[Curve], at_s: float, path: Path, subtask: str,
     return path
 
 
+@dataclass
+class Summary:
+    """What the disturbance table counts, over the disturbed cell's episodes paired with the
+    undisturbed cell's episode of the same seed."""
+
+    reached: int = 0  # the sub-task was still running at the push
+    dropped: int = 0  # ... and its progress dropped
+    recovered: int = 0  # ... and it still succeeded
+    twin_dropped: int = 0  # the undisturbed twin "dropped" at the same moment (ripple alone)
+    changes: list[float] = field(default_factory=list)  # progress vs the twin, per reached episode
+    curves: list[Curve] = field(default_factory=list)
+
+
+def summarise(rec_plain: dict, rec_dist: dict, disturbance: Disturbance, tasks) -> Summary:
+    """Pair each disturbed episode with its undisturbed twin (same seed) and count.
+
+    The two cells ran the same seeds in the same order; a seed mismatch is an error, not a
+    silent mis-pairing."""
+    sub, at = disturbance.subtask, disturbance.at_s
+    out = Summary()
+    seeds = ([o["seed"] for o in rec_plain["outcomes"]], [o["seed"] for o in rec_dist["outcomes"]])
+    if seeds[0] != seeds[1]:
+        raise ValueError(f"disturbed and undisturbed cells ran different seeds: {seeds[1]} vs {seeds[0]}")
+    for o, trace, plain_trace in zip(rec_dist["outcomes"], rec_dist.get("progress", []),
+                                     rec_plain.get("progress", []), strict=True):
+        start = subtask_start(o, tasks, sub)
+        if start is None or not _after(trace, sub, start, at, np.inf):
+            continue  # the sub-task never ran until the disturbance
+        out.reached += 1
+        ok = o["outcomes"].get(sub) == "success"
+        fell = progress_dropped(trace, at, sub, start)
+        out.dropped += fell
+        out.recovered += fell and ok
+        out.twin_dropped += progress_dropped(plain_trace, at, sub, start)  # how often it happens anyway
+        change = progress_change(trace, plain_trace, at, sub, start)
+        if change is not None:
+            out.changes.append(change)
+        out.curves.append(Curve(_relative(trace, sub, start), _relative(plain_trace, sub, start), ok, fell))
+    return out
+
+
 def run(args) -> int:
-    from afford.bench.common import cell_options, rate
+    from afford.bench.common import cell_options, check_output, rate
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
     from afford.bench.stats import format_rate
 
     t0 = time.time()
+    check_output(args)
     opts = cell_options(args)
-    at, dx, dy, turn, frame, sub = disturbance = _disturbance(args)
-    s = SETTINGS[sub]
+    disturbance = disturbance_from_args(args)
+    sub, at, (dx, dy), turn, frame = (disturbance.subtask, disturbance.at_s, disturbance.shift,
+                                      disturbance.turn_rad, disturbance.frame)
+    s = disturbance.target
     tasks = s.tasks
-    plain = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("keep_steps",), **opts)
-    disturbed = Cell(tasks, args.repr, args.demos, "ind", args.episodes, tags=("keep_steps",),
+    plain = Cell(tasks, args.repr, args.demos, "ind", args.episodes, keep_steps=True, **opts)
+    disturbed = Cell(tasks, args.repr, args.demos, "ind", args.episodes, keep_steps=True,
                      disturbance=disturbance, **opts)
-    rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers)
-    reached, dropped, twin_dropped, recovered, changes, curves = 0, 0, 0, 0, [], []
-    for out, trace, plain_trace in zip(rec_dist["outcomes"], rec_dist.get("progress", []),
-                                       rec_plain.get("progress", []), strict=True):
-        start = subtask_start(out, tasks, sub)
-        if start is None or not _after(trace, sub, start, at, np.inf):
-            continue  # the sub-task never ran until the disturbance
-        reached += 1
-        ok = out["outcomes"].get(sub) == "success"
-        fell = progress_dropped(trace, at, sub, start)
-        dropped += fell
-        recovered += fell and ok
-        twin_dropped += progress_dropped(plain_trace, at, sub, start)  # how often it happens anyway
-        change = progress_change(trace, plain_trace, at, sub, start)
-        if change is not None:
-            changes.append(change)
-        curves.append(Curve(_relative(trace, sub, start), _relative(plain_trace, sub, start), ok, fell))
+    rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers, reuse_stale=args.reuse_stale)
+    summary = summarise(rec_plain, rec_dist, disturbance, tasks)
     along = " away from the gripper" if frame == "approach" and dy == 0 else ""
     turned = f" and turned {np.degrees(turn):.0f} degrees" if turn else ""
     what = f"{s.obj} moved {np.hypot(dx, dy) * 100:.0f} cm{along}{turned} {at:g} s into {sub}"
@@ -268,11 +237,12 @@ def run(args) -> int:
         sub_ok = sum(o["outcomes"].get(sub) == "success" for o in rec["outcomes"])
         return [rate(rec)] * bool(composite) + [format_rate(sub_ok, rec["episodes"])]
 
-    n = max(1, reached)
-    table.rows.append(["undisturbed", *rates(rec_plain), "-", format_rate(twin_dropped, n), "-", "-"])
+    n, changes = max(1, summary.reached), summary.changes
+    table.rows.append(["undisturbed", *rates(rec_plain), "-", format_rate(summary.twin_dropped, n), "-", "-"])
     change = f"{np.median(changes):+.3f} [{min(changes):+.3f}, {max(changes):+.3f}]" if changes else "-"
-    table.rows.append(["disturbed", *rates(rec_dist), f"{reached}/{rec_dist['episodes']}",
-                       format_rate(dropped, n), format_rate(recovered, dropped) if dropped else "-", change])
+    table.rows.append(["disturbed", *rates(rec_dist), f"{summary.reached}/{rec_dist['episodes']}",
+                       format_rate(summary.dropped, n),
+                       format_rate(summary.recovered, summary.dropped) if summary.dropped else "-", change])
     table.notes.append(f"Disturbed: episodes in which {sub} was still running {at:g} s after it began. "
                        f"Progress dropped: {sub}'s predicted progress fell 0.1 or more below its last value "
                        "before the disturbance within 2 s after it; the undisturbed row applies the same test "
@@ -286,8 +256,9 @@ def run(args) -> int:
                            "(the cup already in the hand), as Table 1's single sub-task rows do.")
     table.notes.append("Paper (real robot): progress 'immediately decreases as the task is partially reset and "
                        "gradually increases as the robot proceeds'; no success rate is reported.")
-    if curves:
-        png = plot_disturbance(curves, at, Path(args.out) / f"{table.name}.png", sub, what)
+    if summary.curves:
+        png = plot_disturbance(summary.curves, at, Path(args.out) / f"{table.name}.png", sub, what)
         table.plots.append(png.name)
-    print(table.write(Path(args.out), time.time() - t0, [rec_plain, rec_dist]).read_text())
+    print(table.write(Path(args.out), time.time() - t0, [rec_plain, rec_dist],
+                      allow_dirty=args.allow_dirty).read_text())
     return 0

@@ -5,25 +5,34 @@ with one representation, trained on ``demos`` demonstrations, on one layout.
 :func:`run_cells` runs many in three phases -- record every needed dataset,
 train every needed policy, evaluate every cell -- each a parallel map over the
 unique jobs (so two cells never train the same policy at once). Each finished
-cell is written to ``<cache>/cells/<key>.json``; an interrupted bench skips
-them when rerun, and trained policies and recordings are reused as well.
+cell is written to ``<cache>/cells/<key>.json`` with its provenance
+(``afford.bench.provenance``: commit, dirty flag and diff hash, machine, its own
+evaluation time, the hash of its code inputs); an interrupted bench skips them when
+rerun, and trained policies and recordings are reused as well. A cell whose code
+inputs changed since is evaluated again unless ``reuse_stale``.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from afford.bench.pipeline import EVAL_SEED0, NOISE_COPIES, PolicyRecipe
+from afford.bench import provenance
+from afford.bench.hooks import BaseMotion, Disturbance
+from afford.bench.pipeline import NOISE_COPIES, PolicyRecipe, read_stamp
+from afford.evaluation import EVAL_SEED0, PERCEPTION_SOURCES
+
+RAY_RETRIES = 3  # a job whose worker process dies is run again this many times
 
 
 @dataclass(frozen=True)
 class Cell:
+    """Everything that decides a cell's numbers; all of it goes into :attr:`key`."""
+
     tasks: tuple[str, ...]
     representation: str
     demos: int = 10
@@ -36,39 +45,48 @@ class Cell:
     mobile_base: bool = False
     preset: str = "cpu"
     epochs: int | None = None
-    overrides: tuple = ()
+    overrides: tuple[tuple[str, object], ...] = ()  # extra TrainConfig fields, e.g. tiny test networks
     noise_copies: int = NOISE_COPIES
-    seed0: int = EVAL_SEED0
-    tags: tuple = field(default=(), compare=True)  # free-form labels, e.g. ("keep_steps",)
-    # move a sub-task's target object once (afford.bench.disturbance):
-    # (at_s, dx_m, dy_m, turn_rad, shift_frame, subtask); () for none
-    disturbance: tuple = ()
+    seed0: int = EVAL_SEED0  # seed of the first evaluation episode
+    perception: str = "truth"  # afford.evaluation.PERCEPTION_SOURCES
+    disturbance: Disturbance | None = None  # move a sub-task's target object once
+    base_motion: BaseMotion | None = None  # drive the mobile base during execution
     on_jump: str = "refuse"  # the safety filter's answer to far targets (compose.SafetyLimits)
     threshold: float | None = None  # progress switch threshold of every sub-task; None: the sim's own
+    keep_steps: bool = False  # store every step's predicted progress in the record
+
+    def __post_init__(self):
+        object.__setattr__(self, "tasks", tuple(self.tasks))
+        object.__setattr__(self, "overrides", tuple((str(k), _frozen(v)) for k, v in self.overrides))
+        if self.threshold is not None:  # 1 and 1.0 are one cell
+            object.__setattr__(self, "threshold", float(self.threshold))
+        if self.perception not in PERCEPTION_SOURCES:
+            raise ValueError(f"perception must be one of {PERCEPTION_SOURCES}, got {self.perception!r}")
+        from afford.compose.spec import (
+            ON_JUMP,  # here: building the CLI parser need not load compose
+        )
+
+        if self.on_jump not in ON_JUMP:
+            raise ValueError(f"on_jump must be one of {ON_JUMP}, got {self.on_jump!r}")
+        if self.episodes < 1 or self.demos < 1:
+            raise ValueError(f"a cell needs >= 1 episode and demonstration, got {self.episodes}, {self.demos}")
+        if self.base_motion is not None and not self.mobile_base:
+            raise ValueError("base_motion needs mobile_base=True")
+        if self.disturbance is not None and self.disturbance.subtask not in self.tasks:
+            raise ValueError(f"the disturbance of {self.disturbance.subtask} needs it among the tasks {self.tasks}")
+
+    def identity(self) -> dict:
+        """The cell as plain JSON data (what its record stores and its key hashes)."""
+        return json.loads(json.dumps(asdict(self)))
 
     @property
     def key(self) -> str:
-        parts = ["+".join(self.tasks), self.representation, f"{self.demos}d", self.layout,
-                 f"{self.episodes}ep", f"c{self.cup}p{self.teapot}", f"tc{self.train_cup}p{self.train_teapot}",
-                 self.preset]
-        if self.mobile_base:
-            parts.append("base")
-        if self.epochs:
-            parts.append(f"e{self.epochs}")
-        if self.noise_copies != NOISE_COPIES:
-            parts.append(f"n{self.noise_copies}")
-        if self.disturbance:
-            at, dx, dy, turn, frame, sub = self.disturbance
-            frame = "" if frame == "world" else frame
-            sub = "" if sub == "T1" else sub  # T1 was the only one at first: its keys stay
-            parts.append(f"dist{sub}{at:g}s{dx * 100:g}x{dy * 100:g}cm{math.degrees(turn):.0f}deg{frame}")
-        if self.on_jump != "refuse":
-            parts.append(self.on_jump)
-        if self.threshold is not None:
-            parts.append(f"th{self.threshold:g}")
-        parts += [f"{k}{v}" for k, v in self.overrides] + list(self.tags)
-        return "-".join(str(p).replace(" ", "").replace("(", "").replace(")", "").replace(",", "x")
-                        for p in parts)
+        """A readable prefix and a hash of every field: two cells that could give different
+        numbers never share a key, and a new field cannot be forgotten."""
+        import hashlib
+
+        digest = hashlib.sha256(json.dumps(self.identity(), sort_keys=True).encode()).hexdigest()[:12]
+        return f"{'+'.join(self.tasks)}-{self.representation}-{self.demos}d-{self.layout}-{self.episodes}ep-{digest}"
 
     def recipes(self) -> dict[str, PolicyRecipe]:
         tag = "" if (self.train_cup, self.train_teapot) == (0, 0) else f"c{self.train_cup}p{self.train_teapot}"
@@ -80,42 +98,66 @@ class Cell:
         """Sub-task -> (tasks, cup, teapot): the recording its policy learns from."""
         return {t: ((t,), self.train_cup, self.train_teapot) for t in self.tasks}
 
+    def make_on_tick(self):
+        """Builds each episode's per-tick world manipulation (disturbance, moving base), or None."""
+        hooks = [h for h in (self.disturbance, self.base_motion) if h is not None]
+        if not hooks:
+            return None
+
+        def make():
+            ticks = [h() for h in hooks]
+
+            def on_tick(env, obs):
+                for tick in ticks:
+                    tick(env, obs)
+
+            return on_tick
+
+        return make
+
+
+def _frozen(value):
+    return tuple(_frozen(v) for v in value) if isinstance(value, (list, tuple)) else value
+
 
 def _demos_job(args):
-    cache, (tasks, cup, teapot), demos = args
+    cache, (tasks, cup, teapot), demos, reuse_stale = args
     from afford.bench.pipeline import ensure_demos, limit_threads
 
     limit_threads(1)
-    return str(ensure_demos(cache, tasks, demos, cup=cup, teapot=teapot, progress=False))
+    return str(ensure_demos(cache, tasks, demos, cup=cup, teapot=teapot, progress=False, reuse_stale=reuse_stale))
 
 
 def _train_job(args):
-    cache, data_dir, recipe = args
+    cache, data_dir, recipe, reuse_stale = args
     from afford.bench.pipeline import ensure_policy, limit_threads
 
     limit_threads(1)
-    return str(ensure_policy(cache, data_dir, recipe, progress=False))
+    return str(ensure_policy(cache, data_dir, recipe, progress=False, reuse_stale=reuse_stale))
 
 
 def _eval_job(args):
     cache, cell, policy_dirs = args
-    from afford.bench.pipeline import evaluate, limit_threads
+    from afford.bench.pipeline import limit_threads
+    from afford.evaluation import evaluate
 
     limit_threads(1)
     t0 = time.time()
     spec = cell_spec(cell, policy_dirs)
     outcomes, results = evaluate(spec, cell.layout, cell.episodes, seed0=cell.seed0, cup=cell.cup,
                                  teapot=cell.teapot, mobile_base=cell.mobile_base, progress=False,
-                                 keep_results="keep_steps" in cell.tags,
-                                 perception="markers" if "markers" in cell.tags else "truth",
-                                 make_on_tick=tick_hook_factory(cell))
+                                 keep_results=cell.keep_steps, perception=cell.perception,
+                                 make_on_tick=cell.make_on_tick())
+    wall_s = time.time() - t0
     record = {
-        "cell": asdict(cell),
+        "cell": cell.identity(),
         "key": cell.key,
         "episodes": len(outcomes),
         "successes": sum(o.success for o in outcomes),
         "outcomes": [asdict(o) for o in outcomes],
-        "wall_s": time.time() - t0,
+        "wall_s": wall_s,
+        "provenance": provenance.stamp("evaluation", wall_s=round(wall_s, 2), policies={
+            t: read_stamp(Path(p) / "provenance.json") for t, p in policy_dirs.items()}),
     }
     if results:
         record["progress"] = [[(s.t, s.subtask, s.progress) for s in r.steps] for r in results]
@@ -129,54 +171,51 @@ def _eval_job(args):
 
 def cell_spec(cell: Cell, policy_dirs: dict):
     """The task spec a cell runs: its sub-tasks, policies, switch thresholds and safety mode."""
-    from afford.bench.pipeline import make_spec
+    from afford.evaluation import make_spec
 
     thresholds = None if cell.threshold is None else dict.fromkeys(cell.tasks, cell.threshold)
     return make_spec(cell.tasks, {t: Path(p) for t, p in policy_dirs.items()}, cell.representation,
                      thresholds=thresholds, safety={"on_jump": cell.on_jump})
 
 
-def tick_hook_factory(cell: Cell):
-    """Builds each episode's per-tick world manipulation (disturbance, moving base), or None."""
-    from functools import partial
-
-    if cell.disturbance:  # move the target object back part-way through a sub-task
-        from afford.bench.disturbance import make_disturbance
-
-        at, dx, dy, turn, frame, sub = cell.disturbance
-        return partial(make_disturbance, at_s=at, shift=(dx, dy), turn=turn, frame=frame, subtask=sub)
-    if "base_motion" in cell.tags:  # drive the mobile base during execution
-        from afford.bench.moving_base import make_base_motion
-
-        return make_base_motion
-    return None
-
-
-def _pool(workers: int, backend: str):
-    if backend == "ray":
-        try:
-            from ray.util.multiprocessing import Pool
-        except ImportError as exc:
-            raise ValueError("the ray backend needs Ray: pip install 'afford[ray]'") from exc
-        return Pool(processes=workers)  # a Ray cluster if one is configured, else local
-    return ProcessPoolExecutor(max_workers=workers)
+def _ray():
+    try:
+        import ray
+    except ImportError as exc:
+        raise ValueError("the ray backend needs Ray: pip install 'afford[ray]'") from exc
+    if not ray.is_initialized():
+        # RAY_ADDRESS, else a cluster started on this machine with `ray start`, else a local one
+        ray.init(log_to_driver=False)
+    return ray
 
 
 def _map(fn, jobs, workers: int, desc: str, progress: bool, backend: str = "local"):
+    """``[fn(j) for j in jobs]`` in parallel. On Ray every job is a task with one CPU that is
+    run again (up to :data:`RAY_RETRIES` times) when its worker process dies; a Python
+    error in a job is not retried but raised here."""
     from tqdm import tqdm
 
     if not jobs:
         return []
     bar = tqdm(total=len(jobs), desc=desc, unit="job", disable=not progress)
-    out = []
-    if workers <= 1 and backend == "local":
+    if backend == "ray":
+        ray = _ray()
+        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)(fn)
+        refs = [task.remote(j) for j in jobs]
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            bar.update(len(done))
+        out = ray.get(refs)
+    elif workers <= 1:
+        out = []
         for j in jobs:
             out.append(fn(j))
             bar.update(1)
     else:
-        with _pool(workers, backend) as pool:
-            results = pool.imap(fn, jobs) if backend == "ray" else pool.map(fn, jobs)
-            for r in results:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            out = []
+            for r in pool.map(fn, jobs):
                 out.append(r)
                 bar.update(1)
     bar.close()
@@ -184,14 +223,14 @@ def _map(fn, jobs, workers: int, desc: str, progress: bool, backend: str = "loca
 
 
 def train_policies(cache, recipes: dict, workers: int | None = None, progress: bool = True,
-                   backend: str = "local") -> dict:
+                   backend: str = "local", reuse_stale: bool = False) -> dict:
     """Train ``{recipe: data_dir}`` in parallel (one torch thread each); ``{recipe: policy_dir}``.
 
     Worker processes train silently; the bar here follows their epochs through
     the checkpoints they write.
     """
     workers = workers or max(1, (os.cpu_count() or 1))
-    jobs = [(str(cache), str(d), r) for r, d in recipes.items()]
+    jobs = [(str(cache), str(d), r, reuse_stale) for r, d in recipes.items()]
     if backend != "local" or workers <= 1 or len(jobs) <= 1:
         return dict(zip(recipes, _map(_train_job, jobs, workers, "train", progress, backend), strict=True))
     from tqdm import tqdm
@@ -222,40 +261,62 @@ def _epochs_done(policy_dir: Path) -> int:
 
 
 def load_cell(cache, cell: Cell) -> dict | None:
+    """The cached record of ``cell``, or None (absent, unreadable, or made for another cell)."""
     path = Path(cache) / "cells" / f"{cell.key}.json"
-    if path.is_file():
-        return json.loads(path.read_text())
-    return None
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return record if record.get("cell") == cell.identity() else None
 
 
 def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bool = True,
-              backend: str | None = None) -> list[dict]:
+              backend: str | None = None, reuse_stale: bool = False) -> list[dict]:
     """Results of ``cells`` in order, computing only those not cached yet.
 
-    ``backend`` is ``"local"`` (processes on this machine) or ``"ray"`` (Ray's
-    multiprocessing pool: a cluster when ``RAY_ADDRESS`` points at one; every node
-    must see the same ``cache`` folder). Default: ``$AFFORD_BENCH_BACKEND`` or local.
+    A cached cell whose code inputs changed since it was evaluated (its stamp's
+    ``source_sha256``) is evaluated again -- and stale recordings and policies are
+    made again -- unless ``reuse_stale``; a stale record that is reused comes back
+    with ``"reused_stale": True`` so that the results file says so.
+
+    ``backend`` is ``"local"`` (processes on this machine) or ``"ray"`` (one Ray task per
+    job: a cluster when ``RAY_ADDRESS`` points at one or ``ray start`` started one here;
+    every node must see the same ``cache`` folder and the same afford source). Default:
+    ``$AFFORD_BENCH_BACKEND`` or local.
     """
     cache = str(cache)
     backend = backend or os.environ.get("AFFORD_BENCH_BACKEND", "local")
     if backend not in ("local", "ray"):
         raise ValueError(f"unknown bench backend {backend!r}; choose 'local' or 'ray'")
     workers = workers or max(1, (os.cpu_count() or 1))
-    todo = [c for c in cells if load_cell(cache, c) is None]
+    todo: dict[str, Cell] = {}
+    for c in cells:
+        record = load_cell(cache, c)
+        if record is None or (not reuse_stale and provenance.is_stale(record.get("provenance"), "evaluation")):
+            todo[c.key] = c
+    todo_cells = list(todo.values())
     # One recording per (tasks, objects), as long as the largest demo count asks for;
     # each policy then trains on the first ``demos`` episodes of it.
     need: dict[tuple, int] = {}
-    for c in todo:
+    for c in todo_cells:
         for d in c.datasets().values():
             need[d] = max(need.get(d, 0), c.demos)
     datasets = sorted(need)
-    data_dirs = dict(zip(datasets, _map(_demos_job, [(cache, d, need[d]) for d in datasets], workers,
+    data_dirs = dict(zip(datasets, _map(_demos_job, [(cache, d, need[d], reuse_stale) for d in datasets], workers,
                                         "record", progress, backend), strict=True))
     recipes = {}
-    for c in todo:
+    for c in todo_cells:
         for t, r in c.recipes().items():
             recipes[r] = data_dirs[c.datasets()[t]]
-    policy_dirs = train_policies(cache, recipes, workers, progress, backend)
-    eval_jobs = [(cache, c, {t: policy_dirs[r] for t, r in c.recipes().items()}) for c in todo]
+    policy_dirs = train_policies(cache, recipes, workers, progress, backend, reuse_stale)
+    eval_jobs = [(cache, c, {t: policy_dirs[r] for t, r in c.recipes().items()}) for c in todo_cells]
     _map(_eval_job, eval_jobs, workers, "evaluate", progress, backend)
-    return [load_cell(cache, c) for c in cells]
+    records = []
+    for c in cells:
+        record = load_cell(cache, c)
+        if record is None:
+            raise RuntimeError(f"cell {c.key} was evaluated but its record is missing from {cache}/cells")
+        if provenance.is_stale(record.get("provenance"), "evaluation"):
+            record["reused_stale"] = True
+        records.append(record)
+    return records

@@ -4,8 +4,11 @@ Cup rearrangement, 10 demos; each failed episode is classed by the outcome of
 the sub-task that failed: joint-limit violation, out-of-distribution
 stagnation (the policy never reached its progress threshold before the time
 limit) or tracking error (only with perception in the loop), plus whatever else
-the simulator reports (dropped, knocked over, table collision). Paper table
-"Ablation Study" (top) beside ours.
+the simulator reports (dropped, knocked over, table collision). An episode the
+safety filter stopped after consecutive refused targets is a class of its own
+(safety stop): the policy may have been heading somewhere sensible, it was not
+allowed to go there. Paper table "Ablation Study" (top) beside ours; the paper
+has no safety-stop class.
 """
 
 from __future__ import annotations
@@ -16,8 +19,10 @@ from pathlib import Path
 NAME = "failure-modes"
 HELP = "failure classes of oriented vs non-oriented frames on cup rearrangement"
 PAPER = {"oriented": ("82%", "0.0%", "100%", "0.0%"), "affordance": ("46%", "36.4%", "63.6%", "0.0%")}
+SAFETY_STOP = "safety stop"
 CLASSES = {"joint_limit": "joint limit", "timeout": "out of distribution", "time_limit": "out of distribution",
            "tracking": "tracking error"}
+LABELS = ["joint limit", "out of distribution", "tracking error", SAFETY_STOP]
 
 
 def add_arguments(p) -> None:
@@ -30,10 +35,33 @@ def add_arguments(p) -> None:
 
 
 def classify(reason: str) -> str:
+    """The class of a failure reason (``afford.evaluation.failure_reason``): a run the safety
+    filter stopped is a safety stop whatever its sub-task's outcome was then."""
+    if "stopped after refused actions" in reason:
+        return SAFETY_STOP
     for key, label in CLASSES.items():
         if key in reason:
             return label
     return reason
+
+
+def failure_shares(records) -> tuple[int, int, dict[str, int]]:
+    """(successes, episodes, failures per class) pooled over ``records`` (cell records)."""
+    from afford.bench.common import failure_counts
+
+    classes: dict[str, int] = {}
+    for rec in records:
+        for why, k in failure_counts(rec).items():
+            classes[classify(why)] = classes.get(classify(why), 0) + k
+    return sum(rec["successes"] for rec in records), sum(rec["episodes"] for rec in records), classes
+
+
+def share_cells(wins: int, n: int, classes: dict[str, int]) -> list[str]:
+    """Each class of :data:`LABELS` as a share of the failed episodes, then the others by count."""
+    fails = max(1, n - wins)
+    other = {k: v for k, v in classes.items() if k not in LABELS}
+    return ([f"{100 * classes.get(lab, 0) / fails:.1f}%" for lab in LABELS]
+            + [", ".join(f"{k}: {v}" for k, v in other.items()) or "-"])
 
 
 def run(args) -> int:
@@ -42,7 +70,7 @@ def run(args) -> int:
         REPR_LABELS,
         TASK_GROUPS,
         cell_options,
-        failure_counts,
+        check_output,
         split_list,
     )
     from afford.bench.experiments import Cell, run_cells
@@ -51,33 +79,27 @@ def run(args) -> int:
     from afford.frames import ALL_REPRESENTATIONS
 
     t0 = time.time()
+    check_output(args)
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
     layouts = split_list(args.layouts, LAYOUTS, "layout")
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
     cells = [Cell(tasks, r, args.demos, lay, args.episodes, **opts) for r in reprs for lay in layouts]
-    records = run_cells(args.cache, cells, args.workers)
-    labels = ["joint limit", "out of distribution", "tracking error"]
+    records = run_cells(args.cache, cells, args.workers, reuse_stale=args.reuse_stale)
+    paper_labels = LABELS[:3]
     table = ResultTable(NAME.replace("-", "_"), "Failure modes on cup rearrangement (share of failures)",
-                        ["Frame", "Success", *[f"{lab}" for lab in labels], "other failures",
-                         "Paper success", *[f"Paper {lab}" for lab in labels]])
+                        ["Frame", "Success", *LABELS, "other failures",
+                         "Paper success", *[f"Paper {lab}" for lab in paper_labels]])
     for r in reprs:
-        recs = [rec for rec, c in zip(records, cells, strict=True) if c.representation == r]
-        wins = sum(rec["successes"] for rec in recs)
-        n = sum(rec["episodes"] for rec in recs)
-        classes: dict[str, int] = {}
-        for rec in recs:
-            for why, k in failure_counts(rec).items():
-                classes[classify(why)] = classes.get(classify(why), 0) + k
-        fails = max(1, n - wins)
-        other = {k: v for k, v in classes.items() if k not in labels}
+        wins, n, classes = failure_shares([rec for rec, c in zip(records, cells, strict=True)
+                                           if c.representation == r])
         paper = PAPER.get(r, ("-",) * 4)
-        table.rows.append([REPR_LABELS[r], format_rate(wins, n),
-                           *[f"{100 * classes.get(lab, 0) / fails:.1f}%" for lab in labels],
-                           ", ".join(f"{k}: {v}" for k, v in other.items()) or "-", *paper])
+        table.rows.append([REPR_LABELS[r], format_rate(wins, n), *share_cells(wins, n, classes), *paper])
     table.notes.append(
         f"Pooled over layouts {', '.join(layouts)} ({args.episodes} episodes each). Shares are of the failed "
-        "episodes. Ground-truth affordance poses, so no tracking errors can occur here."
+        "episodes. Safety stop: the safety filter refused consecutive far targets and stopped the run "
+        "(`--on-jump`); the other classes are the simulator's outcome of the sub-task that failed. "
+        "Ground-truth affordance poses, so no tracking errors can occur here."
     )
-    print(table.write(Path(args.out), time.time() - t0, records).read_text())
+    print(table.write(Path(args.out), time.time() - t0, records, allow_dirty=args.allow_dirty).read_text())
     return 0

@@ -40,13 +40,24 @@ def parse_variants(text: str, count: int, what: str) -> list[int]:
     return out
 
 
+def objects_solved(tasks: list[str], records: list[dict]) -> dict[str, tuple[int, int]]:
+    """Per task: (objects solved in at least half their episodes, objects), one record per object."""
+    out: dict[str, list[int]] = {}
+    for task, rec in zip(tasks, records, strict=True):
+        counts = out.setdefault(task, [0, 0])
+        counts[0] += rec["successes"] * 2 >= rec["episodes"]
+        counts[1] += 1
+    return {t: (s, n) for t, (s, n) in out.items()}
+
+
 def run(args) -> int:
-    from afford.bench.common import TASK_GROUPS, cell_options, rate
+    from afford.bench.common import TASK_GROUPS, cell_options, check_output, rate
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
     t0 = time.time()
+    check_output(args)
     cups = parse_variants(args.cups, CUP_VARIANTS, "cup")
     teapots = parse_variants(args.teapots, TEAPOT_VARIANTS, "teapot")
     opts = cell_options(args)
@@ -54,16 +65,15 @@ def run(args) -> int:
                                                  args.layout, args.episodes, cup=c, **opts)) for c in cups]
     rows += [("utilise_teapot", "teapot", j, Cell(TASK_GROUPS["utilise_teapot"][1], args.repr, args.demos,
                                                   args.layout, args.episodes, teapot=j, **opts)) for j in teapots]
-    records = run_cells(args.cache, [r[3] for r in rows], args.workers)
+    records = run_cells(args.cache, [r[3] for r in rows], args.workers, reuse_stale=args.reuse_stale)
     table = ResultTable(NAME.replace("-", "_"), "Intra-category generalisation (trained on cup 0 and teapot 0)",
                         ["Task", "Object", "Success"])
-    solved: dict[str, list[bool]] = {}
     for (task, kind, k, _), rec in zip(rows, records, strict=True):
         table.rows.append([TASK_GROUPS[task][0], f"{kind} {k}", rate(rec)])
-        solved.setdefault(task, []).append(rec["successes"] * 2 >= rec["episodes"])
-    for task, flags in solved.items():
+    for task, (solved, total) in objects_solved([r[0] for r in rows], records).items():
         paper = "8/10" if task == "cup_rearrangement" else "3/3"
-        table.notes.append(f"{TASK_GROUPS[task][0]}: {sum(flags)}/{len(flags)} unseen objects solved in at least "
+        table.notes.append(f"{TASK_GROUPS[task][0]}: {solved}/{total} unseen objects solved in at least "
                            f"half their episodes (paper, one trial each: {paper}).")
-    print(table.write(Path(args.out), time.time() - t0, records).read_text())
+    table.notes.append("Affordance poses are the simulator's ground truth (no perception in the loop).")
+    print(table.write(Path(args.out), time.time() - t0, records, allow_dirty=args.allow_dirty).read_text())
     return 0

@@ -11,22 +11,10 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import numpy as np
+from afford.bench.hooks import BaseMotion
 
 NAME = "moving-base"
 HELP = "cup rearrangement with the robot base standing still vs moving during execution"
-SPEED = 0.04  # m/s
-TURN = 0.08  # rad/s
-
-
-def make_base_motion(speed: float = SPEED, turn: float = TURN, period_s: float = 4.0):
-    """An ``on_tick`` hook that drives the base back and forth and turns it slowly."""
-
-    def on_tick(env, obs):
-        phase = np.sin(2 * np.pi * obs.t / period_s)
-        env.set_base_velocity(speed * phase, 0.5 * speed * np.cos(2 * np.pi * obs.t / period_s), turn * phase)
-
-    return on_tick
 
 
 def add_arguments(p) -> None:
@@ -39,22 +27,26 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from afford.bench.common import TASK_GROUPS, cell_options, rate
+    from afford.bench.common import TASK_GROUPS, cell_options, check_output, rate
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
 
     t0 = time.time()
+    check_output(args)
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
+    motion = BaseMotion()
     still = Cell(tasks, args.repr, args.demos, args.layout, args.episodes, mobile_base=True, **opts)
     moving = Cell(tasks, args.repr, args.demos, args.layout, args.episodes, mobile_base=True,
-                  tags=("base_motion",), **opts)
-    rec_still, rec_moving = run_cells(args.cache, [still, moving], args.workers)
+                  base_motion=motion, **opts)
+    rec_still, rec_moving = run_cells(args.cache, [still, moving], args.workers, reuse_stale=args.reuse_stale)
     table = ResultTable(NAME.replace("-", "_"), "Cup rearrangement on a mobile base",
                         ["Base", "Cup rearrangement", "Episodes"])
     table.rows.append(["standing still", rate(rec_still), rec_still["episodes"]])
-    table.rows.append([f"moving (<= {SPEED:.2f} m/s, {TURN:.2f} rad/s)", rate(rec_moving), rec_moving["episodes"]])
+    table.rows.append([f"moving (<= {motion.speed:.2f} m/s, {motion.turn:.2f} rad/s)", rate(rec_moving),
+                       rec_moving["episodes"]])
     table.notes.append("Same policies (trained with a fixed base) and the same seeds in both rows. "
                        "Paper: task performance is maintained regardless of the moving base (qualitative).")
-    print(table.write(Path(args.out), time.time() - t0, [rec_still, rec_moving]).read_text())
+    print(table.write(Path(args.out), time.time() - t0, [rec_still, rec_moving],
+                      allow_dirty=args.allow_dirty).read_text())
     return 0

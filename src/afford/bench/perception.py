@@ -24,6 +24,7 @@ def run(args) -> int:
         LAYOUTS,
         TASK_GROUPS,
         cell_options,
+        check_output,
         failure_counts,
         rate,
         split_list,
@@ -32,13 +33,15 @@ def run(args) -> int:
     from afford.bench.results import ResultTable
 
     t0 = time.time()
+    check_output(args)
     layouts = split_list(args.layouts, LAYOUTS, "layout")
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
     cells = {(src, lay): Cell(tasks, args.repr, args.demos, lay, args.episodes,
-                              tags=("markers",) if src == "markers" else (), **opts)
+                              perception=src, **opts)
              for src in ("truth", "markers") for lay in layouts}
-    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
+    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers,
+                                        reuse_stale=args.reuse_stale), strict=True))
     table = ResultTable(NAME, "Cup rearrangement: ArUco-tracked vs ground-truth affordance frames",
                         ["Affordance poses"] + [lay.upper() for lay in layouts] + ["failures", "Paper"])
     for src, label, paper in (("truth", "simulator ground truth", "82%"),
@@ -51,5 +54,5 @@ def run(args) -> int:
                           + [", ".join(f"{k}: {v}" for k, v in fails.items()) or "-", paper])
     table.notes.append("Same policies (trained on ground-truth demonstrations) and seeds in both rows. "
                        "The paper's 82% is its Table 'Ablation Study' oriented-frame row, 80% its ArUco row.")
-    print(table.write(Path(args.out), time.time() - t0, records.values()).read_text())
+    print(table.write(Path(args.out), time.time() - t0, records.values(), allow_dirty=args.allow_dirty).read_text())
     return 0

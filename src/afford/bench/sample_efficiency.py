@@ -44,6 +44,7 @@ def run(args) -> int:
         REPR_LABELS,
         TASK_GROUPS,
         cell_options,
+        check_output,
         rate,
         rate_interval,
         split_list,
@@ -54,6 +55,7 @@ def run(args) -> int:
     from afford.policy import get_preset
 
     t0 = time.time()
+    check_output(args)
     counts = demo_counts(args.demos)
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
     layouts = split_list(args.layouts, LAYOUTS, "layout")
@@ -66,7 +68,8 @@ def run(args) -> int:
         epochs = dict.fromkeys(counts, opts["epochs"])
     cells = {(r, n, lay): Cell(tasks, r, n, lay, args.episodes, **{**opts, "epochs": epochs[n]})
              for r in reprs for n in counts for lay in layouts}
-    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
+    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers,
+                                        reuse_stale=args.reuse_stale), strict=True))
     table = ResultTable(NAME.replace("-", "_"), f"Sample efficiency: {args.task} vs demonstrations",
                         ["Demos", "Epochs"] + [f"{REPR_LABELS[r]} ({lay})" for r in reprs for lay in layouts])
     for n in counts:
@@ -80,7 +83,7 @@ def run(args) -> int:
         _plot(counts, {REPR_LABELS[r]: [rate_interval(records[(r, n, lay)]) for n in counts] for r in reprs},
               png, f"{args.task}, {lay}")
         table.plots.append(png.name)
-    print(table.write(out, time.time() - t0, records.values()).read_text())
+    print(table.write(out, time.time() - t0, records.values(), allow_dirty=args.allow_dirty).read_text())
     return 0
 
 

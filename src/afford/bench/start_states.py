@@ -26,7 +26,7 @@ DEFAULT_REPRS = "oriented,oriented_gravity,affordance,end_effector,global"
 
 
 def add_arguments(p) -> None:
-    from afford.bench.common import LAYOUTS
+    from afford.bench.common import LAYOUTS, add_provenance_arguments
 
     p.add_argument("--task", default="T1", help="sub-task whose start states are compared (default T1)")
     p.add_argument("--reprs", default=DEFAULT_REPRS, help=f"representations (default {DEFAULT_REPRS})")
@@ -34,6 +34,7 @@ def add_arguments(p) -> None:
     p.add_argument("--demos", type=int, default=10, help="demonstration starts to compare with (default 10)")
     p.add_argument("--episodes", type=int, default=20, help="evaluation starts per layout (default 20)")
     p.add_argument("--out", default="results", help="folder for start_states.md/.csv (default results)")
+    add_provenance_arguments(p)
 
 
 def start_poses(task: str, layout: str, seeds) -> list[dict]:
@@ -76,9 +77,9 @@ def nearest_distances(starts: list, demos: list) -> np.ndarray:
 
 
 def run(args) -> int:
-    from afford.bench.common import LAYOUTS, REPR_LABELS, split_list
-    from afford.bench.pipeline import DEMO_SEED0, EVAL_SEED0
+    from afford.bench.common import LAYOUTS, REPR_LABELS, check_output, split_list
     from afford.bench.results import ResultTable
+    from afford.evaluation import DEMO_SEED0, EVAL_SEED0
     from afford.frames import ALL_REPRESENTATIONS, make_representation
     from afford.sim import SUBTASKS
 
@@ -88,6 +89,7 @@ def run(args) -> int:
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
     t0 = time.time()
+    check_output(args)
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
     layouts = split_list(args.layouts, LAYOUTS, "layout")
     demo_poses = start_poses(args.task, "ind", range(DEMO_SEED0, DEMO_SEED0 + args.demos))
@@ -110,5 +112,5 @@ def run(args) -> int:
         f"them; evaluation starts: seeds {EVAL_SEED0}-{EVAL_SEED0 + args.episodes - 1} of each layout, as it "
         "evaluates them. Each component's distance is to its own nearest demonstration start. The oriented "
         "frames leave the target's position out of the state (it is their origin), the baselines include it.")
-    print(table.write(Path(args.out), time.time() - t0).read_text())
+    print(table.write(Path(args.out), time.time() - t0, allow_dirty=args.allow_dirty).read_text())
     return 0

@@ -66,15 +66,24 @@ def run(args) -> int:
 def representation_table(args, name: str, title: str, tasks, reprs, layouts, paper: dict | None,
                          note: str) -> Path:
     """Rows of tasks x columns of representation and layout, with per-layout bar plots."""
-    from afford.bench.common import REPR_LABELS, TASK_GROUPS, bar_plot, cell_options, rate
+    from afford.bench.common import (
+        REPR_LABELS,
+        TASK_GROUPS,
+        bar_plot,
+        cell_options,
+        check_output,
+        rate,
+    )
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
 
     t0 = time.time()
+    check_output(args)
     opts = cell_options(args)
     cells = {(t, r, lay): Cell(TASK_GROUPS[t][1], r, args.demos, lay, args.episodes, **opts)
              for t in tasks for r in reprs for lay in layouts}
-    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
+    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers,
+                                        reuse_stale=args.reuse_stale), strict=True))
     columns = ["Task", "Demos"] + [f"{REPR_LABELS[r]} {lay.upper()}" for r in reprs for lay in layouts]
     paper_columns = list(dict.fromkeys(PAPER_LAYOUT[lay] for lay in layouts))  # ood and sector share OOD
     if paper:
@@ -93,4 +102,4 @@ def representation_table(args, name: str, title: str, tasks, reprs, layouts, pap
         bar_plot(list(tasks), {REPR_LABELS[r]: [records[(t, r, lay)] for t in tasks] for r in reprs},
                  png, f"{title.split(':')[0]}, {lay.upper()} layouts")
         table.plots.append(png.name)
-    return table.write(out, time.time() - t0, records.values())
+    return table.write(out, time.time() - t0, records.values(), allow_dirty=args.allow_dirty)

@@ -39,10 +39,11 @@ def register(subparsers) -> None:
 
 def _run(args) -> int:
     from afford.bench.experiments import train_policies
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, evaluate, make_spec
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos
     from afford.bench.stats import format_rate
     from afford.compose.report import plot_progress
     from afford.data.summary import plot_funnel
+    from afford.evaluation import evaluate, make_spec
 
     if args.demos < 1 or args.episodes < 1:
         print("afford demo: --demos and --episodes must be >= 1", file=sys.stderr)

@@ -46,10 +46,10 @@ def _resolve_spec(arg: str) -> Path:
 
 
 def _run(args) -> int:
-    from afford.bench.pipeline import evaluate
     from afford.bench.stats import format_rate
     from afford.compose import load_spec
     from afford.compose.report import plot_progress, write_result_json, write_step_log
+    from afford.evaluation import evaluate
     from afford.policy.checkpoint import CheckpointError
 
     if args.episodes < 1:

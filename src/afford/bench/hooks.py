@@ -1,0 +1,132 @@
+"""World manipulations a bench cell applies while the policies run: typed settings.
+
+A :class:`Disturbance` moves a sub-task's target object once, part-way through it (the
+paper's disturbance figure); a :class:`BaseMotion` drives the mobile base during
+execution. Both are frozen dataclasses that a :class:`afford.bench.experiments.Cell`
+holds and puts in its cache key; calling one builds a fresh ``on_tick(env, obs)`` hook
+for one episode (``afford.evaluation.evaluate(make_on_tick=...)``), so hooks may keep
+per-episode state. This module imports nothing of the bench, so the engine
+(``experiments``) and the benches that offer these settings (``disturbance``,
+``moving_base``) both import it without a cycle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+SHIFT_FRAMES = ("world", "approach")
+
+
+@dataclass(frozen=True)
+class DisturbanceTarget:
+    """What a disturbance of one sub-task moves, and its default push."""
+
+    obj: str  # the sub-task's target object (a body of afford.sim.TeaWorld)
+    at_s: float  # seconds after the sub-task begins
+    shift: tuple[float, float]  # metres, in ``frame``
+    turn_deg: float  # yaw added to the object
+    frame: str
+    grasped: bool  # the sub-task closes the gripper on this object
+    tasks: tuple[str, ...]  # what is run: the sub-task alone or a composite that has it
+
+
+TARGETS = {
+    # T1 opens cup rearrangement, so the composite shows whether the whole task survives.
+    "T1": DisturbanceTarget("cup", 3.0, (0.03, -0.03), 50.0, "world", grasped=True, tasks=("T1", "T2")),
+    # T2 alone starts with the cup already in the hand (the simulator stages it with the
+    # scripted T1): every episode is disturbed, not only those whose learned T1 grasp held.
+    "T2": DisturbanceTarget("saucer", 3.0, (0.12, 0.0), 0.0, "approach", grasped=False, tasks=("T2",)),
+}
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """``at_s`` seconds after ``subtask`` begins, push its target object by ``shift`` metres
+    (in ``frame``: world, or approach = x away from the gripper, y to its left) and turn it
+    by ``turn_rad``. The object is left alone if it is in the hand or the gripper is closing
+    on it: a human would not yank it out of the hand."""
+
+    subtask: str
+    at_s: float
+    shift: tuple[float, float]
+    turn_rad: float
+    frame: str
+
+    def __post_init__(self):
+        if self.subtask not in TARGETS:
+            raise ValueError(f"no disturbance for sub-task {self.subtask!r}; choose from {tuple(TARGETS)}")
+        if self.frame not in SHIFT_FRAMES:
+            raise ValueError(f"unknown shift frame {self.frame!r}; choose from {SHIFT_FRAMES}")
+        if not (math.isfinite(self.at_s) and self.at_s >= 0):
+            raise ValueError(f"a disturbance's time must be >= 0 seconds, got {self.at_s}")
+        shift = tuple(float(v) for v in self.shift)
+        if len(shift) != 2 or not all(math.isfinite(v) for v in shift) or not math.isfinite(self.turn_rad):
+            raise ValueError(f"a disturbance needs a finite 2-D shift and turn, got {self.shift}, {self.turn_rad}")
+        object.__setattr__(self, "shift", shift)  # lists from JSON compare equal to tuples
+        object.__setattr__(self, "at_s", float(self.at_s))
+        object.__setattr__(self, "turn_rad", float(self.turn_rad))
+
+    @classmethod
+    def default(cls, subtask: str = "T1", **changes) -> Disturbance:
+        """The default push of ``subtask`` (:data:`TARGETS`), with ``changes`` applied."""
+        if subtask not in TARGETS:
+            raise ValueError(f"no disturbance for sub-task {subtask!r}; choose from {tuple(TARGETS)}")
+        t = TARGETS[subtask]
+        fields = {"at_s": t.at_s, "shift": t.shift, "turn_rad": math.radians(t.turn_deg), "frame": t.frame}
+        fields.update({k: v for k, v in changes.items() if v is not None})
+        return cls(subtask=subtask, **fields)
+
+    @property
+    def target(self) -> DisturbanceTarget:
+        return TARGETS[self.subtask]
+
+    def __call__(self):
+        """A fresh ``on_tick(env, obs)`` hook for one episode."""
+        s = self.target
+        dx, dy = self.shift
+        done = False
+
+        def on_tick(env, obs):
+            nonlocal done
+            start = env.subtask_start_time(self.subtask) if obs.task == self.subtask else None
+            if done or start is None or obs.t - start < self.at_s:
+                return
+            done = True
+            if obs.scene.get("held") == s.obj or (s.grasped and obs.gripper > 0.5):
+                return
+            X = env.body_pose(s.obj)
+            push = np.array([dx, dy])
+            if self.frame == "approach":  # x: from the gripper toward the object, horizontally
+                away = X[:2, 3] - obs.X_WE[:2, 3]
+                away /= max(np.linalg.norm(away), 1e-9)
+                push = dx * away + dy * np.array([-away[1], away[0]])
+            yaw = float(np.arctan2(X[1, 0], X[0, 0]))
+            env.place_object(s.obj, X[0, 3] + push[0], X[1, 3] + push[1], yaw + self.turn_rad)
+
+        return on_tick
+
+
+@dataclass(frozen=True)
+class BaseMotion:
+    """Drive the mobile base back and forth (``speed`` m/s) and turn it (``turn`` rad/s),
+    sinusoidally with ``period_s``."""
+
+    speed: float = 0.04
+    turn: float = 0.08
+    period_s: float = 4.0
+
+    def __post_init__(self):
+        if not all(math.isfinite(v) for v in (self.speed, self.turn, self.period_s)) or self.period_s <= 0:
+            raise ValueError(f"base motion needs finite speeds and a positive period, got {self}")
+
+    def __call__(self):
+        """A fresh ``on_tick(env, obs)`` hook for one episode."""
+
+        def on_tick(env, obs):
+            w = 2 * np.pi * obs.t / self.period_s
+            env.set_base_velocity(self.speed * np.sin(w), 0.5 * self.speed * np.cos(w), self.turn * np.sin(w))
+
+        return on_tick

@@ -1,0 +1,160 @@
+"""Evaluating a composed task on the simulated tea world: seeded episodes, outcome classes.
+
+This is the loop behind ``afford run``, ``afford demo`` and every ``afford bench`` cell:
+it loads a spec's sub-policies, runs them through :class:`afford.compose.TaskRunner` on
+:class:`afford.robots.SimRobot`, and classes each episode by the simulator's predicates.
+It sits above compose, robots, sim and perception and below bench and cli, so that the
+application's run loop does not live inside the experiments.
+
+Evaluation episodes use seeds from :data:`EVAL_SEED0` on, disjoint from the
+demonstration seeds (from ``DEMO_SEED0``), and the same seeds for every representation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+EVAL_SEED0 = 100_000
+DEMO_SEED0 = 0
+PERCEPTION_SOURCES = ("truth", "markers")
+MARKER_CAMERAS = ("front", "side", "wrist")
+MARKER_IMAGE_SIZE = (960, 1280)
+
+
+def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation: str,
+              thresholds: dict[str, float] | None = None, name: str | None = None,
+              safety: dict | None = None):
+    """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names."""
+    from afford.compose import spec_from_dict
+    from afford.sim import CONTROL_DT, SUBTASKS
+
+    subtasks = []
+    for t in tasks:
+        s = SUBTASKS[t]
+        subtasks.append({
+            "name": t, "policy": str(policy_dirs[t]), "affordance": s.affordance, "tool": s.tool,
+            "threshold": (thresholds or {}).get(t, s.progress_threshold),
+            "time_limit": s.max_steps * CONTROL_DT,
+        })
+    return spec_from_dict({"name": name or "+".join(tasks), "representation": representation,
+                           "subtask": subtasks, "safety": safety or {}})
+
+
+def marker_tracker(env):
+    """A fresh ArUco tracker on the world's cameras, as a ``SimRobot`` tracker callable.
+
+    Affordances without a marker (the table spot for the teapot) keep their
+    simulator pose; a lost marker reports its affordance as lost.
+    """
+    from afford.perception.sim_adapter import SimMarkerPerception, affordances_and_lost
+
+    # Settings measured in docs/perception.md: the sim's 2-3 cm markers need about
+    # 1280x960 images and a small minimum side to be found reliably.
+    perception = SimMarkerPerception(env, MARKER_CAMERAS, min_side_px=6.0, upright_prior=True)
+
+    def track(env, obs):
+        poses, lost = affordances_and_lost(perception.update(float(obs.t)))
+        merged = {k: v for k, v in obs.affordances.items() if k not in perception.layout.affordances}
+        merged.update(poses)
+        return merged, lost
+
+    return track
+
+
+class SeededPolicy:
+    """A policy whose sampling noise is seeded per episode, so evaluations repeat exactly."""
+
+    def __init__(self, policy, seed: int):
+        import torch
+
+        self.policy = policy
+        self.representation = policy.representation
+        self.state_dim = policy.state_dim
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    def act(self, obs_history):
+        return self.policy.act(obs_history, generator=self.generator)
+
+
+def failure_reason(outcomes: dict, stop_reason: str) -> str | None:
+    """Why an episode failed: the first failed sub-task and its simulator outcome class.
+
+    ``outcomes`` maps sub-task -> outcome class (``"success"``, ``"timeout"``,
+    ``"joint_limit"``, ...); a run the safety filter stopped says so.
+    """
+    failed = [(k, v) for k, v in outcomes.items() if v != "success"]
+    if not failed and stop_reason == "completed":
+        return None
+    name, outcome = failed[0] if failed else (stop_reason.split(":")[0], "not reached")
+    if "refused" in stop_reason:
+        return f"{name}: {outcome} (stopped after refused actions)"
+    return f"{name}: {outcome}"
+
+
+@dataclass
+class EpisodeOutcome:
+    seed: int
+    success: bool
+    stop_reason: str
+    outcomes: dict  # sub-task -> sim outcome class
+    switch_times: dict  # sub-task -> seconds from start when it switched
+    events: dict  # sim event counts (joint limits, collisions, ...)
+    refusals: int
+
+    @property
+    def failure(self) -> str | None:
+        return None if self.success else failure_reason(self.outcomes, self.stop_reason)
+
+
+def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int = 0, teapot: int = 0,
+             video: Path | None = None, keep_results: bool = False, progress: bool = True,
+             mobile_base: bool = False, make_on_tick=None, perception: str = "truth"):
+    """Run ``spec`` on ``episodes`` seeded layouts; returns ``(outcomes, run_results)``.
+
+    ``run_results`` (the full per-step logs) are kept only with ``keep_results``;
+    ``video`` records the first episode from the front camera. ``perception`` is
+    ``"truth"`` (simulator poses, the paper's marker-based setup idealised) or
+    ``"markers"`` (ArUco markers tracked in the rendered front and side cameras).
+    ``make_on_tick()``, when given, builds each episode's own ``on_tick(env, obs)``
+    hook (a disturbance, a moving base), so hooks may keep per-episode state.
+    """
+    if perception not in PERCEPTION_SOURCES:
+        raise ValueError(f"perception must be one of {PERCEPTION_SOURCES}, got {perception!r}")
+    from tqdm import tqdm
+
+    from afford.compose import TaskRunner
+    from afford.policy import Policy
+    from afford.robots import SimRobot
+    from afford.sim import TeaWorld
+
+    loaded = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
+              for s in spec.subtasks}
+    size = {"image_size": MARKER_IMAGE_SIZE} if perception == "markers" else {}
+    env = TeaWorld(layout=layout, cup=cup, teapot=teapot, mobile_base=mobile_base, **size)
+    outcomes, results = [], []
+    bar = tqdm(range(episodes), desc=f"eval {spec.name} {layout}", unit="ep", disable=not progress,
+               leave=False)
+    for i in bar:
+        seed = seed0 + i
+        obs = env.reset(seed=seed, tasks=spec.subtask_names)
+        tracker = marker_tracker(env) if perception == "markers" else None
+        robot = SimRobot(env, obs, tracker=tracker, video_camera="front" if (video and i == 0) else None,
+                         on_tick=make_on_tick() if make_on_tick else None)
+        policies = {name: SeededPolicy(pol, seed) for name, pol in loaded.items()}
+        runner = TaskRunner(spec, policies, evaluate=robot.evaluate)
+        result = runner.run(robot)
+        if video and i == 0:
+            robot.save_video(video)
+        outcome_classes = {s.name: ("success" if s.success else env.outcome(s.name)) for s in result.subtasks}
+        outcomes.append(EpisodeOutcome(
+            seed=seed, success=bool(result.success), stop_reason=result.stop_reason,
+            outcomes=outcome_classes,
+            switch_times={s.name: round(s.end_time, 2) for s in result.subtasks if s.switched},
+            events=dict(robot.events), refusals=sum(e["event"] == "refused" for e in result.events),
+        ))
+        if keep_results:
+            results.append(result)
+        bar.set_postfix(success=f"{sum(o.success for o in outcomes)}/{len(outcomes)}")
+    return outcomes, results
