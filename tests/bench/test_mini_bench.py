@@ -192,3 +192,45 @@ def test_miniature_disturbance_bench_writes_its_table_and_plot(cache, tmp_path):
     assert rows[2][2] == "1/1"  # pushed on T2's first tick, so the one episode was disturbed
     assert "saucer moved 12 cm away from the gripper 0 s into T2" in (tmp_path / "disturbance_T2.md").read_text()
     assert (tmp_path / "disturbance_T2.png").stat().st_size > 1000
+
+
+def test_cells_carry_provenance_and_are_recomputed_when_their_code_changes(tmp_path, monkeypatch):
+    from afford.bench import provenance
+    from afford.bench.common import TINY_OVERRIDES
+    from afford.bench.experiments import Cell, run_cells
+    from afford.bench.pipeline import ensure_demos
+
+    cache = tmp_path / "cache"
+    cell = Cell(("T1",), "oriented", 2, "ind", 1, epochs=2, overrides=TINY_OVERRIDES, noise_copies=0,
+                seed0=100_005)
+    (rec,) = run_cells(cache, [cell], workers=1, progress=False)
+    stamp = rec["provenance"]
+    assert stamp["source_sha256"] == provenance.source_hash("evaluation") and stamp["wall_s"] > 0
+    assert "cores" in stamp["machine"] and "commit" in stamp and "dirty" in stamp
+    trained = stamp["policies"]["T1"]
+    assert trained["scope"] == "training" and trained["recording"]["scope"] == "recording"
+    assert [o["seed"] for o in rec["outcomes"]] == [100_005]  # seed0 reaches the evaluation
+    assert run_cells(cache, [cell], workers=1, progress=False) == [rec]  # same code: reused as it is
+
+    real = provenance.source_hash
+    monkeypatch.setattr(provenance, "source_hash", lambda s: "new-eval" if s == "evaluation" else real(s))
+    (kept,) = run_cells(cache, [cell], workers=1, progress=False, reuse_stale=True)
+    assert kept["reused_stale"] and kept["provenance"] == stamp  # reused, and marked
+    (again,) = run_cells(cache, [cell], workers=1, progress=False)
+    assert again["provenance"]["source_sha256"] == "new-eval" and "reused_stale" not in again
+    assert again["provenance"]["policies"] == stamp["policies"]  # training code unchanged: same policy
+    assert again["outcomes"] == rec["outcomes"]  # (the code did not really change: same episodes)
+
+    # the training code changes: the policy is set aside (kept, not deleted) and trained again
+    monkeypatch.setattr(provenance, "source_hash", lambda s: "new-" + s if s != "recording" else real(s))
+    policy = cache / "policies" / cell.recipes()["T1"].name
+    (retrained,) = run_cells(cache, [cell], workers=1, progress=False)
+    assert retrained["provenance"]["policies"]["T1"]["source_sha256"] == "new-training"
+    assert [p.name for p in policy.parent.glob(policy.name + ".stale-*")] == [
+        f"{policy.name}.stale-{trained['source_sha256']}"]
+    assert retrained["outcomes"] == rec["outcomes"]
+
+    # the recording code changes: the recording is set aside before anything is read from it
+    monkeypatch.setattr(provenance, "source_hash", lambda s: "new-" + s)
+    data = ensure_demos(cache, ["T1"], 0, progress=False)
+    assert not data.exists() and len(list(data.parent.glob(data.name + ".stale-*"))) == 2  # data and its stamp

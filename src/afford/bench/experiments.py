@@ -189,6 +189,10 @@ def _ray():
     return ray
 
 
+def _call(fn, job):
+    return fn(job)
+
+
 def _map(fn, jobs, workers: int, desc: str, progress: bool, backend: str = "local"):
     """``[fn(j) for j in jobs]`` in parallel. On Ray every job is a task with one CPU that is
     run again (up to :data:`RAY_RETRIES` times) when its worker process dies; a Python
@@ -200,8 +204,9 @@ def _map(fn, jobs, workers: int, desc: str, progress: bool, backend: str = "loca
     bar = tqdm(total=len(jobs), desc=desc, unit="job", disable=not progress)
     if backend == "ray":
         ray = _ray()
-        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)(fn)
-        refs = [task.remote(j) for j in jobs]
+        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)(_call)
+        fn_ref = ray.put(fn)
+        refs = [task.remote(fn_ref, j) for j in jobs]
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)

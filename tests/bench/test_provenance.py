@@ -1,0 +1,77 @@
+"""Provenance of cached artefacts and result files (afford.bench.provenance)."""
+
+import pytest
+
+from afford.bench import provenance
+from afford.bench.results import ResultTable
+from afford.cli.main import main
+
+
+def _dirty_checkout(monkeypatch, root):
+    state = {"commit": "abc1234567", "dirty": True, "diff_sha256": "feedbeef00112233", "root": str(root)}
+    monkeypatch.setattr(provenance, "git_state", lambda: state)
+    return state
+
+
+def test_source_hash_covers_the_code_inputs_and_changes_with_them(tmp_path, monkeypatch):
+    assert set(provenance.CODE_INPUTS) == {"recording", "training", "evaluation"}
+    for scope, inputs in provenance.CODE_INPUTS.items():
+        assert all((provenance.PACKAGE / rel).exists() for rel in inputs), scope
+        assert len(provenance.source_hash(scope)) == 16
+    with pytest.raises(ValueError, match="unknown provenance scope 'render'"):
+        provenance.source_hash("render")
+    # a package of two files: editing one byte of either changes the hash
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "a.py").write_text("x = 1\n")
+    (tmp_path / "pkg" / "b.xml").write_text("<mujoco/>\n")
+    monkeypatch.setattr(provenance, "PACKAGE", tmp_path)
+    monkeypatch.setitem(provenance.CODE_INPUTS, "recording", ("pkg",))
+    provenance.source_hash.cache_clear()
+    before = provenance.source_hash("recording")
+    (tmp_path / "pkg" / "b.xml").write_text("<mujoco />\n")
+    provenance.source_hash.cache_clear()
+    assert provenance.source_hash("recording") != before
+    provenance.source_hash.cache_clear()
+
+
+def test_a_stamp_names_commit_machine_and_code():
+    stamp = provenance.stamp("evaluation", wall_s=1.5)
+    assert stamp["source_sha256"] == provenance.source_hash("evaluation") and stamp["wall_s"] == 1.5
+    assert stamp["machine"] == provenance.machine() and "cores" in stamp["machine"]
+    assert stamp["versions"]["torch"] and {"commit", "dirty", "diff_sha256", "finished"} <= set(stamp)
+    assert not provenance.is_stale(stamp, "evaluation")
+    assert provenance.is_stale(stamp, "training")  # another scope hashes other inputs
+    assert provenance.is_stale(None, "evaluation") and provenance.is_stale({}, "evaluation")  # unstamped: stale
+    assert provenance.commit_label({"commit": "abc", "dirty": True, "diff_sha256": "12"}) == "abc-dirty (diff 12)"
+    assert provenance.commit_label({}) == "unknown"
+
+
+def test_result_table_lists_the_commits_of_its_cells(tmp_path):
+    a = {"commit": "aaaaaaaaaa", "dirty": False, "machine": "Xeon, 2 cores", "source_sha256": "s1"}
+    b = {"commit": "bbbbbbbbbb", "dirty": True, "diff_sha256": "d1", "machine": "EPYC, 2 cores", "source_sha256": "s2"}
+    records = [{"wall_s": 60.0, "provenance": a}, {"wall_s": 60.0, "provenance": a},
+               {"wall_s": 60.0, "provenance": b, "reused_stale": True}, {"wall_s": 1.0}]
+    md = ResultTable("t", "T", ["x"], command="afford bench x").write(tmp_path, 1.0, records).read_text()
+    assert ("cells evaluated at commit: aaaaaaaaaa (2 cells), bbbbbbbbbb-dirty (diff d1) (1 cell), "
+            "unknown (1 cell)") in md
+    assert "cells evaluated on: Xeon, 2 cores (2 cells), EPYC, 2 cores (1 cell), unknown (1 cell)" in md
+    assert "s1 (2 cells), s2 (1 cell)" in md
+    assert "1 of 4 cells reused although their code inputs changed since (`--reuse-stale`)" in md
+
+
+def test_results_folder_is_refused_from_a_dirty_tree(tmp_path, monkeypatch, capsys):
+    _dirty_checkout(monkeypatch, tmp_path)
+    table = ResultTable("t", "T", ["x"], command="afford bench x")
+    with pytest.raises(ValueError, match="uncommitted changes .*--allow-dirty"):
+        table.write(tmp_path / "results" / "clamp", 1.0)
+    assert not (tmp_path / "results").exists()
+    md = table.write(tmp_path / "results", 1.0, allow_dirty=True).read_text()
+    assert "uncommitted changes (`--allow-dirty`; diff sha256 feedbeef00112233)" in md
+    table.write(tmp_path / "elsewhere", 1.0)  # scratch folders outside results/ are fine
+    # the bench refuses before it records, trains or evaluates anything
+    cache = tmp_path / "cache"
+    assert main(["bench", "table1", "--tasks", "T1", "--reprs", "oriented", "--cache", str(cache),
+                 "--out", str(tmp_path / "results")]) == 2
+    assert "refusing to write" in capsys.readouterr().err and not cache.exists()
+    assert main(["bench", "start-states", "--out", str(tmp_path / "results")]) == 2
+    assert "--allow-dirty" in capsys.readouterr().err
