@@ -233,4 +233,5 @@ def test_cells_carry_provenance_and_are_recomputed_when_their_code_changes(tmp_p
     # the recording code changes: the recording is set aside before anything is read from it
     monkeypatch.setattr(provenance, "source_hash", lambda s: "new-" + s)
     data = ensure_demos(cache, ["T1"], 0, progress=False)
-    assert not data.exists() and len(list(data.parent.glob(data.name + ".stale-*"))) == 2  # data and its stamp
+    assert not data.exists() and len(list(data.parent.glob(data.name + ".stale-*"))) == 1
+    assert len(list(data.parent.glob(data.name + ".provenance.json.stale-*"))) == 1  # and its stamp

@@ -140,9 +140,20 @@ def test_runner_rejects_missing_or_mismatched_policies():
         TaskRunner(spec(n=1), {"S1": ScriptedPolicy([0.0])}).run(robot)
 
 
-def test_safety_limits_defaults_are_sane():
+def test_safety_limits_defaults_are_the_documented_ones():
+    """docs/compose.md: 5 cm and 0.35 rad per tick, 20 consecutive refusals, refuse (not clamp)."""
+    from afford.compose import SafetyFilter
+
     limits = SafetyLimits()
-    assert np.all(limits.workspace_min < limits.workspace_max) and limits.max_step > 0
+    assert (limits.max_step, limits.max_turn, limits.max_refusals, limits.on_jump) == (0.05, 0.35, 20, "refuse")
+    np.testing.assert_array_equal(limits.workspace_min, [-1.5, -1.5, -0.05])
+    np.testing.assert_array_equal(limits.workspace_max, [1.5, 1.5, 1.5])
+    # and the default filter acts on them: 4.9 cm passes, 5.1 cm is refused (not pulled in)
+    X = make_pose(np.eye(3), [0.3, 0.0, 0.4])
+    f = SafetyFilter(limits)
+    assert f.check(make_pose(np.eye(3), [0.349, 0.0, 0.4]), 0.0, X) is None
+    assert "max_step" in f.check(make_pose(np.eye(3), [0.351, 0.0, 0.4]), 0.0, X)
+    assert "max_turn" in f.check(make_pose(rotation_z(0.36), [0.3, 0.0, 0.4]), 0.0, X)
 
 
 def test_logs_and_progress_plot_are_written(tmp_path):

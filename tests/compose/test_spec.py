@@ -8,7 +8,7 @@ GOOD = """
 name = "two"
 representation = "oriented"
 [safety]
-max_step = 0.05
+max_step = 0.07
 [[subtask]]
 name = "T1"
 policy = "{runs}/t1"
@@ -32,7 +32,13 @@ def test_load_resolves_paths_and_reads_fields(tmp_path):
     assert spec.subtask_names == ("T1", "T2")
     assert spec.subtasks[0].policy == tmp_path / "runs" / "t1"
     assert spec.subtasks[1].policy == tmp_path / "ckpt" / "t2"
-    assert spec.subtasks[1].time_limit == 30 and spec.safety.max_step == 0.05
+    # values the file sets differ from the defaults, so a parser that dropped them would fail here
+    defaults = spec_from_dict({"name": "d", "subtask": [{"name": "T1", "policy": "p", "affordance": "a",
+                                                         "tool": "ee", "threshold": 0.9}]})
+    assert defaults.subtasks[0].time_limit == 60.0 and defaults.safety.max_step == 0.05
+    assert spec.subtasks[1].time_limit == 30 and spec.safety.max_step == 0.07
+    assert spec.subtasks[0].time_limit == 60.0 and spec.safety.max_turn == 0.35  # unset: the defaults
+    assert [s.threshold for s in spec.subtasks] == [0.9, 0.85]
     spec.validate_frames({"cup_handle": 0, "saucer_center": 0}, {"ee": 0})
     with pytest.raises(ValueError, match="unknown affordance 'saucer_center'"):
         spec.validate_frames({"cup_handle": 0}, {"ee": 0})

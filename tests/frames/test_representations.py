@@ -9,6 +9,7 @@ from afford.frames import (
     ALL_REPRESENTATIONS,
     make_pose,
     make_representation,
+    matrix_from_rot6d,
     progress_labels,
     rotation_z,
 )
@@ -105,8 +106,16 @@ def test_oriented_frame_origin_follows_a_moving_target_but_not_its_rotation():
     X_WT = make_pose(np.eye(3), p_WT)
     s0 = rep.encode_state(anchor, X_WT, 0.0, X_WA0, X_WT)
     s1 = rep.encode_state(anchor, X_WT, 0.0, X_WA1, X_WT)
-    assert not np.allclose(s0[:3], s1[:3])  # the tool is seen from the moved origin
-    assert not np.allclose(s0[10:], s1[10:])  # R_OA(t) reports the object's turn
+    p_AT0 = p_WT - X_WA0[:3, 3]
+    R_OA0 = matrix_from_rot6d(s0[10:16])  # = R_WO^T, since R_WA(t0) is the identity
+    # Algorithm 1: the funnel axis x_O points from the affordance to the tool at t0
+    np.testing.assert_allclose(R_OA0[0], p_AT0 / np.linalg.norm(p_AT0), atol=1e-12)
+    np.testing.assert_allclose(s0[:3], [np.linalg.norm(p_AT0), 0, 0], atol=1e-12)
+    # after the move: the tool seen from the moved origin, in the unmoved (anchored) axes ...
+    np.testing.assert_allclose(s1[:3], R_OA0 @ (p_WT - X_WA1[:3, 3]), atol=1e-12)
+    # ... and R_OA(t) = R_WO^T R_WA(t) reports exactly the object's turn
+    np.testing.assert_allclose(matrix_from_rot6d(s1[10:16]), R_OA0 @ rotation_z(0.5), atol=1e-12)
+    np.testing.assert_allclose(s1[3:10], s0[3:10], atol=1e-12)  # the tool's own rotation and gripper: unchanged
 
 
 def test_progress_labels():

@@ -40,7 +40,16 @@ def test_gram_schmidt_projects_noisy_6d_onto_rotations():
     rng = np.random.default_rng(0)
     v = rot6d_from_matrix(Rotation.random(50, random_state=2).as_matrix()) + 0.1 * rng.normal(size=(50, 6))
     R = matrix_from_rot6d(v)
-    check_rotation(R)  # raises unless orthonormal with det +1
+    np.testing.assert_allclose(np.swapaxes(R, -1, -2) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+    a1, a2 = v[:, :3], v[:, 3:]
+    # Gram-Schmidt: the first column is the first 3-vector normalised, the second lies in the
+    # plane of both on a1's side, and the third completes a right-handed frame
+    np.testing.assert_allclose(R[:, :, 0], a1 / np.linalg.norm(a1, axis=1, keepdims=True), atol=1e-12)
+    np.testing.assert_allclose(np.einsum("ni,ni->n", R[:, :, 1], np.cross(a1, a2)), 0.0, atol=1e-12)
+    assert np.all(np.einsum("ni,ni->n", R[:, :, 1], a2) > 0)
+    np.testing.assert_allclose(R[:, :, 2], np.cross(R[:, :, 0], R[:, :, 1]), atol=1e-12)
+    check_rotation(R)  # the library's own check agrees
 
 
 def test_torch_decoding_is_differentiable():

@@ -95,10 +95,13 @@ def test_tiny_models_run_end_to_end(scene, tiny_grounding_dino, tiny_sam, tiny_d
     res = mf.locate(RGBDFrame(out.rgb, out.depth, 0.0, out.camera))
     np.testing.assert_allclose(res.box_xyxy, box)
     assert res.mask.shape == (240, 320) and res.points_uv.shape == (3, 2)
-    if res.lost:
-        assert res.reason
-    else:
-        assert res.X_WA.shape == (4, 4) and res.points_W.shape == (3, 3)
+    # With min_match_score=-1 only the lift can fail, and the three matches land on the
+    # rendered mug (seeded random models): the pose is found, and it is the one the three
+    # matched pixels give, lifted through the depth image independently here.
+    assert not res.lost, res.reason
+    points_W = lift_pixels(out.camera, out.depth, res.points_uv)
+    np.testing.assert_allclose(res.points_W, points_W, atol=1e-12)
+    np.testing.assert_allclose(res.X_WA, frame_from_three_points(*points_W, origin="centroid"), atol=1e-9)
     with pytest.raises(ValueError, match="RGB uint8"):
         tiny_grounding_dino.detect(out.depth, "mug")
     with pytest.raises(ValueError, match="text"):

@@ -42,8 +42,15 @@ def test_afford_bench_policy_json(capsys):
     assert main(["bench", "policy", "--presets", "cpu", "--min-time", "0", "--repeats", "1", "--batch-size", "16",
                  "--json"]) == 0
     res = json.loads(capsys.readouterr().out)["results"][0]
-    assert res["preset"] == "cpu" and res["parameters"] > 0
+    # what is measured, not how fast this machine happens to be today (no timing assertions)
+    from afford.policy import get_preset
+    from afford.policy.network import ConditionalUnet1D, count_parameters
+
+    cfg = get_preset("cpu")
+    assert res["preset"] == "cpu" and res["train_batch"] == 16
+    assert res["parameters"] == count_parameters(ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 16)))
+    assert res["ddpm_steps"] == cfg.scheduler.num_train_timesteps == 100
+    assert res["fast_sampler"] == f"{cfg.scheduler.sampler}-{cfg.scheduler.num_inference_steps}"
     for b in (1, 32):
-        # 100 DDPM network calls versus the few of the fast sampler, measured in one run.
-        assert res[f"ddpm_b{b}_ms"] > res[f"fast_b{b}_ms"] > 0
+        assert np.isfinite(res[f"ddpm_b{b}_ms"]) and np.isfinite(res[f"fast_b{b}_ms"])
         assert np.isclose(res[f"ratio_b{b}"], res[f"ddpm_b{b}_ms"] / res[f"fast_b{b}_ms"])

@@ -89,9 +89,25 @@ def test_layouts_are_seeded_and_differ():
     p_ind = [ind.reset(seed=s).affordances["cup_handle"][:3, 3] for s in range(5)]
     p_ood = [ood.reset(seed=s).affordances["cup_handle"][:3, 3] for s in range(5)]
     assert len({tuple(np.round(p, 6)) for p in p_ind}) == 5
-    # the ood cup region is disjoint from the ind one in x
-    assert max(p[0] for p in p_ood) < min(p[0] for p in p_ind) + 0.05
     assert np.abs(np.array(p_ind) - np.array(p_ood)).max() > 0.02
+
+
+def test_ood_cups_lie_outside_the_demonstrated_region():
+    """The ood cup region and yaws are disjoint from the ind ones (docs/sim.md): x below
+    0.44 m instead of above it, handle yaws outside 135-225 degrees."""
+    from afford.sim.layouts import sample_layout
+
+    ind = np.array([sample_layout("ind", np.random.default_rng(s)).poses["cup"] for s in range(200)])
+    ood = np.array([sample_layout("ood", np.random.default_rng(s)).poses["cup"] for s in range(200)])
+    assert ood[:, 0].max() <= 0.44 <= ind[:, 0].min()
+    yaw = lambda a: np.degrees(a) % 360  # noqa: E731
+    assert np.all((135 <= yaw(ind[:, 2])) & (yaw(ind[:, 2]) <= 225))
+    assert not np.any((135 <= yaw(ood[:, 2])) & (yaw(ood[:, 2]) <= 225))
+    # and the world puts the cup where the layout says
+    env = TeaWorld(layout="ood")
+    env.reset(seed=3)
+    np.testing.assert_allclose(env.body_pose("cup")[:2, 3],
+                               sample_layout("ood", np.random.default_rng(3)).poses["cup"][:2], atol=0.01)
 
 
 def test_sector_layout_is_the_ind_scene_turned_about_the_base():
@@ -132,9 +148,15 @@ def test_mobile_base_moves_the_arm_and_keeps_tracking():
     assert obs.X_WB[0, 3] > 0.09
 
 
-def test_spec_table():
+def test_every_subtask_names_frames_the_world_observes():
+    """The sub-task table is what specs and policies are built from: its affordance and tool
+    names must be frames the world reports, its thresholds and time limits usable."""
+    obs = TeaWorld(layout="ind").reset(seed=0)
     assert list(SUBTASKS) == [f"T{i}" for i in range(1, 8)]
-    assert SUBTASKS["T1"].affordance == "cup_handle" and SUBTASKS["T4"].tool == "teapot_spout"
+    for name, s in SUBTASKS.items():
+        assert s.affordance in obs.affordances and s.tool in obs.tools, name
+        assert 0 < s.progress_threshold < 1 and s.max_steps > 0, name
+        np.testing.assert_allclose(obs.affordances[s.affordance][3], [0, 0, 0, 1])  # a pose, not a point
 
 
 def test_cameras_and_aruco_markers_are_detectable():
