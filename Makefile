@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: install test lint demo bench clean
+.PHONY: install test test-icp lint demo bench clean
 
 $(VENV)/.installed: pyproject.toml scripts/install-system-deps.sh
 	bash scripts/install-system-deps.sh
@@ -24,6 +24,11 @@ lint: install
 
 test: lint
 	$(PY) -m pytest -q -n 2
+
+# The open3d ICP backend (extra `icp`, about 900 MB) is not in `dev`; CI runs its test here.
+test-icp: install
+	$(PY) -m pip install -q -e '.[icp]'
+	$(PY) -m pytest -q -rs tests/perception/test_geometry.py -k open3d
 
 demo: install
 	$(VENV)/bin/afford demo

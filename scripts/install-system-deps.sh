@@ -8,6 +8,7 @@ ldconfig -p | grep -q 'libEGL_mesa' || need+=(libegl-mesa0 libgl1-mesa-dri)
 ldconfig -p | grep -q 'libGL.so.1' || need+=(libgl1)
 ldconfig -p | grep -q 'libOpenGL.so.0' || need+=(libopengl0)
 ldconfig -p | grep -q 'libgomp.so.1' || need+=(libgomp1)
+ldconfig -p | grep -q 'libusb-1.0.so.0' || need+=(libusb-1.0-0)  # open3d (extra icp)
 if [ ${#need[@]} -eq 0 ]; then exit 0; fi
 if [ "$(id -u)" -ne 0 ]; then
   echo "afford: missing system libraries: ${need[*]}; install them with: sudo apt-get install ${need[*]}" >&2
