@@ -66,7 +66,7 @@ def test_results_folder_is_refused_from_a_dirty_tree(tmp_path, monkeypatch, caps
         table.write(tmp_path / "results" / "clamp", 1.0)
     assert not (tmp_path / "results").exists()
     md = table.write(tmp_path / "results", 1.0, allow_dirty=True).read_text()
-    assert "uncommitted changes (`--allow-dirty`; diff sha256 feedbeef00112233)" in md
+    assert "uncommitted changes (diff sha256 feedbeef00112233)" in md
     table.write(tmp_path / "elsewhere", 1.0)  # scratch folders outside results/ are fine
     # the bench refuses before it records, trains or evaluates anything
     cache = tmp_path / "cache"

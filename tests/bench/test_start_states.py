@@ -1,6 +1,7 @@
 """``afford bench start-states``: start states measured in each frame's own code."""
 
 import numpy as np
+import pytest
 
 from afford.bench.start_states import in_frame, nearest_distances, start_poses
 from afford.cli.main import main
@@ -35,3 +36,15 @@ def test_start_states_rejects_bad_arguments(tmp_path, capsys):
     assert "unknown sub-task 'T9'" in capsys.readouterr().err
     assert main(["bench", "start-states", "--episodes", "0", "--out", str(tmp_path)]) == 2
     assert "--episodes must be >= 1" in capsys.readouterr().err
+
+
+def test_bearings_and_angle_spans():
+    from afford.bench.start_states import angle_span, bearings
+    from afford.frames import make_pose, rotation_z
+
+    X_WA = make_pose(rotation_z(np.radians(100)), [0.5, 0.0, 0.1])
+    X_WT = make_pose(np.eye(3), [0.5, 0.3, 0.4])  # straight along +y from the handle: bearing 90
+    (b,) = bearings([{"X_WA": X_WA, "X_WT": X_WT, "X_WE": X_WT}])
+    np.testing.assert_allclose(b, [90.0, 10.0], atol=1e-9)
+    assert angle_span([170.0, -170.0, 175.0]) == pytest.approx((170.0, 190.0))  # one span across 180
+    assert angle_span([-20.0, 10.0]) == pytest.approx((-20.0, 10.0))

@@ -1,5 +1,9 @@
 """``afford bench perception``: cup rearrangement with ArUco-tracked affordance frames
-versus simulator ground truth (paper: markers 80%, ground truth 82%)."""
+versus simulator ground truth.
+
+The paper (Table "Ablation Study", 10 real trials) reports 80% with ArUco markers and 70%
+with its marker-free pipeline (FoundationPose); it has no ground-truth row, since its
+markers are its ground truth. Our ground-truth row is the simulator's poses."""
 
 from __future__ import annotations
 
@@ -44,8 +48,8 @@ def run(args) -> int:
                                         reuse_stale=args.reuse_stale), strict=True))
     table = ResultTable(NAME, "Cup rearrangement: ArUco-tracked vs ground-truth affordance frames",
                         ["Affordance poses"] + [lay.upper() for lay in layouts] + ["failures", "Paper"])
-    for src, label, paper in (("truth", "simulator ground truth", "82%"),
-                              ("markers", "ArUco markers, front+side+wrist cameras at 1280x960", "80%")):
+    for src, label, paper in (("truth", "simulator ground truth", "-"),
+                              ("markers", "ArUco markers, front+side+wrist cameras at 1280x960", "80% (ArUco)")):
         fails: dict[str, int] = {}
         for lay in layouts:
             for k, v in failure_counts(records[(src, lay)]).items():
@@ -53,6 +57,7 @@ def run(args) -> int:
         table.rows.append([label] + [rate(records[(src, lay)]) for lay in layouts]
                           + [", ".join(f"{k}: {v}" for k, v in fails.items()) or "-", paper])
     table.notes.append("Same policies (trained on ground-truth demonstrations) and seeds in both rows. "
-                       "The paper's 82% is its Table 'Ablation Study' oriented-frame row, 80% its ArUco row.")
+                       "Paper, Table 'Ablation Study': ArUco markers 80%, its marker-free pipeline "
+                       "(FoundationPose) 70%, 10 real trials each; it has no ground-truth row.")
     print(table.write(Path(args.out), time.time() - t0, records.values(), allow_dirty=args.allow_dirty).read_text())
     return 0

@@ -77,7 +77,7 @@ class ResultTable:
             f"- git commit: {git_commit()} (the code that assembled this table)",
         ]
         if git["dirty"]:
-            lines.append(f"- written from a tree with uncommitted changes (`--allow-dirty`; diff sha256 "
+            lines.append(f"- written from a tree with uncommitted changes (diff sha256 "
                          f"{git['diff_sha256']})")
         lines += _cell_provenance(records)
         lines += [

@@ -76,6 +76,32 @@ def nearest_distances(starts: list, demos: list) -> np.ndarray:
     return out
 
 
+def _wrap(deg):
+    return (np.asarray(deg) + 180.0) % 360.0 - 180.0
+
+
+def bearings(poses: list[dict]) -> np.ndarray:
+    """(n, 2) degrees per start, world frame: the horizontal bearing from the target
+    affordance to the tool (what the oriented frame turns toward), and the affordance's own
+    yaw (its x axis) relative to that bearing (what the oriented frame then sees)."""
+    out = np.empty((len(poses), 2))
+    for i, p in enumerate(poses):
+        d = p["X_WT"][:2, 3] - p["X_WA"][:2, 3]
+        bearing = np.degrees(np.arctan2(d[1], d[0]))
+        yaw = np.degrees(np.arctan2(p["X_WA"][1, 0], p["X_WA"][0, 0]))
+        out[i] = bearing, _wrap(yaw - bearing)
+    return out
+
+
+def angle_span(deg) -> tuple[float, float]:
+    """(lo, hi) of angles, unwrapped around their circular mean so that a span across
+    +-180 degrees reads as one interval."""
+    rad = np.radians(deg)
+    mean = np.degrees(np.arctan2(np.sin(rad).mean(), np.cos(rad).mean()))
+    v = mean + _wrap(np.asarray(deg) - mean)
+    return float(v.min()), float(v.max())
+
+
 def run(args) -> int:
     from afford.bench.common import LAYOUTS, REPR_LABELS, check_output, split_list
     from afford.bench.results import ResultTable
@@ -113,4 +139,17 @@ def run(args) -> int:
         "evaluates them. Each component's distance is to its own nearest demonstration start. The oriented "
         "frames leave the target's position out of the state (it is their origin), the baselines include it.")
     print(table.write(Path(args.out), time.time() - t0, allow_dirty=args.allow_dirty).read_text())
+    world = ResultTable(f"{NAME.replace('-', '_')}_bearing",
+                        f"Start of {args.task} in the world frame: bearing from {spec.affordance} to {spec.tool} "
+                        f"and the {spec.affordance}'s yaw relative to it (degrees, min..max)",
+                        ["Starts", "Bearing", f"{spec.affordance} yaw relative to the bearing"])
+    groups = [(f"demonstrations (ind seeds {DEMO_SEED0}-{DEMO_SEED0 + args.demos - 1})", demo_poses)]
+    groups += [(f"{lay} (seeds {EVAL_SEED0}-{EVAL_SEED0 + args.episodes - 1})", eval_poses[lay]) for lay in layouts]
+    for label, poses in groups:
+        b = bearings(poses)
+        world.rows.append([label, *["{:.0f}..{:.0f}".format(*angle_span(c)) for c in b.T]])
+    world.notes.append("The oriented frame turns its x axis toward the bearing, so it sees the affordance's "
+                       "yaw relative to the bearing; the non-oriented affordance frame sees neither (it turns "
+                       "with the object).")
+    print(world.write(Path(args.out), time.time() - t0, allow_dirty=args.allow_dirty).read_text())
     return 0
