@@ -1,4 +1,4 @@
-# Quick start:  make demo   (the simulated tea-serving demo)
+# Quick start:  make demo   (the simulated cup-rearrangement demo)
 #               make test   (lint + the test suite)
 # Both create .venv and install everything they need on first use.
 VENV ?= .venv

@@ -91,7 +91,7 @@ def _run(args) -> int:
     timings["evaluate"] = time.time() - t
     total = time.time() - t_start
     _write_report(out, args, rows, plots, funnel.name, timings, total, video_made=not args.no_video)
-    print("\n| layout | cup rearrangement (T1+T2) | T1 grasp | failures |")
+    print("\n| layout | cup rearrangement (T1+T2) | T1 grasped (in those episodes) | failures |")
     print("|---|---|---|---|")
     for layout, rate, t1, failures in rows:
         print(f"| {layout} | {rate} | {t1} | {_fmt_failures(failures)} |")
@@ -119,7 +119,7 @@ def _write_report(out: Path, args, rows, plots, funnel, timings, total, video_ma
         f"the saucer), one `{args.repr}` diffusion policy per sub-task (`cpu` preset), composed by "
         "self-progress. Success is judged by the simulator's predicates; 95% Wilson intervals.",
         "",
-        "| layout | cup rearrangement (T1+T2) | T1 grasp | failures |",
+        "| layout | cup rearrangement (T1+T2) | T1 grasped (in those episodes) | failures |",
         "|---|---|---|---|",
     ]
     lines += [f"| {layout} | {rate} | {t1} | {_fmt_failures(f)} |" for layout, rate, t1, f in rows]
