@@ -99,3 +99,30 @@ def test_progress_change_pairs_a_disturbed_run_with_its_undisturbed_twin():
     assert progress_change(lowered, plain, 3.0) == pytest.approx(-0.2)
     assert progress_change(plain, plain, 3.0) == pytest.approx(0.0)
     assert progress_change([(t, "T2", p) for t, _, p in plain], plain, 3.0) is None  # no T1 after the push
+
+
+def test_disturbance_summary_pairs_twins_by_seed_and_counts_recoveries():
+    from afford.bench.disturbance import summarise
+
+    d = Disturbance.default("T2", at_s=1.0)
+    rising = [(0.1 * k, "T2", 0.02 * k) for k in range(40)]
+    dip = [(t, s, p - 0.3 if 1.0 <= t < 2.0 else p) for t, s, p in rising]
+
+    def rec(outcomes, traces):
+        return {"episodes": len(outcomes), "outcomes": outcomes, "progress": traces}
+
+    def ep(seed, ok):
+        return {"seed": seed, "outcomes": {"T2": "success" if ok else "timeout"}, "switch_times": {}}
+
+    early = [(0.1 * k, "T2", 0.0) for k in range(5)]  # stopped before the push: not disturbed
+    plain = rec([ep(1, True), ep(2, True), ep(3, True)], [rising, rising, early])
+    dist = rec([ep(1, True), ep(2, False), ep(3, False)], [dip, dip, early])
+    s = summarise(plain, dist, d, ("T2",))
+    assert (s.reached, s.dropped, s.recovered, s.twin_dropped) == (2, 2, 1, 0)
+    assert s.changes == pytest.approx([-0.15, -0.15]) and len(s.curves) == 2  # 0.3 for 1 s of the 2 s window
+    assert [c.success for c in s.curves] == [True, False]
+    # the undisturbed twin with the same dip counts as a drop of the ripple alone
+    s = summarise(rec(plain["outcomes"], [dip, rising, early]), dist, d, ("T2",))
+    assert s.twin_dropped == 1
+    with pytest.raises(ValueError, match="different seeds"):
+        summarise(rec([ep(9, True), ep(2, True), ep(3, True)], plain["progress"]), dist, d, ("T2",))

@@ -235,3 +235,29 @@ def test_cells_carry_provenance_and_are_recomputed_when_their_code_changes(tmp_p
     data = ensure_demos(cache, ["T1"], 0, progress=False)
     assert not data.exists() and len(list(data.parent.glob(data.name + ".stale-*"))) == 1
     assert len(list(data.parent.glob(data.name + ".provenance.json.stale-*"))) == 1  # and its stamp
+
+
+def _tiny(name, cache, out, *extra):
+    return ["bench", name, "--episodes", "1", "--demos", "2", "--tiny", "--workers", "1",
+            "--cache", str(cache), "--out", str(out), *extra]
+
+
+def test_miniature_moving_base_perception_and_frame_variant_benches(cache, tmp_path):
+    assert main(_tiny("moving-base", cache, tmp_path)) == 0
+    rows = list(csv.reader((tmp_path / "moving_base.csv").open()))
+    assert [r[0] for r in rows[1:]] == ["standing still", "moving (<= 0.04 m/s, 0.08 rad/s)"]
+    cells = [json.loads(p.read_text()) for p in (cache / "cells").glob("T1+T2-oriented-2d-ind-1ep-*.json")]
+    assert {(c["cell"]["mobile_base"], str(c["cell"]["base_motion"])) for c in cells} >= {
+        (True, "None"), (True, str({"speed": 0.04, "turn": 0.08, "period_s": 4.0}))}
+
+    assert main(_tiny("perception", cache, tmp_path, "--layouts", "ind")) == 0
+    rows = list(csv.reader((tmp_path / "perception.csv").open()))
+    assert rows[0] == ["Affordance poses", "IND", "failures", "Paper"]
+    assert [r[3] for r in rows[1:]] == ["-", "80% (ArUco)"] and all(r[1].endswith("/1)") for r in rows[1:])
+    assert "marker-free pipeline (FoundationPose) 70%" in (tmp_path / "perception.md").read_text()
+
+    assert main(_tiny("frame-variant", cache, tmp_path, "--tasks", "T1")) == 0
+    rows = list(csv.reader((tmp_path / "frame_variant.csv").open()))
+    assert rows[0][2:] == ["Oriented affordance (ours) IND", "Oriented affordance (ours) OOD",
+                           "Oriented, gravity-aligned IND", "Oriented, gravity-aligned OOD"]
+    assert (cache / "policies").glob("T1-oriented_gravity-2demos-*") and len(rows) == 2

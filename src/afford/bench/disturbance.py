@@ -213,9 +213,9 @@ def run(args) -> int:
     from afford.bench.stats import format_rate
 
     t0 = time.time()
-    check_output(args)
     opts = cell_options(args)
     disturbance = disturbance_from_args(args)
+    check_output(args)  # after the arguments: a bad one is the first thing to hear of
     sub, at, (dx, dy), turn, frame = (disturbance.subtask, disturbance.at_s, disturbance.shift,
                                       disturbance.turn_rad, disturbance.frame)
     s = disturbance.target

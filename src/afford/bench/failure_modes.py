@@ -79,9 +79,9 @@ def run(args) -> int:
     from afford.frames import ALL_REPRESENTATIONS
 
     t0 = time.time()
-    check_output(args)
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
     layouts = split_list(args.layouts, LAYOUTS, "layout")
+    check_output(args)  # after the arguments: a bad one is the first thing to hear of
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
     cells = [Cell(tasks, r, args.demos, lay, args.episodes, **opts) for r in reprs for lay in layouts]

@@ -57,9 +57,9 @@ def run(args) -> int:
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
     t0 = time.time()
-    check_output(args)
     cups = parse_variants(args.cups, CUP_VARIANTS, "cup")
     teapots = parse_variants(args.teapots, TEAPOT_VARIANTS, "teapot")
+    check_output(args)  # after the arguments: a bad one is the first thing to hear of
     opts = cell_options(args)
     rows = [("cup_rearrangement", "cup", c, Cell(TASK_GROUPS["cup_rearrangement"][1], args.repr, args.demos,
                                                  args.layout, args.episodes, cup=c, **opts)) for c in cups]

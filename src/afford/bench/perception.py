@@ -37,8 +37,8 @@ def run(args) -> int:
     from afford.bench.results import ResultTable
 
     t0 = time.time()
-    check_output(args)
     layouts = split_list(args.layouts, LAYOUTS, "layout")
+    check_output(args)  # after the arguments: a bad one is the first thing to hear of
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
     cells = {(src, lay): Cell(tasks, args.repr, args.demos, lay, args.episodes,

@@ -65,15 +65,21 @@ def _git(*args: str) -> str | None:
 def git_state() -> dict:
     """``{"commit", "dirty", "diff_sha256", "root"}`` of the checkout the ``afford`` source
     lies in (``commit`` None when it is not a git checkout, e.g. an installed wheel).
-    ``dirty`` counts tracked changes; ``diff_sha256`` hashes ``git diff HEAD``."""
+    ``dirty``: tracked changes, or files in the package git does not track;
+    ``diff_sha256`` hashes ``git diff HEAD`` and those files."""
     commit = _git("rev-parse", "--short=10", "HEAD")
     if commit is None:
         return {"commit": None, "dirty": None, "diff_sha256": None, "root": None}
     status = _git("status", "--porcelain", "--untracked-files=no") or ""
-    diff = _git("diff", "HEAD", "--binary") or ""
+    # new files in the package count too: they change the code without changing the commit
+    untracked = (_git("ls-files", "--others", "--exclude-standard", "--full-name", "--", str(PACKAGE)) or "").split()
     root = (_git("rev-parse", "--show-toplevel") or "").strip() or None
-    return {"commit": commit.strip(), "dirty": bool(status.strip()),
-            "diff_sha256": hashlib.sha256(diff.encode()).hexdigest()[:16] if status.strip() else None,
+    dirty = bool(status.strip() or untracked)
+    h = hashlib.sha256((_git("diff", "HEAD", "--binary") or "").encode())
+    for rel in sorted(untracked):
+        path = Path(root or PACKAGE) / rel
+        h.update(rel.encode() + b"\0" + (path.read_bytes() if path.is_file() else b""))
+    return {"commit": commit.strip(), "dirty": dirty, "diff_sha256": h.hexdigest()[:16] if dirty else None,
             "root": root}
 
 

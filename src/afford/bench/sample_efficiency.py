@@ -55,11 +55,11 @@ def run(args) -> int:
     from afford.policy import get_preset
 
     t0 = time.time()
-    check_output(args)
     counts = demo_counts(args.demos)
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
     layouts = split_list(args.layouts, LAYOUTS, "layout")
     tasks = TASK_GROUPS[split_list(args.task, TASK_GROUPS, "task")[0]][1]
+    check_output(args)  # after the arguments: a bad one is the first thing to hear of
     opts = cell_options(args)
     preset_epochs = get_preset(args.preset).epochs
     if args.budget == "steps":

@@ -115,9 +115,9 @@ def run(args) -> int:
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
     t0 = time.time()
-    check_output(args)
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
     layouts = split_list(args.layouts, LAYOUTS, "layout")
+    check_output(args)  # after the arguments: a bad one is the first thing to hear of
     demo_poses = start_poses(args.task, "ind", range(DEMO_SEED0, DEMO_SEED0 + args.demos))
     eval_poses = {lay: start_poses(args.task, lay, range(EVAL_SEED0, EVAL_SEED0 + args.episodes))
                   for lay in layouts}
