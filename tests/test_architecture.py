@@ -98,7 +98,7 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 # The bench engine and its experiments import each other (issue 16, problem 4: typed
 # bench hooks, done in parallel); delete this allowance when that lands.
-KNOWN_CYCLES = [["afford.bench.disturbance", "afford.bench.experiments", "afford.bench.moving_base"]]
+KNOWN_CYCLES: list[list[str]] = []  # none left
 
 
 def test_the_graph_sees_function_level_and_lazy_imports():

@@ -57,9 +57,7 @@ def test_bench_threshold_must_lie_between_0_and_1(tmp_path, capsys):
 
 def test_table1_names_a_paper_column_for_every_layout():
     from afford.bench.table1 import PAPER_LAYOUT
-    from afford.sim.catalog import LAYOUTS
-
-    from afford.sim.catalog import PAPER_OOD
+    from afford.sim.catalog import LAYOUTS, PAPER_OOD
 
     assert tuple(PAPER_LAYOUT) == LAYOUTS
     assert [lay for lay, col in PAPER_LAYOUT.items() if col == "OOD"] == list(PAPER_OOD)

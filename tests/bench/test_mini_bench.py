@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-from afford.bench.disturbance import make_disturbance
+from afford.bench.hooks import Disturbance
 from afford.cli.main import main
 
 pytestmark = pytest.mark.slow
@@ -50,7 +50,8 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
     from dataclasses import replace
 
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+    from afford.evaluation import evaluate, make_spec
 
     data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
     policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=TINY_OVERRIDES),
@@ -64,7 +65,7 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
     ticks = []  # (sub-task the simulator is told is running, saucer position) after every tick
 
     def make_on_tick():  # the T2 disturbance, fired on T2's first tick
-        push = make_disturbance(at_s=0.0, subtask="T2")
+        push = Disturbance.default("T2", at_s=0.0)()
 
         def on_tick(env, obs):
             push(env, obs)
@@ -95,7 +96,8 @@ def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache):
     from dataclasses import replace
 
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy, evaluate, make_spec
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+    from afford.evaluation import evaluate, make_spec
 
     data = ensure_demos(cache, ["T1"], 2, progress=False)
     policy = ensure_policy(cache, data, PolicyRecipe("T1", "oriented", 2, epochs=2, noise_copies=0,
@@ -191,3 +193,72 @@ def test_miniature_disturbance_bench_writes_its_table_and_plot(cache, tmp_path):
     assert rows[2][2] == "1/1"  # pushed on T2's first tick, so the one episode was disturbed
     assert "saucer moved 12 cm away from the gripper 0 s into T2" in (tmp_path / "disturbance_T2.md").read_text()
     assert (tmp_path / "disturbance_T2.png").stat().st_size > 1000
+
+
+def test_cells_carry_provenance_and_are_recomputed_when_their_code_changes(tmp_path, monkeypatch):
+    from afford.bench import provenance
+    from afford.bench.common import TINY_OVERRIDES
+    from afford.bench.experiments import Cell, run_cells
+    from afford.bench.pipeline import ensure_demos
+
+    cache = tmp_path / "cache"
+    cell = Cell(("T1",), "oriented", 2, "ind", 1, epochs=2, overrides=TINY_OVERRIDES, noise_copies=0,
+                seed0=100_005)
+    (rec,) = run_cells(cache, [cell], workers=1, progress=False)
+    stamp = rec["provenance"]
+    assert stamp["source_sha256"] == provenance.source_hash("evaluation") and stamp["wall_s"] > 0
+    assert "cores" in stamp["machine"] and "commit" in stamp and "dirty" in stamp
+    trained = stamp["policies"]["T1"]
+    assert trained["scope"] == "training" and trained["recording"]["scope"] == "recording"
+    assert [o["seed"] for o in rec["outcomes"]] == [100_005]  # seed0 reaches the evaluation
+    assert run_cells(cache, [cell], workers=1, progress=False) == [rec]  # same code: reused as it is
+
+    real = provenance.source_hash
+    monkeypatch.setattr(provenance, "source_hash", lambda s: "new-eval" if s == "evaluation" else real(s))
+    (kept,) = run_cells(cache, [cell], workers=1, progress=False, reuse_stale=True)
+    assert kept["reused_stale"] and kept["provenance"] == stamp  # reused, and marked
+    (again,) = run_cells(cache, [cell], workers=1, progress=False)
+    assert again["provenance"]["source_sha256"] == "new-eval" and "reused_stale" not in again
+    assert again["provenance"]["policies"] == stamp["policies"]  # training code unchanged: same policy
+    assert again["outcomes"] == rec["outcomes"]  # (the code did not really change: same episodes)
+
+    # the training code changes: the policy is set aside (kept, not deleted) and trained again
+    monkeypatch.setattr(provenance, "source_hash", lambda s: "new-" + s if s != "recording" else real(s))
+    policy = cache / "policies" / cell.recipes()["T1"].name
+    (retrained,) = run_cells(cache, [cell], workers=1, progress=False)
+    assert retrained["provenance"]["policies"]["T1"]["source_sha256"] == "new-training"
+    assert [p.name for p in policy.parent.glob(policy.name + ".stale-*")] == [
+        f"{policy.name}.stale-{trained['source_sha256']}"]
+    assert retrained["outcomes"] == rec["outcomes"]
+
+    # the recording code changes: the recording is set aside before anything is read from it
+    monkeypatch.setattr(provenance, "source_hash", lambda s: "new-" + s)
+    data = ensure_demos(cache, ["T1"], 0, progress=False)
+    assert not data.exists() and len(list(data.parent.glob(data.name + ".stale-*"))) == 1
+    assert len(list(data.parent.glob(data.name + ".provenance.json.stale-*"))) == 1  # and its stamp
+
+
+def _tiny(name, cache, out, *extra):
+    return ["bench", name, "--episodes", "1", "--demos", "2", "--tiny", "--workers", "1",
+            "--cache", str(cache), "--out", str(out), *extra]
+
+
+def test_miniature_moving_base_perception_and_frame_variant_benches(cache, tmp_path):
+    assert main(_tiny("moving-base", cache, tmp_path)) == 0
+    rows = list(csv.reader((tmp_path / "moving_base.csv").open()))
+    assert [r[0] for r in rows[1:]] == ["standing still", "moving (<= 0.04 m/s, 0.08 rad/s)"]
+    cells = [json.loads(p.read_text()) for p in (cache / "cells").glob("T1+T2-oriented-2d-ind-1ep-*.json")]
+    assert {(c["cell"]["mobile_base"], str(c["cell"]["base_motion"])) for c in cells} >= {
+        (True, "None"), (True, str({"speed": 0.04, "turn": 0.08, "period_s": 4.0}))}
+
+    assert main(_tiny("perception", cache, tmp_path, "--layouts", "ind")) == 0
+    rows = list(csv.reader((tmp_path / "perception.csv").open()))
+    assert rows[0] == ["Affordance poses", "IND", "failures", "Paper"]
+    assert [r[3] for r in rows[1:]] == ["-", "80% (ArUco)"] and all(r[1].endswith("/1)") for r in rows[1:])
+    assert "marker-free pipeline (FoundationPose) 70%" in (tmp_path / "perception.md").read_text()
+
+    assert main(_tiny("frame-variant", cache, tmp_path, "--tasks", "T1")) == 0
+    rows = list(csv.reader((tmp_path / "frame_variant.csv").open()))
+    assert rows[0][2:] == ["Oriented affordance (ours) IND", "Oriented affordance (ours) OOD",
+                           "Oriented, gravity-aligned IND", "Oriented, gravity-aligned OOD"]
+    assert (cache / "policies").glob("T1-oriented_gravity-2demos-*") and len(rows) == 2

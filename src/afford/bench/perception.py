@@ -1,5 +1,9 @@
 """``afford bench perception``: cup rearrangement with ArUco-tracked affordance frames
-versus simulator ground truth (paper: markers 80%, ground truth 82%)."""
+versus simulator ground truth.
+
+The paper (Table "Ablation Study", 10 real trials) reports 80% with ArUco markers and 70%
+with its marker-free pipeline (FoundationPose); it has no ground-truth row, since its
+markers are its ground truth. Our ground-truth row is the simulator's poses."""
 
 from __future__ import annotations
 
@@ -24,6 +28,7 @@ def run(args) -> int:
         LAYOUTS,
         TASK_GROUPS,
         cell_options,
+        check_output,
         failure_counts,
         rate,
         split_list,
@@ -33,16 +38,18 @@ def run(args) -> int:
 
     t0 = time.time()
     layouts = split_list(args.layouts, LAYOUTS, "layout")
+    check_output(args)  # after the arguments: a bad one is the first thing to hear of
     tasks = TASK_GROUPS["cup_rearrangement"][1]
     opts = cell_options(args)
     cells = {(src, lay): Cell(tasks, args.repr, args.demos, lay, args.episodes,
-                              tags=("markers",) if src == "markers" else (), **opts)
+                              perception=src, **opts)
              for src in ("truth", "markers") for lay in layouts}
-    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
+    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers,
+                                        reuse_stale=args.reuse_stale), strict=True))
     table = ResultTable(NAME, "Cup rearrangement: ArUco-tracked vs ground-truth affordance frames",
                         ["Affordance poses"] + [lay.upper() for lay in layouts] + ["failures", "Paper"])
-    for src, label, paper in (("truth", "simulator ground truth", "82%"),
-                              ("markers", "ArUco markers, front+side+wrist cameras at 1280x960", "80%")):
+    for src, label, paper in (("truth", "simulator ground truth", "-"),
+                              ("markers", "ArUco markers, front+side+wrist cameras at 1280x960", "80% (ArUco)")):
         fails: dict[str, int] = {}
         for lay in layouts:
             for k, v in failure_counts(records[(src, lay)]).items():
@@ -50,6 +57,7 @@ def run(args) -> int:
         table.rows.append([label] + [rate(records[(src, lay)]) for lay in layouts]
                           + [", ".join(f"{k}: {v}" for k, v in fails.items()) or "-", paper])
     table.notes.append("Same policies (trained on ground-truth demonstrations) and seeds in both rows. "
-                       "The paper's 82% is its Table 'Ablation Study' oriented-frame row, 80% its ArUco row.")
-    print(table.write(Path(args.out), time.time() - t0, records.values()).read_text())
+                       "Paper, Table 'Ablation Study': ArUco markers 80%, its marker-free pipeline "
+                       "(FoundationPose) 70%, 10 real trials each; it has no ground-truth row.")
+    print(table.write(Path(args.out), time.time() - t0, records.values(), allow_dirty=args.allow_dirty).read_text())
     return 0

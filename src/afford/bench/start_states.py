@@ -28,7 +28,7 @@ DEFAULT_REPRS = "oriented,oriented_paper,affordance,end_effector,global"
 
 
 def add_arguments(p) -> None:
-    from afford.bench.common import LAYOUTS
+    from afford.bench.common import LAYOUTS, add_provenance_arguments
 
     p.add_argument("--task", default="T1", help="sub-task whose start states are compared (default T1)")
     p.add_argument("--reprs", default=DEFAULT_REPRS, help=f"representations (default {DEFAULT_REPRS})")
@@ -36,6 +36,7 @@ def add_arguments(p) -> None:
     p.add_argument("--demos", type=int, default=10, help="demonstration starts to compare with (default 10)")
     p.add_argument("--episodes", type=int, default=20, help="evaluation starts per layout (default 20)")
     p.add_argument("--out", default="results", help="folder for start_states.md/.csv (default results)")
+    add_provenance_arguments(p)
 
 
 def start_poses(task: str, layout: str, seeds) -> list[dict]:
@@ -77,10 +78,36 @@ def nearest_distances(starts: list, demos: list) -> np.ndarray:
     return out
 
 
+def _wrap(deg):
+    return (np.asarray(deg) + 180.0) % 360.0 - 180.0
+
+
+def bearings(poses: list[dict]) -> np.ndarray:
+    """(n, 2) degrees per start, world frame: the horizontal bearing from the target
+    affordance to the tool (what the oriented frame turns toward), and the affordance's own
+    yaw (its x axis) relative to that bearing (what the oriented frame then sees)."""
+    out = np.empty((len(poses), 2))
+    for i, p in enumerate(poses):
+        d = p["X_WT"][:2, 3] - p["X_WA"][:2, 3]
+        bearing = np.degrees(np.arctan2(d[1], d[0]))
+        yaw = np.degrees(np.arctan2(p["X_WA"][1, 0], p["X_WA"][0, 0]))
+        out[i] = bearing, _wrap(yaw - bearing)
+    return out
+
+
+def angle_span(deg) -> tuple[float, float]:
+    """(lo, hi) of angles, unwrapped around their circular mean so that a span across
+    +-180 degrees reads as one interval."""
+    rad = np.radians(deg)
+    mean = np.degrees(np.arctan2(np.sin(rad).mean(), np.cos(rad).mean()))
+    v = mean + _wrap(np.asarray(deg) - mean)
+    return float(v.min()), float(v.max())
+
+
 def run(args) -> int:
-    from afford.bench.common import LAYOUTS, REPR_LABELS, split_list
-    from afford.bench.pipeline import DEMO_SEED0, EVAL_SEED0
+    from afford.bench.common import LAYOUTS, REPR_LABELS, check_output, split_list
     from afford.bench.results import ResultTable
+    from afford.evaluation import DEMO_SEED0, EVAL_SEED0
     from afford.frames import ALL_REPRESENTATIONS, make_representation
     from afford.sim import SUBTASKS
 
@@ -92,6 +119,7 @@ def run(args) -> int:
     t0 = time.time()
     reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
     layouts = split_list(args.layouts, LAYOUTS, "layout")
+    check_output(args)  # after the arguments: a bad one is the first thing to hear of
     demo_poses = start_poses(args.task, "ind", range(DEMO_SEED0, DEMO_SEED0 + args.demos))
     eval_poses = {lay: start_poses(args.task, lay, range(EVAL_SEED0, EVAL_SEED0 + args.episodes))
                   for lay in layouts}
@@ -112,5 +140,18 @@ def run(args) -> int:
         f"them; evaluation starts: seeds {EVAL_SEED0}-{EVAL_SEED0 + args.episodes - 1} of each layout, as it "
         "evaluates them. Each component's distance is to its own nearest demonstration start. The oriented "
         "frames leave the target's position out of the state (it is their origin), the baselines include it.")
-    print(table.write(Path(args.out), time.time() - t0).read_text())
+    print(table.write(Path(args.out), time.time() - t0, allow_dirty=args.allow_dirty).read_text())
+    world = ResultTable(f"{NAME.replace('-', '_')}_bearing",
+                        f"Start of {args.task} in the world frame: bearing from {spec.affordance} to {spec.tool} "
+                        f"and the {spec.affordance}'s yaw relative to it (degrees, min..max)",
+                        ["Starts", "Bearing", f"{spec.affordance} yaw relative to the bearing"])
+    groups = [(f"demonstrations (ind seeds {DEMO_SEED0}-{DEMO_SEED0 + args.demos - 1})", demo_poses)]
+    groups += [(f"{lay} (seeds {EVAL_SEED0}-{EVAL_SEED0 + args.episodes - 1})", eval_poses[lay]) for lay in layouts]
+    for label, poses in groups:
+        b = bearings(poses)
+        world.rows.append([label, *["{:.0f}..{:.0f}".format(*angle_span(c)) for c in b.T]])
+    world.notes.append("The oriented frame turns its x axis toward the bearing, so it sees the affordance's "
+                       "yaw relative to the bearing; the non-oriented affordance frame sees neither (it turns "
+                       "with the object).")
+    print(world.write(Path(args.out), time.time() - t0, allow_dirty=args.allow_dirty).read_text())
     return 0

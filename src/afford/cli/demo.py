@@ -42,10 +42,11 @@ def register(subparsers) -> None:
 
 def _run(args) -> int:
     from afford.bench.experiments import train_policies
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, evaluate, make_spec
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos
     from afford.bench.stats import format_rate
     from afford.compose.report import plot_progress
     from afford.data.summary import plot_funnel
+    from afford.evaluation import evaluate, make_spec
     from afford.frames import ALL_REPRESENTATIONS
 
     if args.repr not in ALL_REPRESENTATIONS:  # refused now, not in a training worker later
@@ -94,7 +95,7 @@ def _run(args) -> int:
     timings["evaluate"] = time.time() - t
     total = time.time() - t_start
     _write_report(out, args, rows, plots, funnel.name, timings, total, video_made=not args.no_video)
-    print("\n| layout | cup rearrangement (T1+T2) | T1 grasp | failures |")
+    print("\n| layout | cup rearrangement (T1+T2) | T1 grasped (in those episodes) | failures |")
     print("|---|---|---|---|")
     for layout, rate, t1, failures in rows:
         print(f"| {layout} | {rate} | {t1} | {_fmt_failures(failures)} |")
@@ -122,7 +123,7 @@ def _write_report(out: Path, args, rows, plots, funnel, timings, total, video_ma
         f"the saucer), one `{args.repr}` diffusion policy per sub-task (`cpu` preset), composed by "
         "self-progress. Success is judged by the simulator's predicates; 95% Wilson intervals.",
         "",
-        "| layout | cup rearrangement (T1+T2) | T1 grasp | failures |",
+        "| layout | cup rearrangement (T1+T2) | T1 grasped (in those episodes) | failures |",
         "|---|---|---|---|",
     ]
     lines += [f"| {layout} | {rate} | {t1} | {_fmt_failures(f)} |" for layout, rate, t1, f in rows]
