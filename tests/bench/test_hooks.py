@@ -12,10 +12,14 @@ def make_disturbance(subtask="T1", **changes):
     return Disturbance.default(subtask, **changes)()
 
 
+def _yaw(X):
+    return float(np.arctan2(X[1, 0], X[0, 0]))
+
+
 def test_disturbance_moves_and_turns_the_cup_once():
     env = TeaWorld(layout="ind")
     obs = env.reset(seed=3, tasks=("T1",))
-    hook = make_disturbance(at_s=0.0)
+    hook = make_disturbance(at_s=0.0, shift=(0.03, -0.03), turn_rad=np.radians(50), undo=False)
     X0 = env.body_pose("cup")
     hook(env, obs)
     obs, _ = env.step(obs.X_WE, 0.0)
@@ -33,13 +37,47 @@ def test_approach_frame_pushes_the_cup_straight_away_from_the_gripper():
     obs = env.reset(seed=3, tasks=("T1",))
     X0 = env.body_pose("cup")
     away = X0[:2, 3] - obs.X_WE[:2, 3]
-    make_disturbance(at_s=0.0, shift=(0.05, 0.0), turn_rad=0.0, frame="approach")(env, obs)
+    make_disturbance(at_s=0.0, shift=(0.05, 0.0), turn_rad=0.0, frame="approach", undo=False)(env, obs)
     env.step(obs.X_WE, 0.0)
     moved = env.body_pose("cup")[:2, 3] - X0[:2, 3]
     assert np.linalg.norm(moved) == pytest.approx(0.05, abs=0.005)
     assert moved @ away / (np.linalg.norm(moved) * np.linalg.norm(away)) > 0.99
     with pytest.raises(ValueError, match="unknown shift frame 'robot'"):
         make_disturbance(frame="robot")
+
+
+def _turned(env, yaw0):
+    return (_yaw(env.body_pose("cup")) - yaw0 + np.pi) % (2 * np.pi) - np.pi
+
+
+def _scripted_t1(env, seed, hook, until_s):
+    """Run the scripted T1 for ``until_s`` seconds, calling ``hook`` every tick."""
+    from afford.sim import make_demonstrator
+
+    obs = env.reset(seed=seed, tasks=("T1",))
+    yaw0 = _yaw(env.body_pose("cup"))
+    demo = make_demonstrator("T1", np.random.default_rng(seed))
+    hook(env, obs)
+    while obs.t < until_s - 1e-9:
+        obs, _ = env.step(*demo.act(obs))
+        hook(env, obs)
+    return obs, yaw0
+
+
+def test_t1_disturbance_turns_the_cup_back_to_where_t1_began():
+    env = TeaWorld(layout="ind")
+    for seed in range(8):  # find an episode whose scripted turn has gone 40 degrees by 7 s
+        _, yaw0 = _scripted_t1(env, seed, lambda *_: None, 7.0)
+        if abs(_turned(env, yaw0)) > np.radians(40) and env.held is None:
+            break
+    else:
+        pytest.fail("no scripted T1 turned the cup 40 degrees in 7 s")
+    _scripted_t1(env, seed, Disturbance.default("T1")(), 7.0)  # the default: undo at 7 s
+    env.step(env.observe().X_WE, 0.35)
+    assert abs(_turned(env, yaw0)) < np.radians(5)
+    # too early, nothing turned yet: nothing to take back
+    _scripted_t1(env, seed, Disturbance.default("T1", at_s=0.5)(), 1.0)
+    assert abs(_turned(env, yaw0)) < np.radians(1)
 
 
 def test_t2_disturbance_pushes_the_saucer_away_and_waits_for_its_subtask():

@@ -45,9 +45,10 @@ def add_common_arguments(p, episodes: int = 20) -> None:
     p.add_argument("--preset", default="cpu", help="policy preset (default cpu)")
     p.add_argument("--noise-copies", type=int, default=NOISE_COPIES,
                    help=f"noisy copies of every training window (default {NOISE_COPIES}, as the authors)")
-    p.add_argument("--on-jump", choices=ON_JUMP, default="refuse",
-                   help="what the safety filter does with a target beyond max_step/max_turn: refuse it "
-                        "(hold and re-plan; default) or clamp it (move at most max_step toward it)")
+    p.add_argument("--on-jump", choices=ON_JUMP, default="clamp",
+                   help="what the safety filter does with a target beyond max_step/max_turn: clamp it "
+                        "(move at most max_step toward it, like an impedance controller; default, as "
+                        "afford run) or refuse it (hold and re-plan)")
     p.add_argument("--threshold", type=_unit_interval, default=None,
                    help="progress threshold that switches every sub-task (default: each sub-task's own, "
                         "afford.sim.SUBTASKS)")

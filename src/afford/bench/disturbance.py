@@ -6,18 +6,17 @@ recover as the robot redoes the task. Reports success with and without the
 disturbance on the same seeds, how often progress dropped, how often the
 sub-task then still succeeded, and plots progress over time.
 
-* ``--subtask T1`` (rotate and grasp the cup): the cup is pushed and turned back.
+* ``--subtask T1`` (rotate and grasp the cup): 7 s into T1, while the gripper drags
+  the handle round, the cup is turned back to the yaw it had when T1 began (the
+  paper's disturbance: the rotation is undone). An episode whose cup had turned less
+  than 20 degrees by then is left alone and does not count as disturbed.
 * ``--subtask T2`` (place the held cup on the saucer): the saucer is pushed away
   from the gripper while the cup is carried to it. T2 runs alone, from the
   simulator's staged start with the cup already in the hand.
 
-T2 is the one where a push along the table can truly undo progress: its
-demonstrations carry the cup 9-17 cm above the saucer while closing 17-29 cm
-horizontally, so with the saucer pushed away the cup is where an earlier moment
-of a demonstration had it. T1's demonstrations come down from 44-46 cm above the
-handle, so no move of the cup along the table puts the gripper back on that
-path: the push makes a state the demonstrations never had rather than an
-earlier one (numbers from the cached demonstrations; see the README).
+Both undo progress the way the demonstrations made it: after T1's undo the handle
+is where the demonstrations' turns started, and with the saucer pushed away the
+held cup is where an earlier moment of a T2 demonstration had it.
 
 The push is given in the world frame (``--shift-frame world``) or along the
 gripper's approach (``--shift-frame approach``: x away from the gripper, y to
@@ -47,9 +46,9 @@ def add_arguments(p) -> None:
         return ", ".join(f"{k} {fmt(getattr(s, field))}" for k, s in TARGETS.items())
 
     p.add_argument("--subtask", choices=tuple(TARGETS), default="T1",
-                   help="the sub-task disturbed: T1 (the cup is moved while the gripper comes to its "
-                        "handle) or T2 (the saucer is moved while the held cup is carried to it); "
-                        "default T1")
+                   help="the sub-task disturbed: T1 (rotate and grasp: the cup is turned back to its "
+                        "starting yaw part-way through the turn) or T2 (the saucer is moved while the "
+                        "held cup is carried to it); default T1")
     p.add_argument("--repr", default="oriented", help="representation (default oriented)")
     p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
     p.add_argument("--at", type=float, default=None,
@@ -61,7 +60,8 @@ def add_arguments(p) -> None:
                    help="frame of --shift: world, or approach (x away from the gripper, y to its left); "
                         f"default {defaults('frame', str)}")
     p.add_argument("--turn", type=float, default=None,
-                   help=f"how far the object is turned, degrees (default {defaults('turn_deg', lambda v: f'{v:g}')})")
+                   help="how far the object is turned, degrees (default: T1 turns the cup back by what "
+                        "it was turned since T1 began, T2 does not turn the saucer)")
     add_common_arguments(p)
 
 
@@ -77,7 +77,9 @@ def disturbance_from_args(args) -> Disturbance:
     if args.at is not None and not args.at >= 0:
         raise InputError(f"--at must be >= 0 seconds, got {args.at}")
     turn = None if args.turn is None else float(np.radians(args.turn))
-    return Disturbance.default(args.subtask, at_s=args.at, shift=shift, turn_rad=turn, frame=args.shift_frame)
+    undo = None if args.turn is None else False  # an explicit turn replaces T1's undo
+    return Disturbance.default(args.subtask, at_s=args.at, shift=shift, turn_rad=turn, frame=args.shift_frame,
+                               undo=undo)
 
 
 def _after(trace, subtask, start, lo, hi):
@@ -227,8 +229,11 @@ def run(args) -> int:
     rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers, reuse_stale=args.reuse_stale)
     summary = summarise(rec_plain, rec_dist, disturbance, tasks)
     along = " away from the gripper" if frame == "approach" and dy == 0 else ""
-    turned = f" and turned {np.degrees(turn):.0f} degrees" if turn else ""
-    what = f"{s.obj} moved {np.hypot(dx, dy) * 100:.0f} cm{along}{turned} {at:g} s into {sub}"
+    if disturbance.undo:
+        what = f"{s.obj} turned back to its starting yaw {at:g} s into {sub}"
+    else:
+        turned = f" and turned {np.degrees(turn):.0f} degrees" if turn else ""
+        what = f"{s.obj} moved {np.hypot(dx, dy) * 100:.0f} cm{along}{turned} {at:g} s into {sub}"
     composite = [f"{'+'.join(tasks)} success"] if len(tasks) > 1 else []
     table = ResultTable(NAME if sub == "T1" else f"{NAME}_{sub}", f"Disturbance during {sub} ({what})",
                         ["Condition", *composite, f"{sub} success", "Disturbed", "Progress dropped",

@@ -53,7 +53,7 @@ class Cell:
     perception: str = "truth"  # afford.evaluation.PERCEPTION_SOURCES
     disturbance: Disturbance | None = None  # move a sub-task's target object once
     base_motion: BaseMotion | None = None  # drive the mobile base during execution
-    on_jump: str = "refuse"  # the safety filter's answer to far targets (compose.SafetyLimits)
+    on_jump: str = "clamp"  # the safety filter's answer to far targets (compose.SafetyLimits' default)
     threshold: float | None = None  # progress switch threshold of every sub-task; None: the sim's own
     keep_steps: bool = False  # store every step's predicted progress in the record
 

@@ -33,11 +33,17 @@ class DisturbanceTarget:
     frame: str
     grasped: bool  # the sub-task closes the gripper on this object
     tasks: tuple[str, ...]  # what is run: the sub-task alone or a composite that has it
+    undo: bool = False  # turn the object back by what it was turned since the sub-task began
 
+
+UNDO_MIN_TURN = math.radians(20)  # an undo needs this much rotation to take back
 
 TARGETS = {
-    # T1 opens cup rearrangement, so the composite shows whether the whole task survives.
-    "T1": DisturbanceTarget("cup", 3.0, (0.03, -0.03), 50.0, "world", grasped=True, tasks=("T1", "T2")),
+    # T1 (rotate and grasp) opens cup rearrangement: part-way through the turn the cup is
+    # turned back to its starting yaw, as in the paper's disturbance figure, and the
+    # composite shows whether the whole task survives.
+    "T1": DisturbanceTarget("cup", 7.0, (0.0, 0.0), 0.0, "world", grasped=True, tasks=("T1", "T2"),
+                            undo=True),
     # T2 alone starts with the cup already in the hand (the simulator stages it with the
     # scripted T1): every episode is disturbed, not only those whose learned T1 grasp held.
     "T2": DisturbanceTarget("saucer", 3.0, (0.12, 0.0), 0.0, "approach", grasped=False, tasks=("T2",)),
@@ -56,6 +62,9 @@ class Disturbance:
     shift: tuple[float, float]
     turn_rad: float
     frame: str
+    # instead of ``turn_rad``: turn the object back to its yaw when the sub-task began
+    # (left alone if it turned less than UNDO_MIN_TURN by then)
+    undo: bool = False
 
     def __post_init__(self):
         if self.subtask not in TARGETS:
@@ -77,7 +86,8 @@ class Disturbance:
         if subtask not in TARGETS:
             raise InputError(f"no disturbance for sub-task {subtask!r}; choose from {tuple(TARGETS)}")
         t = TARGETS[subtask]
-        fields = {"at_s": t.at_s, "shift": t.shift, "turn_rad": math.radians(t.turn_deg), "frame": t.frame}
+        fields = {"at_s": t.at_s, "shift": t.shift, "turn_rad": math.radians(t.turn_deg), "frame": t.frame,
+                  "undo": t.undo}
         fields.update({k: v for k, v in changes.items() if v is not None})
         return cls(subtask=subtask, **fields)
 
@@ -90,10 +100,14 @@ class Disturbance:
         s = self.target
         dx, dy = self.shift
         done = False
+        yaw0 = None  # the object's yaw when the sub-task began (for an undo)
 
         def on_tick(env, obs):
-            nonlocal done
+            nonlocal done, yaw0
             start = env.subtask_start_time(self.subtask) if obs.task == self.subtask else None
+            if start is not None and yaw0 is None:
+                X0 = env.body_pose(s.obj)
+                yaw0 = float(np.arctan2(X0[1, 0], X0[0, 0]))
             if done or start is None or obs.t - start < self.at_s:
                 return
             done = True
@@ -106,7 +120,12 @@ class Disturbance:
                 away /= max(np.linalg.norm(away), 1e-9)
                 push = dx * away + dy * np.array([-away[1], away[0]])
             yaw = float(np.arctan2(X[1, 0], X[0, 0]))
-            env.place_object(s.obj, X[0, 3] + push[0], X[1, 3] + push[1], yaw + self.turn_rad)
+            turn = self.turn_rad
+            if self.undo:
+                turn = float((yaw0 - yaw + np.pi) % (2 * np.pi) - np.pi)
+                if abs(turn) < UNDO_MIN_TURN:
+                    return  # not turned far enough yet to take back
+            env.place_object(s.obj, X[0, 3] + push[0], X[1, 3] + push[1], yaw + turn)
 
         return on_tick
 
