@@ -22,6 +22,7 @@ import statistics
 import sys
 
 from afford.cli.args import nonnegative_int, output_file, positive_float, positive_int
+from afford.errors import InputError
 from afford.sim.catalog import LAYOUTS, OUTCOMES, TASK_ORDER, check_tasks
 
 
@@ -164,16 +165,14 @@ def _thresholds(args) -> int:
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     from afford.compose.thresholds import SPECS_DIR, write_thresholds
-    from afford.sim.tasks import check_tasks
     from afford.sim.thresholds import derive_thresholds
 
     try:
         tasks = check_tasks(_parse_tasks(args.tasks))
-        estimates = derive_thresholds(tasks, demos=args.demos, layout=args.layout, seed=args.seed,
-                                      progress=not args.json)
     except ValueError as exc:
-        print(f"afford sim thresholds: {exc}", file=sys.stderr)
-        return 2
+        raise InputError(f"--tasks: {exc}") from exc
+    estimates = derive_thresholds(tasks, demos=args.demos, layout=args.layout, seed=args.seed,
+                                  progress=not args.json)
     values = {k: e.threshold for k, e in estimates.items()}
     if args.json:
         print(json.dumps({k: {"threshold": e.threshold, "holds_from": list(e.holds_from), "demos": e.demos}
