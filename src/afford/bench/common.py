@@ -111,7 +111,25 @@ def rate(record: dict) -> str:
 def rate_interval(record: dict) -> tuple[float, float, float]:
     k, n = record["successes"], record["episodes"]
     lo, hi = wilson_interval(k, n)
-    return k / n, lo, hi
+    p = k / n
+    return p, min(lo, p), max(hi, p)  # rounding can put a bound a hair past p at 0/n or n/n
+
+
+def save_rate_figure(fig, ax, path: Path, title: str, xlabel: str) -> Path:
+    """Finish a success-rate plot (0-1 axis, grid, legend) and write it to ``path``."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("success rate")
+    ax.set_ylim(0, 1.05)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def bar_plot(groups: list[str], series: dict[str, list[dict]], path: Path, title: str,

@@ -179,7 +179,7 @@ def _plot(summary: dict, layout: str, path: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from afford.bench.common import rate_interval
+    from afford.bench.common import rate_interval, save_rate_figure
 
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     for task, rows in summary.items():
@@ -190,13 +190,4 @@ def _plot(summary: dict, layout: str, path: Path, title: str) -> None:
                     fmt="o", capsize=3, label=task)
         for xi, yi, r in zip(x, mean, rows, strict=True):
             ax.annotate(r["variant"], (xi, yi), fontsize=6, xytext=(3, 3), textcoords="offset points")
-    ax.set_xlabel("training wall time (min)")
-    ax.set_ylabel("success rate")
-    ax.set_ylim(0, 1.05)
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_rate_figure(fig, ax, path, title, "training wall time (min)")

@@ -125,18 +125,11 @@ def _plot(counts, series, path: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from afford.bench.common import save_rate_figure
+
     fig, ax = plt.subplots(figsize=(4.5, 3.2))
     for label, vals in series.items():
         mean = [v[0] for v in vals]
         ax.errorbar(counts, mean, yerr=[[v[0] - v[1] for v in vals], [v[2] - v[0] for v in vals]],
                     marker="o", capsize=3, label=label)
-    ax.set_xlabel("demonstrations per sub-task")
-    ax.set_ylabel("success rate")
-    ax.set_ylim(0, 1.05)
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_rate_figure(fig, ax, path, title, "demonstrations per sub-task")

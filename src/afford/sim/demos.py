@@ -197,6 +197,16 @@ def _tilt_to_normal(X_grasp: np.ndarray, X_WA: np.ndarray) -> np.ndarray:
     return X
 
 
+def _lift(ctx, rng, st, lift: float) -> list:
+    """Lift what was just grasped straight up by ``lift`` metres, then hold a moment."""
+    def lifted(o):
+        X = ctx.setdefault("lift_from", o.X_WE.copy()).copy()
+        X[2, 3] += lift
+        return X
+    return [Phase(lifted, 1.0, duration=lift / (st["v"] * 0.5), min_ticks=8),
+            Phase(lifted, 1.0, duration=rng.uniform(0.2, 0.6), min_ticks=2)]
+
+
 def homed_over(X_WA: np.ndarray, z: float = 0.30) -> np.ndarray:
     """The homed start's hand (pointing down, x along the bearing) over A at height ``z``."""
     b = math.atan2(X_WA[1, 3], X_WA[0, 3])
@@ -237,14 +247,7 @@ def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
             Phase(grasp, lambda a: a, duration=rng.uniform(0.5, 0.8), min_ticks=4),
             Phase(grasp, 1.0, duration=rng.uniform(0.2, 0.4), min_ticks=2),
         ]
-
-        def lifted(o):
-            X = ctx.setdefault("lift_from", o.X_WE.copy()).copy()
-            X[2, 3] += lift
-            return X
-        phases.append(Phase(lifted, 1.0, duration=lift / (st["v"] * 0.5), min_ticks=8))
-        phases.append(Phase(lifted, 1.0, duration=rng.uniform(0.2, 0.6), min_ticks=2))
-        return phases
+        return phases + _lift(ctx, rng, st, lift)
     return plan
 
 
@@ -341,14 +344,7 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
                   duration=rng.uniform(0.5, 0.8), min_ticks=4),
             Phase(grasp, 1.0, duration=rng.uniform(0.2, 0.4), min_ticks=2),
         ]
-
-        def lifted(o):
-            X = ctx.setdefault("lift_from", o.X_WE.copy()).copy()
-            X[2, 3] += lift
-            return X
-        phases.append(Phase(lifted, 1.0, duration=lift / (st["v"] * 0.5), min_ticks=8))
-        phases.append(Phase(lifted, 1.0, duration=rng.uniform(0.2, 0.6), min_ticks=2))
-        return phases
+        return phases + _lift(ctx, rng, st, lift)
     return plan
 
 
