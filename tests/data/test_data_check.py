@@ -12,6 +12,8 @@ from afford.data import make_synthetic_episode, write_episodes
 from afford.data.check import check_dataset
 from afford.data.storage import data_relpath
 
+DATA = "data/chunk-000/file-000.parquet"  # all three episodes are packed in it
+
 
 @pytest.fixture
 def ds(tmp_path):
@@ -21,10 +23,13 @@ def ds(tmp_path):
 
 
 def _rewrite(root, episode, fn):
-    """Apply ``fn`` to episode's Arrow table and write it back (keeping its metadata)."""
-    path = root / data_relpath(episode)
+    """Apply ``fn`` to one episode's rows of the packed data file and write it back."""
+    path = root / data_relpath(0)
     table = pq.read_table(path)
-    new = fn(table)
+    ep = table.column("episode_index").to_numpy()
+    parts = [table.filter(pa.array(ep == e)) for e in sorted(set(ep.tolist()))]
+    parts[episode] = fn(parts[episode])
+    new = pa.concat_tables(parts, promote_options="permissive")
     pq.write_table(new.replace_schema_metadata(table.schema.metadata), path)
 
 
@@ -46,12 +51,12 @@ def test_clean_dataset_passes_and_cli_exits_zero(ds, capsys):
 
 
 def test_truncated_parquet(ds, capsys):
-    path = ds / data_relpath(1)
+    path = ds / data_relpath(0)
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 2])
     lines = _lines(ds)
-    assert len(lines) == 1
-    assert lines[0].startswith("episode 1: cannot read data file data/chunk-000/file-001.parquet")
+    assert len(lines) == 3
+    assert lines[1].startswith("episode 1: cannot read data file data/chunk-000/file-000.parquet")
     assert main(["dataset", "check", str(ds)]) == 1
     assert "episode 1: cannot read data file" in capsys.readouterr().out
 
@@ -60,7 +65,7 @@ def test_nan_pose(ds):
     _rewrite(ds, 2, lambda t: _set_pose(t, "X_WE", 5, lambda X: X * np.nan))
     lines = _lines(ds)
     assert len(lines) == 1
-    assert lines[0].startswith("episode 2, step 5, field X_WE: pose contains NaN or inf")
+    assert lines[0].startswith(f"{DATA}: episode 2, step 5, field X_WE: pose contains NaN or inf")
 
 
 def test_non_orthonormal_rotation(ds):
@@ -72,14 +77,16 @@ def test_non_orthonormal_rotation(ds):
     _rewrite(ds, 0, lambda t: _set_pose(t, "affordance.cup_rim", 7, lambda X: X @ np.diag([1, 1, -1, 1.0])))
     lines = _lines(ds)
     assert len(lines) == 2
-    assert lines[0].startswith("episode 0, step 3, field tool.spout: rotation is not orthonormal")
-    assert lines[1] == "episode 0, step 7, field affordance.cup_rim: rotation is a reflection (det -1)"
+    assert lines[0].startswith(f"{DATA}: episode 0, step 3, field tool.spout: rotation is not orthonormal")
+    assert lines[1] == f"{DATA}: episode 0, step 7, field affordance.cup_rim: rotation is a reflection (det -1)"
 
 
 def test_missing_field(ds):
-    _rewrite(ds, 1, lambda t: t.drop_columns(["affordance.mug_handle"]))
+    path = ds / DATA
+    table = pq.read_table(path)
+    pq.write_table(table.drop_columns(["affordance.mug_handle"]), path)
     lines = _lines(ds)
-    assert "episode 1, field affordance.mug_handle: missing field (declared in meta/info.json features)" in lines
+    assert f"{DATA}: field affordance.mug_handle: missing field (declared in meta/info.json features)" in lines
 
 
 def test_shape_mismatch(ds):
@@ -89,7 +96,7 @@ def test_shape_mismatch(ds):
         return t.set_column(t.column_names.index("q"), "q", arr)
     _rewrite(ds, 2, shorter_q)
     lines = _lines(ds)
-    assert lines == ["episode 2, step 0, field q: shape mismatch: expected [7] (7 values), got 6 values"]
+    assert lines == [f"{DATA}: episode 2, step 0, field q: shape mismatch: expected [7] (7 values), got 6 values"]
 
 
 def test_time_and_label_problems(ds):
@@ -102,8 +109,8 @@ def test_time_and_label_problems(ds):
         return t.set_column(t.column_names.index("subtask"), "subtask", pa.array(labels))
     _rewrite(ds, 1, bad)
     lines = _lines(ds)
-    assert "episode 1, step 4, field timestamp: time is not increasing: 0.3 -> 0.2" in lines
-    assert "episode 1, step 6, field subtask: sub-task label 'T9' is not one of ['T1', 'T2']" in lines
+    assert f"{DATA}: episode 1, step 4, field timestamp: time is not increasing: 0.3 -> 0.2" in lines
+    assert f"{DATA}: episode 1, step 6, field subtask: sub-task label 'T9' is not one of ['T1', 'T2']" in lines
     assert len(lines) == 2
 
 
@@ -115,26 +122,29 @@ def test_many_bad_steps_are_capped(ds):
     _rewrite(ds, 0, all_nan)
     lines = _lines(ds)
     assert len(lines) == 6
-    assert lines[-1] == "episode 0, field X_WE_target: ... and 15 more steps with this problem"
+    assert lines[-1] == f"{DATA}: episode 0, field X_WE_target: ... and 15 more steps with this problem"
 
 
 def test_missing_metadata_and_counts(ds):
     info = json.loads((ds / "meta/info.json").read_text())
     info["total_frames"] = 5
     (ds / "meta/info.json").write_text(json.dumps(info))
-    assert _lines(ds) == ["meta/info.json total_frames is 5, episodes sum to 60"]
+    assert _lines(ds) == ["meta/info.json: field total_frames: is 5, but the dataset holds 60"]
     (ds / "meta/info.json").unlink()
-    assert _lines(ds)[0] == "missing meta/info.json: not a dataset directory"
+    assert _lines(ds)[0] == "meta/info.json: missing: not a dataset directory"
 
 
 def test_unlisted_file_unexpected_field_and_corrupt_episode_table(ds):
     import shutil
 
     shutil.copy(ds / data_relpath(0), ds / data_relpath(9))
-    _rewrite(ds, 2, lambda t: t.append_column("extra_col", pa.array(np.zeros(t.num_rows))))
+    path = ds / DATA
+    table = pq.read_table(path)
+    pq.write_table(table.append_column("extra_col", pa.array(np.zeros(table.num_rows))), path)
     lines = _lines(ds)
-    assert "episode 2, field extra_col: unexpected field (not in meta/info.json features)" in lines
-    assert any(line.startswith("episode 9: data file data/chunk-000/file-009.parquet is not listed") for line in lines)
+    assert f"{DATA}: field extra_col: unexpected field (not in meta/info.json features)" in lines
+    assert "data/chunk-000/file-009.parquet: data file with episodes [0, 1, 2] that the episode table " \
+        "does not list (an interrupted recording; `afford collect` adopts it on resume)" in lines
     meta = ds / "meta/episodes/chunk-000/file-000.parquet"
     meta.write_bytes(meta.read_bytes()[:100])
-    assert _lines(ds)[0].startswith("cannot read meta/episodes/chunk-000/file-000.parquet (truncated or corrupt?)")
+    assert _lines(ds)[0].startswith("meta/episodes/chunk-000/file-000.parquet: cannot read (truncated or corrupt?)")

@@ -44,10 +44,50 @@ def test_round_trip_is_exact(tmp_path):
     info = json.loads((tmp_path / "meta/info.json").read_text())
     assert info["total_episodes"] == 3
     assert info["total_frames"] == sum(e.length for e in eps)
-    assert info["features"]["X_WE"]["shape"] == [4, 4]
+    assert info["features"]["X_WE"]["shape"] == [16]
     assert info["features"]["q"]["shape"] == [7]
-    assert set(info["subtasks"]) == {"T1", "T2"}
+    assert info["features"]["observation.state"]["shape"] == [16]
+    assert info["features"]["action"]["shape"] == [11]
+    assert info["total_tasks"] == 2
+    afford = json.loads((tmp_path / "meta/afford.json").read_text())
+    assert set(afford["subtasks"]) == {"T1", "T2"} and afford["representation"] == "oriented"
+    # All three episodes packed in one data file, as LeRobot does.
+    assert sorted(p.name for p in (tmp_path / "data").rglob("*.parquet")) == ["file-000.parquet"]
     assert check_dataset(tmp_path) == []
+
+
+def test_episodes_pack_into_files_up_to_the_size_limit(tmp_path):
+    eps = [make_synthetic_episode(i, steps_per_task=40) for i in range(5)]
+    with DatasetWriter(tmp_path, data_files_size_in_mb=0.07) as w:  # two episodes per file
+        for ep in eps:
+            w.add_episode(ep)
+    files = sorted(str(p.relative_to(tmp_path)) for p in (tmp_path / "data").rglob("*.parquet"))
+    assert len(files) == 3
+    ds = Dataset(tmp_path)
+    assert [(r["data/file_index"], r["dataset_from_index"]) for r in ds.episodes][0] == (0, 0)
+    for i, ep in enumerate(eps):
+        _assert_same(ep, ds.episode(i))
+    df = pd.read_parquet(tmp_path / "data")
+    assert df["index"].tolist() == list(range(200))
+    assert check_dataset(tmp_path) == []
+
+
+def test_state_and_action_are_the_default_representation(tmp_path):
+    from afford.data import load_training_windows
+
+    ep = make_synthetic_episode(0, tasks=("T1", "T2"), steps_per_task=(20, 30))
+    write_episodes(tmp_path, [ep])
+    df = pd.read_parquet(tmp_path / "data")
+    state = np.stack(df["observation.state"].to_numpy())
+    action = np.stack(df["action"].to_numpy())
+    assert state.dtype == np.float32 and state.shape == (ep.length, 16) and action.shape == (ep.length, 11)
+    # Same numbers as the training windows (obs of step t = its state; the window's action at
+    # its latest observation step = that step's action, since the reference is that step's).
+    w = load_training_windows(tmp_path, representation="oriented", task="T2")
+    t = int(w.step_index[3])
+    np.testing.assert_allclose(w.obs[3, -1], state[t], atol=1e-6)
+    np.testing.assert_allclose(w.actions[3, 1], action[t], atol=1e-6)
+    assert action[ep.segments("T2")[0][1], -1] == 0.0 and action[-1, -1] == 1.0  # progress
 
 
 def test_plain_pandas_reads_steps_and_metadata(tmp_path):
@@ -180,7 +220,8 @@ def test_camera_frames_are_stored_as_video(tmp_path):
                        for t in range(12)]).astype(np.uint8)
     ep.images = {"front": frames}
     write_episodes(tmp_path, [ep])
-    assert (tmp_path / "videos/image.front/chunk-000/file-000.mp4").exists()
+    video = "videos/observation.images.front/chunk-000/file-000.mp4"
+    assert (tmp_path / video).exists()
     assert "image" not in " ".join(pq.read_table(tmp_path / data_relpath(0)).column_names)
     ds = Dataset(tmp_path)
     assert ds.episode(0).images == {}
@@ -188,6 +229,6 @@ def test_camera_frames_are_stored_as_video(tmp_path):
     assert back.shape == frames.shape and back.dtype == np.uint8
     assert np.abs(back.astype(int) - frames).mean() < 4.0
     assert check_dataset(tmp_path) == []
-    (tmp_path / "videos/image.front/chunk-000/file-000.mp4").unlink()
+    (tmp_path / video).unlink()
     assert [str(p) for p in check_dataset(tmp_path)] == [
-        "episode 0, field image.front: video videos/image.front/chunk-000/file-000.mp4 is missing"]
+        f"episode 0, field observation.images.front: video {video} is missing"]

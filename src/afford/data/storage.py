@@ -1,24 +1,37 @@
-"""Episodes on disk: a LeRobot-v3-like layout of Parquet files plus JSON metadata.
+"""Episodes on disk as a LeRobot v3.0 dataset that ``LeRobotDataset`` opens as is.
 
 ::
 
     DIR/
-      meta/info.json                              fps, feature schema, counts
-      meta/episodes/chunk-000/file-000.parquet    one row of metadata per episode
-      meta/collect.json                           (afford collect) attempted seeds
-      data/chunk-000/file-000.parquet             step rows of episode 0
-      data/chunk-000/file-001.parquet             step rows of episode 1 ...
+      meta/info.json                             LeRobot's: fps, features, counts, path templates
+      meta/tasks.parquet                         task string -> task_index (a task is a sub-task label)
+      meta/stats.json                            per-feature min/max/mean/std/count/quantiles
+      meta/episodes/chunk-000/file-000.parquet   one row per episode (LeRobot's columns + afford's)
+      meta/afford.json                           afford's own: format version, representation, sub-task map
+      meta/collect.json                          (afford collect) attempted seeds
+      data/chunk-000/file-000.parquet            step rows of several episodes, packed as LeRobot does
+      videos/observation.images.<cam>/chunk-000/file-000.mp4   one MP4 per camera and episode
 
-One data file per episode (``chunk = index // 1000``, ``file = index % 1000``)
-so that each episode lands atomically: it is written to a temporary file,
-fsynced and ``os.replace``d into place, and only then is the metadata (also
-rewritten atomically) updated. Each data file also carries its episode's
-metadata in the Parquet schema metadata, so an episode whose data landed but
-whose metadata update was interrupted is adopted on the next open.
+Episodes are packed into data files until a file would pass
+``data_files_size_in_mb`` (LeRobot's default 100 MB), then a new file starts.
+Each append still lands atomically: the file's old rows plus the new episode
+are written to a temporary file, fsynced and ``os.replace``d, and only then is
+the metadata (also rewritten atomically) updated. Every data file carries the
+metadata of the episodes it holds in its Parquet schema metadata, so an episode
+whose rows landed but whose metadata update was interrupted is adopted on the
+next open; a crash mid-write leaves the previous file intact.
 
-Poses are stored as row-major flattened 4x4 float64 (fixed-size lists of 16);
-plain pandas (``pd.read_parquet(DIR / "data")``) and Hugging Face ``datasets``
-(``load_dataset("parquet", data_files=...)``) both read the step rows.
+Raw poses stay float64 4x4 transforms flattened row-major (features of shape
+``[16]`` whose ``names`` are ``POSE_NAMES``): lossless. Beside them every row has
+``observation.state`` and ``action`` (float32) in the layout of the dataset's
+representation (``oriented`` by default: 16-D state, 11-D action, see
+``encode_steps``), which is what LeRobot policies train on. afford's extras
+(poses, ``subtask``, success, outcome) are extra features and episode columns,
+which LeRobot carries along untouched.
+
+Directories in afford's first layout (``format_version`` 1: one data file per
+episode, poses declared ``[4, 4]``) are still read; ``afford dataset upgrade``
+converts them.
 """
 
 from __future__ import annotations
@@ -31,82 +44,193 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from afford.data.episode import Episode
 from afford.data.video import VIDEO_PATH, read_video, write_video
 
 FORMAT_NAME = "afford-episodes"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+CODEBASE_VERSION = "v3.0"
 CHUNK_SIZE = 1000
+DATA_FILES_SIZE_IN_MB = 100
+VIDEO_FILES_SIZE_IN_MB = 200
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 INFO_PATH = "meta/info.json"
-EPISODE_META_KEY = b"afford.episode"
+TASKS_PATH = "meta/tasks.parquet"
+STATS_PATH = "meta/stats.json"
+AFFORD_PATH = "meta/afford.json"
+EPISODE_META_KEY = b"afford.episode"  # format 1: one episode's metadata per data file
+EPISODES_META_KEY = b"afford.episodes"  # format 2: the metadata of every episode in the file
+DEFAULT_REPRESENTATION = "oriented"
+STATE_KEY = "observation.state"
+ACTION_KEY = "action"
+CAMERA_PREFIX = "observation.images."
+LEGACY_CAMERA_PREFIX = "image."
+POSE_NAMES = [f"r{i}c{j}" for i in range(4) for j in range(4)]
+STAT_NAMES = ("min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99")
+_QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
 
-# Columns every step row has; tool/affordance/q/X_WB columns are described per dataset.
+
+def _pose(description: str, role: str = "observation") -> dict:
+    return {"dtype": "float64", "shape": [16], "names": list(POSE_NAMES), "role": role,
+            "description": description + " (4x4, row-major)"}
+
+
+# Columns every step row has; tool/affordance/q/X_WB/state/action columns are per dataset.
 BASE_FEATURES = {
-    "index": {"dtype": "int64", "shape": [1], "description": "global step index"},
-    "episode_index": {"dtype": "int64", "shape": [1], "description": "episode of the row"},
-    "frame_index": {"dtype": "int64", "shape": [1], "description": "step within the episode, from 0"},
-    "timestamp": {"dtype": "float64", "shape": [1], "description": "seconds since episode start"},
-    "subtask": {"dtype": "string", "shape": [1], "description": "sub-task label of the step"},
-    "X_WE": {"dtype": "float64", "shape": [4, 4], "role": "observation", "description": "end-effector pose in world, row-major"},
-    "gripper": {"dtype": "float64", "shape": [1], "role": "observation", "description": "gripper state"},
-    "X_WE_target": {"dtype": "float64", "shape": [4, 4], "role": "action", "description": "commanded end-effector target in world, row-major"},
-    "gripper_cmd": {"dtype": "float64", "shape": [1], "role": "action", "description": "gripper command"},
+    "X_WE": _pose("end-effector pose in world"),
+    "gripper": {"dtype": "float64", "shape": [1], "names": None, "role": "observation", "description": "gripper state"},
+    "X_WE_target": _pose("commanded end-effector target in world", "action"),
+    "gripper_cmd": {"dtype": "float64", "shape": [1], "names": None, "role": "action", "description": "gripper command"},
+    "subtask": {"dtype": "string", "shape": [1], "names": None, "description": "sub-task label of the step"},
+    "timestamp": {"dtype": "float64", "shape": [1], "names": None, "description": "seconds since episode start"},
+    "frame_index": {"dtype": "int64", "shape": [1], "names": None, "description": "step within the episode, from 0"},
+    "episode_index": {"dtype": "int64", "shape": [1], "names": None, "description": "episode of the row"},
+    "index": {"dtype": "int64", "shape": [1], "names": None, "description": "global step index"},
+    "task_index": {"dtype": "int64", "shape": [1], "names": None, "description": "row of meta/tasks.parquet"},
 }
 
 
-def data_relpath(index: int) -> str:
-    return DATA_PATH.format(chunk_index=index // CHUNK_SIZE, file_index=index % CHUNK_SIZE)
+def data_relpath(n: int) -> str:
+    """Path of the n-th data file (chunk ``n // 1000``, file ``n % 1000``)."""
+    return DATA_PATH.format(chunk_index=n // CHUNK_SIZE, file_index=n % CHUNK_SIZE)
 
 
-def video_relpath(key: str, index: int) -> str:
-    return VIDEO_PATH.format(video_key=key, chunk_index=index // CHUNK_SIZE, file_index=index % CHUNK_SIZE)
+def video_relpath(key: str, n: int) -> str:
+    """Path of the n-th video file of feature ``key``."""
+    return VIDEO_PATH.format(video_key=key, chunk_index=n // CHUNK_SIZE, file_index=n % CHUNK_SIZE)
+
+
+def file_number(chunk_index: int, file_index: int) -> int:
+    return int(chunk_index) * CHUNK_SIZE + int(file_index)
 
 
 def is_pose_feature(spec: dict) -> bool:
-    return list(spec.get("shape", [])) == [4, 4]
+    """A 4x4 pose column: ``[16]`` with ``POSE_NAMES`` (format 2) or shape ``[4, 4]`` (format 1)."""
+    if not isinstance(spec, dict):
+        return False
+    shape = list(spec.get("shape", []))
+    return shape == [4, 4] or (shape == [16] and spec.get("names") == POSE_NAMES)
 
 
-def episode_features(ep: Episode) -> dict:
-    """The feature schema (column -> dtype/shape) of an episode's step rows."""
-    feats = {k: dict(v) for k, v in BASE_FEATURES.items()}
+def camera_key(cam: str) -> str:
+    return CAMERA_PREFIX + cam
+
+
+def camera_name(key: str) -> str:
+    for prefix in (CAMERA_PREFIX, LEGACY_CAMERA_PREFIX):
+        if key.startswith(prefix):
+            return key[len(prefix):]
+    return key
+
+
+def _vector_names(rep) -> tuple[list[str], list[str]]:
+    six = [f"6d.{i}" for i in range(6)]
+    state = ([f"p_RT.{a}" for a in "xyz"] + [f"R_RT.{s}" for s in six] + ["gripper"]
+             + [f"R_RA.{s}" for s in six])
+    if rep.state_dim == 19:
+        state += [f"p_RA.{a}" for a in "xyz"]
+    action = [f"p_RE.{a}" for a in "xyz"] + [f"R_RE.{s}" for s in six] + ["gripper_cmd", "progress"]
+    if len(state) != rep.state_dim or len(action) != rep.action_dim:  # a representation of another layout
+        state = [f"state.{i}" for i in range(rep.state_dim)]
+        action = [f"action.{i}" for i in range(rep.action_dim)]
+    return state, action
+
+
+def episode_features(ep: Episode, representation: str = DEFAULT_REPRESENTATION) -> dict:
+    """The LeRobot feature schema (column -> dtype/shape/names) of an episode's rows."""
+    from afford.frames import make_representation
+
+    rep = make_representation(representation)
+    state_names, action_names = _vector_names(rep)
+    feats: dict = {
+        STATE_KEY: {"dtype": "float32", "shape": [rep.state_dim], "names": state_names,
+                    "description": f"{rep.name} representation: R is the sub-task's reference frame"},
+        ACTION_KEY: {"dtype": "float32", "shape": [rep.action_dim], "names": action_names,
+                     "description": f"{rep.name} representation of X_WE_target, gripper_cmd and progress"},
+    }
+    feats.update({k: dict(v) for k, v in BASE_FEATURES.items()})
     if ep.q is not None:
-        feats["q"] = {"dtype": "float64", "shape": [int(ep.q.shape[1])], "role": "observation", "description": "joint positions (rad)"}
+        feats["q"] = {"dtype": "float64", "shape": [int(ep.q.shape[1])], "names": None,
+                      "role": "observation", "description": "joint positions (rad)"}
     if ep.X_WB is not None:
-        feats["X_WB"] = {"dtype": "float64", "shape": [4, 4], "role": "observation", "description": "robot base pose in world, row-major"}
+        feats["X_WB"] = _pose("robot base pose in world")
     for name in sorted(ep.tools):
-        feats[f"tool.{name}"] = {"dtype": "float64", "shape": [4, 4], "role": "observation", "description": f"tool frame {name!r} in world, row-major"}
+        feats[f"tool.{name}"] = _pose(f"tool frame {name!r} in world")
     for name in sorted(ep.affordances):
-        feats[f"affordance.{name}"] = {"dtype": "float64", "shape": [4, 4], "role": "observation", "description": f"affordance frame {name!r} in world, row-major"}
+        feats[f"affordance.{name}"] = _pose(f"affordance frame {name!r} in world")
     for cam in sorted(ep.images):
         h, w = ep.images[cam].shape[1:3]
-        feats[f"image.{cam}"] = {"dtype": "video", "shape": [int(h), int(w), 3], "role": "observation",
-                                 "codec": "h264", "pix_fmt": "yuv444p", "path": VIDEO_PATH,
-                                 "description": f"camera {cam!r}, one MP4 per episode, frame k = step k"}
+        feats[camera_key(cam)] = {
+            "dtype": "video", "shape": [int(h), int(w), 3], "names": ["height", "width", "channels"],
+            "info": {"video.height": int(h), "video.width": int(w), "video.codec": "h264",
+                     "video.pix_fmt": "yuv444p", "video.is_depth_map": False,
+                     "video.fps": _json_fps(ep.fps), "video.channels": 3, "has_audio": False},
+            "description": f"camera {cam!r}, one MP4 per episode, frame k = step k",
+        }
     return feats
 
 
-def _fixed_list(arr: np.ndarray, width: int) -> pa.Array:
-    flat = np.ascontiguousarray(arr, dtype=np.float64).reshape(-1)
-    return pa.FixedSizeListArray.from_arrays(pa.array(flat, type=pa.float64()), width)
+def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step ``observation.state`` (T, state_dim) and ``action`` (T, 11), float64.
 
+    As ``load_training_windows`` does, each sub-task segment is anchored at its
+    first step and progress runs linearly from 0 to 1 over it; the action of step
+    t is step t's target seen from the reference frame at t (a policy that
+    predicts chunks takes the following rows' actions as they are).
+    """
+    from afford.frames import make_representation, progress_labels
 
-def episode_table(ep: Episode, index: int, first_row: int) -> pa.Table:
-    """Step rows of one episode as an Arrow table (episode metadata in the schema)."""
+    rep = make_representation(representation)
     T = ep.length
+    state = np.empty((T, rep.state_dim))
+    action = np.empty((T, rep.action_dim))
+    for label, s, e in ep.segments():
+        spec = ep.subtasks[label]
+        X_WT = ep.tools[spec["tool"]][s:e]
+        X_WA = ep.affordances[spec["affordance"]][s:e]
+        X_WE = ep.X_WE[s:e]
+        try:
+            anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
+        except ValueError as exc:
+            raise ValueError(f"sub-task {label!r} at step {s}: cannot anchor the {rep.name} frame ({exc})") from exc
+        progress = progress_labels(e - s) if e - s > 1 else np.ones(1)
+        state[s:e] = rep.encode_state(anchor, X_WT, ep.gripper[s:e], X_WA, X_WE)
+        action[s:e] = rep.encode_actions(anchor, ep.X_WE_target[s:e, None], ep.gripper_cmd[s:e, None],
+                                         progress[:, None], X_WA, X_WE)[:, 0]
+    return state, action
+
+
+def _fixed_list(arr: np.ndarray, width: int, dtype=np.float64) -> pa.Array:
+    flat = np.ascontiguousarray(arr, dtype=dtype).reshape(-1)
+    return pa.FixedSizeListArray.from_arrays(pa.array(flat), width)
+
+
+def _json_fps(fps: float):
+    return int(round(fps)) if abs(fps - round(fps)) < 1e-9 else float(fps)
+
+
+def episode_columns(ep: Episode, index: int, first_row: int, task_index: dict[str, int],
+                    representation: str = DEFAULT_REPRESENTATION) -> dict[str, pa.Array]:
+    """Step rows of one episode as Arrow arrays, in the order of ``episode_features``."""
+    T = ep.length
+    state, action = encode_steps(ep, representation)
     cols: dict[str, pa.Array] = {
-        "index": pa.array(np.arange(first_row, first_row + T, dtype=np.int64)),
-        "episode_index": pa.array(np.full(T, index, dtype=np.int64)),
-        "frame_index": pa.array(np.arange(T, dtype=np.int64)),
-        "timestamp": pa.array(np.asarray(ep.timestamp, dtype=np.float64)),
-        "subtask": pa.array([str(s) for s in ep.subtask], type=pa.string()),
+        STATE_KEY: _fixed_list(state, state.shape[1], np.float32),
+        ACTION_KEY: _fixed_list(action, action.shape[1], np.float32),
         "X_WE": _fixed_list(ep.X_WE, 16),
         "gripper": pa.array(np.asarray(ep.gripper, dtype=np.float64)),
         "X_WE_target": _fixed_list(ep.X_WE_target, 16),
         "gripper_cmd": pa.array(np.asarray(ep.gripper_cmd, dtype=np.float64)),
+        "subtask": pa.array([str(s) for s in ep.subtask], type=pa.string()),
+        "timestamp": pa.array(np.asarray(ep.timestamp, dtype=np.float64)),
+        "frame_index": pa.array(np.arange(T, dtype=np.int64)),
+        "episode_index": pa.array(np.full(T, index, dtype=np.int64)),
+        "index": pa.array(np.arange(first_row, first_row + T, dtype=np.int64)),
+        "task_index": pa.array(np.array([task_index[str(s)] for s in ep.subtask], dtype=np.int64)),
     }
     if ep.q is not None:
         cols["q"] = _fixed_list(ep.q, ep.q.shape[1])
@@ -116,9 +240,59 @@ def episode_table(ep: Episode, index: int, first_row: int) -> pa.Table:
         cols[f"tool.{name}"] = _fixed_list(ep.tools[name], 16)
     for name in sorted(ep.affordances):
         cols[f"affordance.{name}"] = _fixed_list(ep.affordances[name], 16)
-    meta = dict(ep.meta(), episode_index=index, length=T)
-    table = pa.table(cols)
-    return table.replace_schema_metadata({EPISODE_META_KEY: json.dumps(meta).encode()})
+    return cols
+
+
+# -- statistics (LeRobot's meta/stats.json and stats/* episode columns) --------------
+def array_stats(values: np.ndarray) -> dict[str, list]:
+    """Stats over axis 0 of (T, ...) values, as LeRobot stores them."""
+    v = np.asarray(values, dtype=np.float64)
+    out = {"min": v.min(axis=0), "max": v.max(axis=0), "mean": v.mean(axis=0), "std": v.std(axis=0)}
+    out.update({k: np.quantile(v, q, axis=0) for k, q in _QUANTILES.items()})
+    res = {k: np.atleast_1d(x).tolist() for k, x in out.items()}
+    res["count"] = [int(v.shape[0])]
+    return res
+
+
+def image_stats(frames: np.ndarray) -> dict[str, list]:
+    """Per-channel stats of (T, H, W, 3) uint8 frames scaled to [0, 1], shape (3, 1, 1)."""
+    px = np.asarray(frames, dtype=np.float64).reshape(-1, 3) / 255.0
+    s = array_stats(px)
+    res = {k: [[[x]] for x in v] for k, v in s.items() if k != "count"}
+    res["count"] = [int(len(frames))]
+    return res
+
+
+def aggregate_stats(per_episode: list[dict]) -> dict:
+    """Combine per-episode stats: exact min/max/mean/std/count, count-weighted quantiles."""
+    out: dict = {}
+    keys = dict.fromkeys(k for s in per_episode for k in s)
+    for key in keys:
+        items = [s[key] for s in per_episode if key in s]
+        n = np.array([float(it["count"][0]) for it in items])
+        w = (n / n.sum()).reshape((-1,) + (1,) * np.ndim(items[0]["mean"]))
+        mean = np.stack([np.asarray(it["mean"]) for it in items])
+        std = np.stack([np.asarray(it["std"]) for it in items])
+        total = (w * mean).sum(axis=0)
+        var = (w * (std**2 + (mean - total) ** 2)).sum(axis=0)
+        agg = {"min": np.min([it["min"] for it in items], axis=0),
+               "max": np.max([it["max"] for it in items], axis=0),
+               "mean": total, "std": np.sqrt(np.maximum(var, 0.0))}
+        for q in _QUANTILES:
+            agg[q] = (w * np.stack([np.asarray(it[q]) for it in items])).sum(axis=0)
+        out[key] = {k: np.asarray(v).tolist() for k, v in agg.items()}
+        out[key]["count"] = [int(n.sum())]
+    return out
+
+
+def table_stats(table: pa.Table, features: dict) -> dict:
+    """Stats of every numeric feature of the rows in ``table``."""
+    out = {}
+    for name, spec in features.items():
+        if spec.get("dtype") in ("video", "image", "string") or name not in table.column_names:
+            continue
+        out[name] = array_stats(column_array(table, name, tuple(spec["shape"]) if spec["shape"] != [1] else ()))
+    return out
 
 
 def _fsync_file(path: Path) -> None:
@@ -130,6 +304,7 @@ def _fsync_file(path: Path) -> None:
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
         f.write(data)
@@ -161,15 +336,10 @@ def column_array(table: pa.Table, name: str, shape: tuple[int, ...]) -> np.ndarr
     return col.to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
 
 
-def episode_from_table(table: pa.Table, meta: dict | None = None) -> Episode:
-    """Rebuild an ``Episode`` from its step rows (and metadata, else the embedded copy)."""
-    if meta is None:
-        raw = (table.schema.metadata or {}).get(EPISODE_META_KEY)
-        if raw is None:
-            raise ValueError("data file carries no episode metadata")
-        meta = json.loads(raw)
+def episode_from_table(table: pa.Table, meta: dict) -> Episode:
+    """Rebuild an ``Episode`` from its step rows and its metadata row."""
     names = table.column_names
-    for req in BASE_FEATURES:
+    for req in ("timestamp", "X_WE", "X_WE_target", "gripper", "gripper_cmd", "subtask"):
         if req not in names:
             raise ValueError(f"missing field {req!r}")
     q = None
@@ -201,43 +371,70 @@ def episode_from_table(table: pa.Table, meta: dict | None = None) -> Episode:
     )
 
 
-# Columns of meta/episodes/...parquet (LeRobot v3 names where one exists).
-_EPISODE_META_COLUMNS = (
-    "episode_index", "length", "tasks", "subtasks", "outcome", "success", "layout", "seed",
-    "fps", "duration_s", "data/chunk_index", "data/file_index", "dataset_from_index",
-    "dataset_to_index", "extra",
+# -- the episode table (meta/episodes) -------------------------------------------------
+# LeRobot's columns, then afford's (sub-task map, outcome, success, layout, seed...).
+_LEROBOT_EPISODE_COLUMNS = (
+    "episode_index", "tasks", "length", "data/chunk_index", "data/file_index",
+    "dataset_from_index", "dataset_to_index",
 )
+_AFFORD_EPISODE_COLUMNS = ("subtasks", "outcome", "success", "layout", "seed", "fps", "duration_s", "extra")
+_INT_COLUMNS = {"episode_index", "length", "data/chunk_index", "data/file_index", "dataset_from_index",
+                "dataset_to_index", "seed", "meta/episodes/chunk_index", "meta/episodes/file_index"}
 
 
-def _episodes_table(rows: list[dict]) -> pa.Table:
-    cols = {c: [] for c in _EPISODE_META_COLUMNS}
+def _episodes_table(rows: list[dict], video_keys: list[str]) -> pa.Table:
+    fields: list[tuple[str, pa.DataType]] = []
+    for c in _LEROBOT_EPISODE_COLUMNS:
+        fields.append((c, pa.list_(pa.string()) if c == "tasks" else pa.int64()))
+    for key in video_keys:
+        fields += [(f"videos/{key}/chunk_index", pa.int64()), (f"videos/{key}/file_index", pa.int64()),
+                   (f"videos/{key}/from_timestamp", pa.float64()), (f"videos/{key}/to_timestamp", pa.float64())]
+    stat_cols = sorted(dict.fromkeys(f"stats/{f}/{s}" for r in rows for f in r.get("stats", {}) for s in STAT_NAMES),
+                       key=lambda c: (c.rsplit("/", 1)[0], STAT_NAMES.index(c.rsplit("/", 1)[1])))
+    fields += [("meta/episodes/chunk_index", pa.int64()), ("meta/episodes/file_index", pa.int64())]
+    fields += [("subtasks", pa.string()), ("outcome", pa.string()), ("success", pa.bool_()),
+               ("layout", pa.string()), ("seed", pa.int64()), ("fps", pa.float64()),
+               ("duration_s", pa.float64()), ("extra", pa.string())]
+    cols: dict[str, list] = {name: [] for name, _ in fields}
+    stats_vals: dict[str, list] = {c: [] for c in stat_cols}
     for r in rows:
-        for c in _EPISODE_META_COLUMNS:
-            v = r.get(c)
-            if c in ("subtasks", "extra"):
+        for name, _ in fields:
+            v = r.get(name, 0 if name.startswith("meta/episodes/") else None)
+            if name in ("subtasks", "extra"):
                 v = json.dumps(v or {}, sort_keys=True)
-            cols[c].append(v)
-    schema = pa.schema([
-        ("episode_index", pa.int64()), ("length", pa.int64()), ("tasks", pa.list_(pa.string())),
-        ("subtasks", pa.string()), ("outcome", pa.string()), ("success", pa.bool_()),
-        ("layout", pa.string()), ("seed", pa.int64()), ("fps", pa.float64()),
-        ("duration_s", pa.float64()), ("data/chunk_index", pa.int64()),
-        ("data/file_index", pa.int64()), ("dataset_from_index", pa.int64()),
-        ("dataset_to_index", pa.int64()), ("extra", pa.string()),
-    ])
-    return pa.table(cols, schema=schema)
+            cols[name].append(v)
+        for c in stat_cols:
+            feat, stat = c[len("stats/"):].rsplit("/", 1)
+            stats_vals[c].append(r.get("stats", {}).get(feat, {}).get(stat))
+    arrays = [pa.array(cols[name], type=t) for name, t in fields]
+    names = [name for name, _ in fields]
+    for c in stat_cols:
+        arrays.append(pa.array(stats_vals[c]))
+        names.append(c)
+    return pa.Table.from_arrays(arrays, names=names)
+
+
+def _decode_episode_rows(rows: list[dict]) -> list[dict]:
+    for r in rows:
+        for k in ("subtasks", "extra"):
+            v = r.get(k)
+            r[k] = json.loads(v) if isinstance(v, str) and v else (v if isinstance(v, dict) else {})
+        stats = {}
+        for c in [c for c in r if c.startswith("stats/")]:
+            feat, stat = c[len("stats/"):].rsplit("/", 1)
+            if r[c] is not None:
+                stats.setdefault(feat, {})[stat] = r[c]
+            del r[c]
+        r["stats"] = stats
+    return sorted(rows, key=lambda r: r["episode_index"])
 
 
 def read_episodes_meta(root) -> list[dict]:
-    """Per-episode metadata rows (``subtasks``/``extra`` decoded), sorted by index."""
+    """Per-episode metadata rows (``subtasks``/``extra`` decoded, ``stats`` nested), sorted."""
     path = Path(root) / EPISODES_PATH
     if not path.exists():
         return []
-    rows = pq.read_table(path).to_pylist()
-    for r in rows:
-        r["subtasks"] = json.loads(r["subtasks"] or "{}")
-        r["extra"] = json.loads(r["extra"] or "{}")
-    return sorted(rows, key=lambda r: r["episode_index"])
+    return _decode_episode_rows(pq.read_table(path).to_pylist())
 
 
 def read_info(root) -> dict:
@@ -245,20 +442,60 @@ def read_info(root) -> dict:
     if not path.exists():
         raise ValueError(f"{root}: not a dataset (missing {INFO_PATH})")
     try:
-        return json.loads(path.read_text())
+        info = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path}: invalid JSON ({exc})") from exc
+    if not isinstance(info, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(info).__name__}")
+    return info
+
+
+def read_afford_meta(root, info: dict | None = None) -> dict:
+    """afford's metadata of a dataset (``format_version`` 1 kept it inside info.json).
+
+    Raises ``ValueError`` for a directory that is not an afford dataset (a plain
+    LeRobot dataset, say), naming what to do.
+    """
+    root = Path(root)
+    info = read_info(root) if info is None else info
+    path = root / AFFORD_PATH
+    if path.exists():
+        try:
+            meta = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: invalid JSON ({exc})") from exc
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
+            raise ValueError(f"{path}: format is {meta.get('format') if isinstance(meta, dict) else meta!r}, "
+                             f"expected {FORMAT_NAME!r}")
+        return meta
+    if info.get("format") == FORMAT_NAME:  # format 1
+        return {"format": FORMAT_NAME, "format_version": int(info.get("format_version", 1)),
+                "subtasks": info.get("subtasks", {})}
+    if info.get("codebase_version", "").startswith("v3"):
+        raise ValueError(f"{root}: a LeRobot {info['codebase_version']} dataset, not an afford one "
+                         f"(no {AFFORD_PATH}); bring it in with `afford dataset import {root} --from lerobot ...`")
+    raise ValueError(f"{root}: format is {info.get('format')!r}, expected {FORMAT_NAME!r}")
+
+
+def _legacy_error(root: Path) -> ValueError:
+    return ValueError(f"{root} is in afford's format 1 (one file per episode, not LeRobot's layout); "
+                      f"convert it with `afford dataset upgrade {root}`")
 
 
 class DatasetWriter:
-    """Appends episodes to a dataset directory (creating it), one atomic file each.
+    """Appends episodes to a dataset directory (creating it), each append atomic.
 
     Holds an exclusive ``flock`` on ``meta/.lock`` while open, so two recorders
     cannot interleave; the lock dies with the process, so a killed recording
     never blocks the next one. Use as a context manager.
+
+    ``representation`` names the frames of ``observation.state``/``action`` of a
+    new dataset (an existing one keeps its own). ``data_files_size_in_mb`` is
+    LeRobot's packing limit.
     """
 
-    def __init__(self, root, fps: float | None = None):
+    def __init__(self, root, fps: float | None = None, representation: str | None = None,
+                 data_files_size_in_mb: float | None = None, robot_type: str | None = None):
         self.root = Path(root)
         (self.root / "meta").mkdir(parents=True, exist_ok=True)
         self._lock = open(self.root / "meta" / ".lock", "w")  # noqa: SIM115 - held while open
@@ -267,83 +504,116 @@ class DatasetWriter:
         except BlockingIOError as exc:
             self._lock.close()
             raise ValueError(f"{self.root} is being written by another process") from exc
-        self.info = self._load_or_init_info(fps)
-        self.episodes = read_episodes_meta(self.root)
-        self._recover()
+        try:
+            self._load_or_init(fps, representation, data_files_size_in_mb, robot_type)
+            self.episodes = read_episodes_meta(self.root)
+            self._recover()
+        except BaseException:
+            self.close()
+            raise
 
     # -- setup ---------------------------------------------------------------------
-    def _load_or_init_info(self, fps):
+    def _load_or_init(self, fps, representation, size_mb, robot_type):
         path = self.root / INFO_PATH
         if path.exists():
             info = read_info(self.root)
-            if info.get("format") != FORMAT_NAME:
-                raise ValueError(f"{path}: format is {info.get('format')!r}, expected {FORMAT_NAME!r}")
-            if fps is not None and abs(float(info["fps"]) - float(fps)) > 1e-9:
+            afford = read_afford_meta(self.root, info)
+            if int(afford.get("format_version", 1)) < FORMAT_VERSION:
+                raise _legacy_error(self.root)
+            if fps is not None and info.get("fps") is not None and abs(float(info["fps"]) - float(fps)) > 1e-9:
                 raise ValueError(f"dataset fps is {info['fps']}, cannot append episodes at fps {fps}")
-            return info
-        return {
-            "codebase_version": "v3.0",
-            "format": FORMAT_NAME,
-            "format_version": FORMAT_VERSION,
-            "fps": None if fps is None else float(fps),
+            if representation is not None and representation != afford.get("representation"):
+                raise ValueError(f"the dataset's observation.state/action use the {afford.get('representation')!r} "
+                                 f"representation, not {representation!r}")
+            self.info, self.afford = info, afford
+            return
+        from afford.frames import make_representation
+
+        rep = make_representation(representation or DEFAULT_REPRESENTATION)
+        self.info = {
+            "codebase_version": CODEBASE_VERSION,
+            "fps": None if fps is None else _json_fps(float(fps)),
+            "features": None,
             "total_episodes": 0,
             "total_frames": 0,
+            "total_tasks": 0,
             "chunks_size": CHUNK_SIZE,
+            "data_files_size_in_mb": size_mb or DATA_FILES_SIZE_IN_MB,
+            "video_files_size_in_mb": VIDEO_FILES_SIZE_IN_MB,
             "data_path": DATA_PATH,
-            "episodes_path": EPISODES_PATH,
-            "pose_layout": "row-major flattened 4x4 homogeneous transform, float64",
-            "features": None,
+            "video_path": VIDEO_PATH,
+            "robot_type": robot_type,
+            "splits": {},
         }
+        self.afford = {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "representation": rep.name,
+            "pose_layout": "features with names r0c0..r3c3: a 4x4 homogeneous transform, row-major, float64",
+            "subtasks": {},
+        }
+
+    @property
+    def video_keys(self) -> list[str]:
+        return [k for k, v in (self.info.get("features") or {}).items() if v.get("dtype") == "video"]
 
     def _recover(self):
         """Drop temporary files of an interrupted write; adopt landed but unlisted episodes."""
-        for pattern in ("data/chunk-*/*.tmp", "meta/**/*.tmp", "videos/*/chunk-*/*.tmp.mp4"):
+        for pattern in ("data/chunk-*/*.tmp", "meta/**/*.tmp", "meta/*.tmp", "videos/*/chunk-*/*.tmp.mp4"):
             for tmp in list(self.root.glob(pattern)):
                 tmp.unlink()
         listed = {r["episode_index"] for r in self.episodes}
         adopted = False
         for path in sorted((self.root / "data").glob("chunk-*/file-*.parquet")):
             try:
-                chunk = int(path.parent.name.split("-")[1])
-                index = chunk * CHUNK_SIZE + int(path.stem.split("-")[1])
-            except (IndexError, ValueError):
-                continue
-            if index in listed:
-                continue
-            try:
-                table = pq.read_table(path)
-                ep = episode_from_table(table)
+                embedded = json.loads(pq.read_schema(path).metadata[EPISODES_META_KEY])
             except Exception as exc:  # a foreign or corrupt file: leave it for `dataset check`
                 raise ValueError(
-                    f"{path}: unlisted data file that cannot be read ({exc}); "
+                    f"{path}: data file whose episode metadata cannot be read ({exc}); "
                     "run `afford dataset check` and remove it"
                 ) from exc
-            self.episodes.append(self._meta_row(ep, index, int(table.column("index")[0].as_py())))
-            adopted = True
+            for row in embedded:
+                if row["episode_index"] not in listed:
+                    self.episodes.append(self._with_stats(row, path))
+                    listed.add(row["episode_index"])
+                    adopted = True
         if adopted:
             self.episodes.sort(key=lambda r: r["episode_index"])
+        if adopted or self.info.get("total_episodes") != len(self.episodes):
             self._write_meta()
 
-    # -- writing -------------------------------------------------------------------
-    def _meta_row(self, ep: Episode, index: int, first_row: int) -> dict:
-        return dict(
-            ep.meta(),
-            episode_index=index,
-            length=ep.length,
-            duration_s=ep.duration,
-            **{"data/chunk_index": index // CHUNK_SIZE, "data/file_index": index % CHUNK_SIZE},
-            dataset_from_index=first_row,
-            dataset_to_index=first_row + ep.length,
-        )
+    def _with_stats(self, row: dict, path: Path) -> dict:
+        """An adopted episode's metadata row with its statistics recomputed from its rows."""
+        table = pq.read_table(path)
+        part = table.filter(pc.equal(table.column("episode_index"), row["episode_index"]))
+        row = dict(row, stats=table_stats(part, self.info["features"]))
+        for key in self.video_keys:
+            n = file_number(row[f"videos/{key}/chunk_index"], row[f"videos/{key}/file_index"])
+            row["stats"][key] = image_stats(read_video(self.root / video_relpath(key, n)))
+        return row
 
-    def add_episode(self, ep: Episode) -> int:
-        """Validate and store one episode; returns its index."""
+    # -- writing -------------------------------------------------------------------
+    def _tasks(self) -> list[str]:
+        """Task strings in order of first use (a task is a sub-task label)."""
+        return list(dict.fromkeys(t for r in self.episodes for t in r["tasks"]))
+
+    def add_episode(self, ep: Episode, video_files: dict[str, Path] | None = None) -> int:
+        """Validate and store one episode; returns its index.
+
+        ``video_files`` (camera -> MP4 with one frame per step) are copied as they
+        are instead of encoding ``ep.images`` again (``afford dataset upgrade``);
+        their frames are decoded only for the image statistics.
+        """
         ep.validate()
+        video_files = dict(video_files or {})
+        if video_files:
+            ep.images = {**ep.images, **{c: read_video(Path(p)) for c, p in video_files.items()
+                                         if c not in ep.images}}
         if self.info["fps"] is None:
-            self.info["fps"] = float(ep.fps)
+            self.info["fps"] = _json_fps(float(ep.fps))
         elif abs(float(self.info["fps"]) - float(ep.fps)) > 1e-9:
             raise ValueError(f"episode fps {ep.fps} differs from the dataset's {self.info['fps']}")
-        feats = episode_features(ep)
+        feats = episode_features(ep, self.afford["representation"])
         if self.info["features"] is None:
             self.info["features"] = feats
         else:
@@ -356,20 +626,81 @@ class DatasetWriter:
                 raise ValueError(f"episode features differ from the dataset's: {diff}")
         index = self.episodes[-1]["episode_index"] + 1 if self.episodes else 0
         first_row = self.episodes[-1]["dataset_to_index"] if self.episodes else 0
-        # Videos first: the episode only counts once its data file lands.
+        tasks = self._tasks()
+        tasks += [t for t in dict.fromkeys(str(s) for s in ep.subtask) if t not in tasks]
+        cols = episode_columns(ep, index, first_row, {t: i for i, t in enumerate(tasks)},
+                               self.afford["representation"])
+        order = [k for k in self.info["features"] if k in cols]
+        new = pa.table({k: cols[k] for k in order})
+        row = self._meta_row(ep, index, first_row)
+        row["stats"] = table_stats(new, self.info["features"])
+        # Videos first (one file per episode and camera): the episode only counts once its rows land.
         for cam, frames in ep.images.items():
-            write_video(self.root / video_relpath(f"image.{cam}", index), frames, ep.fps)
-        _atomic_write_table(self.root / data_relpath(index), episode_table(ep, index, first_row))
-        self.episodes.append(self._meta_row(ep, index, first_row))
+            key = camera_key(cam)
+            dst = self.root / video_relpath(key, index)
+            if cam in video_files:
+                _copy_atomic(Path(video_files[cam]), dst)
+            else:
+                write_video(dst, frames, ep.fps)
+            row[f"videos/{key}/chunk_index"] = index // CHUNK_SIZE
+            row[f"videos/{key}/file_index"] = index % CHUNK_SIZE
+            row[f"videos/{key}/from_timestamp"] = 0.0
+            row[f"videos/{key}/to_timestamp"] = float(ep.length / ep.fps)
+            row["stats"][key] = image_stats(frames)
+        n, old, old_rows = self._target_file(new)
+        row["data/chunk_index"], row["data/file_index"] = n // CHUNK_SIZE, n % CHUNK_SIZE
+        table = pa.concat_tables([old, new]) if old is not None else new
+        # Stats stay out of the embedded copy (they are most of a row): adoption recomputes them.
+        embedded = json.dumps(old_rows + [{k: v for k, v in row.items() if k != "stats"}]).encode()
+        _atomic_write_table(self.root / data_relpath(n), table.replace_schema_metadata({EPISODES_META_KEY: embedded}))
+        self.episodes.append(row)
         self._write_meta()
         ep.index = index
         return index
 
+    def _target_file(self, new: pa.Table) -> tuple[int, pa.Table | None, list[dict]]:
+        """The data file the episode goes to, with the rows and metadata already in it."""
+        if not self.episodes:
+            return 0, None, []
+        last = self.episodes[-1]
+        n = file_number(last["data/chunk_index"], last["data/file_index"])
+        path = self.root / data_relpath(n)
+        limit = float(self.info.get("data_files_size_in_mb") or DATA_FILES_SIZE_IN_MB) * 1024 * 1024
+        rows_in_file = sum(r["length"] for r in self.episodes
+                           if file_number(r["data/chunk_index"], r["data/file_index"]) == n)
+        size = path.stat().st_size
+        if size + size / max(rows_in_file, 1) * new.num_rows > limit:  # as compressed as the file so far
+            return n + 1, None, []
+        table = pq.read_table(path)
+        rows = json.loads(table.schema.metadata[EPISODES_META_KEY])
+        return n, table.replace_schema_metadata(None), rows
+
+    def _meta_row(self, ep: Episode, index: int, first_row: int) -> dict:
+        return dict(
+            ep.meta(),
+            tasks=list(dict.fromkeys(str(s) for s in ep.subtask)),
+            episode_index=index,
+            length=ep.length,
+            duration_s=ep.duration,
+            dataset_from_index=first_row,
+            dataset_to_index=first_row + ep.length,
+            **{"meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0},
+        )
+
     def _write_meta(self):
-        _atomic_write_table(self.root / EPISODES_PATH, _episodes_table(self.episodes))
+        _atomic_write_table(self.root / EPISODES_PATH, _episodes_table(self.episodes, self.video_keys))
+        tasks = self._tasks()
+        _atomic_write_table(self.root / TASKS_PATH, pa.table({
+            "task_index": pa.array(np.arange(len(tasks), dtype=np.int64)),
+            "task": pa.array(tasks, type=pa.string())}).replace_schema_metadata(_pandas_index_meta()))
+        _atomic_write_bytes(self.root / STATS_PATH, json.dumps(
+            aggregate_stats([r["stats"] for r in self.episodes if r.get("stats")]), indent=1).encode())
+        self.afford["subtasks"] = _merge_subtasks(self.episodes)
+        _atomic_write_bytes(self.root / AFFORD_PATH, json.dumps(self.afford, indent=2).encode())
         self.info["total_episodes"] = len(self.episodes)
         self.info["total_frames"] = int(sum(r["length"] for r in self.episodes))
-        self.info["subtasks"] = _merge_subtasks(self.episodes)
+        self.info["total_tasks"] = len(tasks)
+        self.info["splits"] = {"train": f"0:{len(self.episodes)}"}
         _atomic_write_bytes(self.root / INFO_PATH, json.dumps(self.info, indent=2).encode())
 
     def close(self):
@@ -385,6 +716,19 @@ class DatasetWriter:
         self.close()
 
 
+def _pandas_index_meta() -> dict:
+    """Schema metadata that makes pandas (and so LeRobot's ``load_tasks``) index tasks by string."""
+    meta = {"index_columns": ["task"], "column_indexes": [], "columns": [
+        {"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64", "metadata": None},
+        {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object", "metadata": None}],
+        "pandas_version": "2.0.0"}
+    return {b"pandas": json.dumps(meta).encode()}
+
+
+def _copy_atomic(src: Path, dst: Path) -> None:
+    _atomic_write_bytes(dst, src.read_bytes())
+
+
 def _merge_subtasks(rows: list[dict]) -> dict:
     out: dict = {}
     for r in rows:
@@ -394,14 +738,19 @@ def _merge_subtasks(rows: list[dict]) -> dict:
 
 
 class Dataset:
-    """Read access to a dataset directory: metadata up front, episodes on demand."""
+    """Read access to a dataset directory: metadata up front, episodes on demand.
+
+    ``info`` is meta/info.json, ``afford`` afford's metadata (meta/afford.json).
+    Reads afford's format 1 as well (``format_version``).
+    """
 
     def __init__(self, root):
         self.root = Path(root)
         self.info = read_info(self.root)
-        if self.info.get("format") != FORMAT_NAME:
-            raise ValueError(f"{self.root}: format is {self.info.get('format')!r}, expected {FORMAT_NAME!r}")
-        self.episodes = read_episodes_meta(self.root)
+        self.afford = read_afford_meta(self.root, self.info)
+        self.format_version = int(self.afford.get("format_version", 1))
+        self.episodes = read_episodes_meta(self.root)  # format 1's table has the same core columns
+        self._cached: tuple[int, pa.Table] | None = None
 
     def __len__(self) -> int:
         return len(self.episodes)
@@ -410,23 +759,56 @@ class Dataset:
     def fps(self) -> float:
         return float(self.info["fps"])
 
+    @property
+    def subtasks(self) -> dict:
+        return dict(self.afford.get("subtasks") or {})
+
+    @property
+    def video_keys(self) -> list[str]:
+        return [k for k, v in (self.info.get("features") or {}).items()
+                if isinstance(v, dict) and v.get("dtype") == "video"]
+
+    def rows(self, i: int) -> pa.Table:
+        """The step rows of episode ``i`` (position in the sorted metadata) as stored."""
+        row = self.episodes[i]
+        if self.format_version == 1:
+            n = int(row["episode_index"])
+        else:
+            n = file_number(row["data/chunk_index"], row["data/file_index"])
+        path = self.root / data_relpath(n)
+        if self._cached is None or self._cached[0] != n:
+            try:
+                self._cached = (n, pq.read_table(path))
+            except Exception as exc:
+                raise ValueError(f"episode {row['episode_index']}: cannot read {path} ({exc})") from exc
+        table = self._cached[1]
+        if self.format_version == 1:
+            return table
+        mask = pc.equal(table.column("episode_index"), row["episode_index"])
+        return table.filter(mask)
+
+    def video_path(self, i: int, key: str) -> Path:
+        row = self.episodes[i]
+        if self.format_version == 1:
+            return self.root / video_relpath(key, int(row["episode_index"]))
+        return self.root / video_relpath(key, file_number(row[f"videos/{key}/chunk_index"],
+                                                          row[f"videos/{key}/file_index"]))
+
     def episode(self, i: int, images: bool = False) -> Episode:
         """Episode ``i`` (position in the sorted metadata) read from its data file.
 
         Camera frames are decoded only with ``images=True``.
         """
         row = self.episodes[i]
-        path = self.root / data_relpath(row["episode_index"])
-        try:
-            table = pq.read_table(path)
-        except Exception as exc:
-            raise ValueError(f"episode {row['episode_index']}: cannot read {path} ({exc})") from exc
-        ep = episode_from_table(table, row)
+        ep = episode_from_table(self.rows(i), row)
         ep.index = row["episode_index"]
         if images:
-            for key, spec in (self.info.get("features") or {}).items():
-                if spec.get("dtype") == "video":
-                    ep.images[key[len("image."):]] = read_video(self.root / video_relpath(key, ep.index))
+            for key in self.video_keys:
+                frames = read_video(self.video_path(i, key))
+                if self.format_version > 1:
+                    start = int(round(float(row[f"videos/{key}/from_timestamp"]) * self.fps))
+                    frames = frames[start:start + ep.length]
+                ep.images[camera_name(key)] = frames
         return ep
 
     def __iter__(self):
