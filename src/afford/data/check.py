@@ -30,7 +30,6 @@ from afford.data.storage import (
     FORMAT_NAME,
     FORMAT_VERSION,
     INFO_PATH,
-    STAT_NAMES,
     STATS_PATH,
     TASKS_PATH,
     file_number,
@@ -161,7 +160,7 @@ def _read_tasks(root: Path, rep: _Report) -> list[str] | None:
     order = df["task_index"].tolist()
     if sorted(order) != list(range(len(order))):
         rep.add(f"task_index must run 0..{len(order) - 1}, got {order}", field="task_index", file=TASKS_PATH)
-    by_index = dict(zip(order, tasks))
+    by_index = dict(zip(order, tasks, strict=True))
     return [by_index.get(i, "") for i in range(len(order))]
 
 
@@ -455,7 +454,7 @@ def check_dataset(root, max_per_kind: int = 5) -> list[Problem]:
         ep_col = table.column("episode_index").to_numpy()
         listed = {int(r["episode_index"]) for r in eps}
         for extra in sorted(set(ep_col.tolist()) - listed):
-            rep.add(f"rows of an episode not listed in the episode table (an interrupted recording; "
+            rep.add("rows of an episode not listed in the episode table (an interrupted recording; "
                     "`afford collect` adopts it on resume)", int(extra), None, None, rel)
         for r in eps:
             part = table.filter(pa.array(ep_col == int(r["episode_index"])))
