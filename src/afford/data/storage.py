@@ -361,7 +361,7 @@ def episode_from_table(table: pa.Table, meta: dict) -> Episode:
         fps=float(meta["fps"]),
         q=q,
         X_WB=column_array(table, "X_WB", (4, 4)) if "X_WB" in names else None,
-        tasks=list(meta.get("tasks", [])),
+        tasks=list(meta["afford/tasks"] if meta.get("afford/tasks") is not None else meta.get("tasks") or []),
         outcome=meta.get("outcome", ""),
         success=bool(meta.get("success", False)),
         layout=meta.get("layout", ""),
@@ -392,7 +392,7 @@ def _episodes_table(rows: list[dict], video_keys: list[str]) -> pa.Table:
     stat_cols = sorted(dict.fromkeys(f"stats/{f}/{s}" for r in rows for f in r.get("stats", {}) for s in STAT_NAMES),
                        key=lambda c: (c.rsplit("/", 1)[0], STAT_NAMES.index(c.rsplit("/", 1)[1])))
     fields += [("meta/episodes/chunk_index", pa.int64()), ("meta/episodes/file_index", pa.int64())]
-    fields += [("subtasks", pa.string()), ("outcome", pa.string()), ("success", pa.bool_()),
+    fields += [("afford/tasks", pa.list_(pa.string())), ("subtasks", pa.string()), ("outcome", pa.string()), ("success", pa.bool_()),
                ("layout", pa.string()), ("seed", pa.int64()), ("fps", pa.float64()),
                ("duration_s", pa.float64()), ("extra", pa.string())]
     cols: dict[str, list] = {name: [] for name, _ in fields}
@@ -473,7 +473,7 @@ def read_afford_meta(root, info: dict | None = None) -> dict:
                 "subtasks": info.get("subtasks", {})}
     if info.get("codebase_version", "").startswith("v3"):
         raise ValueError(f"{root}: a LeRobot {info['codebase_version']} dataset, not an afford one "
-                         f"(no {AFFORD_PATH}); bring it in with `afford dataset import {root} --from lerobot ...`")
+                         f"(no {AFFORD_PATH}); bring it in with `afford dataset import {root} --out DIR --map ...` (docs/data.md)")
     raise ValueError(f"{root}: format is {info.get('format')!r}, expected {FORMAT_NAME!r}")
 
 
@@ -678,7 +678,8 @@ class DatasetWriter:
     def _meta_row(self, ep: Episode, index: int, first_row: int) -> dict:
         return dict(
             ep.meta(),
-            tasks=list(dict.fromkeys(str(s) for s in ep.subtask)),
+            tasks=list(dict.fromkeys(str(s) for s in ep.subtask)),  # LeRobot's: the tasks of its rows
+            **{"afford/tasks": list(ep.tasks)},  # afford's: the sub-tasks the episode was recorded for
             episode_index=index,
             length=ep.length,
             duration_s=ep.duration,
