@@ -52,7 +52,7 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
     # Complete already: answer without taking the writer's lock, so that benches
     # sharing one cache can read the same recording at the same time.
     rows = read_episodes_meta(out)
-    if sum(bool(r["success"]) for r in rows if list(r["tasks"]) == list(tasks)) >= demos:
+    if sum(bool(r["success"]) for r in rows if list(r.get("afford/tasks", r["tasks"])) == list(tasks)) >= demos:
         return out
     env = TeaWorld(layout=layout, cup=cup, teapot=teapot)
     record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos,

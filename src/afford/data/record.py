@@ -153,7 +153,7 @@ def record_demonstrations(
             if have != want:
                 raise ValueError(f"{root} holds a recording of {have}; asked for {want}: use another --out")
         elif w.episodes:
-            prev = {(tuple(r["tasks"]), r["layout"]) for r in w.episodes}
+            prev = {(tuple(r.get("afford/tasks", r["tasks"])), r["layout"]) for r in w.episodes}
             if prev != {(tuple(tasks), layout)}:
                 raise ValueError(f"{root} holds episodes of {sorted(prev)}; asked for {(tasks, layout)}")
         if log is None:

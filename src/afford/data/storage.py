@@ -13,7 +13,8 @@
       videos/observation.images.<cam>/chunk-000/file-000.mp4   one MP4 per camera and episode
 
 Episodes are packed into data files until a file would pass
-``data_files_size_in_mb`` (LeRobot's default 100 MB), then a new file starts.
+``data_files_size_in_mb`` (10 MB here, LeRobot's default is 100 MB: every append
+rewrites the file being filled, so the limit bounds that cost), then a new file starts.
 Each append still lands atomically: the file's old rows plus the new episode
 are written to a temporary file, fsynced and ``os.replace``d, and only then is
 the metadata (also rewritten atomically) updated. Every data file carries the
@@ -54,7 +55,7 @@ FORMAT_NAME = "afford-episodes"
 FORMAT_VERSION = 2
 CODEBASE_VERSION = "v3.0"
 CHUNK_SIZE = 1000
-DATA_FILES_SIZE_IN_MB = 100
+DATA_FILES_SIZE_IN_MB = 10  # LeRobot's default is 100; each append rewrites the open file
 VIDEO_FILES_SIZE_IN_MB = 200
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
@@ -248,7 +249,8 @@ def array_stats(values: np.ndarray) -> dict[str, list]:
     """Stats over axis 0 of (T, ...) values, as LeRobot stores them."""
     v = np.asarray(values, dtype=np.float64)
     out = {"min": v.min(axis=0), "max": v.max(axis=0), "mean": v.mean(axis=0), "std": v.std(axis=0)}
-    out.update({k: np.quantile(v, q, axis=0) for k, q in _QUANTILES.items()})
+    qs = np.quantile(v, list(_QUANTILES.values()), axis=0)
+    out.update({k: qs[i] for i, k in enumerate(_QUANTILES)})
     res = {k: np.atleast_1d(x).tolist() for k, x in out.items()}
     res["count"] = [int(v.shape[0])]
     return res
@@ -688,8 +690,21 @@ class DatasetWriter:
             **{"meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0},
         )
 
+    def _episodes_arrow(self) -> pa.Table:
+        """The episode table; appends the newest row to the last one written when it can."""
+        cached = getattr(self, "_episodes_cache", None)
+        table = None
+        if cached is not None and cached.num_rows == len(self.episodes) - 1:
+            row = _episodes_table(self.episodes[-1:], self.video_keys)
+            if row.schema.equals(cached.schema):
+                table = pa.concat_tables([cached, row])
+        if table is None:
+            table = _episodes_table(self.episodes, self.video_keys)
+        self._episodes_cache = table
+        return table
+
     def _write_meta(self):
-        _atomic_write_table(self.root / EPISODES_PATH, _episodes_table(self.episodes, self.video_keys))
+        _atomic_write_table(self.root / EPISODES_PATH, self._episodes_arrow())
         tasks = self._tasks()
         _atomic_write_table(self.root / TASKS_PATH, pa.table({
             "task_index": pa.array(np.arange(len(tasks), dtype=np.int64)),
