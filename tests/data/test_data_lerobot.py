@@ -189,3 +189,25 @@ def test_lerobot_opens_an_afford_dataset(tmp_path):
     frames = np.concatenate([ds.episode(i, images=True).images["front"] for i in range(len(ds))])
     theirs = np.round(got["image/observation.images.front"] * 255).astype(int).transpose(0, 2, 3, 1)
     assert np.abs(theirs - frames).max() <= 1
+
+
+def test_check_names_file_and_field_of_lerobot_layout_problems(tmp_path):
+    root = tmp_path / "broken"
+    shutil.copytree(LEROBOT_FIXTURE, root)
+    info = json.loads((root / "meta/info.json").read_text())
+    info["pose_layout"] = "row-major"
+    info["features"]["observation.state"]["shape"] = [4, 2]
+    (root / "meta/info.json").write_text(json.dumps(info))
+    stats = json.loads((root / "meta/stats.json").read_text())
+    del stats["action"]
+    (root / "meta/stats.json").write_text(json.dumps(stats))
+    (root / "meta/tasks.parquet").unlink()
+    lines = [str(p) for p in check_dataset(root)]
+    assert "meta/info.json: field pose_layout: unknown field: LeRobot warns about it (afford's own metadata " \
+           "goes in meta/afford.json)" in lines
+    assert "meta/tasks.parquet: missing (LeRobot maps task_index to a task through it)" in lines
+    assert "meta/stats.json: field action: no statistics for this feature (LeRobot's normalisation needs them)" \
+        in lines
+    assert "meta/stats.json: field observation.state: mean has shape [8], expected [8]" not in lines
+    assert any(line.startswith("data/chunk-000/file-000.parquet: episode 0, step 0, field observation.state: "
+                               "shape mismatch") for line in lines)

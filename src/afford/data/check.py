@@ -243,6 +243,11 @@ def _column(table: pa.Table, name: str, spec: dict, ep: int, rep: _Report, file:
         if scalar:
             rep.add("shape mismatch: expected one value per step, got a list", ep, None, name, file)
             return None
+        if len(shape) > 1 and not pa.types.is_list(col.type.value_type) \
+                and not pa.types.is_fixed_size_list(col.type.value_type):
+            rep.add(f"shape mismatch: declared {shape} but the rows hold flat lists; LeRobot cannot cast "
+                    f"them (declare [{width}])", ep, 0, name, file)
+            return None
         lengths = (
             np.full(len(col), col.type.list_size)
             if pa.types.is_fixed_size_list(col.type)
