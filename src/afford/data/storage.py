@@ -315,10 +315,10 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def _atomic_write_table(path: Path, table: pa.Table) -> None:
+def _atomic_write_table(path: Path, table: pa.Table, **options) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(table, tmp, compression="zstd")
+    pq.write_table(table, tmp, compression="zstd", **options)
     _fsync_file(tmp)
     os.replace(tmp, path)
 
@@ -704,7 +704,9 @@ class DatasetWriter:
         return table
 
     def _write_meta(self):
-        _atomic_write_table(self.root / EPISODES_PATH, self._episodes_arrow())
+        # ~200 columns of short lists (the stats): dictionaries and column statistics only cost here.
+        _atomic_write_table(self.root / EPISODES_PATH, self._episodes_arrow(),
+                            use_dictionary=False, write_statistics=False)
         tasks = self._tasks()
         _atomic_write_table(self.root / TASKS_PATH, pa.table({
             "task_index": pa.array(np.arange(len(tasks), dtype=np.int64)),
