@@ -232,3 +232,32 @@ def test_camera_frames_are_stored_as_video(tmp_path):
     (tmp_path / video).unlink()
     assert [str(p) for p in check_dataset(tmp_path)] == [
         f"episode 0, field observation.images.front: video {video} is missing"]
+
+
+@pytest.mark.parametrize("images", [False, True])
+def test_a_lost_info_json_is_rebuilt_when_the_writer_resumes(tmp_path, images):
+    """A crash after the episodes landed but before info.json did: the next writer rebuilds it."""
+    root = tmp_path / "ds"
+    eps = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=(30, 40)) for i in range(2)]
+    if images:
+        for i, ep in enumerate(eps):
+            ep.images = {"front": np.full((ep.length, 8, 8, 3), 90 + 20 * i, np.uint8)}
+    write_episodes(root, eps)
+    before = json.loads((root / "meta/info.json").read_text())
+    (root / "meta/info.json").unlink()
+    with DatasetWriter(root) as w:
+        assert len(w.episodes) == 2
+    after = json.loads((root / "meta/info.json").read_text())
+    assert after["features"].keys() == before["features"].keys()
+    assert after["total_frames"] == before["total_frames"]
+    assert check_dataset(root) == []
+    _assert_same(eps[1], Dataset(root).episode(1))
+
+
+def test_a_video_key_from_info_json_cannot_leave_the_dataset():
+    from afford.data.storage import video_relpath
+
+    assert video_relpath("observation.images.front", 3).startswith("videos/observation.images.front/")
+    for key in ("../../outside", "a/b", "..", ""):
+        with pytest.raises(ValueError, match="not a safe file name"):
+            video_relpath(key, 0)

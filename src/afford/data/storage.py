@@ -41,6 +41,7 @@ import contextlib
 import fcntl
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -100,8 +101,14 @@ def data_relpath(n: int) -> str:
     return DATA_PATH.format(chunk_index=n // CHUNK_SIZE, file_index=n % CHUNK_SIZE)
 
 
+SAFE_KEY = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,99}")
+
+
 def video_relpath(key: str, n: int) -> str:
     """Path of the n-th video file of feature ``key``."""
+    # The key comes from info.json: a '/' or '..' in it must not lead outside the dataset.
+    if not isinstance(key, str) or not SAFE_KEY.fullmatch(key) or ".." in key:
+        raise ValueError(f"video feature key {key!r} is not a safe file name (letters, digits, '._-')")
     return VIDEO_PATH.format(video_key=key, chunk_index=n // CHUNK_SIZE, file_index=n % CHUNK_SIZE)
 
 
@@ -445,10 +452,10 @@ def read_info(root) -> dict:
         raise ValueError(f"{root}: not a dataset (missing {INFO_PATH})")
     try:
         info = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: invalid JSON ({exc})") from exc
     if not isinstance(info, dict):
-        raise ValueError(f"{path}: expected a JSON object, got {type(info).__name__}")
+        raise ValueError(f"{path}: must be a JSON object, got {type(info).__name__}")
     return info
 
 
@@ -509,6 +516,8 @@ class DatasetWriter:
         try:
             self._load_or_init(fps, representation, data_files_size_in_mb, robot_type)
             self.episodes = read_episodes_meta(self.root)
+            if self.info["features"] is None and (self.episodes or any((self.root / "data").glob("*/*.parquet"))):
+                self._rebuild_features()
             self._recover()
         except BaseException:
             self.close()
@@ -558,6 +567,24 @@ class DatasetWriter:
     @property
     def video_keys(self) -> list[str]:
         return [k for k, v in (self.info.get("features") or {}).items() if v.get("dtype") == "video"]
+
+    def _rebuild_features(self):
+        """info.json is gone but episodes landed (a crash before it did): rebuild the schema from
+        the first data file so the dataset reads back as the recorder reported it."""
+        paths = sorted((self.root / "data").glob("chunk-*/file-*.parquet"))
+        table = pq.read_table(paths[0])
+        first = json.loads(table.schema.metadata[EPISODES_META_KEY])[0]
+        rows = table.filter(pc.equal(table.column("episode_index"), first["episode_index"]))
+        ep = episode_from_table(rows, first)
+        for key in sorted(p.name for p in (self.root / "videos").glob("*") if p.is_dir()):
+            n = file_number(first[f"videos/{key}/chunk_index"], first[f"videos/{key}/file_index"])
+            ep.images[camera_name(key)] = read_video(self.root / video_relpath(key, n))
+        if self.info["fps"] is None:
+            self.info["fps"] = _json_fps(float(ep.fps))
+        if (self.root / AFFORD_PATH).exists():  # written just before info.json: keep its representation
+            self.afford["representation"] = read_afford_meta(self.root, {})["representation"]
+        self.info["features"] = episode_features(ep, self.afford["representation"])
+        self.info["total_episodes"] = -1  # force the metadata rewrite in _recover
 
     def _recover(self):
         """Drop temporary files of an interrupted write; adopt landed but unlisted episodes."""
