@@ -83,7 +83,7 @@ def test_state_and_action_are_the_default_representation(tmp_path):
     assert state.dtype == np.float32 and state.shape == (ep.length, 16) and action.shape == (ep.length, 11)
     # Same numbers as the training windows (obs of step t = its state; the window's action at
     # its latest observation step = that step's action, since the reference is that step's).
-    w = load_training_windows(tmp_path, representation="oriented", task="T2")
+    w = load_training_windows(tmp_path, representation="oriented", task="T2", noise_copies=0)
     t = int(w.step_index[3])
     np.testing.assert_allclose(w.obs[3, -1], state[t], atol=1e-6)
     np.testing.assert_allclose(w.actions[3, 1], action[t], atol=1e-6)
