@@ -44,10 +44,50 @@ def test_round_trip_is_exact(tmp_path):
     info = json.loads((tmp_path / "meta/info.json").read_text())
     assert info["total_episodes"] == 3
     assert info["total_frames"] == sum(e.length for e in eps)
-    assert info["features"]["X_WE"]["shape"] == [4, 4]
+    assert info["features"]["X_WE"]["shape"] == [16]
     assert info["features"]["q"]["shape"] == [7]
-    assert set(info["subtasks"]) == {"T1", "T2"}
+    assert info["features"]["observation.state"]["shape"] == [16]
+    assert info["features"]["action"]["shape"] == [11]
+    assert info["total_tasks"] == 2
+    afford = json.loads((tmp_path / "meta/afford.json").read_text())
+    assert set(afford["subtasks"]) == {"T1", "T2"} and afford["representation"] == "oriented"
+    # All three episodes packed in one data file, as LeRobot does.
+    assert sorted(p.name for p in (tmp_path / "data").rglob("*.parquet")) == ["file-000.parquet"]
     assert check_dataset(tmp_path) == []
+
+
+def test_episodes_pack_into_files_up_to_the_size_limit(tmp_path):
+    eps = [make_synthetic_episode(i, steps_per_task=40) for i in range(5)]
+    with DatasetWriter(tmp_path, data_files_size_in_mb=0.07) as w:  # two episodes per file
+        for ep in eps:
+            w.add_episode(ep)
+    files = sorted(str(p.relative_to(tmp_path)) for p in (tmp_path / "data").rglob("*.parquet"))
+    assert len(files) == 3
+    ds = Dataset(tmp_path)
+    assert [(r["data/file_index"], r["dataset_from_index"]) for r in ds.episodes][0] == (0, 0)
+    for i, ep in enumerate(eps):
+        _assert_same(ep, ds.episode(i))
+    df = pd.read_parquet(tmp_path / "data")
+    assert df["index"].tolist() == list(range(200))
+    assert check_dataset(tmp_path) == []
+
+
+def test_state_and_action_are_the_default_representation(tmp_path):
+    from afford.data import load_training_windows
+
+    ep = make_synthetic_episode(0, tasks=("T1", "T2"), steps_per_task=(20, 30))
+    write_episodes(tmp_path, [ep])
+    df = pd.read_parquet(tmp_path / "data")
+    state = np.stack(df["observation.state"].to_numpy())
+    action = np.stack(df["action"].to_numpy())
+    assert state.dtype == np.float32 and state.shape == (ep.length, 16) and action.shape == (ep.length, 11)
+    # Same numbers as the training windows (obs of step t = its state; the window's action at
+    # its latest observation step = that step's action, since the reference is that step's).
+    w = load_training_windows(tmp_path, representation="oriented", task="T2", noise_copies=0)
+    t = int(w.step_index[3])
+    np.testing.assert_allclose(w.obs[3, -1], state[t], atol=1e-6)
+    np.testing.assert_allclose(w.actions[3, 1], action[t], atol=1e-6)
+    assert action[ep.segments("T2")[0][1], -1] == 0.0 and action[-1, -1] == 1.0  # progress
 
 
 def test_plain_pandas_reads_steps_and_metadata(tmp_path):
@@ -180,7 +220,8 @@ def test_camera_frames_are_stored_as_video(tmp_path):
                        for t in range(12)]).astype(np.uint8)
     ep.images = {"front": frames}
     write_episodes(tmp_path, [ep])
-    assert (tmp_path / "videos/image.front/chunk-000/file-000.mp4").exists()
+    video = "videos/observation.images.front/chunk-000/file-000.mp4"
+    assert (tmp_path / video).exists()
     assert "image" not in " ".join(pq.read_table(tmp_path / data_relpath(0)).column_names)
     ds = Dataset(tmp_path)
     assert ds.episode(0).images == {}
@@ -188,35 +229,35 @@ def test_camera_frames_are_stored_as_video(tmp_path):
     assert back.shape == frames.shape and back.dtype == np.uint8
     assert np.abs(back.astype(int) - frames).mean() < 4.0
     assert check_dataset(tmp_path) == []
-    (tmp_path / "videos/image.front/chunk-000/file-000.mp4").unlink()
+    (tmp_path / video).unlink()
     assert [str(p) for p in check_dataset(tmp_path)] == [
-        "episode 0, field image.front: video videos/image.front/chunk-000/file-000.mp4 is missing"]
+        f"episode 0, field observation.images.front: video {video} is missing"]
 
 
-def test_a_lost_info_json_is_rebuilt_on_disk_when_the_writer_resumes(tmp_path):
-    """A crash between the episode list and info.json landing: the next writer rebuilds
-    info.json, so `dataset check` agrees with what the recorder reports (issue 20)."""
-    from afford.data.check import check_dataset
-    from afford.data.storage import DatasetWriter
-    from afford.data.synthetic import make_synthetic_episode
-
+@pytest.mark.parametrize("images", [False, True])
+def test_a_lost_info_json_is_rebuilt_when_the_writer_resumes(tmp_path, images):
+    """A crash after the episodes landed but before info.json did: the next writer rebuilds it."""
     root = tmp_path / "ds"
-    with DatasetWriter(root) as w:
-        for i in range(2):
-            w.add_episode(make_synthetic_episode(i, tasks=("T1",), steps_per_task=(30, 40)))
-    (root / "meta" / "info.json").unlink()
+    eps = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=(30, 40)) for i in range(2)]
+    if images:
+        for i, ep in enumerate(eps):
+            ep.images = {"front": np.full((ep.length, 8, 8, 3), 90 + 20 * i, np.uint8)}
+    write_episodes(root, eps)
+    before = json.loads((root / "meta/info.json").read_text())
+    (root / "meta/info.json").unlink()
     with DatasetWriter(root) as w:
         assert len(w.episodes) == 2
-    assert (root / "meta" / "info.json").is_file()
+    after = json.loads((root / "meta/info.json").read_text())
+    assert after["features"].keys() == before["features"].keys()
+    assert after["total_frames"] == before["total_frames"]
     assert check_dataset(root) == []
+    _assert_same(eps[1], Dataset(root).episode(1))
 
 
 def test_a_video_key_from_info_json_cannot_leave_the_dataset():
-    import pytest
-
     from afford.data.storage import video_relpath
 
-    assert video_relpath("image.front", 3).startswith("videos/image.front/")
+    assert video_relpath("observation.images.front", 3).startswith("videos/observation.images.front/")
     for key in ("../../outside", "a/b", "..", ""):
         with pytest.raises(ValueError, match="not a safe file name"):
             video_relpath(key, 0)

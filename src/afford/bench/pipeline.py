@@ -87,7 +87,7 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
     # Complete already: answer without taking the writer's lock, so that benches
     # sharing one cache can read the same recording at the same time.
     rows = read_episodes_meta(out)
-    if sum(bool(r["success"]) for r in rows if list(r["tasks"]) == list(tasks)) >= demos:
+    if sum(bool(r["success"]) for r in rows if list(r.get("afford/tasks", r["tasks"])) == list(tasks)) >= demos:
         return out
     if stamp is None or not rows:  # a fresh recording (one that resumes keeps the stamp it began with)
         write_stamp(stamp_path, provenance.stamp("recording", tasks=list(tasks), layout=layout, seed=seed))
