@@ -16,6 +16,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 EVAL_SEED0 = 100_000
 DEMO_SEED0 = 0
 PERCEPTION_SOURCES = ("truth", "markers")
@@ -51,7 +53,9 @@ def marker_tracker(env):
     """A fresh ArUco tracker on the world's cameras, as a ``SimRobot`` tracker callable.
 
     Affordances without a marker (the table spot for the teapot) keep their
-    simulator pose; a lost marker reports its affordance as lost.
+    simulator pose; a lost marker reports its affordance as lost, and one never seen
+    yet (its marker faces away from every camera) is lost with no pose (NaN), so the
+    runner holds instead of taking the name for a misspelling.
     """
     from afford.perception.sim_adapter import SimMarkerPerception, affordances_and_lost
 
@@ -63,7 +67,9 @@ def marker_tracker(env):
         poses, lost = affordances_and_lost(perception.update(float(obs.t)))
         merged = {k: v for k, v in obs.affordances.items() if k not in perception.layout.affordances}
         merged.update(poses)
-        return merged, lost
+        unseen = {k for k in perception.layout.affordances if k not in poses}
+        merged.update({k: np.full((4, 4), np.nan) for k in unseen})
+        return merged, lost | unseen
 
     return track
 

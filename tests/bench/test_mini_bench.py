@@ -259,6 +259,6 @@ def test_miniature_moving_base_perception_and_frame_variant_benches(cache, tmp_p
 
     assert main(_tiny("frame-variant", cache, tmp_path, "--tasks", "T1")) == 0
     rows = list(csv.reader((tmp_path / "frame_variant.csv").open()))
-    assert rows[0][2:] == ["Oriented affordance (ours) IND", "Oriented affordance (ours) OOD",
-                           "Oriented, gravity-aligned IND", "Oriented, gravity-aligned OOD"]
-    assert (cache / "policies").glob("T1-oriented_gravity-2demos-*") and len(rows) == 2
+    assert rows[0][2:] == ["Oriented, paper's minimal rotation IND", "Oriented, paper's minimal rotation OOD",
+                           "Oriented affordance (ours) IND", "Oriented affordance (ours) OOD"]
+    assert list((cache / "policies").glob("T1-oriented_paper-2demos-*")) and len(rows) == 2
