@@ -1,7 +1,7 @@
 """Composition runtime: task specs, the progress-arbitrated run loop, safety
 limits and the Robot interface that a simulator or a real robot implements."""
 
-from afford.compose.robot import Robot, RobotState, SubPolicy
+from afford.compose.robot import Robot, RobotError, RobotState, SubPolicy, close_robot, start_robot
 from afford.compose.runner import RunResult, SafetyFilter, StepLog, SubTaskResult, TaskRunner
 from afford.compose.spec import (
     SafetyLimits,
@@ -14,6 +14,7 @@ from afford.compose.spec import (
 
 __all__ = [
     "Robot",
+    "RobotError",
     "RobotState",
     "RunResult",
     "SafetyFilter",
@@ -25,6 +26,8 @@ __all__ = [
     "TaskRunner",
     "TaskSpec",
     "builtin_spec_path",
+    "close_robot",
     "load_spec",
     "spec_from_dict",
+    "start_robot",
 ]

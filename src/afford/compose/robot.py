@@ -13,11 +13,22 @@ A real-robot adapter implements :class:`Robot`:
   a real adapter sleeps to hold the rate, e.g. 10 Hz). A Cartesian impedance
   controller behind it tracks the target.
 
-Nothing else is required. Two methods are optional: ``begin_subtask(name)``,
-called when the runner starts each sub-task (the simulator uses it to attribute
-failure events to the sub-task running at the time; a real adapter may log it),
-and ``evaluate(subtask)``, used where success can be judged by the machine (the
-simulator's success predicates).
+Nothing else is required. Optional methods:
+
+* ``begin_subtask(name)``, called when the runner starts each sub-task (the
+  simulator uses it to attribute failure events to the sub-task running at the
+  time; a real adapter may log it);
+* ``evaluate(subtask)``, used where success can be judged by the machine (the
+  simulator's success predicates);
+* ``start()`` (connect, clear errors, start the controller), ``close()`` (bring
+  the arm to rest and release it; must be safe to call twice and after a
+  failure) and ``recover() -> bool`` (clear a robot error so that ``start()``
+  can run again). Whoever drives a robot calls them through :func:`start_robot`
+  and :func:`close_robot`, which do nothing for an adapter that lacks them.
+
+An adapter whose controller fails mid-run raises :class:`RobotError` from
+``command()`` or ``observe()`` *after* it has brought the arm to rest, so a
+caller only has to report the message.
 """
 
 from __future__ import annotations
@@ -44,6 +55,22 @@ class Robot(Protocol):
     def observe(self) -> RobotState: ...
 
     def command(self, X_BE_target: np.ndarray, gripper: float) -> None: ...
+
+
+class RobotError(RuntimeError):
+    """The robot refused to move or its controller failed; the arm has been stopped."""
+
+
+def start_robot(robot) -> None:
+    """``robot.start()`` where the adapter has one (connect, clear errors, start control)."""
+    if hasattr(robot, "start"):
+        robot.start()
+
+
+def close_robot(robot) -> None:
+    """``robot.close()`` where the adapter has one (stop the arm, release the robot)."""
+    if hasattr(robot, "close"):
+        robot.close()
 
 
 @runtime_checkable

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from afford.compose.robot import RobotState
+from afford.compose.robot import RobotError, RobotState
 
 
 class SimRobot:
@@ -26,6 +26,7 @@ class SimRobot:
         self.on_tick = on_tick  # callable(env, obs) after each tick, e.g. to disturb objects
         self.frames: list[np.ndarray] = []
         self.events: dict[str, int] = {}
+        self.closed = False
         if video_camera:
             self.frames.append(env.render(video_camera)[video_camera])
 
@@ -45,7 +46,21 @@ class SimRobot:
             lost=frozenset(lost),
         )
 
+    def start(self) -> None:
+        """Nothing to connect: the world was reset by whoever made this adapter."""
+        self.closed = False
+
+    def close(self) -> None:
+        """Refuse further commands (as a real arm's adapter does once stopped)."""
+        self.closed = True
+
+    def recover(self) -> bool:
+        """The simulator has no error state to clear."""
+        return True
+
     def command(self, X_BE_target, gripper) -> None:
+        if self.closed:
+            raise RobotError("the simulated robot was closed; call start() before commanding it")
         X_WE_target = self.obs.X_WB @ X_BE_target
         self.obs, info = self.env.step(X_WE_target, float(gripper))
         for name, flag in (info.get("events") or {}).items():
