@@ -21,6 +21,9 @@ COMMAND_MODULES = [
     "afford.cli.perception",
     "afford.cli.train",
     "afford.cli.run",
+    "afford.cli.robot",
+    "afford.cli.record",
+    "afford.cli.view",
     "afford.cli.bench",
 ]
 

@@ -33,6 +33,12 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, help="folder for step logs and plots (default runs/run-<spec>)")
     p.add_argument("--video", default=None, help="write an MP4 of the first episode")
     p.add_argument("--json", action="store_true", help="print one machine-readable JSON object")
+    p.add_argument("--robot", default="sim",
+                   help="sim (default), or franka:HOST to run once on a Franka arm (docs/robot.md)")
+    p.add_argument("--robot-config", default=None, help="Franka config TOML (with --robot franka:HOST)")
+    p.add_argument("--view", nargs="?", const="spawn", default=None, metavar="RRD",
+                   help="stream frames, action chunks and progress to the rerun viewer, or save "
+                        "them to RRD (one episode; needs afford[viz])")
     p.set_defaults(func=_run)
 
 
@@ -52,6 +58,10 @@ def _run(args) -> int:
     from afford.compose.report import plot_progress, write_result_json, write_step_log
     from afford.policy.checkpoint import CheckpointError
 
+    if args.robot != "sim" or args.view is not None:  # one run on a robot, or one streamed episode
+        from afford.cli.robot import run_on_robot
+
+        return run_on_robot(args)
     if args.episodes < 1:
         print(f"afford run: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
         return 2
