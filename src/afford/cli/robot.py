@@ -117,11 +117,12 @@ def _check(args) -> int:
                 report[f"gripper_{'closed' if close else 'open'}"] = round(robot.observe().gripper, 3)
         if robot.ticks:
             report["tick_period"] = _ms(robot.ticks[1:] or robot.ticks)
+        robot.stop()
+        report["stopped"] = not bool(robot.robot.is_in_control)
     except RobotError as exc:
         return _fail("robot check", exc)
     finally:
         robot.close()
-    report["stopped"] = not bool(robot.robot.is_in_control)
     if args.json:
         print(json.dumps(report))
         return 0

@@ -70,6 +70,9 @@ FRANKA_HAND_TCP = 0.1034  # flange to the point between the Franka Hand's finger
 Q_HOME = (0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4)  # = afford.sim's
 
 
+_NEVER_FREED: list = []  # franky objects that must outlive a pending asynchronous call
+
+
 def franka_hand_X_FE() -> np.ndarray:
     """Flange to the Franka Hand's tool centre (as libfranka's default ``F_T_NE``)."""
     c = np.cos(-np.pi / 4)
@@ -225,17 +228,33 @@ class FrankaRobot:
         self.ticks: list[float] = []  # measured tick periods, seconds
 
     # ------------------------------------------------------------ lifecycle
-    def connect(self) -> None:
-        """Connect to the arm and the gripper (no motion)."""
-        f = self.franky
+    def connect(self, timeout: float = 10.0) -> None:
+        """Connect to the arm and the gripper (no motion). libfranka waits forever for a
+        robot that accepts no connection (another client holds it), so give up after
+        ``timeout`` seconds."""
+        import threading
+
         if self.robot is not None:
             return
-        try:
-            self.robot = f.Robot(self.config.host, realtime_config=f.RealtimeConfig.Ignore)
-            self.gripper = f.Gripper(self.config.host)
-        except Exception as exc:  # franky raises its own NetworkException, IncompatibleVersion...
-            self.robot = self.gripper = None
-            raise RobotError(f"franka: cannot connect to {self.config.host!r}: {exc}") from exc
+        f = self.franky
+        result: dict = {}
+
+        def attempt():
+            try:
+                result["robot"] = f.Robot(self.config.host, realtime_config=f.RealtimeConfig.Ignore)
+                result["gripper"] = f.Gripper(self.config.host)
+            except Exception as exc:  # franky's NetworkException, IncompatibleVersionException...
+                result["error"] = exc
+
+        worker = threading.Thread(target=attempt, daemon=True)
+        worker.start()
+        worker.join(timeout)
+        if worker.is_alive():
+            raise RobotError(f"franka: no connection to {self.config.host!r} within {timeout:.0f} s "
+                             f"(is the robot on, FCI enabled, and no other client connected?)")
+        if "error" in result:
+            raise RobotError(f"franka: cannot connect to {self.config.host!r}: {result['error']}") from result["error"]
+        self.robot, self.gripper = result["robot"], result["gripper"]
 
     def recover(self) -> bool:
         """franky's automatic error recovery; ``True`` if the robot has no errors afterwards."""
@@ -285,13 +304,17 @@ class FrankaRobot:
                 self._robot_stop()
 
     def close(self) -> None:
-        """Stop the arm, stop the gripper, close the perception source. Safe to repeat."""
+        """Stop the arm, let a gripper move finish, close the perception source and
+        release the connection (libfranka serves one client at a time). Safe to repeat."""
         self.stop()
         fut, self._gripper_future = self._gripper_future, None
-        if fut is not None:
-            fut.wait(2.0)
+        if fut is not None and not fut.wait(5.0):
+            # Destroying a gripper whose move is still running crashes libfranka: keep both.
+            _NEVER_FREED.append((self.gripper, fut))
+        del fut
         if self.perception is not None:
             self.perception.close()
+        self.robot = self.gripper = None  # franky closes the connection with the object
 
     def __enter__(self):
         self.start()

@@ -56,7 +56,7 @@ class KeyboardTeleop:
         self.pending: deque[str] = deque()
         self._saved = None
         self._eof = False
-        if hasattr(self.stream, "fileno") and os.isatty(self.stream.fileno()):
+        if _isatty(self.stream):
             import termios
             import tty
 
@@ -69,7 +69,7 @@ class KeyboardTeleop:
             return
         try:
             fd = self.stream.fileno()
-        except (AttributeError, OSError):  # an in-memory stream: everything is available
+        except (AttributeError, OSError, ValueError):  # in-memory: everything is available
             self.pending.extend(self.stream.read())
             self._eof = True
             return
@@ -120,6 +120,13 @@ class KeyboardTeleop:
 
             termios.tcsetattr(self.stream.fileno(), termios.TCSADRAIN, self._saved)
             self._saved = None
+
+
+def _isatty(stream) -> bool:
+    try:
+        return os.isatty(stream.fileno())
+    except (AttributeError, OSError, ValueError):  # in-memory streams have no descriptor
+        return False
 
 
 class SpaceMouseTeleop:

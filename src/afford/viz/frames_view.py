@@ -47,15 +47,15 @@ class FrameView:
         self.rr = rr = import_rerun()
         self.rec = rr.RecordingStream("afford", recording_id=None)
         self.rec.send_recording_name(name)
-        self.path = None
+        self.file = None  # the .rrd written, if any
         if target == "spawn":
             self.rec.spawn()
         else:
-            self.path = Path(target)
-            if self.path.suffix != ".rrd":
-                raise ValueError(f"a saved view must end in .rrd, got {str(self.path)!r}")
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.rec.save(self.path)
+            self.file = Path(target)
+            if self.file.suffix != ".rrd":
+                raise ValueError(f"a saved view must end in .rrd, got {str(self.file)!r}")
+            self.file.parent.mkdir(parents=True, exist_ok=True)
+            self.rec.save(self.file)
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
     def time(self, t: float) -> None:

@@ -1,0 +1,214 @@
+"""FrankaRobot against franky-sim: frames, tracking, stops, and ``afford run --robot franka:HOST``.
+
+franky-sim runs MuJoCo behind libfranka's network protocol on a loopback address;
+franky (the real client library) talks to it exactly as it would to an arm.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from afford.compose.robot import RobotError
+from afford.frames import invert_pose, rotation_angle
+
+pytestmark = pytest.mark.slow
+
+
+def _config(host, **changes):
+    from afford.robots.franka import Q_HOME, franka_config_from_dict
+
+    data = {"host": host, "home_q": list(Q_HOME), "motion": {"relative_dynamics_factor": 0.4},
+            "affordances": {"kind": "fixed", "cup_handle": {"xyz": [0.5, 0.1, 0.05]}}}
+    data.update(changes)
+    return franka_config_from_dict(data)
+
+
+def _at_rest(host, robot=None) -> tuple[bool, float]:
+    """(in control, largest joint speed) seen by ``robot`` or a fresh client (libfranka
+    serves one client at a time, so a run must have released its connection)."""
+    from afford.robots.franka import FrankaRobot
+
+    arm = FrankaRobot(_config(host)) if robot is None else robot
+    arm.connect(timeout=10.0)
+    r = arm.robot
+    state = (bool(r.is_in_control), float(np.max(np.abs(np.asarray(r.state.dq)))))
+    if robot is None:
+        arm.close()
+    return state
+
+
+@pytest.fixture
+def arm(franka_sim_host):
+    from afford.robots.franka import FrankaRobot
+
+    robot = FrankaRobot(_config(franka_sim_host))
+    robot.start()
+    yield robot
+    robot.close()
+
+
+def test_frames_match_the_simulated_panda_and_the_controller(arm):
+    from afford.sim.panda import dh_forward_kinematics
+
+    state = arm.observe()
+    raw = arm.robot.state  # one consistent reading of joints and poses
+    X_BE_dh = dh_forward_kinematics(np.asarray(raw.q))  # afford's own Panda: flange, -45 deg, 0.1034 m
+    X_BE = arm.X_BE_now(raw)
+    assert np.linalg.norm(X_BE[:3, 3] - X_BE_dh[:3, 3]) < 1e-3
+    assert rotation_angle(X_BE[:3, :3], X_BE_dh[:3, :3]) < 1e-2
+    # franky-sim's end effector is the Franka Hand's TCP, so afford's E coincides with it
+    assert np.allclose(X_BE, np.array(raw.O_T_EE.matrix), atol=1e-9)
+    assert np.linalg.norm(state.X_WE[:3, 3] - X_BE[:3, 3]) < 1e-3  # observe(): X_WB is identity
+    assert set(state.tools) == {"ee"} and set(state.affordances) == {"cup_handle"}
+    assert state.gripper < 0.05  # start() opened it
+    assert state.lost == frozenset()
+
+
+def test_scripted_motion_is_tracked_and_the_gripper_does_not_block_ticks(arm):
+    s0 = arm.observe()
+    X0 = invert_pose(s0.X_WB) @ s0.X_WE
+    errors = []
+    ramp = np.concatenate([np.linspace(0.0, 1.0, 11), np.ones(15)])
+    for k, s in enumerate(ramp):  # 3 cm along base x in 1 s, then hold 1.5 s
+        target = X0.copy()
+        target[0, 3] += 0.03 * s
+        arm.command(target, 1.0 if k >= 5 else 0.0)  # close the gripper half-way
+        now = arm.observe()
+        errors.append(np.linalg.norm(now.X_WE[:3, 3] - target[:3, 3]))
+    # The lag while moving depends on how fast franky-sim runs on a loaded machine (it
+    # falls behind wall-clock ticks); the settled error does not.
+    assert max(errors) < 0.03, errors
+    assert errors[-1] < 0.004, errors  # settled on the target after the hold
+    moved = now.X_WE[:3, 3] - s0.X_WE[:3, 3]
+    assert abs(moved[0] - 0.03) < 0.004 and abs(moved[1]) < 0.003 and abs(moved[2]) < 0.004, moved
+    assert max(arm.ticks[1:]) < 0.15  # the 0.5-1 s grasp ran beside the 10 Hz ticks
+    for _ in range(30):  # the grasp finishes within a few more ticks
+        if arm.observe().gripper > 0.5:
+            break
+        arm.command(target, 1.0)
+    assert arm.observe().gripper > 0.5
+
+
+def test_a_failed_or_refused_command_leaves_the_arm_stopped(arm, franka_sim_host):
+    s0 = arm.observe()
+    X0 = invert_pose(s0.X_WB) @ s0.X_WE
+    arm.robot.stop()  # the controller is preempted, as when the arm faults mid-motion
+    with pytest.raises(RobotError, match="control failed.*the arm was stopped"):
+        arm.command(X0, 0.0)
+    assert not arm.robot.is_in_control
+    with pytest.raises(RobotError, match="not started"):
+        arm.command(X0, 0.0)  # nothing moves until start() again
+    assert arm.recover()
+    arm.start()
+    bad = X0.copy()
+    bad[0, 3] = np.nan
+    with pytest.raises(RobotError, match="refused command.*the arm was stopped"):
+        arm.command(bad, 0.0)
+    in_control, dq = _at_rest(franka_sim_host, arm)
+    assert not in_control and dq < 0.02
+
+
+def _tiny_t1_policy(cache):
+    """A tiny T1 policy trained for one epoch on one scripted demonstration (not converged:
+    these tests check the machinery on the arm, not the method)."""
+    from afford.bench.pipeline import ensure_demos
+    from afford.data import load_training_windows
+    from afford.policy.config import SchedulerConfig, TrainConfig
+    from afford.policy.train import train_policy
+
+    data = ensure_demos(cache, ["T1"], 1, progress=False)
+    windows = load_training_windows(data, representation="oriented", task="T1")
+    config = TrainConfig(preset="test", down_dims=(16, 32), step_embed_dim=16, kernel_size=3, n_groups=4,
+                         scheduler=SchedulerConfig(num_inference_steps=4), epochs=1, batch_size=32,
+                         lr=1e-3, warmup_steps=1, checkpoint_every=1)
+    out = cache / "t1"
+    train_policy(windows.obs, windows.actions, config, out, representation="oriented", task="T1",
+                 progress=False)
+    return out
+
+
+def _write_run_files(tmp_path, host, policy, safety: str):
+    from afford.sim import TeaWorld
+
+    obs = TeaWorld(layout="ind").reset(seed=100_000, tasks=("T1",))
+    X = obs.affordances["cup_handle"]  # where the cup stood in the simulated scene
+    config = tmp_path / "franka.toml"
+    config.write_text(
+        f'host = "{host}"\nhome_q = [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]\n'
+        f"[motion]\nrelative_dynamics_factor = 0.4\n"
+        f'[affordances]\nkind = "fixed"\n'
+        f"cup_handle = {{ matrix = [[{X[0, 0]}, {X[0, 1]}, {X[0, 2]}, {X[0, 3]}], "
+        f"[{X[1, 0]}, {X[1, 1]}, {X[1, 2]}, {X[1, 3]}], [{X[2, 0]}, {X[2, 1]}, {X[2, 2]}, {X[2, 3]}], "
+        f"[0, 0, 0, 1]] }}\n")
+    spec = tmp_path / "t1.toml"
+    spec.write_text(
+        f'name = "t1_on_franka"\nrepresentation = "oriented"\nrate_hz = 10\n'
+        f"[safety]\n{safety}\n"
+        f'[[subtask]]\nname = "T1"\npolicy = "{policy}"\naffordance = "cup_handle"\ntool = "ee"\n'
+        f"threshold = 0.9\ndebounce = 1000\ntime_limit = 2.5\n")  # never switches: runs 2.5 s
+    return config, spec
+
+
+@pytest.fixture(scope="module")
+def tiny_policy(tmp_path_factory):
+    return _tiny_t1_policy(tmp_path_factory.mktemp("franka-cache"))
+
+
+def test_afford_run_drives_a_trained_policy_on_the_arm(franka_sim_host, tiny_policy, tmp_path, capsys):
+    from afford.cli.main import main
+
+    # An untrained policy's targets are pulled in to 2 cm a tick, so the arm moves gently.
+    config, spec = _write_run_files(tmp_path, franka_sim_host, tiny_policy,
+                                    'on_jump = "clamp"\nmax_step = 0.02\nmax_refusals = 1000')
+    rc = main(["run", "--robot", f"franka:{franka_sim_host}", "--robot-config", str(config),
+               "--spec", str(spec), "--out", str(tmp_path / "out"), "--json"])
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rc == 0, summary
+    assert summary["stop_reason"] == "T1: time_limit"
+    assert summary["executed_steps"] >= 15  # 2.5 s at 10 Hz, some ticks spent on inference
+    # Each executed target (at most 2 cm from the hand when sent) is approached within the
+    # tick: the distance left one tick later is well below the distance when it was sent.
+    rows = _steps(tmp_path / "out" / "steps.csv")
+    before, after = [], []
+    for prev, row in zip(rows[:-1], rows[1:], strict=True):
+        if row["status"] == "ok" or row["status"].startswith("clamped"):
+            before.append(np.linalg.norm(row["target"] - prev["ee"]))
+            after.append(np.linalg.norm(row["target"] - row["ee"]))
+    ratio = np.array(after) / np.maximum(before, 1e-6)
+    assert len(ratio) >= 10 and np.median(ratio) < 0.8, (np.round(before, 4), np.round(after, 4))
+    assert summary["tracking_error_mm"]["median"] <= 20.0 + 1.0, summary
+    assert (tmp_path / "out" / "steps.csv").exists() and (tmp_path / "out" / "result.json").exists()
+    in_control, dq = _at_rest(franka_sim_host)
+    assert not in_control and dq < 0.02  # close() brought the arm to rest
+
+
+def test_refused_targets_stop_the_run_with_the_arm_held_still(franka_sim_host, tiny_policy, tmp_path, capsys):
+    from afford.cli.main import main
+
+    # max_step of 0.1 mm: every policy target is refused, the runner holds and then stops.
+    config, spec = _write_run_files(tmp_path, franka_sim_host, tiny_policy,
+                                    "max_step = 0.0001\nmax_refusals = 5")
+    rc = main(["run", "--robot", f"franka:{franka_sim_host}", "--robot-config", str(config),
+               "--spec", str(spec), "--out", str(tmp_path / "out"), "--json"])
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rc == 0 and summary["completed"] is False, summary
+    assert summary["refused_steps"] >= 1 and summary["executed_steps"] == 0, summary
+    rows = _steps(tmp_path / "out" / "steps.csv")
+    ee = np.array([r["ee"] for r in rows])
+    assert np.max(np.linalg.norm(ee - ee[0], axis=1)) < 0.002  # held where it was
+    in_control, dq = _at_rest(franka_sim_host)
+    assert not in_control and dq < 0.02
+
+
+def _steps(path) -> list[dict]:
+    import csv
+
+    rows = []
+    for r in csv.DictReader(path.open()):
+        rows.append({"status": r["status"],
+                     "target": np.array([float(r[f"target_{a}"]) for a in "xyz"]),
+                     "ee": np.array([float(r[f"ee_{a}"]) for a in "xyz"])})
+    return rows
