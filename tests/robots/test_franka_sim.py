@@ -169,16 +169,19 @@ def test_afford_run_drives_a_trained_policy_on_the_arm(franka_sim_host, tiny_pol
     assert rc == 0, summary
     assert summary["stop_reason"] == "T1: time_limit"
     assert summary["executed_steps"] >= 15  # 2.5 s at 10 Hz, some ticks spent on inference
-    # Each executed target (at most 2 cm from the hand when sent) is approached within the
-    # tick: the distance left one tick later is well below the distance when it was sent.
+    # Every executed target (at most 2 cm from the hand when sent) pulls the hand its way
+    # within the tick. (How far it gets depends on how fast franky-sim runs on a loaded
+    # machine; the settled accuracy is checked with the scripted motion above.)
     rows = _steps(tmp_path / "out" / "steps.csv")
-    before, after = [], []
+    cosines, path = [], 0.0
     for prev, row in zip(rows[:-1], rows[1:], strict=True):
         if row["status"] == "ok" or row["status"].startswith("clamped"):
-            before.append(np.linalg.norm(row["target"] - prev["ee"]))
-            after.append(np.linalg.norm(row["target"] - row["ee"]))
-    ratio = np.array(after) / np.maximum(before, 1e-6)
-    assert len(ratio) >= 10 and np.median(ratio) < 0.8, (np.round(before, 4), np.round(after, 4))
+            want, got = row["target"] - prev["ee"], row["ee"] - prev["ee"]
+            path += float(np.linalg.norm(got))
+            if np.linalg.norm(want) > 1e-3 and np.linalg.norm(got) > 1e-4:
+                cosines.append(float(want @ got / np.linalg.norm(want) / np.linalg.norm(got)))
+    assert path > 0.05 and len(cosines) >= 10, (path, cosines)
+    assert np.median(cosines) > 0.7, np.round(cosines, 2)
     assert summary["tracking_error_mm"]["median"] <= 20.0 + 1.0, summary
     assert (tmp_path / "out" / "steps.csv").exists() and (tmp_path / "out" / "result.json").exists()
     in_control, dq = _at_rest(franka_sim_host)

@@ -169,7 +169,8 @@ def run_on_robot(args) -> int:
                     for s in spec.subtasks}
         robot, evaluate = _make_robot(args, spec)
     except (ValueError, FileNotFoundError, CheckpointError, ImportError) as exc:
-        return _fail("run", exc)
+        _fail("run", exc)
+        return 2  # bad input, as the simulator's afford run answers it
     out = Path(args.out or Path(args.runs) / f"run-{spec.name}-{args.robot.partition(':')[0]}")
     steps = []
     view = None

@@ -28,6 +28,8 @@ Config (TOML; every key optional)::
     X_FE = { xyz = [0, 0, 0.1034], euler_xyz_deg = [0, 0, -45] }
     home_q = [0, -0.785, 0, -2.356, 0, 1.571, 0.785]   # start() moves here first
     rate_hz = 10                  # a task spec's rate_hz takes precedence
+    realtime = false              # true: refuse to run without a real-time kernel (libfranka's
+                                  # default on an arm); false: run anyway (franky-sim, tests)
 
     [impedance]
     translational_stiffness = 2000.0   # N/m
@@ -88,6 +90,7 @@ class FrankaConfig:
     tools: dict = field(default_factory=dict)  # name -> X_ET grasp offset
     home_q: tuple | None = None
     rate_hz: float = 10.0
+    realtime: bool = False  # franky.RealtimeConfig.Enforce if True, else Ignore
     translational_stiffness: float = 2000.0
     rotational_stiffness: float = 150.0
     damping: tuple | None = None  # 6 values [x, y, z, rx, ry, rz]; None = critical
@@ -120,8 +123,8 @@ class FrankaConfig:
         return f"{self.source}: " if self.source else ""
 
 
-_TOP_KEYS = {"host", "X_WB", "X_FE", "home_q", "rate_hz", "impedance", "motion", "gripper", "tools",
-             "affordances"}
+_TOP_KEYS = {"host", "X_WB", "X_FE", "home_q", "rate_hz", "realtime", "impedance", "motion", "gripper",
+             "tools", "affordances"}
 
 
 def franka_config_from_dict(data: dict, source: Path | None = None) -> FrankaConfig:
@@ -155,6 +158,7 @@ def franka_config_from_dict(data: dict, source: Path | None = None) -> FrankaCon
         tools=tools,
         home_q=tuple(float(v) for v in data["home_q"]) if "home_q" in data else None,
         rate_hz=float(data.get("rate_hz", d.rate_hz)),
+        realtime=_bool(data.get("realtime", d.realtime), f"{where}realtime"),
         translational_stiffness=float(imp.get("translational_stiffness", d.translational_stiffness)),
         rotational_stiffness=float(imp.get("rotational_stiffness", d.rotational_stiffness)),
         damping=tuple(float(v) for v in imp["damping"]) if "damping" in imp else None,
@@ -165,6 +169,12 @@ def franka_config_from_dict(data: dict, source: Path | None = None) -> FrankaCon
         affordances=dict(data.get("affordances", {})),
         source=source,
     )
+
+
+def _bool(value, what: str) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"{what} must be true or false, got {value!r}")
+    return value
 
 
 def load_franka_config(path=None, host: str | None = None) -> FrankaConfig:
@@ -241,7 +251,8 @@ class FrankaRobot:
 
         def attempt():
             try:
-                result["robot"] = f.Robot(self.config.host, realtime_config=f.RealtimeConfig.Ignore)
+                rt = f.RealtimeConfig.Enforce if self.config.realtime else f.RealtimeConfig.Ignore
+                result["robot"] = f.Robot(self.config.host, realtime_config=rt)
                 result["gripper"] = f.Gripper(self.config.host)
             except Exception as exc:  # franky's NetworkException, IncompatibleVersionException...
                 result["error"] = exc
