@@ -79,7 +79,7 @@ def _check(args) -> int:
             state = robot.robot.state
             reads.append(time.perf_counter() - t)
         report["state_read"] = _ms(reads)
-        report["errors_before"] = str(robot.robot.current_errors)
+        report["errors_before"] = str(state.current_errors)
         report["recovered"] = bool(robot.recover())
         F_T_EE = np.array(state.F_T_EE.matrix)
         dX = invert_pose(F_T_EE) @ robot.config.X_FE
@@ -110,11 +110,13 @@ def _check(args) -> int:
                                         "max_mm": round(float(np.max(errors)) * 1e3, 2),
                                         "final_mm": round(errors[-1] * 1e3, 2)}
         if args.gripper:
-            for close in (1.0, 0.0):
+            for close in (1.0, 0.0):  # hold the arm still while the gripper moves (5 s at most)
                 t = time.perf_counter()
-                for _ in range(12):
+                robot.command(X_BE0, close)
+                while robot.gripper_busy and time.perf_counter() - t < 5.0:
                     robot.command(X_BE0, close)
-                report[f"gripper_{'closed' if close else 'open'}"] = round(robot.observe().gripper, 3)
+                key = "gripper_close" if close else "gripper_open"
+                report[key] = {"s": round(time.perf_counter() - t, 2), "state": round(robot.observe().gripper, 3)}
         if robot.ticks:
             report["tick_period"] = _ms(robot.ticks[1:] or robot.ticks)
         robot.stop()

@@ -284,7 +284,7 @@ class FrankaRobot:
         self.connect()
         if not self.recover():
             raise RobotError(f"franka: the robot reports errors that recovery did not clear: "
-                             f"{self.robot.current_errors}")
+                             f"{self.robot.state.current_errors}")
         try:
             if self.config.home_q is not None:
                 self.robot.relative_dynamics_factor = self.config.relative_dynamics_factor
@@ -392,6 +392,12 @@ class FrankaRobot:
             self._safe_stop()
             raise RobotError(f"franka: control failed ({type(exc).__name__}: {exc}); "
                              f"the arm was stopped") from exc
+
+    @property
+    def gripper_busy(self) -> bool:
+        """A gripper move sent by :meth:`command` is still running."""
+        fut = self._gripper_future
+        return (fut is not None and not fut.wait(0.0)) or self._pending_close is not None
 
     def begin_subtask(self, name: str) -> None:
         pass  # nothing to attribute on a real arm; kept so logs can hook here
