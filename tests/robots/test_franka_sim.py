@@ -71,22 +71,30 @@ def test_scripted_motion_is_tracked_and_the_gripper_does_not_block_ticks(arm):
     s0 = arm.observe()
     X0 = invert_pose(s0.X_WB) @ s0.X_WE
     errors = []
-    ramp = np.concatenate([np.linspace(0.0, 1.0, 11), np.ones(15)])
-    for k, s in enumerate(ramp):  # 3 cm along base x in 1 s, then hold 1.5 s
+    for k, s in enumerate(np.linspace(0.0, 1.0, 11)):  # 3 cm along base x in 10 ticks
         target = X0.copy()
         target[0, 3] += 0.03 * s
         arm.command(target, 1.0 if k >= 5 else 0.0)  # close the gripper half-way
         now = arm.observe()
         errors.append(np.linalg.norm(now.X_WE[:3, 3] - target[:3, 3]))
-    # The lag while moving depends on how fast franky-sim runs on a loaded machine (it
-    # falls behind wall-clock ticks); the settled error does not.
+    # Hold for 1 s of the robot's clock: franky-sim falls behind wall-clock ticks on a
+    # loaded machine, so the lag while moving varies; the settled error does not.
+    t_end = now.t
+    for _ in range(100):
+        arm.command(target, 1.0)
+        now = arm.observe()
+        if now.t - t_end >= 1.0:
+            break
+    errors.append(np.linalg.norm(now.X_WE[:3, 3] - target[:3, 3]))
     assert max(errors) < 0.03, errors
-    assert errors[-1] < 0.004, errors  # settled on the target after the hold
+    assert errors[-1] < 0.004, errors  # settled on the target
     moved = now.X_WE[:3, 3] - s0.X_WE[:3, 3]
     assert abs(moved[0] - 0.03) < 0.004 and abs(moved[1]) < 0.003 and abs(moved[2]) < 0.004, moved
-    assert max(arm.ticks[1:]) < 0.15  # the 0.5-1 s grasp ran beside the 10 Hz ticks
-    for _ in range(30):  # the grasp finishes within a few more ticks
-        if arm.observe().gripper > 0.5:
+    # A blocking grasp would stall a tick for 0.5-1 s; the non-blocking one runs beside them
+    # (0.3 s leaves room for a loaded machine's overruns).
+    assert max(arm.ticks[1:]) < 0.3, np.round(arm.ticks, 3)
+    for _ in range(100):
+        if not arm.gripper_busy:
             break
         arm.command(target, 1.0)
     assert arm.observe().gripper > 0.5

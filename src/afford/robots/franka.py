@@ -231,7 +231,6 @@ class FrankaRobot:
         self._X_FE_inv = invert_pose(config.X_FE)
         self._latched: bool | None = None  # gripper: True = closed, as last sent
         self._gripper_future = None
-        self._pending_close: bool | None = None  # edge that arrived while the gripper was busy
         self._t0: float | None = None
         self._F_T_EE = None
         self.last_state = None
@@ -397,21 +396,17 @@ class FrankaRobot:
     def gripper_busy(self) -> bool:
         """A gripper move sent by :meth:`command` is still running."""
         fut = self._gripper_future
-        return (fut is not None and not fut.wait(0.0)) or self._pending_close is not None
+        return fut is not None and not fut.wait(0.0)
 
     def begin_subtask(self, name: str) -> None:
         pass  # nothing to attribute on a real arm; kept so logs can hook here
 
     # ------------------------------------------------------------ internals
     def _gripper(self, close: bool) -> None:
-        """Send the latched gripper command on a change, without blocking the tick."""
-        busy = self._gripper_future is not None and not self._gripper_future.wait(0.0)
-        if busy:
-            self._pending_close = close if close != self._latched else None
-            return
-        if self._pending_close is not None:
-            close, self._pending_close = self._pending_close, None
-        if close == self._latched:
+        """Send the latched gripper command when it changes, without blocking the tick.
+        While a move runs nothing is sent; the command is passed every tick, so the
+        latest one goes out as soon as the gripper is free."""
+        if self.gripper_busy or close == self._latched:
             return
         c = self.config
         if close:  # a grasp succeeds at any width, so an object in the hand is not an error

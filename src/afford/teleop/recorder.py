@@ -119,43 +119,61 @@ def record_teleop_episode(robot, device, subtasks: dict, tasks: Sequence[str], f
 def record_teleop_episodes(out, make_episode_robot: Callable, device, subtasks: dict,
                            tasks: Sequence[str], episodes: int, fps: float, layout: str = "",
                            judge_for: Callable | None = None, keep_failed: bool = False,
-                           print_fn=print, **episode_kwargs) -> TeleopResult:
+                           print_fn=print, max_attempts: int | None = None,
+                           **episode_kwargs) -> TeleopResult:
     """Record until ``episodes`` were kept (or the operator quits) into dataset ``out``.
 
     ``make_episode_robot(i) -> (robot, seed or None)`` prepares episode ``i`` (a
     reset simulator, or the arm as it stands); ``judge_for(robot)`` gives that
     episode's ``judge`` (the simulator's success predicates). Failed judged
-    episodes are dropped unless ``keep_failed``, as ``afford collect`` does.
+    episodes are dropped unless ``keep_failed``, as ``afford collect`` does; after
+    ``max_attempts`` episodes (default ``3 * episodes + 10``) recording stops.
     """
+    budget = max_attempts if max_attempts is not None else 3 * episodes + 10
     res = TeleopResult()
+    robot = None
     with DatasetWriter(out, fps=fps) as writer:
         kept = 0
         attempt = 0
-        while kept < episodes:
-            robot, seed = make_episode_robot(attempt)
-            attempt += 1
-            start_robot(robot)
-            try:
+        try:
+            while kept < episodes and attempt < budget:
+                new, seed = make_episode_robot(attempt)
+                if robot is not None and new is not robot:
+                    close_robot(robot)
+                robot = new
+                attempt += 1
+                start_robot(robot)  # an arm homes again: the next episode starts from there
                 ep, status = record_teleop_episode(robot, device, subtasks, tasks, fps,
                                                    judge=judge_for(robot) if judge_for else None,
                                                    **episode_kwargs)
-            finally:
+                if hasattr(robot, "stop"):
+                    robot.stop()  # at rest while the operator resets the scene
+                kept += _keep(writer, res, ep, status, layout, seed, keep_failed, print_fn)
+                if res.quit:
+                    break
+        finally:
+            if robot is not None:
                 close_robot(robot)
-            if status == "quit":
-                res.quit = True
-                print_fn("quit: the episode in progress was dropped")
-                break
-            if ep is None:
-                res.discarded.append(status)
-                print_fn(f"episode dropped ({status})")
-                continue
-            if not ep.success and not keep_failed:
-                res.discarded.append(ep.outcome)
-                print_fn(f"episode failed and was dropped: {ep.outcome}")
-                continue
-            ep.layout, ep.seed = layout, seed
-            index = writer.add_episode(ep)
-            res.saved.append(index)
-            kept += 1
-            print_fn(f"episode {index} saved ({ep.length} steps, {', '.join(ep.tasks)}: {ep.outcome})")
     return res
+
+
+def _keep(writer, res: TeleopResult, ep, status: str, layout: str, seed, keep_failed: bool,
+          print_fn) -> int:
+    """Write ``ep`` if it is to be kept; 1 if it was written."""
+    if status == "quit":
+        res.quit = True
+        print_fn("quit: the episode in progress was dropped")
+        return 0
+    if ep is None:
+        res.discarded.append(status)
+        print_fn(f"episode dropped ({status})")
+        return 0
+    if not ep.success and not keep_failed:
+        res.discarded.append(ep.outcome)
+        print_fn(f"episode failed and was dropped: {ep.outcome}")
+        return 0
+    ep.layout, ep.seed = layout, seed
+    index = writer.add_episode(ep)
+    res.saved.append(index)
+    print_fn(f"episode {index} saved ({ep.length} steps, {', '.join(ep.tasks)}: {ep.outcome})")
+    return 1
