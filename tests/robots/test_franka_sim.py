@@ -198,7 +198,7 @@ def test_refused_targets_stop_the_run_with_the_arm_held_still(franka_sim_host, t
 
     # max_step of 0.1 mm: every policy target is refused, the runner holds and then stops.
     config, spec = _write_run_files(tmp_path, franka_sim_host, tiny_policy,
-                                    "max_step = 0.0001\nmax_refusals = 5")
+                                    'on_jump = "refuse"\nmax_step = 0.0001\nmax_refusals = 5')
     rc = main(["run", "--robot", f"franka:{franka_sim_host}", "--robot-config", str(config),
                "--spec", str(spec), "--out", str(tmp_path / "out"), "--json"])
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
