@@ -123,3 +123,6 @@ def test_cli_refuses_bad_robot_arguments(tmp_path, capsys):
     assert "afford run:" in capsys.readouterr().err
     assert main(["record", "--task", "T9", "--out", str(tmp_path / "x")]) == 2
     assert "T9" in capsys.readouterr().err
+    assert main(["record", "--task", "T1", "--out", str(tmp_path / "x"), "--step", "-0.01"]) == 2
+    assert "--step must be a positive number" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

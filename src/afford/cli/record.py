@@ -72,8 +72,11 @@ def _run(args) -> int:
         print(f"afford record: {msg}", file=sys.stderr)
         return code
 
-    if args.episodes < 1:
-        return fail(f"--episodes must be >= 1, got {args.episodes}")
+    if args.episodes < 1 or args.max_steps < 1:
+        return fail(f"--episodes and --max-steps must be >= 1, got {args.episodes} and {args.max_steps}")
+    for flag, value in (("--step", args.step), ("--turn", args.turn), ("--speed", args.speed)):
+        if not value > 0 or value != value or value == float("inf"):
+            return fail(f"{flag} must be a positive number, got {value}")
     try:
         tasks, specs = parse_tasks(args.task)
         kind, _host = parse_robot_arg(args.robot)
