@@ -38,6 +38,12 @@ def register(subparsers) -> None:
                    help="folder for step logs and plots (default RUNS/run-<spec name>-<layout>)")
     p.add_argument("--video", default=None, help="write an MP4 of the first episode")
     p.add_argument("--json", action="store_true", help="print one machine-readable JSON object")
+    p.add_argument("--robot", default="sim",
+                   help="sim (default), or franka:HOST to run once on a Franka arm (docs/robot.md)")
+    p.add_argument("--robot-config", default=None, help="Franka config TOML (with --robot franka:HOST)")
+    p.add_argument("--view", nargs="?", const="spawn", default=None, metavar="RRD",
+                   help="stream frames, action chunks and progress to the rerun viewer, or save "
+                        "them to RRD (one episode; needs afford[viz])")
     p.set_defaults(func=_run)
 
 
@@ -57,6 +63,10 @@ def _run(args) -> int:
     from afford.evaluation import evaluate
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
+    if args.robot != "sim" or args.view is not None:  # one run on a robot, or one streamed episode
+        from afford.cli.robot import run_on_robot
+
+        return run_on_robot(args)
     for flag, value, count in (("--cup", args.cup, CUP_VARIANTS), ("--teapot", args.teapot, TEAPOT_VARIANTS)):
         if value >= count:
             raise InputError(f"{flag} must be a variant in 0..{count - 1}, got {value}")

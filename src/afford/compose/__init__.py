@@ -7,7 +7,8 @@ The package imports lazily (PEP 562): ``afford.compose.spec`` (and its names, e.
 import importlib
 
 _HOME = {
-    "Robot": "robot", "RobotState": "robot", "SubPolicy": "robot",
+    "Robot": "robot", "RobotError": "robot", "RobotState": "robot", "SubPolicy": "robot",
+    "close_robot": "robot", "start_robot": "robot",
     "RunResult": "runner", "SafetyFilter": "runner", "StepLog": "runner",
     "SubTaskResult": "runner", "TaskRunner": "runner",
     "SafetyLimits": "spec", "SubTaskStep": "spec", "TaskSpec": "spec",
