@@ -1,8 +1,8 @@
 """``afford demo``: the whole method on the simulated tea world, end to end.
 
-Records 10 scripted demonstrations of cup rearrangement (T1 grasp the cup by its
-handle, T2 place it on the saucer; recorded together and split by sub-task
-label), trains one oriented-frame diffusion policy per sub-task with the ``cpu``
+Records 10 scripted demonstrations of cup rearrangement (T1 rotate and grasp the cup
+by its handle, T2 place it on the saucer; recorded together and split by sub-task
+label) from the homed start, trains one oriented-frame diffusion policy per sub-task with the ``cpu``
 preset, composes them by self-progress on in-distribution and out-of-
 distribution layouts and writes a report folder. Every stage is cached, so an
 interrupted demo resumes where it stopped.
