@@ -157,16 +157,16 @@ def _make_robot(args, spec):
 def run_on_robot(args) -> int:
     """One run of the spec on ``--robot`` (the arm; or the simulator when streaming a view),
     logs to ``--out``; the robot is closed (the arm brought to rest) however the run ends."""
-    from afford.cli.run import _resolve_spec
     from afford.compose import TaskRunner, close_robot, load_spec, start_robot
     from afford.compose.report import write_result_json, write_step_log
     from afford.compose.robot import RobotError
     from afford.compose.runner import RunResult
+    from afford.compose.spec import resolve_spec_path
     from afford.policy import Policy
     from afford.policy.checkpoint import CheckpointError
 
     try:
-        spec = load_spec(_resolve_spec(args.spec), runs_dir=args.runs)
+        spec = load_spec(resolve_spec_path(args.spec), runs_dir=args.runs)
         policies = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
                     for s in spec.subtasks}
         robot, evaluate = _make_robot(args, spec)

@@ -47,19 +47,11 @@ def register(subparsers) -> None:
     p.set_defaults(func=_run)
 
 
-def _resolve_spec(arg: str) -> Path:
-    from afford.compose import builtin_spec_path
-
-    path = Path(arg)
-    if path.suffix == ".toml" or path.exists():
-        return path
-    return builtin_spec_path(arg)
-
-
 def _run(args) -> int:
     from afford.bench.stats import format_rate
     from afford.compose import load_spec
     from afford.compose.report import plot_progress, write_result_json, write_step_log
+    from afford.compose.spec import resolve_spec_path
     from afford.evaluation import evaluate
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
@@ -70,7 +62,7 @@ def _run(args) -> int:
     for flag, value, count in (("--cup", args.cup, CUP_VARIANTS), ("--teapot", args.teapot, TEAPOT_VARIANTS)):
         if value >= count:
             raise InputError(f"{flag} must be a variant in 0..{count - 1}, got {value}")
-    spec = load_spec(_resolve_spec(args.spec), runs_dir=args.runs)  # SpecError/CheckpointError: one line
+    spec = load_spec(resolve_spec_path(args.spec), runs_dir=args.runs)  # SpecError/CheckpointError: one line
     # The spec's name is the user's text: only its sanitised form goes into a path.
     out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.layout}")
     video = output_file(args.video, "--video") if args.video else None

@@ -302,3 +302,12 @@ def builtin_spec_path(name: str) -> Path:
         known = sorted(p.stem for p in root.glob("*.toml"))
         raise SpecError(f"no built-in spec {name!r}{did_you_mean(name, known)}; built-in specs: {known}")
     return path
+
+
+def resolve_spec_path(arg: str) -> Path:
+    """A spec argument as a path: a ``.toml`` file or an existing path as given, else
+    the name of a built-in spec (``cup_rearrangement``, ``serve_tea``, ...)."""
+    path = Path(arg)
+    if path.suffix == ".toml" or path.exists():
+        return path
+    return builtin_spec_path(arg)
