@@ -119,7 +119,7 @@ def _write_report(out: Path, args, rows, plots, funnel, timings, total, video_ma
         f"- wall time: {total / 60:.1f} min (record {timings['record']:.0f} s, train {timings['train']:.0f} s, "
         f"evaluate {timings['evaluate']:.0f} s; cached stages take ~0 s on a rerun)",
         "",
-        f"{args.demos} scripted demonstrations of T1 (grasp the cup by its handle) and T2 (place it on "
+        f"{args.demos} scripted demonstrations of T1 (rotate and grasp the cup by its handle) and T2 (place it on "
         f"the saucer), one `{args.repr}` diffusion policy per sub-task (`cpu` preset), composed by "
         "self-progress. Success is judged by the simulator's predicates; 95% Wilson intervals.",
         "",
