@@ -34,9 +34,10 @@ def test_cell_keys_name_everything_that_changes_the_result():
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, at_s=4.0)),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, frame="approach")),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, shift=(0.03, 0.0))),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, turn_rad=0.0)),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, turn_rad=0.3, undo=False)),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=replace(t1, undo=False)),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=Disturbance.default("T2")),
-        Cell(("T1", "T2"), "oriented", 10, "ind", 20, on_jump="clamp"),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, on_jump="refuse"),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, threshold=0.95),
         Cell(("T1",), "oriented", 10, "ind", 20),
     ]
@@ -47,7 +48,7 @@ def test_cell_keys_name_everything_that_changes_the_result():
     assert set(a.identity()) == {f.name for f in fields(Cell)}
     # equal settings give equal keys, however they were spelt
     assert Cell(["T1"], "oriented", threshold=1).key == Cell(("T1",), "oriented", threshold=1.0).key
-    assert replace(t1, shift=[0.03, -0.03]) == t1
+    assert replace(t1, shift=list(t1.shift)) == t1  # a list from JSON equals the tuple
 
 
 def test_the_first_evaluation_seed_changes_the_key_and_the_episodes_run():

@@ -176,14 +176,14 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(name, argv, message, tm
 
 def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeypatch, capsys):
     """name = "x/../../ESCAPED": the logs land in a folder with a sanitised name, inside --runs."""
-    from afford.bench import pipeline
+    from afford import evaluation
     from afford.compose import RunResult, StepLog
 
     def fake_evaluate(spec, layout, episodes, **kw):
         result = RunResult(spec=spec.name, steps=[StepLog(0.0, "T1", 0.1, 0.0, [0, 0, 0], [0, 0, 0], "ok")])
-        return [pipeline.EpisodeOutcome(0, False, "T1: time_limit", {}, {}, {}, 0)], [result]
+        return [evaluation.EpisodeOutcome(0, False, "T1: time_limit", {}, {}, {}, 0)], [result]
 
-    monkeypatch.setattr(pipeline, "evaluate", fake_evaluate)
+    monkeypatch.setattr(evaluation, "evaluate", fake_evaluate)
     work = tmp_path / "a" / "b"
     work.mkdir(parents=True)
     monkeypatch.chdir(work)

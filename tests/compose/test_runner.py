@@ -143,14 +143,16 @@ def test_runner_rejects_missing_or_mismatched_policies():
 
 
 def test_safety_limits_defaults_are_the_documented_ones():
-    """docs/compose.md: 5 cm and 0.35 rad per tick, 20 consecutive refusals, refuse (not clamp)."""
+    """docs/compose.md: 5 cm and 0.35 rad per tick, 20 consecutive refusals, far targets
+    clamped (approached at bounded speed, as an impedance controller would)."""
     from afford.compose import SafetyFilter
 
     limits = SafetyLimits()
-    assert (limits.max_step, limits.max_turn, limits.max_refusals, limits.on_jump) == (0.05, 0.35, 20, "refuse")
+    assert (limits.max_step, limits.max_turn, limits.max_refusals, limits.on_jump) == (0.05, 0.35, 20, "clamp")
     np.testing.assert_array_equal(limits.workspace_min, [-1.5, -1.5, -0.05])
     np.testing.assert_array_equal(limits.workspace_max, [1.5, 1.5, 1.5])
-    # and the default filter acts on them: 4.9 cm passes, 5.1 cm is refused (not pulled in)
+    # and the filter's check acts on them: 4.9 cm passes, 5.1 cm is beyond the step limit
+    # (which on_jump = "clamp" then pulls in, and "refuse" refuses)
     X = make_pose(np.eye(3), [0.3, 0.0, 0.4])
     f = SafetyFilter(limits)
     assert f.check(make_pose(np.eye(3), [0.349, 0.0, 0.4]), 0.0, X) is None

@@ -116,7 +116,7 @@ def test_old_representation_name_is_refused_with_its_new_name():
 
 
 def test_oriented_frame_origin_follows_a_moving_target_but_not_its_rotation():
-    rep = make_representation("oriented")
+    rep = make_representation("oriented_paper")  # Algorithm 1's frame (the default is gravity-aligned)
     X_WA0 = make_pose(np.eye(3), [0.5, 0.0, 0.0])
     p_WT = np.array([0.3, 0.2, 0.3])
     anchor = rep.anchor(X_WA0, p_WT)

@@ -93,17 +93,10 @@ def test_layouts_are_seeded_and_differ():
     assert np.abs(np.array(p_ind) - np.array(p_ood)).max() > 0.02
 
 
-def test_ood_cups_lie_outside_the_demonstrated_region():
-    """The ood cup region and yaws are disjoint from the ind ones (docs/sim.md): x below
-    0.44 m instead of above it, handle yaws outside 135-225 degrees."""
+def test_the_world_places_the_ood_cup_where_the_layout_says():
+    """(tests/sim/test_layouts.py checks that the ood regions are disjoint from the ind ones.)"""
     from afford.sim.layouts import sample_layout
 
-    ind = np.array([sample_layout("ind", np.random.default_rng(s)).poses["cup"] for s in range(200)])
-    ood = np.array([sample_layout("ood", np.random.default_rng(s)).poses["cup"] for s in range(200)])
-    assert ood[:, 0].max() <= 0.44 <= ind[:, 0].min()
-    yaw = lambda a: np.degrees(a) % 360  # noqa: E731
-    assert np.all((135 <= yaw(ind[:, 2])) & (yaw(ind[:, 2]) <= 225))
-    assert not np.any((135 <= yaw(ood[:, 2])) & (yaw(ood[:, 2]) <= 225))
     # and the world puts the cup where the layout says
     env = TeaWorld(layout="ood")
     env.reset(seed=3)
