@@ -70,11 +70,12 @@ def test_frames_match_the_simulated_panda_and_the_controller(arm):
 def test_scripted_motion_is_tracked_and_the_gripper_does_not_block_ticks(arm):
     s0 = arm.observe()
     X0 = invert_pose(s0.X_WB) @ s0.X_WE
-    errors = []
+    errors, busy = [], []
     for k, s in enumerate(np.linspace(0.0, 1.0, 11)):  # 3 cm along base x in 10 ticks
         target = X0.copy()
         target[0, 3] += 0.03 * s
         arm.command(target, 1.0 if k >= 5 else 0.0)  # close the gripper half-way
+        busy.append(arm.gripper_busy)
         now = arm.observe()
         errors.append(np.linalg.norm(now.X_WE[:3, 3] - target[:3, 3]))
     # Hold for 1 s of the robot's clock: franky-sim falls behind wall-clock ticks on a
@@ -90,9 +91,9 @@ def test_scripted_motion_is_tracked_and_the_gripper_does_not_block_ticks(arm):
     assert errors[-1] < 0.004, errors  # settled on the target
     moved = now.X_WE[:3, 3] - s0.X_WE[:3, 3]
     assert abs(moved[0] - 0.03) < 0.004 and abs(moved[1]) < 0.003 and abs(moved[2]) < 0.004, moved
-    # A blocking grasp would stall a tick for 0.5-1 s; the non-blocking one runs beside them
-    # (0.3 s leaves room for a loaded machine's overruns).
-    assert max(arm.ticks[1:]) < 0.3, np.round(arm.ticks, 3)
+    # The grasp does not block: command() returned while the gripper was still moving
+    # (a blocking grasp would return only once it had closed), and the arm kept moving.
+    assert any(busy[5:]), busy
     for _ in range(100):
         if not arm.gripper_busy:
             break
