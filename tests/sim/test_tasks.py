@@ -155,3 +155,41 @@ def test_spoon_stands_in_the_bowl_until_grasped():
     assert r.success, r.outcomes
     assert env.held == "spoon" and env.sugar_loaded
     assert not env.data.eq_active[env.sugar_weld]  # the sugar let go of the spoon
+
+
+def test_rotate_and_grasp_turns_the_cup_by_contact_then_grasps_it():
+    """T1 from a handle facing away from the robot: the open fingers drag the handle round
+    (nothing is held while it turns) until it faces the robot, then the cup is grasped."""
+    import math
+
+    from afford.sim.layouts import TURNED_HANDLE, relative_yaw
+
+    env = TeaWorld(layout="ind")
+    for seed in range(40):  # a start whose handle points away from the robot (|rel. yaw| < 60 deg)
+        obs = env.reset(seed=seed, tasks=("T1",))
+        if abs(relative_yaw(env.layout_sample, "cup")) < math.radians(60):
+            break
+    demo = make_demonstrator("T1", np.random.default_rng(seed))
+    held_while_turning = []
+    for _ in range(SUBTASKS["T1"].max_steps):
+        obs, _ = env.step(*demo.act(obs))
+        if obs.gripper < 0.5:
+            held_while_turning.append(env.held)
+        if demo.done:
+            break
+    assert env.subtask_success("T1")
+    assert set(held_while_turning) == {None}  # turned by contact, not welded
+    c, h = obs.affordances["cup_base"][:2, 3], obs.affordances["cup_handle"][:2, 3]
+    handle = math.atan2(h[1] - c[1], h[0] - c[0]) - math.atan2(c[1], c[0])
+    assert abs((handle - TURNED_HANDLE["cup"] + np.pi) % (2 * np.pi) - np.pi) < math.radians(15)
+
+
+def test_sim_demo_json_reports_every_episode(capsys):
+    import json
+
+    from afford.cli.main import main
+
+    assert main(["sim", "demo", "--task", "T3", "--layout", "ood", "--episodes", "2", "--seed", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["layout"] == "ood" and out["successes"] == 2
+    assert [e["outcomes"] for e in out["per_episode"]] == [{"T3": "success"}] * 2

@@ -30,7 +30,7 @@ The homed start follows the authors' real-robot recipe: joints
 ``[bearing to the first object, 0, 0, -110, 0, 110, 45]`` degrees, which puts the
 gripper pointing down about 38 cm above the table over the object's bearing, plus
 the layout's small joint spread. Which object is "first" is the caller's choice
-(``home_q``); ``afford.sim.world.TeaWorld`` homes on the first sub-task it runs.
+(``home_q``); ``afford.sim.TeaWorld`` homes on the first sub-task it runs (``HOME_OBJECT``).
 
 World frame: table top at z = 0, robot base at the origin facing +x. Object yaws are
 the body's yaw (the cup's handle points along its body +x, the teapot's spout along
