@@ -50,16 +50,12 @@ def comfortable_q7(yaw_bias: float) -> float:
     return math.pi / 4 - yaw_bias
 
 
-def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6,
-                  q7: float | None = None) -> np.ndarray:
+def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6) -> np.ndarray:
     """Gripper pointing down at A's origin, fingers closing along A's (horizontal) y.
 
     Of the two symmetric solutions, take the one whose yaw is closest to the arm's
     comfortable wrist yaw (radial bearing + ``yaw_bias``), which keeps joint 7
-    mid-range; a larger bias leaves joint 7 room for a later tilt (pouring). Given the
-    present joint 7 (``q7``), the choice is made in joint space instead: the branch
-    whose joint 7 after the turn is nearest the comfortable one, which differs from
-    the yaw rule when earlier sub-tasks left the wrist wound up."""
+    mid-range; a larger bias leaves joint 7 room for a later tilt (pouring)."""
     y = X_WA[:3, 1].copy()
     y[2] = 0.0
     y /= np.linalg.norm(y)
@@ -69,10 +65,7 @@ def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6,
         yE = s * y
         xE = np.cross(yE, DOWN)
         yaw = math.atan2(xE[1], xE[0])
-        if q7 is None:
-            cost = abs((yaw - (bearing + yaw_bias) + np.pi) % (2 * np.pi) - np.pi)
-        else:
-            cost = abs(predicted_q7(q7, X_WE, yaw) - comfortable_q7(yaw_bias))
+        cost = abs((yaw - (bearing + yaw_bias) + np.pi) % (2 * np.pi) - np.pi)
         if cost < best_cost:
             best, best_cost = np.column_stack([xE, yE, DOWN]), cost
     return make_pose(best, X_WA[:3, 3])
