@@ -4,7 +4,7 @@ limits and the Robot interface that a simulator or a real robot implements.
 The package imports lazily (PEP 562): ``afford.compose.spec`` (and its names, e.g.
 ``ON_JUMP`` for the CLI's parsers) loads without the runner and its scipy."""
 
-import importlib
+from afford._lazy import lazy_exports
 
 _HOME = {
     "Robot": "robot", "RobotError": "robot", "RobotState": "robot", "SubPolicy": "robot",
@@ -18,13 +18,4 @@ _HOME = {
 __all__ = sorted(_HOME)
 
 
-def __getattr__(name: str):
-    if name in _HOME:
-        value = getattr(importlib.import_module(f"afford.compose.{_HOME[name]}"), name)
-        globals()[name] = value  # later look-ups skip this function
-        return value
-    raise AttributeError(f"module 'afford.compose' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted({*globals(), *_HOME})
+__getattr__, __dir__ = lazy_exports(__name__, _HOME)

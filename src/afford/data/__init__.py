@@ -6,32 +6,21 @@ Names are imported on first use, so that the light parts (``afford.data.recipe``
 read while building the command line) do not pull in pyarrow and scipy.
 """
 
-from importlib import import_module
+from afford._lazy import lazy_exports
 
-_EXPORTS = {
-    "DataRecipe": "afford.data.recipe",
-    "Dataset": "afford.data.storage",
-    "DatasetWriter": "afford.data.storage",
-    "Episode": "afford.data.episode",
-    "EpisodeBuilder": "afford.data.episode",
-    "Normalizer": "afford.data.normalize",
-    "TrainingWindows": "afford.data.windows",
-    "load_training_windows": "afford.data.windows",
-    "make_synthetic_episode": "afford.data.synthetic",
-    "window_indices": "afford.data.windows",
-    "write_episodes": "afford.data.storage",
+_HOME = {
+    "DataRecipe": "recipe",
+    "Dataset": "storage",
+    "DatasetWriter": "storage",
+    "Episode": "episode",
+    "EpisodeBuilder": "episode",
+    "Normalizer": "normalize",
+    "TrainingWindows": "windows",
+    "load_training_windows": "windows",
+    "make_synthetic_episode": "synthetic",
+    "window_indices": "windows",
+    "write_episodes": "storage",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        value = getattr(import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'afford.data' has no attribute {name!r}")
-
-
-def __dir__():
-    return __all__
+__all__ = sorted(_HOME)
+__getattr__, __dir__ = lazy_exports(__name__, _HOME)

@@ -8,8 +8,9 @@ The package imports lazily (PEP 562): ``afford.sim.catalog`` (names and numbers)
 without MuJoCo; MuJoCo loads with the first name that needs it (``TeaWorld``).
 """
 
-import importlib
 import os
+
+from afford._lazy import lazy_exports
 
 # headless rendering unless the caller chose a backend (must precede the mujoco import)
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -30,13 +31,4 @@ _HOME = {
 __all__ = sorted(_HOME)
 
 
-def __getattr__(name: str):
-    if name in _HOME:
-        value = getattr(importlib.import_module(f"afford.sim.{_HOME[name]}"), name)
-        globals()[name] = value  # later look-ups skip this function
-        return value
-    raise AttributeError(f"module 'afford.sim' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted({*globals(), *_HOME})
+__getattr__, __dir__ = lazy_exports(__name__, _HOME)
