@@ -203,3 +203,31 @@ def test_the_episode_reads_the_physics_but_does_not_shadow_or_reach_into_it(worl
     events = world.physics.step(world.observe().X_WE, 0.0)  # the physics: flags, no outcome
     assert set(events) == {"joint_limit_violation", "dropped", "knocked_over", "table_collision"}
     assert not hasattr(world.physics, "outcome")
+
+
+def test_a_failed_warm_up_draws_the_next_layout_and_gives_up_with_a_clear_error(monkeypatch):
+    """Staging T2 runs T1's demonstrator first; when that warm-up fails (a start it cannot
+    work from), reset draws the seed's next layout instead of crashing, and names the
+    layout and seed once every draw failed."""
+    import afford.sim.episode as episode
+
+    real, calls = episode.run_subtask, []
+
+    def fail_first(*args, **kwargs):
+        calls.append(args[1])
+        if len(calls) == 1:
+            return type("Run", (), {"success": False})()
+        return real(*args, **kwargs)
+
+    world = TeaWorld(layout="ind")
+    first = episode.sample_layout("ind", np.random.default_rng(3), False)
+    first_q0 = episode.home_q(first, episode.HOME_OBJECT["T2"])
+    monkeypatch.setattr(episode, "run_subtask", fail_first)
+    obs = world.reset(seed=3, tasks=("T2",))
+    assert calls == ["T1", "T1"]
+    assert not np.allclose(world.q0, first_q0)  # another layout, drawn from the same seed
+    assert obs.gripper > 0.5  # the second warm-up grasped the cup
+
+    monkeypatch.setattr(episode, "run_subtask", lambda *a, **k: type("Run", (), {"success": False})())
+    with pytest.raises(RuntimeError, match=r"T2 on layout 'ind' \(seed 3\) in 4 draws"):
+        world.reset(seed=3, tasks=("T2",))

@@ -254,7 +254,10 @@ def _handle_bearing(obs, aff: str, center: str) -> float:
     return math.atan2(d[1], d[0])
 
 
-HOOK_GRIP = 0.35  # gripper command while the open fingers drag the handle (< 0.5: no grasp)
+# Gripper command while the fingers straddle and drag the handle: fully open, because the
+# runner binarises commands at 0.5 (as the authors do); a half-closed hook recorded here
+# would be executed as an open one, so demonstrations and execution would differ.
+HOOK_GRIP = 0.0
 HOOK_LEAD = math.radians(14)  # the fingers run this far ahead of the handle they push
 TURN_SPEED = 0.6  # rad/s of the dragged handle about the object's axis
 TURN_DONE = math.radians(4)  # the turn ends once the handle is this close to its goal
@@ -330,7 +333,7 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
             Phase(lambda o: at(o, phi0, pre_h), 0.0, speed=st["v"] * 0.6, min_ticks=5),
             _pause(ctx, rng, st, 0.0),
             Phase(lambda o: at(o, phi0), 0.0, duration=pre_h / (st["v"] * 0.45), min_ticks=8),
-            Phase(lambda o: at(o, phi0), lambda a: HOOK_GRIP * a, duration=0.4, min_ticks=3),
+            Phase(lambda o: at(o, phi0), HOOK_GRIP, duration=0.4, min_ticks=3),  # settle on the bar
             turn,
             Phase(grasp, HOOK_GRIP, duration=rng.uniform(0.6, 0.9), min_ticks=6),
             Phase(grasp, lambda a: HOOK_GRIP + (1 - HOOK_GRIP) * a,

@@ -33,6 +33,7 @@ from afford.sim.world import Observation, TeaPhysics
 # held prerequisites of a sub-task, produced by running these sub-tasks' demonstrators
 WARMUP = {"T2": ("T1",), "T4": ("T3",), "T5": ("T3", "T4"), "T7": ("T6",)}
 STAGED_TEA_ML = 150.0  # tea in the cup when T3..T5 count as done
+STAGING_ATTEMPTS = 4  # layouts drawn from an episode's seed before reset gives up
 
 
 class TeaWorld:
@@ -81,51 +82,50 @@ class TeaWorld:
             raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
         self.seed = int(seed)
         rng = np.random.default_rng(self.seed)
-        sample = sample_layout(self.layout, rng, self.physics.mobile_base)
         self.tasks = tasks
-        # the homed start, facing the first object (as the authors' robot does before
-        # every episode); later sub-tasks of a composite start where the last one ended
-        self.q0 = home_q(sample, HOME_OBJECT[tasks[0]])
-        self._stage(tasks[0], sample, rng)
-        self.begin_subtask(tasks[0])
-        return self.observe(render)
+        for _attempt in range(STAGING_ATTEMPTS):
+            sample = sample_layout(self.layout, rng, self.physics.mobile_base)
+            # the homed start, facing the first object (as the authors' robot does before
+            # every episode); later sub-tasks of a composite start where the last one ended
+            self.q0 = home_q(sample, HOME_OBJECT[tasks[0]])
+            if self._stage(tasks[0], sample, rng):
+                self.begin_subtask(tasks[0])
+                return self.observe(render)
+        raise RuntimeError(f"could not reach the start condition of {tasks[0]} on layout "
+                           f"{self.layout!r} (seed {self.seed}) in {STAGING_ATTEMPTS} draws")
 
-    def _stage(self, task: str, sample, rng: np.random.Generator, attempts: int = 4):
-        """Bring the world to the start condition of ``task``.
+    def _stage(self, task: str, sample, rng: np.random.Generator) -> bool:
+        """Bring the world to the start condition of ``task``; False if a warm-up failed.
 
         Resting prerequisites are staged by placing objects where earlier sub-tasks
         leave them (cup on the saucer, teapot on its spot, tea in the cup; the cup's and
         the teapot's handles turned as T1 and T3 leave them); held
         prerequisites are produced by running the earlier sub-tasks' demonstrators
         through the one rollout loop (``WARMUP``), with the ticks then discarded. If
-        such a warm-up fails, it is retried from a fresh staging with the next seed.
+        such a warm-up fails (a start the demonstrator cannot work from, e.g. a
+        ``start_noise`` pose it cannot turn the cup from), ``reset`` draws the next
+        layout from the seed's stream: the episode stays a pure function of the seed.
         """
         k = TASK_ORDER.index(task)
         phys = self.physics
-        for _attempt in range(attempts):
-            phys.reset_scene(sample, self.q0)
-            self._clear_log()
-            if k >= 2:  # T1+T2 done: cup upright on the saucer
-                sx, sy, _ = sample.poses["saucer"]
-                phys.place_object("cup", sx, sy, turned_yaw(sample, "cup"), z=ob.SAUCER_THICK)
-            if k >= 5:  # T3..T5 done: teapot on its spot, tea in the cup
-                px, py, _ = sample.poses["place"]
-                phys.place_object("teapot", px, py, turned_yaw(sample, "teapot"))
-                phys.fill_cup(STAGED_TEA_ML)
-            phys.forward()
-            ok = True
-            sub = np.random.default_rng(rng.integers(2**63))
-            for w in WARMUP.get(task, ()):
-                self.begin_subtask(w)
-                run = run_subtask(self, w, make_demonstrator(w, rng=sub), self.observe())
-                if not run.success:
-                    ok = False
-                    break
-            if ok:
-                phys.restart_clock()
-                self._clear_log()
-                return
-        raise RuntimeError(f"could not reach the start condition of {task} in {attempts} attempts")
+        phys.reset_scene(sample, self.q0)
+        self._clear_log()
+        if k >= 2:  # T1+T2 done: cup upright on the saucer
+            sx, sy, _ = sample.poses["saucer"]
+            phys.place_object("cup", sx, sy, turned_yaw(sample, "cup"), z=ob.SAUCER_THICK)
+        if k >= 5:  # T3..T5 done: teapot on its spot, tea in the cup
+            px, py, _ = sample.poses["place"]
+            phys.place_object("teapot", px, py, turned_yaw(sample, "teapot"))
+            phys.fill_cup(STAGED_TEA_ML)
+        phys.forward()
+        sub = np.random.default_rng(rng.integers(2**63))
+        for w in WARMUP.get(task, ()):
+            self.begin_subtask(w)
+            if not run_subtask(self, w, make_demonstrator(w, rng=sub), self.observe()).success:
+                return False
+        phys.restart_clock()
+        self._clear_log()
+        return True
 
     # ------------------------------------------------------------------ sub-tasks
     def begin_subtask(self, name: str):
