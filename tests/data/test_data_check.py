@@ -111,7 +111,59 @@ def test_time_and_label_problems(ds):
     lines = _lines(ds)
     assert f"{DATA}: episode 1, step 4, field timestamp: time is not increasing: 0.3 -> 0.2" in lines
     assert f"{DATA}: episode 1, step 6, field subtask: sub-task label 'T9' is not one of ['T1', 'T2']" in lines
-    assert len(lines) == 2
+    assert f"{DATA}: episode 1, step 4, field timestamp: timestamp 0.2 s is off the 1/fps grid by -0.2 s " \
+           "(expected 0.4 s at 10 fps; LeRobot's tolerance is 0.0001 s)" in lines
+    assert len(lines) == 3
+
+
+@pytest.mark.parametrize("change, expect", [
+    # jitter above LeRobot's 1e-4 s at one step only
+    (lambda ts: ts + np.where(np.arange(len(ts)) == 7, 3e-4, 0.0),
+     ["step 7, field timestamp: timestamp 0.7003 s is off the 1/fps grid by +0.0003 s (expected 0.7 s"]),
+    # a dropped frame: every later step is off the grid (capped at 5 + a summary line)
+    (lambda ts: ts + np.where(np.arange(len(ts)) >= 12, 0.1, 0.0),
+     ["step 12, field timestamp: timestamp 1.3 s is off the 1/fps grid by +0.1 s", "step 16, field timestamp",
+      "field timestamp: ... and 3 more steps with this problem"]),
+    # regular but not starting at 0
+    (lambda ts: ts + 0.5, ["step 0, field timestamp: timestamp starts at 0.5 s, not 0"]),
+])
+def test_timestamps_off_lerobots_grid(ds, change, expect):
+    def shift(t):
+        ts = change(t.column("timestamp").to_numpy().copy())
+        return t.set_column(t.column_names.index("timestamp"), "timestamp", pa.array(ts))
+    _rewrite(ds, 2, shift)
+    lines = _lines(ds)
+    for e in expect:
+        assert any(line.startswith(f"{DATA}: episode 2, {e}") for line in lines), (e, lines)
+    assert all(line.startswith(f"{DATA}: episode 2, ") for line in lines), lines
+    # within the tolerance is fine
+    _rewrite(ds, 2, lambda t: t.set_column(t.column_names.index("timestamp"), "timestamp",
+                                           pa.array(np.arange(t.num_rows) / 10 + 5e-5)))
+    assert _lines(ds) == []
+
+
+def test_video_span_inconsistent_with_episode_length(tmp_path):
+    root = tmp_path / "vid"
+    eps = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=6) for i in range(2)]
+    for ep in eps:
+        ep.images = {"front": np.full((ep.length, 16, 16, 3), 60 + 40 * ep.seed, np.uint8)}
+    write_episodes(root, eps)
+    assert _lines(root) == []
+    path = root / "meta/episodes/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    col = "videos/observation.images.front/to_timestamp"
+    table = table.set_column(table.column_names.index(col), col, pa.array([0.6, 0.55]))
+    col = "videos/observation.images.front/from_timestamp"
+    table = table.set_column(table.column_names.index(col), col, pa.array([0.03, 0.0]))
+    pq.write_table(table, path)
+    lines = _lines(root)
+    name = "meta/episodes/chunk-000/file-000.parquet"
+    assert f"{name}: episode 0, field videos/observation.images.front/from_timestamp: from_timestamp 0.03 s " \
+           "is not the time of a frame (k / fps at 10 fps, within 0.0001 s)" in lines
+    assert f"{name}: episode 0, field videos/observation.images.front/to_timestamp: from_timestamp..to_timestamp " \
+           "0.03..0.6 s spans 0.57 s, but 6 steps at 10 fps take 0.6 s" in lines
+    assert f"{name}: episode 1, field videos/observation.images.front/to_timestamp: from_timestamp..to_timestamp " \
+           "0..0.55 s spans 0.55 s, but 6 steps at 10 fps take 0.6 s" in lines
 
 
 def test_many_bad_steps_are_capped(ds):

@@ -103,3 +103,25 @@ def test_cli_import_and_info_plot(tmp_path, capsys):
     assert png.stat().st_size > 20_000 and png.read_bytes()[:4] == b"\x89PNG"
     rc = main(["dataset", "import", str(src), "--out", str(out), "--fps", "10", "--subtask", "T1=mug"])
     assert rc == 2 and "LABEL=AFFORDANCE:TOOL" in capsys.readouterr().err
+
+
+def test_irregular_timestamps_are_refused_unless_accepted_or_regridded(tmp_path, capsys):
+    ep = make_synthetic_episode(0, tasks=("T1",), steps_per_task=10)
+    df = _frame([ep])
+    df.loc[6:, "timestamp"] += 0.05  # a late tick: LeRobot's decoder would miss the frames from here on
+    src = tmp_path / "jitter.csv"
+    df.to_csv(src, index=False, float_format="%.17g")
+    args = ["dataset", "import", str(src), "--out", str(tmp_path / "x"), "--fps", "10", "--subtask",
+            "T1=mug_handle:ee"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "jitter.csv episode 10: row 6, step 6, field timestamp: timestamp 0.65 s is off the 1/fps grid by " \
+           "+0.05 s (expected 0.6 s at 10 fps; LeRobot's tolerance is 0.0001 s); pass --timestamps regrid" in err
+    assert not (tmp_path / "x" / "meta" / "info.json").exists()
+    (kept,) = read_recordings(src, 10.0, {"T1": SUBTASKS["T1"]}, timestamps="accept")
+    np.testing.assert_allclose(kept.timestamp[6], 0.65)
+    assert main(args[:4] + [str(tmp_path / "y")] + args[5:] + ["--timestamps", "regrid"]) == 0
+    back = Dataset(tmp_path / "y").episode(0)
+    np.testing.assert_allclose(back.timestamp, np.arange(10) / 10)
+    np.testing.assert_allclose(back.X_WE, ep.X_WE, atol=1e-12)  # every step kept, only the times change
+    assert check_dataset(tmp_path / "y") == []

@@ -211,3 +211,43 @@ def test_check_names_file_and_field_of_lerobot_layout_problems(tmp_path):
     assert "meta/stats.json: field observation.state: mean has shape [8], expected [8]" not in lines
     assert any(line.startswith("data/chunk-000/file-000.parquet: episode 0, step 0, field observation.state: "
                                "shape mismatch") for line in lines)
+
+
+def test_import_refuses_timestamps_and_video_spans_off_lerobots_grid(tmp_path, capsys):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    root = tmp_path / "jittery"
+    shutil.copytree(LEROBOT_FIXTURE, root)
+    path = root / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    ts = table.column("timestamp").to_numpy().copy()
+    ts[12 + 4] += 0.002  # episode 1, step 4 (rows 0..11 are episode 0)
+    pq.write_table(table.set_column(table.column_names.index("timestamp"), "timestamp",
+                                    pa.array(ts, type=table.schema.field("timestamp").type)), path)
+    saucer = ["affordance.saucer=const:0.3,0.2,0.02,0,0,0,1"]
+    line = ("data/chunk-000/file-000.parquet: episode 1, step 4, field timestamp: timestamp 0.402 s is off the "
+            "1/fps grid by +0.002 s (expected 0.4 s at 10 fps; LeRobot's tolerance is 0.0001 s)")
+    assert f"{root}: {line}" in [f"{root}: {p}" for p in check_dataset(root)]
+    args = _import_args(tmp_path / "out", maps=MAP + saucer)
+    args[2] = str(root)
+    assert main(args) == 2
+    assert line + "; pass --timestamps regrid" in capsys.readouterr().err
+    assert main(args + ["--timestamps", "regrid"]) == 0
+    back = Dataset(tmp_path / "out").episode(1)
+    np.testing.assert_allclose(back.timestamp, np.arange(9) / 10)
+    assert back.extra["regridded_max_shift_s"] == pytest.approx(0.002, abs=1e-6)
+    # A video span that does not match the episode's length is refused where the frames are used.
+    pq.write_table(table, path)
+    eps_path = root / "meta/episodes/chunk-000/file-000.parquet"
+    eps = pq.read_table(eps_path)
+    col = "videos/observation.images.front/to_timestamp"
+    eps = eps.set_column(eps.column_names.index(col), col, pa.array([1.2, 2.0]))
+    pq.write_table(eps, eps_path)
+    assert any(str(p) == "meta/episodes/chunk-000/file-000.parquet: episode 1, field "
+               f"{col}: from_timestamp..to_timestamp 1.2..2 s spans 0.8 s, but 9 steps at 10 fps take 0.9 s"
+               for p in check_dataset(root))
+    args[4] = str(tmp_path / "out2")
+    assert main(args + ["--images"]) == 2
+    assert f"episode 1, field {col}: from_timestamp..to_timestamp 1.2..2 s spans 0.8 s" in capsys.readouterr().err
+    assert main(args + ["--images", "--timestamps", "accept"]) == 0

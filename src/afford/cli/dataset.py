@@ -38,12 +38,17 @@ def register(subparsers) -> None:
                    help="default: lerobot for a directory, else from the file suffix")
     m.add_argument("--map", action="append", metavar="TARGET=SOURCE",
                    help="LeRobot: where an afford stream comes from, e.g. ee=observation.state[0:7], "
-                        "affordance.cup=const:x,y,z,qx,qy,qz,qw or =episodes:FILE.json (repeatable)")
+                        "affordance.cup=const:x,y,z,qx,qy,qz,qw, =episodes:FILE.json or "
+                        "=perception:VIDEO,camera=CAM.json,markers=LAYOUT.toml (marker tracking over the "
+                        "episode's video; docs/data.md) (repeatable)")
     m.add_argument("--task-label", action="append", metavar="'TASK TEXT=LABEL'",
                    help="LeRobot: the sub-task label of a LeRobot task string (repeatable)")
     m.add_argument("--rotation", default="quat_xyzw", choices=("quat_xyzw", "quat_wxyz", "rotvec", "rpy"),
                    help="LeRobot: how a 7- or 6-value pose gives its rotation (default quat_xyzw)")
     m.add_argument("--images", action="store_true", help="LeRobot: also import the camera videos")
+    m.add_argument("--timestamps", default="check", choices=("check", "accept", "regrid"),
+                   help="timestamps off the 1/fps grid (LeRobot's tolerance, 1e-4 s) or not starting at 0: "
+                        "refuse them (check, default), keep them (accept) or replace them by step / fps (regrid)")
     m.add_argument("--layout", default="imported", help="layout name stored with each episode")
     m.add_argument("--failed", action="store_true", help="mark the episodes as failures")
     m.set_defaults(func=_import)
@@ -108,13 +113,13 @@ def _import(args) -> int:
                 raise ValueError(f"give one LeRobot dataset directory, got {len(args.sources)} sources")
             idx = import_lerobot(args.sources[0], args.out, parse_mapping(args.map), subtasks,
                                  task_labels=parse_task_labels(args.task_label), rotation=args.rotation,
-                                 images=args.images, layout=args.layout,
+                                 images=args.images, layout=args.layout, timestamps=args.timestamps,
                                  outcome="failure" if args.failed else "success", success=not args.failed)
         else:
             if args.fps is None:
                 raise ValueError("--fps is required for CSV / JSON-lines / npz recordings")
             idx = import_recordings(args.sources, args.out, fps=args.fps, subtasks=subtasks,
-                                    fmt=fmt, layout=args.layout,
+                                    fmt=fmt, layout=args.layout, timestamps=args.timestamps,
                                     outcome="failure" if args.failed else "success",
                                     success=not args.failed)
     except ValueError as exc:

@@ -48,6 +48,9 @@ LEROBOT_EPISODE_COLUMNS = ("episode_index", "tasks", "length", "data/chunk_index
 LEROBOT_ROW_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 _AFFORD_EPISODE_COLUMNS = ("subtasks", "success", "outcome")
 _VIDEO_COLUMNS = ("chunk_index", "file_index", "from_timestamp", "to_timestamp")
+# LeRobotDataset's default tolerance_s: its video decoder wants the frame of a row within this
+# of from_timestamp + timestamp, and frame k of a video sits at k / fps.
+LEROBOT_TOLERANCE_S = 1e-4
 
 
 @dataclass(frozen=True)
@@ -274,6 +277,40 @@ def _column(table: pa.Table, name: str, spec: dict, ep: int, rep: _Report, file:
         return None
 
 
+def timestamp_problems(t: np.ndarray, fps: float, tol: float = LEROBOT_TOLERANCE_S) -> list[tuple[int, str]]:
+    """``(step, message)`` for every step of one episode whose ``timestamp`` is not
+    ``step / fps`` within ``tol`` (LeRobot's grid: it must start at 0 and stay regular)."""
+    t = np.asarray(t, dtype=np.float64)
+    if len(t) == 0 or not np.all(np.isfinite(t)):
+        return []
+    out = []
+    if abs(t[0]) > tol:
+        out.append((0, f"timestamp starts at {t[0]:.6g} s, not 0 (LeRobot reads video frames at "
+                       "from_timestamp + timestamp)"))
+    want = t[0] + np.arange(len(t)) / fps
+    for s in np.flatnonzero(np.abs(t - want) > tol):
+        out.append((int(s), f"timestamp {t[s]:.6g} s is off the 1/fps grid by {t[s] - want[s]:+.3g} s "
+                            f"(expected {want[s]:.6g} s at {fps:g} fps; LeRobot's tolerance is {tol:g} s)"))
+    return out
+
+
+def video_span_problems(start: float, end: float, length: int, fps: float,
+                        tol: float = LEROBOT_TOLERANCE_S) -> list[tuple[str, str]]:
+    """``(column, message)`` where an episode's ``from_timestamp``/``to_timestamp`` of one
+    video disagree with its length (``to - from`` must be ``length / fps``, ``from`` a frame's time)."""
+    out = []
+    if not (np.isfinite(start) and np.isfinite(end)):
+        return [("from_timestamp", f"from_timestamp..to_timestamp {start!r}..{end!r} s is not finite")]
+    if start < -tol or abs(start * fps - round(start * fps)) / fps > tol:
+        out.append(("from_timestamp", f"from_timestamp {start:.6g} s is not the time of a frame (k / fps at "
+                                      f"{fps:g} fps, within {tol:g} s)"))
+    if abs((end - start) - length / fps) > tol:
+        out.append(("to_timestamp", f"from_timestamp..to_timestamp {start:.6g}..{end:.6g} s spans "
+                                    f"{end - start:.6g} s, but {length} steps at {fps:g} fps take "
+                                    f"{length / fps:.6g} s"))
+    return out
+
+
 def _check_pose(X: np.ndarray, ep: int, name: str, rep: _Report, file: str) -> None:
     X = X.reshape(len(X), 4, 4)
     finite = np.all(np.isfinite(X.reshape(len(X), -1)), axis=1)
@@ -291,7 +328,7 @@ def _check_pose(X: np.ndarray, ep: int, name: str, rep: _Report, file: str) -> N
 
 
 def _check_rows(table: pa.Table, row: dict, feats: dict, n_tasks: int | None, afford_meta: dict | None,
-                rep: _Report, file: str) -> None:
+                rep: _Report, file: str, fps: float | None = None) -> None:
     """The rows of one episode (already cut out of its data file)."""
     ep = int(row["episode_index"])
     T = table.num_rows
@@ -318,6 +355,11 @@ def _check_rows(table: pa.Table, row: dict, feats: dict, n_tasks: int | None, af
         dt = np.diff(t)
         rep.steps(np.concatenate([[False], ~(dt > 0)]),
                   lambda s: f"time is not increasing: {float(t[s - 1]):g} -> {float(t[s]):g}", ep, "timestamp", file)
+    if t is not None and fps is not None:
+        off = dict(timestamp_problems(t, fps))
+        mask = np.zeros(T, dtype=bool)
+        mask[list(off)] = True
+        rep.steps(mask, off.__getitem__, ep, "timestamp", file)
     fi = cols.get("frame_index")
     if fi is not None:
         rep.steps(fi != np.arange(T), lambda s: f"frame_index is {int(fi[s])}, expected {s}", ep, "frame_index", file)
@@ -374,9 +416,8 @@ def _check_videos(root: Path, row: dict, info: dict, video_keys: list[str], rep:
         start = float(row[f"videos/{key}/from_timestamp"])
         end = float(row[f"videos/{key}/to_timestamp"])
         need = int(round(start * fps)) + int(row["length"])
-        if abs((end - start) * fps - row["length"]) > 0.5:
-            rep.add(f"from_timestamp..to_timestamp {start:g}..{end:g} s covers {(end - start) * fps:g} frames "
-                    f"for {row['length']} steps", ep, None, f"videos/{key}/to_timestamp", row["_file"])
+        for column, message in video_span_problems(start, end, int(row["length"]), fps):
+            rep.add(message, ep, None, f"videos/{key}/{column}", row["_file"])
         if n < need:
             rep.add(f"video has {n} frames; the episode needs frames {int(round(start * fps))}..{need - 1}",
                     ep, None, key, rel)
@@ -426,6 +467,9 @@ def check_dataset(root, max_per_kind: int = 5) -> list[Problem]:
             if unknown:
                 rep.add(f"tasks {unknown} are not in {TASKS_PATH}", r["episode_index"], None, "tasks", r["_file"])
     columns = [k for k, v in feats.items() if v["dtype"] not in ("video",)]
+    fps = info.get("fps")
+    fps = float(fps) if isinstance(fps, (int, float)) and not isinstance(fps, bool) and np.isfinite(fps) \
+        and fps > 0 else None
     by_file: dict[int, list[dict]] = {}
     for r in rows:
         by_file.setdefault(file_number(r["data/chunk_index"], r["data/file_index"]), []).append(r)
@@ -463,7 +507,7 @@ def check_dataset(root, max_per_kind: int = 5) -> list[Problem]:
                     "`afford collect` adopts it on resume)", int(extra), None, None, rel)
         for r in eps:
             part = table.filter(pa.array(ep_col == int(r["episode_index"])))
-            _check_rows(part, r, feats, None if tasks is None else len(tasks), afford_meta, rep, rel)
+            _check_rows(part, r, feats, None if tasks is None else len(tasks), afford_meta, rep, rel, fps)
             _check_videos(root, r, info, video_keys, rep)
     for path in sorted((root / "data").glob("*/*.parquet")):
         try:

@@ -5,7 +5,9 @@ Per-step schema (one row / JSON object per control step; npz: one array per key)
 ==========================  ==================================================
 ``episode``                 int, optional (default 0): rows with the same value
                             form one episode, in order of first appearance
-``timestamp``               seconds, optional (default ``frame / fps``)
+``timestamp``               seconds, optional (default ``frame / fps``); must lie
+                            on the 1/fps grid (``timestamps="check"``, LeRobot's
+                            tolerance) unless ``"accept"`` or ``"regrid"``
 ``subtask``                 str label, optional when one sub-task is declared
 ``ee.*``                    end-effector pose (required)
 ``ee_target.*``             commanded end-effector target pose (required)
@@ -33,12 +35,14 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from afford.data.check import timestamp_problems
 from afford.data.episode import Episode
 from afford.data.storage import DatasetWriter
 from afford.frames import make_pose
 
 POSE_SUFFIXES = ("x", "y", "z", "qx", "qy", "qz", "qw")
 FORMATS = ("csv", "jsonl", "npz")
+TIMESTAMPS = ("check", "accept", "regrid")
 
 
 def _pose_from_vec(v: np.ndarray, name: str, rows: np.ndarray) -> np.ndarray:
@@ -84,7 +88,7 @@ def _columns_to_streams(cols: dict[str, np.ndarray], n: int) -> dict:
     return {"poses": poses, "q": q}
 
 
-def _episode_from_columns(cols, n, fps, subtasks, meta, rows) -> Episode:
+def _episode_from_columns(cols, n, fps, subtasks, meta, rows, timestamps="check") -> Episode:
     streams = _columns_to_streams(cols, n)
     poses = {}
     for name, v in streams["poses"].items():
@@ -106,9 +110,13 @@ def _episode_from_columns(cols, n, fps, subtasks, meta, rows) -> Episode:
         labels = np.full(n, next(iter(subtasks)), dtype=object)
     else:
         raise ValueError(f"no 'subtask' column and {len(subtasks)} sub-tasks declared; add the column")
-    if "timestamp" in cols:
+    if "timestamp" in cols and timestamps != "regrid":
         ts = np.asarray(cols["timestamp"], dtype=np.float64)
-        ts = ts - ts[0]
+        ts = ts - ts[0]  # rebased, so only the grid is checked
+        if timestamps == "check":
+            for step, message in timestamp_problems(ts, fps)[:1]:
+                raise ValueError(f"row {int(rows[step])}, step {step}, field timestamp: {message}; pass "
+                                 "--timestamps regrid (step / fps) or --timestamps accept (keep them) to import it")
     else:
         ts = np.arange(n) / fps
     used = {k: v for k, v in subtasks.items() if k in set(labels.tolist())}
@@ -146,10 +154,13 @@ def _read_table(path: Path, fmt: str) -> dict[str, np.ndarray]:
 
 
 def read_recordings(sources, fps: float, subtasks: dict, fmt: str | None = None,
-                    layout: str = "imported", outcome: str = "success", success: bool = True) -> list[Episode]:
+                    layout: str = "imported", outcome: str = "success", success: bool = True,
+                    timestamps: str = "check") -> list[Episode]:
     """Parse per-step recordings into validated episodes (see the module docstring)."""
     if not (np.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be positive, got {fps!r}")
+    if timestamps not in TIMESTAMPS:
+        raise ValueError(f"unknown timestamps policy {timestamps!r}; choose one of {TIMESTAMPS}")
     if not subtasks:
         raise ValueError("declare at least one sub-task, e.g. subtasks={'T1': {'affordance': 'mug', 'tool': 'ee'}}")
     for label, spec in subtasks.items():
@@ -181,7 +192,8 @@ def read_recordings(sources, fps: float, subtasks: dict, fmt: str | None = None,
             try:
                 ep = _episode_from_columns(part, len(rows), float(fps), subtasks,
                                            {"layout": layout, "outcome": outcome, "success": success,
-                                            "extra": {"source": str(path), "source_episode": str(value)}}, rows)
+                                            "extra": {"source": str(path), "source_episode": str(value)}}, rows,
+                                           timestamps)
             except ValueError as exc:
                 raise ValueError(f"{path} episode {value}: {exc}") from exc
             episodes.append(ep)

@@ -11,6 +11,8 @@ to LeRobot features, one ``TARGET=SOURCE`` each::
     gripper_cmd=action[7]              gripper command (required)
     affordance.cup_handle=const:0.5,0.1,0.05,0,0,0,1      one pose for every step
     affordance.cup_handle=episodes:handle_poses.json      one pose per episode
+    affordance.cup_handle=perception:observation.images.front,camera=front.json,markers=tea.toml
+                                       ArUco tracking over the episode's video (below)
     tool.spout=observation.spout_pose  a tool other than the end effector (``tool.ee`` is ``ee``)
     base=observation.base_pose         robot base, optional
     q=observation.state[0:7]           joint positions, optional
@@ -23,6 +25,23 @@ roll/pitch/yaw (``rotation="rpy"``, extrinsic xyz), of 16 values a row-major 4x4
 episode index to 7 or 16 numbers. LeRobot's per-frame task strings become
 sub-task labels through ``task_labels`` (task string -> label); with a single
 declared sub-task every frame gets it.
+
+``perception:VIDEO,camera=CAMERA.json,markers=LAYOUT.toml[,frame=NAME][,max_gap_s=S]``
+(or, as JSON, ``{"source": "perception", "video": ..., "camera": FILE or object,
+"markers": FILE or object, "frame": ..., "max_gap_s": ...}``) decodes the episode's
+frames of the video feature ``VIDEO`` and runs afford's ArUco tracker on each
+(``afford.perception.video_track``): ``camera`` is a ``PinholeCamera`` JSON with
+``X_WC`` (fixed) or ``X_EC`` (on the end effector, moved with the mapped ``ee``),
+``markers`` a marker layout (``afford perception``'s TOML), ``frame`` the layout's name
+of the frame (default: the target's name). Steps without an observation keep the
+last observed pose for at most ``max_gap_s`` (default: the layout's
+``max_unseen_s``); a longer gap or a frame never seen is an error naming the
+episode and the frame.
+
+Timestamps must lie on LeRobot's grid (``step / fps`` within 1e-4 s, starting at 0)
+and each video's ``from_timestamp..to_timestamp`` must span the episode, as
+``afford dataset check`` demands; ``timestamps="accept"`` keeps irregular ones as they
+are, ``"regrid"`` replaces them by ``step / fps``.
 """
 
 from __future__ import annotations
@@ -38,6 +57,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from scipy.spatial.transform import Rotation
 
+from afford.data.check import timestamp_problems, video_span_problems
 from afford.data.episode import Episode
 from afford.data.storage import (
     CAMERA_PREFIX,
@@ -53,6 +73,8 @@ from afford.data.video import read_video
 from afford.frames import make_pose
 
 ROTATIONS = ("quat_xyzw", "quat_wxyz", "rotvec", "rpy")
+TIMESTAMPS = ("check", "accept", "regrid")
+PERCEPTION = "perception"
 REQUIRED = ("ee", "ee_target", "gripper", "gripper_cmd")
 _SOURCE = re.compile(r"^(?P<name>[^\[\]]+?)(\[(?P<a>-?\d+)?(?P<colon>:)?(?P<b>-?\d+)?\])?$")
 
@@ -103,8 +125,34 @@ def parse_mapping(items) -> dict[str, str]:
         target, sep, source = item.partition("=")
         if not (sep and target.strip() and source.strip()):
             raise ValueError(f"--map must look like TARGET=SOURCE (e.g. ee=observation.state[0:7]), got {item!r}")
-        out[target.strip()] = source.strip()
+        source = source.strip()
+        if source.startswith("{"):
+            try:
+                source = json.loads(source)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"--map {target.strip()}=...: the source is not valid JSON ({exc})") from exc
+        out[target.strip()] = source
     return out
+
+
+def _perception_spec(target: str, spec) -> dict:
+    """``perception:VIDEO,key=value,...`` or ``{"source": "perception", ...}`` -> one dict."""
+    if isinstance(spec, str):
+        video, *rest = spec[len(PERCEPTION) + 1:].split(",")
+        d = {"video": video.strip()}
+        for kv in rest:
+            k, sep, v = kv.partition("=")
+            if not sep:
+                raise ValueError(f"{target}={spec}: perception options look like key=value, got {kv!r}")
+            d[k.strip()] = v.strip()
+    else:
+        d = {k: v for k, v in spec.items() if k != "source"}
+    unknown = sorted(set(d) - {"video", "camera", "markers", "frame", "max_gap_s"})
+    missing = [k for k in ("video", "camera", "markers") if not d.get(k)]
+    if unknown or missing:
+        raise ValueError(f"{target}: a perception source takes video, camera, markers (required), frame and "
+                         f"max_gap_s; " + (f"unknown {unknown}" if unknown else f"missing {missing}"))
+    return d
 
 
 def parse_task_labels(items) -> dict[str, str]:
@@ -148,9 +196,17 @@ def _pose_from_values(v: np.ndarray, rotation: str, what: str) -> np.ndarray:
 class _Source:
     """One mapped stream of one LeRobot episode."""
 
-    def __init__(self, target: str, spec: str, features: dict):
-        self.target, self.spec = target, spec
+    def __init__(self, target: str, spec, features: dict):
+        self.target = target
+        self.spec = spec if isinstance(spec, str) else json.dumps(spec, sort_keys=True)
         self.kind = "feature"
+        if isinstance(spec, dict) and spec.get("source") == PERCEPTION or \
+                isinstance(spec, str) and spec.startswith(PERCEPTION + ":"):
+            self._init_perception(_perception_spec(target, spec), features)
+            return
+        if not isinstance(spec, str):
+            raise ValueError(f"{target}: a source is a string (feature, const:, episodes:, perception:) or "
+                             f'{{"source": "perception", ...}}, got {self.spec}')
         if spec.startswith("const:"):
             self.kind = "const"
             try:
@@ -184,6 +240,36 @@ class _Source:
             self.index = None
         self.shape = shape
 
+    def _init_perception(self, d: dict, features: dict) -> None:
+        # Data flows perception -> frames -> data: afford.perception never imports afford.data,
+        # so this makes no import cycle; it is imported here, not at the top, so that reading
+        # datasets does not load OpenCV.
+        from afford.perception.video_track import load_camera, load_layout
+
+        self.kind = PERCEPTION
+        videos = sorted(k for k, v in features.items() if v.get("dtype") == "video")
+        if d["video"] not in videos:
+            raise ValueError(f"{self.target}={self.spec}: no video feature {d['video']!r} in the LeRobot dataset "
+                             f"(its videos: {videos or 'none'})")
+        self.video = d["video"]
+        try:
+            self.camera, self.X_EC = load_camera(d["camera"])
+            self.layout = load_layout(d["markers"])
+        except ValueError as exc:
+            raise ValueError(f"{self.target}: {exc}") from exc
+        self.frame = str(d.get("frame") or self.target.split(".", 1)[1])
+        if self.frame not in self.layout.affordances:
+            raise ValueError(f"{self.target}: the marker layout has no frame {self.frame!r} (it has "
+                             f"{sorted(self.layout.affordances)}); name it with frame=NAME")
+        try:
+            self.max_gap_s = float(d.get("max_gap_s", self.layout.settings.max_unseen_s))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{self.target}: max_gap_s must be a number of seconds ({exc})") from exc
+        if not self.max_gap_s >= 0:
+            raise ValueError(f"{self.target}: max_gap_s must be >= 0 seconds, got {self.max_gap_s}")
+        # Sources that share a video, camera and layout share one tracking pass.
+        self.group = json.dumps([self.video, d["camera"], d["markers"]], sort_keys=True, default=str)
+
     def values_for(self, episode: int, table, T: int) -> np.ndarray:
         if self.kind == "const":
             return np.broadcast_to(self.values, (T, len(self.values))).copy()
@@ -213,15 +299,60 @@ def _episode_rows(root: Path) -> list[dict]:
     return sorted(rows, key=lambda r: r["episode_index"])
 
 
-def read_lerobot(root, mapping: dict[str, str], subtasks: dict, task_labels: dict | None = None,
+def _missing_frames_message(absent: list[str], features: dict) -> str:
+    """What the sub-tasks need that the mapping lacks, and every source that can give it."""
+    a = absent[0]
+    videos = sorted(k for k, v in features.items() if v.get("dtype") == "video")
+    track = (f"or to ArUco marker tracking over one of its videos ({a}=perception:{videos[0]},"
+             "camera=CAMERA.json,markers=LAYOUT.toml)") if videos else \
+        "(marker tracking over a video, perception:VIDEO,..., needs a video, and this dataset has none)"
+    return (f"a LeRobot dataset has no affordance or tool frames, and the sub-tasks need {absent}: map each "
+            f"to a constant pose ({a}=const:x,y,z,qx,qy,qz,qw), to one pose per episode "
+            f"({a}=episodes:FILE.json), to a feature that holds it ({a}=FEATURE[a:b]) {track}")
+
+
+def _video_frames(root: Path, info: dict, row: dict, key: str, T: int, fps: float, where: str,
+                  check_span: bool) -> np.ndarray:
+    """The T frames of video feature ``key`` that belong to the episode of ``row``."""
+    start_s, end_s = float(row[f"videos/{key}/from_timestamp"]), float(row[f"videos/{key}/to_timestamp"])
+    vrel = info["video_path"].format(video_key=key, chunk_index=row[f"videos/{key}/chunk_index"],
+                                     file_index=row[f"videos/{key}/file_index"])
+    if check_span:
+        for column, message in video_span_problems(start_s, end_s, T, fps):
+            raise ValueError(f"{where}, field videos/{key}/{column}: {message} (pass --timestamps accept to "
+                             "take the frames from from_timestamp on anyway)")
+    start = int(round(start_s * fps))
+    frames = read_video(root / vrel, start, T)
+    if len(frames) != T:
+        raise ValueError(f"{where}: {vrel} has {len(frames)} frames from {start} for {T} steps")
+    return frames
+
+
+class _EpisodeVideos:
+    """``frames(key)``: one episode's frames of a video feature, decoded once."""
+
+    def __init__(self, root, info, row, T, fps, where, check_span):
+        self.args = (root, info, row)
+        self.T, self.fps, self.where, self.check_span = T, fps, where, check_span
+        self.decoded: dict[str, np.ndarray] = {}
+
+    def __call__(self, key: str) -> np.ndarray:
+        if key not in self.decoded:
+            self.decoded[key] = _video_frames(*self.args, key, self.T, self.fps, self.where, self.check_span)
+        return self.decoded[key]
+
+
+def read_lerobot(root, mapping: dict, subtasks: dict, task_labels: dict | None = None,
                  rotation: str = "quat_xyzw", images: bool = False, layout: str = "imported",
-                 episodes=None, success: bool = True, outcome: str = "success") -> list[Episode]:
+                 episodes=None, success: bool = True, outcome: str = "success",
+                 timestamps: str = "check") -> list[Episode]:
     """Episodes of the LeRobot v3.0 dataset at ``root`` as afford ``Episode``s.
 
     ``mapping`` says where each afford stream comes from (module docstring),
     ``subtasks`` declares the sub-task labels with their affordance and tool
-    names, ``task_labels`` maps LeRobot task strings to those labels. Raises
-    ``ValueError`` naming what is missing.
+    names, ``task_labels`` maps LeRobot task strings to those labels,
+    ``timestamps`` is ``"check"`` (refuse timestamps off LeRobot's 1/fps grid),
+    ``"accept"`` or ``"regrid"``. Raises ``ValueError`` naming what is missing.
     """
     root = Path(root)
     info = read_info(root)
@@ -230,6 +361,8 @@ def read_lerobot(root, mapping: dict[str, str], subtasks: dict, task_labels: dic
                          "(convert older ones with LeRobot's convert_dataset_v21_to_v30)")
     if rotation not in ROTATIONS:
         raise ValueError(f"unknown rotation {rotation!r}; choose one of {ROTATIONS}")
+    if timestamps not in TIMESTAMPS:
+        raise ValueError(f"unknown timestamps policy {timestamps!r}; choose one of {TIMESTAMPS}")
     if not subtasks:
         raise ValueError("declare at least one sub-task with its affordance and tool (LABEL=AFFORDANCE:TOOL)")
     features = info.get("features") or {}
@@ -243,15 +376,16 @@ def read_lerobot(root, mapping: dict[str, str], subtasks: dict, task_labels: dic
     absent = [f"affordance.{a}" for a in need_aff if f"affordance.{a}" not in mapping]
     absent += [f"tool.{t}" for t in need_tool if f"tool.{t}" not in mapping]
     if absent:
-        raise ValueError(
-            f"a LeRobot dataset has no affordance or tool frames, and the sub-tasks need {absent}: map each "
-            f"to a constant pose ({absent[0]}=const:x,y,z,qx,qy,qz,qw), to one pose per episode "
-            f"({absent[0]}=episodes:FILE.json) or to a feature that holds it ({absent[0]}=FEATURE[a:b])")
+        raise ValueError(_missing_frames_message(absent, features))
     unknown = [t for t in mapping if t not in REQUIRED + ("base", "q") and not t.startswith(("affordance.", "tool."))]
     if unknown:
         raise ValueError(f"unknown mapping target(s) {unknown}; use {list(REQUIRED)}, base, q, "
                          "affordance.NAME or tool.NAME")
     sources = {t: _Source(t, s, features) for t, s in mapping.items()}
+    perceived = {t: s for t, s in sources.items() if s.kind == PERCEPTION}
+    for t in perceived:
+        if not t.startswith(("affordance.", "tool.")):
+            raise ValueError(f"{t}: perception gives affordance and tool frames only")
     task_labels = dict(task_labels or {})
     tasks_df = pq.read_table(root / TASKS_PATH).to_pandas()
     task_of = dict(zip(tasks_df["task_index"].tolist(),
@@ -276,8 +410,20 @@ def read_lerobot(root, mapping: dict[str, str], subtasks: dict, task_labels: dic
         where = f"{root} episode {ep_i}"
         if T == 0:
             raise ValueError(f"{where}: no rows in {rel}")
+        ts = column_array(table, "timestamp", ())
+        extra = {"source": str(root), "source_episode": ep_i}
+        if timestamps == "check":
+            for step, message in timestamp_problems(ts, fps)[:1]:
+                raise ValueError(f"{rel}: episode {ep_i}, step {step}, field timestamp: {message}; pass "
+                                 "--timestamps regrid (step / fps) or --timestamps accept (keep them) to import it")
+        elif timestamps == "regrid":
+            grid = np.arange(T) / fps
+            extra["regridded_max_shift_s"] = float(np.max(np.abs(ts - ts[0] - grid)))
+            ts = grid
         vals = {}
         for t, src in sources.items():
+            if src.kind == PERCEPTION:
+                continue
             try:
                 vals[t] = src.values_for(ep_i, table, T)
             except ValueError as exc:
@@ -286,9 +432,12 @@ def read_lerobot(root, mapping: dict[str, str], subtasks: dict, task_labels: dic
         for t in ("ee", "ee_target", "base"):
             if t in vals:
                 poses[t] = _pose_from_values(vals[t], rotation, f"{where}: {t}={mapping[t]}")
-        affs = {t[len("affordance."):]: _pose_from_values(v, rotation, f"{where}: {t}={mapping[t]}")
+        frames = _EpisodeVideos(root, info, r, T, fps, where, timestamps == "check")
+        if perceived:
+            vals.update(_perceive(perceived, frames, ts - ts[0], poses["ee"], where, extra))
+        affs = {t[len("affordance."):]: _pose_from_values(v, rotation, f"{where}: {t}={sources[t].spec}")
                 for t, v in vals.items() if t.startswith("affordance.")}
-        tools = {t[len("tool."):]: _pose_from_values(v, rotation, f"{where}: {t}={mapping[t]}")
+        tools = {t[len("tool."):]: _pose_from_values(v, rotation, f"{where}: {t}={sources[t].spec}")
                  for t, v in vals.items() if t.startswith("tool.")}
         tools.setdefault("ee", poses["ee"])
         for t in ("gripper", "gripper_cmd"):
@@ -305,29 +454,49 @@ def read_lerobot(root, mapping: dict[str, str], subtasks: dict, task_labels: dic
                 raise ValueError(f"{where}: LeRobot task(s) {bad} are no declared sub-task {sorted(subtasks)}; "
                                  "map each with --task-label 'TASK TEXT=LABEL'")
         used = list(dict.fromkeys(labels))
-        ts = column_array(table, "timestamp", ())
+        extra["lerobot_tasks"] = list(dict.fromkeys(task_strings))
         ep = Episode(
             timestamp=ts - ts[0], X_WE=poses["ee"], X_WE_target=poses["ee_target"],
             gripper=vals["gripper"][:, 0], gripper_cmd=vals["gripper_cmd"][:, 0],
             tools=tools, affordances=affs, subtask=np.asarray(labels, dtype=object),
             subtasks={k: dict(v) for k, v in subtasks.items() if k in used}, fps=fps,
             q=vals.get("q"), X_WB=poses.get("base"), tasks=used, layout=layout,
-            success=success, outcome=outcome,
-            extra={"source": str(root), "source_episode": ep_i, "lerobot_tasks": list(dict.fromkeys(task_strings))},
+            success=success, outcome=outcome, extra=extra,
         )
         for key in video_keys:
-            vrel = info["video_path"].format(video_key=key, chunk_index=r[f"videos/{key}/chunk_index"],
-                                             file_index=r[f"videos/{key}/file_index"])
-            start = int(round(float(r[f"videos/{key}/from_timestamp"]) * fps))
-            frames = read_video(root / vrel)[start:start + T]
-            if len(frames) != T:
-                raise ValueError(f"{where}: {vrel} has {len(frames)} frames from {start} for {T} steps")
             name = key[len(CAMERA_PREFIX):] if key.startswith(CAMERA_PREFIX) else key
-            ep.images[name] = frames
+            ep.images[name] = frames(key)
         try:
             out.append(ep.validate())
         except ValueError as exc:
             raise ValueError(f"{where}: {exc}") from exc
+    return out
+
+
+def _perceive(perceived: dict, frames, ts: np.ndarray, X_WE: np.ndarray, where: str, extra: dict) -> dict:
+    """Poses (T, 16) of every perception-mapped target of one episode; one tracking pass
+    per video, camera and marker layout."""
+    # A function-level import for the reason given in _Source._init_perception.
+    from afford.perception.video_track import hold_through_gaps, track_video
+
+    out, info = {}, {}
+    groups: dict[str, list[str]] = {}
+    for t, src in perceived.items():
+        groups.setdefault(src.group, []).append(t)
+    for targets in groups.values():
+        first = perceived[targets[0]]
+        try:
+            track = track_video(frames(first.video), ts, first.layout, first.camera, X_WE=X_WE,
+                                X_EC=first.X_EC, name=first.video)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {', '.join(targets)}: {exc}") from exc
+        for t in targets:
+            src = perceived[t]
+            X = hold_through_gaps(track, src.frame, src.max_gap_s, what=f"{where}: {t}: {src.video}: ")
+            out[t] = X.reshape(len(X), 16)
+            n = int(track.seen[src.frame].sum())
+            info[t] = {"video": src.video, "frame": src.frame, "observed_steps": n, "held_steps": len(X) - n}
+    extra["perception"] = info
     return out
 
 
