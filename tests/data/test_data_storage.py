@@ -261,3 +261,16 @@ def test_a_video_key_from_info_json_cannot_leave_the_dataset():
     for key in ("../../outside", "a/b", "..", ""):
         with pytest.raises(ValueError, match="not a safe file name"):
             video_relpath(key, 0)
+
+
+def test_image_stats_from_histograms_equal_the_stats_over_every_pixel():
+    from afford.data.storage import array_stats, image_stats
+
+    rng = np.random.default_rng(3)
+    frames = rng.integers(0, 256, (4, 9, 11, 3)).astype(np.uint8)
+    frames[..., 2] = frames[..., 2] // 4 + 100  # channels with different ranges
+    got = image_stats(frames)
+    want = array_stats(frames.reshape(-1, 3).astype(np.float64) / 255.0)
+    for k in ("min", "max", "mean", "std", "q01", "q10", "q50", "q90", "q99"):
+        np.testing.assert_allclose(np.ravel(got[k]), want[k], atol=1e-12, err_msg=k)
+    assert got["count"] == [4] and np.shape(got["mean"]) == (3, 1, 1)

@@ -264,10 +264,33 @@ def array_stats(values: np.ndarray) -> dict[str, list]:
 
 
 def image_stats(frames: np.ndarray) -> dict[str, list]:
-    """Per-channel stats of (T, H, W, 3) uint8 frames scaled to [0, 1], shape (3, 1, 1)."""
-    px = np.asarray(frames, dtype=np.float64).reshape(-1, 3) / 255.0
-    s = array_stats(px)
-    res = {k: [[[x]] for x in v] for k, v in s.items() if k != "count"}
+    """Per-channel stats of (T, H, W, 3) uint8 frames scaled to [0, 1], shape (3, 1, 1).
+
+    Computed from each channel's 256-level histogram: the same numbers as ``array_stats``
+    over every pixel (quantiles interpolated between order statistics as ``np.quantile``
+    does), without sorting millions of values (a 1280x960 episode took seconds that way).
+    """
+    px = np.asarray(frames)
+    if px.dtype != np.uint8:
+        raise ValueError(f"frames must be uint8, got {px.dtype}")
+    px = px.reshape(-1, 3)
+    n = len(px)
+    levels = np.arange(256) / 255.0
+    res: dict[str, list] = {k: [] for k in ("min", "max", "mean", "std", *_QUANTILES)}
+    for c in range(3):
+        hist = np.bincount(px[:, c], minlength=256)
+        cum = np.cumsum(hist)
+        seen = np.flatnonzero(hist)
+        mean = float(hist @ levels) / n
+        values = {"min": levels[seen[0]], "max": levels[seen[-1]], "mean": mean,
+                  "std": float(np.sqrt(hist @ (levels - mean) ** 2 / n))}
+        for name, q in _QUANTILES.items():
+            pos = (n - 1) * q
+            lo = int(np.floor(pos))
+            a, b = (levels[np.searchsorted(cum, k, side="right")] for k in (lo, min(lo + 1, n - 1)))
+            values[name] = a + (b - a) * (pos - lo)
+        for k, v in values.items():
+            res[k].append([[float(v)]])
     res["count"] = [int(len(frames))]
     return res
 
