@@ -58,7 +58,7 @@ def test_round_trip_is_exact(tmp_path):
 
 def test_episodes_pack_into_files_up_to_the_size_limit(tmp_path):
     eps = [make_synthetic_episode(i, steps_per_task=40) for i in range(5)]
-    with DatasetWriter(tmp_path, data_files_size_in_mb=0.07) as w:  # two episodes per file
+    with DatasetWriter(tmp_path, data_files_size_in_mb=0.06) as w:  # two episodes per file
         for ep in eps:
             w.add_episode(ep)
     files = sorted(str(p.relative_to(tmp_path)) for p in (tmp_path / "data").rglob("*.parquet"))

@@ -327,6 +327,9 @@ def table_stats(table: pa.Table, features: dict) -> dict:
     return out
 
 
+_DICTIONARY_COLUMNS = ("subtask", "episode_index", "task_index")  # few distinct values per file
+
+
 def _fsync_file(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:
@@ -529,6 +532,7 @@ class DatasetWriter:
     def __init__(self, root, fps: float | None = None, representation: str | None = None,
                  data_files_size_in_mb: float | None = None, robot_type: str | None = None):
         self.root = Path(root)
+        self._written: dict = {}  # what _write_meta last wrote of the files that rarely change
         (self.root / "meta").mkdir(parents=True, exist_ok=True)
         self._lock = open(self.root / "meta" / ".lock", "w")  # noqa: SIM115 - held while open
         try:
@@ -704,7 +708,11 @@ class DatasetWriter:
         table = pa.concat_tables([old, new]) if old is not None else new
         # Stats stay out of the embedded copy (they are most of a row): adoption recomputes them.
         embedded = json.dumps(old_rows + [{k: v for k, v in row.items() if k != "stats"}]).encode()
-        _atomic_write_table(self.root / data_relpath(n), table.replace_schema_metadata({EPISODES_META_KEY: embedded}))
+        # Dictionary encoding only where values repeat: tried on the float pose columns it
+        # falls back to plain pages after building a dictionary of unique doubles, which made
+        # the rewrite of a 10,000-row file 2.3x slower and the file 30% larger (docs/data.md).
+        _atomic_write_table(self.root / data_relpath(n), table.replace_schema_metadata({EPISODES_META_KEY: embedded}),
+                            use_dictionary=[c for c in _DICTIONARY_COLUMNS if c in table.column_names])
         self.episodes.append(row)
         self._write_meta()
         ep.index = index
@@ -750,6 +758,9 @@ class DatasetWriter:
                 table = pa.concat_tables([cached, row])
         if table is None:
             table = _episodes_table(self.episodes, self.video_keys)
+        # One chunk per column: a table of N appended rows has N chunks in each of its ~200
+        # columns, and writing that took twice as long as writing it combined.
+        table = table.combine_chunks()
         self._episodes_cache = table
         return table
 
@@ -758,13 +769,21 @@ class DatasetWriter:
         _atomic_write_table(self.root / EPISODES_PATH, self._episodes_arrow(),
                             use_dictionary=False, write_statistics=False)
         tasks = self._tasks()
-        _atomic_write_table(self.root / TASKS_PATH, pa.table({
-            "task_index": pa.array(np.arange(len(tasks), dtype=np.int64)),
-            "task": pa.array(tasks, type=pa.string())}).replace_schema_metadata(_pandas_index_meta()))
+        # tasks.parquet and afford.json rarely change between appends; this writer rewrites them
+        # (each an fsync) only when their content differs from what it wrote last.
+        written = self._written
+        if written.get(TASKS_PATH) != tasks:
+            _atomic_write_table(self.root / TASKS_PATH, pa.table({
+                "task_index": pa.array(np.arange(len(tasks), dtype=np.int64)),
+                "task": pa.array(tasks, type=pa.string())}).replace_schema_metadata(_pandas_index_meta()))
+            written[TASKS_PATH] = list(tasks)
         _atomic_write_bytes(self.root / STATS_PATH, json.dumps(
             aggregate_stats([r["stats"] for r in self.episodes if r.get("stats")]), indent=1).encode())
         self.afford["subtasks"] = _merge_subtasks(self.episodes)
-        _atomic_write_bytes(self.root / AFFORD_PATH, json.dumps(self.afford, indent=2).encode())
+        afford = json.dumps(self.afford, indent=2).encode()
+        if written.get(AFFORD_PATH) != afford:
+            _atomic_write_bytes(self.root / AFFORD_PATH, afford)
+            written[AFFORD_PATH] = afford
         self.info["total_episodes"] = len(self.episodes)
         self.info["total_frames"] = int(sum(r["length"] for r in self.episodes))
         self.info["total_tasks"] = len(tasks)
