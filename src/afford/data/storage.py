@@ -533,6 +533,7 @@ class DatasetWriter:
                  data_files_size_in_mb: float | None = None, robot_type: str | None = None):
         self.root = Path(root)
         self._written: dict = {}  # what _write_meta last wrote of the files that rarely change
+        self._open_file = None  # (n, rows, their metadata) of the data file this writer last wrote
         (self.root / "meta").mkdir(parents=True, exist_ok=True)
         self._lock = open(self.root / "meta" / ".lock", "w")  # noqa: SIM115 - held while open
         try:
@@ -707,12 +708,16 @@ class DatasetWriter:
         row["data/chunk_index"], row["data/file_index"] = n // CHUNK_SIZE, n % CHUNK_SIZE
         table = pa.concat_tables([old, new]) if old is not None else new
         # Stats stay out of the embedded copy (they are most of a row): adoption recomputes them.
-        embedded = json.dumps(old_rows + [{k: v for k, v in row.items() if k != "stats"}]).encode()
+        rows_in_file = old_rows + [{k: v for k, v in row.items() if k != "stats"}]
+        embedded = json.dumps(rows_in_file).encode()
         # Dictionary encoding only where values repeat: tried on the float pose columns it
         # falls back to plain pages after building a dictionary of unique doubles, which made
         # the rewrite of a 10,000-row file 2.3x slower and the file 30% larger (docs/data.md).
         _atomic_write_table(self.root / data_relpath(n), table.replace_schema_metadata({EPISODES_META_KEY: embedded}),
                             use_dictionary=[c for c in _DICTIONARY_COLUMNS if c in table.column_names])
+        # The next append to this file starts from these rows instead of reading the file back
+        # (the lock keeps other writers out, so the file holds exactly them).
+        self._open_file = (n, table.combine_chunks(), rows_in_file)
         self.episodes.append(row)
         self._write_meta()
         ep.index = index
@@ -731,6 +736,8 @@ class DatasetWriter:
         size = path.stat().st_size
         if size + size / max(rows_in_file, 1) * new.num_rows > limit:  # as compressed as the file so far
             return n + 1, None, []
+        if self._open_file is not None and self._open_file[0] == n:
+            return self._open_file
         table = pq.read_table(path)
         rows = json.loads(table.schema.metadata[EPISODES_META_KEY])
         return n, table.replace_schema_metadata(None), rows
