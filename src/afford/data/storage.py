@@ -712,7 +712,7 @@ class DatasetWriter:
         embedded = json.dumps(rows_in_file).encode()
         # Dictionary encoding only where values repeat: tried on the float pose columns it
         # falls back to plain pages after building a dictionary of unique doubles, which made
-        # the rewrite of a 10,000-row file 2.3x slower and the file 30% larger (docs/data.md).
+        # the rewrite of a 10,000-row file 2-3x slower and the file 30% larger (docs/data.md).
         _atomic_write_table(self.root / data_relpath(n), table.replace_schema_metadata({EPISODES_META_KEY: embedded}),
                             use_dictionary=[c for c in _DICTIONARY_COLUMNS if c in table.column_names])
         # The next append to this file starts from these rows instead of reading the file back
