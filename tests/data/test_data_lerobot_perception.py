@@ -198,6 +198,16 @@ def test_short_losses_are_held_and_missing_frames_are_named(recording, tmp_path,
     ]:
         assert main(_args(rec, tmp_path / "e", bad)) == 2
         assert expect in capsys.readouterr().err
+    # A camera of another size than the video: named once the frames are there.
+    small = json.loads((rec["dir"] / "front.json").read_text()) | {"width": 640, "height": 480}
+    (tmp_path / "small.json").write_text(json.dumps(small))
+    for bad, expect in [
+        (cup.replace(str(rec["dir"] / "front.json"), str(tmp_path / "small.json")),
+         "episode 0: affordance.cup_handle: images['observation.images.front'] has shape (960, 1280, 3), camera "
+         "expects (480, 640[, C])"),
+    ]:
+        assert main(_args(rec, tmp_path / "e", bad)) == 2
+        assert expect in capsys.readouterr().err
     assert not (tmp_path / "e").exists() or not (tmp_path / "e" / "meta" / "info.json").exists()
 
 

@@ -80,8 +80,15 @@ def test_a_camera_on_the_end_effector_moves_with_it(tmp_path):
         assert dp < 0.003 and dr < 1.5, (k, dp, dr)
     with pytest.raises(ValueError, match="needs the end-effector pose of every frame"):
         track_video(frames, np.arange(5) / 10, layout, cam2, X_EC=X_EC2)
-    with pytest.raises(ValueError, match="gives both X_WC .* and X_EC"):
+    with pytest.raises(ValueError, match="exactly one of X_WC .* and X_EC .*, got both"):
         load_camera({**spec, "X_WC": np.eye(4).tolist()})
+    no_pose = {k: v for k, v in spec.items() if k != "X_EC"}
+    with pytest.raises(ValueError, match="got neither"):  # not silently the identity
+        load_camera(no_pose)
+    with pytest.raises(ValueError, match=r"unknown field\(s\) \['XWC'\]"):
+        load_camera({**no_pose, "XWC": np.eye(4).tolist()})
+    with pytest.raises(ValueError, match="got 4 frames for 5 steps"):
+        track_video(iter(frames[:4]), np.arange(5) / 10, layout, cam2, X_WE=X_WE, X_EC=X_EC2)
     assert isinstance(load_layout(LAYOUT), MarkerLayout)
     # Taken as fixed, the first frame's camera pose would put the later poses off by centimetres.
     fixed = hold_through_gaps(track_video(frames, np.arange(5) / 10, layout, cam2.with_pose(X_WE[0] @ X_EC)),

@@ -69,7 +69,7 @@ from afford.data.storage import (
     column_array,
     read_info,
 )
-from afford.data.video import read_video
+from afford.data.video import iter_video, read_video
 from afford.frames import make_pose
 
 ROTATIONS = ("quat_xyzw", "quat_wxyz", "rotvec", "rpy")
@@ -312,8 +312,9 @@ def _missing_frames_message(absent: list[str], features: dict) -> str:
 
 
 def _video_frames(root: Path, info: dict, row: dict, key: str, T: int, fps: float, where: str,
-                  check_span: bool) -> np.ndarray:
-    """The T frames of video feature ``key`` that belong to the episode of ``row``."""
+                  check_span: bool, stream: bool = False):
+    """The T frames of video feature ``key`` that belong to the episode of ``row`` (with
+    ``stream``, an iterator over them that decodes one at a time)."""
     start_s, end_s = float(row[f"videos/{key}/from_timestamp"]), float(row[f"videos/{key}/to_timestamp"])
     vrel = info["video_path"].format(video_key=key, chunk_index=row[f"videos/{key}/chunk_index"],
                                      file_index=row[f"videos/{key}/file_index"])
@@ -322,6 +323,10 @@ def _video_frames(root: Path, info: dict, row: dict, key: str, T: int, fps: floa
             raise ValueError(f"{where}, field videos/{key}/{column}: {message} (pass --timestamps accept to "
                              "take the frames from from_timestamp on anyway)")
     start = int(round(start_s * fps))
+    if not (root / vrel).exists():
+        raise ValueError(f"{where}: video {vrel} is missing")
+    if stream:
+        return iter_video(root / vrel, start, T)
     frames = read_video(root / vrel, start, T)
     if len(frames) != T:
         raise ValueError(f"{where}: {vrel} has {len(frames)} frames from {start} for {T} steps")
@@ -340,6 +345,12 @@ class _EpisodeVideos:
         if key not in self.decoded:
             self.decoded[key] = _video_frames(*self.args, key, self.T, self.fps, self.where, self.check_span)
         return self.decoded[key]
+
+    def stream(self, key: str):
+        """The frames one at a time (decoded already, or decoding as they are used)."""
+        if key in self.decoded:
+            return iter(self.decoded[key])
+        return _video_frames(*self.args, key, self.T, self.fps, self.where, self.check_span, stream=True)
 
 
 def read_lerobot(root, mapping: dict, subtasks: dict, task_labels: dict | None = None,
@@ -432,7 +443,10 @@ def read_lerobot(root, mapping: dict, subtasks: dict, task_labels: dict | None =
         for t in ("ee", "ee_target", "base"):
             if t in vals:
                 poses[t] = _pose_from_values(vals[t], rotation, f"{where}: {t}={mapping[t]}")
-        frames = _EpisodeVideos(root, info, r, T, fps, where, timestamps == "check")
+        frames = _EpisodeVideos(root, info, r, T, fps, where, timestamps != "accept")
+        for key in video_keys:  # decoded once for the episode's images, tracked from memory
+            if any(src.video == key for src in perceived.values()):
+                frames(key)
         if perceived:
             vals.update(_perceive(perceived, frames, ts - ts[0], poses["ee"], where, extra))
         affs = {t[len("affordance."):]: _pose_from_values(v, rotation, f"{where}: {t}={sources[t].spec}")
@@ -486,9 +500,9 @@ def _perceive(perceived: dict, frames, ts: np.ndarray, X_WE: np.ndarray, where: 
     for targets in groups.values():
         first = perceived[targets[0]]
         try:
-            track = track_video(frames(first.video), ts, first.layout, first.camera, X_WE=X_WE,
+            track = track_video(frames.stream(first.video), ts, first.layout, first.camera, X_WE=X_WE,
                                 X_EC=first.X_EC, name=first.video)
-        except ValueError as exc:
+        except (ValueError, OSError) as exc:  # OSError: a video the decoder cannot read
             raise ValueError(f"{where}: {', '.join(targets)}: {exc}") from exc
         for t in targets:
             src = perceived[t]

@@ -37,22 +37,27 @@ def write_video(path: Path, frames: np.ndarray, fps: float) -> None:
     os.replace(tmp, path)
 
 
-def read_video(path: Path, start: int = 0, count: int | None = None) -> np.ndarray:
-    """Frames ``start .. start + count - 1`` (all from ``start`` without ``count``) of an MP4
-    as (N, H, W, 3) uint8. Decoding stops after the last frame asked for, so one episode of
-    a file LeRobot concatenated several episodes into costs only up to its own end."""
+def iter_video(path: Path, start: int = 0, count: int | None = None):
+    """Frames ``start .. start + count - 1`` (all from ``start`` without ``count``) of an MP4,
+    one (H, W, 3) uint8 array at a time. Decoding stops after the last frame asked for, so
+    one episode of a file LeRobot concatenated several episodes into costs only up to its
+    own end, and a long episode never has to fit in memory."""
     import imageio.v2 as iio
 
     r = iio.get_reader(path, format="FFMPEG")
-    frames = []
     try:
         for k, f in enumerate(r):
             if count is not None and k >= start + count:
                 break
             if k >= start:
-                frames.append(np.asarray(f))
+                yield np.asarray(f)
     finally:
         r.close()
+
+
+def read_video(path: Path, start: int = 0, count: int | None = None) -> np.ndarray:
+    """Those frames (``iter_video``) as one (N, H, W, 3) uint8 array."""
+    frames = list(iter_video(path, start, count))
     if not frames:
         return np.zeros((0, 0, 0, 3), dtype=np.uint8)
     return np.stack(frames)

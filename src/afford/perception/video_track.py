@@ -45,8 +45,13 @@ def load_camera(spec) -> tuple[PinholeCamera, np.ndarray | None]:
     if not isinstance(spec, dict):
         raise ValueError(f"camera must be a JSON file or an object with K, width, height and X_WC or X_EC, "
                          f"got {spec!r:.80}")
-    if "X_WC" in spec and "X_EC" in spec:
-        raise ValueError("camera gives both X_WC (fixed in the world) and X_EC (on the end effector); give one")
+    unknown = sorted(set(spec) - {"name", "width", "height", "K", "dist", "X_WC", "X_EC"})
+    if unknown:
+        raise ValueError(f"camera has unknown field(s) {unknown}; it takes K, width, height, dist, name "
+                         "and X_WC or X_EC")
+    if ("X_WC" in spec) == ("X_EC" in spec):
+        raise ValueError("camera needs exactly one of X_WC (fixed in the world) and X_EC (on the end effector), "
+                         f"got {'both' if 'X_WC' in spec else 'neither'}")
     X_EC = check_pose(spec["X_EC"], "camera X_EC") if "X_EC" in spec else None
     return PinholeCamera.from_dict({k: v for k, v in spec.items() if k != "X_EC"}), X_EC
 
@@ -75,11 +80,9 @@ class VideoTrack:
 
 def track_video(frames, timestamps, layout: MarkerLayout, camera: PinholeCamera,
                 X_WE=None, X_EC=None, name: str | None = None) -> VideoTrack:
-    """Run the marker tracker over ``frames`` (T, H, W, 3) uint8 at ``timestamps`` (T,)."""
-    frames = np.asarray(frames)
+    """Run the marker tracker over ``frames`` at ``timestamps`` (T,): a (T, H, W, 3) uint8
+    array or any iterable of T such frames (a decoder streaming them, say)."""
     t = np.asarray(timestamps, dtype=np.float64)
-    if frames.ndim != 4 or len(frames) != len(t):
-        raise ValueError(f"need one (H, W, 3) frame per timestamp, got frames {frames.shape} for {len(t)} steps")
     if X_EC is not None and (X_WE is None or len(X_WE) != len(t)):
         raise ValueError("a camera on the end effector (X_EC) needs the end-effector pose of every frame")
     cam_name = name or camera.name
@@ -89,15 +92,20 @@ def track_video(frames, timestamps, layout: MarkerLayout, camera: PinholeCamera,
     X = {n: np.full((T, 4, 4), np.nan) for n in names}
     seen = {n: np.zeros(T, dtype=bool) for n in names}
     reasons = dict.fromkeys(names, "")
-    for k in range(T):
+    k = -1
+    for k, frame in enumerate(frames):
+        if k >= T:
+            break
         if X_EC is not None:
             tracker.set_camera_pose(cam_name, np.asarray(X_WE[k]) @ X_EC)
-        out = tracker.update({cam_name: frames[k]}, float(t[k]))
+        out = tracker.update({cam_name: np.asarray(frame)}, float(t[k]))
         for n, tp in out.items():
             if tp.X_WA is not None:
                 X[n][k] = tp.X_WA
             seen[n][k] = tp.status == TRACKING
             reasons[n] = tp.reason
+    if k + 1 != T:
+        raise ValueError(f"need one frame per timestamp, got {k + 1} frames for {T} steps")
     return VideoTrack(X, seen, reasons, t)
 
 
