@@ -323,6 +323,8 @@ def _video_frames(root: Path, info: dict, row: dict, key: str, T: int, fps: floa
             raise ValueError(f"{where}, field videos/{key}/{column}: {message} (pass --timestamps accept to "
                              "take the frames from from_timestamp on anyway)")
     start = int(round(start_s * fps))
+    if not (root / vrel).resolve().is_relative_to(root.resolve()):
+        raise ValueError(f"{where}: video path {vrel} lies outside the dataset")
     if not (root / vrel).exists():
         raise ValueError(f"{where}: video {vrel} is missing")
     if stream:
