@@ -58,7 +58,7 @@ def test_round_trip_is_exact(tmp_path):
 
 def test_episodes_pack_into_files_up_to_the_size_limit(tmp_path):
     eps = [make_synthetic_episode(i, steps_per_task=40) for i in range(5)]
-    with DatasetWriter(tmp_path, data_files_size_in_mb=0.07) as w:  # two episodes per file
+    with DatasetWriter(tmp_path, data_files_size_in_mb=0.06) as w:  # two episodes per file
         for ep in eps:
             w.add_episode(ep)
     files = sorted(str(p.relative_to(tmp_path)) for p in (tmp_path / "data").rglob("*.parquet"))
@@ -261,3 +261,16 @@ def test_a_video_key_from_info_json_cannot_leave_the_dataset():
     for key in ("../../outside", "a/b", "..", ""):
         with pytest.raises(ValueError, match="not a safe file name"):
             video_relpath(key, 0)
+
+
+def test_image_stats_from_histograms_equal_the_stats_over_every_pixel():
+    from afford.data.storage import array_stats, image_stats
+
+    rng = np.random.default_rng(3)
+    frames = rng.integers(0, 256, (4, 9, 11, 3)).astype(np.uint8)
+    frames[..., 2] = frames[..., 2] // 4 + 100  # channels with different ranges
+    got = image_stats(frames)
+    want = array_stats(frames.reshape(-1, 3).astype(np.float64) / 255.0)
+    for k in ("min", "max", "mean", "std", "q01", "q10", "q50", "q90", "q99"):
+        np.testing.assert_allclose(np.ravel(got[k]), want[k], atol=1e-12, err_msg=k)
+    assert got["count"] == [4] and np.shape(got["mean"]) == (3, 1, 1)

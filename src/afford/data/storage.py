@@ -264,10 +264,33 @@ def array_stats(values: np.ndarray) -> dict[str, list]:
 
 
 def image_stats(frames: np.ndarray) -> dict[str, list]:
-    """Per-channel stats of (T, H, W, 3) uint8 frames scaled to [0, 1], shape (3, 1, 1)."""
-    px = np.asarray(frames, dtype=np.float64).reshape(-1, 3) / 255.0
-    s = array_stats(px)
-    res = {k: [[[x]] for x in v] for k, v in s.items() if k != "count"}
+    """Per-channel stats of (T, H, W, 3) uint8 frames scaled to [0, 1], shape (3, 1, 1).
+
+    Computed from each channel's 256-level histogram: the same numbers as ``array_stats``
+    over every pixel (quantiles interpolated between order statistics as ``np.quantile``
+    does), without sorting millions of values (a 1280x960 episode took seconds that way).
+    """
+    px = np.asarray(frames)
+    if px.dtype != np.uint8:
+        raise ValueError(f"frames must be uint8, got {px.dtype}")
+    px = px.reshape(-1, 3)
+    n = len(px)
+    levels = np.arange(256) / 255.0
+    res: dict[str, list] = {k: [] for k in ("min", "max", "mean", "std", *_QUANTILES)}
+    for c in range(3):
+        hist = np.bincount(px[:, c], minlength=256)
+        cum = np.cumsum(hist)
+        seen = np.flatnonzero(hist)
+        mean = float(hist @ levels) / n
+        values = {"min": levels[seen[0]], "max": levels[seen[-1]], "mean": mean,
+                  "std": float(np.sqrt(hist @ (levels - mean) ** 2 / n))}
+        for name, q in _QUANTILES.items():
+            pos = (n - 1) * q
+            lo = int(np.floor(pos))
+            a, b = (levels[np.searchsorted(cum, k, side="right")] for k in (lo, min(lo + 1, n - 1)))
+            values[name] = a + (b - a) * (pos - lo)
+        for k, v in values.items():
+            res[k].append([[float(v)]])
     res["count"] = [int(len(frames))]
     return res
 
@@ -302,6 +325,9 @@ def table_stats(table: pa.Table, features: dict) -> dict:
             continue
         out[name] = array_stats(column_array(table, name, tuple(spec["shape"]) if spec["shape"] != [1] else ()))
     return out
+
+
+_DICTIONARY_COLUMNS = ("subtask", "episode_index", "task_index")  # few distinct values per file
 
 
 def _fsync_file(path: Path) -> None:
@@ -506,6 +532,8 @@ class DatasetWriter:
     def __init__(self, root, fps: float | None = None, representation: str | None = None,
                  data_files_size_in_mb: float | None = None, robot_type: str | None = None):
         self.root = Path(root)
+        self._written: dict = {}  # what _write_meta last wrote of the files that rarely change
+        self._open_file = None  # (n, rows, their metadata) of the data file this writer last wrote
         (self.root / "meta").mkdir(parents=True, exist_ok=True)
         self._lock = open(self.root / "meta" / ".lock", "w")  # noqa: SIM115 - held while open
         try:
@@ -680,8 +708,16 @@ class DatasetWriter:
         row["data/chunk_index"], row["data/file_index"] = n // CHUNK_SIZE, n % CHUNK_SIZE
         table = pa.concat_tables([old, new]) if old is not None else new
         # Stats stay out of the embedded copy (they are most of a row): adoption recomputes them.
-        embedded = json.dumps(old_rows + [{k: v for k, v in row.items() if k != "stats"}]).encode()
-        _atomic_write_table(self.root / data_relpath(n), table.replace_schema_metadata({EPISODES_META_KEY: embedded}))
+        rows_in_file = old_rows + [{k: v for k, v in row.items() if k != "stats"}]
+        embedded = json.dumps(rows_in_file).encode()
+        # Dictionary encoding only where values repeat: tried on the float pose columns it
+        # falls back to plain pages after building a dictionary of unique doubles, which made
+        # the rewrite of a 10,000-row file 2-3x slower and the file 30% larger (docs/data.md).
+        _atomic_write_table(self.root / data_relpath(n), table.replace_schema_metadata({EPISODES_META_KEY: embedded}),
+                            use_dictionary=[c for c in _DICTIONARY_COLUMNS if c in table.column_names])
+        # The next append to this file starts from these rows instead of reading the file back
+        # (the lock keeps other writers out, so the file holds exactly them).
+        self._open_file = (n, table.combine_chunks(), rows_in_file)
         self.episodes.append(row)
         self._write_meta()
         ep.index = index
@@ -700,6 +736,8 @@ class DatasetWriter:
         size = path.stat().st_size
         if size + size / max(rows_in_file, 1) * new.num_rows > limit:  # as compressed as the file so far
             return n + 1, None, []
+        if self._open_file is not None and self._open_file[0] == n:
+            return self._open_file
         table = pq.read_table(path)
         rows = json.loads(table.schema.metadata[EPISODES_META_KEY])
         return n, table.replace_schema_metadata(None), rows
@@ -727,6 +765,9 @@ class DatasetWriter:
                 table = pa.concat_tables([cached, row])
         if table is None:
             table = _episodes_table(self.episodes, self.video_keys)
+        # One chunk per column: a table of N appended rows has N chunks in each of its ~200
+        # columns, and writing that took twice as long as writing it combined.
+        table = table.combine_chunks()
         self._episodes_cache = table
         return table
 
@@ -735,13 +776,21 @@ class DatasetWriter:
         _atomic_write_table(self.root / EPISODES_PATH, self._episodes_arrow(),
                             use_dictionary=False, write_statistics=False)
         tasks = self._tasks()
-        _atomic_write_table(self.root / TASKS_PATH, pa.table({
-            "task_index": pa.array(np.arange(len(tasks), dtype=np.int64)),
-            "task": pa.array(tasks, type=pa.string())}).replace_schema_metadata(_pandas_index_meta()))
+        # tasks.parquet and afford.json rarely change between appends; this writer rewrites them
+        # (each an fsync) only when their content differs from what it wrote last.
+        written = self._written
+        if written.get(TASKS_PATH) != tasks:
+            _atomic_write_table(self.root / TASKS_PATH, pa.table({
+                "task_index": pa.array(np.arange(len(tasks), dtype=np.int64)),
+                "task": pa.array(tasks, type=pa.string())}).replace_schema_metadata(_pandas_index_meta()))
+            written[TASKS_PATH] = list(tasks)
         _atomic_write_bytes(self.root / STATS_PATH, json.dumps(
             aggregate_stats([r["stats"] for r in self.episodes if r.get("stats")]), indent=1).encode())
         self.afford["subtasks"] = _merge_subtasks(self.episodes)
-        _atomic_write_bytes(self.root / AFFORD_PATH, json.dumps(self.afford, indent=2).encode())
+        afford = json.dumps(self.afford, indent=2).encode()
+        if written.get(AFFORD_PATH) != afford:
+            _atomic_write_bytes(self.root / AFFORD_PATH, afford)
+            written[AFFORD_PATH] = afford
         self.info["total_episodes"] = len(self.episodes)
         self.info["total_frames"] = int(sum(r["length"] for r in self.episodes))
         self.info["total_tasks"] = len(tasks)
