@@ -158,9 +158,11 @@ def _from_dict(cls, d, what):
 
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(preset="paper"),
-    # Measured on ~1200 windows (10 demos), see docs/policy.md: in a CPU budget of a few
-    # minutes, more small-batch updates at a 10x higher lr beat fewer batch-256 ones, and
-    # widths below 64 learn the denoiser far more slowly.
+    # A 10x higher lr than the paper's, and batch 256: on this CPU a batch-256 step costs
+    # about 2x a batch-64 one, so 60 epochs (~1,900 steps over the ~8,000 windows of 10 T1
+    # demos with 5 noisy copies) train in ~7 min where the earlier 100 epochs at batch 64
+    # (~12,700 steps) took ~40, with no loss of T1 success (docs/policy.md, `afford
+    # bench recipe`).
     "cpu": TrainConfig(
         preset="cpu",
         down_dims=(64, 128),
@@ -168,8 +170,8 @@ PRESETS: dict[str, TrainConfig] = {
         kernel_size=5,
         n_groups=8,
         scheduler=SchedulerConfig(num_inference_steps=8),
-        epochs=100,
-        batch_size=64,
+        epochs=60,
+        batch_size=256,
         lr=1e-3,
         warmup_steps=50,
         checkpoint_every=10,
