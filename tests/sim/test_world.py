@@ -171,11 +171,13 @@ def test_cameras_and_aruco_markers_are_detectable():
     cam = layout["cameras"]["front"]
     X_CW = np.linalg.inv(cam["X_WC"])
     found = 0
+    by_id = {m["id"]: (o, m) for o, v in layout["objects"].items() for m in v["markers"]}
+    assert len(by_id) == sum(len(v["markers"]) for v in layout["objects"].values())  # ids unique
     for c, i in zip(corners, ids.ravel(), strict=True):
-        name = next(o for o, v in layout["objects"].items() if v["id"] == i)
+        name, marker = by_id[int(i)]
         entry = layout["objects"][name]
-        s = entry["side_m"]
-        X_WM = w.body_pose(name) @ entry["X_OM"]
+        s = marker["side_m"]
+        X_WM = w.body_pose(name) @ marker["X_OM"]
         # the documented marker frame projects onto the detected corners
         pts = [X_WM @ np.array([x, y, 0, 1.0]) for x, y in
                ((-s / 2, s / 2), (s / 2, s / 2), (s / 2, -s / 2), (-s / 2, -s / 2))]
@@ -184,9 +186,9 @@ def test_cameras_and_aruco_markers_are_detectable():
             q = cam["K"] @ (X_CW @ p)[:3]
             uv.append(q[:2] / q[2])
         assert np.abs(np.array(uv) - c.reshape(4, 2)).max() < 3.0
-        # and the marker-to-affordance transform lands on the affordance frame
-        a, X_MA = next(iter(entry["X_MA"].items()))
-        np.testing.assert_allclose(X_WM @ X_MA, w.site_pose(a), atol=1e-9)
+        # and the affordance poses in the object frame land on the affordance frames
+        for a, X_OA in entry["X_OA"].items():
+            np.testing.assert_allclose(w.body_pose(name) @ X_OA, w.site_pose(a), atol=1e-9)
         found += 1
     assert found >= 2
     wrist = w.render("wrist")["wrist"]

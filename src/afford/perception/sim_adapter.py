@@ -1,7 +1,7 @@
 """Marker perception for the simulated tea world (duck-typed: no ``afford.sim`` import).
 
-The world provides ``marker_layout()`` (per object: marker id, ``side_m``, ``X_OM``,
-``X_MA`` per affordance), ``camera_info()`` (per camera: ``K``, ``X_WC`` in OpenCV
+The world provides ``marker_layout()`` (per object: its markers' ids, ``side_m`` and
+``X_OM``, and ``X_OA`` per affordance), ``camera_info()`` (per camera: ``K``, ``X_WC`` in OpenCV
 convention, ``width``, ``height``) and ``render(camera)``. :class:`SimMarkerPerception`
 renders the chosen cameras, runs :class:`AffordanceTracker` on them and returns the
 tracked affordance poses, so the runner can use them instead of ground truth.
@@ -19,15 +19,25 @@ from afford.perception.tracker import AffordanceTracker, TrackedPose
 
 
 def layout_from_marker_layout(marker_layout: dict, **tracker_settings) -> MarkerLayout:
-    """A :class:`MarkerLayout` from a world's ``marker_layout()`` dictionary."""
+    """A :class:`MarkerLayout` from a world's ``marker_layout()`` dictionary.
+
+    Per object either ``markers`` (a list of ``{"id", "side_m", "X_OM"}``, any number
+    of markers on the object) with ``X_OA`` (affordance poses in the object frame), or
+    the single-marker form ``id``, ``side_m``, ``X_OM`` with ``X_MA`` (affordance
+    poses in the marker frame)."""
     objects = {}
     for obj, spec in marker_layout["objects"].items():
-        X_OM = np.asarray(spec["X_OM"], dtype=np.float64)
+        if "markers" in spec:
+            markers = spec["markers"]
+            X_OA = {name: np.asarray(X, dtype=np.float64) for name, X in spec["X_OA"].items()}
+        else:
+            markers = [spec]
+            X_OM = np.asarray(spec["X_OM"], dtype=np.float64)
+            X_OA = {name: X_OM @ np.asarray(X_MA, dtype=np.float64) for name, X_MA in spec["X_MA"].items()}
         objects[obj] = {
-            "markers": [{"id": int(spec["id"]), "length": float(spec["side_m"]),
-                         "matrix": X_OM.tolist()}],
-            "affordances": [{"name": name, "matrix": (X_OM @ np.asarray(X_MA)).tolist()}
-                            for name, X_MA in spec["X_MA"].items()],
+            "markers": [{"id": int(m["id"]), "length": float(m["side_m"]),
+                         "matrix": np.asarray(m["X_OM"], dtype=np.float64).tolist()} for m in markers],
+            "affordances": [{"name": name, "matrix": X.tolist()} for name, X in X_OA.items()],
         }
     settings = {"dictionary": marker_layout.get("dictionary", "DICT_4X4_50"), **tracker_settings}
     return MarkerLayout.from_dict({"tracker": settings, "objects": objects})

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from afford.sim.markers import MARKERS, marker_geom_name
+
 OBJ_CONTYPE = 2
 OBJ_CONAFFINITY = 1 | 2 | 4
 CUP_VARIANTS = 12
@@ -146,7 +148,29 @@ def _handle(prefix: str, r_wall: float, offset: float, hh: float, hz: float, thi
     )
 
 
-def cup_body(p: CupParams, pos, yaw: float, marker: str | None) -> str:
+MARKER_STANDOFF = 0.0006  # plates float this far off the wall (no z-fighting)
+
+
+def _wall_markers(obj: str, materials: dict[int, str] | None, radius: float, z: float,
+                  plate: float) -> str:
+    """Flat visual plates (``plate`` across, 1 mm thick) carrying ``obj``'s markers on
+    a vertical wall of ``radius``, centred at height ``z``, at the azimuths of
+    ``MARKERS[obj]``. Plate frame: z out of the wall, x along the wall (toward
+    increasing azimuth), y up. Visual only (class ``vis``: no contacts, no mass)."""
+    out = []
+    for mid, azimuth in MARKERS[obj] if materials else ():
+        a = np.radians(azimuth)
+        n = np.array([np.cos(a), np.sin(a), 0.0])
+        out.append(
+            f'<geom name="{marker_geom_name(obj, mid)}" class="vis" type="box" '
+            f'material="{materials[mid]}" pos="{_f((radius + MARKER_STANDOFF) * n + [0, 0, z])}" '
+            f'xyaxes="{_f([-n[1], n[0], 0, 0, 0, 1])}" size="{_f([plate / 2, plate / 2, 0.0005])}"/>'
+        )
+    return "".join(out)
+
+
+def cup_body(p: CupParams, pos, yaw: float, markers: dict[int, str] | None) -> str:
+    """The cup; ``markers`` maps marker id -> material name (None: no markers)."""
     rgba = p.rgba
     n = 14
     inner = p.radius - p.wall
@@ -157,13 +181,8 @@ def cup_body(p: CupParams, pos, yaw: float, marker: str | None) -> str:
         + _handle("cup", p.radius, p.handle_offset, p.handle_height, p.handle_z,
                   p.handle_thick, rgba, +1.0)
     )
-    mk = ""
-    if marker:
-        # flat marker plate on the wall opposite the handle, facing -x
-        side = min(0.8 * p.height, 0.03)
-        mk = (f'<geom name="cup_marker" class="vis" type="box" material="{marker}" '
-              f'pos="{_f([-p.radius - 0.0006, 0, p.height / 2])}" euler="0 -1.5707963 0" '
-              f'size="{_f([side / 2, side / 2, 0.0005])}"/>')
+    # one plate per marker on the wall's faces, half way up, none on the handle side
+    mk = _wall_markers("cup", markers, p.radius, p.height / 2, min(0.8 * p.height, 0.03))
     return f"""
     <body name="cup" pos="{_f(pos)}" euler="0 0 {yaw:.8g}">
       <freejoint name="cup_free"/>
@@ -182,10 +201,12 @@ SAUCER_RADIUS = 0.09
 SAUCER_THICK = 0.010
 
 
-def saucer_body(pos, yaw: float, marker: str | None) -> str:
+def saucer_body(pos, yaw: float, markers: dict[int, str] | None) -> str:
     mk = ""
-    if marker:
-        mk = (f'<geom name="saucer_marker" class="vis" type="box" material="{marker}" '
+    if markers:
+        ((mid, _),) = MARKERS["saucer"]
+        mk = (f'<geom name="{marker_geom_name("saucer", mid)}" class="vis" type="box" '
+              f'material="{markers[mid]}" '
               f'pos="{_f([SAUCER_RADIUS + 0.016, 0, 0.0008])}" size="0.014 0.014 0.0008"/>'
               f'<geom class="vis" type="box" pos="{_f([SAUCER_RADIUS + 0.008, 0, 0.0005])}" '
               f'size="0.012 0.006 0.0005" rgba="0.9 0.9 0.9 1"/>')
@@ -199,19 +220,15 @@ def saucer_body(pos, yaw: float, marker: str | None) -> str:
     </body>"""
 
 
-def teapot_body(p: TeapotParams, pos, yaw: float, marker: str | None) -> str:
+def teapot_body(p: TeapotParams, pos, yaw: float, markers: dict[int, str] | None) -> str:
     c = _f(p.rgba)
     ca, sa = np.cos(p.spout_angle), np.sin(p.spout_angle)
     x0, z0 = p.radius - 0.01, p.spout_z + 0.01
     tip = np.array([x0 + p.spout_len * ca, 0.0, z0 + p.spout_len * sa])
     spout = (f'<geom name="teapot_spout_g" class="obj" type="capsule" '
              f'fromto="{_f([x0, 0, z0])} {_f(tip)}" size="0.009" rgba="{c}"/>')
-    mk = ""
-    if marker:
-        side = 0.04
-        mk = (f'<geom name="teapot_marker" class="vis" type="box" material="{marker}" '
-              f'pos="{_f([0, -p.radius - 0.0006, p.height * 0.45])}" euler="1.5707963 0 0" '
-              f'size="{_f([side / 2, side / 2, 0.0005])}"/>')
+    # 40 mm plates around the body, 45% up, none on the spout or the handle side
+    mk = _wall_markers("teapot", markers, p.radius, p.height * 0.45, 0.04)
     # spout tool frame: x along the spout axis, z perpendicular in the vertical plane
     spout_quat = [np.cos(-p.spout_angle / 2), 0.0, np.sin(-p.spout_angle / 2), 0.0]
     return f"""
@@ -238,11 +255,13 @@ BOWL_HEIGHT = 0.042
 BOWL_SUGAR_Z = 0.028
 
 
-def bowl_body(pos, yaw: float, marker: str | None) -> str:
+def bowl_body(pos, yaw: float, markers: dict[int, str] | None) -> str:
     rgba = (0.85, 0.8, 0.95, 1)
     mk = ""
-    if marker:
-        mk = (f'<geom name="bowl_marker" class="vis" type="box" material="{marker}" '
+    if markers:
+        ((mid, _),) = MARKERS["bowl"]
+        mk = (f'<geom name="{marker_geom_name("bowl", mid)}" class="vis" type="box" '
+              f'material="{markers[mid]}" '
               f'pos="{_f([-BOWL_RADIUS - 0.0006, 0, BOWL_HEIGHT / 2])}" euler="0 -1.5707963 0" '
               f'size="0.016 0.016 0.0005"/>')
     return f"""

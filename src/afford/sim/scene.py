@@ -44,15 +44,16 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
     """
     cp, tp = ob.cup_params(cup), ob.teapot_params(teapot)
     assets = {}
-    mat = {}
+    mat: dict[str, dict[int, str]] = {}  # object -> marker id -> material
     tex_xml = []
     if markers:
-        for name, (mid, _) in MARKERS.items():
-            fname = f"aruco_{mid}.png"
-            assets[fname] = marker_png(mid)
-            tex_xml.append(f'<texture name="tex_{name}" type="2d" file="{fname}"/>'
-                           f'<material name="mat_{name}" texture="tex_{name}"/>')
-            mat[name] = f"mat_{name}"
+        for name, placements in MARKERS.items():
+            for mid, _ in placements:
+                fname = f"aruco_{mid}.png"
+                assets[fname] = marker_png(mid)
+                tex_xml.append(f'<texture name="tex_aruco{mid}" type="2d" file="{fname}"/>'
+                               f'<material name="mat_aruco{mid}" texture="tex_aruco{mid}"/>')
+                mat.setdefault(name, {})[mid] = f"mat_aruco{mid}"
     far = [(5.0 + i, 5.0, 0.1) for i in range(5)]
     robot = robot_xml if robot_xml is not None else panda.panda_body()
     drops = "".join(

@@ -24,7 +24,7 @@ from afford.sim import panda
 from afford.sim.catalog import CONTROL_DT, EVENT_NAMES
 from afford.sim.controller import OSCController
 from afford.sim.layouts import Layout
-from afford.sim.markers import MARKER_DICT, MARKERS
+from afford.sim.markers import BLACK_FRACTION, MARKER_DICT, MARKERS, marker_geom_name
 from afford.sim.scene import CAMERAS, GRASPABLE, N_DROPS, PHYSICS_DT, build_scene
 
 SUBSTEPS = int(round(CONTROL_DT / PHYSICS_DT))  # for the default physics_dt
@@ -582,13 +582,17 @@ class TeaPhysics:
         return out
 
     def marker_layout(self) -> dict:
-        """ArUco markers (cv2.aruco DICT_4X4_50): per object the id, the black
-        square's side (m), the marker's pose on the object (X_OM, object body frame)
-        and marker-to-affordance transforms X_MA, plus ``cameras`` (see camera_info).
-        Marker frame = OpenCV's: origin at the square's centre, x toward the marker's
-        right edge, y toward its top edge, z out of the surface (corners TL, TR, BR, BL
-        at (-s/2, s/2), (s/2, s/2), (s/2, -s/2), (-s/2, -s/2)). The teaspoon has no
-        marker (too small); track it through the sim truth or the perception models."""
+        """ArUco markers (cv2.aruco DICT_4X4_50), plus ``cameras`` (see camera_info).
+
+        Per object: ``markers``, a list of ``{"id", "side_m", "X_OM"}`` (the black
+        square's side in metres, the marker's pose in the object body frame O; the cup
+        and the teapot carry several, around their walls), and ``X_OA``, the pose of
+        each of the object's affordance frames in O (a marker's marker-to-affordance
+        transform is ``inv(X_OM) @ X_OA``). Marker frame = OpenCV's: origin at the
+        square's centre, x toward the marker's right edge, y toward its top edge, z
+        out of the surface (corners TL, TR, BR, BL at (-s/2, s/2), (s/2, s/2),
+        (s/2, -s/2), (-s/2, -s/2)). The teaspoon has no marker (too small); track it
+        through the sim truth or the perception models."""
         if not self.markers:
             raise ValueError("this world was built with markers=False")
         m, d = self.model, self.data
@@ -596,17 +600,17 @@ class TeaPhysics:
         aff_of = {"cup": ("cup_handle", "cup_center", "cup_base"), "saucer": ("saucer_center",),
                   "teapot": ("teapot_handle", "teapot_base", "teapot_spout"),
                   "bowl": ("bowl_center",)}
-        for o, (mid, side) in MARKERS.items():
-            gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{o}_marker")
-            X_WG = make_pose(d.geom_xmat[gid].reshape(3, 3), d.geom_xpos[gid])
-            # the texture's top-left corner sits at the plate's (-x, +y) corner of its +z
-            # face, so OpenCV's marker frame is the plate frame moved onto that face
-            X_WM = X_WG @ make_pose(np.eye(3), [0, 0, m.geom_size[gid][2]])
-            X_WO = self.body_pose(o)
-            s = side if side is not None else 2 * m.geom_size[gid][0] * 6 / 8
-            out["objects"][o] = {
-                "id": mid, "side_m": float(s),
-                "X_OM": np.linalg.inv(X_WO) @ X_WM,
-                "X_MA": {a: np.linalg.inv(X_WM) @ self.site_pose(a) for a in aff_of[o]},
-            }
+        for o, placements in MARKERS.items():
+            X_OW = np.linalg.inv(self.body_pose(o))
+            markers = []
+            for mid, _ in placements:
+                gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, marker_geom_name(o, mid))
+                X_WG = make_pose(d.geom_xmat[gid].reshape(3, 3), d.geom_xpos[gid])
+                # the texture's top-left corner sits at the plate's (-x, +y) corner of its
+                # +z face, so OpenCV's marker frame is the plate frame moved onto that face
+                X_WM = X_WG @ make_pose(np.eye(3), [0, 0, m.geom_size[gid][2]])
+                markers.append({"id": mid, "side_m": float(2 * m.geom_size[gid][0] * BLACK_FRACTION),
+                                "X_OM": X_OW @ X_WM})
+            out["objects"][o] = {"markers": markers,
+                                 "X_OA": {a: X_OW @ self.site_pose(a) for a in aff_of[o]}}
         return out
