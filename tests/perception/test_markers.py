@@ -338,3 +338,104 @@ def test_edge_refined_corners_are_unbiased():
     # No contrast on the edges (a flat image): the input corners come back unchanged.
     flat = np.full((480, 640), 128, np.uint8)
     np.testing.assert_array_equal(refine_corners_edges(flat, truth), truth)
+
+
+# ------------------------------------------------- several markers per object
+def wall_marker(azimuth_deg, radius=0.04, z=0.04):
+    """A marker on a cylinder's wall (as the sim's cup carries them): z out of the wall,
+    x along it, y up."""
+    a = np.radians(azimuth_deg)
+    n = np.array([np.cos(a), np.sin(a), 0.0])
+    return make_pose(np.stack([[-n[1], n[0], 0.0], [0.0, 0.0, 1.0], n], axis=1), radius * n + [0, 0, z])
+
+
+# A cup with three 3 cm markers round its wall (none on the handle side, +x).
+CUP_SIDES = {1: 180.0, 5: 45.0, 8: 315.0}
+CUP_LAYOUT = {
+    "tracker": {"upright_prior": True, "min_side_px": 6.0},
+    "objects": {"cup": {
+        "markers": [{"id": i, "length": 0.03, "matrix": wall_marker(a).tolist()} for i, a in CUP_SIDES.items()],
+        "affordances": [{"name": "cup_handle", "xyz": [0.07, 0.0, 0.04]}],
+    }},
+}
+
+
+def front_camera(name="front", azimuth_deg=0.0):
+    a = np.radians(azimuth_deg)
+    return PinholeCamera.from_fov(640, 480, 45, look_at([0.5 * np.cos(a), 0.5 * np.sin(a), 0.35],
+                                                        [0, 0, 0.04]), name=name)
+
+
+def cup_markers(layout, X_WO, ids, moved=None):
+    """``(id, length, X_WM)`` of the cup's markers ``ids``; ``moved`` shifts one marker
+    (id -> offset in its own frame) as if it were glued elsewhere than the layout says."""
+    out = []
+    for m in layout.markers.values():
+        if m.marker_id in ids:
+            X = X_WO @ m.X_OM
+            if moved and m.marker_id in moved:
+                X = X @ make_pose(np.eye(3), moved[m.marker_id])
+            out.append((m.marker_id, m.length, X))
+    return out
+
+
+def test_an_object_is_found_from_whichever_of_its_markers_faces_the_camera():
+    """The cup turned so that its first marker faces away and only the third is seen:
+    the object's pose comes from that marker's known place on the object."""
+    layout = MarkerLayout.from_dict(CUP_LAYOUT)
+    cam = front_camera()
+    X_WO = make_pose(Rotation.from_euler("z", 60, degrees=True).as_matrix(), [0.01, -0.02, 0.0])
+    img = render_marker_scene(cam, cup_markers(layout, X_WO, CUP_SIDES), noise_std=2.0)
+    tracker = AffordanceTracker(layout, [cam])
+    out = tracker.update({"front": img}, t=0.0)["cup_handle"]
+    assert [o.marker_id for o in tracker.last_observations] == [8]  # 1 and 5 face away
+    assert out.status == TRACKING
+    X_true = X_WO @ layout.affordances["cup_handle"].X_OA
+    assert np.linalg.norm(out.X_WA[:3, 3] - X_true[:3, 3]) < 0.003
+    assert deg(out.X_WA[:3, :3], X_true[:3, :3]) < 1.5
+
+
+def test_two_markers_of_one_object_give_a_pose_no_worse_than_either_alone():
+    """Handle toward the camera (+-10 deg): markers 5 and 8 are both seen at ~45 deg.
+    Tracking each alone and both together on the same views: the joint fit of both
+    markers' corners is better than either marker alone, at the median and at worst."""
+    layout = MarkerLayout.from_dict(CUP_LAYOUT)
+    cam = front_camera()
+    rng = np.random.default_rng(0)
+    errors = {"5": [], "8": [], "both": []}
+    for trial in range(12):
+        X_WO = make_pose(Rotation.from_euler("z", rng.uniform(-10, 10), degrees=True).as_matrix(),
+                         [rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), 0.0])
+        for key, ids in (("5", [5]), ("8", [8]), ("both", [5, 8])):
+            img = render_marker_scene(cam, cup_markers(layout, X_WO, ids), noise_std=2.0,
+                                      rng=np.random.default_rng(trial))
+            tracker = AffordanceTracker(layout, [cam])
+            tracker.update({"front": img}, t=0.0)
+            X = tracker.object_pose("cup")
+            errors[key].append((np.inf, np.inf) if X is None else
+                               (np.linalg.norm(X[:3, 3] - X_WO[:3, 3]), deg(X[:3, :3], X_WO[:3, :3])))
+            if key == "both":
+                assert sorted(o.marker_id for o in tracker.last_observations) == [5, 8]
+    e = {k: np.array(v) for k, v in errors.items()}
+    for col in (0, 1):  # position, rotation
+        assert np.median(e["both"][:, col]) < min(np.median(e["5"][:, col]), np.median(e["8"][:, col]))
+        assert e["both"][:, col].max() < min(e["5"][:, col].max(), e["8"][:, col].max())
+    assert e["both"][:, 0].max() < 0.004 and e["both"][:, 1].max() < 1.5, e["both"]
+
+
+def test_a_marker_that_does_not_fit_the_others_is_left_out():
+    """Marker 1 glued 2 cm from where the layout says, seen by a camera behind the cup:
+    its own fit is fine, but it cannot agree with markers 5 and 8 (front camera) on
+    one object pose, so the pose comes from those two and the back camera is not used."""
+    layout = MarkerLayout.from_dict(CUP_LAYOUT)
+    front, back = front_camera(), front_camera("back", 180.0)
+    X_WO = make_pose(np.eye(3), [0.0, 0.0, 0.0])
+    markers = cup_markers(layout, X_WO, CUP_SIDES, moved={1: [0.02, 0.0, 0.0]})
+    images = {c.name: render_marker_scene(c, markers, noise_std=2.0) for c in (front, back)}
+    tracker = AffordanceTracker(layout, [front, back])
+    out = tracker.update(images, t=0.0)["cup_handle"]
+    assert sorted(o.marker_id for o in tracker.last_observations) == [1, 5, 8]
+    assert out.cameras == ("front",)
+    X_true = X_WO @ layout.affordances["cup_handle"].X_OA
+    assert np.linalg.norm(out.X_WA[:3, 3] - X_true[:3, 3]) < 0.004
+    assert deg(out.X_WA[:3, :3], X_true[:3, :3]) < 1.5

@@ -18,9 +18,10 @@ decide; once lost the runner should hold the arm.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from afford.frames import invert_pose, make_pose, rotation_angle
@@ -28,6 +29,7 @@ from afford.perception.aruco import (
     ArucoMarkerDetector,
     MarkerDetection,
     choose_solution,
+    marker_object_points,
     solve_marker_pose,
 )
 from afford.perception.camera import PinholeCamera
@@ -69,6 +71,8 @@ class MarkerObservation:
     quality: float
     accepted: bool
     reason: str = ""
+    # the camera (intrinsics and pose) at the time of the observation, for the joint fit
+    pinhole: PinholeCamera | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass
@@ -89,6 +93,36 @@ def average_poses(poses: list[np.ndarray], weights) -> np.ndarray:
     p = (w[:, None] * P[:, :3, 3]).sum(0) / w.sum()
     R = Rotation.from_matrix(P[:, :3, :3]).mean(weights=w).as_matrix()
     return make_pose(R, p)
+
+
+def refine_object_pose(X_WO: np.ndarray, views, loss: str = "huber") -> tuple[np.ndarray, np.ndarray]:
+    """Object pose that best reprojects the corners of all its observed markers.
+
+    ``views`` is a list of ``(camera, X_OM, length, corners)``: a marker on the object
+    (pose ``X_OM`` in the object frame, black square ``length``) whose four detected
+    corners (4, 2) in ``camera`` are ``corners``. Starting from ``X_WO``, one 6-DOF
+    fit of every corner in every camera (scipy ``least_squares`` with a robust
+    ``loss`` on a 1 px scale: ``huber`` lets a bad corner pull less than a good one,
+    ``cauchy`` nearly ignores views far off). Returns the pose and each view's RMS
+    reprojection error in pixels.
+    """
+    pts_O = [X_OM[:3, :3] @ marker_object_points(L).T + X_OM[:3, 3:4] for _, X_OM, L, _ in views]
+    uv = np.stack([np.asarray(c, dtype=np.float64).reshape(4, 2) for *_, c in views])
+
+    def pose(x):
+        return X_WO @ make_pose(Rotation.from_rotvec(x[:3]).as_matrix(), x[3:])
+
+    def errors(x):  # (views, 4, 2) pixels
+        X = pose(x)
+        proj = np.stack([cam.project((X[:3, :3] @ P + X[:3, 3:4]).T)
+                         for (cam, *_), P in zip(views, pts_O, strict=True)])
+        r = proj - uv
+        return np.where(np.isfinite(r), r, 1e3)  # a corner behind a camera: far off
+
+    sol = least_squares(lambda x: errors(x).ravel(), np.zeros(6), loss=loss, f_scale=1.0,
+                        x_scale=[0.01] * 3 + [0.001] * 3)
+    rms = np.sqrt(np.mean(np.sum(errors(sol.x) ** 2, axis=-1), axis=-1))
+    return pose(sol.x), rms
 
 
 class AffordanceTracker:
@@ -200,9 +234,55 @@ class AffordanceTracker:
                     cam.name, spec.marker_id, obj, det.corners, sol.X_CM, X_WO,
                     sol.reprojection_px, amb,
                     self._quality(sol.reprojection_px, det.side_px, amb, had_history),
-                    accepted, reason,
+                    accepted, reason, cam,
                 ))
         return obs
+
+    def _agree(self, a: MarkerObservation, b: MarkerObservation) -> bool:
+        s = self.settings
+        return (np.rad2deg(rotation_angle(a.X_WO[:3, :3], b.X_WO[:3, :3])) <= s.fusion_gate_deg
+                and np.linalg.norm(a.X_WO[:3, 3] - b.X_WO[:3, 3]) <= s.fusion_gate_m)
+
+    def _fuse(self, good: list[MarkerObservation]) -> tuple[np.ndarray, list[MarkerObservation]]:
+        """One object's pose from its accepted observations, and the ones it used.
+
+        Each observation seeds a start: the quality-weighted mean of the observations
+        that agree with it (``fusion_gate_deg`` / ``fusion_gate_m``). From each start
+        one joint corner fit of every view (:func:`refine_object_pose`, Cauchy loss,
+        so views far off barely pull) counts the views that reproject within
+        ``max_reprojection_px``; the start with the most such views (then the most
+        quality) wins and the pose is refitted on those views alone. If no view fits,
+        the best observation's gated mean stands (the tracker's behaviour with one
+        marker)."""
+        def views(obs):
+            return [(o.pinhole, self.layout.markers[o.marker_id].X_OM,
+                     self.layout.markers[o.marker_id].length, o.corners) for o in obs]
+
+        ranked = sorted(good, key=lambda o: -o.quality)
+        gated = [o for o in ranked if o is ranked[0] or self._agree(o, ranked[0])]
+        fallback = (average_poses([o.X_WO for o in gated], [o.quality for o in gated]), gated)
+        if len(good) == 1:
+            return fallback
+        best, best_score, tried = None, None, set()
+        for ref in ranked:
+            group = [o for o in ranked if o is ref or self._agree(o, ref)]
+            key = frozenset(map(id, group))
+            if key in tried:
+                continue
+            tried.add(key)
+            start = average_poses([o.X_WO for o in group], [o.quality for o in group])
+            X, rms = refine_object_pose(start, views(ranked), loss="cauchy")
+            inliers = [o for o, r in zip(ranked, rms, strict=True) if r <= self.settings.max_reprojection_px]
+            score = (len(inliers), sum(o.quality for o in inliers))
+            if inliers and (best_score is None or score > best_score):
+                best, best_score = (X, inliers), score
+        if best is None:
+            return fallback
+        X, inliers = best
+        X, rms = refine_object_pose(X, views(inliers))
+        if np.all(rms <= self.settings.max_reprojection_px):
+            return X, inliers
+        return fallback
 
     def update(self, images: dict, t: float) -> dict[str, TrackedPose]:
         """Process one set of simultaneous images taken at time ``t`` (seconds)."""
@@ -224,13 +304,19 @@ class AffordanceTracker:
                 if rejected:
                     state.last_reject = rejected[0]
                 continue
-            # Gate against the best observation: a single bad view (wrong IPPE branch,
-            # a corrupted corner) must not drag the fused pose.
-            ref = max(good, key=lambda o: o.quality)
-            good = [o for o in good if o is ref or (
-                np.rad2deg(rotation_angle(o.X_WO[:3, :3], ref.X_WO[:3, :3])) <= s.fusion_gate_deg
-                and np.linalg.norm(o.X_WO[:3, 3] - ref.X_WO[:3, 3]) <= s.fusion_gate_m)]
-            X_WO = average_poses([o.X_WO for o in good], [o.quality for o in good])
+            # Why a joint fit rather than the best marker or a mean of per-marker poses:
+            # a single small marker fixes its depth poorly (20 px at 0.8 m in TeaWorld:
+            # 5-15 mm along the view ray), so two markers' object poses often disagree by
+            # more than the gate, and a mean of two such estimates gains at most
+            # sqrt(2). Fitting all corners of all the object's markers (several sides of
+            # a cup) in all cameras at once uses what the object knows: the markers sit
+            # centimetres apart on one rigid body and the cameras see it from different
+            # sides, which pins depth down far better (docs/perception.md, "Several
+            # markers per object"). The fit works on the detected corners, so a marker
+            # whose IPPE branch was wrong still fits; a view that cannot agree with the
+            # others on one pose (a corrupted corner, a marker glued elsewhere than the
+            # layout says) is left out. With one observation this is the gated pose.
+            X_WO, used = self._fuse(good)
             if state.X_WO is not None:
                 jump = np.rad2deg(rotation_angle(state.X_WO[:3, :3], X_WO[:3, :3]))
                 if jump > s.max_rotation_jump_deg and t - state.t <= s.max_unseen_s:
@@ -239,8 +325,8 @@ class AffordanceTracker:
                     continue
             state.X_WO = X_WO
             state.t = float(t)
-            state.quality = float(1.0 - np.prod([1.0 - o.quality for o in good]))
-            state.cameras = tuple(sorted({o.camera for o in good}))
+            state.quality = float(1.0 - np.prod([1.0 - o.quality for o in used]))
+            state.cameras = tuple(sorted({o.camera for o in used}))
             state.last_reject = ""
         return self.poses(t)
 
