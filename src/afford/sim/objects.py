@@ -148,7 +148,10 @@ def _handle(prefix: str, r_wall: float, offset: float, hh: float, hz: float, thi
     )
 
 
-MARKER_STANDOFF = 0.0006  # plates float this far off the wall (no z-fighting)
+# Marker plates are 1 mm thick and float this far off the wall: clear of the ring's
+# neighbouring boxes, whose corners stand up to 0.24 mm proud of a face's plane.
+MARKER_STANDOFF = 0.0006
+MARKER_THICK = 0.001
 
 
 def _wall_markers(obj: str, materials: dict[int, str] | None, radius: float, z: float,
@@ -163,8 +166,10 @@ def _wall_markers(obj: str, materials: dict[int, str] | None, radius: float, z: 
         n = np.array([np.cos(a), np.sin(a), 0.0])
         out.append(
             f'<geom name="{marker_geom_name(obj, mid)}" class="vis" type="box" '
-            f'material="{materials[mid]}" pos="{_f((radius + MARKER_STANDOFF) * n + [0, 0, z])}" '
-            f'xyaxes="{_f([-n[1], n[0], 0, 0, 0, 1])}" size="{_f([plate / 2, plate / 2, 0.0005])}"/>'
+            f'material="{materials[mid]}" '
+            f'pos="{_f((radius + MARKER_STANDOFF + MARKER_THICK / 2) * n + [0, 0, z])}" '
+            f'xyaxes="{_f([-n[1], n[0], 0, 0, 0, 1])}" '
+            f'size="{_f([plate / 2, plate / 2, MARKER_THICK / 2])}"/>'
         )
     return "".join(out)
 
