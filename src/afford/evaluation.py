@@ -53,9 +53,11 @@ def marker_tracker(env):
     """A fresh ArUco tracker on the world's cameras, as a ``SimRobot`` tracker callable.
 
     Affordances without a marker (the table spot for the teapot) keep their
-    simulator pose; a lost marker reports its affordance as lost, and one never seen
-    yet (its marker faces away from every camera) is lost with no pose (NaN), so the
-    runner holds instead of taking the name for a misspelling.
+    simulator pose; a lost object reports its affordances as lost, and one never seen
+    yet (all its markers occluded or facing away from every camera; the cup and the
+    teapot carry markers round their walls, so at any yaw one of them faces a camera)
+    is lost with no pose (NaN), so the runner holds instead of taking the name for a
+    misspelling.
     """
     from afford.perception.sim_adapter import SimMarkerPerception, affordances_and_lost
 
