@@ -439,3 +439,23 @@ def test_a_marker_that_does_not_fit_the_others_is_left_out():
     X_true = X_WO @ layout.affordances["cup_handle"].X_OA
     assert np.linalg.norm(out.X_WA[:3, 3] - X_true[:3, 3]) < 0.004
     assert deg(out.X_WA[:3, :3], X_true[:3, :3]) < 1.5
+
+
+@pytest.mark.parametrize("dist", [np.zeros(5), np.array([0.05, -0.02, 0.001, 0.0005, 0.0])])
+def test_refine_object_pose_recovers_the_pose_from_exact_corners(dist):
+    """The joint fit on exact corners (projected with the camera's own model, lens
+    distortion included) of two markers in two cameras, from a start 1 cm / 3 deg off."""
+    from afford.perception.aruco import marker_corners_world
+    from afford.perception.tracker import refine_object_pose
+
+    layout = MarkerLayout.from_dict(CUP_LAYOUT)
+    cams = [PinholeCamera(c.K, c.width, c.height, c.X_WC, dist, c.name)
+            for c in (front_camera(), front_camera("left", 60.0))]
+    X_WO = make_pose(Rotation.from_euler("z", 20, degrees=True).as_matrix(), [0.01, 0.02, 0.0])
+    views = [(cam, m.X_OM, m.length, cam.project(marker_corners_world(X_WO @ m.X_OM, m.length)))
+             for cam in cams for m in layout.markers.values() if m.marker_id in (5, 8)]
+    start = X_WO @ make_pose(Rotation.from_euler("xyz", [2, -1, 2], degrees=True).as_matrix(),
+                             [0.01, -0.005, 0.003])
+    X, rms = refine_object_pose(start, views)
+    assert rms.shape == (4,) and rms.max() < 1e-6
+    assert np.linalg.norm(X[:3, 3] - X_WO[:3, 3]) < 1e-8 and deg(X[:3, :3], X_WO[:3, :3]) < 1e-4

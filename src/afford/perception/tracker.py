@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -106,21 +107,30 @@ def refine_object_pose(X_WO: np.ndarray, views, loss: str = "huber") -> tuple[np
     ``cauchy`` nearly ignores views far off). Returns the pose and each view's RMS
     reprojection error in pixels.
     """
-    pts_O = [X_OM[:3, :3] @ marker_object_points(L).T + X_OM[:3, 3:4] for _, X_OM, L, _ in views]
+    cams = [cam for cam, *_ in views]
+    P_O = np.stack([X_OM[:3, :3] @ marker_object_points(L).T + X_OM[:3, 3:4] for _, X_OM, L, _ in views])
     uv = np.stack([np.asarray(c, dtype=np.float64).reshape(4, 2) for *_, c in views])
+    X_CW = np.stack([cam.X_CW for cam in cams])
+    K = np.stack([cam.K for cam in cams])
+    pinhole = not any(cam.has_distortion for cam in cams)
 
-    def pose(x):
-        return X_WO @ make_pose(Rotation.from_rotvec(x[:3]).as_matrix(), x[3:])
+    def pose(x):  # cv2.Rodrigues: ~50x faster than scipy's Rotation here, called ~40 times a fit
+        return X_WO @ make_pose(cv2.Rodrigues(np.asarray(x[:3], dtype=np.float64))[0], x[3:])
 
     def errors(x):  # (views, 4, 2) pixels
         X = pose(x)
-        proj = np.stack([cam.project((X[:3, :3] @ P + X[:3, 3:4]).T)
-                         for (cam, *_), P in zip(views, pts_O, strict=True)])
+        P_W = X[:3, :3] @ P_O + X[:3, 3:4]  # (views, 3, 4)
+        if pinhole:  # vectorised over views: the fit evaluates this many times
+            P_C = X_CW[:, :3, :3] @ P_W + X_CW[:, :3, 3:4]
+            z = P_C[:, 2:3]
+            proj = np.swapaxes((K @ P_C)[:, :2] / np.where(z > 0, z, np.nan), 1, 2)
+        else:
+            proj = np.stack([cam.project(p.T) for cam, p in zip(cams, P_W, strict=True)])
         r = proj - uv
         return np.where(np.isfinite(r), r, 1e3)  # a corner behind a camera: far off
 
     sol = least_squares(lambda x: errors(x).ravel(), np.zeros(6), loss=loss, f_scale=1.0,
-                        x_scale=[0.01] * 3 + [0.001] * 3)
+                        x_scale=[0.01] * 3 + [0.001] * 3, ftol=1e-6, xtol=1e-6)
     rms = np.sqrt(np.mean(np.sum(errors(sol.x) ** 2, axis=-1), axis=-1))
     return pose(sol.x), rms
 
@@ -251,9 +261,9 @@ class AffordanceTracker:
         one joint corner fit of every view (:func:`refine_object_pose`, Cauchy loss,
         so views far off barely pull) counts the views that reproject within
         ``max_reprojection_px``; the start with the most such views (then the most
-        quality) wins and the pose is refitted on those views alone. If no view fits,
-        the best observation's gated mean stands (the tracker's behaviour with one
-        marker)."""
+        quality) wins, and if it left views out the pose is refitted on the others
+        (Huber loss). If no view fits, the best observation's gated mean stands (with
+        one observation, that observation's pose)."""
         def views(obs):
             return [(o.pinhole, self.layout.markers[o.marker_id].X_OM,
                      self.layout.markers[o.marker_id].length, o.corners) for o in obs]
@@ -276,9 +286,13 @@ class AffordanceTracker:
             score = (len(inliers), sum(o.quality for o in inliers))
             if inliers and (best_score is None or score > best_score):
                 best, best_score = (X, inliers), score
+            if len(inliers) == len(ranked):
+                break  # every view fits: no start can do better
         if best is None:
             return fallback
         X, inliers = best
+        if len(inliers) == len(ranked):
+            return X, inliers  # all views fit: the Cauchy fit is the least-squares one
         X, rms = refine_object_pose(X, views(inliers))
         if np.all(rms <= self.settings.max_reprojection_px):
             return X, inliers
