@@ -26,8 +26,9 @@ BLACK_FRACTION = 6 / 8
 #
 # Cup: handle at 0 deg. Its wall is a 14-sided ring of boxes (objects._ring), so each
 # flat plate sits on a box face, at multiples of 360/14 deg: 2, 5, 7, 9 and 12 faces
-# from the handle (51-77 deg apart; every view direction is within 39 deg of a
-# marker's normal, except within 51 deg of the handle side). Neighbouring 30 mm
+# from the handle (51-77 deg apart: every horizontal view direction is within 39 deg
+# of a marker's normal, except toward the handle, where the nearest two are 51 deg
+# off; the front camera still finds them there at 1280x960). Neighbouring 30 mm
 # plates stay apart on the smallest cup (34 mm radius) and clear the handle's struts.
 # Marker 1 (180 deg, opposite the handle) is the cup's original marker.
 _CUP_FACE = 360.0 / 14
