@@ -10,7 +10,7 @@ from afford.cli.main import main
 
 
 def test_one_factor_at_a_time_around_the_preset():
-    found = variants("cpu", budgets=[50, 100], widths=[(64, 128), (32, 64)], obs_horizons=[2, 3],
+    found = variants("cpu", budgets=[50, 60], widths=[(64, 128), (32, 64)], obs_horizons=[2, 3],
                      executes=[8, 14], margins=[0.2, 0.5])
     assert [v.label for v in found] == ["cpu preset", "50 epochs", "widths 32x64", "obs history 3", "execute 14",
                                         "margin 0.5"]
