@@ -61,3 +61,15 @@ def test_table1_names_a_paper_column_for_every_layout():
 
     assert tuple(PAPER_LAYOUT) == LAYOUTS
     assert [lay for lay, col in PAPER_LAYOUT.items() if col == "OOD"] == list(PAPER_OOD)
+
+
+def test_bench_recipe_rejects_bad_lists(tmp_path, capsys):
+    common = ["--cache", str(tmp_path / "c"), "--out", str(tmp_path / "o")]
+    assert main(["bench", "recipe", "--budgets", "25,x", *common]) == 2
+    assert "--budgets wants whole numbers separated by commas (got '25,x')" in capsys.readouterr().err
+    assert main(["bench", "recipe", "--executes", "0", *common]) == 2
+    assert "--executes must be at least 1 (got '0')" in capsys.readouterr().err
+    assert main(["bench", "recipe", "--margins", "-0.1", *common]) == 2
+    assert "--margins must be >= 0 (got '-0.1')" in capsys.readouterr().err
+    assert main(["bench", "recipe", "--widths", "64x", *common]) == 2
+    assert "--widths wants levels joined by x, e.g. 64x128 (got '64x')" in capsys.readouterr().err

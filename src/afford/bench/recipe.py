@@ -19,6 +19,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from afford.errors import InputError
+
 NAME = "recipe"
 HELP = "training recipe: success vs training minutes over step budgets, widths, history and executed steps"
 
@@ -77,27 +79,17 @@ def cheapest_at_plateau(rows: list[dict]) -> dict:
     return min(ok, key=lambda r: r["train_s"])
 
 
-def _ints(value: str, what: str) -> list[int]:
+def _numbers(value: str, what: str, cast=int):
+    """A comma-separated list of whole numbers >= 1 (``cast=int``) or numbers >= 0 (``float``)."""
     from afford.bench.common import split_list
 
+    kind, floor, bound = ("whole numbers", 1, "at least 1") if cast is int else ("numbers", 0, ">= 0")
     try:
-        out = [int(v) for v in split_list(value, what=what)]
+        out = [cast(v) for v in split_list(value, what=what)]
     except ValueError as exc:
-        raise ValueError(f"{what} wants whole numbers separated by commas (got {value!r})") from exc
-    if min(out) < 1:
-        raise ValueError(f"{what} must be at least 1 (got {value!r})")
-    return out
-
-
-def _floats(value: str, what: str) -> list[float]:
-    from afford.bench.common import split_list
-
-    try:
-        out = [float(v) for v in split_list(value, what=what)]
-    except ValueError as exc:
-        raise ValueError(f"{what} wants numbers separated by commas (got {value!r})") from exc
-    if min(out) < 0:
-        raise ValueError(f"{what} must be >= 0 (got {value!r})")
+        raise InputError(f"{what} wants {kind} separated by commas (got {value!r})") from exc
+    if min(out) < floor:
+        raise InputError(f"{what} must be {bound} (got {value!r})")
     return out
 
 
@@ -107,9 +99,9 @@ def _widths(value: str) -> list[tuple[int, ...]]:
     try:
         out = [tuple(int(d) for d in w.split("x")) for w in split_list(value, what="width")]
     except ValueError as exc:
-        raise ValueError(f"--widths wants levels joined by x, e.g. 64x128 (got {value!r})") from exc
+        raise InputError(f"--widths wants levels joined by x, e.g. 64x128 (got {value!r})") from exc
     if any(d < 1 for w in out for d in w):
-        raise ValueError(f"--widths must be positive (got {value!r})")
+        raise InputError(f"--widths must be positive (got {value!r})")
     return out
 
 
@@ -129,9 +121,9 @@ def run(args) -> int:
     rep = split_list(args.repr, ALL_REPRESENTATIONS, "representation")[0]
     layouts = split_list(args.layouts, LAYOUTS, "layout")
     opts = cell_options(args)
-    found = variants(args.preset, _ints(args.budgets, "--budgets"), _widths(args.widths),
-                     _ints(args.obs_horizons, "--obs-horizons"), _ints(args.executes, "--executes"),
-                     _floats(args.margins, "--margins"))
+    found = variants(args.preset, _numbers(args.budgets, "--budgets"), _widths(args.widths),
+                     _numbers(args.obs_horizons, "--obs-horizons"), _numbers(args.executes, "--executes"),
+                     _numbers(args.margins, "--margins", float))
     cells = {}
     for task in tasks:
         for v in found:
