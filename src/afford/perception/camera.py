@@ -185,14 +185,18 @@ class PinholeCamera:
 
     @classmethod
     def load(cls, path) -> PinholeCamera:
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"camera file {str(path)!r} does not exist")
-        try:
-            d = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"camera file {str(path)!r} is not valid JSON: {exc}") from exc
-        return cls.from_dict(d)
+        return cls.from_dict(read_camera_file(path))
+
+
+def read_camera_file(path) -> dict:
+    """The JSON object of a camera file, with a clear error if it is missing or not JSON."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"camera file {str(path)!r} does not exist")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"camera file {str(path)!r} is not valid JSON: {exc}") from exc
 
 
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:

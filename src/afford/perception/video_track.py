@@ -18,14 +18,13 @@ layer's business (``afford.data.lerobot``), which calls into here.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from afford.frames import check_pose
-from afford.perception.camera import PinholeCamera
+from afford.perception.camera import PinholeCamera, read_camera_file
 from afford.perception.config import MarkerLayout
 from afford.perception.tracker import TRACKING, AffordanceTracker
 
@@ -35,13 +34,7 @@ def load_camera(spec) -> tuple[PinholeCamera, np.ndarray | None]:
     ``width``, ``height``, optional ``dist``, and ``X_WC`` for a camera fixed in the
     world or ``X_EC`` for one on the end effector). Returns ``(camera, X_EC or None)``."""
     if isinstance(spec, (str, Path)):
-        path = Path(spec)
-        if not path.is_file():
-            raise ValueError(f"camera file {str(path)!r} does not exist")
-        try:
-            spec = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"camera file {str(path)!r} is not valid JSON: {exc}") from exc
+        spec = read_camera_file(spec)
     if not isinstance(spec, dict):
         raise ValueError(f"camera must be a JSON file or an object with K, width, height and X_WC or X_EC, "
                          f"got {spec!r:.80}")
