@@ -169,6 +169,9 @@ def test_rotate_and_grasp_turns_the_cup_by_contact_then_grasps_it():
         obs = env.reset(seed=seed, tasks=("T1",))
         if abs(relative_yaw(env.layout_sample, "cup")) < math.radians(60):
             break
+    from afford.sim.tasks import handle_turned
+
+    assert not handle_turned(env.physics, "cup")  # a grasp now would not count
     demo = make_demonstrator("T1", np.random.default_rng(seed))
     held_while_turning = []
     for _ in range(SUBTASKS["T1"].max_steps):
@@ -177,7 +180,7 @@ def test_rotate_and_grasp_turns_the_cup_by_contact_then_grasps_it():
             held_while_turning.append(env.held)
         if demo.done:
             break
-    assert env.subtask_success("T1")
+    assert env.subtask_success("T1") and handle_turned(env.physics, "cup")
     assert set(held_while_turning) == {None}  # turned by contact, not welded
     c, h = obs.affordances["cup_base"][:2, 3], obs.affordances["cup_handle"][:2, 3]
     handle = math.atan2(h[1] - c[1], h[0] - c[0]) - math.atan2(c[1], c[0])

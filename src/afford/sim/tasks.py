@@ -11,10 +11,15 @@ import numpy as np
 
 from afford.sim import objects as ob
 from afford.sim.catalog import TASK_ORDER
+from afford.sim.layouts import TURNED_HANDLE
 
 POUR_TARGET_ML = 100.0
 POUR_MAX_SPILL_ML = 10.0
 STIR_REVOLUTIONS = 2
+# Rotate and grasp (T1, T3) counts only once the handle has come round: within this of
+# where the demonstrator turns it (it stops within 4 deg; the closing fingers' play adds
+# up to ~20). A grasp of an unturned handle is a 'timeout', as is a handle never reached.
+TURN_TOLERANCE = math.radians(45)
 
 
 # ---------------------------------------------------------------- predicates
@@ -66,9 +71,20 @@ def _resting_released(world, o: str, support: str, pairs) -> bool:
             and _touching(world, o, support, pairs) and _speed(world, o) < 0.02)
 
 
+def handle_turned(world, obj: str) -> bool:
+    """The handle's direction from the object's axis, relative to the object's bearing
+    from the robot base, within TURN_TOLERANCE of ``TURNED_HANDLE``."""
+    base = world.site_pose("base")[:2, 3]
+    c = world.site_pose(f"{obj}_base")[:2, 3]
+    h = world.site_pose(f"{obj}_handle")[:2, 3]
+    rel = math.atan2(h[1] - c[1], h[0] - c[0]) - math.atan2(c[1] - base[1], c[0] - base[0])
+    return abs((rel - TURNED_HANDLE[obj] + math.pi) % (2 * math.pi) - math.pi) < TURN_TOLERANCE
+
+
 def success_T1(world) -> bool:
     base_z = world.site_pose("cup_base")[2, 3]
-    return _held_by_handle(world, "cup") and base_z > 0.03 and world.tilt("cup") < math.radians(20)
+    return (_held_by_handle(world, "cup") and base_z > 0.03 and world.tilt("cup") < math.radians(20)
+            and handle_turned(world, "cup"))
 
 
 def success_T2(world) -> bool:
@@ -84,7 +100,7 @@ def success_T2(world) -> bool:
 def success_T3(world) -> bool:
     base_z = world.site_pose("teapot_base")[2, 3]
     return (_held_by_handle(world, "teapot") and base_z > 0.03
-            and world.tilt("teapot") < math.radians(20))
+            and world.tilt("teapot") < math.radians(20) and handle_turned(world, "teapot"))
 
 
 def success_T4(world) -> bool:
