@@ -558,8 +558,11 @@ def _plan_t7(obs, rng, ctx):
     return [
         Phase(lambda o: at_cup(o, 0.08, carry_tilt), 1.0, speed=st["v"], ang_speed=st["w"],
               noise=st["noise"], min_ticks=12),
+        # tilt into the stirring pose at 0.3 rad/s: the tilted spoon puts the wrist near
+        # its singularity (joint 6 ~ 160 deg), where 0.6 rad/s drove joint 5 to its
+        # velocity limit whenever the spoon's heading lay beyond the demonstrated range
         Phase(lambda o: at_cup(o, 0.05, stir_tilt), 1.0, speed=st["v"] * 0.5,
-              ang_speed=0.6, min_ticks=8),
+              ang_speed=0.3, min_ticks=8),
         Phase(lambda o: at_cup(o, -depth, stir_tilt, phase0), 1.0, speed=st["v"] * 0.35,
               min_ticks=8),
         stir_phase,
