@@ -10,6 +10,12 @@ def _rc(argv):
         return exc.code
 
 
+def _refused(capsys, argv, message):
+    """``argv`` exits 2 and its error output contains ``message``."""
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
 def test_run_rejects_bad_arguments(tmp_path, capsys):
     assert _rc(["run", "--spec", "cup_rearrangement", "--episodes", "0"]) == 2
     assert "argument --episodes: must be >= 1" in capsys.readouterr().err
@@ -39,10 +45,9 @@ def test_demo_runs_end_to_end_in_miniature(tmp_path, capsys):
 
 def test_bench_disturbance_rejects_a_bad_shift_or_time(tmp_path, capsys):
     common = ["--cache", str(tmp_path / "c"), "--out", str(tmp_path / "r")]
-    assert main(["bench", "disturbance", "--shift", "4", *common]) == 2
-    assert "--shift must be 'dx,dy' in centimetres, got '4'" in capsys.readouterr().err
-    assert main(["bench", "disturbance", "--at", "-1", *common]) == 2
-    assert "--at must be >= 0 seconds, got -1.0" in capsys.readouterr().err
+    _refused(capsys, ["bench", "disturbance", "--shift", "4", *common],
+             "--shift must be 'dx,dy' in centimetres, got '4'")
+    _refused(capsys, ["bench", "disturbance", "--at", "-1", *common], "--at must be >= 0 seconds, got -1.0")
     assert not (tmp_path / "c").exists()  # refused before any work
 
 
@@ -65,11 +70,10 @@ def test_table1_names_a_paper_column_for_every_layout():
 
 def test_bench_recipe_rejects_bad_lists(tmp_path, capsys):
     common = ["--cache", str(tmp_path / "c"), "--out", str(tmp_path / "o")]
-    assert main(["bench", "recipe", "--budgets", "25,x", *common]) == 2
-    assert "--budgets wants whole numbers separated by commas (got '25,x')" in capsys.readouterr().err
-    assert main(["bench", "recipe", "--executes", "0", *common]) == 2
-    assert "--executes must be at least 1 (got '0')" in capsys.readouterr().err
-    assert main(["bench", "recipe", "--margins", "-0.1", *common]) == 2
-    assert "--margins must be >= 0 (got '-0.1')" in capsys.readouterr().err
-    assert main(["bench", "recipe", "--widths", "64x", *common]) == 2
-    assert "--widths wants levels joined by x, e.g. 64x128 (got '64x')" in capsys.readouterr().err
+    for flag, value, message in [
+        ("--budgets", "25,x", "--budgets wants whole numbers separated by commas (got '25,x')"),
+        ("--executes", "0", "--executes must be at least 1 (got '0')"),
+        ("--margins", "-0.1", "--margins must be >= 0 (got '-0.1')"),
+        ("--widths", "64x", "--widths wants levels joined by x, e.g. 64x128 (got '64x')"),
+    ]:
+        _refused(capsys, ["bench", "recipe", flag, value, *common], message)
