@@ -43,7 +43,7 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
         subtasks.append({
             "name": t, "policy": str(policy_dirs[t]), "affordance": s.affordance, "tool": s.tool,
             "threshold": (thresholds or {}).get(t, shipped.get(t, s.progress_threshold)),
-            "time_limit": s.max_steps * CONTROL_DT,
+            "time_limit": s.max_steps * CONTROL_DT, "gripper_changes": s.gripper_changes,
         })
     return spec_from_dict({"name": name or "+".join(tasks), "representation": representation,
                            "subtask": subtasks, "safety": safety or {}})

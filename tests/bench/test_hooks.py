@@ -65,16 +65,31 @@ def _scripted_t1(env, seed, hook, until_s):
 
 
 def test_t1_disturbance_turns_the_cup_back_to_where_t1_began():
+    """Once the scripted T1 has pinched, turned and let go of the cup (it is free, the
+    fingers open), the undo puts it back at its starting yaw; while it is pinched, or
+    before it has turned, the hook leaves it alone."""
     env = TeaWorld(layout="ind")
-    for seed in range(8):  # find an episode whose scripted turn has gone 40 degrees by 7 s
-        _, yaw0 = _scripted_t1(env, seed, lambda *_: None, 7.0)
-        if abs(_turned(env, yaw0)) > np.radians(40) and env.held is None:
+    for seed in range(8):  # an episode whose scripted turn went 40 degrees and let go by 12 s
+        env.reset(seed=seed, tasks=("T1",))
+        yaw0, free_at = _yaw(env.body_pose("cup")), []
+
+        def watch(env, obs, yaw0=yaw0, free_at=free_at):
+            if obs.gripper < 0.5 and env.held is None and abs(_turned(env, yaw0)) > np.radians(40):
+                free_at.append(obs.t)
+
+        _scripted_t1(env, seed, watch, 12.0)
+        if free_at:
             break
     else:
-        pytest.fail("no scripted T1 turned the cup 40 degrees in 7 s")
-    _scripted_t1(env, seed, Disturbance.default("T1")(), 7.0)  # the default: undo at 7 s
-    env.step(env.observe().X_WE, 0.35)
+        pytest.fail("no scripted T1 turned the cup 40 degrees and let go of it in 12 s")
+    _scripted_t1(env, seed, Disturbance.default("T1", at_s=free_at[0])(), free_at[0])
+    env.step(env.observe().X_WE, 0.0)
     assert abs(_turned(env, yaw0)) < np.radians(5)
+    # while the fingers pinch the cup it is in the hand: a human would not yank it out
+    closed_at = []
+    _scripted_t1(env, seed, lambda e, o: closed_at.append(o.t) if o.gripper > 0.5 else None, free_at[0])
+    _scripted_t1(env, seed, Disturbance.default("T1", at_s=closed_at[-1])(), closed_at[-1])
+    assert abs(_turned(env, yaw0)) > np.radians(20)
     # too early, nothing turned yet: nothing to take back
     _scripted_t1(env, seed, Disturbance.default("T1", at_s=0.5)(), 1.0)
     assert abs(_turned(env, yaw0)) < np.radians(1)

@@ -10,6 +10,7 @@ import pytest
 from afford.sim.catalog import LAYOUTS, PAPER_OOD, ROBUSTNESS
 from afford.sim.layouts import (
     ARRANGEMENT,
+    HOME_JOINTS,
     SPOON_HEADING,
     TURNED_HANDLE,
     home_q,
@@ -96,15 +97,19 @@ def test_homed_start_is_the_same_relative_to_the_first_object(task, obj):
         w = TeaWorld(layout=layout)
         for seed in range(4):
             w.reset(seed=seed, tasks=(task,))
-            seen.append(_tcp_seen_from(w, obj))
             L = w.layout_sample
             x, y, _ = L.poses[obj]
-            recipe = np.radians([0, 0, 0, -110, 0, 110, 45])
+            seen.append((*_tcp_seen_from(w, obj), math.hypot(x, y) - _tcp_seen_from(w, obj)[0][0]))
+            recipe = HOME_JOINTS.copy()
             recipe[0] = math.atan2(y, x)
             np.testing.assert_allclose(w.data.qpos[:7] - L.q_spread, recipe, atol=1e-9)
             assert np.abs(L.q_spread).max() <= 0.04
     p = np.array([s[0] for s in seen])
     yaw = np.array([s[1] for s in seen])
+    short = np.array([s[2] for s in seen])
+    # short of the object, so the oriented frame's x-axis (handle -> tool) points back
+    # toward the robot whatever the handle's yaw
+    assert short.min() > 0.08
     # over the object's bearing (within what the 0.04 rad joint spread moves), facing it
     assert np.abs(np.arctan2(p[:, 1], p[:, 0])).max() < 0.15
     assert np.abs(yaw).max() < 0.2

@@ -157,36 +157,75 @@ def test_spoon_stands_in_the_bowl_until_grasped():
     assert not env.data.eq_active[env.sugar_weld]  # the sugar let go of the spoon
 
 
-def test_rotate_and_grasp_turns_the_cup_by_contact_then_grasps_it():
-    """T1 from a handle facing away from the robot: the open fingers drag the handle round
-    (nothing is held while it turns) until it faces the robot, then the cup is grasped."""
+def _turn_start(env, task: str, obj: str):
+    """A start whose handle must turn more than 90 deg to reach its goal."""
+    from afford.sim.layouts import TURNED_HANDLE
+
+    for seed in range(40):
+        obs = env.reset(seed=seed, tasks=(task,))
+        rel = _handle_from_robot(obs, obj) - TURNED_HANDLE[obj]
+        if abs((rel + np.pi) % (2 * np.pi) - np.pi) > np.pi / 2:
+            return seed, obs
+    raise AssertionError("no start with the handle far from its goal")
+
+
+def _handle_from_robot(obs, obj: str) -> float:
     import math
 
-    from afford.sim.layouts import TURNED_HANDLE, relative_yaw
+    c, h = obs.affordances[f"{obj}_base"][:2, 3], obs.affordances[f"{obj}_handle"][:2, 3]
+    return math.atan2(h[1] - c[1], h[0] - c[0]) - math.atan2(c[1], c[0])
 
-    env = TeaWorld(layout="ind")
-    for seed in range(40):  # a start whose handle points away from the robot (|rel. yaw| < 60 deg)
-        obs = env.reset(seed=seed, tasks=("T1",))
-        if abs(relative_yaw(env.layout_sample, "cup")) < math.radians(60):
-            break
+
+@pytest.mark.parametrize("task, obj", [("T1", "cup"), ("T3", "teapot")])
+def test_rotate_and_grasp_turns_the_object_by_contact_then_grasps_it(task, obj):
+    """From a handle facing away from the robot: the cup is pinched by its wall (T1) and
+    the teapot's handle dragged by the open fingers (T3); nothing is attached until the
+    handle has come round, then the handle is grasped."""
+    import math
+
     from afford.sim.tasks import handle_turned
 
-    assert not handle_turned(env.physics, "cup")  # a grasp now would not count
-    demo = make_demonstrator("T1", np.random.default_rng(seed))
-    held_while_turning = []
-    for _ in range(SUBTASKS["T1"].max_steps):
+    env = TeaWorld(layout="ind")
+    seed, obs = _turn_start(env, task, obj)
+    assert not handle_turned(env.physics, obj)  # a grasp now would not count
+    demo = make_demonstrator(task, np.random.default_rng(seed))
+    held_before_turned, closed_while_unturned = set(), False
+    for _ in range(SUBTASKS[task].max_steps):
         obs, _ = env.step(*demo.act(obs))
-        if obs.gripper < 0.5:
-            held_while_turning.append(env.held)
+        if not handle_turned(env.physics, obj):
+            held_before_turned.add(env.held)
+            closed_while_unturned |= obs.gripper > 0.5
         if demo.done:
             break
-    assert env.subtask_success("T1") and handle_turned(env.physics, "cup")
-    assert set(held_while_turning) == {None}  # turned by contact, not welded
-    c, h = obs.affordances["cup_base"][:2, 3], obs.affordances["cup_handle"][:2, 3]
-    handle = math.atan2(h[1] - c[1], h[0] - c[0]) - math.atan2(c[1], c[0])
-    # within 25 deg of facing the robot: the open fingers leave play round the bar, so the
-    # closing grasp turns the handle a little after the drag stopped within 4 deg
-    assert abs((handle - TURNED_HANDLE["cup"] + np.pi) % (2 * np.pi) - np.pi) < math.radians(25)
+    assert env.subtask_success(task) and handle_turned(env.physics, obj)
+    assert held_before_turned == {None}  # turned by contact, not welded
+    assert closed_while_unturned == (task == "T1")  # the pinch closes; the drag stays open
+    # within 25 deg of the turn's goal (set in the policy's frame, up to ~35 deg off
+    # TURNED_HANDLE's robot bearing): the closing grasp can nudge the handle a little
+    # after the turn stopped within 4 deg
+    c, h = obs.affordances[f"{obj}_base"][:2, 3], obs.affordances[f"{obj}_handle"][:2, 3]
+    off = math.atan2(h[1] - c[1], h[0] - c[0]) - demo.ctx["goal"]
+    assert abs((off + np.pi) % (2 * np.pi) - np.pi) < math.radians(25)
+
+
+@pytest.mark.parametrize("task", TASK_ORDER)
+def test_demonstrations_stay_within_the_runners_gripper_changes(task):
+    """The runner latches the binarised gripper command and lets through at most
+    ``gripper_changes`` changes a sub-task; a demonstration making more could not be
+    replayed by its own policy."""
+    env = TeaWorld(layout="ind")
+    obs = env.reset(seed=1, tasks=(task,))
+    demo = make_demonstrator(task, np.random.default_rng(1))
+    last, changes = obs.gripper > 0.5, 0
+    for _ in range(SUBTASKS[task].max_steps):
+        X, g = demo.act(obs)
+        obs, _ = env.step(X, g)
+        changes += (g >= 0.5) != last
+        last = g >= 0.5
+        if demo.done:
+            break
+    assert env.subtask_success(task)
+    assert changes <= SUBTASKS[task].gripper_changes
 
 
 def test_sim_demo_json_reports_every_episode(capsys):

@@ -6,10 +6,11 @@ recover as the robot redoes the task. Reports success with and without the
 disturbance on the same seeds, how often progress dropped, how often the
 sub-task then still succeeded, and plots progress over time.
 
-* ``--subtask T1`` (rotate and grasp the cup): 7 s into T1, while the gripper drags
-  the handle round, the cup is turned back to the yaw it had when T1 began (the
-  paper's disturbance: the rotation is undone). An episode whose cup had turned less
-  than 20 degrees by then is left alone and does not count as disturbed.
+* ``--subtask T1`` (rotate and grasp the cup): 7 s into T1 the cup is turned back to
+  the yaw it had when T1 began (the paper's disturbance: the rotation is undone). A cup
+  that had turned less than 20 degrees by then, or is in the hand (held, or pinched by
+  the closed fingers while they turn it), is left alone and the episode does not
+  count as disturbed.
 * ``--subtask T2`` (place the held cup on the saucer): the saucer is pushed away
   from the gripper while the cup is carried to it. T2 runs alone, from the
   simulator's staged start with the cup already in the hand.

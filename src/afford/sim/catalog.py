@@ -27,11 +27,15 @@ class SubTaskSpec:
     target_object: str
     max_steps: int  # 10 Hz ticks a policy gets before the attempt counts as a timeout
     progress_threshold: float  # suggested switch threshold for composition
+    # open/close changes the runner lets through (its gripper latch): as many as the
+    # demonstrations make (T1 pinches the cup's wall to turn it, lets go, grasps the handle)
+    gripper_changes: int = 1
 
 
 SUBTASKS = {
     "T1": SubTaskSpec("T1", "rotate and grasp: turn the cup by its handle until the handle "
-                      "faces the robot, then grasp it", "cup_handle", "ee", "cup", 300, 0.9),
+                      "faces the robot, then grasp it", "cup_handle", "ee", "cup", 300, 0.9,
+                      gripper_changes=3),
     "T2": SubTaskSpec("T2", "place the cup upright on the saucer and release it",
                       "saucer_center", "ee", "saucer", 200, 0.9),
     "T3": SubTaskSpec("T3", "rotate and grasp: turn the teapot by its handle until the spout "

@@ -263,6 +263,43 @@ TURN_SPEED = 0.6  # rad/s of the dragged handle about the object's axis
 TURN_DONE = math.radians(4)  # the turn ends once the handle is this close to its goal
 
 
+def _turn_goal(obs, aff: str, obj: str, rng) -> float:
+    """Where (world yaw from the object's axis) T1's turn leaves the handle.
+
+    Set in the policy's own frame: ``TURNED_HANDLE`` (given relative to the robot's
+    bearing) measured from the horizontal direction from the handle to the hand, the
+    oriented frame's x-axis at t0. T1 always starts homed, short of the cup, so that
+    direction points back toward the robot; the two differ by up to about 20 deg (the
+    handle sits 7 cm off the cup's axis). T3 starts wherever T2 left the hand in a
+    composite, so its drag keeps the robot's bearing."""
+    d = obs.X_WE[:3, 3] - obs.affordances[aff][:3, 3]
+    return math.atan2(d[1], d[0]) + TURNED_HANDLE[obj] - np.pi + rng.uniform(-0.08, 0.08)
+
+
+def _hand_down(y_dir: np.ndarray, p) -> np.ndarray:
+    """A hand pointing down at ``p`` whose fingers close along the horizontal ``y_dir``."""
+    return make_pose(np.column_stack([np.cross(y_dir, DOWN), y_dir, DOWN]), p)
+
+
+def _turning_side(obs, closing_yaw: float, delta: float, yaw_bias: float) -> float:
+    """Which way (+1/-1) the fingers' closing axis points (along ``closing_yaw`` or
+    against it) for a hand that then turns by ``delta`` about the vertical: the one that
+    keeps joint 7 inside its range over the whole sweep and ends nearest the
+    comfortable wrist yaw (bearing + ``yaw_bias``)."""
+    best = None
+    for s in (1.0, -1.0):
+        y = s * np.array([math.cos(closing_yaw), math.sin(closing_yaw), 0.0])
+        x = np.cross(y, DOWN)
+        q7_start = predicted_q7(float(obs.q[6]), obs.X_WE, math.atan2(x[1], x[0]))
+        q7_end = q7_start - delta  # the hand turns with the object
+        margin = math.radians(155) - max(abs(q7_start), abs(q7_end))
+        cost = abs(q7_end - comfortable_q7(yaw_bias))
+        key = (margin < 0, -margin if margin < 0 else cost)
+        if best is None or key < best[0]:
+            best = (key, s)
+    return best[1]
+
+
 def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.6):
     """Rotate and grasp (T1, T3): straddle the handle's outer bar with the open fingers,
     drag it round the object's axis (by contact: the gripper stays below the grasp
@@ -284,28 +321,13 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
         r_bar = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2]))
         sgn = 1.0 if delta >= 0 else -1.0
 
-        def finger_yaw(phi, s):
-            yE = s * np.array([-math.sin(phi), math.cos(phi), 0.0])
-            xE = np.cross(yE, DOWN)
-            return math.atan2(xE[1], xE[0])
-
-        best = None
-        for s in (1.0, -1.0):
-            q7_start = predicted_q7(float(obs.q[6]), obs.X_WE, finger_yaw(phi0, s))
-            q7_end = q7_start - delta  # the hand turns with the handle
-            margin = math.radians(155) - max(abs(q7_start), abs(q7_end))
-            cost = abs(q7_end - comfortable_q7(yaw_bias))
-            key = (margin < 0, -margin if margin < 0 else cost)
-            if best is None or key < best[0]:
-                best = (key, s)
-        side_sign = best[1]
+        side_sign = _turning_side(obs, phi0 + np.pi / 2, delta, yaw_bias)  # fingers tangential
 
         def at(o, phi, dz=0.0):
             c = o.affordances[center][:3, 3]
             p = c + r_bar * np.array([math.cos(phi), math.sin(phi), 0.0])
             p[2] = o.affordances[aff][2, 3] + dz
-            yE = side_sign * np.array([-math.sin(phi), math.cos(phi), 0.0])
-            return make_pose(np.column_stack([np.cross(yE, DOWN), yE, DOWN]), p)
+            return _hand_down(side_sign * np.array([-math.sin(phi), math.cos(phi), 0.0]), p)
 
         ctx["phi"] = phi0
 
@@ -338,6 +360,90 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
             Phase(grasp, HOOK_GRIP, duration=rng.uniform(0.6, 0.9), min_ticks=6),
             Phase(grasp, lambda a: HOOK_GRIP + (1 - HOOK_GRIP) * a,
                   duration=rng.uniform(0.5, 0.8), min_ticks=4),
+            Phase(grasp, 1.0, duration=rng.uniform(0.2, 0.4), min_ticks=2),
+        ]
+        return phases + _lift(ctx, rng, st, lift)
+    return plan
+
+
+PINCH_FROM_HANDLE = math.radians(60)  # the pinch grips the wall this far round from the handle
+RIM_FROM_BAR = 0.033  # handle bar to the middle of the wall, radially (cups: 28-38 mm)
+
+
+def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_bias: float = 0.6):
+    """Rotate and grasp a hollow object (the cup, T1) by a pinch: the open fingers come
+    down over the wall 60 deg round from the handle, on the side it turns away from, one
+    finger inside and one outside, closing radially; the closed hand turns the object
+    about its axis by friction alone (only a grasp of the handle attaches anything in
+    the simulator) until the handle points where ``layouts.TURNED_HANDLE`` says; then it
+    lets go, rises over the rim and grasps the handle from above.
+
+    A pinch holds however the object slides, where the open fingers dragging the
+    handle's 1 cm bar (``_plan_rotate_and_grasp``) lose it at a centimetre's error: the
+    wall sits anywhere in the 8 cm between the fingers. One continuous rule, as there:
+    the shorter way round, and the finger orientation that keeps joint 7 in range."""
+    def plan(obs, rng, ctx):
+        st = _style(rng)
+        c0 = obs.affordances[center][:3, 3]
+        phi0 = _handle_bearing(obs, aff, center)
+        delta = _wrap(_turn_goal(obs, aff, obj, rng) - phi0)
+        ctx["goal"] = phi0 + delta
+        r_wall = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2])) - RIM_FROM_BAR
+        off = -math.copysign(PINCH_FROM_HANDLE, delta)  # behind the handle as it turns
+        side_sign = _turning_side(obs, phi0 + off, delta, yaw_bias)  # fingers radial
+        z_pinch = obs.affordances[aff][2, 3] + rng.uniform(-0.004, 0.004)
+        z_over_rim = obs.affordances[rim][2, 3] + 0.03
+
+        def pinch(c, phi, z=None):
+            """The pinch on the wall while the handle is at ``phi`` round the axis ``c``."""
+            u = np.array([math.cos(phi + off), math.sin(phi + off), 0.0])
+            p = c + r_wall * u
+            p[2] = z_pinch if z is None else z
+            return _hand_down(side_sign * u, p)
+
+        def start(o, dz=0.0):
+            return pinch(o.affordances[center][:3, 3], phi0, z_pinch + dz)
+
+        ctx["phi"] = phi0
+
+        def turn(o):  # about the axis where it stood as the fingers closed
+            c = ctx.setdefault("axis", o.affordances[center][:3, 3].copy())
+            rem = ctx["goal"] - ctx["phi"]
+            ctx["phi"] += float(np.clip(rem, -TURN_SPEED * CONTROL_DT, TURN_SPEED * CONTROL_DT))
+            return pinch(c, ctx["phi"])
+
+        def grasp(o):
+            X = topdown_grasp(o.affordances[aff], o.X_WE, yaw_bias)
+            X[2, 3] += dz
+            return X
+
+        def over_handle(o):
+            X = grasp(o)
+            X[2, 3] = max(X[2, 3] + 0.03, z_over_rim)
+            return X
+
+        dz = rng.uniform(-0.003, 0.003)
+        pre_h = rng.uniform(0.07, 0.12)
+        side = rng.normal(0, 0.01, 3)
+        side[2] = 0
+        lift = rng.uniform(0.06, 0.10)
+        turning = Phase(turn, 1.0, duration=abs(delta) / TURN_SPEED + 3.0, min_ticks=3)
+        turning.track = True
+        turning.done_when = lambda o: abs(_wrap(_handle_bearing(o, aff, center) - ctx["goal"])) < TURN_DONE
+        phases = [
+            Phase(_offset(start, dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
+                  ang_speed=st["w"], noise=st["noise"], min_ticks=12),
+            Phase(lambda o: start(o, pre_h), 0.0, speed=st["v"] * 0.6, min_ticks=5),
+            _pause(ctx, rng, st, 0.0),
+            Phase(start, 0.0, duration=pre_h / (st["v"] * 0.45), min_ticks=8),
+            Phase(start, 1.0, duration=0.5, min_ticks=4),  # pinch the wall
+            turning,
+            Phase(lambda o: pinch(ctx["axis"], ctx["phi"]), 0.0, duration=0.5, min_ticks=4),  # let go
+            Phase(lambda o: pinch(ctx["axis"], ctx["phi"], z_over_rim), 0.0, speed=st["v"] * 0.6,
+                  min_ticks=5),
+            Phase(over_handle, 0.0, speed=st["v"], ang_speed=st["w"], min_ticks=8),
+            Phase(grasp, 0.0, speed=st["v"] * 0.45, min_ticks=5),
+            Phase(grasp, lambda a: a, duration=rng.uniform(0.5, 0.8), min_ticks=4),
             Phase(grasp, 1.0, duration=rng.uniform(0.2, 0.4), min_ticks=2),
         ]
         return phases + _lift(ctx, rng, st, lift)
@@ -578,7 +684,7 @@ def _plan_t7(obs, rng, ctx):
 
 
 PLANNERS = {
-    "T1": _plan_rotate_and_grasp("cup_handle", "cup_base", "cup"),
+    "T1": _plan_pinch_rotate_and_grasp("cup_handle", "cup_base", "cup_center", "cup"),
     "T2": _plan_place("cup_base", "saucer_center", clearance=0.006, max_off=0.006),
     "T3": _plan_rotate_and_grasp("teapot_handle", "teapot_base", "teapot", yaw_bias=0.6 + np.pi / 2),
     "T4": _plan_pour,

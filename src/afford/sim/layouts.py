@@ -26,11 +26,16 @@ Robustness sets (extra tests, reported separately from the paper's OOD column):
   robot starts homed on the *unturned* scene, so the gripper's start is not homed on
   the first object (the pre-homing protocol).
 
-The homed start follows the authors' real-robot recipe: joints
-``[bearing to the first object, 0, 0, -110, 0, 110, 45]`` degrees, which puts the
-gripper pointing down about 38 cm above the table over the object's bearing, plus
-the layout's small joint spread. Which object is "first" is the caller's choice
-(``home_q``); ``afford.sim.TeaWorld`` homes on the first sub-task it runs (``HOME_OBJECT``).
+The homed start follows the authors' real-robot recipe (fixed joints, joint 1 turned
+to the bearing of the first object) with the shoulder leaned back so the gripper waits
+*short of* the object: joints ``[bearing, -45, 0, -150, 0, 105, 45]`` degrees put it
+pointing down 38 cm above the table, 32 cm from the base, 11-30 cm before the cup
+(``home_q``). The authors' own joints ``[bearing, 0, 0, -110, 0, 110, 45]`` put it
+right over our objects (56 cm out, the cup is at 42-61 cm), and then the oriented
+frame's x-axis, turned at t0 from the handle toward the tool, points wherever the
+handle happens to sit instead of toward the robot: a rotate-and-grasp policy could not
+see where to stop turning (docs/sim.md). ``afford.sim.TeaWorld`` homes on the first
+sub-task it runs (``HOME_OBJECT``).
 
 World frame: table top at z = 0, robot base at the origin facing +x. Object yaws are
 the body's yaw (the cup's handle points along its body +x, the teapot's spout along
@@ -93,7 +98,7 @@ TURNED_HANDLE = {"cup": np.pi, "teapot": D(-55)}
 START_Q_SPREAD = {"ind": 0.04, "ood": 0.04, "start_noise": 0.22, "yaw_extrap": 0.04,
                   "sector": 0.04}
 START_BASE_SPREAD = {"ind": 0.0, "ood": 0.03}  # metres, only with a mobile base
-HOME_JOINTS = np.array([0.0, 0.0, 0.0, D(-110), 0.0, D(110), D(45)])  # joint 1: the bearing
+HOME_JOINTS = np.array([0.0, D(-45), 0.0, D(-150), 0.0, D(105), D(45)])  # joint 1: the bearing
 # the object the homed arm faces: the first sub-task's target, or the object of the
 # sub-task whose demonstration stages it (T2 starts from T1's grasp, and so on)
 HOME_OBJECT = {"T1": "cup", "T2": "cup", "T3": "teapot", "T4": "teapot", "T5": "teapot",
