@@ -412,10 +412,13 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
             ctx["phi"] += float(np.clip(rem, -TURN_SPEED * CONTROL_DT, TURN_SPEED * CONTROL_DT))
             return pinch(c, ctx["phi"])
 
-        def grasp(o):
-            X = topdown_grasp(o.affordances[aff], o.X_WE, yaw_bias)
-            X[2, 3] += dz
-            return X
+        def grasp(o):  # from above, fingers tangential; the side that keeps joint 7 in range
+            X_WA = o.affordances[aff]
+            phi = _handle_bearing(o, aff, center)
+            if "grasp_side" not in ctx:  # chosen once, from the wrist the turn left
+                ctx["grasp_side"] = _turning_side(o, phi + np.pi / 2, 0.0, yaw_bias)
+            tangent = np.array([-math.sin(phi), math.cos(phi), 0.0])
+            return _hand_down(ctx["grasp_side"] * tangent, X_WA[:3, 3] + [0.0, 0.0, dz])
 
         def over_handle(o):
             X = grasp(o)
