@@ -1,8 +1,8 @@
 """``afford demo``: the whole method on the simulated tea world, end to end.
 
-Records 10 scripted demonstrations of cup rearrangement (T1 rotate and grasp the cup
-by its handle, T2 place it on the saucer; recorded together and split by sub-task
-label) from the homed start, trains one oriented-frame diffusion policy per sub-task with the ``cpu``
+Records 10 scripted demonstrations of cup rearrangement (T1 rotate and grasp: pinch
+the cup's wall, turn it until the handle faces the robot, grasp the handle; T2 place
+it on the saucer; recorded together and split by sub-task label) from the homed start, trains one oriented-frame diffusion policy per sub-task with the ``cpu``
 preset, composes them by self-progress on in-distribution and out-of-
 distribution layouts and writes a report folder. Every stage is cached, so an
 interrupted demo resumes where it stopped.
@@ -119,9 +119,10 @@ def _write_report(out: Path, args, rows, plots, funnel, timings, total, video_ma
         f"- wall time: {total / 60:.1f} min (record {timings['record']:.0f} s, train {timings['train']:.0f} s, "
         f"evaluate {timings['evaluate']:.0f} s; cached stages take ~0 s on a rerun)",
         "",
-        f"{args.demos} scripted demonstrations of T1 (rotate and grasp the cup by its handle) and T2 (place it on "
-        f"the saucer), one `{args.repr}` diffusion policy per sub-task (`cpu` preset), composed by "
-        "self-progress. Success is judged by the simulator's predicates; 95% Wilson intervals.",
+        f"{args.demos} scripted demonstrations of T1 (pinch and turn the cup until its handle faces "
+        f"the robot, grasp the handle) and T2 (place it on the saucer), one `{args.repr}` diffusion "
+        "policy per sub-task (`cpu` preset), composed by self-progress. Success is judged by the "
+        "simulator's predicates; 95% Wilson intervals.",
         "",
         "| layout | cup rearrangement (T1+T2) | T1 grasped (in those episodes) | failures |",
         "|---|---|---|---|",

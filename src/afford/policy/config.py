@@ -159,10 +159,9 @@ def _from_dict(cls, d, what):
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(preset="paper"),
     # A 10x higher lr than the paper's, and batch 256: on this CPU a batch-256 step costs
-    # about 2x a batch-64 one, so 60 epochs (~1,900 steps over the ~8,000 windows of 10 T1
-    # demos with 5 noisy copies) train in ~7 min where the earlier 100 epochs at batch 64
-    # (~12,700 steps) took ~40, with no loss of T1 success (docs/policy.md, `afford
-    # bench recipe`).
+    # about 2x a batch-64 one. 120 epochs (~4,400 steps over the ~9,900 windows of 10 T1
+    # demos with 5 noisy copies) train T1 in ~10 min; the pinching T1 reached 5/20 ind at
+    # 60 epochs, 13/20 at 120 and 16/20 at 200, ood 4, 13 and 13 (docs/policy.md).
     "cpu": TrainConfig(
         preset="cpu",
         down_dims=(64, 128),
@@ -170,7 +169,7 @@ PRESETS: dict[str, TrainConfig] = {
         kernel_size=5,
         n_groups=8,
         scheduler=SchedulerConfig(num_inference_steps=8),
-        epochs=60,
+        epochs=120,
         batch_size=256,
         lr=1e-3,
         warmup_steps=50,

@@ -33,8 +33,8 @@ class SubTaskSpec:
 
 
 SUBTASKS = {
-    "T1": SubTaskSpec("T1", "rotate and grasp: turn the cup by its handle until the handle "
-                      "faces the robot, then grasp it", "cup_handle", "ee", "cup", 300, 0.9,
+    "T1": SubTaskSpec("T1", "rotate and grasp: turn the cup (pinching its wall) until the "
+                      "handle faces the robot, then grasp the handle", "cup_handle", "ee", "cup", 300, 0.9,
                       gripper_changes=3),
     "T2": SubTaskSpec("T2", "place the cup upright on the saucer and release it",
                       "saucer_center", "ee", "saucer", 200, 0.9),
