@@ -217,7 +217,7 @@ def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
         X_grasp0 = topdown_grasp(obs.affordances[aff], obs.X_WE, yaw_bias)
         if normal:
             X_grasp0 = _tilt_to_normal(X_grasp0, obs.affordances[aff])
-        dz = rng.uniform(-0.003, 0.003)
+        dz, pre_h, side, lift = _handle_grasp_style(rng)
 
         def grasp(o):
             X = topdown_grasp(o.affordances[aff], o.X_WE)
@@ -225,10 +225,6 @@ def _plan_handle_grasp(aff: str, yaw_bias: float = 0.6, normal: bool = False):
             X[2, 3] += dz
             return X
 
-        pre_h = rng.uniform(0.07, 0.12)
-        side = rng.normal(0, 0.01, 3)
-        side[2] = 0
-        lift = rng.uniform(0.06, 0.10)
         over = homed_over(obs.affordances[aff])
         phases = [
             Phase(_const(over), 0.0, speed=st["v"], ang_speed=st["w"], min_ticks=5),
@@ -261,6 +257,25 @@ HOOK_GRIP = 0.0
 HOOK_LEAD = math.radians(14)  # the fingers run this far ahead of the handle they push
 TURN_SPEED = 0.6  # rad/s of the dragged handle about the object's axis
 TURN_DONE = math.radians(4)  # the turn ends once the handle is this close to its goal
+
+
+def _handle_grasp_style(rng) -> tuple:
+    """A handle grasp's per-episode offsets: height ``dz`` at the bar, the pre-grasp
+    height ``pre_h``, a horizontal ``side`` offset on the way down, the ``lift``."""
+    dz = rng.uniform(-0.003, 0.003)
+    pre_h = rng.uniform(0.07, 0.12)
+    side = rng.normal(0, 0.01, 3)
+    side[2] = 0
+    return dz, pre_h, side, rng.uniform(0.06, 0.10)
+
+
+def _turn_phase(goal, gripper: float, duration: float, ctx, aff: str, center: str) -> Phase:
+    """The turn: ``goal`` is commanded as it moves, until the handle is within
+    ``TURN_DONE`` of ``ctx["goal"]`` (or ``duration`` runs out)."""
+    ph = Phase(goal, gripper, duration=duration, min_ticks=3)
+    ph.track = True
+    ph.done_when = lambda o: abs(_wrap(_handle_bearing(o, aff, center) - ctx["goal"])) < TURN_DONE
+    return ph
 
 
 def _turn_goal(obs, aff: str, obj: str, rng) -> float:
@@ -341,14 +356,8 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
             X[2, 3] += dz
             return X
 
-        dz = rng.uniform(-0.003, 0.003)
-        pre_h = rng.uniform(0.07, 0.12)
-        side = rng.normal(0, 0.01, 3)
-        side[2] = 0
-        lift = rng.uniform(0.06, 0.10)
-        turn = Phase(drag, HOOK_GRIP, duration=abs(delta) / TURN_SPEED + 4.0, min_ticks=3)
-        turn.track = True
-        turn.done_when = lambda o: abs(_wrap(_handle_bearing(o, aff, center) - ctx["goal"])) < TURN_DONE
+        dz, pre_h, side, lift = _handle_grasp_style(rng)
+        turn = _turn_phase(drag, HOOK_GRIP, abs(delta) / TURN_SPEED + 4.0, ctx, aff, center)
         phases = [
             Phase(_offset(lambda o: at(o, phi0), dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
                   ang_speed=st["w"], noise=st["noise"], min_ticks=12),
@@ -425,14 +434,8 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
             X[2, 3] = max(X[2, 3] + 0.03, z_over_rim)
             return X
 
-        dz = rng.uniform(-0.003, 0.003)
-        pre_h = rng.uniform(0.07, 0.12)
-        side = rng.normal(0, 0.01, 3)
-        side[2] = 0
-        lift = rng.uniform(0.06, 0.10)
-        turning = Phase(turn, 1.0, duration=abs(delta) / TURN_SPEED + 3.0, min_ticks=3)
-        turning.track = True
-        turning.done_when = lambda o: abs(_wrap(_handle_bearing(o, aff, center) - ctx["goal"])) < TURN_DONE
+        dz, pre_h, side, lift = _handle_grasp_style(rng)
+        turning = _turn_phase(turn, 1.0, abs(delta) / TURN_SPEED + 3.0, ctx, aff, center)
         phases = [
             Phase(_offset(start, dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
                   ang_speed=st["w"], noise=st["noise"], min_ticks=12),
