@@ -31,6 +31,15 @@ def test_shipped_specs_agree_and_every_subtask_has_one():
     assert all(0.5 <= v <= 0.95 for v in shipped.values())
 
 
+def test_shipped_specs_let_through_the_gripper_changes_the_demonstrations_make():
+    from afford.sim.catalog import SUBTASKS
+
+    for path in sorted(SPECS_DIR.glob("*.toml")):
+        spec = load_spec(path, check_checkpoints=False)
+        for step in spec.subtasks:
+            assert spec.gripper_changes(step) == SUBTASKS[step.name].gripper_changes, (path.name, step.name)
+
+
 def test_write_changes_only_the_numbers_and_the_spec_still_loads(tmp_path):
     path = tmp_path / "cup.toml"
     shutil.copy(SPECS_DIR / "cup_rearrangement.toml", path)
