@@ -99,7 +99,8 @@ def test_homed_start_is_the_same_relative_to_the_first_object(task, obj):
             w.reset(seed=seed, tasks=(task,))
             L = w.layout_sample
             x, y, _ = L.poses[obj]
-            seen.append((*_tcp_seen_from(w, obj), math.hypot(x, y) - _tcp_seen_from(w, obj)[0][0]))
+            tcp, yaw = _tcp_seen_from(w, obj)
+            seen.append((tcp, yaw, math.hypot(x, y) - tcp[0]))  # ... and how far short of it
             recipe = HOME_JOINTS.copy()
             recipe[0] = math.atan2(y, x)
             np.testing.assert_allclose(w.data.qpos[:7] - L.q_spread, recipe, atol=1e-9)
