@@ -7,10 +7,12 @@ import pytest
 
 from afford.bench.recipe import Variant, cheapest_at_plateau, variants
 from afford.cli.main import main
+from afford.policy import get_preset
 
 
 def test_one_factor_at_a_time_around_the_preset():
-    found = variants("cpu", budgets=[50, 60], widths=[(64, 128), (32, 64)], obs_horizons=[2, 3],
+    preset_epochs = get_preset("cpu").epochs  # a budget equal to the preset's is the preset itself
+    found = variants("cpu", budgets=[50, preset_epochs], widths=[(64, 128), (32, 64)], obs_horizons=[2, 3],
                      executes=[8, 14], margins=[0.2, 0.5])
     assert [v.label for v in found] == ["cpu preset", "50 epochs", "widths 32x64", "obs history 3", "execute 14",
                                         "margin 0.5"]

@@ -2,7 +2,7 @@
 taken from ArUco tracking over its videos (`--map affordance.X=perception:...`).
 
 The recording is made here, in the MuJoCo tea world, whose affordance poses are known:
-five demonstrator steps of T1, the fixed `front` and the hand-mounted `wrist` camera,
+five steps of the hand coming down over the cup in T1, the fixed `front` and the hand-mounted `wrist` camera,
 turned into a plain LeRobot dataset (observation.state / action as x y z quaternion
 gripper, the two videos, no afford columns, no meta/afford.json). The images are
 1280x960 because the tea set's 2-3 cm markers need that many pixels to be found and
@@ -78,17 +78,23 @@ def recording(tmp_path_factory):
     from afford.perception.sim_adapter import layout_from_marker_layout
     from afford.sim import TeaWorld
     from afford.sim.catalog import SUBTASKS
-    from afford.sim.demos import make_demonstrator
+    from afford.sim.demos import homed_over
 
     tmp = tmp_path_factory.mktemp("tea")
     env = TeaWorld("ind", seed=0, image_size=SIZE)
     obs = env.reset(seed=0, tasks=("T1",))
-    demo = make_demonstrator("T1", rng=np.random.default_rng(0))
+    # The homed hand waits short of the tea set, where the wrist camera sees too little
+    # of it: the recording is of the hand coming down over the cup from 38 cm, where the
+    # authors' home would have put it.
+    over = homed_over(env.site_pose("cup_handle"), z=0.38)
+    for _ in range(40):
+        obs, _ = env.step(over, 0.0)
     b = EpisodeBuilder(10.0, {"T1": {"affordance": "cup_handle", "tool": "ee"}})
     truth = {"cup_handle": [], "saucer_center": []}
     X_EC = []
     for k in range(STEPS):
-        X, g = demo.act(obs)
+        X, g = over.copy(), 0.0
+        X[2, 3] -= 0.01 * (k + 1)
         info = env.camera_info()
         X_EC.append(invert_pose(obs.X_WE) @ info["wrist"]["X_WC"])
         for a in truth:
@@ -150,9 +156,9 @@ def test_affordance_frames_from_marker_tracking_match_the_truth(recording, tmp_p
     assert ep.extra["perception"]["affordance.cup_handle"] == {
         "video": "observation.images.front", "frame": "cup_handle", "observed_steps": STEPS, "held_steps": 0}
     dp, dr = _errors(ep.affordances["cup_handle"], rec["truth"]["cup_handle"])
-    assert dp.max() < 0.006 and dr.max() < 2.5, (dp, dr)  # measured 1.6-3.4 mm, 1.7-1.8 deg
+    assert dp.max() < 0.006 and dr.max() < 2.5, (dp, dr)  # measured 2.2 mm, 0.6 deg
     dp, dr = _errors(ep.affordances["saucer_center"], rec["truth"]["saucer_center"])
-    assert dp.max() < 0.004 and dr.max() < 2.5, (dp, dr)  # the wrist camera: measured 0.4-2.3 mm, 0.6-1.9 deg
+    assert dp.max() < 0.004 and dr.max() < 2.5, (dp, dr)  # the wrist camera: measured 0.5-1.1 mm, 0.1-0.4 deg
 
 
 def test_short_losses_are_held_and_missing_frames_are_named(recording, tmp_path, capsys):
