@@ -316,8 +316,9 @@ def _turning_side(obs, closing_yaw: float, delta: float, yaw_bias: float) -> flo
 
 
 def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.6):
-    """Rotate and grasp (T1, T3): straddle the handle's outer bar with the open fingers,
-    drag it round the object's axis (by contact: the gripper stays below the grasp
+    """Rotate and grasp by a drag (T3: the teapot's body is solid; T1 pinches the cup,
+    ``_plan_pinch_rotate_and_grasp``): straddle the handle's outer bar with the open
+    fingers, drag it round the object's axis (by contact: the gripper stays below the grasp
     command, so nothing welds) until it points where ``layouts.TURNED_HANDLE`` says,
     then close on it and lift.
 
