@@ -2,12 +2,13 @@
 are rejected by the success predicates."""
 
 import copy
+from itertools import pairwise
 
 import numpy as np
 import pytest
 
 from afford.sim import SUBTASKS, TASK_ORDER, TeaWorld, make_demonstrator
-from afford.sim.rollout import run_demo_episode
+from afford.sim.rollout import run_demo_episode, run_episode
 
 
 @pytest.mark.parametrize("layout, seed", [("ind", 0), ("ind", 1), ("ood", 0), ("ood", 1), ("sector", 2)])
@@ -186,18 +187,24 @@ def test_rotate_and_grasp_turns_the_object_by_contact_then_grasps_it(task, obj):
     from afford.sim.tasks import handle_turned
 
     env = TeaWorld(layout="ind")
-    seed, obs = _turn_start(env, task, obj)
+    seed, _ = _turn_start(env, task, obj)
     assert not handle_turned(env.physics, obj)  # a grasp now would not count
-    demo = make_demonstrator(task, np.random.default_rng(seed))
-    held_before_turned, closed_while_unturned = set(), False
-    for _ in range(SUBTASKS[task].max_steps):
-        obs, _ = env.step(*demo.act(obs))
+    held_before_turned, closed_while_unturned, actors, last = set(), False, [], {}
+
+    def watch(_name, _prev, _X, _g, obs):
+        nonlocal closed_while_unturned
+        last["obs"] = obs
         if not handle_turned(env.physics, obj):
             held_before_turned.add(env.held)
             closed_while_unturned |= obs.gripper > 0.5
-        if demo.done:
-            break
-    assert env.subtask_success(task) and handle_turned(env.physics, obj)
+
+    def make_actor(name, rng):
+        actors.append(make_demonstrator(name, rng))
+        return actors[-1]
+
+    r = run_episode(env, (task,), seed, make_actor=make_actor, on_step=watch)
+    obs, demo = last["obs"], actors[0]
+    assert r.success and handle_turned(env.physics, obj)
     assert held_before_turned == {None}  # turned by contact, not welded
     assert closed_while_unturned == (task == "T1")  # the pinch closes; the drag stays open
     # within 25 deg of the turn's goal (set in the policy's frame, up to ~35 deg off
@@ -213,18 +220,16 @@ def test_demonstrations_stay_within_the_runners_gripper_changes(task):
     """The runner latches the binarised gripper command and lets through at most
     ``gripper_changes`` changes a sub-task; a demonstration making more could not be
     replayed by its own policy."""
-    env = TeaWorld(layout="ind")
-    obs = env.reset(seed=1, tasks=(task,))
-    demo = make_demonstrator(task, np.random.default_rng(1))
-    last, changes = obs.gripper > 0.5, 0
-    for _ in range(SUBTASKS[task].max_steps):
-        X, g = demo.act(obs)
-        obs, _ = env.step(X, g)
-        changes += (g >= 0.5) != last
-        last = g >= 0.5
-        if demo.done:
-            break
-    assert env.subtask_success(task)
+    closed = []  # the gripper before the first command, then every binarised command
+
+    def watch(_name, prev, _X, g, _obs):
+        if not closed:
+            closed.append(prev.gripper > 0.5)
+        closed.append(g >= 0.5)
+
+    r = run_episode(TeaWorld(layout="ind"), (task,), seed=1, on_step=watch)
+    assert r.success
+    changes = sum(a != b for a, b in pairwise(closed))
     assert changes <= SUBTASKS[task].gripper_changes
 
 
