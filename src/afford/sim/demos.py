@@ -269,6 +269,13 @@ def _handle_grasp_style(rng) -> tuple:
     return dz, pre_h, side, rng.uniform(0.06, 0.10)
 
 
+def _advance_turn(ctx, target: float):
+    """One tick of the turn: ``ctx["phi"]`` (where the hand takes the handle) moves
+    toward ``target`` at ``TURN_SPEED``."""
+    step = TURN_SPEED * CONTROL_DT
+    ctx["phi"] += float(np.clip(target - ctx["phi"], -step, step))
+
+
 def _turn_phase(goal, gripper: float, duration: float, ctx, aff: str, center: str) -> Phase:
     """The turn: ``goal`` is commanded as it moves, until the handle is within
     ``TURN_DONE`` of ``ctx["goal"]`` (or ``duration`` runs out)."""
@@ -348,8 +355,7 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
         ctx["phi"] = phi0
 
         def drag(o):
-            rem = ctx["goal"] + sgn * HOOK_LEAD - ctx["phi"]
-            ctx["phi"] += float(np.clip(rem, -TURN_SPEED * CONTROL_DT, TURN_SPEED * CONTROL_DT))
+            _advance_turn(ctx, ctx["goal"] + sgn * HOOK_LEAD)
             return at(o, ctx["phi"])
 
         def grasp(o):
@@ -418,8 +424,7 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
 
         def turn(o):  # about the axis where it stood as the fingers closed
             c = ctx.setdefault("axis", o.affordances[center][:3, 3].copy())
-            rem = ctx["goal"] - ctx["phi"]
-            ctx["phi"] += float(np.clip(rem, -TURN_SPEED * CONTROL_DT, TURN_SPEED * CONTROL_DT))
+            _advance_turn(ctx, ctx["goal"])
             return pinch(c, ctx["phi"])
 
         def grasp(o):  # from above, fingers tangential; the side that keeps joint 7 in range
