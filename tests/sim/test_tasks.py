@@ -215,6 +215,59 @@ def test_rotate_and_grasp_turns_the_object_by_contact_then_grasps_it(task, obj):
     assert abs((off + np.pi) % (2 * np.pi) - np.pi) < math.radians(25)
 
 
+def test_t1_is_judged_by_the_handle_turned_toward_the_gripper_as_t1_began():
+    """In ``sector`` the gripper starts 25-35 deg round the base from the cup's bearing:
+    T1's predicate measures the turn from the handle toward that gripper (where the
+    demonstrations and the oriented frame turn it), not toward the robot base."""
+    import math
+
+    from afford.sim.tasks import handle_turned
+
+    env = TeaWorld(layout="sector")
+    obs = env.reset(seed=3, tasks=("T1",))
+    h, e = obs.affordances["cup_handle"][:2, 3], obs.X_WE[:2, 3]
+    toward = math.atan2(e[1] - h[1], e[0] - h[0])
+    assert env.physics.turn_toward["cup"] == pytest.approx(toward)
+    c = obs.affordances["cup_base"][:2, 3]
+    from_base = math.atan2(-c[1], -c[0])
+    assert abs((toward - from_base + np.pi) % (2 * np.pi) - np.pi) > math.radians(10)  # not the same test
+    x, y, _ = env.physics.layout_sample.poses["cup"]
+    for target, turned in ((toward, True), (toward + math.radians(60), False)):
+        # the handle set pointing along ``target`` from the cup's axis
+        d = obs.affordances["cup_handle"][:2, 3] - c
+        yaw = env.physics.layout_sample.poses["cup"][2] + target - math.atan2(d[1], d[0])
+        env.physics.place_object("cup", x, y, yaw)
+        env.physics.forward()
+        assert handle_turned(env.physics, "cup") == turned
+
+
+def test_a_pinch_of_nearly_half_a_turn_keeps_the_wrist_in_range():
+    """A turn of nearly half a circle that the wrist cannot make the short way round
+    goes the long way (the wrist turns with the cup) or stops a little early; only a
+    few starts leave no grip whose planned sweep stays in joint 7's planning range."""
+    import math
+    from types import SimpleNamespace
+
+    from afford.sim import demos
+
+    X_WE = demos.homed_over(np.eye(4) + np.array([[0, 0, 0, 0.5], [0] * 4, [0] * 4, [0] * 4]))
+    obs = SimpleNamespace(q=np.radians([0, -45, 0, -150, 0, 105, 45]), X_WE=X_WE)
+    long_way, in_range, cases = [], 0, 0
+    for phi0 in np.radians(np.arange(-180, 180, 10)):
+        for turn in np.radians(np.arange(-175, 180, 10)):  # every turn alike, as the layouts draw them
+            delta, s = demos._pinch_grip(obs, phi0, phi0 + turn, yaw_bias=0.6)
+            short_by = abs((delta - turn + np.pi) % (2 * np.pi) - np.pi)
+            assert short_by <= demos.PINCH_SHORTFALL + 1e-9, (phi0, turn)
+            assert short_by < 1e-9 or abs(turn) > np.pi / 2  # only half turns fall short
+            long_way.append(abs(delta) > np.pi)
+            assert not long_way[-1] or abs(turn) > np.pi - demos.PINCH_LONG_WAY
+            q7 = demos._wrist_sweep(obs, phi0 - math.copysign(demos.PINCH_FROM_HANDLE, delta), s, delta)
+            in_range += max(map(abs, q7)) <= demos.PINCH_Q7_RANGE + 1e-9
+            cases += 1
+    assert any(long_way) and not all(long_way)
+    assert in_range >= 0.95 * cases, f"{in_range}/{cases}"
+
+
 @pytest.mark.parametrize("task", TASK_ORDER)
 def test_demonstrations_stay_within_the_runners_gripper_changes(task):
     """The runner latches the binarised gripper command and lets through at most

@@ -73,10 +73,11 @@ def topdown_grasp(X_WA: np.ndarray, X_WE: np.ndarray, yaw_bias: float = 0.6) -> 
 
 class Phase:
     def __init__(self, goal, gripper, duration=None, speed=0.15, ang_speed=1.0,
-                 noise=0.0, min_ticks=3):
+                 noise=0.0, min_ticks=3, min_duration=0.0):
         self.goal = goal  # obs -> X_WE goal
         self.gripper = gripper  # float or callable(alpha) -> float
         self.duration = duration  # seconds, or None: from distance and speed
+        self.min_duration = min_duration  # seconds the phase takes at least
         self.speed, self.ang_speed = speed, ang_speed
         self.noise = noise
         self.min_ticks = min_ticks
@@ -141,7 +142,7 @@ class Demonstrator:
         else:
             dist = np.linalg.norm(goal[:3, 3] - self.X_start[:3, 3])
             ang = np.linalg.norm(rotation_error(goal[:3, :3], self.X_start[:3, :3]))
-            T = max(dist / ph.speed, ang / ph.ang_speed)
+            T = max(dist / ph.speed, ang / ph.ang_speed, ph.min_duration)
         self.n = max(ph.min_ticks, int(math.ceil(T / CONTROL_DT)))
         self.k = 0
 
@@ -303,6 +304,15 @@ def _hand_down(y_dir: np.ndarray, p) -> np.ndarray:
     return make_pose(np.column_stack([np.cross(y_dir, DOWN), y_dir, DOWN]), p)
 
 
+def _wrist_sweep(obs, closing_yaw: float, s: float, delta: float) -> tuple[float, float]:
+    """Joint 7 where a down-pointing hand closes along ``s`` times ``closing_yaw``, and
+    after it then turns by ``delta`` about the vertical (the hand turns with the object)."""
+    y = s * np.array([math.cos(closing_yaw), math.sin(closing_yaw), 0.0])
+    x = np.cross(y, DOWN)
+    q7_start = predicted_q7(float(obs.q[6]), obs.X_WE, math.atan2(x[1], x[0]))
+    return q7_start, q7_start - delta
+
+
 def _turning_side(obs, closing_yaw: float, delta: float, yaw_bias: float) -> float:
     """Which way (+1/-1) the fingers' closing axis points (along ``closing_yaw`` or
     against it) for a hand that then turns by ``delta`` about the vertical: the one that
@@ -310,15 +320,57 @@ def _turning_side(obs, closing_yaw: float, delta: float, yaw_bias: float) -> flo
     comfortable wrist yaw (bearing + ``yaw_bias``)."""
     best = None
     for s in (1.0, -1.0):
-        y = s * np.array([math.cos(closing_yaw), math.sin(closing_yaw), 0.0])
-        x = np.cross(y, DOWN)
-        q7_start = predicted_q7(float(obs.q[6]), obs.X_WE, math.atan2(x[1], x[0]))
-        q7_end = q7_start - delta  # the hand turns with the object
+        q7_start, q7_end = _wrist_sweep(obs, closing_yaw, s, delta)
         margin = math.radians(155) - max(abs(q7_start), abs(q7_end))
         cost = abs(q7_end - comfortable_q7(yaw_bias))
         key = (margin < 0, -margin if margin < 0 else cost)
         if best is None or key < best[0]:
             best = (key, s)
+    return best[1]
+
+
+# Joint 7's prediction from the hand's yaw alone misses what the other joints take up as
+# the arm reaches and turns (measured: up to 35 deg), so a pinch plans this far inside
+# the limit (166 deg).
+PINCH_Q7_RANGE = math.radians(140)
+PINCH_LONG_WAY = math.radians(40)  # a turn this close to half a circle may go the long way
+PINCH_SHORTFALL = math.radians(30)  # the most a turn stops early where the wrist runs out
+# joint 7's mean speed while the hand comes to the pinch (rad/s): a minimum-jerk move
+# peaks at 1.9 times it, and the arm's other joints add up to ~30% (measured), which
+# keeps a long spin under joint 7's 2.61 rad/s limit
+WRIST_SPIN_SPEED = 0.9
+
+
+def _pinch_grip(obs, phi0: float, goal: float, yaw_bias: float) -> tuple[float, float]:
+    """How the pinch turns the cup from the handle's ``phi0`` to ``goal`` (world yaws from
+    the cup's axis): (the turn, radians; the closing axis's sign, +/-1). The fingers take
+    the wall behind the handle as it turns (``PINCH_FROM_HANDLE``; ahead of it the cup
+    lags the hand and the turn falls short).
+
+    One continuous rule: the shorter way round, or, for a turn of nearly half a circle,
+    the longer one (the wrist turns with the cup, and a long turn fits only some
+    starts); of the closing axis's two signs, the one whose whole sweep keeps joint 7
+    within ``PINCH_Q7_RANGE`` (where none makes the whole turn, the turn stops up to
+    ``PINCH_SHORTFALL`` early: a person turns as far as the wrist goes), and of those
+    the one that spins the wrist least on the way in (a long spin trips joint 7's speed
+    limit) and ends nearest the comfortable wrist yaw."""
+    short = float(_wrap(goal - phi0))
+    turns = [short]
+    if abs(short) > np.pi - PINCH_LONG_WAY:
+        turns.append(short - math.copysign(2 * np.pi, short))
+    q7_now, comfort = float(obs.q[6]), comfortable_q7(yaw_bias)
+    best = None
+    for delta in turns:
+        off = -math.copysign(PINCH_FROM_HANDLE, delta)
+        for s in (1.0, -1.0):
+            q7_start, q7_end = _wrist_sweep(obs, phi0 + off, s, delta)
+            end = float(np.clip(q7_end, -PINCH_Q7_RANGE, PINCH_Q7_RANGE))
+            shortfall = abs(q7_end - end)
+            over = max(abs(q7_start) - PINCH_Q7_RANGE, shortfall - PINCH_SHORTFALL)
+            cost = abs(q7_start - q7_now) + abs(end - comfort) + abs(delta) - abs(short) + shortfall
+            key = (over > 0, max(over, 0.0), shortfall > 0, cost)
+            if best is None or key < best[0]:
+                best = (key, (delta - math.copysign(min(shortfall, PINCH_SHORTFALL), delta), s))
     return best[1]
 
 
@@ -397,16 +449,15 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
     A pinch holds however the object slides, where the open fingers dragging the
     handle's 1 cm bar (``_plan_rotate_and_grasp``) lose it at a centimetre's error: the
     wall sits anywhere in the 8 cm between the fingers. One continuous rule, as there:
-    the shorter way round, and the finger orientation that keeps joint 7 in range."""
+    the shorter way round, and the grip that keeps joint 7 in range (``_pinch_grip``)."""
     def plan(obs, rng, ctx):
         st = _style(rng)
         c0 = obs.affordances[center][:3, 3]
         phi0 = _handle_bearing(obs, aff, center)
-        delta = _wrap(_turn_goal(obs, aff, obj, rng) - phi0)
+        delta, side_sign = _pinch_grip(obs, phi0, _turn_goal(obs, aff, obj, rng), yaw_bias)
         ctx["goal"] = phi0 + delta
         r_wall = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2])) - RIM_FROM_BAR
         off = -math.copysign(PINCH_FROM_HANDLE, delta)  # behind the handle as it turns
-        side_sign = _turning_side(obs, phi0 + off, delta, yaw_bias)  # fingers radial
         z_pinch = obs.affordances[aff][2, 3] + rng.uniform(-0.004, 0.004)
         z_over_rim = obs.affordances[rim][2, 3] + 0.03
 
@@ -442,9 +493,11 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
 
         dz, pre_h, side, lift = _handle_grasp_style(rng)
         turning = _turn_phase(turn, 1.0, abs(delta) / TURN_SPEED + 3.0, ctx, aff, center)
+        spin = abs(_wrist_sweep(obs, phi0 + off, side_sign, delta)[0] - float(obs.q[6]))
         phases = [
             Phase(_offset(start, dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
-                  ang_speed=st["w"], noise=st["noise"], min_ticks=12),
+                  ang_speed=st["w"], noise=st["noise"], min_ticks=12,
+                  min_duration=spin / WRIST_SPIN_SPEED),
             Phase(lambda o: start(o, pre_h), 0.0, speed=st["v"] * 0.6, min_ticks=5),
             _pause(ctx, rng, st, 0.0),
             Phase(start, 0.0, duration=pre_h / (st["v"] * 0.45), min_ticks=8),

@@ -134,6 +134,7 @@ class TeaWorld:
             raise ValueError(f"unknown sub-task {name!r}; expected one of {tuple(SUBTASKS)}")
         self.current_task = name
         self._task_start[name] = self.physics.tick
+        predicates.note_start(self.physics, name)
         self._started = True
 
     def subtask_start_time(self, name: str) -> float | None:

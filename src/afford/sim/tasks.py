@@ -71,13 +71,31 @@ def _resting_released(world, o: str, support: str, pairs) -> bool:
             and _touching(world, o, support, pairs) and _speed(world, o) < 0.02)
 
 
+def _yaw_from(a, b) -> float:
+    return math.atan2(b[1] - a[1], b[0] - a[0])
+
+
+def note_start(world, name: str) -> None:
+    """Remember what sub-task ``name``'s predicate measures against from its start.
+
+    T1 turns the cup's handle toward the gripper as T1 began (from the handle: the
+    oriented frame's x-axis at t0, which is where the demonstrations turn it). Homed,
+    that is toward the robot, within ~20 deg; in ``sector`` the gripper starts 25-35 deg
+    round the base from the cup's bearing and the two differ by up to ~50 deg."""
+    if name == "T1":
+        world.turn_toward["cup"] = _yaw_from(world.site_pose("cup_handle")[:2, 3], world.site_pose("tcp")[:2, 3])
+
+
 def handle_turned(world, obj: str) -> bool:
-    """The handle's direction from the object's axis, relative to the object's bearing
-    from the robot base, within TURN_TOLERANCE of ``TURNED_HANDLE``."""
-    base = world.site_pose("base")[:2, 3]
+    """The handle's direction from the object's axis within TURN_TOLERANCE of
+    ``TURNED_HANDLE`` measured from the direction it is turned toward: the gripper as
+    T1 began for the cup (:func:`note_start`), else the robot base."""
     c = world.site_pose(f"{obj}_base")[:2, 3]
-    h = world.site_pose(f"{obj}_handle")[:2, 3]
-    rel = math.atan2(h[1] - c[1], h[0] - c[0]) - math.atan2(c[1] - base[1], c[0] - base[0])
+    toward = world.turn_toward.get(obj)
+    if toward is None:
+        toward = _yaw_from(c, world.site_pose("base")[:2, 3])
+    # TURNED_HANDLE is given from the object's bearing, half a turn from ``toward``
+    rel = _yaw_from(c, world.site_pose(f"{obj}_handle")[:2, 3]) - toward - math.pi
     return abs((rel - TURNED_HANDLE[obj] + math.pi) % (2 * math.pi) - math.pi) < TURN_TOLERANCE
 
 

@@ -160,6 +160,8 @@ class TeaPhysics:
         for o in GRASPABLE:
             d.eq_active[self.weld[o]] = 0
         self.held = None
+        # object -> world yaw its handle is to be turned toward (afford.sim.tasks.note_start)
+        self.turn_toward: dict[str, float] = {}
         self.place_object("cup", *L.poses["cup"])
         self.place_object("saucer", *L.poses["saucer"])
         self.place_object("teapot", *L.poses["teapot"])
