@@ -116,6 +116,7 @@ class EpisodeOutcome:
     switch_times: dict  # sub-task -> seconds from start when it switched
     events: dict  # sim event counts (joint limits, collisions, ...)
     refusals: int
+    disturbed_at: float | None = None  # seconds from the start when an on_tick hook moved an object
 
     @property
     def failure(self) -> str | None:
@@ -132,7 +133,8 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
     ``"truth"`` (simulator poses, the paper's marker-based setup idealised) or
     ``"markers"`` (ArUco markers tracked in the rendered front and side cameras).
     ``make_on_tick()``, when given, builds each episode's own ``on_tick(env, obs)``
-    hook (a disturbance, a moving base), so hooks may keep per-episode state.
+    hook (a disturbance, a moving base), so hooks may keep per-episode state; a hook's
+    ``disturbed_at`` attribute (when it moved an object) goes into the outcome.
     """
     if perception not in PERCEPTION_SOURCES:
         raise ValueError(f"perception must be one of {PERCEPTION_SOURCES}, got {perception!r}")
@@ -154,8 +156,9 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
         seed = seed0 + i
         obs = env.reset(seed=seed, tasks=spec.subtask_names)
         tracker = marker_tracker(env) if perception == "markers" else None
+        on_tick = make_on_tick() if make_on_tick else None
         robot = SimRobot(env, obs, tracker=tracker, video_camera="front" if (video and i == 0) else None,
-                         on_tick=make_on_tick() if make_on_tick else None)
+                         on_tick=on_tick)
         policies = {name: SeededPolicy(pol, seed) for name, pol in loaded.items()}
         runner = TaskRunner(spec, policies, evaluate=robot.evaluate)
         result = runner.run(robot)
@@ -167,6 +170,7 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
             outcomes=outcome_classes,
             switch_times={s.name: round(s.end_time, 2) for s in result.subtasks if s.switched},
             events=dict(robot.events), refusals=sum(e["event"] == "refused" for e in result.events),
+            disturbed_at=getattr(on_tick, "disturbed_at", None),
         ))
         if keep_results:
             results.append(result)

@@ -19,7 +19,7 @@ def _yaw(X):
 def test_disturbance_moves_and_turns_the_cup_once():
     env = TeaWorld(layout="ind")
     obs = env.reset(seed=3, tasks=("T1",))
-    hook = make_disturbance(at_s=0.0, shift=(0.03, -0.03), turn_rad=np.radians(50), undo=False)
+    hook = make_disturbance(at_s=0.0, shift=(0.03, -0.03), turn_rad=np.radians(50), undo=False, after_release=False)
     X0 = env.body_pose("cup")
     hook(env, obs)
     obs, _ = env.step(obs.X_WE, 0.0)
@@ -37,7 +37,8 @@ def test_approach_frame_pushes_the_cup_straight_away_from_the_gripper():
     obs = env.reset(seed=3, tasks=("T1",))
     X0 = env.body_pose("cup")
     away = X0[:2, 3] - obs.X_WE[:2, 3]
-    make_disturbance(at_s=0.0, shift=(0.05, 0.0), turn_rad=0.0, frame="approach", undo=False)(env, obs)
+    make_disturbance(at_s=0.0, shift=(0.05, 0.0), turn_rad=0.0, frame="approach", undo=False,
+                     after_release=False)(env, obs)
     env.step(obs.X_WE, 0.0)
     moved = env.body_pose("cup")[:2, 3] - X0[:2, 3]
     assert np.linalg.norm(moved) == pytest.approx(0.05, abs=0.005)
@@ -64,12 +65,9 @@ def _scripted_t1(env, seed, hook, until_s):
     return obs, yaw0
 
 
-def test_t1_disturbance_turns_the_cup_back_to_where_t1_began():
-    """Once the scripted T1 has pinched, turned and let go of the cup (it is free, the
-    fingers open), the undo puts it back at its starting yaw; while it is pinched, or
-    before it has turned, the hook leaves it alone."""
-    env = TeaWorld(layout="ind")
-    for seed in range(8):  # an episode whose scripted turn went 40 degrees and let go by 12 s
+def _turned_seed(env):
+    """A seed whose scripted T1 turns the cup 40 degrees and lets go of it by 12 s."""
+    for seed in range(8):
         env.reset(seed=seed, tasks=("T1",))
         yaw0, free_at = _yaw(env.body_pose("cup")), []
 
@@ -79,20 +77,44 @@ def test_t1_disturbance_turns_the_cup_back_to_where_t1_began():
 
         _scripted_t1(env, seed, watch, 12.0)
         if free_at:
-            break
-    else:
-        pytest.fail("no scripted T1 turned the cup 40 degrees and let go of it in 12 s")
-    _scripted_t1(env, seed, Disturbance.default("T1", at_s=free_at[0])(), free_at[0])
-    env.step(env.observe().X_WE, 0.0)
-    assert abs(_turned(env, yaw0)) < np.radians(5)
-    # while the fingers pinch the cup it is in the hand: a human would not yank it out
+            return seed, free_at[0]
+    pytest.fail("no scripted T1 turned the cup 40 degrees and let go of it in 12 s")
+
+
+def test_t1_disturbance_turns_the_cup_back_once_the_hand_has_let_go():
+    """The default T1 disturbance waits until the hand has pinched, turned and let go of
+    the cup and risen over its rim, then puts the cup back at its starting yaw and says
+    when; while the fingers pinch the cup it is in the hand and left alone."""
+    from afford.bench.hooks import CLEAR_ABOVE
+
+    env = TeaWorld(layout="ind")
+    seed, free_at = _turned_seed(env)
+    hook, seen = Disturbance.default("T1")(), {}
+
+    def watch(env, obs):
+        if "obs" in seen and "yaw" not in seen:  # the tick after the cup was moved
+            seen["yaw"] = _yaw(env.body_pose("cup"))
+        hook(env, obs)
+        if hook.disturbed_at is not None and "obs" not in seen:
+            seen["obs"] = obs
+
+    _, yaw0 = _scripted_t1(env, seed, watch, 14.0)
+    obs = seen["obs"]
+    assert hook.disturbed_at == pytest.approx(obs.t) and hook.disturbed_at >= free_at
+    assert obs.gripper < 0.5 and obs.X_WE[2, 3] > obs.affordances["cup_center"][2, 3] + CLEAR_ABOVE
+    assert abs((seen["yaw"] - yaw0 + np.pi) % (2 * np.pi) - np.pi) < np.radians(5)
+    # at a fixed time while the fingers pinch the cup: a human would not yank it out
     closed_at = []
-    _scripted_t1(env, seed, lambda e, o: closed_at.append(o.t) if o.gripper > 0.5 else None, free_at[0])
-    _scripted_t1(env, seed, Disturbance.default("T1", at_s=closed_at[-1])(), closed_at[-1])
-    assert abs(_turned(env, yaw0)) > np.radians(20)
+    _scripted_t1(env, seed, lambda e, o: closed_at.append(o.t) if o.gripper > 0.5 else None, free_at)
+    pinched = Disturbance.default("T1", after_release=False, at_s=closed_at[-1])()
+    _scripted_t1(env, seed, pinched, closed_at[-1])
+    assert abs(_turned(env, yaw0)) > np.radians(20) and pinched.disturbed_at is None
     # too early, nothing turned yet: nothing to take back
-    _scripted_t1(env, seed, Disturbance.default("T1", at_s=0.5)(), 1.0)
-    assert abs(_turned(env, yaw0)) < np.radians(1)
+    early = Disturbance.default("T1", after_release=False, at_s=0.5)()
+    _scripted_t1(env, seed, early, 1.0)
+    assert abs(_turned(env, yaw0)) < np.radians(1) and early.disturbed_at is None
+    with pytest.raises(ValueError, match="no release to wait for"):
+        Disturbance.default("T2", after_release=True)
 
 
 def test_t2_disturbance_pushes_the_saucer_away_and_waits_for_its_subtask():
@@ -169,7 +191,8 @@ def test_disturbance_summary_pairs_twins_by_seed_and_counts_recoveries():
 
     early = [(0.1 * k, "T2", 0.0) for k in range(5)]  # stopped before the push: not disturbed
     plain = rec([ep(1, True), ep(2, True), ep(3, True)], [rising, rising, early])
-    dist = rec([ep(1, True), ep(2, False), ep(3, False)], [dip, dip, early])
+    dist = rec([{**ep(1, True), "disturbed_at": 1.0}, {**ep(2, False), "disturbed_at": 1.0}, ep(3, False)],
+               [dip, dip, early])
     s = summarise(plain, dist, d, ("T2",))
     assert (s.reached, s.dropped, s.recovered, s.twin_dropped) == (2, 2, 1, 0)
     assert s.changes == pytest.approx([-0.15, -0.15]) and len(s.curves) == 2  # 0.3 for 1 s of the 2 s window

@@ -107,6 +107,37 @@ def test_gripper_commands_are_clamped_binarised_and_latched():
     assert [g for _, _, g in robot.commands] == [1.0, 0.0, 1.0, 1.0]  # the fourth change is one too many
 
 
+def _scripted_gripper(grip_progress):
+    """A policy that stays put in the oriented frame with scripted (gripper, progress)."""
+    policy = ScriptedPolicy([0.0], representation="oriented")
+    inner = policy.act
+
+    def act(obs_history):
+        out = inner(obs_history)[:len(grip_progress)]
+        out[:, 9:11] = grip_progress
+        return out
+
+    policy.act = act
+    return policy
+
+
+def test_a_progress_fall_re_arms_the_gripper_latch():
+    """Progress falling ``relatch_drop`` below its peak says the sub-task was partly undone
+    (a disturbance): the latch lets the gripper changes through again."""
+    # close; try to open (latched); progress falls 0.4 (re-armed): open; try to close again
+    script = [(1.0, 0.5), (0.0, 0.6), (0.0, 0.2), (1.0, 0.25)]
+    robot = FakeRobot(obj())
+    s = spec(time_limit=0.4, max_turn=math.pi)
+    result = TaskRunner(s, {"S1": _scripted_gripper(script)}).run(robot)
+    assert [g for _, _, g in robot.commands] == [1.0, 1.0, 0.0, 0.0]
+    assert [e["reason"] for e in result.events if e["event"] == "gripper"] == ["close", "latch re-armed", "open"]
+    robot = FakeRobot(obj())
+    TaskRunner(spec(time_limit=0.4, max_turn=math.pi, relatch_drop=0.0), {"S1": _scripted_gripper(script)}).run(robot)
+    assert [g for _, _, g in robot.commands] == [1.0, 1.0, 1.0, 1.0]  # never re-armed
+    with pytest.raises(Exception, match="relatch_drop"):
+        spec(relatch_drop=1.5)
+
+
 def _as_dict(s):
     lim = s.safety
     return {"name": s.name, "representation": s.representation,

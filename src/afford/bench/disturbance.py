@@ -6,11 +6,11 @@ recover as the robot redoes the task. Reports success with and without the
 disturbance on the same seeds, how often progress dropped, how often the
 sub-task then still succeeded, and plots progress over time.
 
-* ``--subtask T1`` (rotate and grasp the cup): 7 s into T1 the cup is turned back to
-  the yaw it had when T1 began (the paper's disturbance: the rotation is undone). A cup
-  that had turned less than 20 degrees by then, or is in the hand (held, or pinched by
-  the closed fingers while they turn it), is left alone and the episode does not
-  count as disturbed.
+* ``--subtask T1`` (rotate and grasp the cup): once the hand has pinched and turned the
+  cup, let go of it and risen 2 cm over the rim, the cup is turned back to the yaw it had
+  when T1 began (the paper's disturbance: the rotation is undone). A cup that had turned
+  less than 20 degrees by then is left alone, and an episode whose hand never let go of
+  the cup is not disturbed; neither counts as disturbed.
 * ``--subtask T2`` (place the held cup on the saucer): the saucer is pushed away
   from the gripper while the cup is carried to it. T2 runs alone, from the
   simulator's staged start with the cup already in the hand.
@@ -53,7 +53,8 @@ def add_arguments(p) -> None:
     p.add_argument("--repr", default="oriented", help="representation (default oriented)")
     p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
     p.add_argument("--at", type=float, default=None,
-                   help=f"seconds into the sub-task when the object is moved (default {defaults('at_s', str)})")
+                   help="seconds after the hand let go of the cup (T1) or into the sub-task (T2) when the "
+                        f"object is moved (default {defaults('at_s', str)})")
     p.add_argument("--shift", default=None,
                    help="how far the object is pushed, 'dx,dy' in centimetres, in --shift-frame (default "
                         + defaults("shift", lambda v: ",".join(f"{x * 100:g}" for x in v)) + ")")
@@ -122,7 +123,7 @@ def subtask_start(outcome: dict, tasks, subtask: str) -> float | None:
 @dataclass
 class Curve:
     """One disturbed episode's progress and its undisturbed twin's: (times, progress) each,
-    time counted from the start of the disturbed sub-task."""
+    time counted from the moment the object was moved."""
 
     disturbed: tuple[list[float], list[float]]
     plain: tuple[list[float], list[float]]
@@ -135,7 +136,7 @@ def _relative(trace, subtask, start):
     return [t for t, _ in steps], [p for _, p in steps]
 
 
-def plot_disturbance(curves: list[Curve], at_s: float, path: Path, subtask: str, what: str) -> Path:
+def plot_disturbance(curves: list[Curve], path: Path, subtask: str, what: str) -> Path:
     """Left: a few episodes beside their undisturbed twins (the paper's figure); right: every
     disturbed episode, green where the sub-task still succeeded."""
     import matplotlib
@@ -156,8 +157,8 @@ def plot_disturbance(curves: list[Curve], at_s: float, path: Path, subtask: str,
         ax_all.plot(*c.disturbed, color="tab:green" if c.success else "tab:red", alpha=0.5, lw=1.0)
     ax_all.set_title(f"all {len(curves)} disturbed episodes (green: {subtask} succeeded)", fontsize=10)
     for ax in (ax_pairs, ax_all):
-        ax.axvline(at_s, ls=":", color="grey")
-        ax.set_xlabel(f"time in {subtask} [s]")
+        ax.axvline(0.0, ls=":", color="grey")
+        ax.set_xlabel("time since the disturbance [s]")
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
     ax_pairs.set_ylabel("predicted progress")
@@ -174,7 +175,7 @@ class Summary:
     """What the disturbance table counts, over the disturbed cell's episodes paired with the
     undisturbed cell's episode of the same seed."""
 
-    reached: int = 0  # the sub-task was still running at the push
+    reached: int = 0  # the object was moved while the sub-task ran
     dropped: int = 0  # ... and its progress dropped
     recovered: int = 0  # ... and it still succeeded
     twin_dropped: int = 0  # the undisturbed twin "dropped" at the same moment (ripple alone)
@@ -185,9 +186,10 @@ class Summary:
 def summarise(rec_plain: dict, rec_dist: dict, disturbance: Disturbance, tasks) -> Summary:
     """Pair each disturbed episode with its undisturbed twin (same seed) and count.
 
-    The two cells ran the same seeds in the same order; a seed mismatch is an error, not a
-    silent mis-pairing."""
-    sub, at = disturbance.subtask, disturbance.at_s
+    An episode counts as disturbed where the hook moved the object (its ``disturbed_at``);
+    progress is compared from that moment on, in both twins. The two cells ran the same
+    seeds in the same order; a seed mismatch is an error, not a silent mis-pairing."""
+    sub = disturbance.subtask
     out = Summary()
     seeds = ([o["seed"] for o in rec_plain["outcomes"]], [o["seed"] for o in rec_dist["outcomes"]])
     if seeds[0] != seeds[1]:
@@ -195,8 +197,9 @@ def summarise(rec_plain: dict, rec_dist: dict, disturbance: Disturbance, tasks) 
     for o, trace, plain_trace in zip(rec_dist["outcomes"], rec_dist.get("progress", []),
                                      rec_plain.get("progress", []), strict=True):
         start = subtask_start(o, tasks, sub)
-        if start is None or not _after(trace, sub, start, at, np.inf):
-            continue  # the sub-task never ran until the disturbance
+        if start is None or o.get("disturbed_at") is None:
+            continue  # the object was never moved
+        at = o["disturbed_at"] - start
         out.reached += 1
         ok = o["outcomes"].get(sub) == "success"
         fell = progress_dropped(trace, at, sub, start)
@@ -206,7 +209,8 @@ def summarise(rec_plain: dict, rec_dist: dict, disturbance: Disturbance, tasks) 
         change = progress_change(trace, plain_trace, at, sub, start)
         if change is not None:
             out.changes.append(change)
-        out.curves.append(Curve(_relative(trace, sub, start), _relative(plain_trace, sub, start), ok, fell))
+        out.curves.append(Curve(_relative(trace, sub, start + at), _relative(plain_trace, sub, start + at), ok,
+                                fell))
     return out
 
 
@@ -230,11 +234,14 @@ def run(args) -> int:
     rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers, reuse_stale=args.reuse_stale)
     summary = summarise(rec_plain, rec_dist, disturbance, tasks)
     along = " away from the gripper" if frame == "approach" and dy == 0 else ""
+    when = (f"{at:g} s after the hand let go of it" if disturbance.after_release else f"{at:g} s into {sub}")
+    if disturbance.after_release and at == 0:
+        when = f"once the hand had let go of it in {sub}"
     if disturbance.undo:
-        what = f"{s.obj} turned back to its starting yaw {at:g} s into {sub}"
+        what = f"{s.obj} turned back to its starting yaw {when}"
     else:
         turned = f" and turned {np.degrees(turn):.0f} degrees" if turn else ""
-        what = f"{s.obj} moved {np.hypot(dx, dy) * 100:.0f} cm{along}{turned} {at:g} s into {sub}"
+        what = f"{s.obj} moved {np.hypot(dx, dy) * 100:.0f} cm{along}{turned} {when}"
     composite = [f"{'+'.join(tasks)} success"] if len(tasks) > 1 else []
     table = ResultTable(NAME if sub == "T1" else f"{NAME}_{sub}", f"Disturbance during {sub} ({what})",
                         ["Condition", *composite, f"{sub} success", "Disturbed", "Progress dropped",
@@ -250,7 +257,10 @@ def run(args) -> int:
     table.rows.append(["disturbed", *rates(rec_dist), f"{summary.reached}/{rec_dist['episodes']}",
                        format_rate(summary.dropped, n),
                        format_rate(summary.recovered, summary.dropped) if summary.dropped else "-", change])
-    table.notes.append(f"Disturbed: episodes in which {sub} was still running {at:g} s after it began. "
+    moved = (f"the hand let go of the {s.obj} it had turned at least 20 degrees (gripper opened after "
+             f"closing, 2 cm over the rim) and the {s.obj} was turned back" if disturbance.after_release
+             else f"{sub} was still running {at:g} s after it began and the {s.obj} was moved")
+    table.notes.append(f"Disturbed: episodes in which {moved}. "
                        f"Progress dropped: {sub}'s predicted progress fell 0.1 or more below its last value "
                        "before the disturbance within 2 s after it; the undisturbed row applies the same test "
                        "to each disturbed episode's undisturbed twin, at the same moment (how often the "
@@ -264,7 +274,7 @@ def run(args) -> int:
     table.notes.append("Paper (real robot): progress 'immediately decreases as the task is partially reset and "
                        "gradually increases as the robot proceeds'; no success rate is reported.")
     if summary.curves:
-        png = plot_disturbance(summary.curves, at, Path(args.out) / f"{table.name}.png", sub, what)
+        png = plot_disturbance(summary.curves, Path(args.out) / f"{table.name}.png", sub, what)
         table.plots.append(png.name)
     print(table.write(Path(args.out), time.time() - t0, [rec_plain, rec_dist],
                       allow_dirty=args.allow_dirty).read_text())

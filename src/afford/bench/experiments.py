@@ -112,7 +112,10 @@ class Cell:
             def on_tick(env, obs):
                 for tick in ticks:
                     tick(env, obs)
+                    if getattr(tick, "disturbed_at", None) is not None:
+                        on_tick.disturbed_at = tick.disturbed_at  # evaluate() records it
 
+            on_tick.disturbed_at = None
             return on_tick
 
         return make

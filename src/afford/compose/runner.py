@@ -217,7 +217,8 @@ class TaskRunner:
     stop the run, and every sub-task ends by its time limit, counted both in the
     robot's clock and in control ticks at ``rate_hz`` (so a robot whose clock stalls or
     reads NaN still stops). Gripper commands are clamped to [0, 1], binarised at 0.5
-    and latched: at most ``gripper_changes`` open/close changes per sub-task.
+    and latched: at most ``gripper_changes`` open/close changes per sub-task, allowed
+    again when the predicted progress falls ``relatch_drop`` below its peak.
     """
 
     def __init__(self, spec: TaskSpec, policies: dict[str, SubPolicy], evaluate=None):
@@ -286,6 +287,7 @@ class TaskRunner:
         allowed_changes = self.spec.gripper_changes(step)
         horizon = int(getattr(policy, "obs_horizon", OBS_HISTORY))  # the policy's own data recipe
         max_progress = 0.0
+        latch_peak = 0.0  # the highest progress since the latch was last armed
 
         def now() -> float:
             t = _finite_time(state)
@@ -390,6 +392,12 @@ class TaskRunner:
                         history.append(encoded)
                     break
                 refusals = 0
+                latch_peak = max(latch_peak, progress)
+                relatch = self.spec.safety.relatch_drop
+                if changes and relatch > 0 and progress <= latch_peak - relatch:
+                    changes, latch_peak = 0, progress  # the sub-task was partly undone: redo it
+                    result.events.append({"t": now(), "subtask": step.name, "event": "gripper",
+                                          "reason": "latch re-armed"})
                 wanted = 1.0 if min(max(grip, 0.0), 1.0) >= 0.5 else 0.0  # clamp, binarise
                 if wanted != self._gripper and changes < allowed_changes:
                     changes += 1

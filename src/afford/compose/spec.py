@@ -13,6 +13,7 @@ A spec is a TOML file::
     max_turn = 0.35                      # largest target-to-EE rotation, radians
     on_jump = "clamp"                    # or "refuse": hold and re-plan instead
     gripper_changes = 1                  # gripper open/close changes allowed per sub-task
+    relatch_drop = 0.3                   # a progress fall that allows them again (0: never)
 
     [[subtask]]
     name = "T1"
@@ -76,6 +77,10 @@ class SafetyLimits:
     # target; LeRobot's max_relative_target) or "refuse" (hold, re-plan).
     on_jump: str = "clamp"
     gripper_changes: int = 1  # per sub-task, unless the sub-task says otherwise
+    # Predicted progress falling this far below its peak since the latch was last armed
+    # re-arms it (the policy says its sub-task was partly undone, as after a disturbance,
+    # so it may make its gripper changes again); 0: never.
+    relatch_drop: float = 0.3
 
     def __post_init__(self):
         # Every way of building limits (a spec file, a bench, a robot adapter) is checked alike.
@@ -97,7 +102,7 @@ WORKSPACE_LIMIT = 100.0  # metres from the world origin
 
 TOP_KEYS = ("name", "representation", "rate_hz", "safety", "subtask")
 SAFETY_KEYS = ("workspace_min", "workspace_max", "max_step", "max_turn", "max_refusals", "on_jump",
-               "gripper_changes")
+               "gripper_changes", "relatch_drop")
 SUBTASK_KEYS = ("name", "policy", "affordance", "tool", "threshold", "time_limit", "debounce",
                 "gripper_changes")
 SUBTASK_REQUIRED = ("name", "policy", "affordance", "tool", "threshold")
@@ -187,6 +192,7 @@ def _check_safety(limits: SafetyLimits, where: str) -> None:
     _number(limits.max_turn, "safety.max_turn (radians)", where, *MAX_TURN_RANGE)
     _number(limits.max_refusals, "safety.max_refusals", where, *MAX_REFUSALS_RANGE, integer=True)
     _number(limits.gripper_changes, "safety.gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True)
+    _number(limits.relatch_drop, "safety.relatch_drop (progress)", where, 0.0, 1.0)
     if limits.on_jump not in ON_JUMP:
         raise SpecError(f"{where}safety.on_jump must be one of {ON_JUMP}, got {limits.on_jump!r}"
                         f"{did_you_mean(limits.on_jump, ON_JUMP)}")
