@@ -243,25 +243,27 @@ def test_t1_is_judged_by_the_handle_turned_toward_the_gripper_as_t1_began():
 
 def test_a_pinch_of_nearly_half_a_turn_keeps_the_wrist_in_range():
     """A turn of nearly half a circle that the wrist cannot make the short way round
-    goes the long way (the wrist turns with the cup) or stops a little early; only a
-    few starts leave no grip whose planned sweep stays in joint 7's planning range."""
-    import math
+    goes the long way (the wrist turns with the cup), takes the wall nearer the handle or
+    stops a little early; only a few starts leave no grip whose planned sweep stays in
+    joint 7's planning range. The fingers are always behind the handle as it turns."""
     from types import SimpleNamespace
 
     from afford.sim import demos
 
-    X_WE = demos.homed_over(np.eye(4) + np.array([[0, 0, 0, 0.5], [0] * 4, [0] * 4, [0] * 4]))
-    obs = SimpleNamespace(q=np.radians([0, -45, 0, -150, 0, 105, 45]), X_WE=X_WE)
+    X_WE = demos.homed_over(np.eye(4) + np.array([[0, 0, 0, 0.3], [0] * 4, [0] * 4, [0] * 4]), z=0.38)
+    obs = SimpleNamespace(q=np.radians([0, -45, 0, -150, 0, 105, 45]), X_WE=X_WE, X_WB=np.eye(4))
+    c, r_wall = np.array([0.5, 0.0]), 0.04  # the cup 20 cm beyond the homed hand
     long_way, in_range, cases = [], 0, 0
     for phi0 in np.radians(np.arange(-180, 180, 10)):
         for turn in np.radians(np.arange(-175, 180, 10)):  # every turn alike, as the layouts draw them
-            delta, s = demos._pinch_grip(obs, phi0, phi0 + turn, yaw_bias=0.6)
+            delta, off, s = demos._pinch_grip(obs, c, r_wall, phi0, phi0 + turn, yaw_bias=0.6)
+            assert off * delta < 0 and abs(off) in (demos.PINCH_FROM_HANDLE, demos.PINCH_NEAR_HANDLE)
             short_by = abs((delta - turn + np.pi) % (2 * np.pi) - np.pi)
             assert short_by <= demos.PINCH_SHORTFALL + 1e-9, (phi0, turn)
             assert short_by < 1e-9 or abs(turn) > np.pi / 2  # only half turns fall short
             long_way.append(abs(delta) > np.pi)
             assert not long_way[-1] or abs(turn) > np.pi - demos.PINCH_LONG_WAY
-            q7 = demos._wrist_sweep(obs, phi0 - math.copysign(demos.PINCH_FROM_HANDLE, delta), s, delta)
+            q7 = demos._pinch_sweep(obs, c, r_wall, phi0, off, s, delta)
             in_range += max(map(abs, q7)) <= demos.PINCH_Q7_RANGE + 1e-9
             cases += 1
     assert any(long_way) and not all(long_way)

@@ -329,9 +329,28 @@ def _turning_side(obs, closing_yaw: float, delta: float, yaw_bias: float) -> flo
     return best[1]
 
 
-# Joint 7's prediction from the hand's yaw alone misses what the other joints take up as
-# the arm reaches and turns (measured: up to 35 deg), so a pinch plans this far inside
-# the limit (166 deg).
+def _bearing(obs, p) -> float:
+    d = np.asarray(p)[:2] - obs.X_WB[:2, 3]
+    return math.atan2(d[1], d[0])
+
+
+def _pinch_sweep(obs, c, r_wall: float, phi0: float, off: float, s: float, delta: float) -> tuple[float, float]:
+    """Joint 7 as the pinch closes on the wall ``off`` round from the handle at ``phi0``
+    (about the axis ``c``, radius ``r_wall``; closing axis sign ``s``) and after it has
+    turned the cup by ``delta``. The hand's yaw is shared between joint 7 and joint 1,
+    and joint 1 follows the hand's bearing from the base (measured: a 30 deg bearing
+    change moved joint 7 30 deg more than the yaw alone says)."""
+    def at(phi):
+        return c[:2] + r_wall * np.array([math.cos(phi), math.sin(phi)])
+
+    q7_start, q7_end = _wrist_sweep(obs, phi0 + off, s, delta)
+    start_shift = _wrap(_bearing(obs, at(phi0 + off)) - _bearing(obs, obs.X_WE[:3, 3]))
+    turn_shift = _wrap(_bearing(obs, at(phi0 + off + delta)) - _bearing(obs, at(phi0 + off)))
+    return q7_start + start_shift, q7_end + start_shift + turn_shift
+
+
+# Joint 7's prediction misses what the arm's other joints take up as it reaches and
+# turns, so a pinch plans this far inside the limit (166 deg).
 PINCH_Q7_RANGE = math.radians(140)
 PINCH_LONG_WAY = math.radians(40)  # a turn this close to half a circle may go the long way
 PINCH_SHORTFALL = math.radians(30)  # the most a turn stops early where the wrist runs out
@@ -341,16 +360,17 @@ PINCH_SHORTFALL = math.radians(30)  # the most a turn stops early where the wris
 WRIST_SPIN_SPEED = 0.9
 
 
-def _pinch_grip(obs, phi0: float, goal: float, yaw_bias: float) -> tuple[float, float]:
+def _pinch_grip(obs, c, r_wall: float, phi0: float, goal: float, yaw_bias: float) -> tuple[float, float, float]:
     """How the pinch turns the cup from the handle's ``phi0`` to ``goal`` (world yaws from
-    the cup's axis): (the turn, radians; the closing axis's sign, +/-1). The fingers take
-    the wall behind the handle as it turns (``PINCH_FROM_HANDLE``; ahead of it the cup
-    lags the hand and the turn falls short).
+    the cup's axis ``c``, whose wall is ``r_wall`` from it): (the turn, radians; where the fingers take the wall, radians from the
+    handle; the closing axis's sign, +/-1). The fingers take the wall behind the handle
+    as it turns (ahead of it the cup lags the hand and the turn falls short),
+    ``PINCH_FROM_HANDLE`` from it, or ``PINCH_NEAR_HANDLE`` where only that fits.
 
     One continuous rule: the shorter way round, or, for a turn of nearly half a circle,
     the longer one (the wrist turns with the cup, and a long turn fits only some
-    starts); of the closing axis's two signs, the one whose whole sweep keeps joint 7
-    within ``PINCH_Q7_RANGE`` (where none makes the whole turn, the turn stops up to
+    starts); of the grips, one whose whole sweep keeps joint 7 within
+    ``PINCH_Q7_RANGE`` (where none makes the whole turn, the turn stops up to
     ``PINCH_SHORTFALL`` early: a person turns as far as the wrist goes), and of those
     the one that spins the wrist least on the way in (a long spin trips joint 7's speed
     limit) and ends nearest the comfortable wrist yaw."""
@@ -361,16 +381,17 @@ def _pinch_grip(obs, phi0: float, goal: float, yaw_bias: float) -> tuple[float, 
     q7_now, comfort = float(obs.q[6]), comfortable_q7(yaw_bias)
     best = None
     for delta in turns:
-        off = -math.copysign(PINCH_FROM_HANDLE, delta)
-        for s in (1.0, -1.0):
-            q7_start, q7_end = _wrist_sweep(obs, phi0 + off, s, delta)
-            end = float(np.clip(q7_end, -PINCH_Q7_RANGE, PINCH_Q7_RANGE))
-            shortfall = abs(q7_end - end)
-            over = max(abs(q7_start) - PINCH_Q7_RANGE, shortfall - PINCH_SHORTFALL)
-            cost = abs(q7_start - q7_now) + abs(end - comfort) + abs(delta) - abs(short) + shortfall
-            key = (over > 0, max(over, 0.0), shortfall > 0, cost)
-            if best is None or key < best[0]:
-                best = (key, (delta - math.copysign(min(shortfall, PINCH_SHORTFALL), delta), s))
+        for near, from_handle in enumerate((PINCH_FROM_HANDLE, PINCH_NEAR_HANDLE)):
+            off = -math.copysign(from_handle, delta)
+            for s in (1.0, -1.0):
+                q7_start, q7_end = _pinch_sweep(obs, c, r_wall, phi0, off, s, delta)
+                end = float(np.clip(q7_end, -PINCH_Q7_RANGE, PINCH_Q7_RANGE))
+                shortfall = abs(q7_end - end)
+                over = max(abs(q7_start) - PINCH_Q7_RANGE, shortfall - PINCH_SHORTFALL)
+                cost = abs(q7_start - q7_now) + abs(end - comfort) + abs(delta) - abs(short) + shortfall
+                key = (over > 0, max(over, 0.0), shortfall > 0, near, cost)
+                if best is None or key < best[0]:
+                    best = (key, (delta - math.copysign(min(shortfall, PINCH_SHORTFALL), delta), off, s))
     return best[1]
 
 
@@ -435,13 +456,14 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
 
 
 PINCH_FROM_HANDLE = math.radians(60)  # the pinch grips the wall this far round from the handle
+PINCH_NEAR_HANDLE = math.radians(45)  # or this far, where only that keeps joint 7 in range
 RIM_FROM_BAR = 0.033  # handle bar to the middle of the wall, radially (cups: 28-38 mm)
 
 
 def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_bias: float = 0.6):
     """Rotate and grasp a hollow object (the cup, T1) by a pinch: the open fingers come
-    down over the wall 60 deg round from the handle, on the side it turns away from, one
-    finger inside and one outside, closing radially; the closed hand turns the object
+    down over the wall 60 deg round from the handle (45 where only that keeps the wrist in
+    range), on the side it turns away from, one finger inside and one outside, closing radially; the closed hand turns the object
     about its axis by friction alone (only a grasp of the handle attaches anything in
     the simulator) until the handle points where ``layouts.TURNED_HANDLE`` says; then it
     lets go, rises over the rim and grasps the handle from above.
@@ -454,10 +476,9 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
         st = _style(rng)
         c0 = obs.affordances[center][:3, 3]
         phi0 = _handle_bearing(obs, aff, center)
-        delta, side_sign = _pinch_grip(obs, phi0, _turn_goal(obs, aff, obj, rng), yaw_bias)
-        ctx["goal"] = phi0 + delta
         r_wall = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2])) - RIM_FROM_BAR
-        off = -math.copysign(PINCH_FROM_HANDLE, delta)  # behind the handle as it turns
+        delta, off, side_sign = _pinch_grip(obs, c0, r_wall, phi0, _turn_goal(obs, aff, obj, rng), yaw_bias)
+        ctx["goal"] = phi0 + delta
         z_pinch = obs.affordances[aff][2, 3] + rng.uniform(-0.004, 0.004)
         z_over_rim = obs.affordances[rim][2, 3] + 0.03
 
@@ -493,7 +514,7 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
 
         dz, pre_h, side, lift = _handle_grasp_style(rng)
         turning = _turn_phase(turn, 1.0, abs(delta) / TURN_SPEED + 3.0, ctx, aff, center)
-        spin = abs(_wrist_sweep(obs, phi0 + off, side_sign, delta)[0] - float(obs.q[6]))
+        spin = abs(_pinch_sweep(obs, c0, r_wall, phi0, off, side_sign, delta)[0] - float(obs.q[6]))
         phases = [
             Phase(_offset(start, dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
                   ang_speed=st["w"], noise=st["noise"], min_ticks=12,
