@@ -285,6 +285,7 @@ class TaskRunner:
         anchor = history = None
         above = refusals = changes = 0
         allowed_changes = self.spec.gripper_changes(step)
+        relatch = self.spec.safety.relatch_drop
         horizon = int(getattr(policy, "obs_horizon", OBS_HISTORY))  # the policy's own data recipe
         max_progress = 0.0
         latch_peak = 0.0  # the highest progress since the latch was last armed
@@ -393,7 +394,6 @@ class TaskRunner:
                     break
                 refusals = 0
                 latch_peak = max(latch_peak, progress)
-                relatch = self.spec.safety.relatch_drop
                 if changes and relatch > 0 and progress <= latch_peak - relatch:
                     changes, latch_peak = 0, progress  # the sub-task was partly undone: redo it
                     result.events.append({"t": now(), "subtask": step.name, "event": "gripper",

@@ -362,10 +362,11 @@ WRIST_SPIN_SPEED = 0.9
 
 def _pinch_grip(obs, c, r_wall: float, phi0: float, goal: float, yaw_bias: float) -> tuple[float, float, float]:
     """How the pinch turns the cup from the handle's ``phi0`` to ``goal`` (world yaws from
-    the cup's axis ``c``, whose wall is ``r_wall`` from it): (the turn, radians; where the fingers take the wall, radians from the
-    handle; the closing axis's sign, +/-1). The fingers take the wall behind the handle
-    as it turns (ahead of it the cup lags the hand and the turn falls short),
-    ``PINCH_FROM_HANDLE`` from it, or ``PINCH_NEAR_HANDLE`` where only that fits.
+    the cup's axis ``c``, whose wall is ``r_wall`` from it): (the turn, radians; where the
+    fingers take the wall, radians from the handle; the closing axis's sign, +/-1). The
+    fingers take the wall behind the handle as it turns (ahead of it the cup lags the
+    hand and the turn falls short), ``PINCH_FROM_HANDLE`` from it, or
+    ``PINCH_NEAR_HANDLE`` where only that fits.
 
     One continuous rule: the shorter way round, or, for a turn of nearly half a circle,
     the longer one (the wrist turns with the cup, and a long turn fits only some
@@ -463,8 +464,8 @@ RIM_FROM_BAR = 0.033  # handle bar to the middle of the wall, radially (cups: 28
 def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_bias: float = 0.6):
     """Rotate and grasp a hollow object (the cup, T1) by a pinch: the open fingers come
     down over the wall 60 deg round from the handle (45 where only that keeps the wrist in
-    range), on the side it turns away from, one finger inside and one outside, closing radially; the closed hand turns the object
-    about its axis by friction alone (only a grasp of the handle attaches anything in
+    range), on the side it turns away from, one finger inside and one outside, closing
+    radially; the closed hand turns the object about its axis by friction alone (only a grasp of the handle attaches anything in
     the simulator) until the handle points where ``layouts.TURNED_HANDLE`` says; then it
     lets go, rises over the rim and grasps the handle from above.
 
