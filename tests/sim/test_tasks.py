@@ -295,6 +295,32 @@ def test_a_cup_already_turned_is_grasped_without_a_pinch():
     assert sum(a != b for a, b in pairwise([False] + closed)) == 1
 
 
+def test_the_teapot_is_always_grasped_the_same_way_round():
+    """T3's drag takes the handle's bar with whichever hand orientation keeps joint 7 in
+    range; the grasp that follows is always the same one (the hand re-grasps where the
+    drag needed the other), so T4 and T5, which see the spout's pose but not the hand's,
+    start from one hand pose per spout pose."""
+    import math
+
+    env = TeaWorld(layout="ind")
+    sides, grips = set(), []
+    for seed in range(4):
+        actors = []
+
+        def make_actor(name, rng):
+            actors.append(make_demonstrator(name, rng))
+            return actors[-1]
+
+        r = run_episode(env, ("T3",), seed, make_actor=make_actor)
+        assert r.success
+        last = env.observe()
+        XE, XT = last.X_WE, last.tools["teapot_spout"]
+        grips.append(math.degrees(math.atan2(XE[1, 0], XE[0, 0]) - math.atan2(XT[1, 0], XT[0, 0])))
+        sides.add(actors[0].ctx["regrasp"])
+    assert sides == {True, False}  # both kinds of drag are in these four seeds
+    assert max(abs((g + 180) % 360 - 180) for g in grips) < 10, grips
+
+
 @pytest.mark.parametrize("task", TASK_ORDER)
 def test_demonstrations_stay_within_the_runners_gripper_changes(task):
     """The runner latches the binarised gripper command and lets through at most

@@ -40,7 +40,7 @@ SUBTASKS = {
                       "saucer_center", "ee", "saucer", 200, 0.9),
     "T3": SubTaskSpec("T3", "rotate and grasp: turn the teapot by its handle until the spout "
                       "faces the cup's side, then grasp the handle", "teapot_handle", "ee",
-                      "teapot", 300, 0.9),
+                      "teapot", 400, 0.9),  # 40 s: a drag the other way round re-grasps
     "T4": SubTaskSpec("T4", "pour tea from the spout into the cup without spilling",
                       "cup_center", "teapot_spout", "cup", 300, 0.9),
     "T5": SubTaskSpec("T5", "place the teapot upright on the marked table spot and release it",

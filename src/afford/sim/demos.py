@@ -396,6 +396,10 @@ def _pinch_grip(obs, c, r_wall: float, phi0: float, goal: float, yaw_bias: float
     return best[1]
 
 
+GRASP_SIDE = 1.0  # how the dragged handle is always grasped: fingers along +tangent
+REGRASP_RISE = 0.04  # m the open hand first rises off the bar to take that grasp
+
+
 def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.6):
     """Rotate and grasp by a drag (T3: the teapot's body is solid; T1 pinches the cup,
     ``_plan_pinch_rotate_and_grasp``): straddle the handle's outer bar with the open
@@ -406,7 +410,13 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
     The strategy is one continuous rule, the same in every demonstration: the shorter
     way round, and of the two finger orientations the one that keeps joint 7 inside its
     range over the whole sweep and ends nearest the comfortable wrist yaw (bearing +
-    ``yaw_bias``)."""
+    ``yaw_bias``). The handle is always grasped the same way round (``GRASP_SIDE``, the
+    comfortable one): where the drag needed the other orientation, the open hand rises
+    off the bar, comes over the handle as at the homed start (a half turn of the wrist
+    in place runs the arm into joint 4's limit) and comes down the other way round. The later
+    sub-tasks see only the tool's pose, never the hand's, so two grasps of one teapot
+    would give them two hand poses for one state (issue 15: the learned pour spun the
+    wrist half a circle at its first step)."""
     def plan(obs, rng, ctx):
         st = _style(rng)
         c0 = obs.affordances[center][:3, 3]
@@ -420,11 +430,11 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
 
         side_sign = _turning_side(obs, phi0 + np.pi / 2, delta, yaw_bias)  # fingers tangential
 
-        def at(o, phi, dz=0.0):
+        def at(o, phi, dz=0.0, side=side_sign):
             c = o.affordances[center][:3, 3]
             p = c + r_bar * np.array([math.cos(phi), math.sin(phi), 0.0])
             p[2] = o.affordances[aff][2, 3] + dz
-            return _hand_down(side_sign * np.array([-math.sin(phi), math.cos(phi), 0.0]), p)
+            return _hand_down(side * np.array([-math.sin(phi), math.cos(phi), 0.0]), p)
 
         ctx["phi"] = phi0
 
@@ -433,12 +443,26 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
             return at(o, ctx["phi"])
 
         def grasp(o):
-            X = at(o, _handle_bearing(o, aff, center))
+            X = at(o, _handle_bearing(o, aff, center), side=GRASP_SIDE)
             X[2, 3] += dz
             return X
 
+        def off_bar(o):  # the open hand straight up off the bar
+            return at(o, _handle_bearing(o, aff, center), REGRASP_RISE)
+
         dz, pre_h, side, lift = _handle_grasp_style(rng)
         turn = _turn_phase(drag, HOOK_GRIP, abs(delta) / TURN_SPEED + 4.0, ctx, aff, center)
+        regrasp = []
+        ctx["regrasp"] = side_sign != GRASP_SIDE
+        if ctx["regrasp"]:  # up, over the handle as at the homed start, down the other way round
+            regrasp = [
+                Phase(off_bar, HOOK_GRIP, speed=st["v"] * 0.6, min_ticks=5),
+                Phase(lambda o: homed_over(o.affordances[aff]), HOOK_GRIP, speed=st["v"],
+                      ang_speed=st["w"], min_ticks=8),
+                Phase(_offset(grasp, dz=pre_h + 0.03), HOOK_GRIP, speed=st["v"], ang_speed=st["w"],
+                      min_ticks=8),
+                Phase(grasp, HOOK_GRIP, speed=st["v"] * 0.45, min_ticks=5),
+            ]
         phases = [
             Phase(_offset(lambda o: at(o, phi0), dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
                   ang_speed=st["w"], noise=st["noise"], min_ticks=12),
@@ -447,6 +471,7 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
             Phase(lambda o: at(o, phi0), 0.0, duration=pre_h / (st["v"] * 0.45), min_ticks=8),
             Phase(lambda o: at(o, phi0), HOOK_GRIP, duration=0.4, min_ticks=3),  # settle on the bar
             turn,
+            *regrasp,
             Phase(grasp, HOOK_GRIP, duration=rng.uniform(0.6, 0.9), min_ticks=6),
             Phase(grasp, lambda a: HOOK_GRIP + (1 - HOOK_GRIP) * a,
                   duration=rng.uniform(0.5, 0.8), min_ticks=4),
