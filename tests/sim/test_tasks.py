@@ -270,31 +270,6 @@ def test_a_pinch_of_nearly_half_a_turn_keeps_the_wrist_in_range():
     assert in_range >= 0.95 * cases, f"{in_range}/{cases}"
 
 
-def test_a_cup_already_turned_is_grasped_without_a_pinch():
-    """A handle within ``PINCH_SKIP`` of its goal is grasped as it stands: a pinch that
-    turned nothing would show the policy "close on the wall" in the state it is in after
-    letting go of a turned cup. The gripper closes once, on the handle."""
-    from afford.sim import demos
-
-    env = TeaWorld(layout="ind")
-    for seed in range(60):
-        obs = env.reset(seed=seed, tasks=("T1",))
-        phi0 = demos._handle_bearing(obs, "cup_handle", "cup_base")
-        goal = demos._turn_goal(obs, "cup_handle", "cup", np.random.default_rng(0))
-        if abs(demos._wrap(goal - phi0)) < demos.PINCH_SKIP - 0.1:  # clear of the jitter
-            break
-    else:
-        raise AssertionError("no start with the handle near its goal")
-    closed = []
-
-    def watch(_name, prev, _X, g, _obs):
-        closed.append(g >= 0.5)
-
-    r = run_episode(env, ("T1",), seed, on_step=watch)
-    assert r.success
-    assert sum(a != b for a, b in pairwise([False] + closed)) == 1
-
-
 def test_the_teapot_is_always_grasped_the_same_way_round():
     """T3's drag takes the handle's bar with whichever hand orientation keeps joint 7 in
     range; the grasp that follows is always the same one (the hand re-grasps where the

@@ -483,10 +483,6 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
 
 PINCH_FROM_HANDLE = math.radians(60)  # the pinch grips the wall this far round from the handle
 PINCH_NEAR_HANDLE = math.radians(45)  # or this far, where only that keeps joint 7 in range
-# A handle this close to its goal is grasped without a pinch: a pinch that turns nothing
-# would teach "close on the wall" in the very state the hand is in after letting go of a
-# turned cup, where it must rise instead. Half of the predicate's TURN_TOLERANCE.
-PINCH_SKIP = math.radians(22.5)
 RIM_FROM_BAR = 0.033  # handle bar to the middle of the wall, radially (cups: 28-38 mm)
 
 
@@ -507,8 +503,7 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
         c0 = obs.affordances[center][:3, 3]
         phi0 = _handle_bearing(obs, aff, center)
         r_wall = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2])) - RIM_FROM_BAR
-        goal = _turn_goal(obs, aff, obj, rng)
-        delta, off, side_sign = _pinch_grip(obs, c0, r_wall, phi0, goal, yaw_bias)
+        delta, off, side_sign = _pinch_grip(obs, c0, r_wall, phi0, _turn_goal(obs, aff, obj, rng), yaw_bias)
         ctx["goal"] = phi0 + delta
         z_pinch = obs.affordances[aff][2, 3] + rng.uniform(-0.004, 0.004)
         z_over_rim = obs.affordances[rim][2, 3] + 0.03
@@ -544,21 +539,6 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
             return X
 
         dz, pre_h, side, lift = _handle_grasp_style(rng)
-
-        def grasped():  # down onto the handle, close, lift
-            return [
-                Phase(grasp, 0.0, speed=st["v"] * 0.45, min_ticks=5),
-                Phase(grasp, lambda a: a, duration=rng.uniform(0.5, 0.8), min_ticks=4),
-                Phase(grasp, 1.0, duration=rng.uniform(0.2, 0.4), min_ticks=2),
-            ] + _lift(ctx, rng, st, lift)
-
-        if abs(_wrap(goal - phi0)) < PINCH_SKIP:  # already turned: grasp it as it stands
-            return [
-                Phase(_offset(grasp, dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
-                      ang_speed=st["w"], noise=st["noise"], min_ticks=12),
-                Phase(_offset(grasp, dz=pre_h), 0.0, speed=st["v"] * 0.6, min_ticks=5),
-                _pause(ctx, rng, st, 0.0),
-            ] + grasped()
         turning = _turn_phase(turn, 1.0, abs(delta) / TURN_SPEED + 3.0, ctx, aff, center)
         spin = abs(_pinch_sweep(obs, c0, r_wall, phi0, off, side_sign, delta)[0] - float(obs.q[6]))
         phases = [
@@ -574,8 +554,11 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
             Phase(lambda o: pinch(ctx["axis"], ctx["phi"], z_over_rim), 0.0, speed=st["v"] * 0.6,
                   min_ticks=5),
             Phase(over_handle, 0.0, speed=st["v"], ang_speed=st["w"], min_ticks=8),
+            Phase(grasp, 0.0, speed=st["v"] * 0.45, min_ticks=5),
+            Phase(grasp, lambda a: a, duration=rng.uniform(0.5, 0.8), min_ticks=4),
+            Phase(grasp, 1.0, duration=rng.uniform(0.2, 0.4), min_ticks=2),
         ]
-        return phases + grasped()
+        return phases + _lift(ctx, rng, st, lift)
     return plan
 
 
