@@ -32,8 +32,9 @@ def test_isolated_subtask_start_conditions(task, layout):
     assert env.held == held
     r = run_demo_episode(env, (task,), seed=3)
     assert r.success, r.outcomes
-    # the predicate starts to hold late in the demonstration, not before the last phase
-    assert 0.6 < r.holds_from[task] <= 1.0
+    # the predicate starts to hold late in the demonstration, once the object is down
+    # (T5 then lifts off and unwinds the wrist from the pour: its last 45%)
+    assert 0.5 < r.holds_from[task] <= 1.0
 
 
 def test_holds_from_is_the_share_of_ticks_done_when_success_starts_to_last():
@@ -278,20 +279,19 @@ def test_the_teapot_is_always_grasped_the_same_way_round():
     import math
 
     env = TeaWorld(layout="ind")
-    sides, grips = set(), []
+    sides, grips, actors = set(), [], []
+
+    def make_actor(name, rng):
+        actors.append(make_demonstrator(name, rng))
+        return actors[-1]
+
     for seed in range(4):
-        actors = []
-
-        def make_actor(name, rng):
-            actors.append(make_demonstrator(name, rng))
-            return actors[-1]
-
         r = run_episode(env, ("T3",), seed, make_actor=make_actor)
         assert r.success
         last = env.observe()
         XE, XT = last.X_WE, last.tools["teapot_spout"]
         grips.append(math.degrees(math.atan2(XE[1, 0], XE[0, 0]) - math.atan2(XT[1, 0], XT[0, 0])))
-        sides.add(actors[0].ctx["regrasp"])
+        sides.add(actors[-1].ctx["regrasp"])
     assert sides == {True, False}  # both kinds of drag are in these four seeds
     assert max(abs((g + 180) % 360 - 180) for g in grips) < 10, grips
 
