@@ -278,6 +278,8 @@ def test_the_teapot_is_always_grasped_the_same_way_round():
     start from one hand pose per spout pose."""
     import math
 
+    from afford.sim import demos
+
     env = TeaWorld(layout="ind")
     sides, grips, actors = set(), [], []
 
@@ -290,10 +292,10 @@ def test_the_teapot_is_always_grasped_the_same_way_round():
         assert r.success
         last = env.observe()
         XE, XT = last.X_WE, last.tools["teapot_spout"]
-        grips.append(math.degrees(math.atan2(XE[1, 0], XE[0, 0]) - math.atan2(XT[1, 0], XT[0, 0])))
+        grips.append(math.degrees(demos._wrap(demos._yaw(XE) - demos._yaw(XT))))
         sides.add(actors[-1].ctx["regrasp"])
     assert sides == {True, False}  # both kinds of drag are in these four seeds
-    assert max(abs((g + 180) % 360 - 180) for g in grips) < 10, grips
+    assert max(map(abs, grips)) < 10, grips
 
 
 @pytest.mark.parametrize("task", TASK_ORDER)

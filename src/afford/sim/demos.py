@@ -413,10 +413,10 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
     ``yaw_bias``). The handle is always grasped the same way round (``GRASP_SIDE``, the
     comfortable one): where the drag needed the other orientation, the open hand rises
     off the bar, comes over the handle as at the homed start (a half turn of the wrist
-    in place runs the arm into joint 4's limit) and comes down the other way round. The later
-    sub-tasks see only the tool's pose, never the hand's, so two grasps of one teapot
-    would give them two hand poses for one state (issue 15: the learned pour spun the
-    wrist half a circle at its first step)."""
+    in place runs the arm into joint 4's limit) and comes down the other way round. The
+    later sub-tasks see only the tool's pose, never the hand's, so two grasps of one
+    teapot would give them two hand poses for one state (issue 15: the learned pour spun
+    the wrist half a circle at its first step)."""
     def plan(obs, rng, ctx):
         st = _style(rng)
         c0 = obs.affordances[center][:3, 3]
@@ -452,17 +452,15 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
 
         dz, pre_h, side, lift = _handle_grasp_style(rng)
         turn = _turn_phase(drag, HOOK_GRIP, abs(delta) / TURN_SPEED + 4.0, ctx, aff, center)
-        regrasp = []
         ctx["regrasp"] = side_sign != GRASP_SIDE
-        if ctx["regrasp"]:  # up, over the handle as at the homed start, down the other way round
-            regrasp = [
-                Phase(off_bar, HOOK_GRIP, speed=st["v"] * 0.6, min_ticks=5),
-                Phase(lambda o: homed_over(o.affordances[aff]), HOOK_GRIP, speed=st["v"],
-                      ang_speed=st["w"], min_ticks=8),
-                Phase(_offset(grasp, dz=pre_h + 0.03), HOOK_GRIP, speed=st["v"], ang_speed=st["w"],
-                      min_ticks=8),
-                Phase(grasp, HOOK_GRIP, speed=st["v"] * 0.45, min_ticks=5),
-            ]
+        regrasp = [  # up, over the handle as at the homed start, down the other way round
+            Phase(off_bar, HOOK_GRIP, speed=st["v"] * 0.6, min_ticks=5),
+            Phase(lambda o: homed_over(o.affordances[aff]), HOOK_GRIP, speed=st["v"],
+                  ang_speed=st["w"], min_ticks=8),
+            Phase(_offset(grasp, dz=pre_h + 0.03), HOOK_GRIP, speed=st["v"], ang_speed=st["w"],
+                  min_ticks=8),
+            Phase(grasp, HOOK_GRIP, speed=st["v"] * 0.45, min_ticks=5),
+        ] if ctx["regrasp"] else []
         phases = [
             Phase(_offset(lambda o: at(o, phi0), dz=pre_h + 0.03, dp=side), 0.0, speed=st["v"],
                   ang_speed=st["w"], noise=st["noise"], min_ticks=12),
@@ -490,9 +488,10 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
     """Rotate and grasp a hollow object (the cup, T1) by a pinch: the open fingers come
     down over the wall 60 deg round from the handle (45 where only that keeps the wrist in
     range), on the side it turns away from, one finger inside and one outside, closing
-    radially; the closed hand turns the object about its axis by friction alone (only a grasp of the handle attaches anything in
-    the simulator) until the handle points where ``layouts.TURNED_HANDLE`` says; then it
-    lets go, rises over the rim and grasps the handle from above.
+    radially; the closed hand turns the object about its axis by friction alone (only a
+    grasp of the handle attaches anything in the simulator) until the handle points
+    where ``layouts.TURNED_HANDLE`` says; then it lets go, rises over the rim and grasps
+    the handle from above.
 
     A pinch holds however the object slides, where the open fingers dragging the
     handle's 1 cm bar (``_plan_rotate_and_grasp``) lose it at a centimetre's error: the
