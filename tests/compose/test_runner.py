@@ -95,6 +95,30 @@ def test_anchored_rotation_does_not_follow_the_object():
         np.testing.assert_allclose(log.target, expected, atol=1e-5, err_msg=f"step {k}")
 
 
+def test_a_target_carried_by_the_closed_hand_is_seen_where_it_was_grasped():
+    """The hand holds the object, and after every command something lifts both 1 cm: the
+    policy sees the tool rise in its frame (afford.frames.held), where a frame following
+    the object would show it standing still."""
+    X_WE0 = make_pose(np.eye(3), [0.5, 0.1, 0.2])
+    X_EA = make_pose(np.eye(3), [0.0, 0.0, -0.02])
+
+    def lift(t, aff):
+        robot.X_WE[2, 3] += 0.01
+        aff["obj"] = robot.X_WE @ X_EA
+
+    robot = FakeRobot({"obj": X_WE0 @ X_EA}, X_WE=X_WE0.copy(), move=lift)
+    robot.gripper = 1.0
+    policy = ScriptedPolicy([0.0])
+    stay_closed = policy.act
+    policy.act = lambda obs: np.concatenate([stay_closed(obs)[:, :9], np.ones((8, 1)),
+                                             np.zeros((8, 1))], axis=1)
+    TaskRunner(spec(n=1, time_limit=2.4), {"S1": policy}).run(robot)
+    heights = [seen[-1, 2] for seen in policy.seen]
+    assert len(heights) == 3
+    # each tick commands the pose the chunk started from, and the lift adds 1 cm to it
+    np.testing.assert_allclose(np.diff(heights), 0.01, atol=1e-9)
+
+
 def test_refuses_nan_out_of_workspace_and_jumps():
     for bad, reason in [
         (np.full(11, np.nan), "non-finite"),

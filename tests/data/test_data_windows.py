@@ -189,3 +189,36 @@ def test_a_subtask_naming_an_unrecorded_tool_is_a_clear_error():
     ep.subtasks["T1"] = {**ep.subtasks["T1"], "tool": "laser"}
     with pytest.raises(ValueError, match="names tool 'laser', which the episode does not record"):
         load_training_windows([ep], task="T1")
+
+
+def test_a_target_the_hand_carries_is_seen_where_it_was_grasped(tmp_path):
+    """The last 15 steps of T1 carry the handle up with the closed hand: every copy of the
+    windows sees it where the hand closed on it (afford.frames.held), so the lift shows."""
+    from afford.frames import held_sources, seen_affordances
+
+    ep = make_synthetic_episode(0, tasks=("T1",), steps_per_task=40)
+    X_WA, X_WE = ep.affordances["mug_handle"], ep.X_WE
+    ep.gripper[:] = 0.0
+    ep.gripper[25:] = 1.0
+    X_EA = np.linalg.inv(X_WE[25]) @ X_WA[25]
+    for t in range(25, 40):
+        X_WE[t] = X_WE[25].copy()
+        X_WE[t, 2, 3] += 0.01 * (t - 25)  # straight up, 1 cm a step
+        X_WA[t] = X_WE[t] @ X_EA
+    ep.tools["ee"][:] = X_WE
+    write_episodes(tmp_path, [ep])
+    rep = make_representation("oriented")
+    w = load_training_windows(tmp_path, task="T1", noise_copies=2, seed=0)
+    assert (held_sources(X_WA, X_WE, ep.gripper)[25:] == 25).all()
+    anchor = rep.anchor(X_WA[0], X_WE[0, :3, 3])
+    want = rep.encode_state(anchor, X_WE, ep.gripper, seen_affordances(X_WA, X_WE, ep.gripper), X_WE)
+    clean = w.copy_index == 0
+    for j in np.flatnonzero(clean):
+        np.testing.assert_allclose(w.obs[j, 1], want[w.step_index[j]], atol=1e-6)
+    last = np.flatnonzero(clean)[-1]
+    assert w.obs[last, 1, 2] - want[25, 2] == pytest.approx(0.01 * (w.step_index[last] - 25), abs=1e-6)
+    # a noisy copy's carried steps take their position from one (noisy) grasp step, so
+    # they climb 1 cm a step as well, up to the noise
+    noisy = [j for j in np.flatnonzero(w.copy_index == 1) if w.step_index[j] >= 26]
+    slope = np.polyfit(w.step_index[noisy], w.obs[noisy, 1, 2], 1)[0]
+    assert slope == pytest.approx(0.01, abs=0.003)

@@ -24,6 +24,7 @@ from afford.compose.spec import SafetyLimits, TaskSpec
 from afford.frames import (
     ACTION_DIM,
     OBS_HISTORY,
+    AffordanceHold,
     invert_pose,
     make_representation,
     rotation_angle,
@@ -258,11 +259,11 @@ class TaskRunner:
                 break
         return result
 
-    def _encode(self, anchor, state: RobotState, step) -> np.ndarray | None:
+    def _encode(self, anchor, state: RobotState, step, seen: AffordanceHold) -> np.ndarray | None:
         try:
-            obs = self.representation.encode_state(
-                anchor, state.tools[step.tool], state.gripper, state.affordances[step.affordance], state.X_WE
-            )
+            X_WA = seen(state.affordances[step.affordance], state.X_WE, state.gripper)
+            obs = self.representation.encode_state(anchor, state.tools[step.tool], state.gripper, X_WA,
+                                                    state.X_WE)
         except ValueError:
             return None
         return obs if np.all(np.isfinite(obs)) else None
@@ -283,6 +284,7 @@ class TaskRunner:
         t0 = None
         ticks = 0  # control ticks spent in this sub-task (holds, refusals and moves)
         anchor = history = None
+        seen = AffordanceHold()  # where the policy is shown a target the hand carries
         above = refusals = changes = 0
         allowed_changes = self.spec.gripper_changes(step)
         relatch = self.spec.safety.relatch_drop
@@ -354,7 +356,7 @@ class TaskRunner:
                     if stop:
                         return stop
                     continue
-            encoded = self._encode(anchor, state, step)
+            encoded = self._encode(anchor, state, step, seen)
             if encoded is None:
                 stop = refuse("observation cannot be encoded in the anchored frame", 0.0, self._gripper, state.X_WE)
                 if stop:
@@ -367,8 +369,8 @@ class TaskRunner:
             if problem is None:
                 try:
                     with np.errstate(over="ignore", invalid="ignore"):
-                        decoded = rep.decode_actions(anchor, actions, state.affordances[step.affordance],
-                                                     state.X_WE)
+                        X_WA = seen(state.affordances[step.affordance], state.X_WE, state.gripper)
+                        decoded = rep.decode_actions(anchor, actions, X_WA, state.X_WE)
                     chunk = list(zip(decoded.X_WE, decoded.gripper, decoded.progress, strict=True))
                 except ValueError as exc:  # e.g. a degenerate 6D rotation
                     problem = f"undecodable action: {exc}"
@@ -388,7 +390,7 @@ class TaskRunner:
                     stop = refuse(reason, progress, grip, target)
                     if stop:
                         return stop
-                    encoded = self._encode(anchor, state, step) if state_problem is None else None
+                    encoded = self._encode(anchor, state, step, seen) if state_problem is None else None
                     if encoded is not None:
                         history.append(encoded)
                     break
@@ -415,7 +417,7 @@ class TaskRunner:
                     return done(True, "progress")
                 if state_problem is not None:
                     break
-                encoded = self._encode(anchor, state, step)
+                encoded = self._encode(anchor, state, step, seen)
                 if encoded is None:
                     break
                 history.append(encoded)

@@ -190,7 +190,7 @@ def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION) -> t
     t is step t's target seen from the reference frame at t (a policy that
     predicts chunks takes the following rows' actions as they are).
     """
-    from afford.frames import make_representation, progress_labels
+    from afford.frames import make_representation, progress_labels, seen_affordances
 
     rep = make_representation(representation)
     T = ep.length
@@ -199,8 +199,8 @@ def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION) -> t
     for label, s, e in ep.segments():
         spec = ep.subtasks[label]
         X_WT = ep.tools[spec["tool"]][s:e]
-        X_WA = ep.affordances[spec["affordance"]][s:e]
         X_WE = ep.X_WE[s:e]
+        X_WA = seen_affordances(ep.affordances[spec["affordance"]][s:e], X_WE, ep.gripper[s:e])
         try:
             anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
         except ValueError as exc:

@@ -15,7 +15,7 @@ import numpy as np
 
 from afford.data.storage import Dataset
 from afford.data.windows import subtask_frames
-from afford.frames import make_representation, matrix_from_rot6d
+from afford.frames import make_representation, matrix_from_rot6d, seen_affordances
 
 
 def _nn_median(P: np.ndarray, R: np.ndarray) -> tuple[float, float]:
@@ -44,7 +44,8 @@ def demo_spread(root, representation: str = "oriented") -> dict:
         for label, s, e in ep.segments():
             spec = ep.subtasks[label]
             X_WT = ep.tools[spec["tool"]][s:e]
-            X_WA = ep.affordances[spec["affordance"]][s:e]
+            X_WA = seen_affordances(ep.affordances[spec["affordance"]][s:e], ep.X_WE[s:e],
+                                    ep.gripper[s:e])
             anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
             st = rep.encode_state(anchor, X_WT, ep.gripper[s:e], X_WA, ep.X_WE[s:e])
             d = poses.setdefault(label, {"p0": [], "R0": [], "p1": [], "R1": []})
@@ -168,7 +169,8 @@ def plot_funnel(root, out, task: str | None = None, representation: str = "orien
         for label, s, e in ep.segments(task):
             spec = ep.subtasks[label]
             X_WT = ep.tools[spec["tool"]][s:e]
-            X_WA = ep.affordances[spec["affordance"]][s:e]
+            X_WA = seen_affordances(ep.affordances[spec["affordance"]][s:e], ep.X_WE[s:e],
+                                    ep.gripper[s:e])
             anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
             states = rep.encode_state(anchor, X_WT, ep.gripper[s:e], X_WA, ep.X_WE[s:e])
             trajs.setdefault(label, []).append((X_WT[:, :3, 3], X_WA[0, :3, 3], states[:, :3]))

@@ -5,7 +5,9 @@ one demonstration of that sub-task. For a segment of L steps:
 
 * the representation is anchored once, at the segment's first step, from
   ``X_WA(t0)`` of the sub-task's affordance and ``p_WT(t0)`` of its tool;
-* states are ``encode_state`` of every step (each step with its own poses);
+* states are ``encode_state`` of every step (each step with its own poses, the
+  affordance's position held while the hand carries the target:
+  :mod:`afford.frames.held`);
 * progress is ``progress_labels(L)`` (linear 0..1 over the segment);
 * windows follow Diffusion Policy's sequence sampler: 16-step windows with
   ``pad_before = obs_horizon - 1`` and ``pad_after = action_execute - 1``,
@@ -46,6 +48,8 @@ from afford.frames import (
     OBS_HISTORY,
     Anchor,
     DecodedActions,
+    held_poses,
+    held_sources,
     make_representation,
     progress_labels,
 )
@@ -241,6 +245,8 @@ def load_training_windows(
             seg_lengths.append(L)
             progress = progress_labels(L)
             ref = win[:, obs_horizon - 1]
+            # where the hand carries the target, every copy sees it where the clean one does
+            held = held_sources(X_WA, X_WE, grip)
             for c in range(noise_copies + 1):
                 if c == 0:
                     nT, nA, nE = X_WT, X_WA, X_WE
@@ -249,6 +255,7 @@ def load_training_windows(
                     nA = _perturb(X_WA, noise_sigma, rng)
                     # The EE used as tool is the same frame: keep it consistent.
                     nT = nE if np.array_equal(X_WT, X_WE) else _perturb(X_WT, noise_sigma, rng)
+                nA = held_poses(nA, held)
                 anchor = rep.anchor(nA[0], nT[0, :3, 3])
                 states = rep.encode_state(anchor, nT, grip, nA, nE)
                 acts = rep.encode_actions(

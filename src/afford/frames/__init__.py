@@ -1,8 +1,10 @@
 """Geometry core: SE(3) helpers, SO(3) exp/log (``so3``), 6D rotations, the oriented
-affordance frame and the state/action representations. Pure numpy (float64); no
+affordance frame, the state/action representations and where a carried target is
+seen (``held``). Pure numpy (float64); no
 training, no MuJoCo, no files (torch only for tensors a caller passes in)."""
 
 from afford.frames import so3
+from afford.frames.held import AffordanceHold, held_poses, held_sources, seen_affordances
 from afford.frames.oriented import VARIANTS, OrientedAffordanceFrame, align_rotation
 from afford.frames.representations import (
     ACTION_DIM,
@@ -35,6 +37,7 @@ __all__ = [
     "ACTION_EXECUTE",
     "ACTION_HORIZON",
     "ALL_REPRESENTATIONS",
+    "AffordanceHold",
     "OBS_HISTORY",
     "REPRESENTATIONS",
     "VARIANTS",
@@ -46,6 +49,8 @@ __all__ = [
     "check_pose",
     "check_rotation",
     "check_vector",
+    "held_poses",
+    "held_sources",
     "invert_pose",
     "make_pose",
     "make_representation",
@@ -55,6 +60,7 @@ __all__ = [
     "rot6d_from_matrix",
     "rotation_angle",
     "rotation_z",
+    "seen_affordances",
     "so3",
     "transform_points",
 ]

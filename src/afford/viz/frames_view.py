@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from afford.frames import invert_pose, make_representation
+from afford.frames import AffordanceHold, invert_pose, make_representation, seen_affordances
 
 AXIS_LENGTH = {"ee": 0.06, "tool": 0.05, "affordance": 0.05, "frame": 0.1}
 
@@ -102,7 +102,8 @@ def log_episode(view: FrameView, ep, representation: str = "oriented", name: str
         spec = ep.subtasks[label]
         X_WA, X_WT = ep.affordances[spec["affordance"]], ep.tools[spec["tool"]]
         anchor = rep.anchor(X_WA[a], X_WT[a][:3, 3])
-        X_WR = rep.reference(anchor, X_WA[a:b], ep.X_WE[a:b])
+        X_WR = rep.reference(anchor, seen_affordances(X_WA[a:b], ep.X_WE[a:b], ep.gripper[a:b]),
+                             ep.X_WE[a:b])
         p_RT = (invert_pose(X_WR) @ X_WT[a:b])[:, :3, 3]
         for k in range(a, b):
             view.time(float(ep.timestamp[k]) - t0)
@@ -144,6 +145,7 @@ class RunView:
         self.anchor = None
         self.rep = None
         self.steps = {}
+        self.seen = AffordanceHold()  # as the runner shows a carried target
 
     @classmethod
     def open(cls, target, name: str = "afford run") -> RunView:
@@ -160,6 +162,7 @@ class RunView:
     def begin(self, name: str) -> None:
         """The runner anchors sub-task ``name`` on the last observed state: do the same."""
         self.subtask = name
+        self.seen = AffordanceHold()
         step, s = self.steps.get(name), self.state
         if step is None or s is None or step.affordance not in s.affordances or step.tool not in s.tools:
             self.anchor = None
@@ -173,7 +176,8 @@ class RunView:
         v.state(self.ep, state.X_WE, state.tools, state.affordances, state.gripper)
         step = self.steps.get(self.subtask)
         if self.anchor is not None and step.affordance in state.affordances:
-            X_WR = self.rep.reference(self.anchor, state.affordances[step.affordance], state.X_WE)
+            X_WA = self.seen(state.affordances[step.affordance], state.X_WE, state.gripper)
+            X_WR = self.rep.reference(self.anchor, X_WA, state.X_WE)
             v.pose(f"world/{self.ep}/frames/{self.subtask}", X_WR, AXIS_LENGTH["frame"])
             X_RT = invert_pose(X_WR) @ state.tools[step.tool]
             v.points(f"frames/{self.subtask}/{self.ep}", X_RT[:3, 3])
@@ -186,7 +190,8 @@ class RunView:
         a = np.asarray(actions, dtype=np.float64)
         if self.anchor is None or s is None or not np.all(np.isfinite(a)):
             return
-        decoded = self.rep.decode_actions(self.anchor, a, s.affordances[step.affordance], s.X_WE)
+        X_WA = self.seen(s.affordances[step.affordance], s.X_WE, s.gripper)
+        decoded = self.rep.decode_actions(self.anchor, a, X_WA, s.X_WE)
         self.view.path(f"world/{self.ep}/actions", decoded.X_WE[:, :3, 3], static=False)
         self.view.scalar(f"progress/{self.subtask}/{self.ep}", float(decoded.progress[0]))
 

@@ -1,0 +1,100 @@
+"""Where a policy sees its target object while the hand carries it.
+
+Every representation whose origin follows the affordance (``p_WO(t) = p_WA(t)``)
+would hide a lift: once the hand holds the target object (T1's cup by its handle,
+T3's teapot, T6's spoon), the affordance moves with the hand, so the tool's pose in
+the frame stays the same however high the object goes, and neither the next motion
+nor the self-progress can be read from the state. So while the gripper is closed and
+the target object moves with the hand, the affordance's *position* stays where it was
+when the gripper closed; its orientation stays live (a turned cup is still seen
+turning). A target the hand does not carry (T2's saucer, T4's cup) is followed as
+before, so a moved target is still tracked.
+
+:class:`AffordanceHold` does this one observation at a time (the runner);
+:func:`held_sources` does it for a recorded sequence (the datasets), so the two agree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from afford.frames.se3 import invert_pose, rotation_angle
+
+GRIPPER_CLOSED = 0.5  # gripper state above which the hand counts as closed
+# How far the target may move relative to the hand and still count as carried: a grasped
+# handle settles by a millimetre or two; a static target seen from a moving hand, or a
+# cup turned by pinching its wall (it slides in the fingers), leaves these within a few
+# steps, and from then on it is followed until the hand opens again.
+CARRIED_POSITION_TOL = 0.008  # metres
+CARRIED_ROTATION_TOL = np.radians(8.0)
+
+
+class AffordanceHold:
+    """``seen(X_WA, X_WE, gripper)`` -> the affordance pose a policy is shown.
+
+    One instance per sub-task run. Calling it again with the same observation gives
+    the same answer, so callers may ask once per encoding.
+    """
+
+    def __init__(self):
+        self._closed = None  # (X_EA, p_WA) when the gripper closed
+        self._slipped = False  # the target left the hand's grip since: follow it
+
+    def holds(self, X_WA, X_WE, gripper) -> bool:
+        """Whether the position shown is the one the target had when the gripper closed."""
+        if float(gripper) <= GRIPPER_CLOSED:
+            self._closed, self._slipped = None, False
+            return False
+        X_EA = invert_pose(X_WE) @ np.asarray(X_WA, dtype=np.float64)
+        if self._closed is None:
+            self._closed = (X_EA, np.array(X_WA, dtype=np.float64)[:3, 3])
+        self._slipped = self._slipped or not carried(self._closed[0], X_EA)
+        return not self._slipped
+
+    def __call__(self, X_WA, X_WE, gripper) -> np.ndarray:
+        seen = np.array(X_WA, dtype=np.float64, copy=True)
+        if self.holds(X_WA, X_WE, gripper):
+            seen[:3, 3] = self._closed[1]
+        return seen
+
+
+def carried(X_EA0: np.ndarray, X_EA: np.ndarray) -> bool:
+    """Whether the target kept its pose in the hand since ``X_EA0`` (it moves with the hand)."""
+    moved = float(np.linalg.norm(X_EA[:3, 3] - X_EA0[:3, 3]))
+    turned = float(rotation_angle(X_EA0[:3, :3], X_EA[:3, :3]))
+    return moved <= CARRIED_POSITION_TOL and turned <= CARRIED_ROTATION_TOL
+
+
+def held_sources(X_WA, X_WE, gripper) -> np.ndarray:
+    """For a sequence ``(T, 4, 4)``, ``(T, 4, 4)``, ``(T,)``: the index of the step whose
+    affordance position each step is shown (its own, unless the hand carries the target),
+    step by step as :class:`AffordanceHold` decides at run time.
+
+    Indices rather than poses, so that noisy copies of a demonstration can take their
+    positions from the same steps as the clean one.
+    """
+    X_WA = np.asarray(X_WA, dtype=np.float64)
+    X_WE = np.asarray(X_WE, dtype=np.float64)
+    gripper = np.asarray(gripper, dtype=np.float64)
+    if X_WA.shape != X_WE.shape or X_WA.ndim != 3 or gripper.shape != X_WA.shape[:1]:
+        raise ValueError(f"held_sources takes (T, 4, 4), (T, 4, 4), (T,); got {X_WA.shape}, "
+                         f"{X_WE.shape}, {gripper.shape}")
+    sources = np.arange(len(X_WA))
+    hold, closed_at = AffordanceHold(), None
+    for t in range(len(X_WA)):
+        closed_at = None if gripper[t] <= GRIPPER_CLOSED else (t if closed_at is None else closed_at)
+        if hold.holds(X_WA[t], X_WE[t], gripper[t]):
+            sources[t] = closed_at
+    return sources
+
+
+def held_poses(X_WA, sources) -> np.ndarray:
+    """``X_WA`` with each step's position taken from ``sources`` (see :func:`held_sources`)."""
+    seen = np.array(X_WA, dtype=np.float64, copy=True)
+    seen[:, :3, 3] = seen[sources, :3, 3]
+    return seen
+
+
+def seen_affordances(X_WA, X_WE, gripper) -> np.ndarray:
+    """A recorded sequence's affordance poses as a policy is shown them."""
+    return held_poses(X_WA, held_sources(X_WA, X_WE, gripper))
