@@ -701,16 +701,9 @@ def _plan_t7(obs, rng, ctx):
     h /= np.linalg.norm(h)
     carry_tilt = math.radians(rng.uniform(12, 18))
     stir_tilt = math.radians(rng.uniform(46, 50))
-    # The stir is a helix down the cup, not a flat circle: a flat circle looks the same
-    # on every revolution, so a policy that sees only the present state cannot tell when
-    # to stop (learned, it rose before stirring or stirred until time ran out). Going
-    # down while stirring makes the depth say how much stirring is left, and the rise
-    # starts from the one state at the bottom of the helix, on the side of the cup
-    # opposite the dip.
-    depth_top = rng.uniform(0.006, 0.008)
-    depth = rng.uniform(0.019, 0.023)
-    radius = rng.uniform(0.008, 0.010)
-    revs = rng.uniform(2.35, 2.65)
+    depth = rng.uniform(0.018, 0.024)
+    radius = rng.uniform(0.007, 0.009)
+    revs = rng.uniform(2.4, 3.0)
     period = rng.uniform(1.2, 1.6)
     # one stirring strategy for every demonstration: counter-clockwise seen from above,
     # starting on the side of the cup the spoon comes from (the oriented frame's +x)
@@ -731,11 +724,8 @@ def _plan_t7(obs, rng, ctx):
 
     def stir(o):
         ctx["stir_k"] += 1
-        frac = min(ctx["stir_k"], n_stir) / n_stir
-        ang = phase0 + direction * 2 * np.pi * frac * revs
-        return at_cup(o, -(depth_top + (depth - depth_top) * frac), stir_tilt, ang)
-
-    phase_end = phase0 + direction * 2 * np.pi * revs
+        ang = phase0 + direction * 2 * np.pi * min(ctx["stir_k"], n_stir) / n_stir * revs
+        return at_cup(o, -depth, stir_tilt, ang)
 
     # lay the spoon along a chord of the saucer beside the cup so that the scoop and
     # the spoon's centre of mass both rest on the saucer (the handle overhangs). The
@@ -788,14 +778,12 @@ def _plan_t7(obs, rng, ctx):
         # tilt into the stirring pose at 0.3 rad/s: the tilted spoon puts the wrist near
         # its singularity (joint 6 ~ 160 deg), where 0.6 rad/s drove joint 5 to its
         # velocity limit whenever the spoon's heading lay beyond the demonstrated range
-        Phase(lambda o: at_cup(o, 0.05, stir_tilt, phase0), 1.0, speed=st["v"] * 0.5,
+        Phase(lambda o: at_cup(o, 0.05, stir_tilt), 1.0, speed=st["v"] * 0.5,
               ang_speed=0.3, min_ticks=8),
-        Phase(lambda o: at_cup(o, -depth_top, stir_tilt, phase0), 1.0, speed=st["v"] * 0.35,
+        Phase(lambda o: at_cup(o, -depth, stir_tilt, phase0), 1.0, speed=st["v"] * 0.35,
               min_ticks=8),
         stir_phase,
-        # straight up out of the cup where the helix ends, clear of the rim
-        Phase(lambda o: at_cup(o, 0.05, stir_tilt, phase_end), 1.0, speed=st["v"] * 0.4,
-              min_ticks=8),
+        Phase(lambda o: at_cup(o, 0.05, stir_tilt), 1.0, speed=st["v"] * 0.4, min_ticks=8),
         Phase(lambda o: place(o, 0.06), 1.0, speed=st["v"], ang_speed=0.45,
               noise=st["noise"], min_ticks=12),
         Phase(lambda o: place(o, rel_h), 1.0, speed=st["v"] * 0.4, min_ticks=8),
