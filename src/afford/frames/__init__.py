@@ -1,7 +1,7 @@
 """Geometry core: SE(3) helpers, SO(3) exp/log (``so3``), 6D rotations, the oriented
-affordance frame, the state/action representations and where a carried target is
-seen (``held``). Pure numpy (float64); no
-training, no MuJoCo, no files (torch only for tensors a caller passes in)."""
+affordance frame, the state/action representations and where a carried target is seen
+(``held``). Pure numpy (float64); no training, no MuJoCo, no files (torch only for
+tensors a caller passes in)."""
 
 from afford.frames import so3
 from afford.frames.held import AffordanceHold, held_poses, held_sources, seen_affordances
