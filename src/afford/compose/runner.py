@@ -23,6 +23,7 @@ from afford.compose.robot import Robot, RobotState, SubPolicy
 from afford.compose.spec import SafetyLimits, TaskSpec
 from afford.frames import (
     ACTION_DIM,
+    GRIPPER_CLOSED,
     OBS_HISTORY,
     AffordanceHold,
     invert_pose,
@@ -273,7 +274,7 @@ class TaskRunner:
         if valid:
             self._safe_X_BE = invert_pose(state.X_WB) @ state.X_WE
             if self._gripper is None:
-                self._gripper = float(state.gripper > 0.5)
+                self._gripper = float(state.gripper > GRIPPER_CLOSED)
         if self._safe_X_BE is not None:
             robot.command(self._safe_X_BE.copy(), self._gripper)
 
@@ -338,7 +339,7 @@ class TaskRunner:
             if t0 is None:
                 t0 = _finite_time(state) - ticks * dt
             if self._gripper is None:
-                self._gripper = float(state.gripper > 0.5)
+                self._gripper = float(state.gripper > GRIPPER_CLOSED)
             if step.affordance in state.lost:
                 # Lost tracking: hold still where we are until the frame is found again.
                 result.events.append({"t": now(), "subtask": step.name, "event": "hold", "reason": "tracking lost"})

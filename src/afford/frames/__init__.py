@@ -4,7 +4,13 @@ affordance frame, the state/action representations and where a carried target is
 tensors a caller passes in)."""
 
 from afford.frames import so3
-from afford.frames.held import AffordanceHold, held_poses, held_sources, seen_affordances
+from afford.frames.held import (
+    GRIPPER_CLOSED,
+    AffordanceHold,
+    held_poses,
+    held_sources,
+    seen_affordances,
+)
 from afford.frames.oriented import VARIANTS, OrientedAffordanceFrame, align_rotation
 from afford.frames.representations import (
     ACTION_DIM,
@@ -37,6 +43,7 @@ __all__ = [
     "ACTION_EXECUTE",
     "ACTION_HORIZON",
     "ALL_REPRESENTATIONS",
+    "GRIPPER_CLOSED",
     "AffordanceHold",
     "OBS_HISTORY",
     "REPRESENTATIONS",
