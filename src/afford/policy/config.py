@@ -158,10 +158,10 @@ def _from_dict(cls, d, what):
 
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(preset="paper"),
-    # A 10x higher lr than the paper's, and batch 256: on this CPU a batch-256 step costs
-    # about 2x a batch-64 one. 120 epochs (~4,400 steps over the ~9,900 windows of 10 T1
-    # demos with 5 noisy copies) train T1 in ~10 min; the pinching T1 reached 5/20 ind at
-    # 60 epochs, 13/20 at 120 and 16/20 at 200, ood 4, 13 and 13 (docs/policy.md).
+    # A 10x higher lr than the paper's, and batch 64: 120 epochs are ~18,000 steps over the
+    # ~9,900 windows of 10 T1 demos with 5 noisy copies, 4x the steps of batch 256 for about
+    # 1.3x its time on this CPU. T6 went from 7/20 ind, 8/20 ood at batch 256 to 20/20 and
+    # 20/20 (seeds 300000+, docs/policy.md, "Batch 64").
     "cpu": TrainConfig(
         preset="cpu",
         down_dims=(64, 128),
@@ -170,7 +170,7 @@ PRESETS: dict[str, TrainConfig] = {
         n_groups=8,
         scheduler=SchedulerConfig(num_inference_steps=8),
         epochs=120,
-        batch_size=256,
+        batch_size=64,
         lr=1e-3,
         warmup_steps=50,
         checkpoint_every=10,
