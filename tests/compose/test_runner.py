@@ -8,9 +8,12 @@ from .fakes import FakeRobot, ScriptedPolicy
 
 
 def spec(n=2, threshold=0.5, time_limit=10.0, **extra):
+    """A spec whose scripted progress switches by the plain threshold (no rise limit), unless
+    ``safety`` says otherwise."""
     data = {
         "name": "test",
         "representation": "oriented",
+        "safety": {"progress_rise": 1.0},
         "subtask": [
             {"name": f"S{i + 1}", "policy": f"runs/s{i + 1}", "affordance": "obj", "tool": "ee",
              "threshold": threshold, "time_limit": time_limit}
@@ -57,9 +60,33 @@ def test_debounce_needs_consecutive_steps_above_threshold():
     progress = [0.0, 0.6, 0.0, 0.0, 0.6, 0.6, 0.6, 0.0] + [0.0] * 30
     data = spec(n=1).subtasks[0]
     s = spec(n=1)
-    s = s.__class__(name=s.name, subtasks=(data.__class__(**{**data.__dict__, "debounce": 3}),))
+    s = s.__class__(**{**s.__dict__, "subtasks": (data.__class__(**{**data.__dict__, "debounce": 3}),)})
     result = TaskRunner(s, {"S1": ScriptedPolicy(progress)}).run(FakeRobot(obj_pose()))
     assert result.subtasks[0].end_time == pytest.approx(0.7)
+
+
+def test_one_chunk_that_jumps_to_done_does_not_switch_but_a_lasting_lead_does():
+    """The switching progress rises at most ``safety.progress_rise`` a step (default 0.05):
+    one chunk sampled as "done" in an ambiguous state (T4's pour about to start looks
+    like one about to end) is outlived; a lead kept over several chunks still switches."""
+    one_chunk = [0.2] * 8 + [1.0] * 8 + [0.2] * 40
+    default = spec(n=1, threshold=0.9, time_limit=3.0, safety={})
+    result = TaskRunner(default, {"S1": ScriptedPolicy(one_chunk)}).run(FakeRobot(obj_pose()))
+    assert result.subtasks[0].reason == "time_limit"
+    assert max(s.progress for s in result.steps) == 1.0  # the log keeps what the policy said
+    plain = spec(n=1, threshold=0.9, time_limit=3.0)  # progress_rise = 1: the paper's rule
+    result = TaskRunner(plain, {"S1": ScriptedPolicy(one_chunk)}).run(FakeRobot(obj_pose()))
+    assert result.subtasks[0].end_time == pytest.approx(0.9)  # the jump's first step
+    lasting = [0.2] * 8 + [1.0] * 40
+    result = TaskRunner(default, {"S1": ScriptedPolicy(lasting)}).run(FakeRobot(obj_pose()))
+    # from 0.2, 0.05 a step: 0.9 at the 14th step of the lead, 22 steps in all
+    assert result.subtasks[0].reason == "progress"
+    assert result.subtasks[0].end_time == pytest.approx(2.2)
+
+
+def test_progress_rise_outside_its_range_is_refused():
+    with pytest.raises(ValueError, match=r"safety.progress_rise \(progress per step\) must be a number in \[0.001, 1\]"):
+        spec(safety={"progress_rise": 0.0})
 
 
 def test_time_limit_stops_a_subtask_that_never_finishes():

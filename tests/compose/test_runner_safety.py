@@ -17,6 +17,7 @@ WS_MIN, WS_MAX = np.array([-0.5, -0.8, -0.02]), np.array([1.0, 0.8, 0.9])
 
 
 def spec(time_limit=2.0, **safety):
+    safety.setdefault("progress_rise", 1.0)  # the plain threshold: these tests script progress jumps
     return spec_from_dict({
         "name": "t", "representation": "oriented",
         "safety": {"workspace_min": WS_MIN.tolist(), "workspace_max": WS_MAX.tolist(), **safety},

@@ -4,10 +4,11 @@ For each sub-task of a spec: anchor the representation's frame from the current
 affordance and tool poses, then run the policy with receding-horizon execution
 (predict 16, execute 8) at the robot's control rate. Actions are decoded into
 world-frame EE targets, checked by :class:`SafetyFilter`, turned into base-frame
-targets and sent. When the predicted self-progress of the executed steps stays
-at or above the sub-task's threshold for ``debounce`` consecutive steps
-(default 1: the first crossing switches), the next sub-task's frame is anchored
-and its policy takes over -- no separate arbitration policy.
+targets and sent. When the predicted self-progress of the executed steps, its
+rises limited to ``safety.progress_rise`` a step, stays at or above the
+sub-task's threshold for ``debounce`` consecutive steps (default 1: the first
+crossing switches), the next sub-task's frame is anchored and its policy takes
+over -- no separate arbitration policy.
 """
 
 from __future__ import annotations
@@ -291,6 +292,8 @@ class TaskRunner:
         relatch = self.spec.safety.relatch_drop
         horizon = int(getattr(policy, "obs_horizon", OBS_HISTORY))  # the policy's own data recipe
         max_progress = 0.0
+        switch_progress = 0.0  # the predicted progress, its rises limited (SafetyLimits.progress_rise)
+        rise = self.spec.safety.progress_rise
         latch_peak = 0.0  # the highest progress since the latch was last armed
 
         def now() -> float:
@@ -413,7 +416,8 @@ class TaskRunner:
                 observe()
                 max_progress = max(max_progress, progress)
                 self._log(result, state, step.name, progress, self._gripper, target, clamped or "ok", on_step)
-                above = above + 1 if progress >= step.threshold else 0
+                switch_progress = min(progress, switch_progress + rise)
+                above = above + 1 if switch_progress >= step.threshold else 0
                 if above >= step.debounce:
                     return done(True, "progress")
                 if state_problem is not None:

@@ -14,6 +14,7 @@ A spec is a TOML file::
     on_jump = "clamp"                    # or "refuse": hold and re-plan instead
     gripper_changes = 1                  # gripper open/close changes allowed per sub-task
     relatch_drop = 0.3                   # a progress fall that allows them again (0: never)
+    progress_rise = 0.05                 # the most the switching progress rises a step (1: any)
 
     [[subtask]]
     name = "T1"
@@ -81,6 +82,13 @@ class SafetyLimits:
     # re-arms it (the policy says its sub-task was partly undone, as after a disturbance,
     # so it may make its gripper changes again); 0: never.
     relatch_drop: float = 0.3
+    # The progress that decides a switch rises at most this much per executed step (it falls
+    # freely): a chunk sampled in the "done" mode of an ambiguous state (a pour about to
+    # start looks like one about to end) must keep its lead for several steps, i.e. over
+    # more than one chunk, before it switches. 0.05 is 20 steps (2 s at 10 Hz) from 0 to 1;
+    # T2's demonstrations, the shortest (71 steps on average), rise ~0.014 a step. 1: no
+    # limit (the paper's plain threshold).
+    progress_rise: float = 0.05
 
     def __post_init__(self):
         # Every way of building limits (a spec file, a bench, a robot adapter) is checked alike.
@@ -102,7 +110,7 @@ WORKSPACE_LIMIT = 100.0  # metres from the world origin
 
 TOP_KEYS = ("name", "representation", "rate_hz", "safety", "subtask")
 SAFETY_KEYS = ("workspace_min", "workspace_max", "max_step", "max_turn", "max_refusals", "on_jump",
-               "gripper_changes", "relatch_drop")
+               "gripper_changes", "relatch_drop", "progress_rise")
 SUBTASK_KEYS = ("name", "policy", "affordance", "tool", "threshold", "time_limit", "debounce",
                 "gripper_changes")
 SUBTASK_REQUIRED = ("name", "policy", "affordance", "tool", "threshold")
@@ -193,6 +201,7 @@ def _check_safety(limits: SafetyLimits, where: str) -> None:
     _number(limits.max_refusals, "safety.max_refusals", where, *MAX_REFUSALS_RANGE, integer=True)
     _number(limits.gripper_changes, "safety.gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True)
     _number(limits.relatch_drop, "safety.relatch_drop (progress)", where, 0.0, 1.0)
+    _number(limits.progress_rise, "safety.progress_rise (progress per step)", where, 1e-3, 1.0)
     if limits.on_jump not in ON_JUMP:
         raise SpecError(f"{where}safety.on_jump must be one of {ON_JUMP}, got {limits.on_jump!r}"
                         f"{did_you_mean(limits.on_jump, ON_JUMP)}")
