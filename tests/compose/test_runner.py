@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -58,9 +60,8 @@ def test_the_robot_hears_when_each_subtask_begins():
 
 def test_debounce_needs_consecutive_steps_above_threshold():
     progress = [0.0, 0.6, 0.0, 0.0, 0.6, 0.6, 0.6, 0.0] + [0.0] * 30
-    data = spec(n=1).subtasks[0]
     s = spec(n=1)
-    s = s.__class__(**{**s.__dict__, "subtasks": (data.__class__(**{**data.__dict__, "debounce": 3}),)})
+    s = replace(s, subtasks=(replace(s.subtasks[0], debounce=3),))
     result = TaskRunner(s, {"S1": ScriptedPolicy(progress)}).run(FakeRobot(obj_pose()))
     assert result.subtasks[0].end_time == pytest.approx(0.7)
 
