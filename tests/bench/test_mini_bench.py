@@ -238,6 +238,37 @@ def test_cells_carry_provenance_and_are_recomputed_when_their_code_changes(tmp_p
     assert len(list(data.parent.glob(data.name + ".provenance.json.stale-*"))) == 1  # and its stamp
 
 
+def test_a_policy_is_trained_again_when_its_recording_comes_back_with_other_demonstrations(tmp_path):
+    """A changed demonstrator re-records a recording under the same name; the policy
+    trained on the old one must not be reused, while a recording that came back the same
+    keeps its policy."""
+    import shutil
+
+    from afford.bench.common import TINY_OVERRIDES
+    from afford.bench.pipeline import PolicyRecipe, demos_stamp_path, ensure_demos, ensure_policy
+    from afford.policy.checkpoint import read_config, resolve_checkpoint
+
+    cache = tmp_path / "cache"
+    recipe = PolicyRecipe("T2", "oriented", 1, epochs=1, noise_copies=0, overrides=TINY_OVERRIDES)
+    data = ensure_demos(cache, ["T2"], 1, progress=False)
+    policy = ensure_policy(cache, data, recipe, progress=False)
+    first = read_config(resolve_checkpoint(policy))["data_hash"]
+
+    def record_again(seed):
+        other = ensure_demos(tmp_path / "other", ["T2"], 1, seed=seed, progress=False)
+        shutil.rmtree(data)
+        shutil.copytree(other, data)
+        shutil.copy(demos_stamp_path(other), demos_stamp_path(data))
+
+    record_again(seed=0)  # the same demonstration again: the policy stays
+    assert ensure_policy(cache, data, recipe, progress=False) == policy
+    assert not list(policy.parent.glob(policy.name + ".stale-*"))
+    record_again(seed=3)  # another one: trained again, the old policy set aside
+    assert ensure_policy(cache, data, recipe, progress=False) == policy
+    assert read_config(resolve_checkpoint(policy))["data_hash"] != first
+    assert len(list(policy.parent.glob(policy.name + ".stale-*"))) == 1
+
+
 def _tiny(name, cache, out, *extra):
     return ["bench", name, "--episodes", "1", "--demos", "2", "--tiny", "--workers", "1",
             "--cache", str(cache), "--out", str(out), *extra]

@@ -131,8 +131,9 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
     """Train (or finish training) the sub-policy of ``recipe`` on ``data_dir``; returns its folder.
 
     ``<folder>/provenance.json`` stamps the training code and the recording it learnt
-    from; a folder stamped by other training code is set aside and trained afresh unless
-    ``reuse_stale``."""
+    from; a folder stamped by other training code, or trained on other windows than the
+    recording gives now (it was recorded again, by changed demonstrators), is set aside
+    and trained afresh unless ``reuse_stale``."""
     from dataclasses import replace
 
     from afford.data import load_training_windows
@@ -150,23 +151,26 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
     if train:
         config = replace(config, **train)
     config = config.replace(data={"noise_copies": recipe.noise_copies, **data})
+    # A recording may hold more episodes than this recipe asks for (sample-efficiency sweeps
+    # extend one recording): train on its first ``demos`` episodes.
+    windows = load_training_windows(data_dir, representation=recipe.representation, task=recipe.task,
+                                    recipe=config.data, seed=recipe.seed, episodes=recipe.demos)
     stamp = read_stamp(out / "provenance.json")
     if out.exists() and not reuse_stale and provenance.is_stale(stamp, "training"):
         _set_aside(out, stamp)
     try:
-        if read_config(resolve_checkpoint(out)).get("complete"):
-            return out
+        saved = read_config(resolve_checkpoint(out))
     except CheckpointError:
-        pass
+        saved = {}
+    if saved and not reuse_stale and saved.get("data_hash") != windows.data_hash:
+        _set_aside(out, stamp)
+    elif saved.get("complete"):
+        return out
     resume = (out / "checkpoint").exists() or (out / "checkpoint.old").exists()
     if not resume or not (out / "provenance.json").exists():
         write_stamp(out / "provenance.json",
                     provenance.stamp("training", recipe=recipe.name,
                                      recording=read_stamp(demos_stamp_path(Path(data_dir)))))
-    # A recording may hold more episodes than this recipe asks for (sample-efficiency sweeps
-    # extend one recording): train on its first ``demos`` episodes.
-    windows = load_training_windows(data_dir, representation=recipe.representation, task=recipe.task,
-                                    recipe=config.data, seed=recipe.seed, episodes=recipe.demos)
     train_on_windows(windows, config, out, seed=recipe.seed, resume=resume,
                      progress=progress, cpu=True, extra={"demos": recipe.demos})
     return out
