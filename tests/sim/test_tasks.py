@@ -37,6 +37,38 @@ def test_isolated_subtask_start_conditions(task, layout):
     assert 0.5 < r.holds_from[task] <= 1.0
 
 
+def _angle_deg(R1, R2):
+    return np.degrees(np.arccos(np.clip((np.trace(R1.T @ R2) - 1) / 2, -1, 1)))
+
+
+@pytest.mark.parametrize("task, tool", [("T4", "teapot_spout"), ("T7", "spoon_scoop")])
+def test_the_demonstration_leaves_the_cup_by_another_way_than_it_came(task, tool):
+    """The pour and the stir are the demonstrations' tracked phases. Above the cup's rim,
+    no pose the tool passes after them may be one it passed before them (within 1 cm and
+    10 deg, relative to the cup): the tea poured and the stirring done are in no state, so
+    a state-based policy back at such a pose could not tell whether it had done its work.
+    (Before the demonstrations left the cup this way, 71-80% of those poses were.)"""
+    env = TeaWorld(layout="ind")
+    obs = env.reset(seed=0, tasks=(task,))
+    demo = make_demonstrator(task, np.random.default_rng(0))
+    before, after, tracked = [], [], False
+    while not demo.done:
+        X, g = demo.act(obs)
+        phase = demo.phases[demo.i]
+        obs, _ = env.step(X, g)
+        X_CT = np.linalg.inv(obs.affordances["cup_center"]) @ obs.tools[tool]
+        if phase.track:
+            tracked = True
+        elif not tracked:
+            before.append(X_CT)
+        elif X_CT[2, 3] > 0.01:  # above the rim: inside the cup every pose is near the dip
+            after.append(X_CT)
+    assert before and len(after) >= 10
+    near = [any(np.linalg.norm(a[:3, 3] - b[:3, 3]) < 0.01 and _angle_deg(a[:3, :3], b[:3, :3]) < 10
+                for b in before) for a in after]
+    assert sum(near) <= 0.1 * len(after), f"{sum(near)} of {len(after)} poses revisit the approach"
+
+
 def test_holds_from_is_the_share_of_ticks_done_when_success_starts_to_last():
     from afford.sim.rollout import _holds_from
 

@@ -622,6 +622,9 @@ def _plan_place(obj_base: str, target: str, clearance: float, max_off: float):
 
 
 # ---------------------------------------------------------------- T4: pour
+POUR_LEAVE = (0.04, 0.04)  # metres aside and up that the poured teapot leaves the cup
+
+
 def _plan_pour(obs, rng, ctx):
     st = _style(rng)
     X_ES = invert_pose(obs.X_WE) @ obs.tools["teapot_spout"]
@@ -659,6 +662,15 @@ def _plan_pour(obs, rng, ctx):
     pour.track = True
     pour.done_when = lambda o: o.scene["tea_in_cup_ml"] >= target_ml
 
+    # aside = the oriented frame's y at the start (x: from the cup toward the spout)
+    to_spout = obs.tools["teapot_spout"][:2, 3] - obs.affordances["cup_center"][:2, 3]
+    aside = np.array([-to_spout[1], to_spout[0], 0.0]) / np.linalg.norm(to_spout)
+
+    def leave_cup(o):
+        X = spout_goal(o, 0.0)
+        X[:3, 3] += POUR_LEAVE[0] * aside + np.array([0, 0, POUR_LEAVE[1]])
+        return X
+
     def start_tilt_goal(o):
         ctx["tilt"] = start_tilt
         return spout_goal(o, start_tilt)
@@ -670,12 +682,19 @@ def _plan_pour(obs, rng, ctx):
         Phase(lambda o: spout_goal(o, 0.0), 1.0, speed=st["v"] * 0.5, min_ticks=6),
         Phase(start_tilt_goal, 1.0, speed=st["v"] * 0.5, ang_speed=0.6, min_ticks=8),
         pour,
-        Phase(lambda o: spout_goal(o, 0.0), 1.0, duration=rng.uniform(1.0, 1.4), min_ticks=8),
-        Phase(lambda o: spout_goal(o, 0.0), 1.0, duration=rng.uniform(0.5, 0.8), min_ticks=5),
+        # set the teapot upright while moving it up and aside: upright over the cup is where
+        # the tilt began, and a state-based policy back there could not tell (the tea in the
+        # cup is in no state) whether it had poured yet
+        Phase(leave_cup, 1.0, duration=rng.uniform(1.4, 1.8), min_ticks=8),
+        Phase(leave_cup, 1.0, duration=rng.uniform(0.5, 0.8), min_ticks=5),
     ]
 
 
 # ---------------------------------------------------------------- T6 / T7: spoon
+STIR_END_DEPTH = 0.008  # the scoop's depth below the rim as the stir ends (it counts below 0.004)
+LEAVE_SHIFT = 0.03  # the stirred spoon leaves the cup this far toward where it is laid
+
+
 def _spoon_pose_for_scoop(o, X_ES, p_scoop, heading, tilt):
     """EE pose that puts the scoop at p_scoop, the spoon's x along ``heading``
     (horizontal) pitched down by ``tilt`` (scoop lower than the handle)."""
@@ -702,7 +721,7 @@ def _plan_t7(obs, rng, ctx):
     carry_tilt = math.radians(rng.uniform(12, 18))
     stir_tilt = math.radians(rng.uniform(46, 50))
     depth = rng.uniform(0.018, 0.024)
-    radius = rng.uniform(0.007, 0.009)
+    radius = rng.uniform(0.010, 0.012)  # 7-9 mm drew circles the learned stir kept missing
     revs = rng.uniform(2.4, 3.0)
     period = rng.uniform(1.2, 1.6)
     # one stirring strategy for every demonstration: counter-clockwise seen from above,
@@ -723,9 +742,12 @@ def _plan_t7(obs, rng, ctx):
     ctx["stir_k"] = 0
 
     def stir(o):
+        # spiral up while stirring: the scoop's height tells how far the stir has got, where
+        # a flat circle comes back to the same states every revolution
         ctx["stir_k"] += 1
-        ang = phase0 + direction * 2 * np.pi * min(ctx["stir_k"], n_stir) / n_stir * revs
-        return at_cup(o, -depth, stir_tilt, ang)
+        f = min(ctx["stir_k"], n_stir) / n_stir
+        ang = phase0 + direction * 2 * np.pi * f * revs
+        return at_cup(o, -depth + f * (depth - STIR_END_DEPTH), stir_tilt, ang)
 
     # lay the spoon along a chord of the saucer beside the cup so that the scoop and
     # the spoon's centre of mass both rest on the saucer (the handle overhangs). The
@@ -762,12 +784,24 @@ def _plan_t7(obs, rng, ctx):
                     best = (score, scoop - c, hd)
         return best[1], best[2]
 
-    def place(o, dz):
-        c = o.affordances["saucer_center"][:3, 3]
+    def spot(o):
+        """Where the scoop is laid, from the saucer's centre, and the spoon's heading there
+        (chosen once, when first needed)."""
         if "spot" not in ctx:
-            ctx["spot"], ctx["heading"] = choose_spot(o, c)
-        p = c + ctx["spot"] + np.array([0, 0, dz])
-        return _spoon_pose_for_scoop(o, X_ES, p, ctx["heading"], 0.0)
+            ctx["spot"], ctx["heading"] = choose_spot(o, o.affordances["saucer_center"][:3, 3])
+        return ctx["spot"], ctx["heading"]
+
+    def place(o, dz):
+        offset, heading = spot(o)
+        p = o.affordances["saucer_center"][:3, 3] + offset + np.array([0, 0, dz])
+        return _spoon_pose_for_scoop(o, X_ES, p, heading, 0.0)
+
+    def leave_cup(o):
+        offset, _ = spot(o)
+        toward = offset[:2] / np.linalg.norm(offset[:2])
+        X = at_cup(o, 0.08, 0.0)
+        X[:2, 3] += LEAVE_SHIFT * toward
+        return X
 
     rel_h = ob.SPOON_THICK / 2 + 0.003 + rng.uniform(0.0, 0.004)
     stir_phase = Phase(stir, 1.0, duration=stir_T, min_ticks=n_stir)
@@ -783,7 +817,10 @@ def _plan_t7(obs, rng, ctx):
         Phase(lambda o: at_cup(o, -depth, stir_tilt, phase0), 1.0, speed=st["v"] * 0.35,
               min_ticks=8),
         stir_phase,
-        Phase(lambda o: at_cup(o, 0.05, stir_tilt), 1.0, speed=st["v"] * 0.4, min_ticks=8),
+        # leave the cup rising, levelling and moving toward the saucer spot: the tilted pose
+        # over the cup is where the dip began, and a state-based policy that met it again
+        # after the stir could not tell whether it had stirred yet
+        Phase(leave_cup, 1.0, speed=st["v"] * 0.4, ang_speed=0.3, min_ticks=8),
         Phase(lambda o: place(o, 0.06), 1.0, speed=st["v"], ang_speed=0.45,
               noise=st["noise"], min_ticks=12),
         Phase(lambda o: place(o, rel_h), 1.0, speed=st["v"] * 0.4, min_ticks=8),
