@@ -7,6 +7,7 @@ from itertools import pairwise
 import numpy as np
 import pytest
 
+from afford.frames import invert_pose, rotation_angle
 from afford.sim import SUBTASKS, TASK_ORDER, TeaWorld, make_demonstrator
 from afford.sim.rollout import run_demo_episode, run_episode
 
@@ -37,10 +38,6 @@ def test_isolated_subtask_start_conditions(task, layout):
     assert 0.5 < r.holds_from[task] <= 1.0
 
 
-def _angle_deg(R1, R2):
-    return np.degrees(np.arccos(np.clip((np.trace(R1.T @ R2) - 1) / 2, -1, 1)))
-
-
 @pytest.mark.parametrize("task, tool", [("T4", "teapot_spout"), ("T7", "spoon_scoop")])
 def test_the_demonstration_leaves_the_cup_by_another_way_than_it_came(task, tool):
     """The pour and the stir are the demonstrations' tracked phases. Above the cup's rim,
@@ -56,7 +53,7 @@ def test_the_demonstration_leaves_the_cup_by_another_way_than_it_came(task, tool
         X, g = demo.act(obs)
         phase = demo.phases[demo.i]
         obs, _ = env.step(X, g)
-        X_CT = np.linalg.inv(obs.affordances["cup_center"]) @ obs.tools[tool]
+        X_CT = invert_pose(obs.affordances["cup_center"]) @ obs.tools[tool]
         if phase.track:
             tracked = True
         elif not tracked:
@@ -64,8 +61,9 @@ def test_the_demonstration_leaves_the_cup_by_another_way_than_it_came(task, tool
         elif X_CT[2, 3] > 0.01:  # above the rim: inside the cup every pose is near the dip
             after.append(X_CT)
     assert before and len(after) >= 10
-    near = [any(np.linalg.norm(a[:3, 3] - b[:3, 3]) < 0.01 and _angle_deg(a[:3, :3], b[:3, :3]) < 10
-                for b in before) for a in after]
+    before = np.array(before)
+    near = [np.any((np.linalg.norm(before[:, :3, 3] - a[:3, 3], axis=1) < 0.01)
+                   & (rotation_angle(before[:, :3, :3], a[:3, :3]) < np.radians(10))) for a in after]
     assert sum(near) <= 0.1 * len(after), f"{sum(near)} of {len(after)} poses revisit the approach"
 
 
@@ -182,7 +180,7 @@ def test_spoon_stands_in_the_bowl_until_grasped():
         obs, _ = env.step(obs.X_WE, 0.0)
     X = obs.tools["spoon_scoop"]
     assert np.linalg.norm(X[:3, 3] - X_scoop1[:3, 3]) < 1e-3
-    turn = np.arccos(np.clip((np.trace(X_scoop1[:3, :3].T @ X[:3, :3]) - 1) / 2, -1, 1))
+    turn = rotation_angle(X_scoop1[:3, :3], X[:3, :3])
     assert turn < np.radians(0.5)
     assert not env.sugar_loaded and env.held is None
     r = run_demo_episode(env, ("T6",), seed=5)
