@@ -31,7 +31,9 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
     """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names.
 
     Each sub-task switches at ``thresholds[t]`` if given, else at the threshold of the
-    shipped specs (derived from the demonstrations, ``afford sim thresholds``)."""
+    shipped specs (derived from the demonstrations, ``afford sim thresholds``). A later
+    sub-task whose demonstrations began at the homed arm (T3, T6) starts there
+    (``home_first``), as in the shipped specs."""
     from afford.compose import spec_from_dict
     from afford.compose.thresholds import shipped_thresholds
     from afford.sim import CONTROL_DT, SUBTASKS
@@ -44,6 +46,7 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
             "name": t, "policy": str(policy_dirs[t]), "affordance": s.affordance, "tool": s.tool,
             "threshold": (thresholds or {}).get(t, shipped.get(t, s.progress_threshold)),
             "time_limit": s.max_steps * CONTROL_DT, "gripper_changes": s.gripper_changes,
+            "home_first": s.homed_start and t != tasks[0],  # the first one starts homed at reset
         })
     return spec_from_dict({"name": name or "+".join(tasks), "representation": representation,
                            "subtask": subtasks, "safety": safety or {}})

@@ -58,6 +58,35 @@ def test_the_robot_hears_when_each_subtask_begins():
     assert robot.begun == [("S1", 0.0), ("S2", pytest.approx(1.1))]
 
 
+def test_a_home_first_subtask_begins_where_the_robot_homed_the_arm():
+    home = make_pose(np.eye(3), [0.2, -0.3, 0.5])
+
+    class Homing(FakeRobot):
+        def home(self, name):
+            self.homed = [*getattr(self, "homed", []), (name, self.t)]
+            self.X_WE, self.t = home.copy(), self.t + 2.0  # its own joint motion takes 2 s
+
+    robot = Homing(obj_pose())
+    p1, p2 = ScriptedPolicy([0.05 * k for k in range(40)]), ScriptedPolicy([0.0] * 8 + [1.0] * 8)
+    steps = spec().subtasks
+    homed = replace(spec(), subtasks=(steps[0], replace(steps[1], home_first=True)))
+    result = TaskRunner(homed, {"S1": p1, "S2": p2}).run(robot)
+    assert robot.homed == [("S2", pytest.approx(1.1))]
+    first_s2 = next(c for c in robot.commands if c[0] >= 3.1 - 1e-9)
+    assert np.allclose(first_s2[1], home)  # the hold of S2's first step: the homed pose
+    assert [e["event"] for e in result.events if e["subtask"] == "S2"] == ["home"]
+    assert result.subtasks[1].start_time == pytest.approx(3.1)  # its time limit starts homed
+    assert result.completed
+
+
+def test_a_home_first_spec_refuses_a_robot_that_cannot_home():
+    steps = spec().subtasks
+    homed = replace(spec(), subtasks=(steps[0], replace(steps[1], home_first=True)))
+    runner = TaskRunner(homed, {"S1": ScriptedPolicy([1.0] * 8), "S2": ScriptedPolicy([1.0] * 8)})
+    with pytest.raises(ValueError, match=r"before \['S2'\].*FakeRobot has no home"):
+        runner.run(FakeRobot(obj_pose()))
+
+
 def test_debounce_needs_consecutive_steps_above_threshold():
     progress = [0.0, 0.6, 0.0, 0.0, 0.6, 0.6, 0.6, 0.0] + [0.0] * 30
     s = spec(n=1)

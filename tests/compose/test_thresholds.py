@@ -40,6 +40,15 @@ def test_shipped_specs_let_through_the_gripper_changes_the_demonstrations_make()
             assert spec.gripper_changes(step) == SUBTASKS[step.name].gripper_changes, (path.name, step.name)
 
 
+def test_shipped_specs_home_the_arm_before_a_later_subtask_demonstrated_from_home():
+    from afford.sim.catalog import SUBTASKS
+
+    for path in sorted(SPECS_DIR.glob("*.toml")):
+        spec = load_spec(path, check_checkpoints=False)
+        for i, step in enumerate(spec.subtasks):
+            assert step.home_first == (i > 0 and SUBTASKS[step.name].homed_start), (path.name, step.name)
+
+
 def test_write_changes_only_the_numbers_and_the_spec_still_loads(tmp_path):
     path = tmp_path / "cup.toml"
     shutil.copy(SPECS_DIR / "cup_rearrangement.toml", path)

@@ -7,6 +7,7 @@ franky (the real client library) talks to it exactly as it would to an arm.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -99,6 +100,34 @@ def test_scripted_motion_is_tracked_and_the_gripper_does_not_block_ticks(arm):
             break
         arm.command(target, 1.0)
     assert arm.observe().gripper > 0.5
+
+
+def test_home_moves_to_home_q_and_targets_are_tracked_again(arm):
+    from afford.robots.franka import Q_HOME
+
+    s0 = arm.observe()
+    target = invert_pose(s0.X_WB) @ s0.X_WE
+    target[:3, 3] += [0.04, -0.03, -0.03]
+    for _ in range(15):
+        arm.command(target, 0.0)
+    assert np.abs(np.asarray(arm.robot.state.q) - Q_HOME).max() > 0.1  # it moved away
+    arm.home("T3")
+    # within a degree or two: the impedance tracker takes over at once and the
+    # redundant joints drift a little under it (start() waits for the gripper first)
+    assert np.abs(np.asarray(arm.robot.state.q) - Q_HOME).max() < 0.035
+    back = invert_pose(s0.X_WB) @ arm.observe().X_WE
+    back[2, 3] += 0.02
+    for _ in range(15):
+        arm.command(back, 0.0)  # the impedance tracker runs again after the joint motion
+    assert np.linalg.norm(arm.observe().X_WE[:3, 3] - (s0.X_WB @ back)[:3, 3]) < 0.01
+
+
+def test_home_without_home_q_is_refused(franka_sim_host):
+    from afford.robots.franka import FrankaRobot
+
+    robot = FrankaRobot(replace(_config(franka_sim_host), home_q=None))
+    with pytest.raises(RobotError, match="sets no home_q"):
+        robot.home("T3")
 
 
 def test_a_failed_or_refused_command_leaves_the_arm_stopped(arm, franka_sim_host):

@@ -233,3 +233,38 @@ def test_a_failed_warm_up_draws_the_next_layout_and_gives_up_with_a_clear_error(
     monkeypatch.setattr(episode, "run_subtask", lambda *a, **k: type("Run", (), {"success": False})())
     with pytest.raises(RuntimeError, match=r"T2 on layout 'ind' \(seed 3\) in 4 draws"):
         world.reset(seed=3, tasks=("T2",))
+
+
+def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():
+    """A sub-task demonstrated from the homed arm (T3) can be started mid-composite by
+    homing first: the path ends at ``home_q`` without any failure event, no joint moves
+    much faster than the homing speed, and a homed arm has nowhere to go."""
+    from afford.robots import SimRobot
+    from afford.sim.episode import HOMING_SPEED, WARMUP
+
+    assert {t for t, s in SUBTASKS.items() if s.homed_start} == set(SUBTASKS) - set(WARMUP)
+    world = TeaWorld(layout="ind")
+    obs = world.reset(seed=4, tasks=("T3",))
+    assert world.homing_path("T3") == []  # reset homed it
+    X = obs.X_WE.copy()
+    X[:3, 3] += [0.03, 0.12, -0.12]  # over toward the saucer, lower, as T2 leaves it
+    for s in np.linspace(0.1, 1.0, 20):
+        target = obs.X_WE.copy()
+        target[:3, 3] += s * (X[:3, 3] - obs.X_WE[:3, 3])
+        world.step(target, 0.0)
+    moved = world.physics.data.qpos[:7].copy()
+    assert np.abs(moved - world.home_q("T3")).max() > np.radians(10)
+    speeds = []
+    robot = SimRobot(world, world.observe(), on_tick=lambda env, o: speeds.append(np.abs(env.physics.data.qvel[:7]).max()))
+    robot.home("T3")
+    from afford.frames import rotation_angle
+    from afford.sim.panda import dh_forward_kinematics
+
+    X_home = obs.X_WB @ dh_forward_kinematics(world.home_q("T3"))
+    now = world.observe()
+    assert np.linalg.norm(now.X_WE[:3, 3] - X_home[:3, 3]) < 0.003
+    assert rotation_angle(now.X_WE[:3, :3], X_home[:3, :3]) < np.radians(1.0)
+    # the redundant joints settle slowly under the controller's weak null-space pull
+    assert np.abs(now.q - world.home_q("T3")).max() < np.radians(4.0), np.degrees(now.q - world.home_q("T3"))
+    assert max(speeds) < 1.3 * HOMING_SPEED
+    assert not any(robot.events.values()), robot.events

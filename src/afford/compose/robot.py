@@ -23,6 +23,9 @@ Nothing else is required. Optional methods:
 * ``check_target(X_BE_target) -> str | None``, asked before each target is sent: a
   reason (a joint limit its IK would cross, say) makes the runner refuse the target
   and hold;
+* ``home(subtask)``, needed only by a spec with ``home_first`` sub-tasks: move the
+  arm (its own joint motion, gripper as it is) to the pose the demonstrations of
+  ``subtask`` began from, and return once it is there;
 * ``start()`` (connect, clear errors, start the controller), ``close()`` (bring
   the arm to rest and release it; must be safe to call twice and after a
   failure) and ``recover() -> bool`` (clear a robot error so that ``start()``

@@ -8,7 +8,8 @@ targets and sent. When the predicted self-progress of the executed steps, its
 rises limited to ``safety.progress_rise`` a step, stays at or above the
 sub-task's threshold for ``debounce`` consecutive steps (default 1: the first
 crossing switches), the next sub-task's frame is anchored and its policy takes
-over -- no separate arbitration policy.
+over -- no separate arbitration policy. A sub-task marked ``home_first`` begins with
+the robot's own move to its homed pose (``Robot.home``), where its demonstrations began.
 """
 
 from __future__ import annotations
@@ -248,11 +249,20 @@ class TaskRunner:
         # Initial scan: every affordance the spec needs must be visible before moving.
         if isinstance(getattr(state, "affordances", None), dict) and isinstance(getattr(state, "tools", None), dict):
             self.spec.validate_frames(state.affordances, state.tools)
+        homed = [s.name for s in self.spec.subtasks if s.home_first]
+        if homed and not hasattr(robot, "home"):
+            raise ValueError(f"spec {self.spec.name!r} homes the arm before {homed} (home_first = true), "
+                             f"but {type(getattr(robot, 'robot', robot)).__name__} has no home(subtask) method")
         self._safe_X_BE = None  # the last pose commanded or observed valid: where a hold holds
         self._gripper = None  # the latched gripper command (0 or 1)
         for step in self.spec.subtasks:
             if hasattr(robot, "begin_subtask"):  # optional: lets the robot attribute what follows
                 robot.begin_subtask(step.name)
+            if step.home_first:  # where its demonstrations began; the robot's own joint motion
+                result.events.append({"t": _finite_time(state), "subtask": step.name, "event": "home",
+                                      "reason": "home_first"})
+                robot.home(step.name)
+                state = robot.observe()
             state, sub = self._run_subtask(robot, state, step, result, on_step)
             if self.evaluate is not None:
                 sub.success = bool(self.evaluate(step.name))

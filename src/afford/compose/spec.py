@@ -23,6 +23,7 @@ A spec is a TOML file::
     tool = "ee"
     threshold = 0.9
     time_limit = 40.0                    # seconds (optional)
+    home_first = false                   # true: Robot.home(name) before it (optional)
 
 Paths are resolved relative to the spec file; a ``{runs}`` placeholder in a
 policy path is replaced by the ``runs_dir`` argument of :func:`load_spec`, so a
@@ -64,6 +65,9 @@ class SubTaskStep:
     # Gripper open/close changes the runner lets through in this sub-task (the command is
     # binarised at 0.5 and latched, as the authors do); None: the spec's [safety] value.
     gripper_changes: int | None = None
+    # Bring the arm to its homed pose (``Robot.home``) before this sub-task, where its
+    # demonstrations began, instead of starting where the previous sub-task ended.
+    home_first: bool = False
 
 
 @dataclass(frozen=True)
@@ -112,7 +116,7 @@ TOP_KEYS = ("name", "representation", "rate_hz", "safety", "subtask")
 SAFETY_KEYS = ("workspace_min", "workspace_max", "max_step", "max_turn", "max_refusals", "on_jump",
                "gripper_changes", "relatch_drop", "progress_rise")
 SUBTASK_KEYS = ("name", "policy", "affordance", "tool", "threshold", "time_limit", "debounce",
-                "gripper_changes")
+                "gripper_changes", "home_first")
 SUBTASK_REQUIRED = ("name", "policy", "affordance", "tool", "threshold")
 
 
@@ -244,6 +248,9 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
         else:
             policy_path = Path(policy) if Path(policy).is_absolute() else base / policy
         changes = raw.get("gripper_changes")
+        home_first = raw.get("home_first", False)
+        if not isinstance(home_first, bool):
+            raise SpecError(f"{where}{at} home_first must be true or false, got {home_first!r}")
         steps.append(
             SubTaskStep(
                 name=name,
@@ -256,6 +263,7 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
                 debounce=_number(raw.get("debounce", 1), f"{at} debounce", where, *DEBOUNCE_RANGE, integer=True),
                 gripper_changes=None if changes is None else _number(
                     changes, f"{at} gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True),
+                home_first=home_first,
             )
         )
     names = [s.name for s in steps]

@@ -279,30 +279,51 @@ class FrankaRobot:
     def start(self) -> None:
         """Connect, recover from errors, move to ``home_q`` (if configured), open the
         gripper and start the impedance tracker at the configured stiffness."""
-        f = self.franky
         self.connect()
         if not self.recover():
             raise RobotError(f"franka: the robot reports errors that recovery did not clear: "
                              f"{self.robot.state.current_errors}")
         try:
-            if self.config.home_q is not None:
-                self.robot.relative_dynamics_factor = self.config.relative_dynamics_factor
-                self.robot.move(f.JointMotion(list(self.config.home_q)))
+            self._move_home()
             self.gripper.move(self.config.gripper_open_width, self.config.gripper_speed)
             self._latched = False
-            kwargs = {}
-            if self.config.damping is not None:
-                kwargs["damping"] = np.asarray(self.config.damping, dtype=np.float64)
-            self.tracker = f.CartesianImpedanceTracker(
-                self.robot, translational_stiffness=self.config.translational_stiffness,
-                rotational_stiffness=self.config.rotational_stiffness,
-                period=1.0 / self.config.rate_hz, **kwargs)
-            self.tracker.tick()  # anchors the tick schedule
+            self._start_tracker()
         except Exception as exc:
             self._safe_stop()
             raise RobotError(f"franka: could not start control: {exc}") from exc
         self._F_T_EE = np.array(self.robot.state.F_T_EE.matrix)
         self._t0 = None
+
+    def home(self, subtask: str) -> None:
+        """Before a ``home_first`` sub-task: end the impedance tracker, move to ``home_q``
+        (franky's joint motion; the gripper stays as it is) and track targets again."""
+        if self.config.home_q is None:
+            raise RobotError(f"franka: the spec homes the arm before {subtask} (home_first), but "
+                             f"{self.config.source or 'the config'} sets no home_q")
+        if self.robot is None:
+            raise RobotError("franka: home() before start()")
+        self.stop()
+        try:
+            self._move_home()
+            self._start_tracker()
+        except Exception as exc:
+            self._safe_stop()
+            raise RobotError(f"franka: homing before {subtask} failed: {exc}; the arm was stopped") from exc
+
+    def _move_home(self) -> None:
+        if self.config.home_q is not None:
+            self.robot.relative_dynamics_factor = self.config.relative_dynamics_factor
+            self.robot.move(self.franky.JointMotion(list(self.config.home_q)))
+
+    def _start_tracker(self) -> None:
+        kwargs = {}
+        if self.config.damping is not None:
+            kwargs["damping"] = np.asarray(self.config.damping, dtype=np.float64)
+        self.tracker = self.franky.CartesianImpedanceTracker(
+            self.robot, translational_stiffness=self.config.translational_stiffness,
+            rotational_stiffness=self.config.rotational_stiffness,
+            period=1.0 / self.config.rate_hz, **kwargs)
+        self.tracker.tick()  # anchors the tick schedule
 
     def stop(self) -> None:
         """Bring the arm to rest (torque stop) and end the tracker; the connection stays."""

@@ -28,6 +28,7 @@ class SimRobot:
         self.video_camera = video_camera
         self.on_tick = on_tick  # callable(env, obs) after each tick, e.g. to disturb objects
         self.frames: list[np.ndarray] = []
+        self.gripper_cmd = 0.0  # the last gripper command (a homing move keeps it)
         self.events: dict[str, int] = {}
         self.closed = False
         if video_camera:
@@ -64,6 +65,7 @@ class SimRobot:
     def command(self, X_BE_target, gripper) -> None:
         if self.closed:
             raise RobotError("the simulated robot was closed; call start() before commanding it")
+        self.gripper_cmd = float(gripper)
         X_WE_target = self.obs.X_WB @ X_BE_target
         self.obs, info = self.env.step(X_WE_target, float(gripper))
         for name, flag in (info.get("events") or {}).items():
@@ -80,6 +82,12 @@ class SimRobot:
         from afford.robots.panda_limits import joint_limit_problem
 
         return joint_limit_problem(self.obs.q, X_BE_target)
+
+    def home(self, subtask: str) -> None:
+        """Move the arm to the homed start of ``subtask``'s demonstrations (facing its
+        object), along ``TeaWorld.homing_path``, the gripper as it was last commanded."""
+        for X_BE in self.env.homing_path(subtask):
+            self.command(X_BE, self.gripper_cmd)
 
     def begin_subtask(self, name: str) -> None:
         self.env.begin_subtask(name)  # failure events count for the sub-task now running

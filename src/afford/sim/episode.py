@@ -26,6 +26,7 @@ from afford.sim.catalog import (
 )
 from afford.sim.demos import make_demonstrator
 from afford.sim.layouts import HOME_OBJECT, home_q, sample_layout, turned_yaw
+from afford.sim.panda import dh_forward_kinematics
 from afford.sim.rollout import run_subtask
 from afford.sim.scene import PHYSICS_DT
 from afford.sim.world import Observation, TeaPhysics
@@ -34,6 +35,8 @@ from afford.sim.world import Observation, TeaPhysics
 WARMUP = {"T2": ("T1",), "T4": ("T3",), "T5": ("T3", "T4"), "T7": ("T6",)}
 STAGED_TEA_ML = 150.0  # tea in the cup when T3..T5 count as done
 STAGING_ATTEMPTS = 4  # layouts drawn from an episode's seed before reset gives up
+HOMING_SPEED = 0.6  # rad/s: the fastest joint of a homing move at its peak (Franka: 2.2-2.6)
+HOMING_SETTLE_TICKS = 5  # ticks the homed pose is held before the sub-task begins
 
 
 class TeaWorld:
@@ -126,6 +129,33 @@ class TeaWorld:
         phys.restart_clock()
         self._clear_log()
         return True
+
+    # ------------------------------------------------------------------ homing
+    def home_q(self, task: str) -> np.ndarray:
+        """The joints ``task``'s demonstrations begin from on this layout: the homed arm
+        facing its object (``HOME_OBJECT``), with the layout's joint spread."""
+        if task not in SUBTASKS:
+            raise ValueError(f"unknown sub-task {task!r}; expected one of {tuple(SUBTASKS)}")
+        return home_q(self.physics.layout_sample, HOME_OBJECT[task])
+
+    def homing_path(self, task: str, peak_speed: float = HOMING_SPEED) -> list[np.ndarray]:
+        """Base-frame TCP targets, one a tick, from the arm's joints now to ``home_q(task)``.
+
+        A minimum-jerk path in joint space (no joint faster than ``peak_speed`` rad/s),
+        seen through forward kinematics so the Cartesian controller tracks it, then
+        ``HOMING_SETTLE_TICKS`` at the homed pose; empty if the arm is there already.
+        """
+        q0 = self.observe().q.copy()
+        dq = self.home_q(task) - q0
+        reach = float(np.abs(dq).max())
+        if reach < 1e-3:
+            return []
+        ticks = int(np.ceil(1.875 * reach / peak_speed / CONTROL_DT))  # min-jerk peak: 1.875 x mean
+        path = []
+        for k in range(1, ticks + HOMING_SETTLE_TICKS + 1):
+            s = min(1.0, k / ticks)
+            path.append(dh_forward_kinematics(q0 + (10 * s**3 - 15 * s**4 + 6 * s**5) * dq))
+        return path
 
     # ------------------------------------------------------------------ sub-tasks
     def begin_subtask(self, name: str):
