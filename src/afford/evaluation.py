@@ -37,6 +37,7 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
     from afford.compose import spec_from_dict
     from afford.compose.thresholds import shipped_thresholds
     from afford.sim import CONTROL_DT, SUBTASKS
+    from afford.sim.catalog import homed_start
 
     shipped = shipped_thresholds()
     subtasks = []
@@ -46,7 +47,7 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
             "name": t, "policy": str(policy_dirs[t]), "affordance": s.affordance, "tool": s.tool,
             "threshold": (thresholds or {}).get(t, shipped.get(t, s.progress_threshold)),
             "time_limit": s.max_steps * CONTROL_DT, "gripper_changes": s.gripper_changes,
-            "home_first": s.homed_start and t != tasks[0],  # the first one starts homed at reset
+            "home_first": homed_start(t) and t != tasks[0],  # the first one starts homed at reset
         })
     return spec_from_dict({"name": name or "+".join(tasks), "representation": representation,
                            "subtask": subtasks, "safety": safety or {}})

@@ -41,12 +41,12 @@ def test_shipped_specs_let_through_the_gripper_changes_the_demonstrations_make()
 
 
 def test_shipped_specs_home_the_arm_before_a_later_subtask_demonstrated_from_home():
-    from afford.sim.catalog import SUBTASKS
+    from afford.sim.catalog import homed_start
 
     for path in sorted(SPECS_DIR.glob("*.toml")):
         spec = load_spec(path, check_checkpoints=False)
         for i, step in enumerate(spec.subtasks):
-            assert step.home_first == (i > 0 and SUBTASKS[step.name].homed_start), (path.name, step.name)
+            assert step.home_first == (i > 0 and homed_start(step.name)), (path.name, step.name)
 
 
 def test_write_changes_only_the_numbers_and_the_spec_still_loads(tmp_path):

@@ -240,9 +240,10 @@ def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():
     homing first: the path ends at ``home_q`` without any failure event, no joint moves
     much faster than the homing speed, and a homed arm has nowhere to go."""
     from afford.robots import SimRobot
-    from afford.sim.episode import HOMING_SPEED, WARMUP
+    from afford.sim.catalog import homed_start
+    from afford.sim.episode import HOMING_SPEED
 
-    assert {t for t, s in SUBTASKS.items() if s.homed_start} == set(SUBTASKS) - set(WARMUP)
+    assert [t for t in SUBTASKS if homed_start(t)] == ["T1", "T3", "T6"]
     world = TeaWorld(layout="ind")
     obs = world.reset(seed=4, tasks=("T3",))
     assert world.homing_path("T3") == []  # reset homed it

@@ -30,31 +30,36 @@ class SubTaskSpec:
     # open/close changes the runner lets through (its gripper latch): as many as the
     # demonstrations make (T1 pinches the cup's wall to turn it, lets go, grasps the handle)
     gripper_changes: int = 1
-    # its demonstrations begin at the homed arm with an empty hand (the others begin where
-    # an earlier sub-task's demonstration left the arm, holding what it grasped); in a
-    # composite the runner homes the arm first (``home_first`` in a task spec)
-    homed_start: bool = False
 
 
 SUBTASKS = {
     "T1": SubTaskSpec("T1", "rotate and grasp: turn the cup (pinching its wall) until the "
                       "handle faces the robot, then grasp the handle", "cup_handle", "ee", "cup", 300, 0.9,
-                      gripper_changes=3, homed_start=True),
+                      gripper_changes=3),
     "T2": SubTaskSpec("T2", "place the cup upright on the saucer and release it",
                       "saucer_center", "ee", "saucer", 200, 0.9),
     "T3": SubTaskSpec("T3", "rotate and grasp: turn the teapot by its handle until the spout "
                       "faces the cup's side, then grasp the handle", "teapot_handle", "ee",
-                      "teapot", 400, 0.9, homed_start=True),  # 40 s: a drag the other way round re-grasps
+                      "teapot", 400, 0.9),  # 40 s: a drag the other way round re-grasps
     "T4": SubTaskSpec("T4", "pour tea from the spout into the cup without spilling",
                       "cup_center", "teapot_spout", "cup", 300, 0.9),
     "T5": SubTaskSpec("T5", "place the teapot upright on the marked table spot and release it",
                       "teapot_place", "ee", "table", 200, 0.9),
     "T6": SubTaskSpec("T6", "pick up the teaspoon with sugar standing in the sugar bowl",
-                      "spoon_handle", "ee", "spoon", 200, 0.9, homed_start=True),
+                      "spoon_handle", "ee", "spoon", 200, 0.9),
     "T7": SubTaskSpec("T7", "put the sugar into the cup, stir, and place the spoon on the saucer",
                       "cup_center", "spoon_scoop", "cup", 400, 0.9),
 }
 TASK_ORDER = tuple(SUBTASKS)
+# Held prerequisites of a sub-task: its demonstrations (and its start when run alone)
+# begin where these sub-tasks' demonstrations leave the arm, holding what they grasped.
+WARMUP = {"T2": ("T1",), "T4": ("T3",), "T5": ("T3", "T4"), "T7": ("T6",)}
+
+
+def homed_start(task: str) -> bool:
+    """Whether ``task``'s demonstrations begin at the homed arm with an empty hand (T1, T3,
+    T6): in a composite the runner homes the arm before it (``home_first``)."""
+    return task not in WARMUP
 
 # per-tick failure flags of ``TeaWorld.step`` and the outcome class each one gives
 EVENT_OUTCOME = {"joint_limit_violation": "joint_limit", "dropped": "dropped",

@@ -22,6 +22,7 @@ from afford.sim.catalog import (
     LAYOUTS,
     SUBTASKS,
     TASK_ORDER,
+    WARMUP,
     check_tasks,
 )
 from afford.sim.demos import make_demonstrator
@@ -31,8 +32,6 @@ from afford.sim.rollout import run_subtask
 from afford.sim.scene import PHYSICS_DT
 from afford.sim.world import Observation, TeaPhysics
 
-# held prerequisites of a sub-task, produced by running these sub-tasks' demonstrators
-WARMUP = {"T2": ("T1",), "T4": ("T3",), "T5": ("T3", "T4"), "T7": ("T6",)}
 STAGED_TEA_ML = 150.0  # tea in the cup when T3..T5 count as done
 STAGING_ATTEMPTS = 4  # layouts drawn from an episode's seed before reset gives up
 HOMING_SPEED = 0.6  # rad/s: the fastest joint of a homing move at its peak (Franka: 2.2-2.6)
