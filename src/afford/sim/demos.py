@@ -622,7 +622,9 @@ def _plan_place(obj_base: str, target: str, clearance: float, max_off: float):
 
 
 # ---------------------------------------------------------------- T4: pour
-POUR_LEAVE = (0.04, 0.04)  # metres aside and up that the poured teapot leaves the cup
+POUR_LEAVE = (0.08, 0.04)  # metres aside and up that the poured teapot leaves the cup
+POUR_RISE = 0.03  # metres the spout rises while the cup fills (the height tells how much is in)
+THROW_PER_RISE = 0.4  # metres back per metre up that keep the longer-falling stream in the cup
 
 
 def _plan_pour(obs, rng, ctx):
@@ -640,8 +642,13 @@ def _plan_pour(obs, rng, ctx):
     target_ml = rng.uniform(115.0, 140.0)
     ctx["tilt"] = 0.0
 
-    def spout_goal(o, tilt):
-        p = o.affordances["cup_center"][:3, 3] - back * h + np.array([0, 0, above])
+    def spout_goal(o, tilt, filled=0.0):
+        # ``filled`` (share of the target in the cup) raises the spout: a pour held at one
+        # pose looks the same with the cup empty and full, and a state-based policy could
+        # not tell when to stop
+        rise = filled * POUR_RISE
+        p = (o.affordances["cup_center"][:3, 3] - (back + THROW_PER_RISE * rise) * h
+             + np.array([0, 0, above + rise]))
         R = so3.rotation_about(axis, tilt) @ R_S0
         return make_pose(R, p) @ X_SE
 
@@ -653,7 +660,7 @@ def _plan_pour(obs, rng, ctx):
                               math.radians(85))
         elif flow > 1.3 * rate:
             ctx["tilt"] -= math.radians(rng.uniform(0.4, 0.8))
-        return spout_goal(o, ctx["tilt"])
+        return spout_goal(o, ctx["tilt"], min(1.0, o.scene["tea_in_cup_ml"] / target_ml))
 
     lift = obs.X_WE.copy()
     lift[2, 3] += rng.uniform(0.05, 0.08)
@@ -667,7 +674,7 @@ def _plan_pour(obs, rng, ctx):
     aside = np.array([-to_spout[1], to_spout[0], 0.0]) / np.linalg.norm(to_spout)
 
     def leave_cup(o):
-        X = spout_goal(o, 0.0)
+        X = spout_goal(o, 0.0, 1.0)
         X[:3, 3] += POUR_LEAVE[0] * aside + np.array([0, 0, POUR_LEAVE[1]])
         return X
 
