@@ -70,7 +70,8 @@ def test_the_demonstration_leaves_the_cup_by_another_way_than_it_came(task, tool
 def test_the_pour_raises_the_spout_as_the_cup_fills():
     """What T4 has poured is in the state: while the tea flows the spout climbs with the
     tea in the cup, so the spout stands about POUR_RISE higher at the end of the pour than
-    where the tea began to flow, and never far below where the tea already in the cup puts it."""
+    where the tea began to flow, and never far below where the tea already in the cup puts
+    it; and the teapot tilts further all the while (it never holds a tilt)."""
     from afford.sim.demos import POUR_RISE
 
     env = TeaWorld(layout="ind")
@@ -82,12 +83,14 @@ def test_the_pour_raises_the_spout_as_the_cup_fills():
         pouring = demo.phases[demo.i].track
         obs, _ = env.step(X, g)
         if pouring and env.tea_in_cup_ml > 0:
-            rows.append((env.tea_in_cup_ml, (invert_pose(obs.affordances["cup_center"]) @ obs.tools["teapot_spout"])[2, 3]))
-    ml, z = np.array(rows).T
+            rows.append((env.tea_in_cup_ml, (invert_pose(obs.affordances["cup_center"]) @ obs.tools["teapot_spout"])[2, 3],
+                         env.tilt("teapot")))
+    ml, z, tilt = np.array(rows).T
     assert ml[-1] >= 100 and len(rows) >= 20
     assert z[-1] - z[0] > 0.7 * POUR_RISE
     expected = z[0] + POUR_RISE * np.minimum(1.0, ml / ml[-1])  # the target is about the last amount
     assert np.all(z > expected - 0.012), np.round((z - expected)[z <= expected - 0.012], 4)
+    assert np.all(np.diff(tilt) > -np.radians(0.3)) and tilt[-1] - tilt[0] > np.radians(3)
 
 
 def test_holds_from_is_the_share_of_ticks_done_when_success_starts_to_last():

@@ -638,7 +638,7 @@ def _plan_pour(obs, rng, ctx):
     axis = np.cross([0.0, 0.0, 1.0], h)  # +angle lowers the spout
     above = rng.uniform(0.02, 0.03)
     back = rng.uniform(0.018, 0.024)  # the stream's throw, as an operator learns it
-    rate = rng.uniform(22.0, 32.0)  # ml/s the operator aims for
+    ramp = math.radians(rng.uniform(1.0, 1.4)) * CONTROL_DT  # tilt per tick while it flows
     target_ml = rng.uniform(115.0, 140.0)
     ctx["tilt"] = 0.0
 
@@ -653,13 +653,13 @@ def _plan_pour(obs, rng, ctx):
         return make_pose(R, p) @ X_SE
 
     def pour_goal(o):
-        # tilt further until tea flows, hold while it flows, stop at the target amount
-        flow = o.scene["tea_flow_ml_s"]
-        if flow < rate:
-            ctx["tilt"] = min(ctx["tilt"] + math.radians(rng.uniform(0.6, 1.2)),
-                              math.radians(85))
-        elif flow > 1.3 * rate:
-            ctx["tilt"] -= math.radians(rng.uniform(0.4, 0.8))
+        # tilt quickly until tea flows, then on slowly and steadily (never holding), to the
+        # target amount: the pot drains to about the level its tilt leaves above the spout,
+        # so the tilt, which is in the state, tells how much has been poured
+        if o.scene["tea_flow_ml_s"] > 0:
+            ctx["flowing"] = True
+        step = ramp if ctx.get("flowing") else math.radians(rng.uniform(0.6, 1.2))
+        ctx["tilt"] = min(ctx["tilt"] + step, math.radians(85))
         return spout_goal(o, ctx["tilt"], min(1.0, o.scene["tea_in_cup_ml"] / target_ml))
 
     lift = obs.X_WE.copy()
