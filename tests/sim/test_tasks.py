@@ -77,7 +77,7 @@ def test_the_pour_raises_the_spout_as_the_cup_fills():
     env = TeaWorld(layout="ind")
     obs = env.reset(seed=1, tasks=("T4",))
     demo = make_demonstrator("T4", np.random.default_rng(1))
-    rows = []  # (tea in the cup, spout height over the cup) while pouring
+    rows = []  # (tea in the cup, spout height over the cup, teapot tilt) while pouring
     while not demo.done:
         X, g = demo.act(obs)
         pouring = demo.phases[demo.i].track
