@@ -61,6 +61,7 @@ def homed_start(task: str) -> bool:
     T6): in a composite the runner homes the arm before it (``home_first``)."""
     return task not in WARMUP
 
+
 # per-tick failure flags of ``TeaWorld.step`` and the outcome class each one gives
 EVENT_OUTCOME = {"joint_limit_violation": "joint_limit", "dropped": "dropped",
                  "knocked_over": "knocked_over", "table_collision": "table_collision"}

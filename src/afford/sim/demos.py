@@ -640,7 +640,7 @@ def _plan_pour(obs, rng, ctx):
     back = rng.uniform(0.018, 0.024)  # the stream's throw, as an operator learns it
     ramp = math.radians(rng.uniform(1.0, 1.4)) * CONTROL_DT  # tilt per tick while it flows
     target_ml = rng.uniform(115.0, 140.0)
-    ctx["tilt"] = 0.0
+    ctx["tilt"], ctx["flowing"] = 0.0, False
 
     def spout_goal(o, tilt, filled=0.0):
         # ``filled`` (share of the target in the cup) raises the spout: a pour held at one
@@ -658,7 +658,7 @@ def _plan_pour(obs, rng, ctx):
         # so the tilt, which is in the state, tells how much has been poured
         if o.scene["tea_flow_ml_s"] > 0:
             ctx["flowing"] = True
-        step = ramp if ctx.get("flowing") else math.radians(rng.uniform(0.6, 1.2))
+        step = ramp if ctx["flowing"] else math.radians(rng.uniform(0.6, 1.2))
         ctx["tilt"] = min(ctx["tilt"] + step, math.radians(85))
         return spout_goal(o, ctx["tilt"], min(1.0, o.scene["tea_in_cup_ml"] / target_ml))
 
