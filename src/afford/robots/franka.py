@@ -207,6 +207,11 @@ def import_franky():
     return franky
 
 
+# seconds a connection attempt may hang before it is an error: franky-sim on a loaded 2-core
+# machine took over 10 s to accept a client; a real arm answers in well under a second
+CONNECT_TIMEOUT_S = 30.0
+
+
 class FrankaRobot:
     """A Franka arm through franky's Cartesian impedance tracker (see the module docstring).
 
@@ -237,7 +242,7 @@ class FrankaRobot:
         self.ticks: list[float] = []  # measured tick periods, seconds
 
     # ------------------------------------------------------------ lifecycle
-    def connect(self, timeout: float = 10.0) -> None:
+    def connect(self, timeout: float = CONNECT_TIMEOUT_S) -> None:
         """Connect to the arm and the gripper (no motion). libfranka waits forever for a
         robot that accepts no connection (another client holds it), so give up after
         ``timeout`` seconds."""
