@@ -88,6 +88,7 @@ class SimRobot:
         object), along ``TeaWorld.homing_path``, the gripper as it was last commanded."""
         for X_BE in self.env.homing_path(subtask):
             self.command(X_BE, self.gripper_cmd)
+        self.env.note_start(subtask)  # the sub-task's turn is judged from where it begins
 
     def begin_subtask(self, name: str) -> None:
         self.env.begin_subtask(name)  # failure events count for the sub-task now running

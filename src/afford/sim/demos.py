@@ -287,14 +287,16 @@ def _turn_phase(goal, gripper: float, duration: float, ctx, aff: str, center: st
 
 
 def _turn_goal(obs, aff: str, obj: str, rng) -> float:
-    """Where (world yaw from the object's axis) T1's turn leaves the handle.
+    """Where (world yaw from the object's axis) T1's and T3's turns leave the handle.
 
     Set in the policy's own frame: ``TURNED_HANDLE`` (given relative to the robot's
     bearing) measured from the horizontal direction from the handle to the hand, the
-    oriented frame's x-axis at t0. T1 always starts homed, short of the cup, so that
-    direction points back toward the robot; the two differ by up to about 20 deg (the
-    handle sits 7 cm off the cup's axis). T3 starts wherever T2 left the hand in a
-    composite, so its drag keeps the robot's bearing."""
+    oriented frame's x-axis at t0. Both start homed, short of the object, so that
+    direction points back toward the robot; the two differ by up to about 20 deg for
+    the cup (its handle is 7 cm off its axis) and 50 for the teapot (10.5 cm). A goal
+    from the robot's bearing would differ from demonstration to demonstration by that
+    much in the frame, where the policy cannot see why (measured: the learned T3 turned
+    the teapot a median 25 deg from the demonstrator's goal on the same layout)."""
     d = obs.X_WE[:3, 3] - obs.affordances[aff][:3, 3]
     return math.atan2(d[1], d[0]) + TURNED_HANDLE[obj] - np.pi + rng.uniform(-0.08, 0.08)
 
@@ -404,7 +406,7 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
     """Rotate and grasp by a drag (T3: the teapot's body is solid; T1 pinches the cup,
     ``_plan_pinch_rotate_and_grasp``): straddle the handle's outer bar with the open
     fingers, drag it round the object's axis (by contact: the gripper stays below the grasp
-    command, so nothing welds) until it points where ``layouts.TURNED_HANDLE`` says,
+    command, so nothing welds) until it points where ``_turn_goal`` says (in its frame),
     then close on it and lift.
 
     The strategy is one continuous rule, the same in every demonstration: the shorter
@@ -420,10 +422,8 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
     def plan(obs, rng, ctx):
         st = _style(rng)
         c0 = obs.affordances[center][:3, 3]
-        bearing = math.atan2(c0[1], c0[0])
         phi0 = _handle_bearing(obs, aff, center)
-        goal = bearing + TURNED_HANDLE[obj] + rng.uniform(-0.08, 0.08)
-        delta = _wrap(goal - phi0)
+        delta = _wrap(_turn_goal(obs, aff, obj, rng) - phi0)
         ctx["goal"] = phi0 + delta
         r_bar = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2]))
         sgn = 1.0 if delta >= 0 else -1.0

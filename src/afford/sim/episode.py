@@ -163,8 +163,14 @@ class TeaWorld:
             raise ValueError(f"unknown sub-task {name!r}; expected one of {tuple(SUBTASKS)}")
         self.current_task = name
         self._task_start[name] = self.physics.tick
-        predicates.note_start(self.physics, name)
+        self.note_start(name)
         self._started = True
+
+    def note_start(self, name: str) -> None:
+        """Take what sub-task ``name``'s predicate measures from (the gripper as it began,
+        ``afford.sim.tasks.note_start``) from the world now: called by
+        :meth:`begin_subtask`, and again once a ``home_first`` sub-task's arm is homed."""
+        predicates.note_start(self.physics, name)
 
     def subtask_start_time(self, name: str) -> float | None:
         """Seconds from reset at which sub-task ``name`` began, or None if it has not."""

@@ -75,21 +75,29 @@ def _yaw_from(a, b) -> float:
     return math.atan2(b[1] - a[1], b[0] - a[0])
 
 
+# the rotate-and-grasp sub-tasks and the object each one turns
+TURNED_BY = {"T1": "cup", "T3": "teapot"}
+
+
 def note_start(world, name: str) -> None:
     """Remember what sub-task ``name``'s predicate measures against from its start.
 
-    T1 turns the cup's handle toward the gripper as T1 began (from the handle: the
-    oriented frame's x-axis at t0, which is where the demonstrations turn it). Homed,
-    that is toward the robot, within ~20 deg; in ``sector`` the gripper starts 25-35 deg
-    round the base from the cup's bearing and the two differ by up to ~50 deg."""
-    if name == "T1":
-        world.turn_toward["cup"] = _yaw_from(world.site_pose("cup_handle")[:2, 3], world.site_pose("tcp")[:2, 3])
+    T1 (T3) turns the cup's (teapot's) handle relative to the gripper as it began: from
+    the handle, the oriented frame's x-axis at t0, which is where the demonstrations turn
+    it. Homed, that direction is toward the robot within ~20 deg for the cup and ~50 deg
+    for the teapot (its handle is 10.5 cm off its axis, the homed hand close to it); in
+    ``sector`` the gripper starts 25-35 deg round the base from the cup's bearing. A
+    sub-task that begins by homing the arm notes its start again once homed
+    (``TeaWorld.note_start``)."""
+    obj = TURNED_BY.get(name)
+    if obj is not None:
+        world.turn_toward[obj] = _yaw_from(world.site_pose(f"{obj}_handle")[:2, 3], world.site_pose("tcp")[:2, 3])
 
 
 def handle_turned(world, obj: str) -> bool:
     """The handle's direction from the object's axis within TURN_TOLERANCE of
     ``TURNED_HANDLE`` measured from the direction it is turned toward: the gripper as
-    T1 began for the cup (:func:`note_start`), else the robot base."""
+    its rotate-and-grasp sub-task began (:func:`note_start`), else the robot base."""
     c = world.site_pose(f"{obj}_base")[:2, 3]
     toward = world.turn_toward.get(obj)
     if toward is None:
