@@ -9,6 +9,7 @@ import pytest
 
 from afford.frames import invert_pose, rotation_angle
 from afford.sim import SUBTASKS, TASK_ORDER, TeaWorld, make_demonstrator
+from afford.sim.layouts import TURNED_HANDLE
 from afford.sim.rollout import run_demo_episode, run_episode
 
 
@@ -217,8 +218,6 @@ def test_spoon_stands_in_the_bowl_until_grasped():
 
 def _turn_start(env, task: str, obj: str):
     """A start whose handle must turn more than 90 deg to reach its goal."""
-    from afford.sim.layouts import TURNED_HANDLE
-
     for seed in range(40):
         obs = env.reset(seed=seed, tasks=(task,))
         rel = _handle_from_robot(obs, obj) - TURNED_HANDLE[obj]
@@ -272,30 +271,37 @@ def test_rotate_and_grasp_turns_the_object_by_contact_then_grasps_it(task, obj):
     assert abs((off + np.pi) % (2 * np.pi) - np.pi) < math.radians(25)
 
 
-def test_t1_is_judged_by_the_handle_turned_toward_the_gripper_as_t1_began():
-    """In ``sector`` the gripper starts 25-35 deg round the base from the cup's bearing:
-    T1's predicate measures the turn from the handle toward that gripper (where the
-    demonstrations and the oriented frame turn it), not toward the robot base."""
+@pytest.mark.parametrize("task, obj, layout", [("T1", "cup", "sector"), ("T3", "teapot", "ind")])
+def test_rotate_and_grasp_is_judged_by_the_handle_turned_toward_the_gripper_as_it_began(task, obj, layout):
+    """T1's and T3's predicates measure the turn from the handle toward the gripper as
+    the sub-task began (where the demonstrations and the oriented frame turn it), not
+    from the object toward the robot base: in ``sector`` the gripper starts 25-35 deg
+    round the base from the cup's bearing, and the homed hand sees the teapot's handle,
+    10.5 cm off its axis, from up to ~50 deg off the robot's bearing."""
     import math
 
     from afford.sim.tasks import handle_turned
 
-    env = TeaWorld(layout="sector")
-    obs = env.reset(seed=3, tasks=("T1",))
-    h, e = obs.affordances["cup_handle"][:2, 3], obs.X_WE[:2, 3]
-    toward = math.atan2(e[1] - h[1], e[0] - h[0])
-    assert env.physics.turn_toward["cup"] == pytest.approx(toward)
-    c = obs.affordances["cup_base"][:2, 3]
-    from_base = math.atan2(-c[1], -c[0])
-    assert abs((toward - from_base + np.pi) % (2 * np.pi) - np.pi) > math.radians(10)  # not the same test
-    x, y, _ = env.physics.layout_sample.poses["cup"]
-    for target, turned in ((toward, True), (toward + math.radians(60), False)):
-        # the handle set pointing along ``target`` from the cup's axis
-        d = obs.affordances["cup_handle"][:2, 3] - c
-        yaw = env.physics.layout_sample.poses["cup"][2] + target - math.atan2(d[1], d[0])
-        env.physics.place_object("cup", x, y, yaw)
+    env = TeaWorld(layout=layout)
+    for seed in range(20):  # a start where the two directions differ
+        obs = env.reset(seed=seed, tasks=(task,))
+        h, e = obs.affordances[f"{obj}_handle"][:2, 3], obs.X_WE[:2, 3]
+        toward = math.atan2(e[1] - h[1], e[0] - h[0])
+        c = obs.affordances[f"{obj}_base"][:2, 3]
+        from_base = math.atan2(-c[1], -c[0])
+        if abs((toward - from_base + np.pi) % (2 * np.pi) - np.pi) > math.radians(15):
+            break
+    else:
+        raise AssertionError("every start has the gripper on the robot's bearing")
+    assert env.physics.turn_toward[obj] == pytest.approx(toward)
+    x, y, yaw0 = env.physics.layout_sample.poses[obj]
+    d = h - c
+    goal = toward + math.pi + TURNED_HANDLE[obj]  # TURNED_HANDLE is from the object's bearing
+    for target, turned in ((goal, True), (goal + math.radians(60), False)):
+        # the handle set pointing along ``target`` from the object's axis
+        env.physics.place_object(obj, x, y, yaw0 + target - math.atan2(d[1], d[0]))
         env.physics.forward()
-        assert handle_turned(env.physics, "cup") == turned
+        assert handle_turned(env.physics, obj) == turned
 
 
 def test_a_pinch_of_nearly_half_a_turn_keeps_the_wrist_in_range():

@@ -238,7 +238,9 @@ def test_a_failed_warm_up_draws_the_next_layout_and_gives_up_with_a_clear_error(
 def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():
     """A sub-task demonstrated from the homed arm (T3) can be started mid-composite by
     homing first: the path ends at ``home_q`` without any failure event, no joint moves
-    much faster than the homing speed, and a homed arm has nowhere to go."""
+    much faster than the homing speed, and a homed arm has nowhere to go. T3's turn is
+    then judged from the homed hand, where its policy's frame is anchored, not from where
+    the hand was as the runner began the sub-task."""
     from afford.robots import SimRobot
     from afford.sim.catalog import homed_start
     from afford.sim.episode import HOMING_SPEED
@@ -255,6 +257,8 @@ def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():
         world.step(target, 0.0)
     moved = world.physics.data.qpos[:7].copy()
     assert np.abs(moved - world.home_q("T3")).max() > np.radians(10)
+    world.begin_subtask("T3")  # as the runner does, before it homes the arm
+    toward_before = world.physics.turn_toward["teapot"]
     speeds = []
     robot = SimRobot(world, world.observe(), on_tick=lambda env, o: speeds.append(np.abs(env.physics.data.qvel[:7]).max()))
     robot.home("T3")
@@ -269,3 +273,7 @@ def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():
     assert np.abs(now.q - world.home_q("T3")).max() < np.radians(4.0), np.degrees(now.q - world.home_q("T3"))
     assert max(speeds) < 1.3 * HOMING_SPEED
     assert not any(robot.events.values()), robot.events
+    h, e = now.affordances["teapot_handle"][:2, 3], now.X_WE[:2, 3]
+    toward = np.arctan2(e[1] - h[1], e[0] - h[0])
+    assert world.physics.turn_toward["teapot"] == pytest.approx(toward)
+    assert abs((toward - toward_before + np.pi) % (2 * np.pi) - np.pi) > np.radians(5)

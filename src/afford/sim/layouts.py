@@ -213,7 +213,9 @@ def home_q(L: Layout, first_object: str) -> np.ndarray:
 
 def turned_yaw(L: Layout, name: str) -> float:
     """The body yaw an object has once T1/T3 turned its handle to ``TURNED_HANDLE``
-    (for staging the later sub-tasks of an episode without running T1/T3)."""
+    from the robot's bearing (for staging the later sub-tasks of an episode without
+    running T1/T3). Nominal: they turn it from the gripper as they began, which from the
+    homed start is up to ~20 deg (cup) and ~50 deg (teapot) off that bearing."""
     x, y, _ = L.poses[name]
     handle = math.atan2(y, x) + TURNED_HANDLE[name]
     return float(handle if name == "cup" else handle + np.pi)  # the teapot's handle is along -x
