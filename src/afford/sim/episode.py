@@ -167,9 +167,10 @@ class TeaWorld:
         self._started = True
 
     def note_start(self, name: str) -> None:
-        """Take what sub-task ``name``'s predicate measures from (the gripper as it began,
-        ``afford.sim.tasks.note_start``) from the world now: called by
-        :meth:`begin_subtask`, and again once a ``home_first`` sub-task's arm is homed."""
+        """Note, from the world as it is now, the direction sub-task ``name``'s predicate
+        measures its turn from (``afford.sim.tasks.note_start``): called by
+        :meth:`begin_subtask`, and by ``SimRobot.home`` once a ``home_first`` sub-task's
+        arm is homed."""
         predicates.note_start(self.physics, name)
 
     def subtask_start_time(self, name: str) -> float | None:
