@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 
 from afford.sim import objects as ob
-from afford.sim.catalog import TASK_ORDER
+from afford.sim.catalog import SUBTASKS, TASK_ORDER
 from afford.sim.layouts import TURNED_HANDLE
 
 POUR_TARGET_ML = 100.0
@@ -75,8 +75,8 @@ def _yaw_from(a, b) -> float:
     return math.atan2(b[1] - a[1], b[0] - a[0])
 
 
-# the rotate-and-grasp sub-tasks and the object each one turns
-TURNED_BY = {"T1": "cup", "T3": "teapot"}
+# the rotate-and-grasp sub-tasks: each turns its target object by the handle
+ROTATE_AND_GRASP = ("T1", "T3")
 
 
 def note_start(world, name: str) -> None:
@@ -89,8 +89,8 @@ def note_start(world, name: str) -> None:
     ``sector`` the gripper starts 25-35 deg round the base from the cup's bearing. A
     sub-task that begins by homing the arm notes its start again once homed
     (``TeaWorld.note_start``)."""
-    obj = TURNED_BY.get(name)
-    if obj is not None:
+    if name in ROTATE_AND_GRASP:
+        obj = SUBTASKS[name].target_object
         world.turn_toward[obj] = _yaw_from(world.site_pose(f"{obj}_handle")[:2, 3], world.site_pose("tcp")[:2, 3])
 
 
