@@ -153,6 +153,17 @@ def test_failure_modes_class_safety_stops_apart_from_stagnation():
     assert cells[-1] == "knocked_over: 1"
 
 
+def test_failure_counts_name_the_failed_subtask_when_asked():
+    from afford.bench.common import failure_counts
+
+    record = _record(1, 4, ({"T3": "success", "T4": "joint_limit"}, "T4: time_limit"),
+                     ({"T3": "success", "T4": "timeout", "T5": "success"}, "completed"),
+                     ({"T3": "timeout"}, "T3: time_limit"))
+    assert failure_counts(record) == {"joint_limit": 1, "timeout": 2}
+    assert failure_counts(record, by_subtask=True) == {"T4: joint_limit": 1, "T4: timeout": 1,
+                                                       "T3: timeout": 1}
+
+
 def test_intra_category_counts_objects_solved_in_at_least_half_their_episodes():
     records = [_record(k, 5, *[({"T1": "timeout"}, "T1: time_limit")] * (5 - k)) for k in (3, 2, 0, 5)]
     tasks = ["cup_rearrangement", "cup_rearrangement", "cup_rearrangement", "utilise_teapot"]

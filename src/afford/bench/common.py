@@ -162,14 +162,17 @@ def bar_plot(groups: list[str], series: dict[str, list[dict]], path: Path, title
     return path
 
 
-def failure_counts(record: dict) -> dict[str, int]:
-    """Failure classes of a cell: the sim outcome of the sub-task that failed."""
+def failure_counts(record: dict, by_subtask: bool = False) -> dict[str, int]:
+    """Failure classes of a cell: the sim outcome of the sub-task that failed
+    (``"timeout"``), or with ``by_subtask`` that sub-task and its outcome (``"T4: timeout"``)."""
     from afford.evaluation import failure_reason
 
     counts: dict[str, int] = {}
     for o in record["outcomes"]:
         if o["success"]:
             continue
-        why = failure_reason(o["outcomes"], o["stop_reason"]).split(": ", 1)[1]
+        why = failure_reason(o["outcomes"], o["stop_reason"])
+        if not by_subtask:
+            why = why.split(": ", 1)[1]
         counts[why] = counts.get(why, 0) + 1
     return counts

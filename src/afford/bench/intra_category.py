@@ -53,7 +53,7 @@ def objects_solved(tasks: list[str], records: list[dict]) -> dict[str, tuple[int
 
 
 def run(args) -> int:
-    from afford.bench.common import TASK_GROUPS, cell_options, check_output, rate
+    from afford.bench.common import TASK_GROUPS, cell_options, check_output, failure_counts, rate
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
@@ -69,9 +69,11 @@ def run(args) -> int:
                                                   args.layout, args.episodes, teapot=j, **opts)) for j in teapots]
     records = run_cells(args.cache, [r[3] for r in rows], args.workers, reuse_stale=args.reuse_stale)
     table = ResultTable(NAME.replace("-", "_"), "Intra-category generalisation (trained on cup 0 and teapot 0)",
-                        ["Task", "Object", "Success"])
+                        ["Task", "Object", "Success", "Failures (first failed sub-task)"])
     for (task, kind, k, _), rec in zip(rows, records, strict=True):
-        table.rows.append([TASK_GROUPS[task][0], f"{kind} {k}", rate(rec)])
+        fails = failure_counts(rec, by_subtask=True)
+        table.rows.append([TASK_GROUPS[task][0], f"{kind} {k}", rate(rec),
+                           ", ".join(f"{why} {n}" for why, n in sorted(fails.items())) or "-"])
     for task, (solved, total) in objects_solved([r[0] for r in rows], records).items():
         paper = "8/10" if task == "cup_rearrangement" else "3/3"
         table.notes.append(f"{TASK_GROUPS[task][0]}: {solved}/{total} unseen objects solved in at least "
