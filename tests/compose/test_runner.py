@@ -300,3 +300,40 @@ def test_clamp_mode_moves_toward_a_far_target_instead_of_stopping():
     assert np.all(steps <= 0.05 + 1e-4) and steps[0] == pytest.approx(0.05, abs=1e-4)  # logs: 0.01 mm
     with pytest.raises(ValueError, match="on_jump must be one of"):
         spec(n=1, safety={"on_jump": "ignore"})
+
+
+class ToolRobot(FakeRobot):
+    """Holds a tool rigidly at ``grasp`` (hand-to-tool) in the hand."""
+
+    def __init__(self, grasp, **kw):
+        super().__init__(obj_pose(), **kw)
+        self.grasp = grasp
+
+    def observe(self):
+        state = super().observe()
+        return replace(state, tools={"ee": state.X_WE, "spout": state.X_WE @ self.grasp})
+
+
+def _first_command(grasp_now, demo_grasp, retarget=True):
+    data = {"name": "t", "representation": "oriented", "safety": {"progress_rise": 1.0},
+            "subtask": [{"name": "S1", "policy": "runs/s1", "affordance": "obj", "tool": "spout",
+                         "threshold": 0.5, "time_limit": 0.5, "retarget_tool": retarget}]}
+    policy = ScriptedPolicy([0.0] * 8)  # the hand to where the tool is now
+    policy.tool_grasp = demo_grasp
+    robot = ToolRobot(grasp_now)
+    TaskRunner(spec_from_dict(data), {"S1": policy}).run(robot)
+    return robot.commands[0][1]
+
+
+def test_tool_retargeting_puts_the_held_tool_where_the_demonstrations_grasp_would():
+    grasp_now = make_pose(rotation_z(0.1), [0.03, 0.0, -0.01])  # e.g. another teapot's spout
+    demo_grasp = make_pose(rotation_z(0.05), [0.04, 0.005, -0.012])
+    plain = _first_command(grasp_now, None)
+    moved = _first_command(grasp_now, demo_grasp)
+    # the tool, held at grasp_now, lands where the plain target held at demo_grasp would put it
+    assert moved @ grasp_now == pytest.approx(plain @ demo_grasp, abs=1e-9)
+    assert not np.allclose(moved, plain)
+    assert _first_command(grasp_now, demo_grasp, retarget=False) == pytest.approx(plain)
+    # the demonstrations' own grasp: nothing to correct
+    assert _first_command(grasp_now, grasp_now) == pytest.approx(plain, abs=1e-12)
+

@@ -222,3 +222,12 @@ def test_a_target_the_hand_carries_is_seen_where_it_was_grasped(tmp_path):
     noisy = [j for j in np.flatnonzero(w.copy_index == 1) if w.step_index[j] >= 26]
     slope = np.polyfit(w.step_index[noisy], w.obs[noisy, 1, 2], 1)[0]
     assert slope == pytest.approx(0.01, abs=0.003)
+
+
+def test_windows_record_the_demonstrations_grasp_of_a_held_tool(root):
+    root, eps = root
+    spout = load_training_windows(root, task="T2", noise_copies=0)
+    (label, s, e), = eps[0].segments("T2")
+    X_ES = np.linalg.inv(eps[0].X_WE[s]) @ eps[0].tools["spout"][s]  # rigid in the hand
+    np.testing.assert_allclose(spout.tool_grasp, X_ES, atol=1e-9)
+    assert load_training_windows(root, task="T1", noise_copies=0).tool_grasp is None  # the hand itself

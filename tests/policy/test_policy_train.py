@@ -101,6 +101,25 @@ def test_train_on_windows_refuses_windows_of_another_recipe(tmp_path):
     cfg = json.loads((r.checkpoint / "config.json").read_text())
     assert cfg["train"]["data"]["noise_copies"] == 0 and cfg["data_hash"] == w.data_hash
     assert cfg["affordance"] == w.affordance and cfg["task"] == "T1"
+    assert "tool_grasp" not in cfg  # T1's tool is the hand
+
+
+def test_a_checkpoint_keeps_the_demonstrations_grasp_of_a_held_tool(tmp_path):
+    from afford.data import load_training_windows, make_synthetic_episode
+    from afford.policy.checkpoint import CheckpointError
+    from afford.policy.train import train_on_windows
+
+    eps = [make_synthetic_episode(i, tasks=("T2",), steps_per_task=24) for i in range(2)]
+    w = load_training_windows(eps, "oriented", task="T2", noise_copies=0)
+    r = train_on_windows(w, tiny_config(epochs=1, data={"noise_copies": 0}), tmp_path / "r", progress=False)
+    policy = Policy.load(r.checkpoint, jit=False)
+    np.testing.assert_allclose(policy.tool_grasp, w.tool_grasp, atol=1e-8)
+    config_file = r.checkpoint / "config.json"
+    cfg = json.loads(config_file.read_text())
+    cfg["tool_grasp"] = [[1.0, 0.0, 0.0, 0.0]] * 4  # not a rotation
+    config_file.write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match="tool_grasp"):
+        Policy.load(r.checkpoint)
 
 
 @pytest.mark.parametrize(

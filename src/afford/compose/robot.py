@@ -81,7 +81,11 @@ def close_robot(robot) -> None:
 
 @runtime_checkable
 class SubPolicy(Protocol):
-    """What the runner needs of a trained policy (``afford.policy.Policy`` is one)."""
+    """What the runner needs of a trained policy (``afford.policy.Policy`` is one).
+
+    Optional: ``tool_grasp``, the demonstrations' mean hand-to-tool pose (4, 4) or None,
+    which the runner's tool retargeting uses where the tool is an object in the hand.
+    """
 
     representation: str
     state_dim: int

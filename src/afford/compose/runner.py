@@ -10,6 +10,9 @@ sub-task's threshold for ``debounce`` consecutive steps (default 1: the first
 crossing switches), the next sub-task's frame is anchored and its policy takes
 over -- no separate arbitration policy. A sub-task marked ``home_first`` begins with
 the robot's own move to its homed pose (``Robot.home``), where its demonstrations began.
+Where the tool is an object in the hand and the checkpoint records the demonstrations'
+grasp of it (``Policy.tool_grasp``), each hand target is moved so that the tool held now
+lands where the demonstrations' grasp would have put it (``retarget_tool``).
 """
 
 from __future__ import annotations
@@ -385,7 +388,8 @@ class TaskRunner:
                     with np.errstate(over="ignore", invalid="ignore"):
                         X_WA = seen(state.affordances[step.affordance], state.X_WE, state.gripper)
                         decoded = rep.decode_actions(anchor, actions, X_WA, state.X_WE)
-                    chunk = list(zip(decoded.X_WE, decoded.gripper, decoded.progress, strict=True))
+                        targets = retarget_tool(decoded.X_WE, getattr(policy, "tool_grasp", None), state, step)
+                    chunk = list(zip(targets, decoded.gripper, decoded.progress, strict=True))
                 except ValueError as exc:  # e.g. a degenerate 6D rotation
                     problem = f"undecodable action: {exc}"
             if problem is not None:
@@ -462,6 +466,23 @@ class TaskRunner:
         result.steps.append(log)
         if on_step is not None:
             on_step(log)
+
+
+def retarget_tool(X_WE_targets: np.ndarray, demo_grasp, state, step) -> np.ndarray:
+    """Hand targets that put the tool held now where the demonstrations' grasp would have.
+
+    The policy's action is the hand's pose; with the demonstrations' mean grasp ``X_ET``
+    of the tool (``demo_grasp``) that hand pose means a tool pose, and with the grasp held
+    now (measured in this observation) the hand must go to
+    ``X_WE' = X_WE X_ET(demo) X_ET(now)^-1`` to reach it. A cup of another shape, a teapot
+    whose spout sits 2 cm nearer the handle, a grasp a few mm off: the tool still follows
+    the demonstrated path. Unchanged where the tool is the hand, the checkpoint has no
+    grasp, or the sub-task says ``retarget_tool = false``.
+    """
+    if demo_grasp is None or not step.retarget_tool or step.tool not in state.tools:
+        return X_WE_targets
+    X_ET_now = invert_pose(state.X_WE) @ state.tools[step.tool]
+    return X_WE_targets @ (np.asarray(demo_grasp) @ invert_pose(X_ET_now))
 
 
 def _finite_time(state) -> float | None:

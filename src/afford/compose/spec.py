@@ -24,6 +24,7 @@ A spec is a TOML file::
     threshold = 0.9
     time_limit = 40.0                    # seconds (optional)
     home_first = false                   # true: Robot.home(name) before it (optional)
+    retarget_tool = true                 # a held tool goes where the demonstrations' did (optional)
 
 Paths are resolved relative to the spec file; a ``{runs}`` placeholder in a
 policy path is replaced by the ``runs_dir`` argument of :func:`load_spec`, so a
@@ -68,6 +69,10 @@ class SubTaskStep:
     # Bring the arm to its homed pose (``Robot.home``) before this sub-task, where its
     # demonstrations began, instead of starting where the previous sub-task ended.
     home_first: bool = False
+    # Where the tool is an object in the hand and the checkpoint records the demonstrations'
+    # grasp of it, move each hand target so that the tool held now lands where the
+    # demonstrations' grasp would have put it (another teapot's spout, a grasp a few mm off).
+    retarget_tool: bool = True
 
 
 @dataclass(frozen=True)
@@ -116,7 +121,7 @@ TOP_KEYS = ("name", "representation", "rate_hz", "safety", "subtask")
 SAFETY_KEYS = ("workspace_min", "workspace_max", "max_step", "max_turn", "max_refusals", "on_jump",
                "gripper_changes", "relatch_drop", "progress_rise")
 SUBTASK_KEYS = ("name", "policy", "affordance", "tool", "threshold", "time_limit", "debounce",
-                "gripper_changes", "home_first")
+                "gripper_changes", "home_first", "retarget_tool")
 SUBTASK_REQUIRED = ("name", "policy", "affordance", "tool", "threshold")
 
 
@@ -251,6 +256,9 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
         home_first = raw.get("home_first", False)
         if not isinstance(home_first, bool):
             raise SpecError(f"{where}{at} home_first must be true or false, got {home_first!r}")
+        retarget = raw.get("retarget_tool", True)
+        if not isinstance(retarget, bool):
+            raise SpecError(f"{where}{at} retarget_tool must be true or false, got {retarget!r}")
         steps.append(
             SubTaskStep(
                 name=name,
@@ -264,6 +272,7 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
                 gripper_changes=None if changes is None else _number(
                     changes, f"{at} gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True),
                 home_first=home_first,
+                retarget_tool=retarget,
             )
         )
     names = [s.name for s in steps]

@@ -29,6 +29,11 @@ phases becomes its own sequence so no recorded step is dropped.
 
 ``data_hash`` covers the clean segments, the recipe and the noise seed, so windows
 cut by another recipe never share a hash.
+
+Where the sub-task's tool is an object the hand holds (the teapot's spout, the spoon's
+scoop), ``tool_grasp`` is the demonstrations' mean hand-to-tool pose ``X_ET``: the
+runner uses it to put another grasp's (or another object's) tool where these
+demonstrations put theirs (docs/compose.md, "Tool retargeting").
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ from afford.frames import (
     DecodedActions,
     held_poses,
     held_sources,
+    invert_pose,
     make_representation,
     progress_labels,
 )
@@ -89,6 +95,8 @@ class TrainingWindows:
     segment_lengths: list[int] = field(default_factory=list)
     tasks: list[str] = field(default_factory=list)  # sub-task labels included
     recipe: DataRecipe = field(default_factory=DataRecipe)  # what cut these windows
+    # The demonstrations' mean grasp of a held tool, X_ET (4, 4); None when the tool is the hand.
+    tool_grasp: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.obs.shape[0])
@@ -227,6 +235,7 @@ def load_training_windows(
     out = {k: [] for k in ("obs", "act", "ep", "step", "seg", "copy", "XA", "XE")}
     anchors: list[Anchor] = []
     seg_lengths: list[int] = []
+    grasps: list[np.ndarray] = []  # hand-to-tool poses of every clean step
     for ep, (label, s, e) in chosen:
         spec = ep.subtasks[label]
         for phase in range(subsample):
@@ -242,6 +251,8 @@ def load_training_windows(
             if len(win) == 0:
                 continue
             _hash_segment(h, ep.index, label, idx, (X_WT, X_WA, X_WE, grip, target, cmd))
+            if not np.array_equal(X_WT, X_WE):
+                grasps.append(invert_pose(X_WE) @ X_WT)
             seg_lengths.append(L)
             progress = progress_labels(L)
             ref = win[:, obs_horizon - 1]
@@ -299,7 +310,16 @@ def load_training_windows(
         segment_lengths=seg_lengths,
         tasks=sorted(labels),
         recipe=recipe,
+        tool_grasp=mean_pose(np.concatenate(grasps)) if grasps else None,
     )
+
+
+def mean_pose(X: np.ndarray) -> np.ndarray:
+    """The mean of poses ``(N, 4, 4)``: mean position, chordal mean rotation."""
+    out = np.eye(4)
+    out[:3, 3] = X[:, :3, 3].mean(axis=0)
+    out[:3, :3] = Rotation.from_matrix(X[:, :3, :3]).mean().as_matrix()
+    return out
 
 
 def subtask_frames(ep, label: str) -> dict:

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from afford.data.normalize import Normalizer
+from afford.frames import check_pose
 from afford.frames.representations import ACTION_GRIPPER, ACTION_PROGRESS, make_representation
 from afford.policy.checkpoint import (
     WEIGHTS_FILE,
@@ -124,6 +125,14 @@ class Policy:
     @property
     def data_hash(self) -> str:
         return self.config.get("data_hash", "")
+
+    @property
+    def tool_grasp(self) -> np.ndarray | None:
+        """The demonstrations' mean hand-to-tool pose ``X_ET`` (4, 4) when the tool was an
+        object in the hand; None when the tool was the hand itself, or for a checkpoint
+        trained before it was recorded."""
+        grasp = self.config.get("tool_grasp")
+        return None if grasp is None else np.asarray(grasp, dtype=np.float64)
 
     def __repr__(self) -> str:
         return (
@@ -261,6 +270,11 @@ def validate_config(config: dict, where) -> None:
         act_norm.check_layout(rep.action_fields, "action normaliser")
     except (ValueError, TypeError, KeyError) as exc:
         raise CheckpointError(f"checkpoint {str(where)!r} has a mismatched normaliser: {exc}") from exc
+    if config.get("tool_grasp") is not None:
+        try:
+            check_pose(np.asarray(config["tool_grasp"], dtype=np.float64), "tool_grasp")
+        except (ValueError, TypeError) as exc:
+            raise CheckpointError(f"checkpoint config in {str(where)!r}: {exc}") from exc
     sd, ad, oh = config["state_dim"], config["action_dim"], config["obs_horizon"]
     checks = [
         ("network.action_dim", net.action_dim, ad),
