@@ -40,6 +40,18 @@ def test_shipped_specs_let_through_the_gripper_changes_the_demonstrations_make()
             assert spec.gripper_changes(step) == SUBTASKS[step.name].gripper_changes, (path.name, step.name)
 
 
+def test_shipped_specs_retarget_a_held_tool_where_the_catalog_does():
+    from afford.evaluation import make_spec
+    from afford.sim.catalog import SUBTASKS
+
+    for path in sorted(SPECS_DIR.glob("*.toml")):
+        spec = load_spec(path, check_checkpoints=False)
+        for step in spec.subtasks:
+            assert step.retarget_tool == SUBTASKS[step.name].retarget_tool, (path.name, step.name)
+    made = make_spec(["T6", "T7"], {"T6": "p6", "T7": "p7"}, "oriented")  # what every bench runs
+    assert [s.retarget_tool for s in made.subtasks] == [True, False]
+
+
 def test_shipped_specs_home_the_arm_before_a_later_subtask_demonstrated_from_home():
     from afford.sim.catalog import homed_start
 
