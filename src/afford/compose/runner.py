@@ -474,10 +474,10 @@ def retarget_tool(X_WE_targets: np.ndarray, demo_grasp, state, step) -> np.ndarr
     The policy's action is the hand's pose; with the demonstrations' mean grasp ``X_ET``
     of the tool (``demo_grasp``) that hand pose means a tool pose, and with the grasp held
     now (measured in this observation) the hand must go to
-    ``X_WE' = X_WE X_ET(demo) X_ET(now)^-1`` to reach it. A cup of another shape, a teapot
-    whose spout sits 2 cm nearer the handle, a grasp a few mm off: the tool still follows
-    the demonstrated path. Unchanged where the tool is the hand, the checkpoint has no
-    grasp, or the sub-task says ``retarget_tool = false``.
+    ``X_WE' = X_WE X_ET(demo) X_ET(now)^-1`` to reach it. A teapot whose spout sits 2 cm
+    nearer its handle, a grasp a few mm off: the tool still follows the demonstrated path.
+    Unchanged where the tool is the hand, the checkpoint has no grasp, or the sub-task
+    says ``retarget_tool = false``.
     """
     if demo_grasp is None or not step.retarget_tool or step.tool not in state.tools:
         return X_WE_targets
