@@ -337,3 +337,14 @@ def test_tool_retargeting_puts_the_held_tool_where_the_demonstrations_grasp_woul
     # the demonstrations' own grasp: nothing to correct
     assert _first_command(grasp_now, grasp_now) == pytest.approx(plain, abs=1e-12)
 
+
+
+def test_the_policy_wrappers_pass_the_demonstrations_grasp_on():
+    from afford.evaluation import SeededPolicy
+    from afford.viz.frames_view import _ViewedPolicy
+
+    grasp = make_pose(rotation_z(0.2), [0.2, 0.0, -0.04])
+    inner = ScriptedPolicy([0.0])
+    inner.tool_grasp, inner.obs_horizon = grasp, 2
+    assert SeededPolicy(inner, seed=0).tool_grasp is grasp
+    assert _ViewedPolicy(inner, run_view=None).tool_grasp is grasp
