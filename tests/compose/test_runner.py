@@ -338,7 +338,6 @@ def test_tool_retargeting_puts_the_held_tool_where_the_demonstrations_grasp_woul
     assert _first_command(grasp_now, grasp_now) == pytest.approx(plain, abs=1e-12)
 
 
-
 def test_the_policy_wrappers_pass_the_demonstrations_grasp_on():
     from afford.evaluation import SeededPolicy
     from afford.viz.frames_view import _ViewedPolicy

@@ -53,6 +53,7 @@ from afford.frames import (
     OBS_HISTORY,
     Anchor,
     DecodedActions,
+    average_poses,
     held_poses,
     held_sources,
     invert_pose,
@@ -310,16 +311,8 @@ def load_training_windows(
         segment_lengths=seg_lengths,
         tasks=sorted(labels),
         recipe=recipe,
-        tool_grasp=mean_pose(np.concatenate(grasps)) if grasps else None,
+        tool_grasp=average_poses(np.concatenate(grasps)) if grasps else None,
     )
-
-
-def mean_pose(X: np.ndarray) -> np.ndarray:
-    """The mean of poses ``(N, 4, 4)``: mean position, chordal mean rotation."""
-    out = np.eye(4)
-    out[:3, 3] = X[:, :3, 3].mean(axis=0)
-    out[:3, :3] = Rotation.from_matrix(X[:, :3, :3]).mean().as_matrix()
-    return out
 
 
 def subtask_frames(ep, label: str) -> dict:

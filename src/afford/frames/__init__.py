@@ -27,6 +27,7 @@ from afford.frames.representations import (
 )
 from afford.frames.rotations import matrix_from_rot6d, rot6d_from_matrix
 from afford.frames.se3 import (
+    average_poses,
     check_pose,
     check_rotation,
     check_vector,
@@ -53,6 +54,7 @@ __all__ = [
     "OrientedAffordanceFrame",
     "Representation",
     "align_rotation",
+    "average_poses",
     "check_pose",
     "check_rotation",
     "check_vector",

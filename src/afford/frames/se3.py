@@ -7,6 +7,7 @@ the offending argument so bad poses never travel silently into a policy.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 ORTHONORMAL_TOL = 1e-6
 
@@ -115,3 +116,15 @@ def rotation_angle(R_a, R_b) -> np.ndarray:
     R = np.swapaxes(np.asarray(R_a), -1, -2) @ np.asarray(R_b)
     cos = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
     return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def average_poses(poses, weights=None) -> np.ndarray:
+    """Weighted mean of rigid transforms (positions: mean; rotations: quaternion mean);
+    ``weights`` None weighs every pose alike."""
+    P = np.stack(poses) if len(poses) else np.zeros((0, 4, 4))
+    w = np.ones(len(P)) if weights is None else np.asarray(weights, dtype=np.float64)
+    if len(P) == 0 or w.shape != (len(P),) or np.any(w < 0) or w.sum() <= 0:
+        raise ValueError(f"average_poses needs >= 1 pose and positive weights, got {w.tolist()}")
+    p = (w[:, None] * P[:, :3, 3]).sum(0) / w.sum()
+    R = Rotation.from_matrix(P[:, :3, :3]).mean(weights=w).as_matrix()
+    return make_pose(R, p)

@@ -23,9 +23,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
-from afford.frames import invert_pose, make_pose, rotation_angle
+from afford.frames import average_poses, invert_pose, make_pose, rotation_angle
 from afford.perception.aruco import (
     ArucoMarkerDetector,
     MarkerDetection,
@@ -83,17 +82,6 @@ class _ObjectState:
     quality: float = 0.0
     cameras: tuple[str, ...] = ()
     last_reject: str = ""
-
-
-def average_poses(poses: list[np.ndarray], weights) -> np.ndarray:
-    """Weighted mean of rigid transforms (positions: mean; rotations: quaternion mean)."""
-    w = np.asarray(weights, dtype=np.float64)
-    if len(poses) == 0 or w.shape != (len(poses),) or np.any(w < 0) or w.sum() <= 0:
-        raise ValueError(f"average_poses needs >= 1 pose and positive weights, got {w.tolist()}")
-    P = np.stack(poses)
-    p = (w[:, None] * P[:, :3, 3]).sum(0) / w.sum()
-    R = Rotation.from_matrix(P[:, :3, :3]).mean(weights=w).as_matrix()
-    return make_pose(R, p)
 
 
 def refine_object_pose(X_WO: np.ndarray, views, loss: str = "huber") -> tuple[np.ndarray, np.ndarray]:
