@@ -183,6 +183,13 @@ def _number(value, what: str, where: str, lo: float, hi: float, integer: bool = 
     return int(value) if integer else float(value)
 
 
+def _flag(raw: dict, key: str, default: bool, at: str, where: str) -> bool:
+    value = raw.get(key, default)
+    if not isinstance(value, bool):
+        raise SpecError(f"{where}{at} {key} must be true or false, got {value!r}")
+    return value
+
+
 def _text(value, what: str, where: str) -> str:
     if not isinstance(value, str) or not value.strip():
         raise SpecError(f"{where}{what} must be a non-empty string, got {value!r}")
@@ -253,12 +260,6 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
         else:
             policy_path = Path(policy) if Path(policy).is_absolute() else base / policy
         changes = raw.get("gripper_changes")
-        home_first = raw.get("home_first", False)
-        if not isinstance(home_first, bool):
-            raise SpecError(f"{where}{at} home_first must be true or false, got {home_first!r}")
-        retarget = raw.get("retarget_tool", True)
-        if not isinstance(retarget, bool):
-            raise SpecError(f"{where}{at} retarget_tool must be true or false, got {retarget!r}")
         steps.append(
             SubTaskStep(
                 name=name,
@@ -271,8 +272,8 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
                 debounce=_number(raw.get("debounce", 1), f"{at} debounce", where, *DEBOUNCE_RANGE, integer=True),
                 gripper_changes=None if changes is None else _number(
                     changes, f"{at} gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True),
-                home_first=home_first,
-                retarget_tool=retarget,
+                home_first=_flag(raw, "home_first", False, at, where),
+                retarget_tool=_flag(raw, "retarget_tool", True, at, where),
             )
         )
     names = [s.name for s in steps]
