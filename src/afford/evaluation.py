@@ -92,6 +92,7 @@ class SeededPolicy:
         self.state_dim = policy.state_dim
         self.obs_horizon = policy.obs_horizon
         self.tool_grasp = getattr(policy, "tool_grasp", None)  # for the runner's tool retargeting
+        self.progress_input = getattr(policy, "progress_input", False)  # it feeds progress back
         self.generator = torch.Generator().manual_seed(int(seed))
 
     def act(self, obs_history):

@@ -347,3 +347,28 @@ def test_the_policy_wrappers_pass_the_demonstrations_grasp_on():
     inner.tool_grasp, inner.obs_horizon = grasp, 2
     assert SeededPolicy(inner, seed=0).tool_grasp is grasp
     assert _ViewedPolicy(inner, run_view=None).tool_grasp is grasp
+
+
+def test_a_policy_trained_on_its_own_progress_sees_what_it_predicted():
+    progress = [0.03 * k for k in range(40)]
+    policy = ScriptedPolicy(progress, state_dim=17)
+    policy.progress_input = True
+    TaskRunner(spec(n=1), {"S1": policy}).run(FakeRobot(obj_pose()))
+    first, second = policy.seen[:2]
+    assert first[:, 16] == pytest.approx([0.0, 0.0])  # nothing predicted yet
+    # the second chunk sees, with its two states, the progress of the steps executed before them
+    assert second[:, 16] == pytest.approx([progress[6], progress[7]])
+    assert second[-1, :16] == pytest.approx(first[-1, :16])  # the state itself is unchanged
+    plain = ScriptedPolicy(progress)  # a policy without it gets the 16-D state only
+    TaskRunner(spec(n=1), {"S1": plain}).run(FakeRobot(obj_pose()))
+    assert plain.seen[0].shape == (2, 16)
+
+
+def test_the_policy_wrappers_pass_progress_input_on():
+    from afford.evaluation import SeededPolicy
+    from afford.viz.frames_view import _ViewedPolicy
+
+    inner = ScriptedPolicy([0.0], state_dim=17)
+    inner.progress_input, inner.obs_horizon = True, 2
+    assert SeededPolicy(inner, seed=0).progress_input is True
+    assert _ViewedPolicy(inner, run_view=None).progress_input is True

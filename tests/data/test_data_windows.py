@@ -231,3 +231,23 @@ def test_windows_record_the_demonstrations_grasp_of_a_held_tool(root):
     X_ES = np.linalg.inv(eps[0].X_WE[s]) @ eps[0].tools["spout"][s]  # rigid in the hand
     np.testing.assert_allclose(spout.tool_grasp, X_ES, atol=1e-9)
     assert load_training_windows(root, task="T1", noise_copies=0).tool_grasp is None  # the hand itself
+
+
+def test_progress_input_shows_each_observed_step_with_its_progress(root):
+    _, eps = root
+    plain = load_training_windows(eps, task="T1", noise_copies=1)
+    w = load_training_windows(eps, task="T1", noise_copies=1, progress_input=True)
+    assert w.state_dim == 17 and w.obs.shape[2] == 17
+    np.testing.assert_array_equal(w.obs[..., :16], plain.obs)  # the state is as it was
+    np.testing.assert_array_equal(w.actions, plain.actions)
+    clean = w.copy_index == 0
+    s, e = _segment(eps[0], "T1")
+    labels = progress_labels(e - s)
+    first = clean & (w.episode_index == eps[0].index)
+    t = w.step_index[first] - s  # the latest observed step of each window
+    # the observed progress is that step's own label (the window before it, the step before)
+    np.testing.assert_allclose(w.obs[first, -1, 16], labels[t], atol=1e-6)
+    np.testing.assert_allclose(w.obs[first, 0, 16], labels[np.maximum(t - 1, 0)], atol=1e-6)
+    noisy = w.obs[~clean][..., 16]
+    assert 0.0 <= noisy.min() and noisy.max() <= 1.0 and np.abs(noisy - w.obs[clean][..., 16]).max() > 0.01
+    assert w.normalizers()[0].kinds[-1] == "unit" and w.data_hash != plain.data_hash

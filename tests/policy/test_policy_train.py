@@ -187,3 +187,29 @@ def test_a_training_state_without_its_fields_cannot_be_resumed(tmp_path, tiny_ru
     state.write_text(json.dumps(data))
     with pytest.raises(CheckpointError, match=r"lacks \['ema'\]: cannot resume"):
         train_policy(obs, actions, tiny_config(), run, representation="oriented", progress=False, resume=True)
+
+
+def test_a_policy_trained_on_its_own_progress_expects_it_with_each_state(tmp_path):
+    from afford.data import load_training_windows, make_synthetic_episode
+    from afford.policy.checkpoint import CheckpointError
+    from afford.policy.train import train_on_windows
+
+    eps = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=24) for i in range(2)]
+    data = {"noise_copies": 1, "progress_input": True}
+    w = load_training_windows(eps, "oriented", task="T1", **data)
+    r = train_on_windows(w, tiny_config(epochs=1, data=data), tmp_path / "r", progress=False)
+    policy = Policy.load(r.checkpoint, jit=False)
+    assert policy.progress_input and policy.state_dim == 17
+    assert policy.act(np.zeros((2, 17))).shape == (8, 11)
+    with pytest.raises(ValueError, match="state dimension must be 17"):
+        policy.act(np.zeros((2, 16)))
+    config_file = r.checkpoint / "config.json"
+    cfg = json.loads(config_file.read_text())
+    cfg["progress_input"] = False  # the normaliser still covers the progress: refused
+    config_file.write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match="covers 17 dimensions, expected 16"):
+        Policy.load(r.checkpoint)
+    cfg["progress_input"] = "yes"
+    config_file.write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match="progress_input must be true or false"):
+        Policy.load(r.checkpoint)

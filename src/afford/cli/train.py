@@ -41,6 +41,9 @@ def register(subparsers) -> None:
     p.add_argument("--position-margin", type=nonnegative_float,
                    help=f"normaliser room around the demonstrated positions, as a fraction of their "
                         f"span (default {POSITION_MARGIN})")
+    p.add_argument("--progress-input", action="store_true", default=None,
+                   help="also condition the policy on its own predicted progress (a memory of how far "
+                        "the sub-task has got; docs/policy.md, 'Progress as an input')")
     p.add_argument("--tensorboard", action="store_true", help="log to OUT/tensorboard (needs tensorboard)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even if a GPU is present")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -61,7 +64,8 @@ def _train(args) -> int:
         data = {k: v for k, v in (("noise_copies", args.noise_copies), ("noise_sigma", args.noise_sigma),
                                   ("subsample", args.subsample), ("obs_horizon", args.obs_horizon),
                                   ("action_execute", args.action_execute),
-                                  ("position_margin", args.position_margin)) if v is not None}
+                                  ("position_margin", args.position_margin),
+                                  ("progress_input", args.progress_input)) if v is not None}
         config = get_preset(args.preset, **overrides, **({"data": data} if data else {}))
         problems = check_dataset(args.data, max_per_kind=1)  # train only on what `dataset check` accepts
         if problems:

@@ -84,7 +84,9 @@ class SubPolicy(Protocol):
     """What the runner needs of a trained policy (``afford.policy.Policy`` is one).
 
     Optional: ``tool_grasp``, the demonstrations' mean hand-to-tool pose (4, 4) or None,
-    which the runner's tool retargeting uses where the tool is an object in the hand.
+    which the runner's tool retargeting uses where the tool is an object in the hand;
+    ``progress_input`` (default False): the policy wants, as the last dimension of each
+    state, the progress it predicted for the step before (``state_dim`` counts it).
     """
 
     representation: str

@@ -12,7 +12,8 @@ over -- no separate arbitration policy. A sub-task marked ``home_first`` begins 
 the robot's own move to its homed pose (``Robot.home``), where its demonstrations began.
 Where the tool is an object in the hand and the checkpoint records the demonstrations'
 grasp of it (``Policy.tool_grasp``), each hand target is moved so that the tool held now
-lands where the demonstrations' grasp would have put it (``retarget_tool``).
+lands where the demonstrations' grasp would have put it (``retarget_tool``). A policy
+trained with ``progress_input`` gets its own last predicted progress with each state.
 """
 
 from __future__ import annotations
@@ -308,6 +309,14 @@ class TaskRunner:
         switch_progress = 0.0  # the predicted progress, its rises limited (SafetyLimits.progress_rise)
         rise = self.spec.safety.progress_rise
         latch_peak = 0.0  # the highest progress since the latch was last armed
+        # A policy conditioned on its own progress sees, with each state, what it predicted for
+        # the step just executed (0 before its first action): its memory of how far it has got.
+        remembers = bool(getattr(policy, "progress_input", False))
+        memory = 0.0
+
+        def encode():
+            encoded = self._encode(anchor, state, step, seen)
+            return encoded if encoded is None or not remembers else np.append(encoded, memory)
 
         def now() -> float:
             t = _finite_time(state)
@@ -373,7 +382,7 @@ class TaskRunner:
                     if stop:
                         return stop
                     continue
-            encoded = self._encode(anchor, state, step, seen)
+            encoded = encode()
             if encoded is None:
                 stop = refuse("observation cannot be encoded in the anchored frame", 0.0, self._gripper, state.X_WE)
                 if stop:
@@ -408,7 +417,7 @@ class TaskRunner:
                     stop = refuse(reason, progress, grip, target)
                     if stop:
                         return stop
-                    encoded = self._encode(anchor, state, step, seen) if state_problem is None else None
+                    encoded = encode() if state_problem is None else None
                     if encoded is not None:
                         history.append(encoded)
                     break
@@ -426,6 +435,7 @@ class TaskRunner:
                                           "reason": "close" if wanted else "open"})
                 self._safe_X_BE = invert_pose(state.X_WB) @ target
                 robot.command(self._safe_X_BE.copy(), self._gripper)
+                memory = progress
                 ticks += 1
                 observe()
                 max_progress = max(max_progress, progress)
@@ -436,7 +446,7 @@ class TaskRunner:
                     return done(True, "progress")
                 if state_problem is not None:
                     break
-                encoded = self._encode(anchor, state, step, seen)
+                encoded = encode()
                 if encoded is None:
                     break
                 history.append(encoded)

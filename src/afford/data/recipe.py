@@ -2,7 +2,8 @@
 
 One typed value, :class:`DataRecipe`, holds every choice that changes the windows a
 policy learns from (noisy copies, their sigma, temporal subsampling, observation
-history, chunk length, executed steps, the position margin of the normaliser). It
+history, chunk length, executed steps, the position margin of the normaliser, whether
+the policy also sees its own progress). It
 lives inside the training config (``TrainConfig.data``), so it is written into every
 checkpoint, enters the windows' data hash and is compared field by field when a run
 resumes. Its defaults are the only defaults: ``afford train``, ``afford demo``, the
@@ -28,6 +29,7 @@ from afford.frames.representations import ACTION_EXECUTE, ACTION_HORIZON, OBS_HI
 NOISE_COPIES = 5
 NOISE_SIGMA = 0.01
 POSITION_MARGIN = 0.2  # afford.data.normalize.DEFAULT_POSITION_MARGIN
+PROGRESS_NOISE = 0.05
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,11 @@ class DataRecipe:
     action_horizon: int = ACTION_HORIZON  # actions predicted per chunk
     action_execute: int = ACTION_EXECUTE  # actions executed per chunk
     position_margin: float = POSITION_MARGIN  # normaliser room around the demonstrated positions
+    # Condition the policy on its own progress too: each observed step carries its progress
+    # label (at run time, what the policy predicted for it), noisy copies with Gaussian noise
+    # of ``progress_noise`` on it, so the state can correct a drifting estimate.
+    progress_input: bool = False
+    progress_noise: float = PROGRESS_NOISE
 
     def __post_init__(self):
         for name, lo in (("noise_copies", 0), ("subsample", 1), ("obs_horizon", 1),
@@ -48,7 +55,9 @@ class DataRecipe:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
                 raise ValueError(f"data {name} must be an integer >= {lo}, got {value!r}")
-        for name in ("noise_sigma", "position_margin"):
+        if not isinstance(self.progress_input, bool):
+            raise ValueError(f"data progress_input must be true or false, got {self.progress_input!r}")
+        for name in ("noise_sigma", "position_margin", "progress_noise"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value < 0:

@@ -34,6 +34,10 @@ Where the sub-task's tool is an object the hand holds (the teapot's spout, the s
 scoop), ``tool_grasp`` is the demonstrations' mean hand-to-tool pose ``X_ET``: the
 runner uses it to put another grasp's (or another object's) tool where these
 demonstrations put theirs (docs/compose.md, "Tool retargeting").
+
+With ``recipe.progress_input`` every observed step also carries its progress label as
+the last state dimension (noisy copies add ``progress_noise`` to it); the runner feeds
+the policy's own prediction back there (docs/policy.md, "Progress as an input").
 """
 
 from __future__ import annotations
@@ -66,7 +70,8 @@ from afford.frames import (
 class TrainingWindows:
     """Raw (unnormalised) observation/action windows of one sub-task.
 
-    ``obs`` (N, obs_horizon, state_dim) and ``actions`` (N, action_horizon, 11)
+    ``obs`` (N, obs_horizon, state_dim: the state, then the progress where the recipe has
+    ``progress_input``) and ``actions`` (N, action_horizon, 11)
     are float32. Per window: ``episode_index``, ``step_index`` (the latest
     observation step t within its episode), ``segment_index`` (into ``anchors``),
     ``copy_index`` (0 = clean, 1.. = noisy copies) and the float64 reference
@@ -107,7 +112,7 @@ class TrainingWindows:
         6D rotations as they are, gripper and progress on the fixed [0, 1]."""
         rep = make_representation(self.representation)
         margin = self.recipe.position_margin
-        return (Normalizer.fit(self.obs, rep.state_fields, margin),
+        return (Normalizer.fit(self.obs, rep.observation_fields(self.recipe.progress_input), margin),
                 Normalizer.fit(self.actions, rep.action_fields, margin))
 
     def decode(self, i) -> DecodedActions:
@@ -230,6 +235,7 @@ def load_training_windows(
 
     pad_before, pad_after = obs_horizon - 1, action_execute - 1
     rng = np.random.default_rng(seed)
+    progress_rng = np.random.default_rng((int(seed), 1))  # its own stream: the pose noise stays as it is
     h = hashlib.sha256()
     # The recipe and the noise seed change the windows as much as the recording does.
     h.update(f"{sorted(recipe.to_dict().items())}|seed={int(seed) if noise_copies else 0}|".encode())
@@ -273,6 +279,10 @@ def load_training_windows(
                 acts = rep.encode_actions(
                     anchor, target[win], cmd[win], progress[win], nA[ref], nE[ref]
                 )
+                if recipe.progress_input:  # each observed step with its progress (noisy in copies)
+                    seen = progress if c == 0 else np.clip(
+                        progress + progress_rng.normal(0.0, recipe.progress_noise, L), 0.0, 1.0)
+                    states = np.concatenate([states, seen[:, None]], axis=1)
                 out["obs"].append(states[win[:, :obs_horizon]])
                 out["act"].append(acts)
                 out["ep"].append(np.full(len(win), -1 if ep.index is None else ep.index))
@@ -291,7 +301,7 @@ def load_training_windows(
         obs=np.concatenate(out["obs"]).astype(np.float32),
         actions=np.concatenate(out["act"]).astype(np.float32),
         representation=rep.name,
-        state_dim=rep.state_dim,
+        state_dim=len(rep.observation_fields(recipe.progress_input)),
         task=task,
         affordance=affordance,
         tool=tool,

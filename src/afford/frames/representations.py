@@ -109,6 +109,12 @@ class Representation:
     def action_fields(self) -> tuple[str, ...]:
         return ACTION_FIELDS
 
+    def observation_fields(self, progress_input: bool = False) -> tuple[str, ...]:
+        """The kind of each dimension a policy is conditioned on, per observed step: the state,
+        then, for a policy trained with ``progress_input``, the self-progress it predicted for
+        that step (its memory of how far the sub-task has got; docs/policy.md)."""
+        return self.state_fields + ((UNIT,) if progress_input else ())
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"
 

@@ -134,6 +134,12 @@ class Policy:
         grasp = self.config.get("tool_grasp")
         return None if grasp is None else np.asarray(grasp, dtype=np.float64)
 
+    @property
+    def progress_input(self) -> bool:
+        """Whether the policy is also conditioned on its own progress: the last dimension of
+        each observed step, which the runner fills with what the policy predicted for it."""
+        return bool(self.config.get("progress_input", False))
+
     def __repr__(self) -> str:
         return (
             f"Policy(representation={self.representation!r}, task={self.task!r}, "
@@ -261,12 +267,16 @@ def validate_config(config: dict, where) -> None:
         rep = make_representation(config["representation"])
     except (ValueError, TypeError, KeyError) as exc:
         raise CheckpointError(f"checkpoint config in {str(where)!r} is malformed: {exc}") from exc
+    if not isinstance(config.get("progress_input", False), bool):
+        raise CheckpointError(f"checkpoint config in {str(where)!r}: progress_input must be true or false, "
+                              f"got {config['progress_input']!r}")
     # The normaliser must scale each dimension as this code does for the representation
     # (positions with a margin, 6D rotations unscaled, gripper/progress on [0, 1]).
     try:
         obs_norm = Normalizer.from_dict(config["normalizer"]["obs"])
         act_norm = Normalizer.from_dict(config["normalizer"]["actions"])
-        obs_norm.check_layout(rep.state_fields, f"obs normaliser for representation {rep.name!r}")
+        obs_norm.check_layout(rep.observation_fields(config.get("progress_input", False)),
+                              f"obs normaliser for representation {rep.name!r}")
         act_norm.check_layout(rep.action_fields, "action normaliser")
     except (ValueError, TypeError, KeyError) as exc:
         raise CheckpointError(f"checkpoint {str(where)!r} has a mismatched normaliser: {exc}") from exc

@@ -133,12 +133,14 @@ def train_policy(
         )
     action_execute = recipe.action_execute
     rep = make_representation(representation)
-    if (state_dim, action_dim) != (rep.state_dim, rep.action_dim):
+    obs_fields = rep.observation_fields(recipe.progress_input)
+    if (state_dim, action_dim) != (len(obs_fields), rep.action_dim):
+        seen = " and its own progress" if recipe.progress_input else ""
         raise ValueError(
             f"windows have state dim {state_dim} and action dim {action_dim}; representation "
-            f"{representation!r} has {rep.state_dim} and {rep.action_dim}"
+            f"{representation!r}{seen} has {len(obs_fields)} and {rep.action_dim}"
         )
-    fitted = (Normalizer.fit(obs, rep.state_fields, recipe.position_margin),
+    fitted = (Normalizer.fit(obs, obs_fields, recipe.position_margin),
               Normalizer.fit(actions, rep.action_fields, recipe.position_margin))
     data_hash = data_hash or hash_arrays(obs, actions)
     out_dir = Path(out_dir)
@@ -226,7 +228,7 @@ def train_policy(
         obs_horizon, action_horizon, action_execute,
         task=task, data_hash=data_hash, num_windows=n, preset=config.preset,
         train=config.to_dict(), seed=seed, parameters=count_parameters(raw_model),
-        **(extra or {}),
+        progress_input=recipe.progress_input, **(extra or {}),
     )
 
     def save(epoch_done: int):

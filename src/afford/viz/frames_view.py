@@ -237,6 +237,7 @@ class _ViewedPolicy:
         self.state_dim = policy.state_dim
         self.obs_horizon = getattr(policy, "obs_horizon", OBS_HISTORY)  # the runner keeps this many states
         self.tool_grasp = getattr(policy, "tool_grasp", None)  # for the runner's tool retargeting
+        self.progress_input = getattr(policy, "progress_input", False)  # it feeds progress back
 
     def act(self, obs_history):
         actions = self.policy.act(obs_history)
