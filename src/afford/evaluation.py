@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from afford.compose.robot import PolicyWrapper  # numpy only: the runner loads where it runs
+
 EVAL_SEED0 = 100_000
 DEMO_SEED0 = 0
 PERCEPTION_SOURCES = ("truth", "markers")
@@ -81,18 +83,14 @@ def marker_tracker(env):
     return track
 
 
-class SeededPolicy:
+class SeededPolicy(PolicyWrapper):
     """A policy whose sampling noise is seeded per episode, so evaluations repeat exactly."""
 
     def __init__(self, policy, seed: int):
         import torch
 
-        self.policy = policy
-        self.representation = policy.representation
-        self.state_dim = policy.state_dim
+        super().__init__(policy)
         self.obs_horizon = policy.obs_horizon
-        self.tool_grasp = getattr(policy, "tool_grasp", None)  # for the runner's tool retargeting
-        self.progress_input = getattr(policy, "progress_input", False)  # it feeds progress back
         self.generator = torch.Generator().manual_seed(int(seed))
 
     def act(self, obs_history):

@@ -7,7 +7,7 @@ The package imports lazily (PEP 562): ``afford.compose.spec`` (and its names, e.
 from afford._lazy import lazy_exports
 
 _HOME = {
-    "Robot": "robot", "RobotError": "robot", "RobotState": "robot", "SubPolicy": "robot",
+    "Robot": "robot", "RobotError": "robot", "RobotState": "robot", "SubPolicy": "robot", "PolicyWrapper": "robot",
     "close_robot": "robot", "start_robot": "robot",
     "RunResult": "runner", "SafetyFilter": "runner", "StepLog": "runner",
     "SubTaskResult": "runner", "TaskRunner": "runner",

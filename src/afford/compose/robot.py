@@ -95,3 +95,19 @@ class SubPolicy(Protocol):
     def act(self, obs_history: np.ndarray) -> np.ndarray:
         """(obs_horizon, state_dim) raw states -> (n_execute, 11) raw actions."""
         ...
+
+
+class PolicyWrapper:
+    """Base of a policy that wraps another (seeded sampling, a viewer) and overrides ``act``:
+    whatever else the runner asks of it (``obs_horizon``, ``tool_grasp``,
+    ``progress_input``, ...) is the wrapped policy's, so no wrapper can hide one."""
+
+    def __init__(self, policy):
+        self.policy = policy
+        self.representation = policy.representation
+        self.state_dim = policy.state_dim
+
+    def __getattr__(self, name):
+        if name == "policy":  # not set yet (e.g. while unpickling): no recursion
+            raise AttributeError(name)
+        return getattr(self.policy, name)

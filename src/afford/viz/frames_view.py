@@ -26,13 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from afford.frames import (
-    OBS_HISTORY,
-    AffordanceHold,
-    invert_pose,
-    make_representation,
-    seen_affordances,
-)
+from afford.compose.robot import PolicyWrapper
+from afford.frames import AffordanceHold, invert_pose, make_representation, seen_affordances
 
 AXIS_LENGTH = {"ee": 0.06, "tool": 0.05, "affordance": 0.05, "frame": 0.1}
 
@@ -229,15 +224,10 @@ class _ViewedRobot:
         return getattr(self.robot, name)
 
 
-class _ViewedPolicy:
+class _ViewedPolicy(PolicyWrapper):
     def __init__(self, policy, run_view: RunView):
-        self.policy = policy
+        super().__init__(policy)
         self.run_view = run_view
-        self.representation = policy.representation
-        self.state_dim = policy.state_dim
-        self.obs_horizon = getattr(policy, "obs_horizon", OBS_HISTORY)  # the runner keeps this many states
-        self.tool_grasp = getattr(policy, "tool_grasp", None)  # for the runner's tool retargeting
-        self.progress_input = getattr(policy, "progress_input", False)  # it feeds progress back
 
     def act(self, obs_history):
         actions = self.policy.act(obs_history)
