@@ -88,3 +88,7 @@ def test_data_recipe_validates_and_names_differences():
         DataRecipe(action_execute=16)
     with pytest.raises(ValueError, match="no fields \\['copies'\\]"):
         r.replace(copies=3)
+    with pytest.raises(ValueError, match="data progress_input must be true or false, got 'yes'"):
+        DataRecipe(progress_input="yes")
+    with pytest.raises(ValueError, match="data progress_noise must be a number >= 0"):
+        DataRecipe(progress_noise=-0.1)
