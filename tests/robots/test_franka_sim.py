@@ -102,19 +102,33 @@ def test_scripted_motion_is_tracked_and_the_gripper_does_not_block_ticks(arm):
     assert arm.observe().gripper > 0.5
 
 
-def test_home_moves_to_home_q_and_targets_are_tracked_again(arm):
+def _from_home(arm) -> tuple[float, float]:
+    """(largest joint offset from Q_HOME in rad, hand's distance from its home position in m).
+    Plain floats: an assertion that fails keeps its operands alive in the traceback, and a
+    franky Robot kept alive there keeps the one connection libfranka serves, so every later
+    test would fail to connect."""
     from afford.robots.franka import Q_HOME
+    from afford.sim.panda import dh_forward_kinematics
 
+    q = np.asarray(arm.robot.state.q)
+    X_home = dh_forward_kinematics(np.asarray(Q_HOME))
+    return float(np.abs(q - Q_HOME).max()), float(np.linalg.norm(arm.X_BE_now()[:3, 3] - X_home[:3, 3]))
+
+
+def test_home_moves_to_home_q_and_targets_are_tracked_again(arm):
     s0 = arm.observe()
     target = invert_pose(s0.X_WB) @ s0.X_WE
     target[:3, 3] += [0.04, -0.03, -0.03]
     for _ in range(15):
         arm.command(target, 0.0)
-    assert np.abs(np.asarray(arm.robot.state.q) - Q_HOME).max() > 0.1  # it moved away
+    dq_away, dx_away = _from_home(arm)
+    assert dx_away > 0.03, (dq_away, dx_away)  # it moved away (5.8 cm; 0.12-0.31 rad)
     arm.home("T3")
-    # within about three degrees: the impedance tracker takes over at once and the
-    # redundant joints drift a little under it (start() waits for the gripper first)
-    assert np.abs(np.asarray(arm.robot.state.q) - Q_HOME).max() < 0.05
+    # The hand is back; the joints within about six degrees: the impedance tracker takes
+    # over at once and the redundant joints drift under it, further on a loaded machine
+    # (0.006 rad idle, 0.051 rad seen in a CI run).
+    dq_home, dx_home = _from_home(arm)
+    assert dq_home < 0.1 and dx_home < 0.01, (dq_home, dx_home)
     back = invert_pose(s0.X_WB) @ arm.observe().X_WE
     back[2, 3] += 0.02
     for _ in range(15):
@@ -136,7 +150,8 @@ def test_a_failed_or_refused_command_leaves_the_arm_stopped(arm, franka_sim_host
     arm.robot.stop()  # the controller is preempted, as when the arm faults mid-motion
     with pytest.raises(RobotError, match="control failed.*the arm was stopped"):
         arm.command(X0, 0.0)
-    assert not arm.robot.is_in_control
+    in_control = bool(arm.robot.is_in_control)  # a plain bool in the assertion (see _from_home)
+    assert not in_control
     with pytest.raises(RobotError, match="not started"):
         arm.command(X0, 0.0)  # nothing moves until start() again
     assert arm.recover()
@@ -208,17 +223,16 @@ def test_afford_run_drives_a_trained_policy_on_the_arm(franka_sim_host, tiny_pol
     assert summary["stop_reason"] == "T1: time_limit"
     assert summary["executed_steps"] >= 15  # 2.5 s at 10 Hz, some ticks spent on inference
     # The untrained policy's targets (each at most 2 cm from the hand when sent) jump about
-    # from chunk to chunk; the hand follows them without falling behind by more than a
-    # couple of steps. (The settled accuracy is checked with the scripted motion above;
-    # how far the hand gets per tick depends on how fast franky-sim runs on a loaded machine.)
+    # from chunk to chunk; the hand follows them. (The settled accuracy is checked with the
+    # scripted motion above.)
     rows = _steps(tmp_path / "out" / "steps.csv")
     executed = [r for r in rows if r["status"] == "ok" or r["status"].startswith("clamped")]
     lag = np.array([np.linalg.norm(r["target"] - r["ee"]) for r in executed])
     path = sum(np.linalg.norm(b["ee"] - a["ee"]) for a, b in zip(rows[:-1], rows[1:], strict=True))
     assert path > 0.03, path  # the policy's targets moved the arm
-    # typical ticks: how far the hand falls behind at worst depends on how fast franky-sim
-    # runs on the machine (up to 3.5 steps on a slow 2-core VM), not on afford
-    assert np.median(lag) < 2 * 0.02, np.round(lag, 4)
+    # How far the hand falls behind depends on how fast franky-sim runs on the machine,
+    # not on afford: a median of 1-2.4 steps on this 2-core VM, more under the suite's load.
+    assert np.median(lag) < 3 * 0.02, np.round(lag, 4)
     assert summary["tracking_error_mm"]["max"] == pytest.approx(np.max(lag) * 1e3, abs=0.05)
     assert (tmp_path / "out" / "steps.csv").exists() and (tmp_path / "out" / "result.json").exists()
     in_control, dq = _at_rest(franka_sim_host)
