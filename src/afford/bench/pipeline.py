@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from afford.bench import provenance
-from afford.data.recipe import NOISE_COPIES  # the data recipe's default (5, as the authors)
+from afford.data.recipe import NOISE_COPIES, subtask_data  # NOISE_COPIES: 5, as the authors
 from afford.evaluation import DEMO_SEED0
 
 
@@ -150,7 +150,7 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
     train = {k: v for k, v in recipe.overrides if not k.startswith("data.")}
     if train:
         config = replace(config, **train)
-    config = config.replace(data={"noise_copies": recipe.noise_copies, **data})
+    config = config.replace(data={**subtask_data(recipe.task), "noise_copies": recipe.noise_copies, **data})
     # A recording may hold more episodes than this recipe asks for (sample-efficiency sweeps
     # extend one recording): train on its first ``demos`` episodes.
     windows = load_training_windows(data_dir, representation=recipe.representation, task=recipe.task,

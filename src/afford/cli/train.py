@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from afford.cli.args import nonnegative_float, nonnegative_int, output_dir, positive_int
-from afford.data.recipe import NOISE_COPIES, NOISE_SIGMA, POSITION_MARGIN
+from afford.data.recipe import (
+    NOISE_COPIES,
+    NOISE_SIGMA,
+    POSITION_MARGIN,
+    SUBTASK_DATA,
+    subtask_data,
+)
 
 
 def register(subparsers) -> None:
@@ -41,9 +48,11 @@ def register(subparsers) -> None:
     p.add_argument("--position-margin", type=nonnegative_float,
                    help=f"normaliser room around the demonstrated positions, as a fraction of their "
                         f"span (default {POSITION_MARGIN})")
-    p.add_argument("--progress-input", action="store_true", default=None,
+    p.add_argument("--progress-input", action=argparse.BooleanOptionalAction, default=None,
                    help="also condition the policy on its own predicted progress (a memory of how far "
-                        "the sub-task has got; docs/policy.md, 'Progress as an input')")
+                        "the sub-task has got; docs/policy.md, 'Progress as an input'); default: on for "
+                        f"{', '.join(t for t, d in SUBTASK_DATA.items() if d.get('progress_input'))}, "
+                        "off for the other sub-tasks")
     p.add_argument("--tensorboard", action="store_true", help="log to OUT/tensorboard (needs tensorboard)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even if a GPU is present")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -66,6 +75,7 @@ def _train(args) -> int:
                                   ("action_execute", args.action_execute),
                                   ("position_margin", args.position_margin),
                                   ("progress_input", args.progress_input)) if v is not None}
+        data = {**subtask_data(args.task), **data}  # e.g. T7 conditions on its progress
         config = get_preset(args.preset, **overrides, **({"data": data} if data else {}))
         problems = check_dataset(args.data, max_per_kind=1)  # train only on what `dataset check` accepts
         if problems:

@@ -32,6 +32,18 @@ POSITION_MARGIN = 0.2  # afford.data.normalize.DEFAULT_POSITION_MARGIN
 PROGRESS_NOISE = 0.05
 
 
+# Sub-tasks whose measured recipe departs from the defaults (docs/policy.md, "Progress as
+# an input"). T7 stirs for a demonstrated number of revolutions and then leaves: without a
+# memory of its progress the policy skipped the stir in a third of the episodes.
+SUBTASK_DATA: dict[str, dict] = {"T7": {"progress_input": True}}
+
+
+def subtask_data(task: str | None) -> dict:
+    """The data-recipe fields ``task`` trains with by default (empty for most sub-tasks);
+    what a caller sets explicitly goes on top."""
+    return dict(SUBTASK_DATA.get(task, {})) if task is not None else {}
+
+
 @dataclass(frozen=True)
 class DataRecipe:
     """How windows are cut from demonstrations (see the module doc)."""

@@ -729,7 +729,7 @@ def _plan_t7(obs, rng, ctx):
     stir_tilt = math.radians(rng.uniform(46, 50))
     depth = rng.uniform(0.018, 0.024)
     radius = rng.uniform(0.010, 0.012)  # 7-9 mm drew circles the learned stir kept missing
-    revs = rng.uniform(2.4, 3.0)
+    revs = rng.uniform(3.0, 3.6)  # room above the predicate's 2 for a policy that stirs slower
     period = rng.uniform(1.2, 1.6)
     # one stirring strategy for every demonstration: counter-clockwise seen from above,
     # starting on the side of the cup the spoon comes from (the oriented frame's +x)
