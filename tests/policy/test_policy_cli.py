@@ -57,3 +57,24 @@ def test_afford_bench_policy_json(capsys):
     for b in (1, 32):
         assert np.isfinite(res[f"ddpm_b{b}_ms"]) and np.isfinite(res[f"fast_b{b}_ms"])
         assert np.isclose(res[f"ratio_b{b}"], res[f"ddpm_b{b}_ms"] / res[f"fast_b{b}_ms"])
+
+
+def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_path, capsys, monkeypatch):
+    from afford.data import recipe
+
+    assert recipe.subtask_data("T7") == {"progress_input": True}  # measured: docs/policy.md
+    assert recipe.subtask_data("T1") == recipe.subtask_data(None) == {}
+    recipe.subtask_data("T7")["progress_input"] = False  # a copy: the table stays as it is
+    assert recipe.SUBTASK_DATA["T7"] == {"progress_input": True}
+    # The synthetic episodes have T1 and T2 only: give T1 the entry T7 has.
+    monkeypatch.setitem(recipe.SUBTASK_DATA, "T1", {"progress_input": True})
+    data = tmp_path / "data"
+    write_episodes(data, [make_synthetic_episode(i, tasks=("T1",), steps_per_task=24) for i in range(2)])
+    base = ["train", "--data", str(data), "--repr", "oriented", "--preset", "cpu", "--task", "T1",
+            "--epochs", "1", "--noise-copies", "1", "--quiet"]
+    assert main(base + ["--out", str(tmp_path / "default")]) == 0
+    assert main(base + ["--out", str(tmp_path / "off"), "--no-progress-input"]) == 0
+    capsys.readouterr()
+    on, off = Policy.load(tmp_path / "default"), Policy.load(tmp_path / "off")
+    assert on.progress_input and on.state_dim == 17
+    assert not off.progress_input and off.state_dim == 16
