@@ -7,7 +7,9 @@ the policy also sees its own progress). It
 lives inside the training config (``TrainConfig.data``), so it is written into every
 checkpoint, enters the windows' data hash and is compared field by field when a run
 resumes. Its defaults are the only defaults: ``afford train``, ``afford demo``, the
-benches and :func:`afford.data.load_training_windows` all read them from here.
+benches and :func:`afford.data.load_training_windows` all read them from here, and so
+are the measured departures of single sub-tasks (:data:`SUBTASK_DATA`: T7 sees its
+progress), which ``afford train --task`` and the benches apply beneath what a caller sets.
 
 Default ``noise_copies = 5`` (sigma 0.01 m / rad on the observed poses): what the
 authors' code does, and what every result reported in the README used. Measured on
