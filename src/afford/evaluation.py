@@ -90,7 +90,6 @@ class SeededPolicy(PolicyWrapper):
         import torch
 
         super().__init__(policy)
-        self.obs_horizon = policy.obs_horizon
         self.generator = torch.Generator().manual_seed(int(seed))
 
     def act(self, obs_history):
