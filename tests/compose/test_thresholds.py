@@ -49,7 +49,7 @@ def test_shipped_specs_retarget_a_held_tool_where_the_catalog_does():
         for step in spec.subtasks:
             assert step.retarget_tool == SUBTASKS[step.name].retarget_tool, (path.name, step.name)
     made = make_spec(["T6", "T7"], {"T6": "p6", "T7": "p7"}, "oriented")  # what every bench runs
-    assert [s.retarget_tool for s in made.subtasks] == [True, False]
+    assert [s.retarget_tool for s in made.subtasks] == [True, True]
 
 
 def test_shipped_specs_home_the_arm_before_a_later_subtask_demonstrated_from_home():

@@ -31,8 +31,8 @@ class SubTaskSpec:
     # demonstrations make (T1 pinches the cup's wall to turn it, lets go, grasps the handle)
     gripper_changes: int = 1
     # Whether the runner maps its hand actions through the demonstrations' grasp of a held
-    # tool (docs/compose.md, "Tool retargeting"): measured to help the pour (T4), not the
-    # stir (T7: 5/20 with it, 7/20 without; docs/policy.md), which keeps its hand actions.
+    # tool (docs/compose.md, "Tool retargeting"): on for both tools; it carries the pour
+    # (T4) to unseen teapots and the stir (T7) through the learned T6's grasp of the spoon.
     retarget_tool: bool = True
 
 
@@ -52,7 +52,7 @@ SUBTASKS = {
     "T6": SubTaskSpec("T6", "pick up the teaspoon with sugar standing in the sugar bowl",
                       "spoon_handle", "ee", "spoon", 200, 0.9),
     "T7": SubTaskSpec("T7", "put the sugar into the cup, stir, and place the spoon on the saucer",
-                      "cup_center", "spoon_scoop", "cup", 400, 0.9, retarget_tool=False),
+                      "cup_center", "spoon_scoop", "cup", 400, 0.9),
 }
 TASK_ORDER = tuple(SUBTASKS)
 # Held prerequisites of a sub-task: its demonstrations (and its start when run alone)
