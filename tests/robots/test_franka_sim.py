@@ -223,8 +223,9 @@ def test_afford_run_drives_a_trained_policy_on_the_arm(franka_sim_host, tiny_pol
     assert summary["stop_reason"] == "T1: time_limit"
     assert summary["executed_steps"] >= 15  # 2.5 s at 10 Hz, some ticks spent on inference
     # The untrained policy's targets (each at most 2 cm from the hand when sent) jump about
-    # from chunk to chunk; the hand follows them. (The settled accuracy is checked with the
-    # scripted motion above.)
+    # from chunk to chunk; the hand follows them. A step's logged hand is the one observed a
+    # tick after the send, still moving toward the last target, so its lag can exceed 2 cm.
+    # (The settled accuracy is checked with the scripted motion above.)
     rows = _steps(tmp_path / "out" / "steps.csv")
     executed = [r for r in rows if r["status"] == "ok" or r["status"].startswith("clamped")]
     lag = np.array([np.linalg.norm(r["target"] - r["ee"]) for r in executed])
