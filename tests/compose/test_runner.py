@@ -303,24 +303,25 @@ def test_clamp_mode_moves_toward_a_far_target_instead_of_stopping():
 
 
 class ToolRobot(FakeRobot):
-    """Holds a tool rigidly at ``grasp`` (hand-to-tool) in the hand."""
+    """Holds a tool rigidly at ``grasp`` (hand-to-tool) in the hand (its gripper closed,
+    unless ``gripper`` says the hand has let go: the tool then stays at ``grasp`` too)."""
 
-    def __init__(self, grasp, **kw):
+    def __init__(self, grasp, gripper=1.0, **kw):
         super().__init__(obj_pose(), **kw)
-        self.grasp = grasp
+        self.grasp, self.gripper = grasp, gripper
 
     def observe(self):
         state = super().observe()
         return replace(state, tools={"ee": state.X_WE, "spout": state.X_WE @ self.grasp})
 
 
-def _first_command(grasp_now, demo_grasp, retarget=True):
+def _first_command(grasp_now, demo_grasp, retarget=True, gripper=1.0):
     data = {"name": "t", "representation": "oriented", "safety": {"progress_rise": 1.0},
             "subtask": [{"name": "S1", "policy": "runs/s1", "affordance": "obj", "tool": "spout",
                          "threshold": 0.5, "time_limit": 0.5, "retarget_tool": retarget}]}
     policy = ScriptedPolicy([0.0] * 8)  # the hand to where the tool is now
     policy.tool_grasp = demo_grasp
-    robot = ToolRobot(grasp_now)
+    robot = ToolRobot(grasp_now, gripper)
     TaskRunner(spec_from_dict(data), {"S1": policy}).run(robot)
     return robot.commands[0][1]
 
@@ -336,6 +337,9 @@ def test_tool_retargeting_puts_the_held_tool_where_the_demonstrations_grasp_woul
     assert _first_command(grasp_now, demo_grasp, retarget=False) == pytest.approx(plain)
     # the demonstrations' own grasp: nothing to correct
     assert _first_command(grasp_now, grasp_now) == pytest.approx(plain, abs=1e-12)
+    # an open hand holds no tool (T7's spoon once laid on the saucer): nothing to correct by
+    assert _first_command(grasp_now, demo_grasp, gripper=0.0) == pytest.approx(
+        _first_command(grasp_now, None, gripper=0.0))
 
 
 def test_the_policy_wrappers_pass_the_demonstrations_grasp_on():

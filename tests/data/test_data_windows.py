@@ -233,6 +233,24 @@ def test_windows_record_the_demonstrations_grasp_of_a_held_tool(root):
     assert load_training_windows(root, task="T1", noise_copies=0).tool_grasp is None  # the hand itself
 
 
+def test_the_demonstrations_grasp_leaves_out_steps_after_the_tool_is_let_go(tmp_path):
+    ep = make_synthetic_episode(0, tasks=("T2",), steps_per_task=40)
+    (label, s, e), = ep.segments("T2")
+    X_ES = np.linalg.inv(ep.X_WE[s]) @ ep.tools["spout"][s]
+    ep.gripper[s:e] = 1.0
+    ep.gripper[e - 10:e] = 0.0  # let go: the tool stays put while the hand backs off 1 cm a step
+    for t in range(e - 10, e):
+        ep.tools["spout"][t] = ep.tools["spout"][e - 11]
+        ep.X_WE[t] = ep.X_WE[e - 11].copy()
+        ep.X_WE[t, 2, 3] += 0.01 * (t - e + 11)
+    write_episodes(tmp_path, [ep])
+    grasp = load_training_windows(tmp_path, task="T2", noise_copies=0).tool_grasp
+    np.testing.assert_allclose(grasp, X_ES, atol=1e-9)
+    ep.gripper[s:e] = 0.0  # never closed on it: no grasp to retarget by
+    write_episodes(tmp_path / "open", [ep])
+    assert load_training_windows(tmp_path / "open", task="T2", noise_copies=0).tool_grasp is None
+
+
 def test_progress_input_shows_each_observed_step_with_its_progress(root):
     _, eps = root
     plain = load_training_windows(eps, task="T1", noise_copies=1)

@@ -486,10 +486,14 @@ def retarget_tool(X_WE_targets: np.ndarray, demo_grasp, state, step) -> np.ndarr
     now (measured in this observation) the hand must go to
     ``X_WE' = X_WE X_ET(demo) X_ET(now)^-1`` to reach it. A teapot whose spout sits 2 cm
     nearer its handle, a grasp a few mm off: the tool still follows the demonstrated path.
-    Unchanged where the tool is the hand, the checkpoint has no grasp, or the sub-task
-    says ``retarget_tool = false``.
+    Unchanged where the tool is the hand, the checkpoint has no grasp, the sub-task
+    says ``retarget_tool = false``, or the gripper is open: a tool let go of (the spoon
+    laid on the saucer) is not in the hand, and correcting by its pose would pull the hand
+    back to it.
     """
     if demo_grasp is None or not step.retarget_tool or step.tool not in state.tools:
+        return X_WE_targets
+    if not float(state.gripper) > GRIPPER_CLOSED:
         return X_WE_targets
     X_ET_now = invert_pose(state.X_WE) @ state.tools[step.tool]
     return X_WE_targets @ (np.asarray(demo_grasp) @ invert_pose(X_ET_now))

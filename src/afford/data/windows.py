@@ -31,8 +31,9 @@ phases becomes its own sequence so no recorded step is dropped.
 cut by another recipe never share a hash.
 
 Where the sub-task's tool is an object the hand holds (the teapot's spout, the spoon's
-scoop), ``tool_grasp`` is the demonstrations' mean hand-to-tool pose ``X_ET``: the
-runner uses it to put another grasp's (or another object's) tool where these
+scoop), ``tool_grasp`` is the demonstrations' mean hand-to-tool pose ``X_ET`` over the
+steps where the gripper is closed on it (T7 lets go of the spoon on the saucer and backs
+off 8 cm, which is no grasp): the runner uses it to put another grasp's (or another object's) tool where these
 demonstrations put theirs (docs/compose.md, "Tool retargeting").
 
 With ``recipe.progress_input`` every observed step also carries its progress label as
@@ -54,6 +55,7 @@ from afford.data.recipe import DataRecipe
 from afford.frames import (
     ACTION_EXECUTE,
     ACTION_HORIZON,
+    GRIPPER_CLOSED,
     OBS_HISTORY,
     Anchor,
     DecodedActions,
@@ -258,8 +260,9 @@ def load_training_windows(
             if len(win) == 0:
                 continue
             _hash_segment(h, ep.index, label, idx, (X_WT, X_WA, X_WE, grip, target, cmd))
-            if not np.array_equal(X_WT, X_WE):
-                grasps.append(invert_pose(X_WE) @ X_WT)
+            holding = grip > GRIPPER_CLOSED  # after the release the tool lies where it was put
+            if not np.array_equal(X_WT, X_WE) and holding.any():
+                grasps.append((invert_pose(X_WE) @ X_WT)[holding])
             seg_lengths.append(L)
             progress = progress_labels(L)
             ref = win[:, obs_horizon - 1]
