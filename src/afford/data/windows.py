@@ -33,8 +33,9 @@ cut by another recipe never share a hash.
 Where the sub-task's tool is an object the hand holds (the teapot's spout, the spoon's
 scoop), ``tool_grasp`` is the demonstrations' mean hand-to-tool pose ``X_ET`` over the
 steps where the gripper is closed on it (T7 lets go of the spoon on the saucer and backs
-off 8 cm, which is no grasp): the runner uses it to put another grasp's (or another object's) tool where these
-demonstrations put theirs (docs/compose.md, "Tool retargeting").
+off 8 cm, which is no grasp): the runner uses it to put another grasp's (or another
+object's) tool where these demonstrations put theirs (docs/compose.md, "Tool
+retargeting").
 
 With ``recipe.progress_input`` every observed step also carries its progress label as
 the last state dimension (noisy copies add ``progress_noise`` to it); the runner feeds
