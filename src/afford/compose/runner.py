@@ -491,9 +491,8 @@ def retarget_tool(X_WE_targets: np.ndarray, demo_grasp, state, step) -> np.ndarr
     laid on the saucer) is not in the hand, and correcting by its pose would pull the hand
     back to it.
     """
-    if demo_grasp is None or not step.retarget_tool or step.tool not in state.tools:
-        return X_WE_targets
-    if not float(state.gripper) > GRIPPER_CLOSED:
+    held = float(state.gripper) > GRIPPER_CLOSED  # False for NaN too
+    if demo_grasp is None or not step.retarget_tool or step.tool not in state.tools or not held:
         return X_WE_targets
     X_ET_now = invert_pose(state.X_WE) @ state.tools[step.tool]
     return X_WE_targets @ (np.asarray(demo_grasp) @ invert_pose(X_ET_now))
