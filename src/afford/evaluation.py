@@ -50,7 +50,7 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
             "threshold": (thresholds or {}).get(t, shipped.get(t, s.progress_threshold)),
             "time_limit": s.max_steps * CONTROL_DT, "gripper_changes": s.gripper_changes,
             "home_first": homed_start(t) and t != tasks[0],  # the first one starts homed at reset
-            "retarget_tool": s.retarget_tool,
+            "retarget_tool": s.retarget_tool, "symmetric_affordance": s.symmetric_affordance,
         })
     return spec_from_dict({"name": name or "+".join(tasks), "representation": representation,
                            "subtask": subtasks, "safety": safety or {}})

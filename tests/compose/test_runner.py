@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from afford.compose import SafetyLimits, TaskRunner, spec_from_dict
-from afford.frames import make_pose, rotation_z
+from afford.frames import make_pose, matrix_from_rot6d, rotation_z
 
 from .fakes import FakeRobot, ScriptedPolicy
 
@@ -376,3 +376,34 @@ def test_the_policy_wrappers_pass_progress_input_on():
     inner.progress_input, inner.obs_horizon = True, 2
     assert SeededPolicy(inner, seed=0).progress_input is True
     assert _ViewedPolicy(inner, run_view=None).progress_input is True
+
+
+def _seen_by_policy(cup_yaw, demo_bearing, symmetric=True):
+    """What a scripted policy is shown first, and where it sends the hand, with the target
+    turned ``cup_yaw`` about its own z axis."""
+    data = {"name": "t", "representation": "oriented", "safety": {"progress_rise": 1.0},
+            "subtask": [{"name": "S1", "policy": "runs/s1", "affordance": "obj", "tool": "ee",
+                         "threshold": 0.5, "time_limit": 0.5, "symmetric_affordance": symmetric}]}
+    policy = ScriptedPolicy([0.0] * 8, action=np.r_[-0.2, 0.05, 0.3, 1, 0, 0, 0, 1, 0, 0, 0])
+    policy.affordance_bearing = demo_bearing
+    robot = FakeRobot({"obj": make_pose(rotation_z(cup_yaw), [0.6, 0.1, 0.05])})
+    result = TaskRunner(spec_from_dict(data), {"S1": policy}).run(robot)
+    return policy.seen[0][-1], robot.commands[0][1], result.events
+
+
+def test_a_round_affordance_is_shown_at_the_demonstrations_bearing_whatever_its_yaw():
+    demo = np.radians(106.0)  # T7's demonstrations: the handle 103-110 deg round from the spoon
+    state, target, events = _seen_by_policy(0.3, demo)
+    for yaw in (-2.0, 0.0, 1.1, 3.0):  # the cup left turned any way: the policy sees one state
+        again, again_target, _ = _seen_by_policy(yaw, demo)
+        assert again == pytest.approx(state, abs=1e-9)
+        assert again_target == pytest.approx(target, abs=1e-9)  # positions stay where they are
+    # ... the one its demonstrations had: the affordance's x axis at 106 deg from the tool
+    R_RA = matrix_from_rot6d(state[10:16])  # the oriented frame's x points at the tool (the hand)
+    assert np.degrees(np.arctan2(R_RA[1, 0], R_RA[0, 0])) == pytest.approx(106.0, abs=1e-6)
+    assert [e["event"] for e in events] == ["turned"]
+    # not round, or no bearing recorded: the affordance is shown as it is
+    plain, _, plain_events = _seen_by_policy(0.3, demo, symmetric=False)
+    turned, _, _ = _seen_by_policy(1.1, demo, symmetric=False)
+    assert not np.allclose(plain, turned) and not plain_events
+    assert _seen_by_policy(0.3, None)[0] == pytest.approx(plain)

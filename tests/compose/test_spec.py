@@ -43,6 +43,7 @@ def test_load_resolves_paths_and_reads_fields(tmp_path):
     assert [s.threshold for s in spec.subtasks] == [0.9, 0.85]
     assert [s.home_first for s in spec.subtasks] == [False, True]  # unset: start where the last ended
     assert [s.retarget_tool for s in spec.subtasks] == [True, True]  # unset: a held tool is retargeted
+    assert [s.symmetric_affordance for s in spec.subtasks] == [False, False]  # unset: shown as it is
     spec.validate_frames({"cup_handle": 0, "saucer_center": 0}, {"ee": 0})
     with pytest.raises(ValueError, match="unknown affordance 'saucer_center'"):
         spec.validate_frames({"cup_handle": 0}, {"ee": 0})
@@ -60,6 +61,7 @@ def test_load_resolves_paths_and_reads_fields(tmp_path):
         (lambda d: d["subtask"][0].update(colour="red"), "unknown key .colour."),
         (lambda d: d["subtask"][0].update(home_first="yes"), "home_first must be true or false"),
         (lambda d: d["subtask"][0].update(retarget_tool=1), "retarget_tool must be true or false"),
+        (lambda d: d["subtask"][0].update(symmetric_affordance="z"), "symmetric_affordance must be true or false"),
         (lambda d: d["subtask"].append(dict(d["subtask"][0])), "names repeat"),
         (lambda d: d.update(safety={"workspace_min": [0, 0, 0], "workspace_max": [1, -1, 1]}), "below"),
         (lambda d: d.update(safety={"workspace_min": [0, 0]}), "three finite numbers"),

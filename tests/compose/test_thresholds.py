@@ -40,7 +40,7 @@ def test_shipped_specs_let_through_the_gripper_changes_the_demonstrations_make()
             assert spec.gripper_changes(step) == SUBTASKS[step.name].gripper_changes, (path.name, step.name)
 
 
-def test_shipped_specs_retarget_a_held_tool_where_the_catalog_does():
+def test_shipped_specs_retarget_a_held_tool_and_treat_the_cup_as_round_where_the_catalog_does():
     from afford.evaluation import make_spec
     from afford.sim.catalog import SUBTASKS
 
@@ -48,8 +48,12 @@ def test_shipped_specs_retarget_a_held_tool_where_the_catalog_does():
         spec = load_spec(path, check_checkpoints=False)
         for step in spec.subtasks:
             assert step.retarget_tool == SUBTASKS[step.name].retarget_tool, (path.name, step.name)
+            assert step.symmetric_affordance == SUBTASKS[step.name].symmetric_affordance, (path.name, step.name)
     made = make_spec(["T6", "T7"], {"T6": "p6", "T7": "p7"}, "oriented")  # what every bench runs
     assert [s.retarget_tool for s in made.subtasks] == [True, True]
+    assert [s.symmetric_affordance for s in made.subtasks] == [False, True]
+    # the cup's centre for the pour and the stir; the saucer's demonstrations span every yaw
+    assert [t for t, s in SUBTASKS.items() if s.symmetric_affordance] == ["T4", "T7"]
 
 
 def test_shipped_specs_home_the_arm_before_a_later_subtask_demonstrated_from_home():

@@ -269,3 +269,17 @@ def test_progress_input_shows_each_observed_step_with_its_progress(root):
     noisy = w.obs[~clean][..., 16]
     assert 0.0 <= noisy.min() and noisy.max() <= 1.0 and np.abs(noisy - w.obs[clean][..., 16]).max() > 0.01
     assert w.normalizers()[0].kinds[-1] == "unit" and w.data_hash != plain.data_hash
+
+
+def test_windows_record_the_affordances_mean_bearing_from_the_tool_at_the_starts(root):
+    from afford.frames import bearing, mean_bearing
+
+    root, eps = root
+    w = load_training_windows(root, task="T2", noise_copies=2, seed=0)
+    starts = []
+    for ep in eps:
+        (label, s, e), = ep.segments("T2")
+        spec = ep.subtasks[label]
+        starts.append(bearing(ep.affordances[spec["affordance"]][s], ep.tools[spec["tool"]][s, :3, 3]))
+    assert w.affordance_bearing == pytest.approx(mean_bearing(starts), abs=1e-12)  # the clean starts
+    assert np.ptp(starts) > 0  # the episodes differ, so it is their mean, not one of them

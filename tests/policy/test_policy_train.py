@@ -104,7 +104,7 @@ def test_train_on_windows_refuses_windows_of_another_recipe(tmp_path):
     assert "tool_grasp" not in cfg  # T1's tool is the hand
 
 
-def test_a_checkpoint_keeps_the_demonstrations_grasp_of_a_held_tool(tmp_path):
+def test_a_checkpoint_keeps_the_demonstrations_grasp_of_a_held_tool_and_bearing(tmp_path):
     from afford.data import load_training_windows, make_synthetic_episode
     from afford.policy.checkpoint import CheckpointError
     from afford.policy.train import train_on_windows
@@ -114,12 +114,14 @@ def test_a_checkpoint_keeps_the_demonstrations_grasp_of_a_held_tool(tmp_path):
     r = train_on_windows(w, tiny_config(epochs=1, data={"noise_copies": 0}), tmp_path / "r", progress=False)
     policy = Policy.load(r.checkpoint, jit=False)
     np.testing.assert_allclose(policy.tool_grasp, w.tool_grasp, atol=1e-8)
+    assert policy.affordance_bearing == pytest.approx(w.affordance_bearing, abs=1e-8)
     config_file = r.checkpoint / "config.json"
-    cfg = json.loads(config_file.read_text())
-    cfg["tool_grasp"] = [[1.0, 0.0, 0.0, 0.0]] * 4  # not a rotation
-    config_file.write_text(json.dumps(cfg))
-    with pytest.raises(CheckpointError, match="tool_grasp"):
-        Policy.load(r.checkpoint)
+    good = json.loads(config_file.read_text())
+    for key, bad in (("tool_grasp", [[1.0, 0.0, 0.0, 0.0]] * 4),  # not a rotation
+                     ("affordance_bearing", 7.0), ("affordance_bearing", "north")):  # not an angle
+        config_file.write_text(json.dumps({**good, key: bad}))
+        with pytest.raises(CheckpointError, match=key):
+            Policy.load(r.checkpoint)
 
 
 @pytest.mark.parametrize(

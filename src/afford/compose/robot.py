@@ -85,6 +85,8 @@ class SubPolicy(Protocol):
 
     Optional: ``tool_grasp``, the demonstrations' mean hand-to-tool pose (4, 4) or None,
     which the runner's tool retargeting uses where the tool is an object in the hand;
+    ``affordance_bearing``, the demonstrations' mean bearing of the affordance from the tool
+    (radians) or None, at which the runner shows a round affordance (``symmetric_affordance``);
     ``progress_input`` (default False): the policy wants, as the last dimension of each
     state, the progress it predicted for the step before (``state_dim`` counts it).
     """
@@ -100,7 +102,7 @@ class SubPolicy(Protocol):
 class PolicyWrapper:
     """Base of a policy that wraps another (seeded sampling, a viewer) and overrides ``act``:
     whatever else the runner asks of it (``obs_horizon``, ``tool_grasp``,
-    ``progress_input``, ...) is the wrapped policy's, so no wrapper can hide one."""
+    ``affordance_bearing``, ``progress_input``, ...) is the wrapped policy's, so no wrapper can hide one."""
 
     def __init__(self, policy):
         self.policy = policy

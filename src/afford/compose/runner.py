@@ -14,6 +14,9 @@ Where the tool is an object in the hand and the checkpoint records the demonstra
 grasp of it (``Policy.tool_grasp``), each hand target is moved so that the tool held now
 lands where the demonstrations' grasp would have put it (``retarget_tool``). A policy
 trained with ``progress_input`` gets its own last predicted progress with each state.
+A sub-task whose affordance is round about its own z axis (``symmetric_affordance``) shows
+the policy that affordance turned about its axis to the bearing its demonstrations had
+(``Policy.affordance_bearing``), fixed at the anchor (``symmetric_turn``).
 """
 
 from __future__ import annotations
@@ -32,9 +35,12 @@ from afford.frames import (
     GRIPPER_CLOSED,
     OBS_HISTORY,
     AffordanceHold,
+    bearing,
     invert_pose,
     make_representation,
     rotation_angle,
+    turned_about_axis,
+    wrap_angle,
 )
 
 
@@ -275,9 +281,8 @@ class TaskRunner:
                 break
         return result
 
-    def _encode(self, anchor, state: RobotState, step, seen: AffordanceHold) -> np.ndarray | None:
+    def _encode(self, anchor, state: RobotState, step, X_WA) -> np.ndarray | None:
         try:
-            X_WA = seen(state.affordances[step.affordance], state.X_WE, state.gripper)
             obs = self.representation.encode_state(anchor, state.tools[step.tool], state.gripper, X_WA,
                                                     state.X_WE)
         except ValueError:
@@ -301,6 +306,7 @@ class TaskRunner:
         ticks = 0  # control ticks spent in this sub-task (holds, refusals and moves)
         anchor = history = None
         seen = AffordanceHold()  # where the policy is shown a target the hand carries
+        turn = 0.0  # radians a round affordance is shown turned about its axis (fixed at the anchor)
         above = refusals = changes = 0
         allowed_changes = self.spec.gripper_changes(step)
         relatch = self.spec.safety.relatch_drop
@@ -314,8 +320,17 @@ class TaskRunner:
         remembers = bool(getattr(policy, "progress_input", False))
         memory = 0.0
 
+        def shown() -> np.ndarray:
+            """The affordance pose the policy is shown: turned if round, held if carried."""
+            X_WA = state.affordances[step.affordance]
+            return seen(turned_about_axis(X_WA, turn) if turn else X_WA, state.X_WE, state.gripper)
+
         def encode():
-            encoded = self._encode(anchor, state, step, seen)
+            try:
+                X_WA = shown()
+            except ValueError:
+                return None
+            encoded = self._encode(anchor, state, step, X_WA)
             return encoded if encoded is None or not remembers else np.append(encoded, memory)
 
         def now() -> float:
@@ -376,7 +391,12 @@ class TaskRunner:
                 continue
             if anchor is None:
                 try:
-                    anchor = rep.anchor(state.affordances[step.affordance], state.tools[step.tool][:3, 3])
+                    turn = symmetric_turn(getattr(policy, "affordance_bearing", None), state, step)
+                    if turn:
+                        result.events.append({"t": now(), "subtask": step.name, "event": "turned",
+                                              "reason": f"round affordance shown turned {np.degrees(turn):+.1f} deg "
+                                                        "to the demonstrations' bearing"})
+                    anchor = rep.anchor(shown(), state.tools[step.tool][:3, 3])
                 except ValueError as exc:
                     stop = refuse(f"cannot anchor the frame: {exc}", 0.0, self._gripper, state.X_WE)
                     if stop:
@@ -395,8 +415,7 @@ class TaskRunner:
             if problem is None:
                 try:
                     with np.errstate(over="ignore", invalid="ignore"):
-                        X_WA = seen(state.affordances[step.affordance], state.X_WE, state.gripper)
-                        decoded = rep.decode_actions(anchor, actions, X_WA, state.X_WE)
+                        decoded = rep.decode_actions(anchor, actions, shown(), state.X_WE)
                         targets = retarget_tool(decoded.X_WE, getattr(policy, "tool_grasp", None), state, step)
                     chunk = list(zip(targets, decoded.gripper, decoded.progress, strict=True))
                 except ValueError as exc:  # e.g. a degenerate 6D rotation
@@ -496,6 +515,25 @@ def retarget_tool(X_WE_targets: np.ndarray, demo_grasp, state, step) -> np.ndarr
         return X_WE_targets
     X_ET_now = invert_pose(state.X_WE) @ state.tools[step.tool]
     return X_WE_targets @ (np.asarray(demo_grasp) @ invert_pose(X_ET_now))
+
+
+def symmetric_turn(demo_bearing, state, step) -> float:
+    """Radians to turn a round affordance about its own z axis so that it shows, from the tool,
+    the bearing its demonstrations had (``demo_bearing``, :func:`afford.frames.bearing`).
+
+    A cup's opening is round: a pour or a stir does not care where its handle points, but
+    the state holds the cup's whole orientation, and demonstrations staged alike all show
+    one bearing (T7's ten: 103-110 deg). A cup left turned 20 deg by earlier sub-tasks is
+    shown as they had it. 0 where the sub-task does not say ``symmetric_affordance``, the
+    checkpoint has no bearing, or this scene has none (a tool straight above the affordance).
+    """
+    if demo_bearing is None or not step.symmetric_affordance:
+        return 0.0
+    try:
+        now = bearing(state.affordances[step.affordance], state.tools[step.tool][:3, 3])
+    except (ValueError, KeyError, TypeError, IndexError):
+        return 0.0
+    return wrap_angle(float(demo_bearing) - now)
 
 
 def _finite_time(state) -> float | None:

@@ -25,6 +25,7 @@ A spec is a TOML file::
     time_limit = 40.0                    # seconds (optional)
     home_first = false                   # true: Robot.home(name) before it (optional)
     retarget_tool = true                 # a held tool goes where the demonstrations' did (optional)
+    symmetric_affordance = false         # true: the affordance is round about its z (optional)
 
 Paths are resolved relative to the spec file; a ``{runs}`` placeholder in a
 policy path is replaced by the ``runs_dir`` argument of :func:`load_spec`, so a
@@ -73,6 +74,10 @@ class SubTaskStep:
     # grasp of it, move each hand target so that the tool held now lands where the
     # demonstrations' grasp would have put it (another teapot's spout, a grasp a few mm off).
     retarget_tool: bool = True
+    # The affordance is round about its own z axis for this sub-task (a cup's opening, for a
+    # pour or a stir): its yaw means nothing, so the runner shows the policy the bearing its
+    # demonstrations had (``Policy.affordance_bearing``) whatever way the object was left.
+    symmetric_affordance: bool = False
 
 
 @dataclass(frozen=True)
@@ -121,7 +126,7 @@ TOP_KEYS = ("name", "representation", "rate_hz", "safety", "subtask")
 SAFETY_KEYS = ("workspace_min", "workspace_max", "max_step", "max_turn", "max_refusals", "on_jump",
                "gripper_changes", "relatch_drop", "progress_rise")
 SUBTASK_KEYS = ("name", "policy", "affordance", "tool", "threshold", "time_limit", "debounce",
-                "gripper_changes", "home_first", "retarget_tool")
+                "gripper_changes", "home_first", "retarget_tool", "symmetric_affordance")
 SUBTASK_REQUIRED = ("name", "policy", "affordance", "tool", "threshold")
 
 
@@ -274,6 +279,7 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
                     changes, f"{at} gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True),
                 home_first=_flag(raw, "home_first", False, at, where),
                 retarget_tool=_flag(raw, "retarget_tool", True, at, where),
+                symmetric_affordance=_flag(raw, "symmetric_affordance", False, at, where),
             )
         )
     names = [s.name for s in steps]

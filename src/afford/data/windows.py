@@ -36,6 +36,9 @@ steps where the gripper is closed on it (T7 lets go of the spoon on the saucer a
 off 8 cm, which is no grasp): the runner uses it to put another grasp's (or another
 object's) tool where these demonstrations put theirs (docs/compose.md, "Tool
 retargeting").
+``affordance_bearing`` is the circular mean of the affordance's bearing from the tool at
+the segments' starts (:func:`afford.frames.bearing`): the runner shows a round affordance
+at that bearing (docs/compose.md, "Round affordances"). None where it has no mean.
 
 With ``recipe.progress_input`` every observed step also carries its progress label as
 the last state dimension (noisy copies add ``progress_noise`` to it); the runner feeds
@@ -61,10 +64,12 @@ from afford.frames import (
     Anchor,
     DecodedActions,
     average_poses,
+    bearing,
     held_poses,
     held_sources,
     invert_pose,
     make_representation,
+    mean_bearing,
     progress_labels,
 )
 
@@ -106,6 +111,9 @@ class TrainingWindows:
     recipe: DataRecipe = field(default_factory=DataRecipe)  # what cut these windows
     # The demonstrations' mean grasp of a held tool, X_ET (4, 4); None when the tool is the hand.
     tool_grasp: np.ndarray | None = None
+    # The affordance's mean bearing from the tool at the segments' starts (radians); None
+    # where it has none (a tool straight above it, bearings that cancel out).
+    affordance_bearing: float | None = None
 
     def __len__(self) -> int:
         return int(self.obs.shape[0])
@@ -246,6 +254,7 @@ def load_training_windows(
     anchors: list[Anchor] = []
     seg_lengths: list[int] = []
     grasps: list[np.ndarray] = []  # hand-to-tool poses of every clean step
+    bearings: list[float] = []  # the affordance's bearing from the tool at each clean start
     for ep, (label, s, e) in chosen:
         spec = ep.subtasks[label]
         for phase in range(subsample):
@@ -265,6 +274,8 @@ def load_training_windows(
             if not np.array_equal(X_WT, X_WE) and holding.any():
                 grasps.append((invert_pose(X_WE) @ X_WT)[holding])
             seg_lengths.append(L)
+            if phase == 0:
+                bearings.append(_start_bearing(X_WA[0], X_WT[0]))
             progress = progress_labels(L)
             ref = win[:, obs_horizon - 1]
             # where the hand carries the target, every copy sees it where the clean one does
@@ -326,7 +337,22 @@ def load_training_windows(
         tasks=sorted(labels),
         recipe=recipe,
         tool_grasp=average_poses(np.concatenate(grasps)) if grasps else None,
+        affordance_bearing=_mean_or_none(bearings),
     )
+
+
+def _start_bearing(X_WA, X_WT) -> float:
+    try:
+        return bearing(X_WA, X_WT[:3, 3])
+    except ValueError:
+        return float("nan")
+
+
+def _mean_or_none(bearings) -> float | None:
+    try:
+        return mean_bearing(bearings)
+    except ValueError:  # none, a start without a bearing, or bearings that cancel out
+        return None
 
 
 def subtask_frames(ep, label: str) -> dict:

@@ -1,7 +1,7 @@
 """Geometry core: SE(3) helpers, SO(3) exp/log (``so3``), 6D rotations, the oriented
-affordance frame, the state/action representations and where a carried target is seen
-(``held``). Pure numpy (float64); no training, no MuJoCo, no files (torch only for
-tensors a caller passes in)."""
+affordance frame, the state/action representations, where a carried target is seen
+(``held``) and where a round affordance is seen to point (``symmetry``). Pure numpy
+(float64); no training, no MuJoCo, no files (torch only for tensors a caller passes in)."""
 
 from afford.frames import so3
 from afford.frames.held import (
@@ -38,6 +38,7 @@ from afford.frames.se3 import (
     rotation_z,
     transform_points,
 )
+from afford.frames.symmetry import bearing, mean_bearing, turned_about_axis, wrap_angle
 
 __all__ = [
     "ACTION_DIM",
@@ -55,6 +56,7 @@ __all__ = [
     "Representation",
     "align_rotation",
     "average_poses",
+    "bearing",
     "check_pose",
     "check_rotation",
     "check_vector",
@@ -63,6 +65,7 @@ __all__ = [
     "invert_pose",
     "make_pose",
     "make_representation",
+    "mean_bearing",
     "matrix_from_rot6d",
     "progress_labels",
     "relative_pose",
@@ -72,4 +75,6 @@ __all__ = [
     "seen_affordances",
     "so3",
     "transform_points",
+    "turned_about_axis",
+    "wrap_angle",
 ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 
 import numpy as np
@@ -133,6 +134,14 @@ class Policy:
         trained before it was recorded."""
         grasp = self.config.get("tool_grasp")
         return None if grasp is None else np.asarray(grasp, dtype=np.float64)
+
+    @property
+    def affordance_bearing(self) -> float | None:
+        """The demonstrations' mean bearing of the affordance from the tool at the sub-task's
+        start (radians, :func:`afford.frames.bearing`); None for a checkpoint trained before it
+        was recorded, or where the demonstrations had none."""
+        angle = self.config.get("affordance_bearing")
+        return None if angle is None else float(angle)
 
     @property
     def progress_input(self) -> bool:
@@ -285,6 +294,11 @@ def validate_config(config: dict, where) -> None:
             check_pose(np.asarray(config["tool_grasp"], dtype=np.float64), "tool_grasp")
         except (ValueError, TypeError) as exc:
             raise CheckpointError(f"checkpoint config in {str(where)!r}: {exc}") from exc
+    angle = config.get("affordance_bearing")
+    if angle is not None and (isinstance(angle, bool) or not isinstance(angle, (int, float))
+                              or not -math.pi <= angle <= math.pi):
+        raise CheckpointError(f"checkpoint config in {str(where)!r}: affordance_bearing must be an angle "
+                              f"in [-pi, pi] radians, got {angle!r}")
     sd, ad, oh = config["state_dim"], config["action_dim"], config["obs_horizon"]
     checks = [
         ("network.action_dim", net.action_dim, ad),

@@ -397,6 +397,8 @@ def train_on_windows(windows, config: TrainConfig | str, out_dir, seed: int = 0,
     info = {"affordance": windows.affordance, "tool": windows.tool, "fps": windows.fps, **(extra or {})}
     if windows.tool_grasp is not None:  # the runner's tool retargeting needs the demonstrations' grasp
         info["tool_grasp"] = np.asarray(windows.tool_grasp, dtype=np.float64).round(9).tolist()
+    if windows.affordance_bearing is not None:  # where the runner shows a round affordance
+        info["affordance_bearing"] = round(float(windows.affordance_bearing), 9)
     return train_policy(windows.obs, windows.actions, config, out_dir, representation=windows.representation,
                         data_hash=windows.data_hash, task=windows.task, seed=seed, extra=info, **kwargs)
 

@@ -34,6 +34,11 @@ class SubTaskSpec:
     # tool (docs/compose.md, "Tool retargeting"): on for both tools; it carries the pour
     # (T4) to unseen teapots and the stir (T7) through the learned T6's grasp of the spoon.
     retarget_tool: bool = True
+    # Whether the runner treats the affordance as round about its z axis (docs/compose.md,
+    # "Round affordances"): the cup's centre for the pour and the stir, which do not care
+    # where the handle points; earlier sub-tasks leave it turned 5-25 deg from where the
+    # staged demonstrations had it. The saucer's demonstrations already span every yaw.
+    symmetric_affordance: bool = False
 
 
 SUBTASKS = {
@@ -46,13 +51,13 @@ SUBTASKS = {
                       "faces the cup's side, then grasp the handle", "teapot_handle", "ee",
                       "teapot", 400, 0.9),  # 40 s: a drag the other way round re-grasps
     "T4": SubTaskSpec("T4", "pour tea from the spout into the cup without spilling",
-                      "cup_center", "teapot_spout", "cup", 300, 0.9),
+                      "cup_center", "teapot_spout", "cup", 300, 0.9, symmetric_affordance=True),
     "T5": SubTaskSpec("T5", "place the teapot upright on the marked table spot and release it",
                       "teapot_place", "ee", "table", 200, 0.9),
     "T6": SubTaskSpec("T6", "pick up the teaspoon with sugar standing in the sugar bowl",
                       "spoon_handle", "ee", "spoon", 200, 0.9),
     "T7": SubTaskSpec("T7", "put the sugar into the cup, stir, and place the spoon on the saucer",
-                      "cup_center", "spoon_scoop", "cup", 400, 0.9),
+                      "cup_center", "spoon_scoop", "cup", 400, 0.9, symmetric_affordance=True),
 }
 TASK_ORDER = tuple(SUBTASKS)
 # Held prerequisites of a sub-task: its demonstrations (and its start when run alone)
