@@ -164,11 +164,18 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
         robot = SimRobot(env, obs, tracker=tracker, video_camera="front" if (video and i == 0) else None,
                          on_tick=on_tick)
         policies = {name: SeededPolicy(pol, seed) for name, pol in loaded.items()}
-        runner = TaskRunner(spec, policies, evaluate=robot.evaluate)
-        result = runner.run(robot)
+        outcome_classes = {}
+
+        def judge(name, env=env, robot=robot, outcome_classes=outcome_classes):
+            # classed when the runner judges it, at its switch: a teapot that settles on the
+            # table while the next sub-task runs was still a failed placement when judged
+            ok = robot.evaluate(name)
+            outcome_classes[name] = "success" if ok else env.outcome(name)
+            return ok
+
+        result = TaskRunner(spec, policies, evaluate=judge).run(robot)
         if video and i == 0:
             robot.save_video(video)
-        outcome_classes = {s.name: ("success" if s.success else env.outcome(s.name)) for s in result.subtasks}
         outcomes.append(EpisodeOutcome(
             seed=seed, success=bool(result.success), stop_reason=result.stop_reason,
             outcomes=outcome_classes,

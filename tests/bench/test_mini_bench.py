@@ -46,8 +46,10 @@ def test_miniature_table1_runs_end_to_end_and_resumes(cache, tmp_path):
     assert list(csv.reader((tmp_path / "table1.csv").open())) == rows
 
 
-def test_composite_switches_sub_policies_on_the_simulator(cache):
+def test_composite_switches_sub_policies_on_the_simulator(cache, monkeypatch):
     from dataclasses import replace
+
+    from afford.sim import TeaWorld
 
     from afford.bench.common import TINY_OVERRIDES
     from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
@@ -72,8 +74,12 @@ def test_composite_switches_sub_policies_on_the_simulator(cache):
             ticks.append((obs.task, env.body_pose("saucer")[:2, 3].copy()))
         return on_tick
 
+    # each failed sub-task is classed when the runner judges it, not when the episode ends
+    monkeypatch.setattr(TeaWorld, "outcome", lambda self, name: f"classed at tick {self.physics.tick}")
     outcomes, results = evaluate(spec, "ind", 1, keep_results=True, progress=False, make_on_tick=make_on_tick)
     result = results[0]
+    classed = {name: int(c.split()[-1]) for name, c in outcomes[0].outcomes.items()}
+    assert classed["T1"] < classed["T2"] == len(ticks)
     assert [s.name for s in result.subtasks] == ["T1", "T2"]
     assert result.subtasks[0].switched and result.subtasks[0].reason == "progress"
     executed = [s for s in result.steps if s.subtask == "T1" and s.status == "ok"]
