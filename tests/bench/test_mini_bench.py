@@ -49,11 +49,10 @@ def test_miniature_table1_runs_end_to_end_and_resumes(cache, tmp_path):
 def test_composite_switches_sub_policies_on_the_simulator(cache, monkeypatch):
     from dataclasses import replace
 
-    from afford.sim import TeaWorld
-
     from afford.bench.common import TINY_OVERRIDES
     from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
     from afford.evaluation import evaluate, make_spec
+    from afford.sim import TeaWorld
 
     data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
     policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=TINY_OVERRIDES),
