@@ -529,9 +529,9 @@ def symmetric_turn(demo_bearing, state, step) -> float:
     """
     if demo_bearing is None or not step.symmetric_affordance:
         return 0.0
-    try:
+    try:  # the observation was checked before the anchor (observation_problem)
         now = bearing(state.affordances[step.affordance], state.tools[step.tool][:3, 3])
-    except (ValueError, KeyError, TypeError, IndexError):
+    except ValueError:  # no horizontal direction: no bearing to turn to
         return 0.0
     return wrap_angle(float(demo_bearing) - now)
 
