@@ -19,6 +19,20 @@ def test_exp_and_log_agree_with_scipy_and_invert_each_other(angle):
         np.testing.assert_allclose(back, r, atol=1e-9)
 
 
+@pytest.mark.parametrize("short_of_half_turn", [0.0, 1e-9, 1e-6, 5e-5, 2e-4])
+def test_log_is_exact_at_and_near_a_half_turn_for_any_axis(short_of_half_turn):
+    # there the antisymmetric part is rounding noise: the axis's signs must not come from it
+    rng = np.random.default_rng(7)
+    for axis in rng.normal(size=(500, 3)):
+        axis /= np.linalg.norm(axis)
+        R = so3.exp(axis * (np.pi - short_of_half_turn))
+        back = so3.log(R)
+        np.testing.assert_allclose(so3.exp(back), R, atol=1e-11)
+        assert np.linalg.norm(back) == pytest.approx(np.pi - short_of_half_turn, abs=1e-11)
+        if short_of_half_turn >= 1e-6:  # not yet a half turn: the sign is the rotation's
+            np.testing.assert_allclose(back, axis * (np.pi - short_of_half_turn), atol=1e-9)
+
+
 def test_rotation_error_is_the_world_frame_vector_between_two_rotations():
     R0 = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix()
     R1 = Rotation.from_rotvec([-0.4, 0.1, 1.2]).as_matrix()

@@ -25,14 +25,21 @@ def exp(r: np.ndarray) -> np.ndarray:
 def log(R: np.ndarray) -> np.ndarray:
     """Rotation vector of the rotation matrix ``R`` (the inverse of :func:`exp`)."""
     cos = min(1.0, max(-1.0, (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0))
-    angle = math.acos(cos)
-    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # 2 sin(angle) a
+    # atan2, not acos: acos loses half the digits near 0 and near a half turn
+    angle = math.atan2(0.5 * float(np.linalg.norm(v)), cos)
     if angle < 1e-6:
         return 0.5 * v
     if math.pi - angle < 1e-4:
-        # near a half turn the antisymmetric part vanishes; use the symmetric part
-        axis = np.sqrt(np.clip((np.diag(R) + 1.0) / 2.0, 0.0, None))
-        axis *= np.sign(v + (v == 0))
+        # Near a half turn the antisymmetric part v vanishes into rounding noise, so the
+        # axis comes from the symmetric part, (R + R^T) / 2 = cos I + (1 - cos) a a^T: the
+        # largest column of a a^T fixes the components' relative signs, and v (still
+        # 2 sin(angle) a short of pi) only the overall sign, which at pi itself is arbitrary.
+        aat = ((R + R.T) / 2.0 - cos * np.eye(3)) / (1.0 - cos)
+        k = int(np.argmax(np.diag(aat)))
+        axis = aat[:, k] / math.sqrt(max(aat[k, k], 1e-12))
+        if float(axis @ v) < 0.0:
+            axis = -axis
         return angle * axis / max(np.linalg.norm(axis), 1e-12)
     return angle / (2.0 * math.sin(angle)) * v
 
