@@ -139,6 +139,32 @@ def test_a_progress_fall_re_arms_the_gripper_latch():
         spec(relatch_drop=1.5)
 
 
+def test_a_policy_that_keeps_to_its_plan_is_reset_when_its_plan_is_not_followed():
+    """``reset()`` at the sub-task's start, after every refusal, and after a chunk cut
+    short, never while whole chunks are executed."""
+    stay = np.r_[0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0.0][None].repeat(8, 0)
+    refused = np.full((8, 11), np.inf)
+
+    class Planning(ChunkPolicy):
+        resets = 0
+
+        def reset(self):
+            self.resets += 1
+
+    robot = FakeRobot(obj())
+    whole = Planning([stay])
+    TaskRunner(spec(time_limit=1.6, max_turn=math.pi), {"S1": whole}).run(robot)
+    assert whole.k == 2 and whole.resets == 1  # two whole chunks: only the start's reset
+    robot = FakeRobot(obj())
+    broken = Planning([stay, refused, stay])  # 8 steps, a refused tick, 8 steps
+    TaskRunner(spec(time_limit=1.7, max_turn=math.pi), {"S1": broken}).run(robot)
+    assert broken.resets == 2  # the start and the refused chunk
+    robot = FakeRobot(obj())
+    short = Planning([stay])
+    TaskRunner(spec(time_limit=1.2, max_turn=math.pi), {"S1": short}).run(robot)
+    assert short.resets == 2  # the second chunk is cut short by the time limit
+
+
 def _as_dict(s):
     lim = s.safety
     return {"name": s.name, "representation": s.representation,

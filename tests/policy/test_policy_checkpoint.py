@@ -244,3 +244,47 @@ def test_kill_between_renames_leaves_a_loadable_checkpoint(tiny_run, tmp_path):
     (run / "checkpoint.tmp").mkdir()  # a half-written new checkpoint is ignored
     policy = Policy.load(run)
     assert policy.config["epoch"] == 4
+
+
+def test_coherent_choice_takes_the_candidate_nearest_the_plan():
+    from afford.data.normalize import Normalizer
+    from afford.policy.inference import coherent_choice
+
+    identity = Normalizer(low=-np.ones(11), high=np.ones(11))
+    rng = np.random.default_rng(0)
+    plan = rng.uniform(0, 1, size=(7, 11))
+    candidates = rng.uniform(0, 1, size=(8, 15, 11))
+    candidates[5, :7] = plan + 0.01  # continues the plan; its later steps are free
+    assert coherent_choice(candidates, plan, identity) == 5
+    assert coherent_choice(candidates, None, identity) == 0  # no plan yet: the first, as plain sampling
+    assert coherent_choice(candidates, plan[:0], identity) == 0
+    # distances are taken in normalised units: a dimension with a wide range counts less
+    wide = Normalizer(low=np.r_[-100.0, -np.ones(10)], high=np.r_[100.0, np.ones(10)])
+    two = np.zeros((2, 1, 11))
+    two[0, 0, 0], two[1, 0, 1] = 5.0, 0.5  # 5 units off in the wide dimension, 0.5 in a narrow one
+    assert coherent_choice(two, np.zeros((1, 11)), identity) == 1
+    assert coherent_choice(two, np.zeros((1, 11)), wide) == 0
+
+
+def test_one_environment_keeps_to_its_plan_until_reset(tiny_run):
+    """act samples ``candidates`` chunks at once and executes the one nearest the plan the
+    last call left; reset() forgets it; a batch, or candidates=1, samples plainly."""
+    out, _, obs, _ = tiny_run
+    policy = Policy.load(out, candidates=4)
+    first = policy.act(obs[0], seed=1)
+    many = policy.predict_chunk(np.repeat(obs[0][None], 4, axis=0), seed=1)
+    np.testing.assert_array_equal(first, many[0, 1:9])  # no plan yet: the first candidate
+    np.testing.assert_array_equal(policy._plan, many[0, 9:])
+    second = policy.act(obs[1], seed=2)
+    chunks = policy.predict_chunk(np.repeat(obs[1][None], 4, axis=0), seed=2)
+    norm = policy.action_normalizer
+    gaps = [np.linalg.norm(norm.normalize(c[1:8]) - norm.normalize(many[0, 9:]), axis=-1).sum() for c in chunks]
+    np.testing.assert_array_equal(second, chunks[int(np.argmin(gaps)), 1:9])
+    policy.reset()
+    np.testing.assert_array_equal(policy.act(obs[1], seed=2), chunks[0, 1:9])
+    plain = Policy.load(out, candidates=1)
+    np.testing.assert_array_equal(plain.act(obs[0], seed=1), plain.predict_chunk(obs[0], seed=1)[1:9])
+    assert policy.act(obs, seed=3).shape == (len(obs), 8, 11)  # a batch: plain, one chunk a row
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ValueError, match="candidates"):
+            Policy.load(out, candidates=bad)

@@ -57,6 +57,9 @@ def test_afford_bench_policy_json(capsys):
     for b in (1, 32):
         assert np.isfinite(res[f"ddpm_b{b}_ms"]) and np.isfinite(res[f"fast_b{b}_ms"])
         assert np.isclose(res[f"ratio_b{b}"], res[f"ddpm_b{b}_ms"] / res[f"fast_b{b}_ms"])
+    from afford.policy.inference import COHERENT_CANDIDATES
+
+    assert res["candidates"] == COHERENT_CANDIDATES and np.isfinite(res["act_b1_ms"])
 
 
 def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_path, capsys, monkeypatch):

@@ -115,6 +115,12 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=
                 repeats,
             )
         out[f"ratio_b{b}"] = out[f"ddpm_b{b}_ms"] / out[f"fast_b{b}_ms"]
+    # What the runner calls per chunk of one environment: ``candidates`` chunks at once,
+    # the one that keeps to the plan executed (docs/policy.md, "Keeping to the plan").
+    one = rng.uniform(-1, 1, (OBS_HISTORY, state_dim))
+    policy.act(one, seed=0)  # leaves a plan, as every call after a sub-task's first does
+    out["candidates"] = policy.candidates
+    out["act_b1_ms"] = 1e3 * _timeit(lambda: policy.act(one, seed=0), min_time, repeats)
     return out
 
 
@@ -154,18 +160,20 @@ def run(args) -> int:
         return 0
     cols = ["preset", "params", f"train step b{args.batch_size} (ms)", "samples/s",
             "sampler", "DDPM b1 (ms)", "fast b1 (ms)", "ratio b1", "DDPM b32 (ms)",
-            "fast b32 (ms)", "ratio b32"]
+            "fast b32 (ms)", "ratio b32", "runner's act b1 (ms)"]
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in results:
         row = [r["preset"], f"{r['parameters']:,}", f"{r['train_step_ms']:.0f}",
                f"{r['train_samples_per_s']:.0f}", r["fast_sampler"],
                f"{r['ddpm_b1_ms']:.1f}", f"{r['fast_b1_ms']:.2f}", f"{r['ratio_b1']:.1f}x",
-               f"{r['ddpm_b32_ms']:.1f}", f"{r['fast_b32_ms']:.2f}", f"{r['ratio_b32']:.1f}x"]
+               f"{r['ddpm_b32_ms']:.1f}", f"{r['fast_b32_ms']:.2f}", f"{r['ratio_b32']:.1f}x",
+               f"{r['act_b1_ms']:.2f} ({r['candidates']} candidates)"]
         print("| " + " | ".join(row) + " |")
     print(f"\ntorch {meta['torch']}, {meta['torch_threads']} threads, load average "
           f"{meta['load_average_1min']} when done; latency = one action chunk (median), "
-          "DDPM = all training steps, fast = the preset's default sampler")
+          "DDPM = all training steps, fast = the preset's default sampler, the runner's act = "
+          "the fast sampler's chunk kept to the plan among that many candidates")
     return 0
 
 

@@ -351,9 +351,15 @@ class TaskRunner:
             state = robot.observe()
             state_problem = observation_problem(state, step)  # once per observation
 
+        # A policy that keeps to its own plan (``Policy.reset``) forgets it when the sub-task
+        # starts and whenever the steps it returned were not all executed.
+        forget_plan = getattr(policy, "reset", None) or (lambda: None)
+        forget_plan()
+
         def refuse(reason: str, progress: float, grip: float, target):
             nonlocal refusals, ticks
             refusals += 1
+            forget_plan()
             result.events.append({"t": now(), "subtask": step.name, "event": "refused", "reason": reason})
             if refusals >= self.spec.safety.max_refusals:
                 why = f"stopped: {refusals} consecutive refused actions (last: {reason})"
@@ -384,6 +390,7 @@ class TaskRunner:
                 # Lost tracking: hold still where we are until the frame is found again.
                 result.events.append({"t": now(), "subtask": step.name, "event": "hold", "reason": "tracking lost"})
                 held = state.X_WE
+                forget_plan()
                 self._hold(robot, state, True)
                 ticks += 1
                 observe()
@@ -425,6 +432,7 @@ class TaskRunner:
                 if stop:
                     return stop
                 continue
+            executed = 0
             for target, grip, progress in chunk:
                 grip, progress = float(grip), float(progress)
                 with np.errstate(over="ignore", invalid="ignore"):  # huge values are refused, quietly
@@ -456,6 +464,7 @@ class TaskRunner:
                 robot.command(self._safe_X_BE.copy(), self._gripper)
                 memory = progress
                 ticks += 1
+                executed += 1
                 observe()
                 max_progress = max(max_progress, progress)
                 self._log(result, state, step.name, progress, self._gripper, target, clamped or "ok", on_step)
@@ -471,6 +480,8 @@ class TaskRunner:
                 history.append(encoded)
                 if elapsed() >= step.time_limit or step.affordance in state.lost:
                     break
+            if executed < len(chunk):
+                forget_plan()
 
     @staticmethod
     def _log(result, state, name, progress, grip, target, status, on_step):

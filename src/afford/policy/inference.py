@@ -25,6 +25,10 @@ from afford.policy.config import SchedulerConfig
 from afford.policy.network import ConditionalUnet1D, NetworkConfig
 from afford.policy.schedulers import make_sampler
 
+# Chunks sampled at once per step of one environment, of which the one that best continues
+# the last chunk is executed (docs/policy.md, "Keeping to the plan"); 1: plain sampling.
+COHERENT_CANDIDATES = 8
+
 
 class Policy:
     """A diffusion sub-policy: raw state history in, raw action steps out.
@@ -34,9 +38,21 @@ class Policy:
     step), and returns the executed steps ``(8, 11)`` / ``(B, 8, 11)`` (float64,
     unnormalised; gripper and progress clipped to [0, 1]). ``predict_chunk``
     returns the whole 16-step chunk.
+
+    For one environment ``act`` keeps to its own plan: it samples ``candidates`` chunks
+    at once and returns the one that best continues the chunk it chose last time
+    (backward coherence, as in Bidirectional Decoding, Liu et al. 2024), so that
+    consecutive chunks do not flip between the modes of an ambiguous state (a pinch
+    let go of, or kept). ``reset()`` forgets the plan: call it when a sub-task starts
+    and whenever the steps returned were not all executed.
     """
 
-    def __init__(self, model: ConditionalUnet1D, config: dict, device="cpu", jit: bool = True):
+    def __init__(self, model: ConditionalUnet1D, config: dict, device="cpu", jit: bool = True,
+                 candidates: int = COHERENT_CANDIDATES):
+        if isinstance(candidates, bool) or not isinstance(candidates, int) or candidates < 1:
+            raise ValueError(f"candidates must be a whole number >= 1, got {candidates!r}")
+        self.candidates = candidates  # chunks sampled per step of one environment (1: plain sampling)
+        self._plan = None  # the chosen chunk's steps after those returned, (m, 11) raw
         self.config = config
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
@@ -72,12 +88,14 @@ class Policy:
     # -- loading -------------------------------------------------------------------
     @classmethod
     def load(cls, path, expect_representation: str | None = None, device="cpu", weights="ema",
-             jit: bool = True):
+             jit: bool = True, candidates: int | None = None):
         """Load ``path`` (a checkpoint directory or a training run directory).
 
         ``weights`` is ``"ema"`` (default, for evaluation) or ``"model"`` (raw).
         ``expect_representation`` makes loading fail unless the checkpoint was trained
-        on that state/action representation.
+        on that state/action representation. ``candidates`` (default
+        ``COHERENT_CANDIDATES``) chunks are sampled per step to keep to the plan; 1
+        samples one, as plain Diffusion Policy does.
         """
         if weights not in ("ema", "model"):
             raise ValueError(f"weights must be 'ema' or 'model', got {weights!r}")
@@ -92,7 +110,8 @@ class Policy:
         model = ConditionalUnet1D(NetworkConfig.from_dict(config["network"]))
         tensors = read_tensors(ckpt / WEIGHTS_FILE)
         load_state_checked(model, split_prefix(tensors, weights), weights, ckpt / WEIGHTS_FILE)
-        return cls(model, config, device=device, jit=jit)
+        return cls(model, config, device=device, jit=jit,
+                   candidates=COHERENT_CANDIDATES if candidates is None else candidates)
 
     # -- properties ------------------------------------------------------------------
     @property
@@ -229,12 +248,40 @@ class Policy:
         """The executed steps of the chunk: ``(8, 11)`` or ``(B, 8, 11)``.
 
         The chunk starts at the first observation (Diffusion Policy alignment), so
-        the executed steps start at index ``obs_horizon - 1``, the current step.
+        the executed steps start at index ``obs_horizon - 1``, the current step. For one
+        environment (``(2, D)`` in) with ``candidates > 1``, the chunk is the candidate
+        that keeps nearest the plan of the last call (see the class); a batch is sampled
+        plainly and leaves the plan alone.
         """
-        chunk = self.predict_chunk(obs_history, seed=seed, generator=generator,
-                                   sampler=sampler, steps=steps, eta=eta)
-        start = self.obs_horizon - 1
-        return chunk[..., start : start + self.action_execute, :]
+        start, end = self.obs_horizon - 1, self.obs_horizon - 1 + self.action_execute
+        if self.candidates == 1 or np.ndim(obs_history) != 2:
+            chunk = self.predict_chunk(obs_history, seed=seed, generator=generator,
+                                       sampler=sampler, steps=steps, eta=eta)
+            return chunk[..., start:end, :]
+        many = np.repeat(np.asarray(obs_history)[None], self.candidates, axis=0)
+        chunks = self.predict_chunk(many, seed=seed, generator=generator, sampler=sampler,
+                                    steps=steps, eta=eta)
+        chosen = chunks[coherent_choice(chunks[:, start:], self._plan, self.action_normalizer)]
+        self._plan = chosen[end:]
+        return chosen[start:end]
+
+    def reset(self) -> None:
+        """Forget the plan (a new sub-task, or steps that were not all executed)."""
+        self._plan = None
+
+
+def coherent_choice(candidates: np.ndarray, plan: np.ndarray | None, normalizer: Normalizer) -> int:
+    """Index of the candidate ``(K, n, 11)`` whose first steps lie nearest ``plan`` ``(m, 11)``.
+
+    The distance is summed over the ``m`` overlapping steps in the units the network
+    samples in (positions scaled to the demonstrations' range, 6D rotations as they are,
+    gripper and progress from [0, 1] to [-1, 1]), so no one dimension's units decide.
+    Without a plan: the first."""
+    if plan is None or len(plan) == 0:
+        return 0
+    m = min(len(plan), candidates.shape[1])
+    gap = normalizer.normalize(candidates[:, :m]) - normalizer.normalize(plan[:m])[None]
+    return int(np.argmin(np.linalg.norm(gap, axis=-1).sum(axis=-1)))
 
 
 def build_policy_config(
