@@ -88,7 +88,7 @@ def test_wrong_inputs_to_act_name_the_problem(tiny_run):
     policy = Policy.load(out)
     with pytest.raises(ValueError, match="state dimension must be 16.*got 19"):
         policy.act(np.zeros((2, 19)))
-    with pytest.raises(ValueError, match="obs_history must have shape"):
+    with pytest.raises(ValueError, match=r"obs_history must have shape.*got \(3, 16\)"):
         policy.act(np.zeros((3, 16)))
     bad = obs[0].copy()
     bad[0, 0] = np.nan

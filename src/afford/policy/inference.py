@@ -258,7 +258,8 @@ class Policy:
             chunk = self.predict_chunk(obs_history, seed=seed, generator=generator,
                                        sampler=sampler, steps=steps, eta=eta)
             return chunk[..., start:end, :]
-        many = np.repeat(np.asarray(obs_history)[None], self.candidates, axis=0)
+        obs, _ = self._check_obs(obs_history)  # named errors for the caller's own shape
+        many = np.repeat(obs, self.candidates, axis=0)
         chunks = self.predict_chunk(many, seed=seed, generator=generator, sampler=sampler,
                                     steps=steps, eta=eta)
         chosen = chunks[coherent_choice(chunks[:, start:], self._plan, self.action_normalizer)]
