@@ -219,6 +219,12 @@ class Policy:
         count and noise (0 deterministic, 1 default).
         """
         obs, single = self._check_obs(obs_history)
+        actions = self._sample(obs, seed, generator, sampler, steps, eta)
+        return actions[0] if single else actions
+
+    def _sample(self, obs: np.ndarray, seed, generator, sampler, steps, eta) -> np.ndarray:
+        """``(B, 16, 11)`` raw chunks for a checked ``(B, 2, D)`` history (predict_chunk's
+        arguments)."""
         if seed is not None and generator is not None:
             raise ValueError("pass seed or generator, not both")
         if seed is not None:
@@ -242,7 +248,7 @@ class Policy:
         # Gripper command and self-progress live in [0, 1]; sampling noise can overshoot.
         np.clip(actions[..., ACTION_GRIPPER], 0.0, 1.0, out=actions[..., ACTION_GRIPPER])
         np.clip(actions[..., ACTION_PROGRESS], 0.0, 1.0, out=actions[..., ACTION_PROGRESS])
-        return actions[0] if single else actions
+        return actions
 
     def act(self, obs_history, seed=None, generator=None, sampler=None, steps=None, eta=None):
         """The executed steps of the chunk: ``(8, 11)`` or ``(B, 8, 11)``.
@@ -258,10 +264,9 @@ class Policy:
             chunk = self.predict_chunk(obs_history, seed=seed, generator=generator,
                                        sampler=sampler, steps=steps, eta=eta)
             return chunk[..., start:end, :]
-        obs, _ = self._check_obs(obs_history)  # named errors for the caller's own shape
-        many = np.repeat(obs, self.candidates, axis=0)
-        chunks = self.predict_chunk(many, seed=seed, generator=generator, sampler=sampler,
-                                    steps=steps, eta=eta)
+        obs, _ = self._check_obs(obs_history)  # checked once, as the caller passed it
+        chunks = self._sample(np.repeat(obs, self.candidates, axis=0), seed, generator, sampler,
+                              steps, eta)
         chosen = chunks[coherent_choice(chunks[:, start:], self._plan, self.action_normalizer)]
         self._plan = chosen[end:]
         return chosen[start:end]
