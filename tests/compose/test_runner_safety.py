@@ -165,6 +165,33 @@ def test_a_policy_that_keeps_to_its_plan_is_reset_when_its_plan_is_not_followed(
     assert short.resets == 2  # the second chunk is cut short by the time limit
 
 
+def test_a_gripper_change_undoing_the_last_waits_part_of_the_demonstrations_quickest():
+    """A policy whose let-go looks like its pinch asks to close again a tick after opening;
+    the runner makes a reversal wait ``reversal_wait`` (here half) of the quickest one its
+    demonstrations made (``quickest_reversal``), logs the wait once, then lets it through."""
+    script = [(g, 0.5) for g in (1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0)]  # ticks of 0.1 s
+    policy = _scripted_gripper(script)
+    policy.quickest_reversal = {"open": 0.25, "close": 0.5}  # waits of 0.125 s and 0.25 s
+    robot = FakeRobot(obj())
+    s = spec(time_limit=0.8, max_turn=math.pi, gripper_changes=3, reversal_wait=0.5)
+    result = TaskRunner(s, {"S1": policy}).run(robot)
+    # the open asked at 0.1 s goes at 0.2 s; the close asked 0.2 s after it, 0.1 s later
+    assert [g for _, _, g in robot.commands] == [1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]
+    reasons = [e["reason"] for e in result.events if e["event"] == "gripper"]
+    assert reasons[0] == "close" and reasons[2] == "open" and reasons[4] == "close" and len(reasons) == 5
+    assert reasons[1].startswith("open waits: 0.1 s after the last change, the demonstrations' quickest 0.2")
+    assert reasons[3].startswith("close waits: 0.2 s after the last change, the demonstrations' quickest 0.5")
+    for wait, known in ((0.0, {"open": 0.25, "close": 0.5}), (1.0, None)):  # no wait; none recorded
+        policy = _scripted_gripper(script)
+        policy.quickest_reversal = known
+        robot = FakeRobot(obj())
+        s = spec(time_limit=0.8, max_turn=math.pi, gripper_changes=3, reversal_wait=wait)
+        TaskRunner(s, {"S1": policy}).run(robot)
+        assert [g for _, _, g in robot.commands] == [1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]
+    with pytest.raises(Exception, match=r"safety.reversal_wait \(a fraction"):
+        spec(reversal_wait=-0.1)
+
+
 def _as_dict(s):
     lim = s.safety
     return {"name": s.name, "representation": s.representation,

@@ -283,3 +283,33 @@ def test_windows_record_the_affordances_mean_bearing_from_the_tool_at_the_starts
         starts.append(bearing(ep.affordances[spec["affordance"]][s], ep.tools[spec["tool"]][s, :3, 3]))
     assert w.affordance_bearing == pytest.approx(mean_bearing(starts), abs=1e-12)  # the clean starts
     assert np.ptp(starts) > 0  # the episodes differ, so it is their mean, not one of them
+
+
+def _with_commands(ep, changes: dict[int, float]):
+    """``ep`` with its gripper command set to each value from each step on."""
+    import dataclasses
+
+    cmd = np.zeros(ep.length)
+    for step, value in sorted(changes.items()):
+        cmd[step:] = value
+    return dataclasses.replace(ep, gripper_cmd=cmd)
+
+
+def test_quickest_reversal_binarises_commands_as_the_runner_does():
+    from afford.data.windows import quickest_reversal
+
+    # closed from step 2 (0.5 counts as closed), open from step 4, closed again from step 9
+    assert quickest_reversal([0.0, 0.49, 0.5, 1.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.9], 10.0) == pytest.approx(
+        {"open": 0.2, "close": 0.5})
+    assert quickest_reversal([0.0, 0.0, 1.0, 1.0], 10.0) == {}  # one change reverses nothing
+
+
+def test_windows_record_the_quickest_gripper_reversal_per_way_over_the_segments():
+    base = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=40) for i in range(2)]
+    eps = [_with_commands(base[0], {10: 1.0, 16: 0.0, 30: 1.0}),  # open after 0.6 s, close after 1.4 s
+           _with_commands(base[1], {5: 1.0, 25: 0.0, 29: 1.0})]  # open after 2.0 s, close after 0.4 s
+    w = load_training_windows(eps, task="T1", noise_copies=0)
+    assert w.quickest_reversal == pytest.approx({"open": 0.6, "close": 0.4})
+    plain = load_training_windows(base, task="T1", noise_copies=0)
+    assert plain.quickest_reversal == {}  # the synthetic demonstrations close once
+    assert plain.data_hash != w.data_hash  # the commands are part of what the windows are cut from

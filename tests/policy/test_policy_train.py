@@ -124,6 +124,29 @@ def test_a_checkpoint_keeps_the_demonstrations_grasp_of_a_held_tool_and_bearing(
             Policy.load(r.checkpoint)
 
 
+def test_a_checkpoint_keeps_the_demonstrations_quickest_gripper_reversal(tmp_path):
+    import dataclasses
+
+    from afford.data import load_training_windows, make_synthetic_episode
+    from afford.policy.checkpoint import CheckpointError
+    from afford.policy.train import train_on_windows
+
+    ep = make_synthetic_episode(0, tasks=("T1",), steps_per_task=40)
+    cmd = np.zeros(ep.length)
+    cmd[10:16], cmd[30:] = 1.0, 1.0  # pinch, let go 0.6 s later, close again 1.4 s after that
+    w = load_training_windows([dataclasses.replace(ep, gripper_cmd=cmd)], "oriented", task="T1", noise_copies=0)
+    r = train_on_windows(w, tiny_config(epochs=1, data={"noise_copies": 0}), tmp_path / "r", progress=False)
+    assert Policy.load(r.checkpoint, jit=False).quickest_reversal == pytest.approx({"open": 0.6, "close": 1.4})
+    config_file = r.checkpoint / "config.json"
+    good = json.loads(config_file.read_text())
+    for bad in ({"open": 0.0}, {"open": -1.0}, {"shut": 1.0}, {"close": True}, [0.6, 1.4], {"open": "soon"}):
+        config_file.write_text(json.dumps({**good, "quickest_reversal": bad}))
+        with pytest.raises(CheckpointError, match="quickest_reversal"):
+            Policy.load(r.checkpoint)
+    config_file.write_text(json.dumps({k: v for k, v in good.items() if k != "quickest_reversal"}))
+    assert Policy.load(r.checkpoint, jit=False).quickest_reversal == {}  # trained before it was recorded
+
+
 @pytest.mark.parametrize(
     "obs_shape, act_shape, match",
     [

@@ -232,7 +232,9 @@ class TaskRunner:
     robot's clock and in control ticks at ``rate_hz`` (so a robot whose clock stalls or
     reads NaN still stops). Gripper commands are clamped to [0, 1], binarised at 0.5
     and latched: at most ``gripper_changes`` open/close changes per sub-task, allowed
-    again when the predicted progress falls ``relatch_drop`` below its peak.
+    again when the predicted progress falls ``relatch_drop`` below its peak; a change that
+    undoes the sub-task's last one waits ``reversal_wait`` of the quickest such reversal in
+    the policy's demonstrations (``quickest_reversal``).
     """
 
     def __init__(self, spec: TaskSpec, policies: dict[str, SubPolicy], evaluate=None):
@@ -310,6 +312,10 @@ class TaskRunner:
         above = refusals = changes = 0
         allowed_changes = self.spec.gripper_changes(step)
         relatch = self.spec.safety.relatch_drop
+        # A change undoing the sub-task's last one waits part of the demonstrations' quickest.
+        quickest = dict(getattr(policy, "quickest_reversal", None) or {})
+        reversal_wait = {way: self.spec.safety.reversal_wait * s for way, s in quickest.items()}
+        changed_at, waiting = None, False  # elapsed() at the sub-task's last gripper change
         horizon = int(getattr(policy, "obs_horizon", OBS_HISTORY))  # the policy's own data recipe
         max_progress = 0.0
         switch_progress = 0.0  # the predicted progress, its rises limited (SafetyLimits.progress_rise)
@@ -455,11 +461,20 @@ class TaskRunner:
                     result.events.append({"t": now(), "subtask": step.name, "event": "gripper",
                                           "reason": "latch re-armed"})
                 wanted = 1.0 if min(max(grip, 0.0), 1.0) >= 0.5 else 0.0  # clamp, binarise
-                if wanted != self._gripper and changes < allowed_changes:
+                way = "close" if wanted else "open"
+                since = None if changed_at is None else elapsed() - changed_at
+                if wanted == self._gripper or changes >= allowed_changes:
+                    waiting = False
+                elif since is not None and since < reversal_wait.get(way, 0.0):
+                    if not waiting:  # once per run of asks: the policy asks again every tick
+                        result.events.append({"t": now(), "subtask": step.name, "event": "gripper",
+                                              "reason": f"{way} waits: {since:.1f} s after the last change, "
+                                                        f"the demonstrations' quickest {quickest[way]:.1f} s"})
+                    waiting = True
+                else:
                     changes += 1
-                    self._gripper = wanted
-                    result.events.append({"t": now(), "subtask": step.name, "event": "gripper",
-                                          "reason": "close" if wanted else "open"})
+                    self._gripper, changed_at, waiting = wanted, elapsed(), False
+                    result.events.append({"t": now(), "subtask": step.name, "event": "gripper", "reason": way})
                 self._safe_X_BE = invert_pose(state.X_WB) @ target
                 robot.command(self._safe_X_BE.copy(), self._gripper)
                 memory = progress

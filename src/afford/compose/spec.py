@@ -14,6 +14,7 @@ A spec is a TOML file::
     on_jump = "clamp"                    # or "refuse": hold and re-plan instead
     gripper_changes = 1                  # gripper open/close changes allowed per sub-task
     relatch_drop = 0.3                   # a progress fall that allows them again (0: never)
+    reversal_wait = 1.0                  # a change undoing the last waits this part of the demos' quickest
     progress_rise = 0.05                 # the most the switching progress rises a step (1: any)
 
     [[subtask]]
@@ -96,6 +97,12 @@ class SafetyLimits:
     # re-arms it (the policy says its sub-task was partly undone, as after a disturbance,
     # so it may make its gripper changes again); 0: never.
     relatch_drop: float = 0.3
+    # A gripper change that undoes the sub-task's last one (a close after a let-go) waits at
+    # least this fraction of the shortest time the policy's demonstrations took for that
+    # reversal (``Policy.quickest_reversal``): a policy whose let-go state looks like its
+    # pinch state (T1) would otherwise close again a tick or two after opening. 1: never
+    # sooner than any demonstration did; 0: no wait.
+    reversal_wait: float = 1.0
     # The progress that decides a switch rises at most this much per executed step (it falls
     # freely): a chunk sampled in the "done" mode of an ambiguous state (a pour about to
     # start looks like one about to end) must keep its lead for several steps, i.e. over
@@ -124,7 +131,7 @@ WORKSPACE_LIMIT = 100.0  # metres from the world origin
 
 TOP_KEYS = ("name", "representation", "rate_hz", "safety", "subtask")
 SAFETY_KEYS = ("workspace_min", "workspace_max", "max_step", "max_turn", "max_refusals", "on_jump",
-               "gripper_changes", "relatch_drop", "progress_rise")
+               "gripper_changes", "relatch_drop", "reversal_wait", "progress_rise")
 SUBTASK_KEYS = ("name", "policy", "affordance", "tool", "threshold", "time_limit", "debounce",
                 "gripper_changes", "home_first", "retarget_tool", "symmetric_affordance")
 SUBTASK_REQUIRED = ("name", "policy", "affordance", "tool", "threshold")
@@ -222,6 +229,8 @@ def _check_safety(limits: SafetyLimits, where: str) -> None:
     _number(limits.max_refusals, "safety.max_refusals", where, *MAX_REFUSALS_RANGE, integer=True)
     _number(limits.gripper_changes, "safety.gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True)
     _number(limits.relatch_drop, "safety.relatch_drop (progress)", where, 0.0, 1.0)
+    _number(limits.reversal_wait, "safety.reversal_wait (a fraction of the demonstrations' quickest reversal)",
+            where, 0.0, 1.0)
     _number(limits.progress_rise, "safety.progress_rise (progress per step)", where, 1e-3, 1.0)
     if limits.on_jump not in ON_JUMP:
         raise SpecError(f"{where}safety.on_jump must be one of {ON_JUMP}, got {limits.on_jump!r}"

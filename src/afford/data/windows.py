@@ -40,6 +40,13 @@ retargeting").
 the segments' starts (:func:`afford.frames.bearing`): the runner shows a round affordance
 at that bearing (docs/compose.md, "Round affordances"). None where it has no mean.
 
+``quickest_reversal`` says, for each way the gripper goes (``"open"``, ``"close"``), the
+shortest time (seconds) a demonstration took from one gripper change in a segment to the
+next change, made that way (T1 pinches, lets go and grasps: a close 3.2 s at the quickest
+after a let-go, a let-go 0.6 s after a pinch). Commands are binarised at 0.5, as the runner
+does; a way no segment reverses into is absent. The runner makes a policy's reversals wait
+a fraction of it (docs/compose.md, "Gripper latch").
+
 With ``recipe.progress_input`` every observed step also carries its progress label as
 the last state dimension (noisy copies add ``progress_noise`` to it); the runner feeds
 the policy's own prediction back there (docs/policy.md, "Progress as an input").
@@ -114,6 +121,8 @@ class TrainingWindows:
     # The affordance's mean bearing from the tool at the segments' starts (radians); None
     # where it has none (a tool straight above it, bearings that cancel out).
     affordance_bearing: float | None = None
+    # Per way the gripper goes, the shortest time (s) from a change to the next, made that way.
+    quickest_reversal: dict[str, float] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.obs.shape[0])
@@ -255,8 +264,12 @@ def load_training_windows(
     seg_lengths: list[int] = []
     grasps: list[np.ndarray] = []  # hand-to-tool poses of every clean step
     bearings: list[float] = []  # the affordance's bearing from the tool at each clean start
+    reversals: dict[str, float] = {}  # the quickest change after a change, per way it goes
     for ep, (label, s, e) in chosen:
         spec = ep.subtasks[label]
+        if fps:
+            for way, gap in quickest_reversal(ep.gripper_cmd[s:e], fps).items():
+                reversals[way] = min(reversals.get(way, gap), gap)
         for phase in range(subsample):
             idx = np.arange(s + phase, e, subsample)
             if len(idx) < 2:
@@ -338,7 +351,20 @@ def load_training_windows(
         recipe=recipe,
         tool_grasp=average_poses(np.concatenate(grasps)) if grasps else None,
         affordance_bearing=_mean_or_none(bearings),
+        quickest_reversal=reversals,
     )
+
+
+def quickest_reversal(commands, fps: float) -> dict[str, float]:
+    """``{way: seconds}``: per way the gripper goes (``"open"``, ``"close"``), the shortest
+    time in ``commands`` (recorded at ``fps``) from a change to the next, made that way."""
+    closed = np.asarray(commands, dtype=np.float64) >= 0.5  # binarised as the runner does
+    at = np.flatnonzero(closed[1:] != closed[:-1]) + 1  # the steps a change takes effect
+    out: dict[str, float] = {}
+    for before, after in zip(at[:-1], at[1:], strict=True):
+        way, gap = ("close" if closed[after] else "open"), float(after - before) / float(fps)
+        out[way] = min(out.get(way, gap), gap)
+    return out
 
 
 def _start_bearing(X_WA, X_WT) -> float:

@@ -163,6 +163,13 @@ class Policy:
         return None if angle is None else float(angle)
 
     @property
+    def quickest_reversal(self) -> dict[str, float]:
+        """Per way the gripper goes (``"open"``, ``"close"``), the shortest time (s) the
+        demonstrations took from one gripper change to the next, made that way; empty for a
+        checkpoint trained before it was recorded, or demonstrations that never reversed."""
+        return {way: float(s) for way, s in (self.config.get("quickest_reversal") or {}).items()}
+
+    @property
     def progress_input(self) -> bool:
         """Whether the policy is also conditioned on its own progress: the last dimension of
         each observed step, which the runner fills with what the policy predicted for it."""
@@ -352,6 +359,13 @@ def validate_config(config: dict, where) -> None:
                               or not -math.pi <= angle <= math.pi):
         raise CheckpointError(f"checkpoint config in {str(where)!r}: affordance_bearing must be an angle "
                               f"in [-pi, pi] radians, got {angle!r}")
+    reversal = config.get("quickest_reversal")
+    if reversal is not None and not (
+            isinstance(reversal, dict) and set(reversal) <= {"open", "close"}
+            and all(isinstance(s, (int, float)) and not isinstance(s, bool) and math.isfinite(s) and s > 0
+                    for s in reversal.values())):
+        raise CheckpointError(f"checkpoint config in {str(where)!r}: quickest_reversal must map \"open\" "
+                              f"and/or \"close\" to a positive number of seconds, got {reversal!r}")
     sd, ad, oh = config["state_dim"], config["action_dim"], config["obs_horizon"]
     checks = [
         ("network.action_dim", net.action_dim, ad),

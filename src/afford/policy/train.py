@@ -399,6 +399,8 @@ def train_on_windows(windows, config: TrainConfig | str, out_dir, seed: int = 0,
         info["tool_grasp"] = np.asarray(windows.tool_grasp, dtype=np.float64).round(9).tolist()
     if windows.affordance_bearing is not None:  # where the runner shows a round affordance
         info["affordance_bearing"] = round(float(windows.affordance_bearing), 9)
+    if windows.quickest_reversal:  # how soon the runner lets the gripper undo a change
+        info["quickest_reversal"] = {way: round(float(s), 6) for way, s in sorted(windows.quickest_reversal.items())}
     return train_policy(windows.obs, windows.actions, config, out_dir, representation=windows.representation,
                         data_hash=windows.data_hash, task=windows.task, seed=seed, extra=info, **kwargs)
 
