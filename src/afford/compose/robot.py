@@ -88,7 +88,9 @@ class SubPolicy(Protocol):
     ``affordance_bearing``, the demonstrations' mean bearing of the affordance from the tool
     (radians) or None, at which the runner shows a round affordance (``symmetric_affordance``);
     ``progress_input`` (default False): the policy wants, as the last dimension of each
-    state, the progress it predicted for the step before (``state_dim`` counts it).
+    state, the progress it predicted for the step before (``state_dim`` counts it);
+    ``quickest_reversal``, per way the gripper goes (``"open"``, ``"close"``), the shortest
+    time (s) its demonstrations took to undo a gripper change, which the latch waits for.
     """
 
     representation: str
