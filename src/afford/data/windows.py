@@ -42,10 +42,10 @@ at that bearing (docs/compose.md, "Round affordances"). None where it has no mea
 
 ``quickest_reversal`` says, for each way the gripper goes (``"open"``, ``"close"``), the
 shortest time (seconds) a demonstration took from one gripper change in a segment to the
-next change, made that way (T1 pinches, lets go and grasps: a close 3.2 s at the quickest
-after a let-go, a let-go 0.6 s after a pinch). Commands are binarised at 0.5, as the runner
-does; a way no segment reverses into is absent. The runner makes a policy's reversals wait
-a fraction of it (docs/compose.md, "Gripper latch").
+next change, made that way (T1's ten pinch, let go and grasp: a close 3.1 s at the
+quickest after a let-go, a let-go 0.6 s after a pinch). Commands are binarised at 0.5, as
+the runner does; a way no segment reverses into is absent. The runner makes a policy's
+reversals wait for it (``safety.reversal_wait``; docs/compose.md, "Gripper latch").
 
 With ``recipe.progress_input`` every observed step also carries its progress label as
 the last state dimension (noisy copies add ``progress_noise`` to it); the runner feeds
