@@ -32,6 +32,7 @@ from afford.compose.robot import Robot, RobotState, SubPolicy
 from afford.compose.spec import SafetyLimits, TaskSpec
 from afford.frames import (
     ACTION_DIM,
+    GRIPPER_CLOSE_COMMAND,
     GRIPPER_CLOSED,
     OBS_HISTORY,
     AffordanceHold,
@@ -460,7 +461,7 @@ class TaskRunner:
                     changes, latch_peak = 0, progress  # the sub-task was partly undone: redo it
                     result.events.append({"t": now(), "subtask": step.name, "event": "gripper",
                                           "reason": "latch re-armed"})
-                wanted = 1.0 if min(max(grip, 0.0), 1.0) >= 0.5 else 0.0  # clamp, binarise
+                wanted = 1.0 if min(max(grip, 0.0), 1.0) >= GRIPPER_CLOSE_COMMAND else 0.0  # clamp, binarise
                 way = "close" if wanted else "open"
                 since = None if changed_at is None else elapsed() - changed_at
                 if wanted == self._gripper or changes >= allowed_changes:

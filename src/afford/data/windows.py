@@ -66,6 +66,7 @@ from afford.data.recipe import DataRecipe
 from afford.frames import (
     ACTION_EXECUTE,
     ACTION_HORIZON,
+    GRIPPER_CLOSE_COMMAND,
     GRIPPER_CLOSED,
     OBS_HISTORY,
     Anchor,
@@ -358,7 +359,7 @@ def load_training_windows(
 def quickest_reversal(commands, fps: float) -> dict[str, float]:
     """``{way: seconds}``: per way the gripper goes (``"open"``, ``"close"``), the shortest
     time in ``commands`` (recorded at ``fps``) from a change to the next, made that way."""
-    closed = np.asarray(commands, dtype=np.float64) >= 0.5  # binarised as the runner does
+    closed = np.asarray(commands, dtype=np.float64) >= GRIPPER_CLOSE_COMMAND  # as the runner's latch
     at = np.flatnonzero(closed[1:] != closed[:-1]) + 1  # the steps a change takes effect
     out: dict[str, float] = {}
     for before, after in zip(at[:-1], at[1:], strict=True):

@@ -5,6 +5,7 @@ affordance frame, the state/action representations, where a carried target is se
 
 from afford.frames import so3
 from afford.frames.held import (
+    GRIPPER_CLOSE_COMMAND,
     GRIPPER_CLOSED,
     AffordanceHold,
     held_poses,
@@ -45,6 +46,7 @@ __all__ = [
     "ACTION_EXECUTE",
     "ACTION_HORIZON",
     "ALL_REPRESENTATIONS",
+    "GRIPPER_CLOSE_COMMAND",
     "GRIPPER_CLOSED",
     "AffordanceHold",
     "OBS_HISTORY",

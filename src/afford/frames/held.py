@@ -21,6 +21,9 @@ import numpy as np
 from afford.frames.se3 import invert_pose, rotation_angle
 
 GRIPPER_CLOSED = 0.5  # gripper state above which the hand counts as closed (here and in the runner)
+# A gripper command at or above it closes the hand: the runner's latch binarises commands
+# so, and the demonstrations' reversals are read from commands binarised the same way.
+GRIPPER_CLOSE_COMMAND = 0.5
 # How far the target may move relative to the hand and still count as carried: a grasped
 # handle settles by a millimetre or two; a static target seen from a moving hand, or a
 # cup turned by pinching its wall (it slides in the fingers), leaves these within a few
