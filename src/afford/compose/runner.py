@@ -315,7 +315,7 @@ class TaskRunner:
         relatch = self.spec.safety.relatch_drop
         # A change undoing the sub-task's last one waits part of the demonstrations' quickest.
         quickest = dict(getattr(policy, "quickest_reversal", None) or {})
-        reversal_wait = {way: self.spec.safety.reversal_wait * s for way, s in quickest.items()}
+        waits = {way: self.spec.safety.reversal_wait * s for way, s in quickest.items()}  # seconds
         changed_at, waiting = None, False  # elapsed() at the sub-task's last gripper change
         horizon = int(getattr(policy, "obs_horizon", OBS_HISTORY))  # the policy's own data recipe
         max_progress = 0.0
@@ -466,7 +466,7 @@ class TaskRunner:
                 since = None if changed_at is None else elapsed() - changed_at
                 if wanted == self._gripper or changes >= allowed_changes:
                     waiting = False
-                elif since is not None and since < reversal_wait.get(way, 0.0):
+                elif since is not None and since < waits.get(way, 0.0):
                     if not waiting:  # once per run of asks: the policy asks again every tick
                         result.events.append({"t": now(), "subtask": step.name, "event": "gripper",
                                               "reason": f"{way} waits: {since:.1f} s after the last change, "
