@@ -13,10 +13,12 @@ from afford.sim.layouts import (
     HOME_JOINTS,
     SPOON_HEADING,
     TURNED_HANDLE,
+    demo_fraction,
     home_q,
     polar,
     relative_yaw,
     sample_layout,
+    spread_yaw,
     turned_yaw,
 )
 
@@ -135,3 +137,26 @@ def test_turned_yaw_puts_the_handle_where_t1_and_t3_leave_it():
         handle = turned_yaw(L, name) + (0.0 if name == "cup" else np.pi)
         rel = (handle - math.atan2(y, x) - TURNED_HANDLE[name] + np.pi) % (2 * np.pi) - np.pi
         assert abs(rel) < 1e-9
+
+
+def test_spread_yaw_leaves_no_wide_gap_in_any_first_n_demonstrations():
+    """Demonstration k's yaw sits at ``demo_fraction(k)`` of the circle: any first n of
+    them (a recording of 10, the first 5 of a sweep) leave no gap wider than 2 / n of
+    it, where 10 independent draws leave about 3 / n on average."""
+    L = sample_layout("ind", np.random.default_rng(0))
+    for n in (3, 5, 10, 20, 33):
+        arcs = []
+        for k in range(n):
+            S = spread_yaw(L, "teapot", demo_fraction(k))
+            arcs.append((relative_yaw(S, "teapot") + np.pi) % (2 * np.pi) / (2 * np.pi))
+            assert math.isclose(arcs[-1], demo_fraction(k), abs_tol=1e-9)
+            assert {m: S.poses[m] for m in S.poses if m != "teapot"} == \
+                   {m: L.poses[m] for m in L.poses if m != "teapot"}
+            assert S.poses["teapot"][:2] == L.poses["teapot"][:2]
+        a = np.sort(arcs)
+        assert max(np.max(np.diff(a)), 1 + a[0] - a[-1]) <= 2 / n, (n, a)
+    for bad, match in (((L, "bowl", 0.5), "cup's and the teapot's"), ((L, "teapot", 1.0), r"\[0, 1\)")):
+        with pytest.raises(ValueError, match=match):
+            spread_yaw(*bad)
+    with pytest.raises(ValueError, match="non-negative int"):
+        demo_fraction(-1)

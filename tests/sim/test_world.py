@@ -277,3 +277,26 @@ def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():
     toward = np.arctan2(e[1] - h[1], e[0] - h[0])
     assert world.physics.turn_toward["teapot"] == pytest.approx(toward)
     assert abs((toward - toward_before + np.pi) % (2 * np.pi) - np.pi) > np.radians(5)
+
+
+def test_a_demonstration_reset_spreads_only_the_turned_object_of_the_first_sub_task():
+    """``reset(demo=k)`` sets T3's teapot yaw at ``demo_fraction(k)`` of the circle; a
+    sub-task without a ``spread_yaw`` (T1) starts exactly as without it."""
+    import math
+
+    from afford.sim import TeaWorld
+    from afford.sim.layouts import demo_fraction
+
+    env = TeaWorld(layout="ind")
+    for k in (0, 4, 9):
+        obs = env.reset(seed=7, tasks=("T3",), demo=k)
+        c, h = obs.affordances["teapot_base"][:3, 3], obs.affordances["teapot_handle"][:3, 3]
+        body = math.atan2(h[1] - c[1], h[0] - c[0]) + np.pi  # the handle is along the teapot's -x
+        at = (body - math.atan2(c[1], c[0]) + np.pi) % (2 * np.pi) / (2 * np.pi)
+        gap = (at - demo_fraction(k) + 0.5) % 1.0 - 0.5
+        assert abs(gap) < 0.01, (k, at, demo_fraction(k))
+    plain = env.reset(seed=7, tasks=("T1",))
+    asked = env.reset(seed=7, tasks=("T1",), demo=3)
+    np.testing.assert_array_equal(plain.q, asked.q)
+    for name in plain.affordances:
+        np.testing.assert_array_equal(plain.affordances[name], asked.affordances[name])

@@ -93,7 +93,8 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
         write_stamp(stamp_path, provenance.stamp("recording", tasks=list(tasks), layout=layout, seed=seed))
     env = TeaWorld(layout=layout, cup=cup, teapot=teapot)
     record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos,
-                          fps=1.0 / CONTROL_DT, seed=seed, layout=layout, progress=progress)
+                          fps=1.0 / CONTROL_DT, seed=seed, layout=layout, progress=progress,
+                          spread=SUBTASKS[tasks[0]].spread_yaw is not None)
     return out
 
 

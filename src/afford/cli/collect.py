@@ -22,6 +22,9 @@ def register(subparsers) -> None:
                    help="give up after this many attempts in this run (default 3*demos+10)")
     p.add_argument("--images", action="store_true",
                    help="also store the world's colour camera frames (as MP4 per camera)")
+    p.add_argument("--no-spread", dest="spread", action="store_false",
+                   help="draw every demonstration's start independently from its seed; by default "
+                        "the turned object's yaw (T3's teapot) is spread evenly over them")
     p.set_defaults(func=_run)
 
 
@@ -41,6 +44,7 @@ def _run(args) -> int:
         res = record_demonstrations(
             args.out, env, make_demonstrator, SUBTASKS, tasks, args.demos, fps=1.0 / CONTROL_DT,
             seed=args.seed, layout=args.layout, max_attempts=args.max_attempts, images=args.images,
+            spread=args.spread and SUBTASKS[tasks[0]].spread_yaw is not None,
         )
     except ValueError as exc:
         print(f"afford collect: {exc}", file=sys.stderr)

@@ -63,14 +63,15 @@ def _rgb(images) -> dict:
 
 
 def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[str], seed: int,
-                   fps: float, layout: str = "", images: bool = False):
+                   fps: float, layout: str = "", images: bool = False, demo: int | None = None):
     """Run one scripted demonstration of ``tasks`` (in order) through the one rollout
     loop (``afford.sim.rollout``: its stopping rule, settle ticks and success);
     returns ``(episode, success)``. Every tick is stored, settle ticks included.
 
     ``subtask_specs[name]`` needs ``affordance``, ``tool`` and ``max_steps``. With ``images`` the
     world is asked to render (``render=True``) and its colour frames are stored as
-    video.
+    video. ``demo = k`` tells the world this is the recording's k-th demonstration
+    (``reset(demo=k)``: the simulated world spreads a turned object's yaw over them).
     """
     b = EpisodeBuilder(fps, {t: {"affordance": subtask_specs[t].affordance,
                                   "tool": subtask_specs[t].tool} for t in tasks})
@@ -88,7 +89,8 @@ def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[
     r = run_episode(env, tuple(tasks), seed, make_actor=make_demonstrator,
                     on_reset=lambda obs: t0.append(float(obs.t)), on_step=add,
                     step_kwargs={"render": True} if images else None,
-                    max_steps={t: int(subtask_specs[t].max_steps) for t in tasks})
+                    max_steps={t: int(subtask_specs[t].max_steps) for t in tasks},
+                    reset_kwargs=None if demo is None else {"demo": demo})
     if len(b) == 0:
         raise ValueError(f"seed {seed}: the demonstrator of {tasks} produced no steps")
     outcome = "success" if r.success else "; ".join(f"{t}: {o}" for t, o in r.outcomes.items())
@@ -111,12 +113,18 @@ def record_demonstrations(
     progress: bool = True,
     on_attempt: Callable | None = None,
     images: bool = False,
+    spread: bool = False,
 ) -> RecordResult:
     """Record until ``out`` holds ``demos`` successful episodes of ``tasks`` (resuming).
 
     Raises ``ValueError`` if ``out`` holds a different recording (other tasks,
     layout or base seed) or when ``max_attempts`` (default ``3 * demos + 10``)
     new attempts did not suffice.
+
+    ``spread``: the attempt for the k-th successful demonstration is reset with ``demo=k``
+    (a failed attempt's retry keeps its k), so the world can spread the starts over the
+    recording (``afford.sim.TeaWorld.reset``); the log records it, and a resumed recording
+    must ask the same.
     """
     tasks = list(tasks)
     unknown = [t for t in tasks if t not in subtask_specs]
@@ -128,7 +136,9 @@ def record_demonstrations(
     res = RecordResult()
     with DatasetWriter(root, fps=fps) as w:
         log = _read_log(root)
-        want = {"tasks": tasks, "layout": layout, "seed": int(seed)}
+        # (recordings from before ``spread`` have no such key: read as None, not spread)
+        want = {"tasks": tasks, "layout": layout, "seed": int(seed),
+                "spread": True if spread else None}
         if log is not None:
             have = {k: log.get(k) for k in want}
             if have != want:
@@ -164,7 +174,8 @@ def record_demonstrations(
                 s = next_seed
                 try:
                     ep, ok = record_episode(env, make_demonstrator, subtask_specs, tasks, s, fps,
-                                            layout, images=images)
+                                            layout, images=images,
+                                            demo=have_n if spread else None)
                 except ValueError as exc:
                     raise ValueError(f"seed {s}: the recorded streams are invalid: {exc}") from exc
                 attempts += 1

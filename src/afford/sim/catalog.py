@@ -39,6 +39,11 @@ class SubTaskSpec:
     # where the handle points; earlier sub-tasks leave it turned 5-25 deg from where the
     # staged demonstrations had it. The saucer's demonstrations already span every yaw.
     symmetric_affordance: bool = False
+    # The object whose yaw a recording of the sub-task spreads over its demonstrations
+    # (afford.sim.layouts.spread_yaw), as a person showing the task would, instead of n
+    # independent draws that leave wide gaps (T3's ten seeds turned the teapot only from
+    # -117 to +142 deg, and the learned T3 failed most starts beyond that; docs/policy.md).
+    spread_yaw: str | None = None
 
 
 SUBTASKS = {
@@ -49,7 +54,7 @@ SUBTASKS = {
                       "saucer_center", "ee", "saucer", 200, 0.9),
     "T3": SubTaskSpec("T3", "rotate and grasp: turn the teapot by its handle until the spout "
                       "faces the cup's side, then grasp the handle", "teapot_handle", "ee",
-                      "teapot", 400, 0.9),  # 40 s: a drag the other way round re-grasps
+                      "teapot", 400, 0.9, spread_yaw="teapot"),  # 40 s: a drag the other way round re-grasps
     "T4": SubTaskSpec("T4", "pour tea from the spout into the cup without spilling",
                       "cup_center", "teapot_spout", "cup", 300, 0.9, symmetric_affordance=True),
     "T5": SubTaskSpec("T5", "place the teapot upright on the marked table spot and release it",

@@ -26,7 +26,14 @@ from afford.sim.catalog import (
     check_tasks,
 )
 from afford.sim.demos import make_demonstrator
-from afford.sim.layouts import HOME_OBJECT, home_q, sample_layout, turned_yaw
+from afford.sim.layouts import (
+    HOME_OBJECT,
+    demo_fraction,
+    home_q,
+    sample_layout,
+    spread_yaw,
+    turned_yaw,
+)
 from afford.sim.panda import dh_forward_kinematics
 from afford.sim.rollout import run_subtask
 from afford.sim.scene import PHYSICS_DT
@@ -76,8 +83,15 @@ class TeaWorld:
         self._task_start = {}  # sub-task -> tick at which it began
 
     # ------------------------------------------------------------------ reset
-    def reset(self, seed: int | None = None, tasks=("T1",), render: bool = False) -> Observation:
+    def reset(self, seed: int | None = None, tasks=("T1",), render: bool = False,
+              demo: int | None = None) -> Observation:
+        """A new episode of ``tasks`` from ``seed`` (same seed, same episode). ``demo = k``
+        says this is the k-th demonstration of a recording: where the first sub-task names
+        a ``spread_yaw`` object (T3's teapot), that object's yaw is set at
+        ``layouts.demo_fraction(k)`` of the circle, so the recording's starts cover it
+        evenly; everything else is the seed's."""
         tasks = check_tasks(tasks)
+        spread = SUBTASKS[tasks[0]].spread_yaw if demo is not None else None
         if seed is None:
             seed = int(self._seed_seq.spawn(1)[0].generate_state(1)[0])
         elif not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -87,6 +101,8 @@ class TeaWorld:
         self.tasks = tasks
         for _attempt in range(STAGING_ATTEMPTS):
             sample = sample_layout(self.layout, rng, self.physics.mobile_base)
+            if spread is not None:
+                sample = spread_yaw(sample, spread, demo_fraction(demo))
             # the homed start, facing the first object (as the authors' robot does before
             # every episode); later sub-tasks of a composite start where the last one ended
             self.q0 = home_q(sample, HOME_OBJECT[tasks[0]])

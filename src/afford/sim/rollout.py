@@ -90,17 +90,18 @@ def run_subtask(env, name: str, actor, obs, max_steps: int | None = None,
 def run_episode(env, tasks, seed: int, make_actor: Callable = make_demonstrator,
                 demo_seed: int | None = None, on_reset: Callable | None = None,
                 on_step: Callable | None = None, step_kwargs: dict | None = None,
-                max_steps: dict | None = None) -> EpisodeResult:
+                max_steps: dict | None = None, reset_kwargs: dict | None = None) -> EpisodeResult:
     """Reset ``env`` with ``seed`` and run ``make_actor(name, rng)`` (the scripted
     demonstrator by default; ``rng`` seeded with ``demo_seed``, default ``seed``, and
     shared by the sub-tasks) for each sub-task in turn, each starting where the
     previous one ended; a failed sub-task ends the episode. ``on_reset(obs)`` sees the
     first observation; ``on_step`` and ``step_kwargs`` are as in :func:`run_subtask`
     (``step_kwargs`` also go to ``reset``, e.g. ``render=True``); ``max_steps`` maps
-    sub-tasks to step budgets other than ``SUBTASKS[name].max_steps``."""
+    sub-tasks to step budgets other than ``SUBTASKS[name].max_steps``; ``reset_kwargs`` go
+    to ``reset`` only (a recording's ``demo=(k, n)``)."""
     tasks = check_tasks(tasks)
     kw = step_kwargs or {}
-    obs = env.reset(seed=seed, tasks=tasks, **kw)
+    obs = env.reset(seed=seed, tasks=tasks, **kw, **(reset_kwargs or {}))
     if on_reset is not None:
         on_reset(obs)
     rng = np.random.default_rng(seed if demo_seed is None else demo_seed)
