@@ -48,7 +48,7 @@ class FakeWorld:
         self.layout = layout
         self.fail_seeds = set(fail_seeds)
         self.step_delay = step_delay
-        self.demos_asked = []  # (seed, reset's demo=(k, n)) for each reset
+        self.demos_asked = []  # (seed, reset's demo=k) for each reset
 
     def reset(self, seed, tasks, demo=None):
         self.demos_asked.append((seed, demo))

@@ -98,7 +98,7 @@ def run_episode(env, tasks, seed: int, make_actor: Callable = make_demonstrator,
     first observation; ``on_step`` and ``step_kwargs`` are as in :func:`run_subtask`
     (``step_kwargs`` also go to ``reset``, e.g. ``render=True``); ``max_steps`` maps
     sub-tasks to step budgets other than ``SUBTASKS[name].max_steps``; ``reset_kwargs`` go
-    to ``reset`` only (a recording's ``demo=(k, n)``)."""
+    to ``reset`` only (a recording's ``demo=k``)."""
     tasks = check_tasks(tasks)
     kw = step_kwargs or {}
     obs = env.reset(seed=seed, tasks=tasks, **kw, **(reset_kwargs or {}))
