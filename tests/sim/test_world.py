@@ -284,7 +284,6 @@ def test_a_demonstration_reset_spreads_only_the_turned_object_of_the_first_sub_t
     sub-task without a ``spread_yaw`` (T1) starts exactly as without it."""
     import math
 
-    from afford.sim import TeaWorld
     from afford.sim.layouts import demo_fraction
 
     env = TeaWorld(layout="ind")

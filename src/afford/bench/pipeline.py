@@ -73,7 +73,7 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
     """A dataset of ``demos`` successful scripted episodes of ``tasks`` (recorded once)."""
     from afford.data.record import record_demonstrations
     from afford.data.storage import read_episodes_meta
-    from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator
+    from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator, spreads_demonstrations
 
     objects = "" if (cup, teapot) == (0, 0) else f"-c{cup}p{teapot}"
     out = Path(cache) / "demos" / f"{_tag(tasks)}-{layout}{objects}-s{seed}"
@@ -94,7 +94,7 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
     env = TeaWorld(layout=layout, cup=cup, teapot=teapot)
     record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos,
                           fps=1.0 / CONTROL_DT, seed=seed, layout=layout, progress=progress,
-                          spread=SUBTASKS[tasks[0]].spread_yaw is not None)
+                          spread=spreads_demonstrations(tasks))
     return out
 
 

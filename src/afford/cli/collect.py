@@ -30,7 +30,7 @@ def register(subparsers) -> None:
 
 def _run(args) -> int:
     from afford.data.record import record_demonstrations
-    from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator
+    from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator, spreads_demonstrations
 
     tasks = [t.strip() for t in args.task.split(",") if t.strip()]
     unknown = [t for t in tasks if t not in SUBTASKS]
@@ -44,7 +44,7 @@ def _run(args) -> int:
         res = record_demonstrations(
             args.out, env, make_demonstrator, SUBTASKS, tasks, args.demos, fps=1.0 / CONTROL_DT,
             seed=args.seed, layout=args.layout, max_attempts=args.max_attempts, images=args.images,
-            spread=args.spread and SUBTASKS[tasks[0]].spread_yaw is not None,
+            spread=args.spread and spreads_demonstrations(tasks),
         )
     except ValueError as exc:
         print(f"afford collect: {exc}", file=sys.stderr)

@@ -19,7 +19,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 _HOME = {
     "CONTROL_DT": "catalog", "LAYOUTS": "catalog", "OUTCOMES": "catalog",
     "SETTLE_TICKS": "catalog", "SUBTASKS": "catalog", "TASK_ORDER": "catalog",
-    "SubTaskSpec": "catalog", "check_tasks": "catalog",
+    "SubTaskSpec": "catalog", "check_tasks": "catalog", "spreads_demonstrations": "catalog",
     "CUP_VARIANTS": "objects", "TEAPOT_VARIANTS": "objects",
     "Demonstrator": "demos", "make_demonstrator": "demos",
     "EpisodeResult": "rollout", "run_episode": "rollout", "run_subtask": "rollout",

@@ -76,6 +76,12 @@ def homed_start(task: str) -> bool:
     return task not in WARMUP
 
 
+def spreads_demonstrations(tasks) -> bool:
+    """Whether a recording of ``tasks`` spreads its starts over its demonstrations: its
+    first sub-task names a ``spread_yaw`` object (T3's teapot; ``TeaWorld.reset(demo=)``)."""
+    return SUBTASKS[check_tasks(tasks)[0]].spread_yaw is not None
+
+
 # per-tick failure flags of ``TeaWorld.step`` and the outcome class each one gives
 EVENT_OUTCOME = {"joint_limit_violation": "joint_limit", "dropped": "dropped",
                  "knocked_over": "knocked_over", "table_collision": "table_collision"}
