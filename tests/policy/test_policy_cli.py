@@ -65,10 +65,12 @@ def test_afford_bench_policy_json(capsys):
 def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_path, capsys, monkeypatch):
     from afford.data import recipe
 
-    assert recipe.subtask_data("T7") == {"progress_input": True}  # measured: docs/policy.md
+    t7 = {"progress_input": True, "noise_sigma": 0.003}  # measured: docs/policy.md
+    assert recipe.subtask_data("T7") == t7
+    assert recipe.subtask_data("T3") == {"noise_sigma": 0.003}
     assert recipe.subtask_data("T1") == recipe.subtask_data(None) == {}
     recipe.subtask_data("T7")["progress_input"] = False  # a copy: the table stays as it is
-    assert recipe.SUBTASK_DATA["T7"] == {"progress_input": True}
+    assert recipe.SUBTASK_DATA["T7"] == t7
     # The synthetic episodes have T1 and T2 only: give T1 the entry T7 has.
     monkeypatch.setitem(recipe.SUBTASK_DATA, "T1", {"progress_input": True})
     data = tmp_path / "data"

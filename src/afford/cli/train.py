@@ -15,6 +15,13 @@ from afford.data.recipe import (
 )
 
 
+def _departures(field: str) -> str:
+    """``"T7: 0.003 by default"``: the sub-tasks whose own recipe sets ``field``
+    (``afford.data.recipe.SUBTASK_DATA``), for the help text."""
+    own = [f"{t}: {d[field]}" for t, d in SUBTASK_DATA.items() if field in d]
+    return ", ".join(own) + " by default" if own else "the same for every sub-task"
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
@@ -41,7 +48,8 @@ def register(subparsers) -> None:
     p.add_argument("--noise-copies", type=nonnegative_int,
                    help=f"noisy copies of each demo (default {NOISE_COPIES}, as the authors' code)")
     p.add_argument("--noise-sigma", type=nonnegative_float,
-                   help=f"pose noise of the copies, m / rad (default {NOISE_SIGMA})")
+                   help=f"pose noise of the copies, m / rad (default {NOISE_SIGMA}; "
+                        f"{_departures('noise_sigma')})")
     p.add_argument("--subsample", type=positive_int, help="keep every k-th step (default 1)")
     p.add_argument("--obs-horizon", type=positive_int, help="observations the policy sees (default 2)")
     p.add_argument("--action-execute", type=positive_int, help="actions executed per 16-step chunk (default 8)")

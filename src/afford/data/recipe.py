@@ -9,10 +9,12 @@ checkpoint, enters the windows' data hash and is compared field by field when a 
 resumes. Its defaults are the only defaults: ``afford train``, ``afford demo``, the
 benches and :func:`afford.data.load_training_windows` all read them from here, and so
 are the measured departures of single sub-tasks (:data:`SUBTASK_DATA`: T7 sees its
-progress), which ``afford train --task`` and the benches apply beneath what a caller sets.
+progress; T3's and T7's copies are noisy by 3 mm, the scale of their contacts), which
+``afford train --task`` and the benches apply beneath what a caller sets.
 
 Default ``noise_copies = 5`` (sigma 0.01 m / rad on the observed poses): what the
-authors' code does, and what every result reported in the README used. Measured on
+authors' code does, and what every result reported in the README used before T3 and T7
+took 3 mm. Measured on
 T1 with the ``cpu`` preset (10 demos, 10 ind episodes): 3/10 grasps without the
 copies, 7/10 with them (docs/bench.md).
 
@@ -35,9 +37,17 @@ PROGRESS_NOISE = 0.05
 
 
 # Sub-tasks whose measured recipe departs from the defaults (docs/policy.md, "Progress as
-# an input"). T7 stirs for a demonstrated number of revolutions and then leaves: without a
-# memory of its progress the policy skipped the stir in a third of the episodes.
-SUBTASK_DATA: dict[str, dict] = {"T7": {"progress_input": True}}
+# an input", "Copies noisy at the scale of the contact"). T7 stirs for a demonstrated number
+# of revolutions and then leaves: without a memory of its progress the policy skipped the
+# stir in a third of the episodes. T7's stir draws a 10-12 mm circle and T3's open fingers
+# drag a 1 cm bar: the default 1 cm of copy noise on the hand (or tool) and on the target
+# hid where the scoop was on the circle and whether the fingers straddled the bar; 3 mm
+# does not.
+CONTACT_NOISE_SIGMA = 0.003
+SUBTASK_DATA: dict[str, dict] = {
+    "T3": {"noise_sigma": CONTACT_NOISE_SIGMA},
+    "T7": {"progress_input": True, "noise_sigma": CONTACT_NOISE_SIGMA},
+}
 
 
 def subtask_data(task: str | None) -> dict:
