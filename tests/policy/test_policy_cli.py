@@ -72,14 +72,19 @@ def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_
     recipe.subtask_data("T7")["progress_input"] = False  # a copy: the table stays as it is
     assert recipe.SUBTASK_DATA["T7"] == t7
     # The synthetic episodes have T1 and T2 only: give T1 the entry T7 has.
-    monkeypatch.setitem(recipe.SUBTASK_DATA, "T1", {"progress_input": True})
+    monkeypatch.setitem(recipe.SUBTASK_DATA, "T1", {"progress_input": True, "noise_sigma": 0.003})
     data = tmp_path / "data"
     write_episodes(data, [make_synthetic_episode(i, tasks=("T1",), steps_per_task=24) for i in range(2)])
     base = ["train", "--data", str(data), "--repr", "oriented", "--preset", "cpu", "--task", "T1",
             "--epochs", "1", "--noise-copies", "1", "--quiet"]
     assert main(base + ["--out", str(tmp_path / "default")]) == 0
-    assert main(base + ["--out", str(tmp_path / "off"), "--no-progress-input"]) == 0
+    assert main(base + ["--out", str(tmp_path / "off"), "--no-progress-input", "--noise-sigma", "0.01"]) == 0
     capsys.readouterr()
     on, off = Policy.load(tmp_path / "default"), Policy.load(tmp_path / "off")
     assert on.progress_input and on.state_dim == 17
     assert not off.progress_input and off.state_dim == 16
+
+    def sigma(run):  # the recipe the checkpoint was trained with
+        return json.loads((tmp_path / run / "checkpoint" / "config.json").read_text())["train"]["data"]["noise_sigma"]
+
+    assert sigma("default") == 0.003 and sigma("off") == 0.01

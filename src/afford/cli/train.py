@@ -16,7 +16,7 @@ from afford.data.recipe import (
 
 
 def _departures(field: str) -> str:
-    """``"T7: 0.003 by default"``: the sub-tasks whose own recipe sets ``field``
+    """``"T3: 0.003, T7: 0.003 by default"``: the sub-tasks whose own recipe sets ``field``
     (``afford.data.recipe.SUBTASK_DATA``), for the help text."""
     own = [f"{t}: {d[field]}" for t, d in SUBTASK_DATA.items() if field in d]
     return ", ".join(own) + " by default" if own else "the same for every sub-task"

@@ -14,9 +14,8 @@ progress; T3's and T7's copies are noisy by 3 mm, the scale of their contacts), 
 
 Default ``noise_copies = 5`` (sigma 0.01 m / rad on the observed poses): what the
 authors' code does, and what every result reported in the README used before T3 and T7
-took 3 mm. Measured on
-T1 with the ``cpu`` preset (10 demos, 10 ind episodes): 3/10 grasps without the
-copies, 7/10 with them (docs/bench.md).
+took 3 mm. Measured on T1 with the ``cpu`` preset (10 demos, 10 ind episodes): 3/10
+grasps without the copies, 7/10 with them (docs/bench.md).
 
 Imports only the frames' constants (numpy), so the command line can show these
 defaults without importing the data stack.
