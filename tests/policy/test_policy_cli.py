@@ -84,7 +84,9 @@ def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_
     assert on.progress_input and on.state_dim == 17
     assert not off.progress_input and off.state_dim == 16
 
+    from afford.policy.checkpoint import read_config, resolve_checkpoint
+
     def sigma(run):  # the recipe the checkpoint was trained with
-        return json.loads((tmp_path / run / "checkpoint" / "config.json").read_text())["train"]["data"]["noise_sigma"]
+        return read_config(resolve_checkpoint(tmp_path / run))["train"]["data"]["noise_sigma"]
 
     assert sigma("default") == 0.003 and sigma("off") == 0.01
