@@ -337,9 +337,48 @@ def test_tool_retargeting_puts_the_held_tool_where_the_demonstrations_grasp_woul
     assert _first_command(grasp_now, demo_grasp, retarget=False) == pytest.approx(plain)
     # the demonstrations' own grasp: nothing to correct
     assert _first_command(grasp_now, grasp_now) == pytest.approx(plain, abs=1e-12)
-    # an open hand holds no tool (T7's spoon once laid on the saucer): nothing to correct by
+    # a tool the hand has not held in this sub-task: nothing to correct by
     assert _first_command(grasp_now, demo_grasp, gripper=0.0) == pytest.approx(
         _first_command(grasp_now, None, gripper=0.0))
+
+
+class LayingRobot(ToolRobot):
+    """Holds the tool at ``grasp`` until the hand opens; then the tool lies where it was."""
+
+    def observe(self):
+        state = FakeRobot.observe(self)
+        if self.gripper > 0.5:
+            self.lying = state.X_WE @ self.grasp
+        return replace(state, tools={"ee": state.X_WE, "spout": self.lying.copy()})
+
+
+def test_a_released_tool_is_seen_carried_by_its_last_grasp_and_keeps_its_correction():
+    from afford.frames import make_representation
+
+    grasp_now = make_pose(rotation_z(0.1), [0.05, 0.0, -0.01])  # the learned T6's grasp of the spoon
+    demo_grasp = make_pose(rotation_z(0.05), [0.09, 0.005, -0.012])  # the demonstrations'
+    data = {"name": "t", "representation": "oriented",
+            "safety": {"progress_rise": 1.0, "max_step": 0.5, "max_turn": 3.0},  # one tick there
+            "subtask": [{"name": "S1", "policy": "runs/s1", "affordance": "obj", "tool": "spout",
+                         "threshold": 0.5, "time_limit": 0.6, "gripper_changes": 1}]}
+    action = np.r_[0.1, 0.0, 0.15, 1, 0, 0, 0, 1, 0, 0.0, 0.0]  # a fixed hand pose, opening
+    policy = ScriptedPolicy([0.0], action=action, n_execute=2)
+    policy.tool_grasp = demo_grasp
+    robot = LayingRobot(grasp_now, gripper=1.0)
+    start = robot.observe()
+    TaskRunner(spec_from_dict(data), {"S1": policy}).run(robot)
+    assert robot.commands[0][2] == 0.0 and policy.calls >= 2  # let go at once, planned again after
+    # every hand target, before and after the release, keeps the held grasp's correction
+    first = robot.commands[0][1]
+    for _, X, _ in robot.commands:
+        np.testing.assert_allclose(X, first, atol=1e-9)
+    # after the release the policy sees the tool where the hand would carry it by that grasp
+    rep = make_representation("oriented")
+    a = rep.anchor(obj_pose()["obj"], start.tools["spout"][:3, 3])
+    carried = rep.encode_state(a, first @ grasp_now, 0.0, obj_pose()["obj"], first)
+    lying = rep.encode_state(a, robot.lying, 0.0, obj_pose()["obj"], first)
+    np.testing.assert_allclose(policy.seen[1][-1], carried, atol=1e-9)
+    assert np.linalg.norm(carried[:3] - lying[:3]) > 0.02
 
 
 def test_the_policy_wrappers_pass_the_demonstrations_grasp_on():

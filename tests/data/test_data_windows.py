@@ -244,8 +244,13 @@ def test_the_demonstrations_grasp_leaves_out_steps_after_the_tool_is_let_go(tmp_
         ep.X_WE[t] = ep.X_WE[e - 11].copy()
         ep.X_WE[t, 2, 3] += 0.01 * (t - e + 11)
     write_episodes(tmp_path, [ep])
-    grasp = load_training_windows(tmp_path, task="T2", noise_copies=0).tool_grasp
-    np.testing.assert_allclose(grasp, X_ES, atol=1e-9)
+    w = load_training_windows(tmp_path, task="T2", noise_copies=0)
+    np.testing.assert_allclose(w.tool_grasp, X_ES, atol=1e-9)
+    # the let-go tool is seen carried by its last grasp: the back-off shows in the state
+    # (1 cm a step, up to the synthetic cup's own drift of about 1 mm a step)
+    after = w.step_index >= e - 10
+    slope = np.polyfit(w.step_index[after], w.obs[after, 1, 2], 1)[0]
+    assert slope == pytest.approx(0.01, abs=0.002)
     ep.gripper[s:e] = 0.0  # never closed on it: no grasp to retarget by
     write_episodes(tmp_path / "open", [ep])
     assert load_training_windows(tmp_path / "open", task="T2", noise_copies=0).tool_grasp is None

@@ -12,7 +12,9 @@ over -- no separate arbitration policy. A sub-task marked ``home_first`` begins 
 the robot's own move to its homed pose (``Robot.home``), where its demonstrations began.
 Where the tool is an object in the hand and the checkpoint records the demonstrations'
 grasp of it (``Policy.tool_grasp``), each hand target is moved so that the tool held now
-lands where the demonstrations' grasp would have put it (``retarget_tool``). A policy
+lands where the demonstrations' grasp would have put it (``retarget_tool``); once the
+hand lets go of it, the policy sees the tool carried by the grasp it was last held by
+(``afford.frames.ToolRelease``), and the hand's targets keep that grasp's correction. A policy
 trained with ``progress_input`` gets its own last predicted progress with each state.
 A sub-task whose affordance is round about its own z axis (``symmetric_affordance``) shows
 the policy that affordance turned about its axis to the bearing its demonstrations had
@@ -36,6 +38,7 @@ from afford.frames import (
     GRIPPER_CLOSED,
     OBS_HISTORY,
     AffordanceHold,
+    ToolRelease,
     bearing,
     invert_pose,
     make_representation,
@@ -284,10 +287,9 @@ class TaskRunner:
                 break
         return result
 
-    def _encode(self, anchor, state: RobotState, step, X_WA) -> np.ndarray | None:
+    def _encode(self, anchor, state: RobotState, X_WT, X_WA) -> np.ndarray | None:
         try:
-            obs = self.representation.encode_state(anchor, state.tools[step.tool], state.gripper, X_WA,
-                                                    state.X_WE)
+            obs = self.representation.encode_state(anchor, X_WT, state.gripper, X_WA, state.X_WE)
         except ValueError:
             return None
         return obs if np.all(np.isfinite(obs)) else None
@@ -309,6 +311,7 @@ class TaskRunner:
         ticks = 0  # control ticks spent in this sub-task (holds, refusals and moves)
         anchor = history = None
         seen = AffordanceHold()  # where the policy is shown a target the hand carries
+        tool = ToolRelease()  # where it is shown a tool the hand has let go of
         turn = 0.0  # radians a round affordance is shown turned about its axis (fixed at the anchor)
         above = refusals = changes = 0
         allowed_changes = self.spec.gripper_changes(step)
@@ -335,9 +338,10 @@ class TaskRunner:
         def encode():
             try:
                 X_WA = shown()
+                X_WT = tool(state.tools[step.tool], state.X_WE, state.gripper)
             except ValueError:
                 return None
-            encoded = self._encode(anchor, state, step, X_WA)
+            encoded = self._encode(anchor, state, X_WT, X_WA)
             return encoded if encoded is None or not remembers else np.append(encoded, memory)
 
         def now() -> float:
@@ -430,7 +434,8 @@ class TaskRunner:
                 try:
                     with np.errstate(over="ignore", invalid="ignore"):
                         decoded = rep.decode_actions(anchor, actions, shown(), state.X_WE)
-                        targets = retarget_tool(decoded.X_WE, getattr(policy, "tool_grasp", None), state, step)
+                        targets = retarget_tool(decoded.X_WE, getattr(policy, "tool_grasp", None), tool.grasp,
+                                                step)
                     chunk = list(zip(targets, decoded.gripper, decoded.progress, strict=True))
                 except ValueError as exc:  # e.g. a degenerate 6D rotation
                     problem = f"undecodable action: {exc}"
@@ -524,24 +529,24 @@ class TaskRunner:
             on_step(log)
 
 
-def retarget_tool(X_WE_targets: np.ndarray, demo_grasp, state, step) -> np.ndarray:
+def retarget_tool(X_WE_targets: np.ndarray, demo_grasp, grasp_now, step) -> np.ndarray:
     """Hand targets that put the tool held now where the demonstrations' grasp would have.
 
     The policy's action is the hand's pose; with the demonstrations' mean grasp ``X_ET``
     of the tool (``demo_grasp``) that hand pose means a tool pose, and with the grasp held
-    now (measured in this observation) the hand must go to
-    ``X_WE' = X_WE X_ET(demo) X_ET(now)^-1`` to reach it. A teapot whose spout sits 2 cm
-    nearer its handle, a grasp a few mm off: the tool still follows the demonstrated path.
-    Unchanged where the tool is the hand, the checkpoint has no grasp, the sub-task
-    says ``retarget_tool = false``, or the gripper is open: a tool let go of (the spoon
-    laid on the saucer) is not in the hand, and correcting by its pose would pull the hand
-    back to it.
+    now (``grasp_now``, measured in this observation: ``ToolRelease.grasp``) the hand must
+    go to ``X_WE' = X_WE X_ET(demo) X_ET(now)^-1`` to reach it. A teapot whose spout sits
+    2 cm nearer its handle, a grasp a few mm off: the tool still follows the demonstrated
+    path. Once the hand has let go of the tool (the spoon laid on the saucer),
+    ``grasp_now`` is the grasp it was last held by: the hand backs off as the
+    demonstrations' did from where they let go, and the correction does not vanish at the
+    release (it did: T7's hand then jumped 4-5 cm sideways above the laid spoon).
+    Unchanged where the tool is the hand, the checkpoint has no grasp, the sub-task says
+    ``retarget_tool = false``, or the tool has not been held (``grasp_now`` None).
     """
-    held = float(state.gripper) > GRIPPER_CLOSED  # False for NaN too
-    if demo_grasp is None or not step.retarget_tool or step.tool not in state.tools or not held:
+    if demo_grasp is None or grasp_now is None or not step.retarget_tool:
         return X_WE_targets
-    X_ET_now = invert_pose(state.X_WE) @ state.tools[step.tool]
-    return X_WE_targets @ (np.asarray(demo_grasp) @ invert_pose(X_ET_now))
+    return X_WE_targets @ (np.asarray(demo_grasp) @ invert_pose(np.asarray(grasp_now)))
 
 
 def symmetric_turn(demo_bearing, state, step) -> float:

@@ -190,7 +190,7 @@ def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION) -> t
     t is step t's target seen from the reference frame at t (a policy that
     predicts chunks takes the following rows' actions as they are).
     """
-    from afford.frames import make_representation, progress_labels, seen_affordances
+    from afford.frames import make_representation, progress_labels, seen_affordances, seen_tools
 
     rep = make_representation(representation)
     T = ep.length
@@ -198,8 +198,8 @@ def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION) -> t
     action = np.empty((T, rep.action_dim))
     for label, s, e in ep.segments():
         spec = ep.subtasks[label]
-        X_WT = ep.tools[spec["tool"]][s:e]
         X_WE = ep.X_WE[s:e]
+        X_WT = seen_tools(ep.tools[spec["tool"]][s:e], X_WE, ep.gripper[s:e])
         X_WA = seen_affordances(ep.affordances[spec["affordance"]][s:e], X_WE, ep.gripper[s:e])
         try:
             anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])

@@ -15,7 +15,7 @@ import numpy as np
 
 from afford.data.storage import Dataset
 from afford.data.windows import subtask_frames
-from afford.frames import make_representation, matrix_from_rot6d, seen_affordances
+from afford.frames import make_representation, matrix_from_rot6d, seen_affordances, seen_tools
 
 
 def _nn_median(P: np.ndarray, R: np.ndarray) -> tuple[float, float]:
@@ -43,7 +43,7 @@ def demo_spread(root, representation: str = "oriented") -> dict:
     for ep in ds:
         for label, s, e in ep.segments():
             spec = ep.subtasks[label]
-            X_WT = ep.tools[spec["tool"]][s:e]
+            X_WT = seen_tools(ep.tools[spec["tool"]][s:e], ep.X_WE[s:e], ep.gripper[s:e])
             X_WA = seen_affordances(ep.affordances[spec["affordance"]][s:e], ep.X_WE[s:e],
                                     ep.gripper[s:e])
             anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
@@ -168,7 +168,7 @@ def plot_funnel(root, out, task: str | None = None, representation: str = "orien
     for ep in ds:
         for label, s, e in ep.segments(task):
             spec = ep.subtasks[label]
-            X_WT = ep.tools[spec["tool"]][s:e]
+            X_WT = seen_tools(ep.tools[spec["tool"]][s:e], ep.X_WE[s:e], ep.gripper[s:e])
             X_WA = seen_affordances(ep.affordances[spec["affordance"]][s:e], ep.X_WE[s:e],
                                     ep.gripper[s:e])
             anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])

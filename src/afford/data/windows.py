@@ -6,8 +6,8 @@ one demonstration of that sub-task. For a segment of L steps:
 * the representation is anchored once, at the segment's first step, from
   ``X_WA(t0)`` of the sub-task's affordance and ``p_WT(t0)`` of its tool;
 * states are ``encode_state`` of every step (each step with its own poses, the
-  affordance's position held while the hand carries the target:
-  :mod:`afford.frames.held`);
+  affordance's position held while the hand carries the target, and a tool the hand
+  has let go of seen carried by its last grasp: :mod:`afford.frames.held`);
 * progress is ``progress_labels(L)`` (linear 0..1 over the segment);
 * windows follow Diffusion Policy's sequence sampler: 16-step windows with
   ``pad_before = obs_horizon - 1`` and ``pad_after = action_execute - 1``,
@@ -79,6 +79,7 @@ from afford.frames import (
     make_representation,
     mean_bearing,
     progress_labels,
+    seen_tools,
 )
 
 
@@ -287,6 +288,7 @@ def load_training_windows(
             holding = grip > GRIPPER_CLOSED  # after the release the tool lies where it was put
             if not np.array_equal(X_WT, X_WE) and holding.any():
                 grasps.append((invert_pose(X_WE) @ X_WT)[holding])
+            X_WT = seen_tools(X_WT, X_WE, grip)  # a released tool is seen carried by its last grasp
             seg_lengths.append(L)
             if phase == 0:
                 bearings.append(_start_bearing(X_WA[0], X_WT[0]))

@@ -1,16 +1,18 @@
 """Geometry core: SE(3) helpers, SO(3) exp/log (``so3``), 6D rotations, the oriented
-affordance frame, the state/action representations, where a carried target is seen
-(``held``) and where a round affordance is seen to point (``symmetry``). Pure numpy
-(float64); no training, no MuJoCo, no files (torch only for tensors a caller passes in)."""
+affordance frame, the state/action representations, where a carried target and a
+released tool are seen (``held``) and where a round affordance is seen to point
+(``symmetry``). Pure numpy (float64); no training, no MuJoCo, no files (torch only for tensors a caller passes in)."""
 
 from afford.frames import so3
 from afford.frames.held import (
     GRIPPER_CLOSE_COMMAND,
     GRIPPER_CLOSED,
     AffordanceHold,
+    ToolRelease,
     held_poses,
     held_sources,
     seen_affordances,
+    seen_tools,
 )
 from afford.frames.oriented import VARIANTS, OrientedAffordanceFrame, align_rotation
 from afford.frames.representations import (
@@ -56,6 +58,7 @@ __all__ = [
     "DecodedActions",
     "OrientedAffordanceFrame",
     "Representation",
+    "ToolRelease",
     "align_rotation",
     "average_poses",
     "bearing",
@@ -75,6 +78,7 @@ __all__ = [
     "rotation_angle",
     "rotation_z",
     "seen_affordances",
+    "seen_tools",
     "so3",
     "transform_points",
     "turned_about_axis",

@@ -1,4 +1,5 @@
-"""Where a policy sees its target object while the hand carries it.
+"""Where a policy sees its target object while the hand carries it, and its tool once
+the hand has let go of it.
 
 Every representation whose origin follows the affordance (``p_WO(t) = p_WA(t)``)
 would hide a lift: once the hand holds the target object (T1's cup by its handle,
@@ -12,6 +13,15 @@ before, so a moved target is still tracked.
 
 :class:`AffordanceHold` does this one observation at a time (the runner);
 :func:`held_sources` does it for a recorded sequence (the datasets), so the two agree.
+
+The tool has the opposite problem. A tool the hand lets go of (T7's spoon, laid on the
+saucer) lies still, so the hand's last moves (lifting off it) leave the state the same:
+a policy shown that state chunk after chunk cannot tell how far it has lifted, and T7's
+learned stir bobbed above the laid spoon with its progress stuck at 0.9 until the time
+limit. So once the hand opens, the tool is shown where the grasp it was last held by
+would carry it: ``X_WE X_ET``, the hand with an invisible copy of the tool. While the
+hand is closed, and for a tool never held, the tool is shown where it is.
+:class:`ToolRelease` does this at run time and :func:`seen_tools` for a recorded sequence.
 """
 
 from __future__ import annotations
@@ -101,3 +111,41 @@ def held_poses(X_WA, sources) -> np.ndarray:
 def seen_affordances(X_WA, X_WE, gripper) -> np.ndarray:
     """A recorded sequence's affordance poses as a policy is shown them."""
     return held_poses(X_WA, held_sources(X_WA, X_WE, gripper))
+
+
+class ToolRelease:
+    """``seen(X_WT, X_WE, gripper)`` -> the tool pose a policy is shown (module docstring).
+
+    One instance per sub-task run. :attr:`grasp` is the hand-to-tool pose ``X_ET`` the
+    tool is held by now, or was last held by once released (``None`` before it was held):
+    the grasp the runner's tool retargeting corrects for. A tool that is the hand itself
+    is shown as it is.
+    """
+
+    def __init__(self):
+        self.grasp = None
+
+    def __call__(self, X_WT, X_WE, gripper) -> np.ndarray:
+        X_WT = np.array(X_WT, dtype=np.float64, copy=True)
+        X_WE = np.asarray(X_WE, dtype=np.float64)
+        if np.array_equal(X_WT, X_WE):
+            return X_WT
+        if float(gripper) > GRIPPER_CLOSED:  # NaN counts as open
+            self.grasp = invert_pose(X_WE) @ X_WT
+            return X_WT
+        return X_WT if self.grasp is None else X_WE @ self.grasp
+
+
+def seen_tools(X_WT, X_WE, gripper) -> np.ndarray:
+    """A recorded sequence's tool poses ``(T, 4, 4)`` as a policy is shown them, step by
+    step as :class:`ToolRelease` decides at run time."""
+    X_WT = np.asarray(X_WT, dtype=np.float64)
+    X_WE = np.asarray(X_WE, dtype=np.float64)
+    gripper = np.asarray(gripper, dtype=np.float64)
+    if X_WT.shape != X_WE.shape or X_WT.ndim != 3 or gripper.shape != X_WT.shape[:1]:
+        raise ValueError(f"seen_tools takes (T, 4, 4), (T, 4, 4), (T,); got {X_WT.shape}, "
+                         f"{X_WE.shape}, {gripper.shape}")
+    if np.array_equal(X_WT, X_WE):
+        return X_WT.copy()
+    release = ToolRelease()
+    return np.stack([release(X_WT[t], X_WE[t], gripper[t]) for t in range(len(X_WT))])
