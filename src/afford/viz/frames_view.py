@@ -27,7 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from afford.compose.robot import PolicyWrapper
-from afford.frames import AffordanceHold, invert_pose, make_representation, seen_affordances
+from afford.frames import (
+    AffordanceHold,
+    ToolRelease,
+    invert_pose,
+    make_representation,
+    seen_affordances,
+)
 
 AXIS_LENGTH = {"ee": 0.06, "tool": 0.05, "affordance": 0.05, "frame": 0.1}
 
@@ -147,6 +153,7 @@ class RunView:
         self.rep = None
         self.steps = {}
         self.seen = AffordanceHold()  # as the runner shows a carried target
+        self.tool = ToolRelease()  # and a released tool
 
     @classmethod
     def open(cls, target, name: str = "afford run") -> RunView:
@@ -164,6 +171,7 @@ class RunView:
         """The runner anchors sub-task ``name`` on the last observed state: do the same."""
         self.subtask = name
         self.seen = AffordanceHold()
+        self.tool = ToolRelease()
         step, s = self.steps.get(name), self.state
         if step is None or s is None or step.affordance not in s.affordances or step.tool not in s.tools:
             self.anchor = None
@@ -180,7 +188,7 @@ class RunView:
             X_WA = self.seen(state.affordances[step.affordance], state.X_WE, state.gripper)
             X_WR = self.rep.reference(self.anchor, X_WA, state.X_WE)
             v.pose(f"world/{self.ep}/frames/{self.subtask}", X_WR, AXIS_LENGTH["frame"])
-            X_RT = invert_pose(X_WR) @ state.tools[step.tool]
+            X_RT = invert_pose(X_WR) @ self.tool(state.tools[step.tool], state.X_WE, state.gripper)
             v.points(f"frames/{self.subtask}/{self.ep}", X_RT[:3, 3])
 
     def commanded(self, X_WE_target) -> None:
