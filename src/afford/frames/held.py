@@ -86,12 +86,7 @@ def held_sources(X_WA, X_WE, gripper) -> np.ndarray:
     Indices rather than poses, so that noisy copies of a demonstration can take their
     positions from the same steps as the clean one.
     """
-    X_WA = np.asarray(X_WA, dtype=np.float64)
-    X_WE = np.asarray(X_WE, dtype=np.float64)
-    gripper = np.asarray(gripper, dtype=np.float64)
-    if X_WA.shape != X_WE.shape or X_WA.ndim != 3 or gripper.shape != X_WA.shape[:1]:
-        raise ValueError(f"held_sources takes (T, 4, 4), (T, 4, 4), (T,); got {X_WA.shape}, "
-                         f"{X_WE.shape}, {gripper.shape}")
+    X_WA, X_WE, gripper = _sequences("held_sources", X_WA, X_WE, gripper)
     sources = np.arange(len(X_WA))
     hold, closed_at = AffordanceHold(), None
     for t in range(len(X_WA)):
@@ -139,13 +134,19 @@ class ToolRelease:
 def seen_tools(X_WT, X_WE, gripper) -> np.ndarray:
     """A recorded sequence's tool poses ``(T, 4, 4)`` as a policy is shown them, step by
     step as :class:`ToolRelease` decides at run time."""
-    X_WT = np.asarray(X_WT, dtype=np.float64)
-    X_WE = np.asarray(X_WE, dtype=np.float64)
-    gripper = np.asarray(gripper, dtype=np.float64)
-    if X_WT.shape != X_WE.shape or X_WT.ndim != 3 or gripper.shape != X_WT.shape[:1]:
-        raise ValueError(f"seen_tools takes (T, 4, 4), (T, 4, 4), (T,); got {X_WT.shape}, "
-                         f"{X_WE.shape}, {gripper.shape}")
+    X_WT, X_WE, gripper = _sequences("seen_tools", X_WT, X_WE, gripper)
     if np.array_equal(X_WT, X_WE):
         return X_WT.copy()
     release = ToolRelease()
     return np.stack([release(X_WT[t], X_WE[t], gripper[t]) for t in range(len(X_WT))])
+
+
+def _sequences(caller: str, X_W, X_WE, gripper):
+    """``(T, 4, 4)``, ``(T, 4, 4)``, ``(T,)`` float64 arrays, or ``ValueError`` naming ``caller``."""
+    X_W = np.asarray(X_W, dtype=np.float64)
+    X_WE = np.asarray(X_WE, dtype=np.float64)
+    gripper = np.asarray(gripper, dtype=np.float64)
+    if X_W.shape != X_WE.shape or X_W.ndim != 3 or gripper.shape != X_W.shape[:1]:
+        raise ValueError(f"{caller} takes (T, 4, 4), (T, 4, 4), (T,); got {X_W.shape}, "
+                         f"{X_WE.shape}, {gripper.shape}")
+    return X_W, X_WE, gripper
