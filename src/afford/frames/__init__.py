@@ -1,7 +1,8 @@
 """Geometry core: SE(3) helpers, SO(3) exp/log (``so3``), 6D rotations, the oriented
 affordance frame, the state/action representations, where a carried target and a
 released tool are seen (``held``) and where a round affordance is seen to point
-(``symmetry``). Pure numpy (float64); no training, no MuJoCo, no files (torch only for tensors a caller passes in)."""
+(``symmetry``). Pure numpy (float64); no training, no MuJoCo, no files (torch only for
+tensors a caller passes in)."""
 
 from afford.frames import so3
 from afford.frames.held import (
