@@ -168,11 +168,12 @@ def plot_funnel(root, out, task: str | None = None, representation: str = "orien
     for ep in ds:
         for label, s, e in ep.segments(task):
             spec = ep.subtasks[label]
-            X_WT = seen_tools(ep.tools[spec["tool"]][s:e], ep.X_WE[s:e], ep.gripper[s:e])
+            X_WT = ep.tools[spec["tool"]][s:e]  # the world panel: where the tool really went
             X_WA = seen_affordances(ep.affordances[spec["affordance"]][s:e], ep.X_WE[s:e],
                                     ep.gripper[s:e])
             anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
-            states = rep.encode_state(anchor, X_WT, ep.gripper[s:e], X_WA, ep.X_WE[s:e])
+            states = rep.encode_state(anchor, seen_tools(X_WT, ep.X_WE[s:e], ep.gripper[s:e]),
+                                      ep.gripper[s:e], X_WA, ep.X_WE[s:e])
             trajs.setdefault(label, []).append((X_WT[:, :3, 3], X_WA[0, :3, 3], states[:, :3]))
     if not trajs:
         raise ValueError(f"{root}: no segments of task {task!r} to plot")

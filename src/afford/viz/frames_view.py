@@ -33,6 +33,7 @@ from afford.frames import (
     invert_pose,
     make_representation,
     seen_affordances,
+    seen_tools,
 )
 
 AXIS_LENGTH = {"ee": 0.06, "tool": 0.05, "affordance": 0.05, "frame": 0.1}
@@ -111,7 +112,7 @@ def log_episode(view: FrameView, ep, representation: str = "oriented", name: str
         anchor = rep.anchor(X_WA[a], X_WT[a][:3, 3])
         X_WR = rep.reference(anchor, seen_affordances(X_WA[a:b], ep.X_WE[a:b], ep.gripper[a:b]),
                              ep.X_WE[a:b])
-        p_RT = (invert_pose(X_WR) @ X_WT[a:b])[:, :3, 3]
+        p_RT = (invert_pose(X_WR) @ seen_tools(X_WT[a:b], ep.X_WE[a:b], ep.gripper[a:b]))[:, :3, 3]
         for k in range(a, b):
             view.time(float(ep.timestamp[k]) - t0)
             view.state(key, ep.X_WE[k], {n: v[k] for n, v in ep.tools.items()},
