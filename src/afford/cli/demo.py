@@ -2,14 +2,16 @@
 
 Records 10 scripted demonstrations of cup rearrangement (T1 rotate and grasp: pinch
 the cup's wall, turn it until the handle faces the robot, grasp the handle; T2 place
-it on the saucer; recorded together and split by sub-task label) from the homed start, trains one oriented-frame diffusion policy per sub-task with the ``cpu``
-preset, composes them by self-progress on in-distribution and out-of-
-distribution layouts and writes a report folder. Every stage is cached, so an
-interrupted demo resumes where it stopped.
+it on the saucer; recorded together and split by sub-task label) from the homed start,
+trains one oriented-frame diffusion policy per sub-task with the ``cpu`` preset,
+composes them by self-progress on in-distribution and out-of-distribution layouts and
+writes a report folder. Every stage is cached, so an interrupted demo resumes where it
+stopped.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
 
@@ -25,7 +27,7 @@ def register(subparsers) -> None:
         "demo",
         help="record, train and run cup rearrangement in simulation; write a report",
         description=__doc__,
-        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", default="report", help="report folder (default ./report)")
     p.add_argument("--cache", default=".cache/afford-demo",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 
@@ -17,7 +18,7 @@ def register(subparsers) -> None:
             "kept only if the simulator judges it a success; on the arm, finishing keeps it.\n\n"
             + KEYBOARD_HELP
         ),
-        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--robot", default="sim", help="sim (default) or franka:HOST")
     p.add_argument("--robot-config", default=None, help="Franka config TOML (with --robot franka:HOST)")
