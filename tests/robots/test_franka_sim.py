@@ -7,7 +7,6 @@ franky (the real client library) talks to it exactly as it would to an arm.
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -28,22 +27,15 @@ def _config(host, **changes):
     return franka_config_from_dict(data)
 
 
-def _at_rest(host, robot=None, settle_s: float = 2.0) -> tuple[bool, float]:
+def _at_rest(host, robot=None) -> tuple[bool, float]:
     """(in control, largest joint speed) seen by ``robot`` or a fresh client (libfranka
-    serves one client at a time, so a run must have released its connection). The speed
-    is the lowest seen within ``settle_s``: under the suite's load franky-sim's stopped
-    arm was once still moving at 0.07 rad/s when first read."""
+    serves one client at a time, so a run must have released its connection)."""
     from afford.robots.franka import FrankaRobot
 
     arm = FrankaRobot(_config(host)) if robot is None else robot
     arm.connect()
     r = arm.robot
-    deadline = time.monotonic() + settle_s
-    dq = float(np.max(np.abs(np.asarray(r.state.dq))))
-    while dq >= 0.02 and time.monotonic() < deadline:
-        time.sleep(0.05)
-        dq = min(dq, float(np.max(np.abs(np.asarray(r.state.dq)))))
-    state = (bool(r.is_in_control), dq)
+    state = (bool(r.is_in_control), float(np.max(np.abs(np.asarray(r.state.dq)))))
     if robot is None:
         arm.close()
     return state

@@ -340,9 +340,10 @@ class FrankaRobot:
                 self._robot_stop()
 
     def close(self) -> None:
-        """Stop the arm, let a gripper move finish, close the perception source and
-        release the connection (libfranka serves one client at a time). Safe to repeat."""
-        self.stop()
+        """Stop the arm and wait (briefly) until it is at rest, let a gripper move finish,
+        close the perception source and release the connection (libfranka serves one
+        client at a time). Safe to repeat."""
+        self._safe_stop()  # a stopped arm may still be decelerating when stop() returns
         fut, self._gripper_future = self._gripper_future, None
         if fut is not None and not fut.wait(5.0):
             # Destroying a gripper whose move is still running crashes libfranka: keep both.
