@@ -170,3 +170,27 @@ def test_intra_category_counts_objects_solved_in_at_least_half_their_episodes():
     assert objects_solved(tasks, records) == {"cup_rearrangement": (1, 3), "utilise_teapot": (1, 1)}
     assert objects_solved(["add_sugar"], [_record(1, 2, ({"T6": "timeout"}, "T6: time_limit"))]) == {
         "add_sugar": (1, 1)}  # exactly half counts
+
+
+def test_a_cell_another_bench_finished_meanwhile_is_taken_not_evaluated_again(tmp_path, monkeypatch):
+    # Two benches on one cache: this one listed the cell as to do, then trained while the
+    # other evaluated it. Its evaluation job must take that record, not run it again.
+    import json
+
+    from afford.bench import provenance
+    from afford.bench.experiments import _eval_job
+    from afford.policy.checkpoint import CheckpointError
+
+    cell = Cell(("T1",), "oriented", 2, "ind", 1)
+    finished = {"cell": cell.identity(), "key": cell.key, "episodes": 1, "successes": 1, "outcomes": [],
+                "wall_s": 1.0, "provenance": provenance.stamp("evaluation", wall_s=1.0)}
+    (tmp_path / "cells").mkdir()
+    (tmp_path / "cells" / f"{cell.key}.json").write_text(json.dumps(finished))
+    no_policy = {"T1": str(tmp_path / "no-policy")}  # evaluating would have to load it
+    assert _eval_job((str(tmp_path), cell, no_policy, False)) == finished
+
+    # made by other evaluation code: evaluated again, unless stale records may be reused
+    monkeypatch.setattr(provenance, "source_hash", lambda scope: "other code")
+    assert _eval_job((str(tmp_path), cell, no_policy, True)) == finished
+    with pytest.raises(CheckpointError, match="no-policy"):
+        _eval_job((str(tmp_path), cell, no_policy, False))

@@ -54,7 +54,7 @@ def test_ray_backend_matches_local_and_retries_a_killed_worker(tmp_path, cluster
     (cache / "cells" / f"{cell.key}.json").unlink()
     marker = tmp_path / "crashed"
     policy_dirs = {"T1": str(cache / "policies" / cell.recipes()["T1"].name)}
-    (retried,) = _map(CrashOnce(str(marker)), [(str(cache), cell, policy_dirs)], 2, "evaluate", False, "ray")
+    (retried,) = _map(CrashOnce(str(marker)), [(str(cache), cell, policy_dirs, False)], 2, "evaluate", False, "ray")
     assert marker.exists()  # the first attempt died
     assert retried["outcomes"] == local["outcomes"]
     assert [p.name for p in (cache / "cells").iterdir()] == [f"{cell.key}.json"]  # complete cells only

@@ -142,10 +142,15 @@ def _train_job(args):
 
 
 def _eval_job(args):
-    cache, cell, policy_dirs = args
+    cache, cell, policy_dirs, reuse_stale = args
     from afford.bench.pipeline import limit_threads
     from afford.evaluation import evaluate
 
+    # Another bench on the same cache may have evaluated this cell since this one made its
+    # list (a second invocation using the core the last training left idle): take its record.
+    done = usable_cell(cache, cell, reuse_stale)
+    if done is not None:
+        return done
     limit_threads(1)
     t0 = time.time()
     spec = cell_spec(cell, policy_dirs)
@@ -168,7 +173,7 @@ def _eval_job(args):
         record["progress"] = [[(s.t, s.subtask, s.progress) for s in r.steps] for r in results]
     path = Path(cache) / "cells" / f"{cell.key}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")  # two benches finishing one cell never share it
     tmp.write_text(json.dumps(record))
     os.replace(tmp, path)  # a cell is either complete on disk or absent
     return record
@@ -280,6 +285,15 @@ def load_cell(cache, cell: Cell) -> dict | None:
     return record if record.get("cell") == cell.identity() else None
 
 
+def usable_cell(cache, cell: Cell, reuse_stale: bool = False) -> dict | None:
+    """The cached record of ``cell`` if it stands as it is: evaluated by today's code (by any
+    code, with ``reuse_stale``); None if the cell must be evaluated (again)."""
+    record = load_cell(cache, cell)
+    if record is None or (not reuse_stale and provenance.is_stale(record.get("provenance"), "evaluation")):
+        return None
+    return record
+
+
 def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bool = True,
               backend: str | None = None, reuse_stale: bool = False) -> list[dict]:
     """Results of ``cells`` in order, computing only those not cached yet.
@@ -299,12 +313,7 @@ def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bo
     if backend not in ("local", "ray"):
         raise InputError(f"unknown bench backend {backend!r}; choose 'local' or 'ray'")
     workers = workers or max(1, (os.cpu_count() or 1))
-    todo: dict[str, Cell] = {}
-    for c in cells:
-        record = load_cell(cache, c)
-        if record is None or (not reuse_stale and provenance.is_stale(record.get("provenance"), "evaluation")):
-            todo[c.key] = c
-    todo_cells = list(todo.values())
+    todo_cells = list({c.key: c for c in cells if usable_cell(cache, c, reuse_stale) is None}.values())
     # One recording per (tasks, objects), as long as the largest demo count asks for;
     # each policy then trains on the first ``demos`` episodes of it.
     need: dict[tuple, int] = {}
@@ -319,7 +328,7 @@ def run_cells(cache, cells: list[Cell], workers: int | None = None, progress: bo
         for t, r in c.recipes().items():
             recipes[r] = data_dirs[c.datasets()[t]]
     policy_dirs = train_policies(cache, recipes, workers, progress, backend, reuse_stale)
-    eval_jobs = [(cache, c, {t: policy_dirs[r] for t, r in c.recipes().items()}) for c in todo_cells]
+    eval_jobs = [(cache, c, {t: policy_dirs[r] for t, r in c.recipes().items()}, reuse_stale) for c in todo_cells]
     _map(_eval_job, eval_jobs, workers, "evaluate", progress, backend)
     records = []
     for c in cells:
