@@ -298,3 +298,28 @@ def test_miniature_moving_base_perception_and_frame_variant_benches(cache, tmp_p
     assert rows[0][2:] == ["Oriented, paper's minimal rotation IND", "Oriented, paper's minimal rotation OOD",
                            "Oriented affordance (ours) IND", "Oriented affordance (ours) OOD"]
     assert list((cache / "policies").glob("T1-oriented_paper-2demos-*")) and len(rows) == 2
+
+
+def test_a_second_trainer_of_one_policy_waits_until_the_first_lets_go(tmp_path):
+    """Two benches on one cache asking for the same policy: the second must not train it
+    beside the first (they would overwrite each other's checkpoint) but wait, then reuse it."""
+    import fcntl
+    import threading
+
+    from afford.bench.common import TINY_OVERRIDES
+    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+
+    cache = tmp_path / "cache"
+    recipe = PolicyRecipe("T2", "oriented", 1, epochs=1, noise_copies=0, overrides=TINY_OVERRIDES)
+    data = ensure_demos(cache, ["T2"], 1, progress=False)
+    policy = cache / "policies" / recipe.name
+    policy.parent.mkdir(parents=True)
+    with open(policy.with_name(policy.name + ".lock"), "w") as first_trainer:
+        fcntl.flock(first_trainer, fcntl.LOCK_EX)
+        second = threading.Thread(target=ensure_policy, args=(cache, data, recipe), kwargs={"progress": False})
+        second.start()
+        second.join(timeout=3.0)
+        assert second.is_alive() and not policy.exists()  # waiting, nothing written
+        fcntl.flock(first_trainer, fcntl.LOCK_UN)
+    second.join(timeout=120.0)
+    assert not second.is_alive() and (policy / "checkpoint").exists()

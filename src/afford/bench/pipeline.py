@@ -6,7 +6,7 @@ Every artefact lives under one cache folder and is named by what made it:
   resumes it episode by episode);
 * ``policies/<task>-<repr>-<n>demos-<preset>[-<non-default options>]-s<seed>``
   (:attr:`PolicyRecipe.name`): a trained sub-policy (``train_policy(..., resume=True)``
-  continues a killed run);
+  continues a killed run; ``<name>.lock`` beside it keeps a second trainer waiting);
 * finished evaluation cells are cached by the caller (``afford.bench.experiments``).
 
 Each recording and policy carries a provenance stamp (``afford.bench.provenance``:
@@ -18,9 +18,11 @@ Evaluation itself (``evaluate``, ``make_spec``) lives in ``afford.evaluation``.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -156,22 +158,37 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
     # extend one recording): train on its first ``demos`` episodes.
     windows = load_training_windows(data_dir, representation=recipe.representation, task=recipe.task,
                                     recipe=config.data, seed=recipe.seed, episodes=recipe.demos)
-    stamp = read_stamp(out / "provenance.json")
-    if out.exists() and not reuse_stale and provenance.is_stale(stamp, "training"):
-        _set_aside(out, stamp)
-    try:
-        saved = read_config(resolve_checkpoint(out))
-    except CheckpointError:
-        saved = {}
-    if saved and not reuse_stale and saved.get("data_hash") != windows.data_hash:
-        _set_aside(out, stamp)
-    elif saved.get("complete"):
-        return out
-    resume = (out / "checkpoint").exists() or (out / "checkpoint.old").exists()
-    if not resume or not (out / "provenance.json").exists():
-        write_stamp(out / "provenance.json",
-                    provenance.stamp("training", recipe=recipe.name,
-                                     recording=read_stamp(demos_stamp_path(Path(data_dir)))))
-    train_on_windows(windows, config, out, seed=recipe.seed, resume=resume,
-                     progress=progress, cpu=True, extra={"demos": recipe.demos})
+    # Two benches sharing a cache may ask for the same policy: the second waits for the
+    # first to finish, then finds it complete (the lock dies with a killed trainer).
+    with _training_lock(out):
+        stamp = read_stamp(out / "provenance.json")
+        if out.exists() and not reuse_stale and provenance.is_stale(stamp, "training"):
+            _set_aside(out, stamp)
+        try:
+            saved = read_config(resolve_checkpoint(out))
+        except CheckpointError:
+            saved = {}
+        if saved and not reuse_stale and saved.get("data_hash") != windows.data_hash:
+            _set_aside(out, stamp)
+        elif saved.get("complete"):
+            return out
+        resume = (out / "checkpoint").exists() or (out / "checkpoint.old").exists()
+        if not resume or not (out / "provenance.json").exists():
+            write_stamp(out / "provenance.json",
+                        provenance.stamp("training", recipe=recipe.name,
+                                         recording=read_stamp(demos_stamp_path(Path(data_dir)))))
+        train_on_windows(windows, config, out, seed=recipe.seed, resume=resume,
+                         progress=progress, cpu=True, extra={"demos": recipe.demos})
     return out
+
+
+@contextmanager
+def _training_lock(policy_dir: Path):
+    """An exclusive ``flock`` beside ``policy_dir`` (not inside: a stale folder is set aside)."""
+    policy_dir.parent.mkdir(parents=True, exist_ok=True)
+    with open(policy_dir.with_name(policy_dir.name + ".lock"), "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
