@@ -23,7 +23,7 @@ from pathlib import Path
 
 from afford.bench import provenance
 from afford.bench.hooks import BaseMotion, Disturbance
-from afford.bench.pipeline import NOISE_COPIES, PolicyRecipe, read_stamp
+from afford.bench.pipeline import NOISE_COPIES, PolicyRecipe, read_stamp, write_json_atomic
 from afford.errors import InputError
 from afford.evaluation import EVAL_SEED0, PERCEPTION_SOURCES
 
@@ -171,11 +171,8 @@ def _eval_job(args):
     }
     if results:
         record["progress"] = [[(s.t, s.subtask, s.progress) for s in r.steps] for r in results]
-    path = Path(cache) / "cells" / f"{cell.key}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")  # two benches finishing one cell never share it
-    tmp.write_text(json.dumps(record))
-    os.replace(tmp, path)  # a cell is either complete on disk or absent
+    # complete on disk or absent, even with two benches finishing one cell
+    write_json_atomic(Path(cache) / "cells" / f"{cell.key}.json", record)
     return record
 
 

@@ -50,11 +50,17 @@ def read_stamp(path: Path) -> dict | None:
         return None
 
 
-def write_stamp(path: Path, stamp: dict) -> None:
+def write_json_atomic(path: Path, value, indent: int | None = None) -> None:
+    """``value`` as JSON at ``path``, complete or absent (never half-written); the
+    temporary file carries the pid, so two processes writing one path never share it."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(stamp, indent=1))
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(value, indent=indent))
     os.replace(tmp, path)
+
+
+def write_stamp(path: Path, stamp: dict) -> None:
+    write_json_atomic(path, stamp, indent=1)
 
 
 def _set_aside(path: Path, stamp: dict | None) -> None:
