@@ -302,7 +302,8 @@ def test_miniature_moving_base_perception_and_frame_variant_benches(cache, tmp_p
 
 def test_a_second_trainer_of_one_policy_waits_until_the_first_lets_go(tmp_path):
     """Two benches on one cache asking for the same policy: the second must not train it
-    beside the first (they would overwrite each other's checkpoint) but wait, then reuse it."""
+    beside the first (they would overwrite each other's checkpoint) but wait until the first
+    lets go, then take what it left: here nothing, so it trains."""
     import fcntl
     import threading
 
