@@ -6,6 +6,7 @@ import pytest
 from afford.bench.experiments import Cell, _ray, run_cells
 from afford.bench.hooks import BaseMotion, Disturbance
 from afford.bench.intra_category import objects_solved, parse_variants
+from afford.errors import InputError
 from afford.evaluation import EVAL_SEED0
 
 
@@ -26,6 +27,7 @@ def test_cell_keys_name_everything_that_changes_the_result():
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, keep_steps=True),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, perception="markers"),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, seed0=200_000),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, train_seed=1),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, preset="paper"),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, epochs=3),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, noise_copies=0),
@@ -44,8 +46,10 @@ def test_cell_keys_name_everything_that_changes_the_result():
     keys = {a.key} | {c.key for c in variants}
     assert len(keys) == len(variants) + 1
     assert "/" not in a.key and " " not in a.key and a.key.startswith("T1+T2-oriented-10d-ind-20ep-")
-    # every field of the cell is part of its identity, so a new field cannot be left out of the key
-    assert set(a.identity()) == {f.name for f in fields(Cell)}
+    # every field of the cell is part of its identity, so a new field cannot be left out of the key;
+    # training seed 0 is left out, so cells measured before it was a field keep their keys
+    assert set(a.identity()) == {f.name for f in fields(Cell)} - {"train_seed"}
+    assert set(replace(a, train_seed=2).identity()) == {f.name for f in fields(Cell)}
     # equal settings give equal keys, however they were spelt
     assert Cell(["T1"], "oriented", threshold=1).key == Cell(("T1",), "oriented", threshold=1.0).key
     assert replace(t1, shift=list(t1.shift)) == t1  # a list from JSON equals the tuple
@@ -55,6 +59,14 @@ def test_the_first_evaluation_seed_changes_the_key_and_the_episodes_run():
     base, later = Cell(("T1",), "oriented"), Cell(("T1",), "oriented", seed0=EVAL_SEED0 + 7)
     assert base.key != later.key
     assert base.seed0 == EVAL_SEED0 and later.seed0 == EVAL_SEED0 + 7  # _eval_job passes it to evaluate()
+
+
+def test_the_training_seed_reaches_every_sub_policy_and_names_it_apart():
+    seed0, seed2 = Cell(("T1", "T2"), "oriented"), Cell(("T1", "T2"), "oriented", train_seed=2)
+    assert {r.seed for r in seed0.recipes().values()} == {0} and {r.seed for r in seed2.recipes().values()} == {2}
+    assert seed0.recipes()["T1"].name.endswith("-s0") and seed2.recipes()["T1"].name.endswith("-s2")
+    with pytest.raises(InputError, match="training seed"):
+        Cell(("T1",), "oriented", train_seed=-1)
 
 
 def test_cells_refuse_settings_that_cannot_run():

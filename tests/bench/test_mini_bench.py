@@ -324,3 +324,26 @@ def test_a_second_trainer_of_one_policy_waits_until_the_first_lets_go(tmp_path):
         fcntl.flock(first_trainer, fcntl.LOCK_UN)
     second.join(timeout=120.0)
     assert not second.is_alive() and (policy / "checkpoint").exists()
+
+
+def test_miniature_seeds_bench_trains_each_seed_apart_and_shares_seed_0_with_table1(cache, tmp_path):
+    assert main(_tiny("seeds", cache, tmp_path, "--tasks", "T2", "--seeds", "0,3", "--layouts", "ind")) == 0
+    rows = list(csv.reader((tmp_path / "seeds.csv").open()))
+    assert rows[0] == ["Task", "seed 0 IND", "seed 3 IND", "all seeds IND", "seed range IND"]
+    assert rows[1][0] == "(T2) place cup on saucer" and len(rows) == 2  # one row: nothing to pool
+    assert rows[1][1].endswith("/1)") and rows[1][2].endswith("/1)") and rows[1][3].endswith("/2)")
+    weights = {s: (next((cache / "policies").glob(f"T2-oriented-2demos-*-s{s}")) / "checkpoint"
+                   / "weights.safetensors").read_bytes() for s in (0, 3)}
+    assert weights[0] != weights[3]  # the seed reached the training
+    assert (tmp_path / "seeds_ind.png").stat().st_size > 1000
+    # seed 0 is table1's policy and cell: table1 finds it cached
+    before = set((cache / "cells").glob("T2-oriented-2d-ind-1ep-*.json"))
+    assert main(_tiny("table1", cache, tmp_path, "--tasks", "T2", "--reprs", "oriented", "--layouts", "ind")) == 0
+    assert set((cache / "cells").glob("T2-oriented-2d-ind-1ep-*.json")) == before
+
+
+def test_seeds_bench_refuses_bad_seeds(tmp_path, capsys):
+    assert main(["bench", "seeds", "--seeds", "0,x", "--cache", str(tmp_path)]) == 2
+    assert "--seeds wants whole numbers" in capsys.readouterr().err
+    assert main(["bench", "seeds", "--seeds=-1,0", "--cache", str(tmp_path)]) == 2
+    assert "0 or more" in capsys.readouterr().err

@@ -49,6 +49,7 @@ class Cell:
     epochs: int | None = None
     overrides: tuple[tuple[str, object], ...] = ()  # extra TrainConfig fields, e.g. tiny test networks
     noise_copies: int = NOISE_COPIES
+    train_seed: int = 0  # seed of the sub-policies' training: initial weights, batches, noisy copies
     seed0: int = EVAL_SEED0  # seed of the first evaluation episode
     perception: str = "truth"  # afford.evaluation.PERCEPTION_SOURCES
     disturbance: Disturbance | None = None  # move a sub-task's target object once
@@ -72,6 +73,8 @@ class Cell:
             raise InputError(f"on_jump must be one of {ON_JUMP}, got {self.on_jump!r}")
         if self.episodes < 1 or self.demos < 1:
             raise InputError(f"a cell needs >= 1 episode and demonstration, got {self.episodes}, {self.demos}")
+        if self.train_seed < 0:
+            raise InputError(f"a training seed is a whole number >= 0, got {self.train_seed}")
         if self.base_motion is not None and not self.mobile_base:
             raise InputError("base_motion needs mobile_base=True")
         if self.disturbance is not None and self.disturbance.subtask not in self.tasks:
@@ -79,7 +82,10 @@ class Cell:
 
     def identity(self) -> dict:
         """The cell as plain JSON data (what its record stores and its key hashes)."""
-        return json.loads(json.dumps(asdict(self)))
+        identity = json.loads(json.dumps(asdict(self)))
+        if not self.train_seed:  # cells measured before training seeds were selectable keep their keys
+            del identity["train_seed"]
+        return identity
 
     @property
     def key(self) -> str:
@@ -93,7 +99,8 @@ class Cell:
     def recipes(self) -> dict[str, PolicyRecipe]:
         tag = "" if (self.train_cup, self.train_teapot) == (0, 0) else f"c{self.train_cup}p{self.train_teapot}"
         return {t: PolicyRecipe(t, self.representation, self.demos, self.preset, self.epochs,
-                                noise_copies=self.noise_copies, overrides=self.overrides, data_tag=tag)
+                                seed=self.train_seed, noise_copies=self.noise_copies, overrides=self.overrides,
+                                data_tag=tag)
                 for t in self.tasks}
 
     def datasets(self) -> dict[str, tuple]:

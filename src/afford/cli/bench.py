@@ -15,6 +15,7 @@ from afford.errors import InputError
 # One line per bench module, in the order they appear in --help.
 BENCH_MODULES = [
     "afford.bench.table1",
+    "afford.bench.seeds",
     "afford.bench.sample_efficiency",
     "afford.bench.failure_modes",
     "afford.bench.frame_variant",
