@@ -75,3 +75,22 @@ def test_results_folder_is_refused_from_a_dirty_tree(tmp_path, monkeypatch, caps
     assert "refusing to write" in capsys.readouterr().err and not cache.exists()
     assert main(["bench", "start-states", "--out", str(tmp_path / "results")]) == 2
     assert "--allow-dirty" in capsys.readouterr().err
+
+
+def test_an_interrupted_json_write_leaves_the_old_file_and_no_temporary_one(tmp_path, monkeypatch):
+    import json
+    import os
+
+    from afford.bench import pipeline
+
+    path = tmp_path / "cells" / "cell.json"
+    pipeline.write_json_atomic(path, {"successes": 1})
+
+    def interrupted(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        pipeline.write_json_atomic(path, {"successes": 2})
+    assert json.loads(path.read_text()) == {"successes": 1}
+    assert [p.name for p in path.parent.iterdir()] == ["cell.json"]

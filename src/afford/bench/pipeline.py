@@ -55,8 +55,12 @@ def write_json_atomic(path: Path, value, indent: int | None = None) -> None:
     temporary file carries the pid, so two processes writing one path never share it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(value, indent=indent))
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(value, indent=indent))
+        os.replace(tmp, path)
+    except BaseException:  # an interrupt or a full disk leaves no half-written file behind
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def write_stamp(path: Path, stamp: dict) -> None:
