@@ -347,3 +347,5 @@ def test_seeds_bench_refuses_bad_seeds(tmp_path, capsys):
     assert "--seeds wants whole numbers" in capsys.readouterr().err
     assert main(["bench", "seeds", "--seeds=-1,0", "--cache", str(tmp_path)]) == 2
     assert "0 or more" in capsys.readouterr().err
+    assert main(["bench", "seeds", "--repr", "oriented,global", "--cache", str(tmp_path)]) == 2
+    assert "--repr takes one representation" in capsys.readouterr().err

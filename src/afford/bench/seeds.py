@@ -49,7 +49,9 @@ def run(args) -> int:
 
     t0 = time.time()
     tasks = split_list(args.tasks, TASK_GROUPS, "task")
-    representation = split_list(args.repr, ALL_REPRESENTATIONS, "representation")[0]
+    representation, *more = split_list(args.repr, ALL_REPRESENTATIONS, "representation")
+    if more:
+        raise InputError(f"--repr takes one representation (got {args.repr!r}); run the bench once for each")
     seeds = training_seeds(args.seeds)
     layouts = split_list(args.layouts, LAYOUTS, "layout")
     check_output(args)  # after the arguments: a bad one is the first thing to hear of
