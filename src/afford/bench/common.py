@@ -108,6 +108,11 @@ def rate(record: dict) -> str:
     return format_rate(record["successes"], record["episodes"])
 
 
+def pooled(records: list[dict]) -> dict:
+    """One record holding the episodes of ``records`` (cells, or pooled records)."""
+    return {"successes": sum(r["successes"] for r in records), "episodes": sum(r["episodes"] for r in records)}
+
+
 def rate_interval(record: dict) -> tuple[float, float, float]:
     k, n = record["successes"], record["episodes"]
     lo, hi = wilson_interval(k, n)

@@ -111,7 +111,7 @@ def _train_seconds(cache, recipe) -> float:
 
 
 def run(args) -> int:
-    from afford.bench.common import LAYOUTS, TASK_GROUPS, cell_options, rate, split_list
+    from afford.bench.common import LAYOUTS, TASK_GROUPS, cell_options, pooled, rate, split_list
     from afford.bench.experiments import Cell, run_cells
     from afford.bench.results import ResultTable
     from afford.frames import ALL_REPRESENTATIONS
@@ -147,7 +147,7 @@ def run(args) -> int:
             table.rows.append([task, v.label, f"{seconds / 60:.1f}"] + [rate(r) for r in recs])
             summary.setdefault(task, []).append({
                 "variant": v.label, "train_s": seconds,
-                "successes": sum(r["successes"] for r in recs), "episodes": sum(r["episodes"] for r in recs),
+                **pooled(recs),
                 "by_layout": {lay: r for lay, r in zip(layouts, recs, strict=True)}})
     for task, rows in summary.items():
         pick = cheapest_at_plateau(rows)

@@ -40,6 +40,7 @@ def run(args) -> int:
         bar_plot,
         cell_options,
         check_output,
+        pooled,
         rate,
         split_list,
     )
@@ -99,11 +100,6 @@ def training_seeds(value: str) -> list[int]:
     if min(seeds) < 0:
         raise InputError(f"--seeds must be 0 or more (got {value!r})")
     return seeds
-
-
-def pooled(records: list[dict]) -> dict:
-    """One record holding the episodes of ``records``."""
-    return {"successes": sum(r["successes"] for r in records), "episodes": sum(r["episodes"] for r in records)}
 
 
 def seed_range(records: list[dict]) -> str:
