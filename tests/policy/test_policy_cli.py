@@ -60,6 +60,22 @@ def test_afford_bench_policy_json(capsys):
     from afford.policy.inference import COHERENT_CANDIDATES
 
     assert res["candidates"] == COHERENT_CANDIDATES and np.isfinite(res["act_b1_ms"])
+    # The arithmetic floors: the act's count is that of its denoising steps' forwards at
+    # batch `candidates`, which grows with the batch (not a constant); a training step at
+    # batch 16 does more than one act's eight forwards at batch 8 would at twice the batch.
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    model = ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 16)).eval()
+    with FlopCounterMode(display=False) as fc, torch.inference_mode():
+        model(torch.zeros(COHERENT_CANDIDATES, 16, 11), torch.zeros(COHERENT_CANDIDATES, dtype=torch.long),
+              torch.zeros(COHERENT_CANDIDATES, 32))
+    steps = cfg.scheduler.num_inference_steps
+    assert np.isclose(res["act_b1_gflop"], steps * fc.get_total_flops() / 1e9)
+    assert res["train_step_gflop"] > 2 * (16 / COHERENT_CANDIDATES) * fc.get_total_flops() / 1e9  # fwd + bwd
+    assert res["matmul_gflops"] > 0
+    assert np.isclose(res["act_b1_floor_ms"], 1e3 * res["act_b1_gflop"] / res["matmul_gflops"])
+    assert np.isclose(res["train_step_floor_ms"], 1e3 * res["train_step_gflop"] / res["matmul_gflops"])
 
 
 def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_path, capsys, monkeypatch):

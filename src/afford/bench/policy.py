@@ -5,6 +5,12 @@ observations), one full training step at batch 256 (forward, backward, AdamW,
 EMA), and the latency of sampling one action chunk with DDPM (all 100 training
 steps) versus the fast sampler (DDIM), at batch 1 and batch 32. Weights are
 randomly initialised: speed does not depend on their values.
+
+Beside each time it counts the arithmetic (``torch.utils.flop_counter``: the
+convolutions' and matmuls' floating-point operations) and divides it by this core's
+rate on a plain float32 matmul, measured in the same run: the time the work would
+take at that rate, a floor no kernel on this machine beats by much. A target below
+its floor needs less arithmetic (a narrower net, fewer calls), not faster code.
 """
 
 from __future__ import annotations
@@ -49,6 +55,23 @@ def _timeit(fn, min_time: float, min_reps: int = 3, warmup: int = 1) -> float:
     return statistics.median(times)
 
 
+def _gflop(fn) -> float:
+    """Floating-point operations (GFLOP) of the convolutions and matmuls ``fn`` runs."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return counter.get_total_flops() / 1e9
+
+
+def matmul_gflops(min_time: float, repeats: int, n: int = 512) -> float:
+    """This core's float32 rate (GFLOP/s) on an ``n`` x ``n`` matmul: the floors' yardstick."""
+    import torch
+
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    return 2 * n**3 / _timeit(lambda: a @ b, min_time, max(repeats, 20), warmup=3) / 1e9
+
+
 def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=5) -> dict:
     import numpy as np
     import torch
@@ -87,6 +110,7 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=
 
     model.train()
     t_step = _timeit(step, min_time, repeats)
+    step_gflop = _gflop(step)  # forward and backward (AdamW and EMA are elementwise)
 
     unit = Normalizer(low=-np.ones(state_dim), high=np.ones(state_dim))
     config = build_policy_config(
@@ -121,6 +145,23 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=
     policy.act(one, seed=0)  # leaves a plan, as every call after a sub-task's first does
     out["candidates"] = policy.candidates
     out["act_b1_ms"] = 1e3 * _timeit(lambda: policy.act(one, seed=0), min_time, repeats)
+    # The act's arithmetic: one eager forward at batch ``candidates`` per denoising step
+    # (the traced net runs the same operations, out of the counter's sight).
+    _, timesteps, _ = policy._sampler(None, None)
+    x = torch.zeros(policy.candidates, ACTION_HORIZON, ACTION_DIM)
+    t = torch.zeros(policy.candidates, dtype=torch.long)
+    c = torch.zeros(policy.candidates, OBS_HISTORY * state_dim)
+    model.eval()
+    with torch.inference_mode():
+        forward_gflop = _gflop(lambda: model(x, t, c))
+    rate = matmul_gflops(min_time, repeats)
+    out.update({
+        "matmul_gflops": rate,
+        "train_step_gflop": step_gflop,
+        "train_step_floor_ms": 1e3 * step_gflop / rate,
+        "act_b1_gflop": forward_gflop * len(timesteps),
+        "act_b1_floor_ms": 1e3 * forward_gflop * len(timesteps) / rate,
+    })
     return out
 
 
@@ -160,7 +201,8 @@ def run(args) -> int:
         return 0
     cols = ["preset", "params", f"train step b{args.batch_size} (ms)", "samples/s",
             "sampler", "DDPM b1 (ms)", "fast b1 (ms)", "ratio b1", "DDPM b32 (ms)",
-            "fast b32 (ms)", "ratio b32", "runner's act b1 (ms)"]
+            "fast b32 (ms)", "ratio b32", "runner's act b1 (ms)", "train step floor (ms)",
+            "act floor (ms)"]
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in results:
@@ -168,12 +210,16 @@ def run(args) -> int:
                f"{r['train_samples_per_s']:.0f}", r["fast_sampler"],
                f"{r['ddpm_b1_ms']:.1f}", f"{r['fast_b1_ms']:.2f}", f"{r['ratio_b1']:.1f}x",
                f"{r['ddpm_b32_ms']:.1f}", f"{r['fast_b32_ms']:.2f}", f"{r['ratio_b32']:.1f}x",
-               f"{r['act_b1_ms']:.2f} ({r['candidates']} candidates)"]
+               f"{r['act_b1_ms']:.2f} ({r['candidates']} candidates)",
+               f"{r['train_step_floor_ms']:.0f} ({r['train_step_gflop']:.2f} GFLOP)",
+               f"{r['act_b1_floor_ms']:.2f} ({r['act_b1_gflop']:.2f} GFLOP)"]
         print("| " + " | ".join(row) + " |")
     print(f"\ntorch {meta['torch']}, {meta['torch_threads']} threads, load average "
           f"{meta['load_average_1min']} when done; latency = one action chunk (median), "
           "DDPM = all training steps, fast = the preset's default sampler, the runner's act = "
-          "the fast sampler's chunk kept to the plan among that many candidates")
+          "the fast sampler's chunk kept to the plan among that many candidates; a floor = "
+          "the step's or the act's convolution and matmul arithmetic at this core's float32 "
+          f"matmul rate, measured here: {results[0]['matmul_gflops']:.0f} GFLOP/s")
     return 0
 
 
