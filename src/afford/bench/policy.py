@@ -146,7 +146,7 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=
     out["candidates"] = policy.candidates
     out["act_b1_ms"] = 1e3 * _timeit(lambda: policy.act(one, seed=0), min_time, repeats)
     # The act's arithmetic: one eager forward at batch ``candidates`` per denoising step
-    # (the traced net runs the same operations, out of the counter's sight).
+    # (counted on the eager module, whose operations the traced net runs).
     _, timesteps, _ = policy._sampler(None, None)
     x = torch.zeros(policy.candidates, ACTION_HORIZON, ACTION_DIM)
     t = torch.zeros(policy.candidates, dtype=torch.long)
