@@ -60,9 +60,9 @@ def test_afford_bench_policy_json(capsys):
     from afford.policy.inference import COHERENT_CANDIDATES
 
     assert res["candidates"] == COHERENT_CANDIDATES and np.isfinite(res["act_b1_ms"])
-    # The arithmetic floors: the act's count is that of its denoising steps' forwards at
-    # batch `candidates`, which grows with the batch (not a constant); a training step at
-    # batch 16 does more than one act's eight forwards at batch 8 would at twice the batch.
+    # The arithmetic floors: the act counts one forward at batch `candidates` per denoising
+    # step; a training step at batch 16 counts its backward too, so more than twice the
+    # forward at its batch (twice the forward at batch `candidates`, 8).
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
