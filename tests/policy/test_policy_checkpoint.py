@@ -51,6 +51,11 @@ def test_load_and_act_shapes(tiny_run):
     # Gripper and progress are clipped to [0, 1].
     for k in (9, 10):
         assert chunk[..., k].min() >= 0.0 and chunk[..., k].max() <= 1.0
+    # One act is one network forward per denoising step (the policy bench's arithmetic).
+    net, calls = policy._net, []
+    policy._net = lambda *a: calls.append(1) or net(*a)
+    policy.act(obs[0], seed=3)
+    assert policy.denoising_steps == len(calls) == 8  # the tiny run's DDIM-8
 
 
 def test_save_load_gives_identical_outputs_under_a_fixed_seed(tiny_run, tmp_path):

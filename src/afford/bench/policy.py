@@ -147,7 +147,7 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=
     out["act_b1_ms"] = 1e3 * _timeit(lambda: policy.act(one, seed=0), min_time, repeats)
     # The act's arithmetic: one eager forward at batch ``candidates`` per denoising step
     # (counted on the eager module, whose operations the traced net runs).
-    _, timesteps, _ = policy._sampler(None, None)
+    steps = policy.denoising_steps
     x = torch.zeros(policy.candidates, ACTION_HORIZON, ACTION_DIM)
     t = torch.zeros(policy.candidates, dtype=torch.long)
     c = torch.zeros(policy.candidates, OBS_HISTORY * state_dim)
@@ -159,8 +159,8 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=
         "matmul_gflops": rate,
         "train_step_gflop": step_gflop,
         "train_step_floor_ms": 1e3 * step_gflop / rate,
-        "act_b1_gflop": forward_gflop * len(timesteps),
-        "act_b1_floor_ms": 1e3 * forward_gflop * len(timesteps) / rate,
+        "act_b1_gflop": forward_gflop * steps,
+        "act_b1_floor_ms": 1e3 * forward_gflop * steps / rate,
     })
     return out
 

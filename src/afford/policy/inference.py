@@ -175,6 +175,12 @@ class Policy:
         each observed step, which the runner fills with what the policy predicted for it."""
         return bool(self.config.get("progress_input", False))
 
+    @property
+    def denoising_steps(self) -> int:
+        """How many network forwards one default :meth:`act` makes: its sampler's steps."""
+        _, timesteps, _ = self._sampler(None, None)
+        return len(timesteps)
+
     def __repr__(self) -> str:
         return (
             f"Policy(representation={self.representation!r}, task={self.task!r}, "
