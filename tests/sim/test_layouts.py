@@ -18,8 +18,8 @@ from afford.sim.layouts import (
     polar,
     relative_yaw,
     sample_layout,
+    spread_yaw,
     turned_yaw,
-    with_yaw,
 )
 
 N = 300
@@ -139,23 +139,24 @@ def test_turned_yaw_puts_the_handle_where_t1_and_t3_leave_it():
         assert abs(rel) < 1e-9
 
 
-def test_demo_fractions_leave_no_wide_gap_in_any_first_n_demonstrations():
-    """Demonstration k's spread turn sits at ``demo_fraction(k)`` of the circle: any
-    first n of them (a recording of 10, the first 5 of a sweep) leave no gap wider than
-    2 / n of it, where 10 independent draws leave about 3 / n on average."""
+def test_spread_yaw_leaves_no_wide_gap_in_any_first_n_demonstrations():
+    """Demonstration k's yaw sits at ``demo_fraction(k)`` of the circle: any first n of
+    them (a recording of 10, the first 5 of a sweep) leave no gap wider than 2 / n of
+    it, where 10 independent draws leave about 3 / n on average."""
+    L = sample_layout("ind", np.random.default_rng(0))
     for n in (3, 5, 10, 20, 33):
-        a = np.sort([demo_fraction(k) for k in range(n)])
-        assert 0.0 <= a[0] and a[-1] < 1.0
+        arcs = []
+        for k in range(n):
+            S = spread_yaw(L, "teapot", demo_fraction(k))
+            arcs.append((relative_yaw(S, "teapot") + np.pi) % (2 * np.pi) / (2 * np.pi))
+            assert math.isclose(arcs[-1], demo_fraction(k), abs_tol=1e-9)
+            assert {m: S.poses[m] for m in S.poses if m != "teapot"} == \
+                   {m: L.poses[m] for m in L.poses if m != "teapot"}
+            assert S.poses["teapot"][:2] == L.poses["teapot"][:2]
+        a = np.sort(arcs)
         assert max(np.max(np.diff(a)), 1 + a[0] - a[-1]) <= 2 / n, (n, a)
+    for bad, match in (((L, "bowl", 0.5), "cup's and the teapot's"), ((L, "teapot", 1.0), r"\[0, 1\)")):
+        with pytest.raises(ValueError, match=match):
+            spread_yaw(*bad)
     with pytest.raises(ValueError, match="non-negative int"):
         demo_fraction(-1)
-
-
-def test_with_yaw_turns_only_the_named_object_where_it_stands():
-    L = sample_layout("ind", np.random.default_rng(0))
-    S = with_yaw(L, "teapot", 1.25)
-    assert S.poses["teapot"] == (*L.poses["teapot"][:2], 1.25)
-    assert {m: S.poses[m] for m in S.poses if m != "teapot"} == \
-           {m: L.poses[m] for m in L.poses if m != "teapot"}
-    with pytest.raises(ValueError, match="cup's and the teapot's"):
-        with_yaw(L, "bowl", 0.5)

@@ -39,11 +39,10 @@ class SubTaskSpec:
     # where the handle points; earlier sub-tasks leave it turned 5-25 deg from where the
     # staged demonstrations had it. The saucer's demonstrations already span every yaw.
     symmetric_affordance: bool = False
-    # The object a recording of the sub-task turns so that the turns its demonstrations
-    # ask for spread over the circle (TeaWorld.reset(demo=k)), as a person showing the task
-    # would, instead of n independent draws that leave wide gaps (T3's ten seeds turned
-    # the teapot only from -117 to +142 deg, and the learned T3 failed most starts beyond
-    # that; docs/policy.md).
+    # The object whose yaw a recording of the sub-task spreads over its demonstrations
+    # (afford.sim.layouts.spread_yaw), as a person showing the task would, instead of n
+    # independent draws that leave wide gaps (T3's ten seeds turned the teapot only from
+    # -117 to +142 deg, and the learned T3 failed most starts beyond that; docs/policy.md).
     spread_yaw: str | None = None
 
 

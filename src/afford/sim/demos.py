@@ -297,16 +297,8 @@ def _turn_goal(obs, aff: str, obj: str, rng) -> float:
     from the robot's bearing would differ from demonstration to demonstration by that
     much in the frame, where the policy cannot see why (measured: the learned T3 turned
     the teapot a median 25 deg from the demonstrator's goal on the same layout)."""
-    return planned_turn_goal(obs.X_WE[:2, 3], obs.affordances[aff][:2, 3], obj) + rng.uniform(-0.08, 0.08)
-
-
-def planned_turn_goal(hand_xy, handle_xy, obj: str) -> float:
-    """``_turn_goal`` without its per-demonstration noise: ``TURNED_HANDLE[obj]`` measured
-    from the horizontal direction from the handle at ``handle_xy`` to the hand at
-    ``hand_xy`` (world yaw, radians). The recording spreads the turns this asks for
-    (``TeaWorld.reset(demo=k)``)."""
-    d = np.asarray(hand_xy, dtype=float)[:2] - np.asarray(handle_xy, dtype=float)[:2]
-    return math.atan2(d[1], d[0]) + TURNED_HANDLE[obj] - np.pi
+    d = obs.X_WE[:3, 3] - obs.affordances[aff][:3, 3]
+    return math.atan2(d[1], d[0]) + TURNED_HANDLE[obj] - np.pi + rng.uniform(-0.08, 0.08)
 
 
 def _hand_down(y_dir: np.ndarray, p) -> np.ndarray:

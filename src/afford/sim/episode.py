@@ -25,14 +25,14 @@ from afford.sim.catalog import (
     WARMUP,
     check_tasks,
 )
-from afford.sim.demos import make_demonstrator, planned_turn_goal
+from afford.sim.demos import make_demonstrator
 from afford.sim.layouts import (
     HOME_OBJECT,
     demo_fraction,
     home_q,
     sample_layout,
+    spread_yaw,
     turned_yaw,
-    with_yaw,
 )
 from afford.sim.panda import dh_forward_kinematics
 from afford.sim.rollout import run_subtask
@@ -43,8 +43,6 @@ STAGED_TEA_ML = 150.0  # tea in the cup when T3..T5 count as done
 STAGING_ATTEMPTS = 4  # layouts drawn from an episode's seed before reset gives up
 HOMING_SPEED = 0.6  # rad/s: the fastest joint of a homing move at its peak (Franka: 2.2-2.6)
 HOMING_SETTLE_TICKS = 5  # ticks the homed pose is held before the sub-task begins
-# the handle and the axis a rotate-and-grasp turns an object by (T1's cup, T3's teapot)
-TURN_SITES = {"cup": ("cup_handle", "cup_center"), "teapot": ("teapot_handle", "teapot_base")}
 
 
 class TeaWorld:
@@ -89,9 +87,9 @@ class TeaWorld:
               demo: int | None = None) -> Observation:
         """A new episode of ``tasks`` from ``seed`` (same seed, same episode). ``demo = k``
         says this is the k-th demonstration of a recording: where the first sub-task names
-        a ``spread_yaw`` object (T3's teapot), that object is turned so that the turn its
-        demonstrator plans from the homed start sits at ``layouts.demo_fraction(k)`` of the
-        circle, so the recording's turns cover it evenly; everything else is the seed's."""
+        a ``spread_yaw`` object (T3's teapot), that object's yaw is set at
+        ``layouts.demo_fraction(k)`` of the circle, so the recording's starts cover it
+        evenly; everything else is the seed's."""
         tasks = check_tasks(tasks)
         spread = SUBTASKS[tasks[0]].spread_yaw if demo is not None else None
         if seed is None:
@@ -103,43 +101,16 @@ class TeaWorld:
         self.tasks = tasks
         for _attempt in range(STAGING_ATTEMPTS):
             sample = sample_layout(self.layout, rng, self.physics.mobile_base)
+            if spread is not None:
+                sample = spread_yaw(sample, spread, demo_fraction(demo))
             # the homed start, facing the first object (as the authors' robot does before
             # every episode); later sub-tasks of a composite start where the last one ended
             self.q0 = home_q(sample, HOME_OBJECT[tasks[0]])
-            if spread is not None:
-                sample = self._spread_turn(sample, spread, demo_fraction(demo))
             if self._stage(tasks[0], sample, rng):
                 self.begin_subtask(tasks[0])
                 return self.observe(render)
         raise RuntimeError(f"could not reach the start condition of {tasks[0]} on layout "
                            f"{self.layout!r} (seed {self.seed}) in {STAGING_ATTEMPTS} draws")
-
-    def _spread_turn(self, sample, name: str, fraction: float):
-        """``sample`` with ``name`` (the cup or the teapot) turned so that the turn its
-        demonstrator plans from the homed start (``demos.planned_turn_goal``, less its
-        per-demonstration noise) is ``fraction`` of the circle from -180 deg.
-
-        Spreading the turn rather than the object's yaw matters near the half turn: the
-        homed hand is close enough to the handle that the same yaw asks for turns up to
-        ~50 deg apart, and a golden spread of yaws left T3's ten demonstrations no turn
-        between +140 and -148 deg, where 8 of the learned T3's 11 losses over three
-        training seeds lay (docs/policy.md, "T3's losses at the half turn")."""
-        handle_site, center_site = TURN_SITES[name]
-        phys = self.physics
-        phys.reset_scene(sample, self.q0)
-        phys.forward()
-        hand = phys.site_pose("tcp")[:2, 3]
-        c = phys.site_pose(center_site)[:2, 3]
-        d = phys.site_pose(handle_site)[:2, 3] - c
-        r, offset = float(np.hypot(*d)), float(np.arctan2(d[1], d[0])) - sample.poses[name][2]
-        # the handle's bearing phi about the object's axis, on a 0.1 deg grid: the turn
-        # asked, wrap(goal(phi) - phi), takes every value at least once round the circle
-        phi = np.linspace(-np.pi, np.pi, 3600, endpoint=False)
-        handles = c[:, None] + r * np.stack([np.cos(phi), np.sin(phi)])
-        goals = np.array([planned_turn_goal(hand, h, name) for h in handles.T])
-        asked = -np.pi + 2 * np.pi * fraction
-        miss = np.abs((goals - phi - asked + np.pi) % (2 * np.pi) - np.pi)
-        return with_yaw(sample, name, float(phi[np.argmin(miss)] - offset))
 
     def _stage(self, task: str, sample, rng: np.random.Generator) -> bool:
         """Bring the world to the start condition of ``task``; False if a warm-up failed.

@@ -221,7 +221,7 @@ def turned_yaw(L: Layout, name: str) -> float:
     return float(handle if name == "cup" else handle + np.pi)  # the teapot's handle is along -x
 
 
-# The golden ratio's fractional part: demonstration k's turn sits at k times it round the
+# The golden ratio's fractional part: demonstration k's yaw sits at k times it round the
 # circle, so any first n of them (a recording of 10, the first 5 of a sample-efficiency
 # sweep) leave no gap wider than 2 / n of it (Kronecker's sequence; 10 independent draws
 # leave about 3 / n on average).
@@ -229,21 +229,23 @@ GOLDEN_STEP = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 def demo_fraction(k: int) -> float:
-    """Where round the circle (a fraction in [0, 1)) the k-th demonstration's spread turn sits."""
+    """Where round the circle (a fraction in [0, 1)) the k-th demonstration's spread yaw sits."""
     if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 0:
         raise ValueError(f"demonstration index must be a non-negative int, got {k!r}")
     return float((int(k) * GOLDEN_STEP) % 1.0)
 
 
-def with_yaw(L: Layout, name: str, yaw: float) -> Layout:
-    """``L`` with ``name`` turned to the world yaw ``yaw`` where it stands (a recording's
-    spread start, ``TeaWorld.reset(demo=k)``). Only the cup and the teapot take any yaw,
-    and any yaw keeps the layout collision-free."""
+def spread_yaw(L: Layout, name: str, fraction: float) -> Layout:
+    """``L`` with ``name``'s yaw relative to its bearing from the robot base at ``fraction``
+    of the circle from -pi (``demo_fraction(k)`` for the k-th demonstration). Only the cup
+    and the teapot take any yaw, and any yaw keeps the layout collision-free."""
     if name not in ("cup", "teapot"):
         raise ValueError(f"only the cup's and the teapot's yaws can be spread, got {name!r}")
+    if not 0.0 <= fraction < 1.0:
+        raise ValueError(f"fraction must be in [0, 1), got {fraction!r}")
     x, y, _ = L.poses[name]
     poses = dict(L.poses)
-    poses[name] = (x, y, float(yaw))
+    poses[name] = (x, y, float(math.atan2(y, x) - np.pi + 2 * np.pi * fraction))
     return Layout(poses, L.q_spread, L.base, L.heading, L.shift, L.home_turn)
 
 
