@@ -48,10 +48,10 @@ class FakeWorld:
         self.layout = layout
         self.fail_seeds = set(fail_seeds)
         self.step_delay = step_delay
-        self.demos_asked = []  # (seed, reset's demo=k, demos=n) for each reset
+        self.demos_asked = []  # (seed, reset's demo=k) for each reset
 
-    def reset(self, seed, tasks, demo=None, demos=None):
-        self.demos_asked.append((seed, demo, demos))
+    def reset(self, seed, tasks, demo=None):
+        self.demos_asked.append((seed, demo))
         rng = np.random.default_rng(1000 + seed)
         self.seed = seed
         self.t = 0.0

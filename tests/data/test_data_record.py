@@ -61,21 +61,19 @@ def test_resume_refuses_a_different_recording(tmp_path):
 
 
 def test_a_spread_recording_tells_the_world_which_demonstration_each_is(tmp_path):
-    """With ``spread`` the attempt for the k-th successful demonstration of n is reset with
-    ``demo=k, demos=n``; a failed attempt's retry keeps its k, and resuming must ask the
-    same, as many demonstrations included (the starts are placed for n)."""
+    """With ``spread`` the attempt for the k-th successful demonstration is reset with
+    ``demo=k``; a failed attempt's retry keeps its k, and resuming must ask the same."""
     world = FakeWorld(fail_seeds={1})
     record_demonstrations(tmp_path, world, make_demonstrator, SUBTASKS, ["T1"], 2, fps=10.0,
                           seed=0, layout="ind", progress=False, spread=True)
-    assert world.demos_asked == [(0, 0, 2), (1, 1, 2), (2, 1, 2)]
-    for demos, spread in ((3, False), (3, True)):
-        with pytest.raises(ValueError, match="holds a recording of"):
-            record_demonstrations(tmp_path, FakeWorld(), make_demonstrator, SUBTASKS, ["T1"], demos,
-                                  fps=10.0, seed=0, layout="ind", progress=False, spread=spread)
+    assert world.demos_asked == [(0, 0), (1, 1), (2, 1)]
+    with pytest.raises(ValueError, match="holds a recording of"):
+        record_demonstrations(tmp_path, FakeWorld(), make_demonstrator, SUBTASKS, ["T1"], 3,
+                              fps=10.0, seed=0, layout="ind", progress=False)  # not spread
     plain = FakeWorld()
     record_demonstrations(tmp_path / "plain", plain, make_demonstrator, SUBTASKS, ["T1"], 1,
                           fps=10.0, progress=False)
-    assert plain.demos_asked == [(0, None, None)]
+    assert plain.demos_asked == [(0, None)]
 
 
 def test_gives_up_after_max_attempts(tmp_path):

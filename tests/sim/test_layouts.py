@@ -13,13 +13,13 @@ from afford.sim.layouts import (
     HOME_JOINTS,
     SPOON_HEADING,
     TURNED_HANDLE,
-    bracketed_turns,
+    demo_fraction,
     home_q,
     polar,
     relative_yaw,
     sample_layout,
+    spread_yaw,
     turned_yaw,
-    with_yaw,
 )
 
 N = 300
@@ -139,35 +139,24 @@ def test_turned_yaw_puts_the_handle_where_t1_and_t3_leave_it():
         assert abs(rel) < 1e-9
 
 
-def test_bracketed_turns_straddle_every_boundary_and_leave_no_wide_gap():
-    """n demonstrations' turns: none within 10 deg of a boundary (each takes one way),
-    one 10 deg inside each boundary on either side once both arcs have two (from seven
-    here), and no gap wider than the arcs' share of n allows (T3's ten: under 43 deg)."""
-    b = math.radians(-53)
-    for n in (1, 2, 3, 5, 10, 20, 33):
-        t = bracketed_turns([b], n)
-        assert len(t) == n and np.all(np.diff(t) > 0) and t[0] >= -np.pi and t[-1] < np.pi
-        for cut in (b, np.pi):
-            near = np.abs((t - cut + np.pi) % (2 * np.pi) - np.pi)
-            assert near.min() >= math.radians(10) - 1e-9, (n, np.degrees(t))
-            if n >= 10:
-                assert np.sum(np.isclose(near, math.radians(10))) == 2, (n, np.degrees(t))
-        gaps = np.diff(np.r_[t, t[0] + 2 * np.pi])
-        if n >= 4:  # (two straddle each boundary 20 deg apart however many there are)
-            assert gaps.max() <= max(2 * np.pi / (n - 3), math.radians(20)) + 1e-9, (n, np.degrees(gaps))
-    t10 = bracketed_turns([b], 10)
-    assert np.degrees(np.diff(np.r_[t10, t10[0] + 2 * np.pi]).max()) < 43
-    # without a boundary of its own the half turn is the only one
-    np.testing.assert_allclose(np.degrees(bracketed_turns([], 3)), [-170, 0, 170], atol=1e-9)
-    with pytest.raises(ValueError, match="positive int"):
-        bracketed_turns([b], 0)
-
-
-def test_with_yaw_turns_only_the_named_object():
+def test_spread_yaw_leaves_no_wide_gap_in_any_first_n_demonstrations():
+    """Demonstration k's yaw sits at ``demo_fraction(k)`` of the circle: any first n of
+    them (a recording of 10, the first 5 of a sweep) leave no gap wider than 2 / n of
+    it, where 10 independent draws leave about 3 / n on average."""
     L = sample_layout("ind", np.random.default_rng(0))
-    S = with_yaw(L, "teapot", 1.25)
-    assert S.poses["teapot"] == (*L.poses["teapot"][:2], 1.25)
-    assert {m: S.poses[m] for m in S.poses if m != "teapot"} == \
-           {m: L.poses[m] for m in L.poses if m != "teapot"}
-    with pytest.raises(ValueError, match="cup's and the teapot's"):
-        with_yaw(L, "bowl", 0.5)
+    for n in (3, 5, 10, 20, 33):
+        arcs = []
+        for k in range(n):
+            S = spread_yaw(L, "teapot", demo_fraction(k))
+            arcs.append((relative_yaw(S, "teapot") + np.pi) % (2 * np.pi) / (2 * np.pi))
+            assert math.isclose(arcs[-1], demo_fraction(k), abs_tol=1e-9)
+            assert {m: S.poses[m] for m in S.poses if m != "teapot"} == \
+                   {m: L.poses[m] for m in L.poses if m != "teapot"}
+            assert S.poses["teapot"][:2] == L.poses["teapot"][:2]
+        a = np.sort(arcs)
+        assert max(np.max(np.diff(a)), 1 + a[0] - a[-1]) <= 2 / n, (n, a)
+    for bad, match in (((L, "bowl", 0.5), "cup's and the teapot's"), ((L, "teapot", 1.0), r"\[0, 1\)")):
+        with pytest.raises(ValueError, match=match):
+            spread_yaw(*bad)
+    with pytest.raises(ValueError, match="non-negative int"):
+        demo_fraction(-1)

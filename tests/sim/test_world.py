@@ -280,32 +280,22 @@ def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():
 
 
 def test_a_demonstration_reset_spreads_only_the_turned_object_of_the_first_sub_task():
-    """``reset(demo=k, demos=n)`` turns T3's teapot so that the drag its demonstrator plans
-    is the k-th of ``bracketed_turns`` for n: on one seed's layout the ten cover the
-    circle, two straddle the re-grasp boundary and two the half turn, each the way it
-    was placed. A sub-task without a ``spread_yaw`` (T1) starts exactly as without it."""
-    from afford.sim.demos import planned_drag
+    """``reset(demo=k)`` sets T3's teapot yaw at ``demo_fraction(k)`` of the circle; a
+    sub-task without a ``spread_yaw`` (T1) starts exactly as without it."""
+    import math
+
+    from afford.sim.layouts import demo_fraction
 
     env = TeaWorld(layout="ind")
-    plans = []
-    for k in range(10):
-        obs = env.reset(seed=7, tasks=("T3",), demo=k, demos=10)
-        plans.append(planned_drag(float(obs.q[6]), obs.X_WE, obs.affordances["teapot_handle"][:2, 3],
-                                  obs.affordances["teapot_base"][:2, 3]))
-    turns = np.degrees([t for t, _ in plans])
-    regrasp = [g for _, g in plans]
-    assert np.all(np.diff(turns) > 0), turns
-    assert turns[0] < -165 and turns[-1] > 165, turns  # either side of the half turn
-    assert np.diff(np.r_[turns, turns[0] + 360]).max() < 45, turns
-    flip = regrasp.index(False)  # the drags below the boundary re-grasp, those above do not
-    assert regrasp == [True] * flip + [False] * (10 - flip), (turns, regrasp)
-    assert 15 < turns[flip] - turns[flip - 1] < 25, turns  # straddling it, 10 deg each side
-    with pytest.raises(ValueError, match="0 <= demo < demos"):
-        env.reset(seed=7, tasks=("T3",), demo=10, demos=10)
-    with pytest.raises(ValueError, match="0 <= demo < demos"):
-        env.reset(seed=7, tasks=("T3",), demo=0)
+    for k in (0, 4, 9):
+        obs = env.reset(seed=7, tasks=("T3",), demo=k)
+        c, h = obs.affordances["teapot_base"][:3, 3], obs.affordances["teapot_handle"][:3, 3]
+        body = math.atan2(h[1] - c[1], h[0] - c[0]) + np.pi  # the handle is along the teapot's -x
+        at = (body - math.atan2(c[1], c[0]) + np.pi) % (2 * np.pi) / (2 * np.pi)
+        gap = (at - demo_fraction(k) + 0.5) % 1.0 - 0.5
+        assert abs(gap) < 0.01, (k, at, demo_fraction(k))
     plain = env.reset(seed=7, tasks=("T1",))
-    asked = env.reset(seed=7, tasks=("T1",), demo=3, demos=10)
+    asked = env.reset(seed=7, tasks=("T1",), demo=3)
     np.testing.assert_array_equal(plain.q, asked.q)
     for name in plain.affordances:
         np.testing.assert_array_equal(plain.affordances[name], asked.affordances[name])

@@ -24,8 +24,7 @@ def register(subparsers) -> None:
                    help="also store the world's colour camera frames (as MP4 per camera)")
     p.add_argument("--no-spread", dest="spread", action="store_false",
                    help="draw every demonstration's start independently from its seed; by default "
-                        "the turned object (T3's teapot) is placed so that their turns cover the circle "
-                        "and straddle each place the demonstrator's strategy changes")
+                        "the turned object's yaw (T3's teapot) is spread evenly over them")
     p.set_defaults(func=_run)
 
 

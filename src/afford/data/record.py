@@ -63,17 +63,15 @@ def _rgb(images) -> dict:
 
 
 def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[str], seed: int,
-                   fps: float, layout: str = "", images: bool = False, demo: int | None = None,
-                   demos: int | None = None):
+                   fps: float, layout: str = "", images: bool = False, demo: int | None = None):
     """Run one scripted demonstration of ``tasks`` (in order) through the one rollout
     loop (``afford.sim.rollout``: its stopping rule, settle ticks and success);
     returns ``(episode, success)``. Every tick is stored, settle ticks included.
 
     ``subtask_specs[name]`` needs ``affordance``, ``tool`` and ``max_steps``. With ``images`` the
     world is asked to render (``render=True``) and its colour frames are stored as
-    video. ``demo = k`` of ``demos = n`` tells the world this is the k-th demonstration
-    of a recording of n (``reset(demo=k, demos=n)``: the simulated world places a turned
-    object's start over them).
+    video. ``demo = k`` tells the world this is the recording's k-th demonstration
+    (``reset(demo=k)``: the simulated world spreads a turned object's yaw over them).
     """
     b = EpisodeBuilder(fps, {t: {"affordance": subtask_specs[t].affordance,
                                   "tool": subtask_specs[t].tool} for t in tasks})
@@ -92,7 +90,7 @@ def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[
                     on_reset=lambda obs: t0.append(float(obs.t)), on_step=add,
                     step_kwargs={"render": True} if images else None,
                     max_steps={t: int(subtask_specs[t].max_steps) for t in tasks},
-                    reset_kwargs=None if demo is None else {"demo": demo, "demos": demos})
+                    reset_kwargs=None if demo is None else {"demo": demo})
     if len(b) == 0:
         raise ValueError(f"seed {seed}: the demonstrator of {tasks} produced no steps")
     outcome = "success" if r.success else "; ".join(f"{t}: {o}" for t, o in r.outcomes.items())
@@ -124,7 +122,7 @@ def record_demonstrations(
     new attempts did not suffice.
 
     ``spread``: the attempt for the k-th successful demonstration is reset with ``demo=k``
-    and ``demos`` (a failed attempt's retry keeps its k), so the world can spread the starts over the
+    (a failed attempt's retry keeps its k), so the world can spread the starts over the
     recording (``afford.sim.TeaWorld.reset``); the log records it, and a resumed recording
     must ask the same.
     """
@@ -138,11 +136,9 @@ def record_demonstrations(
     res = RecordResult()
     with DatasetWriter(root, fps=fps) as w:
         log = _read_log(root)
-        # (recordings from before ``spread`` have no such key: read as None, not spread).
-        # A spread start depends on the recording's size, so a resumed recording must
-        # ask for as many demonstrations as it was begun with.
+        # (recordings from before ``spread`` have no such key: read as None, not spread)
         want = {"tasks": tasks, "layout": layout, "seed": int(seed),
-                "spread": int(demos) if spread else None}
+                "spread": True if spread else None}
         if log is not None:
             have = {k: log.get(k) for k in want}
             if have != want:
@@ -179,7 +175,7 @@ def record_demonstrations(
                 try:
                     ep, ok = record_episode(env, make_demonstrator, subtask_specs, tasks, s, fps,
                                             layout, images=images,
-                                            demo=have_n if spread else None, demos=demos)
+                                            demo=have_n if spread else None)
                 except ValueError as exc:
                     raise ValueError(f"seed {s}: the recorded streams are invalid: {exc}") from exc
                 attempts += 1

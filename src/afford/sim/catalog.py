@@ -39,12 +39,10 @@ class SubTaskSpec:
     # where the handle points; earlier sub-tasks leave it turned 5-25 deg from where the
     # staged demonstrations had it. The saucer's demonstrations already span every yaw.
     symmetric_affordance: bool = False
-    # The object a recording of the sub-task turns to place its demonstrations' starts
-    # (TeaWorld.reset(demo=k, demos=n)): their turns cover the circle and straddle each
-    # place the demonstrator changes its way (the re-grasp, the half turn), as a person
-    # showing the task would, instead of n independent draws that leave wide gaps (T3's
-    # ten seeds turned the teapot only from -117 to +142 deg, and the learned T3 failed
-    # most starts beyond that, then where a boundary lay in a gap; docs/policy.md).
+    # The object whose yaw a recording of the sub-task spreads over its demonstrations
+    # (afford.sim.layouts.spread_yaw), as a person showing the task would, instead of n
+    # independent draws that leave wide gaps (T3's ten seeds turned the teapot only from
+    # -117 to +142 deg, and the learned T3 failed most starts beyond that; docs/policy.md).
     spread_yaw: str | None = None
 
 
@@ -80,7 +78,7 @@ def homed_start(task: str) -> bool:
 
 def spreads_demonstrations(tasks) -> bool:
     """Whether a recording of ``tasks`` spreads its starts over its demonstrations: its
-    first sub-task names a ``spread_yaw`` object (T3's teapot; ``TeaWorld.reset(demo=, demos=)``)."""
+    first sub-task names a ``spread_yaw`` object (T3's teapot; ``TeaWorld.reset(demo=)``)."""
     return SUBTASKS[check_tasks(tasks)[0]].spread_yaw is not None
 
 

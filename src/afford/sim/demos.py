@@ -297,15 +297,8 @@ def _turn_goal(obs, aff: str, obj: str, rng) -> float:
     from the robot's bearing would differ from demonstration to demonstration by that
     much in the frame, where the policy cannot see why (measured: the learned T3 turned
     the teapot a median 25 deg from the demonstrator's goal on the same layout)."""
-    return planned_turn_goal(obs.X_WE[:2, 3], obs.affordances[aff][:2, 3], obj) + rng.uniform(-0.08, 0.08)
-
-
-def planned_turn_goal(hand_xy, handle_xy, obj: str) -> float:
-    """``_turn_goal`` without its per-demonstration noise: ``TURNED_HANDLE[obj]`` measured
-    from the horizontal direction from the handle at ``handle_xy`` to the hand at
-    ``hand_xy`` (world yaw, radians)."""
-    d = np.asarray(hand_xy, dtype=float)[:2] - np.asarray(handle_xy, dtype=float)[:2]
-    return math.atan2(d[1], d[0]) + TURNED_HANDLE[obj] - np.pi
+    d = obs.X_WE[:3, 3] - obs.affordances[aff][:3, 3]
+    return math.atan2(d[1], d[0]) + TURNED_HANDLE[obj] - np.pi + rng.uniform(-0.08, 0.08)
 
 
 def _hand_down(y_dir: np.ndarray, p) -> np.ndarray:
@@ -407,27 +400,6 @@ def _pinch_grip(obs, c, r_wall: float, phi0: float, goal: float, yaw_bias: float
 
 GRASP_SIDE = 1.0  # how the dragged handle is always grasped: fingers along +tangent
 REGRASP_RISE = 0.04  # m the open hand first rises off the bar to take that grasp
-DRAG_YAW_BIAS = {"teapot": 0.6 + np.pi / 2}  # the comfortable wrist yaw of T3's drag
-
-
-def planned_drag(q7: float, X_WE: np.ndarray, handle_xy, center_xy, obj: str = "teapot") -> tuple[float, bool]:
-    """The drag ``_plan_rotate_and_grasp`` plans from a start, without its noise: the turn
-    it asks for (radians, the shorter way round) and whether it then re-grasps (its
-    fingers had to drag the other way round than ``GRASP_SIDE``). The recording places its
-    demonstrations by these (``TeaWorld.reset(demo=k, demos=n)``): the learned T3 fails
-    where a start lies between demonstrations that took different ways (docs/policy.md)."""
-    hand = np.asarray(X_WE, dtype=float)
-    handle, center = np.asarray(handle_xy, dtype=float)[:2], np.asarray(center_xy, dtype=float)[:2]
-    phi0 = math.atan2(*(handle - center)[::-1])
-    delta = float(_wrap(planned_turn_goal(hand[:2, 3], handle, obj) - phi0))
-    obs = _DragStart(np.array([0, 0, 0, 0, 0, 0, q7], dtype=float), hand)
-    side = _turning_side(obs, phi0 + np.pi / 2, delta, DRAG_YAW_BIAS[obj])
-    return delta, side != GRASP_SIDE
-
-
-class _DragStart:  # what ``_turning_side`` reads of an observation
-    def __init__(self, q, X_WE):
-        self.q, self.X_WE = q, X_WE
 
 
 def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.6):
@@ -869,7 +841,7 @@ def _plan_t7(obs, rng, ctx):
 PLANNERS = {
     "T1": _plan_pinch_rotate_and_grasp("cup_handle", "cup_base", "cup_center", "cup"),
     "T2": _plan_place("cup_base", "saucer_center", clearance=0.006, max_off=0.006),
-    "T3": _plan_rotate_and_grasp("teapot_handle", "teapot_base", "teapot", yaw_bias=DRAG_YAW_BIAS["teapot"]),
+    "T3": _plan_rotate_and_grasp("teapot_handle", "teapot_base", "teapot", yaw_bias=0.6 + np.pi / 2),
     "T4": _plan_pour,
     "T5": _plan_place("teapot_base", "teapot_place", clearance=0.006, max_off=0.01),
     "T6": _plan_t6,

@@ -25,14 +25,14 @@ from afford.sim.catalog import (
     WARMUP,
     check_tasks,
 )
-from afford.sim.demos import make_demonstrator, planned_drag
+from afford.sim.demos import make_demonstrator
 from afford.sim.layouts import (
     HOME_OBJECT,
-    bracketed_turns,
+    demo_fraction,
     home_q,
     sample_layout,
+    spread_yaw,
     turned_yaw,
-    with_yaw,
 )
 from afford.sim.panda import dh_forward_kinematics
 from afford.sim.rollout import run_subtask
@@ -43,8 +43,6 @@ STAGED_TEA_ML = 150.0  # tea in the cup when T3..T5 count as done
 STAGING_ATTEMPTS = 4  # layouts drawn from an episode's seed before reset gives up
 HOMING_SPEED = 0.6  # rad/s: the fastest joint of a homing move at its peak (Franka: 2.2-2.6)
 HOMING_SETTLE_TICKS = 5  # ticks the homed pose is held before the sub-task begins
-# the handle and the axis a rotate-and-grasp turns an object by (T3's teapot)
-TURN_SITES = {"teapot": ("teapot_handle", "teapot_base")}
 
 
 class TeaWorld:
@@ -86,19 +84,14 @@ class TeaWorld:
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, tasks=("T1",), render: bool = False,
-              demo: int | None = None, demos: int | None = None) -> Observation:
+              demo: int | None = None) -> Observation:
         """A new episode of ``tasks`` from ``seed`` (same seed, same episode). ``demo = k``
-        of ``demos = n`` says this is the k-th demonstration of a recording of n: where the
-        first sub-task names a ``spread_yaw`` object (T3's teapot), that object is turned so
-        that the turn its demonstrator plans from the homed start is the k-th of
-        ``layouts.bracketed_turns`` for the demonstrator's strategy boundaries there; so
-        the recording's turns cover the circle and straddle each boundary. Everything
-        else is the seed's."""
+        says this is the k-th demonstration of a recording: where the first sub-task names
+        a ``spread_yaw`` object (T3's teapot), that object's yaw is set at
+        ``layouts.demo_fraction(k)`` of the circle, so the recording's starts cover it
+        evenly; everything else is the seed's."""
         tasks = check_tasks(tasks)
         spread = SUBTASKS[tasks[0]].spread_yaw if demo is not None else None
-        if spread is not None and not (isinstance(demos, (int, np.integer)) and 0 <= demo < demos):
-            raise ValueError(f"a demonstration reset of {tasks[0]} needs 0 <= demo < demos "
-                             f"(the recording's size), got demo={demo!r}, demos={demos!r}")
         if seed is None:
             seed = int(self._seed_seq.spawn(1)[0].generate_state(1)[0])
         elif not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -108,47 +101,16 @@ class TeaWorld:
         self.tasks = tasks
         for _attempt in range(STAGING_ATTEMPTS):
             sample = sample_layout(self.layout, rng, self.physics.mobile_base)
+            if spread is not None:
+                sample = spread_yaw(sample, spread, demo_fraction(demo))
             # the homed start, facing the first object (as the authors' robot does before
             # every episode); later sub-tasks of a composite start where the last one ended
             self.q0 = home_q(sample, HOME_OBJECT[tasks[0]])
-            if spread is not None:
-                sample = self._place_turn(sample, spread, int(demo), int(demos))
             if self._stage(tasks[0], sample, rng):
                 self.begin_subtask(tasks[0])
                 return self.observe(render)
         raise RuntimeError(f"could not reach the start condition of {tasks[0]} on layout "
                            f"{self.layout!r} (seed {self.seed}) in {STAGING_ATTEMPTS} draws")
-
-    def _place_turn(self, sample, name: str, k: int, n: int):
-        """``sample`` with ``name`` (the teapot) turned so that the turn its demonstrator
-        plans from the homed start (``demos.planned_drag``, less its noise) is the k-th
-        of ``bracketed_turns`` for n demonstrations and the places where that plan
-        changes its way (the re-grasp, about -50 deg from here; the half turn).
-
-        The learned T3 failed where a boundary lay in a gap between demonstrations: a
-        golden spread of the pot's yaw left the half turn in a 72 deg gap, one of the turn
-        left the re-grasp in a 51 deg gap, and the losses followed (docs/policy.md)."""
-        handle_site, center_site = TURN_SITES[name]
-        phys = self.physics
-        phys.reset_scene(sample, self.q0)
-        phys.forward()
-        X_WE, q7 = phys.site_pose("tcp"), float(self.q0[6])
-        c = phys.site_pose(center_site)[:2, 3]
-        d = phys.site_pose(handle_site)[:2, 3] - c
-        r, offset = float(np.hypot(*d)), float(np.arctan2(d[1], d[0])) - sample.poses[name][2]
-        # the handle's bearing about the object's axis, on a 0.1 deg grid: the turn asked
-        # takes every value at least once round the circle
-        phi = np.linspace(-np.pi, np.pi, 3600, endpoint=False)
-        handles = c[:, None] + r * np.stack([np.cos(phi), np.sin(phi)])
-        plans = [planned_drag(q7, X_WE, h, c, name) for h in handles.T]
-        turn = np.array([t for t, _ in plans])
-        by_turn = np.argsort(turn)
-        regrasp = np.array([g for _, g in plans])[by_turn]
-        flips = np.flatnonzero(regrasp[1:] != regrasp[:-1])
-        boundaries = (turn[by_turn][flips] + turn[by_turn][flips + 1]) / 2
-        asked = bracketed_turns(boundaries, n)[k]
-        miss = np.abs((turn - asked + np.pi) % (2 * np.pi) - np.pi)
-        return with_yaw(sample, name, float(phi[np.argmin(miss)] - offset))
 
     def _stage(self, task: str, sample, rng: np.random.Generator) -> bool:
         """Bring the world to the start condition of ``task``; False if a warm-up failed.

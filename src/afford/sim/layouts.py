@@ -221,63 +221,31 @@ def turned_yaw(L: Layout, name: str) -> float:
     return float(handle if name == "cup" else handle + np.pi)  # the teapot's handle is along -x
 
 
-BRACKET_MARGIN = math.radians(10)  # a bracketing demonstration's turn from its boundary
+# The golden ratio's fractional part: demonstration k's yaw sits at k times it round the
+# circle, so any first n of them (a recording of 10, the first 5 of a sample-efficiency
+# sweep) leave no gap wider than 2 / n of it (Kronecker's sequence; 10 independent draws
+# leave about 3 / n on average).
+GOLDEN_STEP = (math.sqrt(5.0) - 1.0) / 2.0
 
 
-def bracketed_turns(boundaries, n: int, margin: float = BRACKET_MARGIN) -> np.ndarray:
-    """``n`` turns (radians, sorted, in [-pi, pi)) for a recording's ``n`` demonstrations
-    of a turn whose strategy changes at ``boundaries`` (and always at the half turn,
-    where the shorter way round flips): the boundaries cut the circle into arcs, and each
-    arc with two or more demonstrations has one ``margin`` inside each of its ends and
-    the rest evenly between (one alone sits in its arc's middle). Of the ways to share
-    ``n`` between the arcs it takes the one whose widest gap is narrowest: T3's ten leave
-    no gap over 43 deg, and the only ones across a boundary are the two 20 deg ones
-    straddling it, where spreading the yaw or the turn evenly left a boundary in a
-    50-70 deg gap each time (docs/policy.md)."""
-    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
-        raise ValueError(f"the number of demonstrations must be a positive int, got {n!r}")
-    wrap = lambda a: (float(a) + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
-    cuts = sorted({wrap(b) for b in boundaries} | {-np.pi})
-    arcs = [(a, (b if b > a else b + 2 * np.pi) - a) for a, b in zip(cuts, cuts[1:] + cuts[:1], strict=True)]
-    m = [min(margin, length / 4) for _, length in arcs]
-
-    def place(counts) -> np.ndarray:
-        turns = []
-        for (start, length), c, mi in zip(arcs, counts, m, strict=True):
-            if c == 1:
-                turns.append(start + length / 2)
-            elif c > 1:
-                turns.extend(start + mi + (length - 2 * mi) * np.arange(c) / (c - 1))
-        return turns
-
-    def widest(counts) -> float:  # the widest gap round the circle
-        t = place(counts)
-        return float(np.max(np.diff(np.r_[t, t[0] + 2 * np.pi])))
-
-    def splits(total: int, parts: int):
-        if parts == 1:
-            yield (total,)
-            return
-        for c in range(total + 1):
-            for rest in splits(total - c, parts - 1):
-                yield (c, *rest)
-
-    # (a turn's boundaries come from the demonstrator's rule: two arcs for T3's drag, so
-    # trying every split is n + 1 tries)
-    best = min(splits(int(n), len(arcs)), key=lambda counts: (round(widest(counts), 9), counts))
-    turns = place(best)
-    return np.sort([wrap(t) for t in turns])
+def demo_fraction(k: int) -> float:
+    """Where round the circle (a fraction in [0, 1)) the k-th demonstration's spread yaw sits."""
+    if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 0:
+        raise ValueError(f"demonstration index must be a non-negative int, got {k!r}")
+    return float((int(k) * GOLDEN_STEP) % 1.0)
 
 
-def with_yaw(L: Layout, name: str, yaw: float) -> Layout:
-    """``L`` with ``name`` turned to the world yaw ``yaw`` where it stands (a recording's
-    placed start, ``TeaWorld.reset(demo=k, demos=n)``). Only the cup and the teapot take
-    any yaw, and any yaw keeps the layout collision-free."""
+def spread_yaw(L: Layout, name: str, fraction: float) -> Layout:
+    """``L`` with ``name``'s yaw relative to its bearing from the robot base at ``fraction``
+    of the circle from -pi (``demo_fraction(k)`` for the k-th demonstration). Only the cup
+    and the teapot take any yaw, and any yaw keeps the layout collision-free."""
     if name not in ("cup", "teapot"):
-        raise ValueError(f"only the cup's and the teapot's yaws can be set, got {name!r}")
+        raise ValueError(f"only the cup's and the teapot's yaws can be spread, got {name!r}")
+    if not 0.0 <= fraction < 1.0:
+        raise ValueError(f"fraction must be in [0, 1), got {fraction!r}")
     x, y, _ = L.poses[name]
     poses = dict(L.poses)
-    poses[name] = (x, y, float(yaw))
+    poses[name] = (x, y, float(math.atan2(y, x) - np.pi + 2 * np.pi * fraction))
     return Layout(poses, L.q_spread, L.base, L.heading, L.shift, L.home_turn)
 
 
