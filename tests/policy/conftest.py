@@ -47,3 +47,15 @@ def tiny_run(tmp_path_factory):
     result = train_policy(obs, actions, tiny_config(), out, representation="oriented",
                           task="T1", progress=False)
     return out, result, obs, actions
+
+
+@pytest.fixture(scope="session")
+def tiny_mlp_run(tmp_path_factory):
+    """A short training run of the MLP denoiser; its run directory."""
+    from afford.policy.train import train_policy
+
+    obs, actions = make_windows()
+    out = tmp_path_factory.mktemp("policy") / "mlp"
+    train_policy(obs, actions, tiny_config(denoiser="mlp", width=32, blocks=2), out, representation="oriented",
+                 task="T1", progress=False)
+    return out

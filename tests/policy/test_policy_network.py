@@ -1,7 +1,9 @@
 import pytest
 import torch
 
+from afford.bench.policy import train_step_gflop
 from afford.policy import PRESETS, ConditionalUnet1D, NetworkConfig, count_parameters
+from afford.policy.network import ConditionalResidualMLP, horizon_problem, make_network
 
 
 def test_output_has_the_shape_of_the_noisy_chunk():
@@ -54,4 +56,47 @@ def test_round_trip_and_unknown_fields():
     cfg = NetworkConfig(down_dims=(16, 32), step_embed_dim=16)
     assert NetworkConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match="unknown fields"):
-        NetworkConfig.from_dict({**cfg.to_dict(), "width": 3})
+        NetworkConfig.from_dict({**cfg.to_dict(), "depth": 3})
+
+
+def test_the_mlp_denoiser_keeps_the_chunks_shape_and_hears_condition_and_step():
+    torch.manual_seed(0)
+    cfg = NetworkConfig(cond_dim=38, denoiser="mlp", width=32, blocks=2, step_embed_dim=16)
+    net = make_network(cfg)
+    assert isinstance(net, ConditionalResidualMLP)
+    x, c = torch.randn(3, 16, 11), torch.randn(3, 38)
+    # Each block starts as the identity (its last layer is zero), so train a step first:
+    # otherwise only the input layer would carry the condition.
+    opt = torch.optim.SGD(net.parameters(), lr=0.1)
+    net(x, torch.tensor([1, 2, 3]), c).square().mean().backward()
+    opt.step()
+    base = net(x, torch.tensor([0, 50, 99]), c)
+    assert base.shape == x.shape
+    assert net(x, torch.tensor(7), c).shape == x.shape  # a scalar step is broadcast
+    assert not torch.allclose(base, net(x, torch.tensor([0, 50, 99]), c + 1.0))
+    assert not torch.allclose(base, net(x, torch.tensor([9, 60, 10]), c))
+
+
+def test_each_denoiser_names_the_chunks_it_cannot_take():
+    assert horizon_problem(NetworkConfig(denoiser="mlp", horizon=16), 16) is None
+    assert "16 steps, not 12" in horizon_problem(NetworkConfig(denoiser="mlp", horizon=16), 12)
+    assert horizon_problem(NetworkConfig(down_dims=(16, 32, 64)), 16) is None
+    assert "divisible by the U-Net's 4" in horizon_problem(NetworkConfig(down_dims=(16, 32, 64)), 14)
+    with pytest.raises(ValueError, match="denoiser"):
+        NetworkConfig(denoiser="transformer")
+
+
+def test_a_network_config_from_before_the_mlp_reads_as_its_unet():
+    old = {k: v for k, v in NetworkConfig(down_dims=(16, 32), step_embed_dim=16).to_dict().items()
+           if k not in ("denoiser", "horizon", "width", "blocks")}
+    cfg = NetworkConfig.from_dict(old)
+    assert cfg.denoiser == "unet" and isinstance(make_network(cfg), ConditionalUnet1D)
+
+
+def test_the_default_preset_trains_with_at_most_a_fifth_of_the_unets_arithmetic_a_step():
+    """Issue 55's budget, per step at each preset's own batch (both train the same steps)."""
+    fast, cpu = PRESETS["fast"], PRESETS["cpu"]
+    assert fast.batch_size == cpu.batch_size and fast.epochs <= cpu.epochs
+    gflop = {name: train_step_gflop(PRESETS[name].network(11, 32).to_dict(), PRESETS[name].batch_size)
+             for name in ("fast", "cpu")}
+    assert gflop["fast"] <= gflop["cpu"] / 5, gflop

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from safetensors.torch import load_file
 
-from afford.policy import Policy
+from afford.policy import Policy, get_preset
 from afford.policy.train import train_policy
 
 from .conftest import make_windows, tiny_config
@@ -28,6 +28,39 @@ def test_overfits_a_tiny_dataset(tmp_path):
     err = np.abs(sample - target).mean()
     baseline = np.abs(target - target.mean(0)).mean()  # predicting the mean chunk
     assert err < 0.15 and err < 0.4 * baseline, (err, baseline)
+
+
+def test_the_mlp_denoiser_overfits_a_tiny_dataset_too(tmp_path):
+    obs, actions = make_windows(n=4)
+    obs, actions = np.tile(obs, (16, 1, 1)), np.tile(actions, (16, 1, 1))
+    fast = get_preset("fast")
+    cfg = tiny_config(denoiser="mlp", width=fast.width, blocks=fast.blocks, step_embed_dim=fast.step_embed_dim,
+                      scheduler=fast.scheduler, epochs=250, batch_size=64, lr=1e-3, warmup_steps=10,
+                      lr_schedule="constant", fused_adamw=True, checkpoint_every=1000)
+    r = train_policy(obs, actions, cfg, tmp_path / "run", representation="oriented", progress=False)
+    # The loss is the clean chunk's error (prediction_type="sample"), not the noise's: it
+    # starts lower than the U-Net's, so it falls by a smaller factor; the samples must fit.
+    assert np.mean(r.losses[-10:]) < r.losses[0] / 5, (r.losses[0], r.losses[-10:])
+    policy = Policy.load(tmp_path / "run", weights="model")
+    assert policy.config["network"]["denoiser"] == "mlp"
+    norm = policy.action_normalizer
+    target = norm.normalize(actions[:4])
+    err = np.abs(norm.normalize(policy.predict_chunk(obs[:4], seed=0, sampler="ddpm")) - target).mean()
+    baseline = np.abs(target - target.mean(0)).mean()
+    assert err < 0.15 and err < 0.4 * baseline, (err, baseline)
+
+
+def test_a_resumed_mlp_run_with_fused_adamw_equals_an_uninterrupted_one(tmp_path):
+    obs, actions = make_windows(n=20, seed=1)
+    cfg = tiny_config(denoiser="mlp", width=32, blocks=2, fused_adamw=True, epochs=6, checkpoint_every=2)
+    full = train_policy(obs, actions, cfg, tmp_path / "full", representation="oriented", progress=False)
+    train_policy(obs, actions, cfg, tmp_path / "part", representation="oriented", progress=False,
+                 stop_after_epoch=3)
+    resumed = train_policy(obs, actions, cfg, tmp_path / "part", representation="oriented",
+                           progress=False, resume=True)
+    assert resumed.losses == full.losses
+    a, b = _weights(tmp_path / "full"), _weights(tmp_path / "part")
+    assert a.keys() == b.keys() and all((a[k] == b[k]).all() for k in a)
 
 
 def _weights(run):
@@ -169,6 +202,21 @@ def test_chunk_length_must_suit_the_network(tmp_path):
                      tmp_path / "r", representation="oriented", progress=False)
 
 
+def test_a_checkpoint_whose_mlp_takes_other_chunks_is_refused(tiny_mlp_run, tmp_path):
+    import shutil
+
+    from afford.policy import CheckpointError
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_mlp_run, run)
+    path = run / "checkpoint" / "config.json"
+    config = json.loads(path.read_text())
+    config["network"]["horizon"] = 8
+    path.write_text(json.dumps(config))
+    with pytest.raises(CheckpointError, match="chunks of 8 steps, not 16"):
+        Policy.load(run)
+
+
 def test_nan_in_training_data(tmp_path):
     obs, actions = make_windows(n=4)
     actions[1, 2, 3] = np.nan
@@ -182,8 +230,8 @@ def test_unknown_representation_and_preset(tmp_path):
     with pytest.raises(ValueError, match="representation must be one of"):
         train_policy(obs, actions, tiny_config(), tmp_path / "r", representation="polar",
                      progress=False)
-    with pytest.raises(ValueError, match="unknown preset 'fast'"):
-        train_policy(obs, actions, "fast", tmp_path / "r", representation="oriented",
+    with pytest.raises(ValueError, match="unknown preset 'quick'"):
+        train_policy(obs, actions, "quick", tmp_path / "r", representation="oriented",
                      progress=False)
 
 

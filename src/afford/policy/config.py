@@ -17,9 +17,68 @@ import dataclasses
 from dataclasses import asdict, dataclass, field, fields
 
 from afford.data.recipe import DataRecipe
-from afford.policy.network import NetworkConfig
 
 SAMPLERS = ("ddim", "ddpm")
+DENOISERS = ("unet", "mlp")
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Everything needed to rebuild the network (stored in every checkpoint).
+
+    ``denoiser`` picks the architecture; ``down_dims``, ``kernel_size`` and ``n_groups``
+    shape the ``unet``, ``width`` and ``blocks`` the ``mlp``, whose input size also
+    depends on ``horizon`` (the chunk's steps; the U-Net convolves over any length).
+    A checkpoint written before ``denoiser`` existed reads as the U-Net it holds."""
+
+    action_dim: int = 11
+    cond_dim: int = 32  # obs_horizon * state_dim
+    down_dims: tuple[int, ...] = (256, 512, 1024)
+    step_embed_dim: int = 256
+    kernel_size: int = 5
+    n_groups: int = 8
+    denoiser: str = "unet"
+    horizon: int = 16
+    width: int = 512
+    blocks: int = 3
+
+    def __post_init__(self):
+        object.__setattr__(self, "down_dims", tuple(int(d) for d in self.down_dims))
+        if self.denoiser not in DENOISERS:
+            raise ValueError(f"network denoiser must be one of {DENOISERS}, got {self.denoiser!r}")
+        for name in ("action_dim", "cond_dim", "step_embed_dim", "kernel_size", "n_groups",
+                     "horizon", "width", "blocks"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"network {name} must be a positive integer, got {value!r}")
+        if not self.down_dims:
+            raise ValueError("network down_dims must name at least one level, got ()")
+        for d in self.down_dims:
+            if d < 1 or d % self.n_groups:
+                raise ValueError(
+                    f"network down_dims entries must be positive multiples of n_groups="
+                    f"{self.n_groups}, got {self.down_dims}"
+                )
+        if self.kernel_size % 2 == 0:
+            raise ValueError(f"network kernel_size must be odd, got {self.kernel_size}")
+        if self.step_embed_dim % 2:
+            raise ValueError(f"network step_embed_dim must be even, got {self.step_embed_dim}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["down_dims"] = list(self.down_dims)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> NetworkConfig:
+        if not isinstance(d, dict):
+            raise ValueError(f"network config must be a mapping, got {type(d).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"network config has unknown fields {sorted(unknown)}")
+        return cls(**d)
+
 
 
 @dataclass(frozen=True)
@@ -71,6 +130,9 @@ class TrainConfig:
     """Hyper-parameters of one training run. Dimensions come from the data."""
 
     preset: str = "custom"
+    denoiser: str = "unet"  # "unet" (Chi et al.'s, the paper's) or "mlp" (afford.policy.network)
+    width: int = 512  # the MLP's hidden width
+    blocks: int = 3  # the MLP's residual blocks
     down_dims: tuple[int, ...] = (128, 256, 256)
     step_embed_dim: int = 128
     kernel_size: int = 5
@@ -81,6 +143,9 @@ class TrainConfig:
     lr: float = 1e-4
     weight_decay: float = 1e-6
     betas: tuple[float, float] = (0.95, 0.999)
+    # torch's fused AdamW: the same update in one kernel instead of a loop over the tensors;
+    # on one CPU core the loop cost as much as a third of a small network's step.
+    fused_adamw: bool = False
     warmup_steps: int = 500
     lr_schedule: str = "cosine"  # "cosine" (with warm-up, as Chi et al.) or "constant" (warm-up, then flat)
     ema_power: float = 0.75
@@ -117,10 +182,14 @@ class TrainConfig:
                 f"train mixed_precision must be 'no', 'fp16' or 'bf16', got {self.mixed_precision!r}"
             )
 
-    def network(self, action_dim: int, cond_dim: int) -> NetworkConfig:
+    def network(self, action_dim: int, cond_dim: int, horizon: int | None = None) -> NetworkConfig:
         return NetworkConfig(
             action_dim=action_dim,
             cond_dim=cond_dim,
+            denoiser=self.denoiser,
+            horizon=self.data.action_horizon if horizon is None else horizon,
+            width=self.width,
+            blocks=self.blocks,
             down_dims=self.down_dims,
             step_embed_dim=self.step_embed_dim,
             kernel_size=self.kernel_size,
@@ -175,7 +244,29 @@ PRESETS: dict[str, TrainConfig] = {
         warmup_steps=50,
         checkpoint_every=10,
     ),
+    # The default since issue 55: a residual MLP over the whole chunk instead of the U-Net's
+    # convolutions, the same steps, batch, lr and sampler as ``cpu`` (docs/policy.md, "A
+    # denoiser without convolutions").
+    "fast": TrainConfig(
+        preset="fast",
+        denoiser="mlp",
+        width=384,
+        blocks=3,
+        step_embed_dim=64,
+        # The MLP predicts the clean chunk: predicting the noise, it fitted four windows no
+        # better than their mean in 250 steps and T1 failed (1/10, 0/10).
+        scheduler=SchedulerConfig(num_inference_steps=8, prediction_type="sample"),
+        epochs=120,
+        batch_size=64,
+        lr=1e-3,
+        warmup_steps=50,
+        fused_adamw=True,
+        checkpoint_every=10,
+    ),
 }
+DEFAULT_PRESET = "fast"
+PRESET_HELP = ("fast (an MLP denoiser, minutes on a CPU), cpu (the small U-Net it replaced) or "
+               "paper (the paper's 8.09M-parameter U-Net, 4500 epochs)")
 
 
 def get_preset(name: str, **overrides) -> TrainConfig:

@@ -22,7 +22,7 @@ from afford.policy.checkpoint import (
     split_prefix,
 )
 from afford.policy.config import SchedulerConfig
-from afford.policy.network import ConditionalUnet1D, NetworkConfig
+from afford.policy.network import NetworkConfig, horizon_problem, make_network
 from afford.policy.schedulers import make_sampler
 
 # Chunks sampled at once per step of one environment, of which the one that best continues
@@ -47,7 +47,7 @@ class Policy:
     and whenever the steps returned were not all executed.
     """
 
-    def __init__(self, model: ConditionalUnet1D, config: dict, device="cpu", jit: bool = True,
+    def __init__(self, model: torch.nn.Module, config: dict, device="cpu", jit: bool = True,
                  candidates: int = COHERENT_CANDIDATES):
         if isinstance(candidates, bool) or not isinstance(candidates, int) or candidates < 1:
             raise ValueError(f"candidates must be a whole number >= 1, got {candidates!r}")
@@ -107,7 +107,7 @@ class Policy:
                 f"checkpoint {str(ckpt)!r} was trained on representation "
                 f"{config['representation']!r}, expected {expect_representation!r}"
             )
-        model = ConditionalUnet1D(NetworkConfig.from_dict(config["network"]))
+        model = make_network(NetworkConfig.from_dict(config["network"]))
         tensors = read_tensors(ckpt / WEIGHTS_FILE)
         load_state_checked(model, split_prefix(tensors, weights), weights, ckpt / WEIGHTS_FILE)
         return cls(model, config, device=device, jit=jit,
@@ -385,11 +385,9 @@ def validate_config(config: dict, where) -> None:
                 f"checkpoint config in {str(where)!r}: {name} is {got} but state_dim={sd}, "
                 f"action_dim={ad}, obs_horizon={oh} require {want}"
             )
-    if config["action_horizon"] % (2 ** (len(net.down_dims) - 1)):
-        raise CheckpointError(
-            f"checkpoint config in {str(where)!r}: action_horizon {config['action_horizon']} is not "
-            f"divisible by the U-Net's {2 ** (len(net.down_dims) - 1)}"
-        )
+    problem = horizon_problem(net, config["action_horizon"])
+    if problem:
+        raise CheckpointError(f"checkpoint config in {str(where)!r}: {problem}")
     if not 1 <= config["action_execute"] <= config["action_horizon"] - oh + 1:
         raise CheckpointError(
             f"checkpoint config in {str(where)!r}: action_execute {config['action_execute']} does not "

@@ -1,66 +1,27 @@
-"""Noise-prediction network: a 1D temporal convolutional U-Net with FiLM.
+"""Noise-prediction networks (denoisers): the paper's 1D temporal U-Net, and a residual MLP.
 
-The architecture follows Chi et al. 2023 (Diffusion Policy, ``ConditionalUnet1D``):
+``unet`` follows Chi et al. 2023 (Diffusion Policy, ``ConditionalUnet1D``):
 residual blocks of two Conv1d-GroupNorm-Mish layers, each block modulated by a
 FiLM scale and bias predicted from [diffusion-step embedding, flattened
 observations]; skip connections between the down and up paths; a sinusoidal
 embedding of the diffusion step followed by a small MLP. The convolution runs over
 the time axis of the action chunk, so the channel count is the action dimension.
+
+``mlp`` (:class:`ConditionalResidualMLP`) sees the whole 16-step chunk at once as one
+flat vector and conditions every residual block by FiLM from the same [step embedding,
+observations]. A chunk of 16 x 11 numbers is small enough that a dense layer costs less
+than the U-Net's convolutions over it, and dense layers run near a core's matmul rate
+at any batch (docs/policy.md, "A denoiser without convolutions").
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
 
 import torch
 from torch import nn
 
-
-@dataclass(frozen=True)
-class NetworkConfig:
-    """Everything needed to rebuild the network (stored in every checkpoint)."""
-
-    action_dim: int = 11
-    cond_dim: int = 32  # obs_horizon * state_dim
-    down_dims: tuple[int, ...] = (256, 512, 1024)
-    step_embed_dim: int = 256
-    kernel_size: int = 5
-    n_groups: int = 8
-
-    def __post_init__(self):
-        object.__setattr__(self, "down_dims", tuple(int(d) for d in self.down_dims))
-        for name in ("action_dim", "cond_dim", "step_embed_dim", "kernel_size", "n_groups"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"network {name} must be a positive integer, got {value!r}")
-        if not self.down_dims:
-            raise ValueError("network down_dims must name at least one level, got ()")
-        for d in self.down_dims:
-            if d < 1 or d % self.n_groups:
-                raise ValueError(
-                    f"network down_dims entries must be positive multiples of n_groups="
-                    f"{self.n_groups}, got {self.down_dims}"
-                )
-        if self.kernel_size % 2 == 0:
-            raise ValueError(f"network kernel_size must be odd, got {self.kernel_size}")
-        if self.step_embed_dim % 2:
-            raise ValueError(f"network step_embed_dim must be even, got {self.step_embed_dim}")
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["down_dims"] = list(self.down_dims)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> NetworkConfig:
-        if not isinstance(d, dict):
-            raise ValueError(f"network config must be a mapping, got {type(d).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"network config has unknown fields {sorted(unknown)}")
-        return cls(**d)
+from afford.policy.config import NetworkConfig
 
 
 class SinusoidalStepEmbedding(nn.Module):
@@ -178,6 +139,78 @@ class ConditionalUnet1D(nn.Module):
             x = torch.cat([x, skips.pop()], dim=1)
             x = upsample(res2(res1(x, film), film))
         return self.final(x).transpose(1, 2)
+
+
+class ConditionalResidualMLPBlock(nn.Module):
+    """LayerNorm, a dense layer FiLM-modulated by the condition, Mish, a dense layer; plus
+    the input. The second layer starts at zero, so each block starts as the identity."""
+
+    def __init__(self, width: int, cond_dim: int):
+        super().__init__()
+        self.norm = nn.LayerNorm(width)
+        self.fc1 = nn.Linear(width, width)
+        self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * width))
+        self.act = nn.Mish()
+        self.fc2 = nn.Linear(width, width)
+        nn.init.zeros_(self.fc2.weight)
+        nn.init.zeros_(self.fc2.bias)
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        scale, bias = self.film(cond).chunk(2, dim=-1)
+        h = self.fc1(self.norm(x)) * (1 + scale) + bias
+        return x + self.fc2(self.act(h))
+
+
+class ConditionalResidualMLP(nn.Module):
+    """eps_theta over the flattened chunk: ``forward(sample (B, T, action_dim), timestep,
+    cond (B, cond_dim))`` -> the predicted noise with the shape of ``sample``; ``T`` must
+    be the configured ``horizon``."""
+
+    def __init__(self, config: NetworkConfig):
+        super().__init__()
+        self.config = config
+        c = config
+        e = c.step_embed_dim
+        self.step_encoder = nn.Sequential(
+            SinusoidalStepEmbedding(e), nn.Linear(e, 4 * e), nn.Mish(), nn.Linear(4 * e, e)
+        )
+        film_dim = e + c.cond_dim
+        flat = c.horizon * c.action_dim
+        self.inp = nn.Linear(flat + film_dim, c.width)
+        self.blocks = nn.ModuleList(ConditionalResidualMLPBlock(c.width, film_dim) for _ in range(c.blocks))
+        self.out = nn.Sequential(nn.LayerNorm(c.width), nn.Mish(), nn.Linear(c.width, flat))
+
+    @property
+    def horizon_multiple(self) -> int:
+        return 1
+
+    def forward(self, sample: torch.Tensor, timestep, cond: torch.Tensor) -> torch.Tensor:
+        t = timestep if torch.is_tensor(timestep) else torch.as_tensor(timestep, device=sample.device)
+        if t.ndim == 0:
+            t = t.expand(sample.shape[0])
+        film = torch.cat([self.step_encoder(t), cond], dim=-1)
+        x = self.inp(torch.cat([sample.flatten(1), film], dim=-1))
+        for block in self.blocks:
+            x = block(x, film)
+        return self.out(x).view_as(sample)
+
+
+def make_network(config: NetworkConfig) -> nn.Module:
+    """The denoiser ``config`` describes."""
+    return ConditionalResidualMLP(config) if config.denoiser == "mlp" else ConditionalUnet1D(config)
+
+
+def horizon_problem(config: NetworkConfig, action_horizon: int) -> str | None:
+    """Why ``config``'s denoiser cannot take chunks of ``action_horizon`` steps, or None."""
+    if config.denoiser == "mlp":
+        if action_horizon != config.horizon:
+            return f"the MLP denoiser takes chunks of {config.horizon} steps, not {action_horizon}"
+        return None
+    multiple = 2 ** (len(config.down_dims) - 1)
+    if action_horizon % multiple:
+        return (f"action_horizon {action_horizon} is not divisible by the U-Net's {multiple} "
+                f"(down_dims {config.down_dims})")
+    return None
 
 
 def count_parameters(module: nn.Module) -> int:

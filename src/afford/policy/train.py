@@ -41,7 +41,7 @@ from afford.policy.checkpoint import (
 )
 from afford.policy.config import TrainConfig, get_preset
 from afford.policy.inference import build_policy_config
-from afford.policy.network import ConditionalUnet1D, count_parameters
+from afford.policy.network import count_parameters, horizon_problem, make_network
 from afford.policy.schedulers import make_train_scheduler
 
 
@@ -172,19 +172,19 @@ def train_policy(
     else:
         obs_norm, act_norm = fitted
 
-    net_config = config.network(action_dim=action_dim, cond_dim=obs_horizon * state_dim)
+    net_config = config.network(action_dim=action_dim, cond_dim=obs_horizon * state_dim,
+                                horizon=action_horizon)
+    problem = horizon_problem(net_config, action_horizon)
+    if problem:
+        raise ValueError(problem)
     torch.manual_seed(seed)  # deterministic initial weights
-    model = ConditionalUnet1D(net_config)
-    if action_horizon % model.horizon_multiple:
-        raise ValueError(
-            f"action_horizon {action_horizon} must be divisible by {model.horizon_multiple} "
-            f"for down_dims {net_config.down_dims}"
-        )
+    model = make_network(net_config)
     if not 1 <= action_execute <= action_horizon - obs_horizon + 1:
         raise ValueError(f"action_execute {action_execute} does not fit action_horizon {action_horizon}")
     noise_scheduler = make_train_scheduler(config.scheduler)
     optimizer = torch.optim.AdamW(
-        model.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay
+        model.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay,
+        **({"fused": True} if config.fused_adamw else {}),
     )
     steps_per_epoch = _steps_per_epoch(n, config.batch_size, world)
     total_steps = config.epochs * steps_per_epoch
