@@ -8,6 +8,7 @@ from afford.bench.pipeline import NOISE_COPIES
 from afford.bench.stats import format_rate, wilson_interval
 from afford.compose.spec import ON_JUMP
 from afford.errors import InputError
+from afford.policy.config import DEFAULT_PRESET, PRESET_HELP
 from afford.sim.catalog import LAYOUTS  # noqa: F401  (the benches read the layout names from here)
 
 TASK_GROUPS = {
@@ -32,7 +33,8 @@ REPR_LABELS = {
     "global": "Global",
 }
 # Tiny networks and training for the test suite's miniature benches.
-TINY_OVERRIDES = (("down_dims", (16, 32)), ("step_embed_dim", 16), ("n_groups", 4), ("checkpoint_every", 1))
+TINY_OVERRIDES = (("down_dims", (16, 32)), ("step_embed_dim", 16), ("n_groups", 4), ("width", 32), ("blocks", 1),
+                  ("checkpoint_every", 1))
 
 
 def add_common_arguments(p, episodes: int = 20) -> None:
@@ -42,7 +44,7 @@ def add_common_arguments(p, episodes: int = 20) -> None:
     p.add_argument("--out", default="results", help="folder for <name>.md/.csv/.png (default results)")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
     p.add_argument("--epochs", type=int, default=None, help="override the training preset's epochs")
-    p.add_argument("--preset", default="cpu", help="policy preset (default cpu)")
+    p.add_argument("--preset", default=DEFAULT_PRESET, help=f"policy preset: {PRESET_HELP} (default {DEFAULT_PRESET})")
     p.add_argument("--noise-copies", type=int, default=NOISE_COPIES,
                    help=f"noisy copies of every training window (default {NOISE_COPIES}, as the authors)")
     p.add_argument("--on-jump", choices=ON_JUMP, default="clamp",

@@ -26,6 +26,7 @@ from afford.bench.hooks import BaseMotion, Disturbance
 from afford.bench.pipeline import NOISE_COPIES, PolicyRecipe, read_stamp, write_json_atomic
 from afford.errors import InputError
 from afford.evaluation import EVAL_SEED0, PERCEPTION_SOURCES
+from afford.policy.config import DEFAULT_PRESET
 
 RAY_RETRIES = 3  # a job whose worker process dies is run again this many times
 
@@ -45,7 +46,7 @@ class Cell:
     train_cup: int = 0  # object variants of the demonstrations
     train_teapot: int = 0
     mobile_base: bool = False
-    preset: str = "cpu"
+    preset: str = DEFAULT_PRESET
     epochs: int | None = None
     overrides: tuple[tuple[str, object], ...] = ()  # extra TrainConfig fields, e.g. tiny test networks
     noise_copies: int = NOISE_COPIES

@@ -1,7 +1,7 @@
 """``afford bench policy``: size and speed of the diffusion policy per preset.
 
 Measures, side by side in one run: parameter count (11-D actions, 2 x 16-D
-observations), one full training step at batch 256 (forward, backward, AdamW,
+observations), one full training step at the preset's batch (forward, backward, AdamW,
 EMA), and the latency of sampling one action chunk with DDPM (all 100 training
 steps) versus the fast sampler (DDIM), at batch 1 and batch 32. Weights are
 randomly initialised: speed does not depend on their values.
@@ -24,8 +24,8 @@ HELP = "parameter count, training step time and sampling latency of the policy p
 
 def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print the results as JSON")
-    p.add_argument("--presets", default="cpu,paper", help="comma-separated presets (default cpu,paper)")
-    p.add_argument("--batch-size", type=int, default=256, help="training batch (default 256)")
+    p.add_argument("--presets", default="fast,cpu,paper", help="comma-separated presets (default fast,cpu,paper)")
+    p.add_argument("--batch-size", type=int, default=None, help="training batch (default: each preset's own)")
     p.add_argument("--min-time", type=float, default=1.0,
                    help="seconds each measurement repeats for, at least (default 1.0)")
     p.add_argument("--repeats", type=int, default=5,
@@ -64,6 +64,23 @@ def _gflop(fn) -> float:
     return counter.get_total_flops() / 1e9
 
 
+def train_step_gflop(network: dict, batch_size: int) -> float:
+    """GFLOP of one training step (forward and backward) of the denoiser ``network`` (a
+    checkpoint's ``network`` config) at ``batch_size``: what ``afford bench recipe`` multiplies
+    by a policy's steps."""
+    import torch
+
+    from afford.policy.config import NetworkConfig
+    from afford.policy.network import make_network
+
+    cfg = NetworkConfig.from_dict(network)
+    model = make_network(cfg)
+    x = torch.zeros(batch_size, cfg.horizon, cfg.action_dim)
+    t = torch.zeros(batch_size, dtype=torch.long)
+    c = torch.zeros(batch_size, cfg.cond_dim)
+    return _gflop(lambda: model(x, t, c).square().mean().backward())
+
+
 def matmul_gflops(min_time: float, repeats: int, n: int = 512) -> float:
     """This core's float32 rate (GFLOP/s) on an ``n`` x ``n`` matmul: the floors' yardstick."""
     import torch
@@ -72,7 +89,7 @@ def matmul_gflops(min_time: float, repeats: int, n: int = 512) -> float:
     return 2 * n**3 / _timeit(lambda: a @ b, min_time, max(repeats, 20), warmup=3) / 1e9
 
 
-def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=5) -> dict:
+def bench_preset(name: str, batch_size=None, min_time=1.0, state_dim=16, repeats=5) -> dict:
     import numpy as np
     import torch
     from diffusers.training_utils import EMAModel
@@ -81,19 +98,20 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=
     from afford.frames import ACTION_DIM, ACTION_EXECUTE, ACTION_HORIZON, OBS_HISTORY
     from afford.policy.config import get_preset
     from afford.policy.inference import Policy, build_policy_config
-    from afford.policy.network import ConditionalUnet1D, count_parameters
+    from afford.policy.network import count_parameters, make_network
     from afford.policy.schedulers import make_train_scheduler
     from afford.policy.train import diffusion_loss
 
     cfg = get_preset(name)
+    batch_size = batch_size or cfg.batch_size
     net_cfg = cfg.network(action_dim=ACTION_DIM, cond_dim=OBS_HISTORY * state_dim)
     torch.manual_seed(0)
-    model = ConditionalUnet1D(net_cfg)
+    model = make_network(net_cfg)
     params = count_parameters(model)
 
     # One full training step, as train_policy runs it.
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, betas=cfg.betas,
-                            weight_decay=cfg.weight_decay)
+                            weight_decay=cfg.weight_decay, **({"fused": True} if cfg.fused_adamw else {}))
     ema = EMAModel(model.parameters(), decay=cfg.ema_max_decay, use_ema_warmup=True,
                    power=cfg.ema_power, foreach=True)
     sched = make_train_scheduler(cfg.scheduler)
@@ -123,6 +141,7 @@ def bench_preset(name: str, batch_size=256, min_time=1.0, state_dim=16, repeats=
     out = {
         "preset": name,
         "parameters": params,
+        "denoiser": net_cfg.denoiser,
         "down_dims": list(net_cfg.down_dims),
         "train_step_ms": t_step * 1e3,
         "train_batch": batch_size,
@@ -199,14 +218,15 @@ def run(args) -> int:
     if args.json:
         print(json.dumps({"meta": meta, "results": results}, indent=2))
         return 0
-    cols = ["preset", "params", f"train step b{args.batch_size} (ms)", "samples/s",
+    cols = ["preset", "params", "train step (ms)", "samples/s",
             "sampler", "DDPM b1 (ms)", "fast b1 (ms)", "ratio b1", "DDPM b32 (ms)",
             "fast b32 (ms)", "ratio b32", "runner's act b1 (ms)", "train step floor (ms)",
             "act floor (ms)"]
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in results:
-        row = [r["preset"], f"{r['parameters']:,}", f"{r['train_step_ms']:.0f}",
+        row = [f"{r['preset']} ({r['denoiser']})", f"{r['parameters']:,}",
+               f"{r['train_step_ms']:.0f} (batch {r['train_batch']})",
                f"{r['train_samples_per_s']:.0f}", r["fast_sampler"],
                f"{r['ddpm_b1_ms']:.1f}", f"{r['fast_b1_ms']:.2f}", f"{r['ratio_b1']:.1f}x",
                f"{r['ddpm_b32_ms']:.1f}", f"{r['fast_b32_ms']:.2f}", f"{r['ratio_b32']:.1f}x",

@@ -3,7 +3,7 @@
 Records 10 scripted demonstrations of cup rearrangement (T1 rotate and grasp: pinch
 the cup's wall, turn it until the handle faces the robot, grasp the handle; T2 place
 it on the saucer; recorded together and split by sub-task label) from the homed start,
-trains one oriented-frame diffusion policy per sub-task with the ``cpu`` preset,
+trains one oriented-frame diffusion policy per sub-task with the default (``fast``) preset,
 composes them by self-progress on in-distribution and out-of-distribution layouts and
 writes a report folder. Every stage is cached, so an interrupted demo resumes where it
 stopped.
@@ -18,6 +18,7 @@ from pathlib import Path
 from afford.cli.args import nonnegative_int, output_dir, positive_int
 from afford.data.recipe import NOISE_COPIES
 from afford.errors import InputError, did_you_mean
+from afford.policy.config import DEFAULT_PRESET, PRESET_HELP, PRESETS
 
 TASKS = ("T1", "T2")
 
@@ -35,7 +36,9 @@ def register(subparsers) -> None:
     p.add_argument("--demos", type=positive_int, default=10, help="demonstrations per sub-task (default 10)")
     p.add_argument("--episodes", type=positive_int, default=10, help="evaluation episodes per layout (default 10)")
     p.add_argument("--repr", default="oriented", help="state/action representation (default oriented)")
-    p.add_argument("--epochs", type=positive_int, default=None, help="override the cpu preset's epochs")
+    p.add_argument("--preset", default=DEFAULT_PRESET,
+                   help=f"training recipe: {PRESET_HELP} (default {DEFAULT_PRESET})")
+    p.add_argument("--epochs", type=positive_int, default=None, help="override the preset's epochs")
     p.add_argument("--noise-copies", type=nonnegative_int, default=None,
                    help=f"noisy copies of every training window (default {NOISE_COPIES}, the data recipe's)")
     p.add_argument("--no-video", action="store_true", help="skip the rollout video")
@@ -51,6 +54,9 @@ def _run(args) -> int:
     from afford.evaluation import evaluate, make_spec
     from afford.frames import ALL_REPRESENTATIONS
 
+    if args.preset not in PRESETS:
+        raise InputError(f"unknown --preset {args.preset!r}{did_you_mean(args.preset, PRESETS)}; "
+                         f"choose from {sorted(PRESETS)}")
     if args.repr not in ALL_REPRESENTATIONS:  # refused now, not in a training worker later
         raise InputError(f"unknown --repr {args.repr!r}{did_you_mean(args.repr, ALL_REPRESENTATIONS)}; "
                          f"choose from {ALL_REPRESENTATIONS}")
@@ -68,9 +74,10 @@ def _run(args) -> int:
     timings["record"] = time.time() - t
     funnel = plot_funnel(data, out / "funnel.png", task="T1")
 
-    t = stage(f"2/3 train one {args.repr} diffusion policy per sub-task (cpu preset, in parallel)")
+    t = stage(f"2/3 train one {args.repr} diffusion policy per sub-task ({args.preset} preset, in parallel)")
     noise = {} if args.noise_copies is None else {"noise_copies": args.noise_copies}
-    recipes = {PolicyRecipe(task, args.repr, args.demos, epochs=args.epochs, **noise): data for task in TASKS}
+    recipes = {PolicyRecipe(task, args.repr, args.demos, args.preset, epochs=args.epochs, **noise): data
+               for task in TASKS}
     trained = train_policies(cache, recipes)
     policies = {recipe.task: Path(path) for recipe, path in trained.items()}
     for task, path in policies.items():
@@ -123,7 +130,7 @@ def _write_report(out: Path, args, rows, plots, funnel, timings, total, video_ma
         "",
         f"{args.demos} scripted demonstrations of T1 (pinch and turn the cup until its handle faces "
         f"the robot, grasp the handle) and T2 (place it on the saucer), one `{args.repr}` diffusion "
-        "policy per sub-task (`cpu` preset), composed by self-progress. Success is judged by the "
+        f"policy per sub-task (`{args.preset}` preset), composed by self-progress. Success is judged by the "
         "simulator's predicates; 95% Wilson intervals.",
         "",
         "| layout | cup rearrangement (T1+T2) | T1 grasped (in those episodes) | failures |",

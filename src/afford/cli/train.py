@@ -13,6 +13,7 @@ from afford.data.recipe import (
     SUBTASK_DATA,
     subtask_data,
 )
+from afford.policy.config import DEFAULT_PRESET, PRESET_HELP
 
 
 def _departures(field: str) -> str:
@@ -37,7 +38,8 @@ def register(subparsers) -> None:
     p.add_argument("--repr", dest="representation", default="oriented",
                    help="state/action representation (default oriented)")
     p.add_argument("--task", help="sub-task label (default: every segment; they must share an affordance)")
-    p.add_argument("--preset", default="cpu", help="cpu (minutes on a CPU) or paper (8.09M params, 4500 epochs)")
+    p.add_argument("--preset", default=DEFAULT_PRESET,
+                   help=f"training recipe: {PRESET_HELP} (default {DEFAULT_PRESET})")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--epochs", type=positive_int, help="override the preset's epoch count")
     p.add_argument("--batch-size", type=positive_int, help="override the preset's batch size")
