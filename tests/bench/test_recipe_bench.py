@@ -3,6 +3,7 @@
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from afford.bench.recipe import Variant, cheapest_at_plateau, variants
@@ -10,14 +11,16 @@ from afford.cli.main import main
 from afford.policy import get_preset
 
 
-def test_one_factor_at_a_time_around_the_preset():
+def test_every_preset_at_every_budget_then_one_factor_at_a_time_around_the_first():
     preset_epochs = get_preset("cpu").epochs  # a budget equal to the preset's is the preset itself
-    found = variants("cpu", budgets=[50, preset_epochs], widths=[(64, 128), (32, 64)], obs_horizons=[2, 3],
-                     executes=[8, 14], margins=[0.2, 0.5])
-    assert [v.label for v in found] == ["cpu preset", "50 epochs", "widths 32x64", "obs history 3", "execute 14",
-                                        "margin 0.5"]
-    assert found[1] == Variant("50 epochs", epochs=50)
-    assert found[3].overrides == (("data.obs_horizon", 3),)
+    found = variants(["cpu", "fast"], budgets=[50, preset_epochs], widths=[(64, 128), (32, 64)],
+                     obs_horizons=[2, 3], executes=[8, 14], margins=[0.2, 0.5])
+    assert [v.label for v in found] == ["cpu preset", "cpu 50 epochs", "fast preset", "fast 50 epochs",
+                                        "cpu widths 32x64", "cpu obs history 3", "cpu execute 14", "cpu margin 0.5"]
+    assert found[1] == Variant("cpu 50 epochs", "cpu", epochs=50)
+    assert found[3] == Variant("fast 50 epochs", "fast", epochs=50)
+    assert found[5].overrides == (("data.obs_horizon", 3),) and found[5].preset == "cpu"
+    assert [v.label for v in variants(["fast"], budgets=[get_preset("fast").epochs])] == ["fast preset"]
 
 
 def test_cheapest_variant_within_the_best_ones_interval():
@@ -33,17 +36,25 @@ def test_cheapest_variant_within_the_best_ones_interval():
 def test_miniature_recipe_bench(tmp_path):
     cache = tmp_path / "cache"
     argv = ["bench", "recipe", "--tasks", "T1", "--layouts", "ind", "--episodes", "1", "--demos", "2",
-            "--tiny", "--workers", "1", "--budgets", "1", "--widths", "8x16", "--obs-horizons", "3",
+            "--tiny", "--workers", "1", "--presets", "cpu,fast", "--budgets", "1", "--widths", "8x16",
+            "--obs-horizons", "3",
             "--executes", "14", "--margins", "0.2", "--cache", str(cache), "--out", str(tmp_path)]
     assert main(argv) == 0
     rows = list(csv.reader((tmp_path / "recipe.csv").open()))
-    assert rows[0] == ["Sub-task", "Variant", "Train min", "Success (ind)"]
-    assert [r[1] for r in rows[1:]] == ["cpu preset", "1 epochs", "widths 8x16", "obs history 3", "execute 14"]
-    assert all(float(r[2]) >= 0 for r in rows[1:]) and all(r[3].endswith("/1)") for r in rows[1:])
+    assert rows[0] == ["Sub-task", "Variant", "Train min", "Steps", "GFLOP a step", "Training TFLOP",
+                       "Success (ind)"]
+    assert [r[1] for r in rows[1:]] == ["cpu preset", "cpu 1 epochs", "fast preset", "fast 1 epochs",
+                                        "cpu widths 8x16", "cpu obs history 3", "cpu execute 14"]
+    assert all(float(r[2]) >= 0 for r in rows[1:]) and all(r[6].endswith("/1)") for r in rows[1:])
+    # The arithmetic is the steps the checkpoint took times one step's GFLOP.
+    assert all(int(r[3]) >= 1 and np.isclose(float(r[5]), int(r[3]) * float(r[4]) / 1e3, atol=0.05)
+               for r in rows[1:])
     assert "cheapest variant at the plateau" in (tmp_path / "recipe.md").read_text()
     assert (tmp_path / "recipe_ind.png").stat().st_size > 1000
     # The recipe fields reached the checkpoints: another history, another chunk execution.
     configs = [json.loads(p.read_text()) for p in (cache / "policies").glob("*/checkpoint/config.json")]
-    assert sorted(c["obs_horizon"] for c in configs) == [2, 2, 2, 2, 3]
-    assert sorted(c["action_execute"] for c in configs) == [8, 8, 8, 8, 14]
-    assert sorted(c["network"]["down_dims"][0] for c in configs) == [8, 16, 16, 16, 16]
+    assert sorted(c["obs_horizon"] for c in configs) == [2, 2, 2, 2, 2, 2, 3]
+    assert sorted(c["action_execute"] for c in configs) == [8, 8, 8, 8, 8, 8, 14]
+    unets = [c for c in configs if c["network"]["denoiser"] == "unet"]
+    assert sorted(c["network"]["down_dims"][0] for c in unets) == [8, 16, 16, 16, 16]
+    assert sorted(c["preset"] for c in configs) == ["cpu"] * 5 + ["fast"] * 2

@@ -29,6 +29,7 @@ from pathlib import Path
 from afford.bench import provenance
 from afford.data.recipe import NOISE_COPIES, subtask_data  # NOISE_COPIES: 5, as the authors
 from afford.evaluation import DEMO_SEED0
+from afford.policy.config import DEFAULT_PRESET
 
 
 def _tag(tasks: Sequence[str]) -> str:
@@ -115,7 +116,7 @@ class PolicyRecipe:
     task: str
     representation: str
     demos: int
-    preset: str = "cpu"
+    preset: str = DEFAULT_PRESET
     epochs: int | None = None
     seed: int = 0
     noise_copies: int = NOISE_COPIES
@@ -158,9 +159,13 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
     config = get_preset(recipe.preset)
     if recipe.epochs:
         config = replace(config, epochs=int(recipe.epochs))
-    # Overrides name TrainConfig fields, or data-recipe fields as "data.<field>".
+    # Overrides name TrainConfig fields, data-recipe fields as "data.<field>" and the
+    # noise schedule's as "scheduler.<field>".
     data = {k[len("data."):]: v for k, v in recipe.overrides if k.startswith("data.")}
-    train = {k: v for k, v in recipe.overrides if not k.startswith("data.")}
+    schedule = {k[len("scheduler."):]: v for k, v in recipe.overrides if k.startswith("scheduler.")}
+    train = {k: v for k, v in recipe.overrides if not k.startswith(("data.", "scheduler."))}
+    if schedule:
+        train["scheduler"] = replace(config.scheduler, **schedule)
     if train:
         config = replace(config, **train)
     config = config.replace(data={**subtask_data(recipe.task), "noise_copies": recipe.noise_copies, **data})
