@@ -3,14 +3,14 @@ joint-limit-violating targets)."""
 
 import numpy as np
 
+from afford import panda
 from afford.frames import rotation_z
-from afford.robots.panda_limits import _frames, joint_limit_problem
-from afford.sim import panda
+from afford.robots.panda_limits import joint_limit_problem
 
 
 def test_kinematics_match_the_dh_table():
     q = panda.Q_HOME + 0.1
-    np.testing.assert_allclose(_frames(q)[2], panda.dh_forward_kinematics(q), atol=1e-12)
+    np.testing.assert_allclose(panda.joint_frames(q)[2], panda.dh_forward_kinematics(q), atol=1e-12)
 
 
 def test_a_small_move_in_the_middle_of_the_range_is_fine():

@@ -6,20 +6,19 @@ import numpy as np
 import pytest
 
 from afford.cli.main import main
+from afford.panda import TCP_OFFSET, dh_forward_kinematics, flange_to_tcp
 from afford.perception.live import FixedAffordances, affordance_source_from_dict
 from afford.robots.franka import (
-    FRANKA_HAND_TCP,
     franka_config_from_dict,
     franka_hand_X_FE,
     load_franka_config,
     parse_robot_arg,
 )
-from afford.sim.panda import TCP_OFFSET, dh_forward_kinematics
 
 
 def test_default_tool_centre_is_the_franka_hand_as_in_the_simulated_panda():
     X_FE = franka_hand_X_FE()
-    assert FRANKA_HAND_TCP == TCP_OFFSET == 0.1034
+    assert TCP_OFFSET == 0.1034 and np.array_equal(X_FE, flange_to_tcp())
     # afford's Panda: ... flange @ Rz(-pi/4) @ Tz(0.1034); the same offset applied to the
     # flange (FK without the hand) gives the TCP
     q = np.array([0.1, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])

@@ -19,7 +19,8 @@ pytestmark = pytest.mark.slow
 
 
 def _config(host, **changes):
-    from afford.robots.franka import Q_HOME, franka_config_from_dict
+    from afford.panda import Q_HOME
+    from afford.robots.franka import franka_config_from_dict
 
     data = {"host": host, "home_q": list(Q_HOME), "motion": {"relative_dynamics_factor": 0.4},
             "affordances": {"kind": "fixed", "cup_handle": {"xyz": [0.5, 0.1, 0.05]}}}
@@ -52,7 +53,7 @@ def arm(franka_sim_host):
 
 
 def test_frames_match_the_simulated_panda_and_the_controller(arm):
-    from afford.sim.panda import dh_forward_kinematics
+    from afford.panda import dh_forward_kinematics
 
     state = arm.observe()
     raw = arm.robot.state  # one consistent reading of joints and poses
@@ -107,8 +108,7 @@ def _from_home(arm) -> tuple[float, float]:
     Plain floats: an assertion that fails keeps its operands alive in the traceback, and a
     franky Robot kept alive there keeps the one connection libfranka serves, so every later
     test would fail to connect."""
-    from afford.robots.franka import Q_HOME
-    from afford.sim.panda import dh_forward_kinematics
+    from afford.panda import Q_HOME, dh_forward_kinematics
 
     q = np.asarray(arm.robot.state.q)
     X_home = dh_forward_kinematics(np.asarray(Q_HOME))

@@ -5,7 +5,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS, TeaWorld, panda
+from afford import panda
+from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS, TeaWorld
 from afford.sim.objects import cup_params, teapot_params
 
 

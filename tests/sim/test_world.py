@@ -263,7 +263,7 @@ def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():
     robot = SimRobot(world, world.observe(), on_tick=lambda env, o: speeds.append(np.abs(env.physics.data.qvel[:7]).max()))
     robot.home("T3")
     from afford.frames import rotation_angle
-    from afford.sim.panda import dh_forward_kinematics
+    from afford.panda import dh_forward_kinematics
 
     X_home = obs.X_WB @ dh_forward_kinematics(world.home_q("T3"))
     now = world.observe()

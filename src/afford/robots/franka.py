@@ -60,26 +60,23 @@ from pathlib import Path
 
 import numpy as np
 
+from afford import panda
 from afford.compose.robot import RobotError, RobotState
-from afford.frames import check_pose, invert_pose, make_pose
+from afford.frames import check_pose, invert_pose
 
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-FRANKA_HAND_TCP = 0.1034  # flange to the point between the Franka Hand's fingertips, metres
-Q_HOME = (0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4)  # = afford.sim's
-
 
 _NEVER_FREED: list = []  # franky objects that must outlive a pending asynchronous call
 
 
 def franka_hand_X_FE() -> np.ndarray:
-    """Flange to the Franka Hand's tool centre (as libfranka's default ``F_T_NE``)."""
-    c = np.cos(-np.pi / 4)
-    s = np.sin(-np.pi / 4)
-    return make_pose(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), [0.0, 0.0, FRANKA_HAND_TCP])
+    """Flange to the Franka Hand's tool centre (as libfranka's default ``F_T_NE``):
+    :func:`afford.panda.flange_to_tcp`, the offset the simulated Panda has too."""
+    return panda.flange_to_tcp()
 
 
 @dataclass(frozen=True)
@@ -95,7 +92,7 @@ class FrankaConfig:
     rotational_stiffness: float = 150.0
     damping: tuple | None = None  # 6 values [x, y, z, rx, ry, rz]; None = critical
     relative_dynamics_factor: float = 0.15
-    gripper_open_width: float = 0.08
+    gripper_open_width: float = 2 * panda.FINGER_TRAVEL  # the Franka Hand's 80 mm stroke
     gripper_speed: float = 0.1
     gripper_force: float = 20.0
     affordances: dict = field(default_factory=dict)  # the [affordances] table

@@ -2,7 +2,7 @@
 
 The runner asks a robot adapter's optional ``check_target(X_BE)`` before sending each
 target. For a Franka Panda this module answers it from the arm's own kinematics
-(Franka's DH table in :mod:`afford.sim.panda`): the joint motion that a Cartesian
+(Franka's DH table in :mod:`afford.panda`): the joint motion that a Cartesian
 controller makes toward a near target is, to first order, the damped least-squares
 step ``dq = J^T (J J^T + l^2 I)^-1 e`` from the current joint angles. A target whose step
 ends with a joint past its limit (less a margin), moving further into it, is refused,
@@ -14,40 +14,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from afford.sim import panda
+from afford import panda
 
-MARGIN = np.radians(0.5)  # as the simulator's joint-limit monitor
+MARGIN = panda.JOINT_LIMIT_MARGIN  # as the simulator's joint-limit monitor
 DAMPING = 0.01
-
-
-# The constant parts of each DH row (RotX(alpha) TransX(a), and TransZ(d)) and of the hand.
-_BEFORE = [panda._rx(alpha) @ panda._tx(a) for a, _, alpha in panda.DH]
-_AFTER = [panda._tz(d) for _, d, _ in panda.DH]
-_HAND = panda._tz(panda.FLANGE_D) @ panda._rz(-np.pi / 4) @ panda._tz(panda.TCP_OFFSET)
-
-
-def _frames(q: np.ndarray):
-    """Joint axes and origins (base frame) of joints 1..7, and the TCP pose."""
-    X = np.eye(4)
-    axes, origins = np.empty((7, 3)), np.empty((7, 3))
-    Rz = np.eye(4)
-    for i, theta in enumerate(q):
-        X = X @ _BEFORE[i]
-        axes[i], origins[i] = X[:3, 2], X[:3, 3]  # joint i turns about this z
-        c, s = np.cos(theta), np.sin(theta)
-        Rz[0, 0], Rz[0, 1], Rz[1, 0], Rz[1, 1] = c, -s, s, c
-        X = X @ Rz @ _AFTER[i]
-    return axes, origins, X @ _HAND
 
 
 def joint_step(q_now, X_BE_target) -> np.ndarray:
     """The damped least-squares joint step from ``q_now`` toward ``X_BE_target``."""
     q_now = np.asarray(q_now, dtype=np.float64)
-    axes, origins, X = _frames(q_now)
+    axes, origins, X = panda.joint_frames(q_now)
     dp = X_BE_target[:3, 3] - X[:3, 3]
     dR = X_BE_target[:3, :3] @ X[:3, :3].T
     dr = 0.5 * np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])  # small-angle log
-    J = np.vstack([np.cross(axes, X[:3, 3] - origins).T, axes.T])  # 6 x 7
+    J = panda.geometric_jacobian(axes, origins, X[:3, 3])  # 6 x 7
     return J.T @ np.linalg.solve(J @ J.T + DAMPING**2 * np.eye(6), np.r_[dp, dr])
 
 

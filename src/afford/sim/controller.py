@@ -13,8 +13,8 @@ import math
 import mujoco
 import numpy as np
 
+from afford import panda
 from afford.frames.so3 import rotation_error
-from afford.sim import panda
 
 
 class OSCController:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from afford.panda import dh_forward_kinematics
 from afford.sim import objects as ob
 from afford.sim import tasks as predicates
 from afford.sim.catalog import (
@@ -34,7 +35,6 @@ from afford.sim.layouts import (
     spread_yaw,
     turned_yaw,
 )
-from afford.sim.panda import dh_forward_kinematics
 from afford.sim.rollout import run_subtask
 from afford.sim.scene import PHYSICS_DT
 from afford.sim.world import Observation, TeaPhysics

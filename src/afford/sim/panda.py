@@ -1,11 +1,10 @@
-"""The project's own Franka Panda MJCF, built from Franka's published kinematics.
+"""The project's own Franka Panda MJCF, built from the numbers in :mod:`afford.panda`.
 
-Kinematics: Franka's modified (Craig) Denavit-Hartenberg table; each row gives the
-transform from link i-1 to link i as ``RotX(alpha) TransX(a) RotZ(theta) TransZ(d)``.
-Joint position and velocity limits are Franka's datasheet values. Collision geometry
-is primitives only (capsules, cylinders and boxes); masses are rounded published
-link masses. The Franka Hand is a parallel-jaw gripper with 2 x 40 mm finger travel
-(80 mm stroke) and its TCP 103.4 mm beyond the flange.
+Kinematics, joint limits, the hand's offset and finger travel are :mod:`afford.panda`'s
+(Franka's DH table and datasheet values). Collision geometry is primitives only
+(capsules, cylinders and boxes); masses are rounded published link masses. The Franka
+Hand is a parallel-jaw gripper with 2 x 40 mm finger travel (80 mm stroke) and its TCP
+103.4 mm beyond the flange.
 
 Site names other modules rely on (a user MJCF must expose the same): ``tcp`` (tool
 centre point between the fingertips), ``base`` (robot base), finger geoms named
@@ -16,24 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-# (a, d, alpha) per joint, metres / radians (Franka's documented DH table).
-DH = (
-    (0.0, 0.333, 0.0),
-    (0.0, 0.0, -np.pi / 2),
-    (0.0, 0.316, np.pi / 2),
-    (0.0825, 0.0, np.pi / 2),
-    (-0.0825, 0.384, -np.pi / 2),
-    (0.0, 0.0, np.pi / 2),
-    (0.088, 0.0, np.pi / 2),
-)
-FLANGE_D = 0.107
-TCP_OFFSET = 0.1034  # flange to the point between the fingertips
-Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
-Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
-QD_MAX = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
-TAU_MAX = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
-FINGER_TRAVEL = 0.04  # per finger; 80 mm stroke in total
-Q_HOME = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+from afford.panda import DH, FINGER_TRAVEL, FLANGE_D, HAND_YAW, Q_MAX, Q_MIN, TAU_MAX, TCP_OFFSET
+
 LINK_MASS = (4.97, 0.65, 3.23, 3.59, 1.23, 1.67, 0.74)
 HAND_MASS = 0.73
 
@@ -124,7 +107,7 @@ def panda_body(name: str = "panda") -> str:
         if i + 1 < 7:
             pos, quat = off, _quat_rx(DH[i + 1][2])
     # Flange -> hand, rotated -45 deg about z like the real Franka Hand.
-    half = -np.pi / 8
+    half = HAND_YAW / 2
     hand_quat = np.array([np.cos(half), 0.0, 0.0, np.sin(half)])
     hand = f"""
       <body name="hand" pos="0 0 {FLANGE_D}" quat="{_fmt(hand_quat)}">
@@ -169,35 +152,3 @@ def panda_actuators() -> str:
 
 def panda_equality() -> str:
     return '<joint joint1="finger_left" joint2="finger_right" polycoef="0 1 0 0 0"/>'
-
-
-def dh_forward_kinematics(q) -> np.ndarray:
-    """X_BE (TCP in base frame) straight from the DH table; used to check the MJCF."""
-    q = np.asarray(q, dtype=np.float64)
-    X = np.eye(4)
-    for (a, d, alpha), theta in zip(DH, q, strict=True):
-        X = X @ _rx(alpha) @ _tx(a) @ _rz(theta) @ _tz(d)
-    X = X @ _tz(FLANGE_D) @ _rz(-np.pi / 4) @ _tz(TCP_OFFSET)
-    return X
-
-
-def _rx(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
-
-
-def _rz(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
-
-
-def _tx(a):
-    X = np.eye(4)
-    X[0, 3] = a
-    return X
-
-
-def _tz(d):
-    X = np.eye(4)
-    X[2, 3] = d
-    return X

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from afford import panda
 from afford.frames import check_pose, make_pose, so3
 from afford.sim import objects as ob
-from afford.sim import panda
 from afford.sim.catalog import CONTROL_DT, EVENT_NAMES
 from afford.sim.controller import OSCController
 from afford.sim.layouts import Layout
@@ -29,7 +29,6 @@ from afford.sim.scene import CAMERAS, GRASPABLE, N_DROPS, PHYSICS_DT, build_scen
 
 SUBSTEPS = int(round(CONTROL_DT / PHYSICS_DT))  # for the default physics_dt
 MONITOR_HZ = 100.0  # contact/event checks per simulated second
-JOINT_LIMIT_MARGIN = np.radians(0.5)
 DROP_SPEED = 0.8  # m/s downward while not held: falling, not being placed
 TIP_ANGLE = np.radians(45)
 MAX_LIN_SPEED = 1.0  # m/s
@@ -311,7 +310,7 @@ class TeaPhysics:
             if rob.any():
                 flags["table_collision"] = True
         q = d.qpos[:7]
-        if np.any(q < panda.Q_MIN + JOINT_LIMIT_MARGIN) or np.any(q > panda.Q_MAX - JOINT_LIMIT_MARGIN):
+        if np.any(q < panda.Q_MIN + panda.JOINT_LIMIT_MARGIN) or np.any(q > panda.Q_MAX - panda.JOINT_LIMIT_MARGIN):
             flags["joint_limit_violation"] = True
         if np.any(np.abs(d.qvel[:7]) > panda.QD_MAX):  # Franka's joint velocity limits
             flags["joint_limit_violation"] = True
