@@ -149,3 +149,45 @@ def test_the_physics_knows_nothing_of_tasks_episodes_or_demonstrators():
     assert not {"afford.sim.tasks", "afford.sim.episode", "afford.sim.demos", "afford.sim.rollout"} \
         & reach("afford.sim.world")
     assert "afford.sim.episode" not in reach("afford.sim.tasks")
+
+
+def _package(module: str) -> str:
+    """The top package of an afford module (``afford.sim.world`` -> ``sim``), or the
+    module itself for a ground-floor module (``afford.panda`` -> ``panda``)."""
+    return module.split(".")[1] if module.count(".") else module
+
+
+def test_no_module_uses_another_packages_private_names():
+    """A ``_name`` is its own package's business: one package reaching into another's
+    (``panda._rx``, as the real robot's joint-limit check once did into the simulator)
+    ties the two together where neither says so."""
+    found = []
+    for name, path in module_names().items():
+        tree = ast.parse(path.read_text(), str(path))
+        aliases = {}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("afford"):
+                for a in node.names:
+                    aliases[a.asname or a.name] = f"{node.module}.{a.name}"
+                    if a.name.startswith("_") and not a.name.startswith("__") \
+                            and _package(node.module) != _package(name):
+                        found.append(f"{name} imports {node.module}.{a.name}")
+            elif isinstance(node, ast.Import):
+                aliases.update({a.asname or a.name: a.name for a in node.names if a.name.startswith("afford")})
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
+                    and node.value.id in aliases and node.attr.startswith("_") and not node.attr.startswith("__") \
+                    and _package(aliases[node.value.id]) != _package(name):
+                found.append(f"{name} uses {aliases[node.value.id]}.{node.attr}")
+    assert not found, "; ".join(found)
+
+
+def test_the_panda_is_numbers_on_the_ground_floor():
+    """afford.panda imports nothing of afford, so the simulator and the real-robot
+    adapters both build on it."""
+    g = import_graph()
+    assert g["afford.panda"] == set()
+    assert "afford.panda" in g["afford.sim.world"] and "afford.panda" in g["afford.robots.panda_limits"]
+    loaded = _loaded_after("import afford.panda")
+    assert not {m for m in loaded if m.startswith("afford.")} - {"afford.panda"}
+    assert "mujoco" not in loaded and "torch" not in loaded
