@@ -9,6 +9,8 @@ from afford._lazy import lazy_exports
 _HOME = {
     "Robot": "robot", "RobotError": "robot", "RobotState": "robot", "SubPolicy": "robot", "PolicyWrapper": "robot",
     "close_robot": "robot", "start_robot": "robot",
+    "GripperLatch": "gripper", "ObservationEncoder": "encoding", "PoseHold": "hold",
+    "ProgressSwitch": "switch", "ToolRetarget": "encoding",
     "RunResult": "runner", "SafetyFilter": "runner", "StepLog": "runner",
     "SubTaskResult": "runner", "TaskRunner": "runner",
     "SafetyLimits": "spec", "SubTaskStep": "spec", "TaskSpec": "spec",

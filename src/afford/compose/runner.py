@@ -23,28 +23,24 @@ the policy that affordance turned about its axis to the bearing its demonstratio
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from afford.compose.encoding import ObservationEncoder, ToolRetarget
+from afford.compose.gripper import GripperLatch
+from afford.compose.hold import PoseHold
 from afford.compose.rate import at_rate
 from afford.compose.robot import Robot, RobotState, SubPolicy
 from afford.compose.spec import SafetyLimits, TaskSpec
+from afford.compose.switch import ProgressSwitch
 from afford.frames import (
     ACTION_DIM,
-    GRIPPER_CLOSE_COMMAND,
-    GRIPPER_CLOSED,
     OBS_HISTORY,
-    AffordanceHold,
-    ToolRelease,
-    bearing,
     invert_pose,
     make_representation,
     rotation_angle,
-    turned_about_axis,
-    wrap_angle,
 )
 
 
@@ -269,8 +265,8 @@ class TaskRunner:
         if homed and not hasattr(robot, "home"):
             raise ValueError(f"spec {self.spec.name!r} homes the arm before {homed} (home_first = true), "
                              f"but {type(getattr(robot, 'robot', robot)).__name__} has no home(subtask) method")
-        self._safe_X_BE = None  # the last pose commanded or observed valid: where a hold holds
-        self._gripper = None  # the latched gripper command (0 or 1)
+        self._pose = PoseHold()  # where a hold holds, across sub-tasks
+        self._latch = GripperLatch()  # its command carries over from one sub-task to the next
         for step in self.spec.subtasks:
             if hasattr(robot, "begin_subtask"):  # optional: lets the robot attribute what follows
                 robot.begin_subtask(step.name)
@@ -287,222 +283,99 @@ class TaskRunner:
                 break
         return result
 
-    def _encode(self, anchor, state: RobotState, X_WT, X_WA) -> np.ndarray | None:
-        try:
-            obs = self.representation.encode_state(anchor, X_WT, state.gripper, X_WA, state.X_WE)
-        except ValueError:
-            return None
-        return obs if np.all(np.isfinite(obs)) else None
-
-    def _hold(self, robot, state, valid: bool) -> None:
-        """Command the current pose (or, if the observation is unusable, the last safe one)."""
-        if valid:
-            self._safe_X_BE = invert_pose(state.X_WB) @ state.X_WE
-            if self._gripper is None:
-                self._gripper = float(state.gripper > GRIPPER_CLOSED)
-        if self._safe_X_BE is not None:
-            robot.command(self._safe_X_BE.copy(), self._gripper)
-
     def _run_subtask(self, robot, state: RobotState, step, result: RunResult, on_step):
+        """Run ``step`` from ``state`` until it switches, times out or is stopped; returns the
+        last observation and the sub-task's result."""
         policy = self.policies[step.name]
-        rep = self.representation
-        dt = 1.0 / self.spec.rate_hz
-        t0 = None
-        ticks = 0  # control ticks spent in this sub-task (holds, refusals and moves)
-        anchor = history = None
-        seen = AffordanceHold()  # where the policy is shown a target the hand carries
-        tool = ToolRelease()  # where it is shown a tool the hand has let go of
-        turn = 0.0  # radians a round affordance is shown turned about its axis (fixed at the anchor)
-        above = refusals = changes = 0
-        allowed_changes = self.spec.gripper_changes(step)
-        relatch = self.spec.safety.relatch_drop
-        # A change undoing the sub-task's last one waits part of the demonstrations' quickest.
-        quickest = dict(getattr(policy, "quickest_reversal", None) or {})
-        waits = {way: self.spec.safety.reversal_wait * s for way, s in quickest.items()}  # seconds
-        changed_at, waiting = None, False  # elapsed() at the sub-task's last gripper change
-        horizon = int(getattr(policy, "obs_horizon", OBS_HISTORY))  # the policy's own data recipe
-        max_progress = 0.0
-        switch_progress = 0.0  # the predicted progress, its rises limited (SafetyLimits.progress_rise)
-        rise = self.spec.safety.progress_rise
-        latch_peak = 0.0  # the highest progress since the latch was last armed
-        # A policy conditioned on its own progress sees, with each state, what it predicted for
-        # the step just executed (0 before its first action): its memory of how far it has got.
-        remembers = bool(getattr(policy, "progress_input", False))
-        memory = 0.0
-
-        def shown() -> np.ndarray:
-            """The affordance pose the policy is shown: turned if round, held if carried."""
-            X_WA = state.affordances[step.affordance]
-            return seen(turned_about_axis(X_WA, turn) if turn else X_WA, state.X_WE, state.gripper)
-
-        def encode():
-            try:
-                X_WA = shown()
-                X_WT = tool(state.tools[step.tool], state.X_WE, state.gripper)
-            except ValueError:
-                return None
-            encoded = self._encode(anchor, state, X_WT, X_WA)
-            return encoded if encoded is None or not remembers else np.append(encoded, memory)
-
-        def now() -> float:
-            t = _finite_time(state)
-            return t if t is not None else (t0 if t0 is not None else 0.0) + ticks * dt
-
-        def elapsed() -> float:
-            t = _finite_time(state)
-            robot_clock = t - t0 if (t is not None and t0 is not None) else 0.0
-            return max(robot_clock, ticks * dt)
-
-        def done(switched: bool, reason: str) -> tuple:
-            start = t0 if t0 is not None else now()
-            return state, SubTaskResult(step.name, start, now(), switched, reason, max_progress=max_progress)
-
-        def observe():
-            nonlocal state, state_problem
-            state = robot.observe()
-            state_problem = observation_problem(state, step)  # once per observation
-
+        safety = self.spec.safety
+        self._latch = latch = GripperLatch(
+            self.spec.gripper_changes(step), safety.relatch_drop, safety.reversal_wait,
+            getattr(policy, "quickest_reversal", None), command=self._latch.command)
+        frame = ObservationEncoder(self.representation, step, int(getattr(policy, "obs_horizon", OBS_HISTORY)),
+                                   remembers=bool(getattr(policy, "progress_input", False)))
+        retarget = ToolRetarget(getattr(policy, "tool_grasp", None), step.retarget_tool)
+        switch = ProgressSwitch(step.threshold, step.debounce, safety.progress_rise)
         # A policy that keeps to its own plan (``Policy.reset``) forgets it when the sub-task
         # starts and whenever the steps it returned were not all executed.
         forget_plan = getattr(policy, "reset", None) or (lambda: None)
         forget_plan()
-
-        def refuse(reason: str, progress: float, grip: float, target):
-            nonlocal refusals, ticks
-            refusals += 1
-            forget_plan()
-            result.events.append({"t": now(), "subtask": step.name, "event": "refused", "reason": reason})
-            if refusals >= self.spec.safety.max_refusals:
-                why = f"stopped: {refusals} consecutive refused actions (last: {reason})"
-                result.events.append({"t": now(), "subtask": step.name, "event": "stop", "reason": why})
-                return done(False, why)
-            # Hold still for this tick, then re-plan from the new observation.
-            self._hold(robot, state, state_problem is None)
-            ticks += 1
-            observe()
-            self._log(result, state, step.name, progress, grip, target, f"refused: {reason}", on_step)
-            return None
-
-        state_problem = observation_problem(state, step)
-        t0 = _finite_time(state)
-        while True:
-            if elapsed() >= step.time_limit:
-                return done(False, "time_limit")
-            if state_problem is not None:
-                stop = refuse(state_problem, 0.0, self._gripper or 0.0, np.full((4, 4), np.nan))
-                if stop:
-                    return stop
-                continue
-            if t0 is None:
-                t0 = _finite_time(state) - ticks * dt
-            if self._gripper is None:
-                self._gripper = float(state.gripper > GRIPPER_CLOSED)
-            if step.affordance in state.lost:
-                # Lost tracking: hold still where we are until the frame is found again.
-                result.events.append({"t": now(), "subtask": step.name, "event": "hold", "reason": "tracking lost"})
-                held = state.X_WE
-                forget_plan()
-                self._hold(robot, state, True)
-                ticks += 1
-                observe()
-                self._log(result, state, step.name, 0.0, self._gripper, held, "hold: tracking lost", on_step)
-                continue
-            if anchor is None:
-                try:
-                    turn = symmetric_turn(getattr(policy, "affordance_bearing", None), state, step)
-                    if turn:
-                        result.events.append({"t": now(), "subtask": step.name, "event": "turned",
-                                              "reason": f"round affordance shown turned {np.degrees(turn):+.1f} deg "
-                                                        "to the demonstrations' bearing"})
-                    anchor = rep.anchor(shown(), state.tools[step.tool][:3, 3])
-                except ValueError as exc:
-                    stop = refuse(f"cannot anchor the frame: {exc}", 0.0, self._gripper, state.X_WE)
-                    if stop:
-                        return stop
+        run = _SubtaskRun(robot, state, step, result, on_step, 1.0 / self.spec.rate_hz, safety.max_refusals,
+                          self._pose, latch, switch, forget_plan)
+        try:
+            while True:
+                if run.elapsed() >= step.time_limit:
+                    return run.done(False, "time_limit")
+                if run.problem is not None:
+                    run.refuse(run.problem, 0.0, latch.command or 0.0, np.full((4, 4), np.nan))
                     continue
-            encoded = encode()
-            if encoded is None:
-                stop = refuse("observation cannot be encoded in the anchored frame", 0.0, self._gripper, state.X_WE)
-                if stop:
-                    return stop
-                continue
-            if history is None:
-                history = deque([encoded] * horizon, maxlen=horizon)
-            actions, problem = _as_chunk(policy.act(np.stack(history)))
-            chunk = []
-            if problem is None:
-                try:
-                    with np.errstate(over="ignore", invalid="ignore"):
-                        decoded = rep.decode_actions(anchor, actions, shown(), state.X_WE)
-                        targets = retarget_tool(decoded.X_WE, getattr(policy, "tool_grasp", None), tool.grasp,
-                                                step)
-                    chunk = list(zip(targets, decoded.gripper, decoded.progress, strict=True))
-                except ValueError as exc:  # e.g. a degenerate 6D rotation
-                    problem = f"undecodable action: {exc}"
-            if problem is not None:
-                stop = refuse(problem, float("nan"), float("nan"), np.full((4, 4), np.nan))
-                if stop:
-                    return stop
-                continue
-            executed = 0
-            for target, grip, progress in chunk:
-                grip, progress = float(grip), float(progress)
-                with np.errstate(over="ignore", invalid="ignore"):  # huge values are refused, quietly
-                    target, clamped = self.safety.limit(target, state.X_WE)
-                    reason = self.safety.check(target, grip, state.X_WE, progress)
-                if reason is None and hasattr(robot, "check_target"):  # e.g. joint limits, via IK
-                    reason = robot.check_target(invert_pose(state.X_WB) @ target)
-                if reason is not None:
-                    stop = refuse(reason, progress, grip, target)
-                    if stop:
-                        return stop
-                    encoded = encode() if state_problem is None else None
-                    if encoded is not None:
-                        history.append(encoded)
-                    break
-                refusals = 0
-                latch_peak = max(latch_peak, progress)
-                if changes and relatch > 0 and progress <= latch_peak - relatch:
-                    changes, latch_peak = 0, progress  # the sub-task was partly undone: redo it
-                    result.events.append({"t": now(), "subtask": step.name, "event": "gripper",
-                                          "reason": "latch re-armed"})
-                wanted = 1.0 if min(max(grip, 0.0), 1.0) >= GRIPPER_CLOSE_COMMAND else 0.0  # clamp, binarise
-                way = "close" if wanted else "open"
-                since = None if changed_at is None else elapsed() - changed_at
-                if wanted == self._gripper or changes >= allowed_changes:
-                    waiting = False
-                elif since is not None and since < waits.get(way, 0.0):
-                    if not waiting:  # once per run of asks: the policy asks again every tick
-                        result.events.append({"t": now(), "subtask": step.name, "event": "gripper",
-                                              "reason": f"{way} waits: {since:.1f} s after the last change, "
-                                                        f"the demonstrations' quickest {quickest[way]:.1f} s"})
-                    waiting = True
-                else:
-                    changes += 1
-                    self._gripper, changed_at, waiting = wanted, elapsed(), False
-                    result.events.append({"t": now(), "subtask": step.name, "event": "gripper", "reason": way})
-                self._safe_X_BE = invert_pose(state.X_WB) @ target
-                robot.command(self._safe_X_BE.copy(), self._gripper)
-                memory = progress
-                ticks += 1
-                executed += 1
-                observe()
-                max_progress = max(max_progress, progress)
-                self._log(result, state, step.name, progress, self._gripper, target, clamped or "ok", on_step)
-                switch_progress = min(progress, switch_progress + rise)
-                above = above + 1 if switch_progress >= step.threshold else 0
-                if above >= step.debounce:
-                    return done(True, "progress")
-                if state_problem is not None:
-                    break
-                encoded = encode()
+                run.clock.start(run.state)
+                latch.take(run.state.gripper)
+                if step.affordance in run.state.lost:  # hold still until the frame is found again
+                    run.hold_still("tracking lost")
+                    continue
+                if frame.anchor is None:
+                    try:
+                        turn = frame.turn_to(getattr(policy, "affordance_bearing", None), run.state)
+                        if turn:
+                            run.event("turned", f"round affordance shown turned {np.degrees(turn):+.1f} deg "
+                                                "to the demonstrations' bearing")
+                        frame.anchor_at(run.state)
+                    except ValueError as exc:
+                        run.refuse(f"cannot anchor the frame: {exc}", 0.0, latch.command, run.state.X_WE)
+                        continue
+                encoded = frame.encode(run.state)
                 if encoded is None:
-                    break
-                history.append(encoded)
-                if elapsed() >= step.time_limit or step.affordance in state.lost:
-                    break
-            if executed < len(chunk):
-                forget_plan()
+                    run.refuse("observation cannot be encoded in the anchored frame", 0.0, latch.command,
+                               run.state.X_WE)
+                    continue
+                frame.begin(encoded)
+                chunk, problem = _plan(policy, frame, retarget, run.state)
+                if problem is not None:
+                    run.refuse(problem, float("nan"), float("nan"), np.full((4, 4), np.nan))
+                    continue
+                executed = 0
+                for target, grip, progress in chunk:  # receding horizon: until it must re-plan
+                    grip, progress = float(grip), float(progress)
+                    target, clamped, reason = self._vet(robot, run.state, target, grip, progress)
+                    if reason is not None:
+                        run.refuse(reason, progress, grip, target)
+                        encoded = frame.encode(run.state) if run.problem is None else None
+                        if encoded is not None:
+                            frame.push(encoded)
+                        break
+                    run.refusals = 0
+                    for note in latch.step(grip, progress, run.elapsed()):
+                        run.event("gripper", note)
+                    self._pose.send(robot, invert_pose(run.state.X_WB) @ target, latch.command)
+                    frame.remember(progress)
+                    run.tick()
+                    executed += 1
+                    run.log(progress, latch.command, target, clamped or "ok")
+                    if switch.update(progress):
+                        return run.done(True, "progress")
+                    if run.problem is not None:
+                        break
+                    encoded = frame.encode(run.state)
+                    if encoded is None:
+                        break
+                    frame.push(encoded)
+                    if run.elapsed() >= step.time_limit or step.affordance in run.state.lost:
+                        break
+                if executed < len(chunk):
+                    forget_plan()
+        except _Stopped as stopped:
+            return stopped.outcome
+
+    def _vet(self, robot, state, target, grip: float, progress: float):
+        """``(target, note, reason)``: the target as the safety filter lets it through, a note
+        if it was clamped, and why it is refused (``None``: it may be sent). A robot with
+        ``check_target`` (e.g. joint limits, via IK) has the last word."""
+        with np.errstate(over="ignore", invalid="ignore"):  # huge values are refused, quietly
+            target, clamped = self.safety.limit(target, state.X_WE)
+            reason = self.safety.check(target, grip, state.X_WE, progress)
+        if reason is None and hasattr(robot, "check_target"):
+            reason = robot.check_target(invert_pose(state.X_WB) @ target)
+        return target, clamped, reason
 
     @staticmethod
     def _log(result, state, name, progress, grip, target, status, on_step):
@@ -529,48 +402,117 @@ class TaskRunner:
             on_step(log)
 
 
-def retarget_tool(X_WE_targets: np.ndarray, demo_grasp, grasp_now, step) -> np.ndarray:
-    """Hand targets that put the tool held now where the demonstrations' grasp would have.
-
-    The policy's action is the hand's pose; with the demonstrations' mean grasp ``X_ET``
-    of the tool (``demo_grasp``) that hand pose means a tool pose, and with the grasp held
-    now (``grasp_now``, measured in this observation: ``ToolRelease.grasp``) the hand must
-    go to ``X_WE' = X_WE X_ET(demo) X_ET(now)^-1`` to reach it. A teapot whose spout sits
-    2 cm nearer its handle, a grasp a few mm off: the tool still follows the demonstrated
-    path. Once the hand has let go of the tool (the spoon laid on the saucer),
-    ``grasp_now`` is the grasp it was last held by: the hand backs off as the
-    demonstrations' did from where they let go, and the correction does not vanish at the
-    release (it did: T7's hand then jumped 4-5 cm sideways above the laid spoon).
-    Unchanged where the tool is the hand, the checkpoint has no grasp, the sub-task says
-    ``retarget_tool = false``, or the tool has not been held (``grasp_now`` None).
-    """
-    if demo_grasp is None or grasp_now is None or not step.retarget_tool:
-        return X_WE_targets
-    return X_WE_targets @ (np.asarray(demo_grasp) @ invert_pose(np.asarray(grasp_now)))
-
-
-def symmetric_turn(demo_bearing, state, step) -> float:
-    """Radians to turn a round affordance about its own z axis so that it shows, from the tool,
-    the bearing its demonstrations had (``demo_bearing``, :func:`afford.frames.bearing`).
-
-    A cup's opening is round: a pour or a stir does not care where its handle points, but
-    the state holds the cup's whole orientation, and demonstrations staged alike all show
-    one bearing (T7's ten: 103-110 deg). A cup left turned 20 deg by earlier sub-tasks is
-    shown as they had it. 0 where the sub-task does not say ``symmetric_affordance``, the
-    checkpoint has no bearing, or this scene has none (a tool straight above the affordance).
-    """
-    if demo_bearing is None or not step.symmetric_affordance:
-        return 0.0
-    try:  # the observation was checked before the anchor (observation_problem)
-        now = bearing(state.affordances[step.affordance], state.tools[step.tool][:3, 3])
-    except ValueError:  # no horizontal direction: no bearing to turn to
-        return 0.0
-    return wrap_angle(float(demo_bearing) - now)
-
-
 def _finite_time(state) -> float | None:
     try:
         t = float(state.t)
     except (TypeError, ValueError, AttributeError):
         return None
     return t if np.isfinite(t) else None
+
+
+class _Stopped(Exception):
+    """Ends a sub-task's loop from inside a refusal: too many in a row (carries the outcome)."""
+
+    def __init__(self, outcome):
+        super().__init__(outcome[1].reason)
+        self.outcome = outcome
+
+
+class _Clock:
+    """A sub-task's time: the robot's clock where it reads finite, else ``ticks`` control
+    periods from where it last did, so a clock that stalls or reads NaN still runs out."""
+
+    def __init__(self, dt: float, state):
+        self.dt = dt
+        self.ticks = 0  # control ticks spent in this sub-task (holds, refusals and moves)
+        self.t0 = _finite_time(state)  # the sub-task's start on the robot's clock
+
+    def start(self, state) -> None:
+        """A sub-task begun on an unusable observation starts ``ticks`` periods before this one."""
+        if self.t0 is None:
+            self.t0 = _finite_time(state) - self.ticks * self.dt
+
+    def now(self, state) -> float:
+        t = _finite_time(state)
+        return t if t is not None else (self.t0 if self.t0 is not None else 0.0) + self.ticks * self.dt
+
+    def elapsed(self, state) -> float:
+        t = _finite_time(state)
+        robot_clock = t - self.t0 if (t is not None and self.t0 is not None) else 0.0
+        return max(robot_clock, self.ticks * self.dt)
+
+
+class _SubtaskRun:
+    """A sub-task's bookkeeping around its loop: the latest observation and what makes it
+    unusable, the clock, consecutive refusals, events, the step log, holds and the result."""
+
+    def __init__(self, robot, state, step, result: RunResult, on_step, dt: float, max_refusals: int,
+                 pose: PoseHold, latch: GripperLatch, switch: ProgressSwitch, forget_plan):
+        self.robot, self.step, self.result, self.on_step = robot, step, result, on_step
+        self.max_refusals = max_refusals
+        self.pose, self.latch, self.switch, self.forget_plan = pose, latch, switch, forget_plan
+        self.state = state
+        self.problem = observation_problem(state, step)  # once per observation
+        self.clock = _Clock(dt, state)
+        self.refusals = 0
+
+    def now(self) -> float:
+        return self.clock.now(self.state)
+
+    def elapsed(self) -> float:
+        return self.clock.elapsed(self.state)
+
+    def event(self, kind: str, reason: str) -> None:
+        self.result.events.append({"t": self.now(), "subtask": self.step.name, "event": kind, "reason": reason})
+
+    def tick(self) -> None:
+        """One control tick was spent: observe the robot again."""
+        self.clock.ticks += 1
+        self.state = self.robot.observe()
+        self.problem = observation_problem(self.state, self.step)
+
+    def log(self, progress, grip, target, status: str) -> None:
+        TaskRunner._log(self.result, self.state, self.step.name, progress, grip, target, status, self.on_step)
+
+    def done(self, switched: bool, reason: str) -> tuple:
+        start = self.clock.t0 if self.clock.t0 is not None else self.now()
+        return self.state, SubTaskResult(self.step.name, start, self.now(), switched, reason,
+                                         max_progress=self.switch.peak)
+
+    def refuse(self, reason: str, progress: float, grip: float, target) -> None:
+        """Hold still for this tick and log why, so the loop re-plans from the next
+        observation; the ``max_refusals``-th in a row stops the sub-task (:class:`_Stopped`)."""
+        self.refusals += 1
+        self.forget_plan()
+        self.event("refused", reason)
+        if self.refusals >= self.max_refusals:
+            why = f"stopped: {self.refusals} consecutive refused actions (last: {reason})"
+            self.event("stop", why)
+            raise _Stopped(self.done(False, why))
+        self.pose.hold(self.robot, self.state, self.latch, valid=self.problem is None)
+        self.tick()
+        self.log(progress, grip, target, f"refused: {reason}")
+
+    def hold_still(self, reason: str) -> None:
+        """Hold where the hand is for this tick (the observation is usable) and forget the plan."""
+        self.event("hold", reason)
+        held = self.state.X_WE
+        self.forget_plan()
+        self.pose.hold(self.robot, self.state, self.latch)
+        self.tick()
+        self.log(0.0, self.latch.command, held, f"hold: {reason}")
+
+
+def _plan(policy, frame: ObservationEncoder, retarget: ToolRetarget, state) -> tuple[list, str | None]:
+    """The policy's next chunk on the frame's history, as ``[(X_WE target, gripper,
+    progress), ...]`` with the tool retargeted, or the reason it is refused."""
+    actions, problem = _as_chunk(policy.act(frame.window()))
+    if problem is not None:
+        return [], problem
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            decoded = frame.decode(actions, state)
+            targets = retarget(decoded.X_WE, frame.grasp)
+        return list(zip(targets, decoded.gripper, decoded.progress, strict=True)), None
+    except ValueError as exc:  # e.g. a degenerate 6D rotation
+        return [], f"undecodable action: {exc}"

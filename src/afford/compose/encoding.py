@@ -1,0 +1,151 @@
+"""One sub-task's observations as its policy sees them, and its actions back as hand targets.
+
+:class:`ObservationEncoder` anchors the representation's frame at the sub-task's start
+and encodes each observation in it: the affordance turned to the demonstrations' bearing
+if round (``symmetric_affordance``) and held where the gripper closed while the hand
+carries it (``afford.frames.AffordanceHold``), the tool carried by its last grasp once
+let go (``afford.frames.ToolRelease``), and, for a policy trained with
+``progress_input``, its own last predicted progress. It keeps the policy's observation
+history and decodes the policy's actions in the same frame. :class:`ToolRetarget` moves
+each decoded hand target so that the tool held now lands where the demonstrations'
+grasp would have put it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from afford.frames import (
+    OBS_HISTORY,
+    AffordanceHold,
+    ToolRelease,
+    bearing,
+    invert_pose,
+    turned_about_axis,
+    wrap_angle,
+)
+
+
+class ObservationEncoder:
+    """One sub-task's frame, observation encoding and observation history.
+
+    ``representation`` is an :func:`afford.frames.make_representation`; ``step`` the
+    sub-task (its ``affordance``, ``tool`` and ``symmetric_affordance``); ``horizon`` the
+    policy's observation history (``obs_horizon``); ``remembers``: the policy is shown its
+    own last predicted progress with each state (``progress_input``).
+    """
+
+    def __init__(self, representation, step, horizon: int = OBS_HISTORY, remembers: bool = False):
+        self.representation = representation
+        self.step = step
+        self.horizon = horizon
+        self.remembers = remembers
+        self.anchor = None  # the representation's anchor, fixed by anchor_at
+        self.turn = 0.0  # radians a round affordance is shown turned about its axis (fixed at the anchor)
+        self.memory = 0.0  # the progress predicted for the step just executed (0 before the first)
+        self.history: deque | None = None
+        self._held = AffordanceHold()  # where the policy is shown a target the hand carries
+        self._tool = ToolRelease()  # where it is shown a tool the hand has let go of
+
+    @property
+    def grasp(self) -> np.ndarray | None:
+        """The hand-to-tool grasp ``X_ET`` held now, or last held (``ToolRelease.grasp``)."""
+        return self._tool.grasp
+
+    def affordance(self, state) -> np.ndarray:
+        """The affordance pose the policy is shown: turned if round, held if carried."""
+        X_WA = state.affordances[self.step.affordance]
+        return self._held(turned_about_axis(X_WA, self.turn) if self.turn else X_WA, state.X_WE, state.gripper)
+
+    def turn_to(self, demo_bearing, state) -> float:
+        """Fix the turn a round affordance is shown with (:func:`symmetric_turn`); returns it."""
+        self.turn = symmetric_turn(demo_bearing, state, self.step)
+        return self.turn
+
+    def anchor_at(self, state) -> None:
+        """Anchor the frame at the affordance as shown and the tool's position now
+        (``ValueError`` if it cannot be)."""
+        self.anchor = self.representation.anchor(self.affordance(state), state.tools[self.step.tool][:3, 3])
+
+    def encode(self, state) -> np.ndarray | None:
+        """``state`` in the anchored frame, as the policy is shown it; ``None`` if it cannot
+        be encoded (a degenerate pose, a non-finite result)."""
+        try:
+            X_WA = self.affordance(state)
+            X_WT = self._tool(state.tools[self.step.tool], state.X_WE, state.gripper)
+            obs = self.representation.encode_state(self.anchor, X_WT, state.gripper, X_WA, state.X_WE)
+        except ValueError:
+            return None
+        if not np.all(np.isfinite(obs)):
+            return None
+        return np.append(obs, self.memory) if self.remembers else obs
+
+    def remember(self, progress: float) -> None:
+        """The progress predicted for the step just executed, shown with the next states."""
+        self.memory = progress
+
+    def begin(self, encoded: np.ndarray) -> None:
+        """Fill the history with ``encoded`` if it is empty (the sub-task's first encoding);
+        later observations enter it by :meth:`push` only."""
+        if self.history is None:
+            self.history = deque([encoded] * self.horizon, maxlen=self.horizon)
+
+    def push(self, encoded: np.ndarray) -> None:
+        self.history.append(encoded)
+
+    def window(self) -> np.ndarray:
+        """The observation history the policy acts on, ``(horizon, state_dim)``."""
+        return np.stack(self.history)
+
+    def decode(self, actions: np.ndarray, state):
+        """The policy's actions as world-frame hand targets, gripper and progress
+        (``DecodedActions``), against the affordance as shown in ``state``."""
+        return self.representation.decode_actions(self.anchor, actions, self.affordance(state), state.X_WE)
+
+
+class ToolRetarget:
+    """Hand targets that put the tool held now where the demonstrations' grasp would have.
+
+    The policy's action is the hand's pose; with the demonstrations' mean grasp ``X_ET``
+    of the tool (``demo_grasp``, ``Policy.tool_grasp``) that hand pose means a tool pose,
+    and with the grasp held now (``grasp_now``, measured in this observation:
+    ``ToolRelease.grasp``) the hand must go to ``X_WE' = X_WE X_ET(demo) X_ET(now)^-1`` to
+    reach it. A teapot whose spout sits 2 cm nearer its handle, a grasp a few mm off: the
+    tool still follows the demonstrated path. Once the hand has let go of the tool (the
+    spoon laid on the saucer), ``grasp_now`` is the grasp it was last held by: the hand
+    backs off as the demonstrations' did from where they let go, and the correction does
+    not vanish at the release (it did: T7's hand then jumped 4-5 cm sideways above the
+    laid spoon). Unchanged where the tool is the hand, the checkpoint has no grasp, the
+    sub-task says ``retarget_tool = false`` (``enabled``), or the tool has not been held
+    (``grasp_now`` None).
+    """
+
+    def __init__(self, demo_grasp, enabled: bool = True):
+        self.demo_grasp = None if demo_grasp is None else np.asarray(demo_grasp)
+        self.enabled = enabled
+
+    def __call__(self, X_WE_targets: np.ndarray, grasp_now) -> np.ndarray:
+        if self.demo_grasp is None or grasp_now is None or not self.enabled:
+            return X_WE_targets
+        return X_WE_targets @ (self.demo_grasp @ invert_pose(np.asarray(grasp_now)))
+
+
+def symmetric_turn(demo_bearing, state, step) -> float:
+    """Radians to turn a round affordance about its own z axis so that it shows, from the tool,
+    the bearing its demonstrations had (``demo_bearing``, :func:`afford.frames.bearing`).
+
+    A cup's opening is round: a pour or a stir does not care where its handle points, but
+    the state holds the cup's whole orientation, and demonstrations staged alike all show
+    one bearing (T7's ten: 103-110 deg). A cup left turned 20 deg by earlier sub-tasks is
+    shown as they had it. 0 where the sub-task does not say ``symmetric_affordance``, the
+    checkpoint has no bearing, or this scene has none (a tool straight above the affordance).
+    """
+    if demo_bearing is None or not step.symmetric_affordance:
+        return 0.0
+    try:  # the observation was checked before the anchor (observation_problem)
+        now = bearing(state.affordances[step.affordance], state.tools[step.tool][:3, 3])
+    except ValueError:  # no horizontal direction: no bearing to turn to
+        return 0.0
+    return wrap_angle(float(demo_bearing) - now)
