@@ -12,13 +12,17 @@ over -- no separate arbitration policy. A sub-task marked ``home_first`` begins 
 the robot's own move to its homed pose (``Robot.home``), where its demonstrations began.
 Where the tool is an object in the hand and the checkpoint records the demonstrations'
 grasp of it (``Policy.tool_grasp``), each hand target is moved so that the tool held now
-lands where the demonstrations' grasp would have put it (``retarget_tool``); once the
+lands where the demonstrations' grasp would have put it (``ToolRetarget``); once the
 hand lets go of it, the policy sees the tool carried by the grasp it was last held by
 (``afford.frames.ToolRelease``), and the hand's targets keep that grasp's correction. A policy
 trained with ``progress_input`` gets its own last predicted progress with each state.
 A sub-task whose affordance is round about its own z axis (``symmetric_affordance``) shows
 the policy that affordance turned about its axis to the bearing its demonstrations had
 (``Policy.affordance_bearing``), fixed at the anchor (``symmetric_turn``).
+
+The loop sequences small parts, each tested alone: :class:`GripperLatch`,
+:class:`ProgressSwitch`, :class:`ObservationEncoder` with :class:`ToolRetarget`,
+:class:`PoseHold` and :class:`SafetyFilter` (docs/compose.md, "The loop's parts").
 """
 
 from __future__ import annotations
