@@ -93,10 +93,14 @@ def test_a_network_config_from_before_the_mlp_reads_as_its_unet():
     assert cfg.denoiser == "unet" and isinstance(make_network(cfg), ConditionalUnet1D)
 
 
-def test_the_default_preset_trains_with_at_most_a_fifth_of_the_unets_arithmetic_a_step():
-    """Issue 55's budget, per step at each preset's own batch (both train the same steps)."""
+def test_the_default_preset_trains_with_at_most_a_fifth_of_the_cpu_presets_arithmetic():
+    """Issue 55's budget: steps x GFLOP a step. Both presets train on the same windows at the
+    same batch, so their steps are in the ratio of their epochs."""
+    def arithmetic(name):
+        preset = PRESETS[name]
+        return preset.epochs * train_step_gflop(preset.network(11, 32).to_dict(), preset.batch_size)
+
     fast, cpu = PRESETS["fast"], PRESETS["cpu"]
-    assert fast.batch_size == cpu.batch_size and fast.epochs <= cpu.epochs
-    gflop = {name: train_step_gflop(PRESETS[name].network(11, 32).to_dict(), PRESETS[name].batch_size)
-             for name in ("fast", "cpu")}
-    assert gflop["fast"] <= gflop["cpu"] / 5, gflop
+    assert fast.batch_size == cpu.batch_size
+    assert arithmetic("fast") <= arithmetic("cpu") / 5, (arithmetic("fast"), arithmetic("cpu"))
+    assert arithmetic("mlp") <= arithmetic("cpu") / 5

@@ -33,9 +33,9 @@ def test_overfits_a_tiny_dataset(tmp_path):
 def test_the_mlp_denoiser_overfits_a_tiny_dataset_too(tmp_path):
     obs, actions = make_windows(n=4)
     obs, actions = np.tile(obs, (16, 1, 1)), np.tile(actions, (16, 1, 1))
-    fast = get_preset("fast")
-    cfg = tiny_config(denoiser="mlp", width=fast.width, blocks=fast.blocks, step_embed_dim=fast.step_embed_dim,
-                      scheduler=fast.scheduler, epochs=250, batch_size=64, lr=1e-3, warmup_steps=10,
+    mlp = get_preset("mlp")
+    cfg = tiny_config(denoiser="mlp", width=mlp.width, blocks=mlp.blocks, step_embed_dim=mlp.step_embed_dim,
+                      scheduler=mlp.scheduler, epochs=250, batch_size=64, lr=1e-3, warmup_steps=10,
                       lr_schedule="constant", fused_adamw=True, checkpoint_every=1000)
     r = train_policy(obs, actions, cfg, tmp_path / "run", representation="oriented", progress=False)
     # The loss is the clean chunk's error (prediction_type="sample"), not the noise's: it
@@ -286,3 +286,28 @@ def test_a_policy_trained_on_its_own_progress_expects_it_with_each_state(tmp_pat
     config_file.write_text(json.dumps(cfg))
     with pytest.raises(CheckpointError, match="progress_input must be true or false"):
         Policy.load(r.checkpoint)
+
+
+@pytest.mark.parametrize("prediction_type", ["epsilon", "sample", "v_prediction"])
+def test_the_diffusion_loss_regresses_what_the_prediction_type_names(prediction_type):
+    """A denoiser that returns the clean chunk's own noise, the clean chunk or their velocity
+    has zero loss under exactly one prediction type."""
+    import torch
+
+    from afford.policy.config import SchedulerConfig
+    from afford.policy.schedulers import make_train_scheduler
+    from afford.policy.train import diffusion_loss
+
+    sched = make_train_scheduler(SchedulerConfig(prediction_type=prediction_type))
+    a0 = torch.rand(8, 16, 11) * 2 - 1
+
+    def oracle(kind):
+        def model(noisy, t, cond):
+            ab = sched.alphas_cumprod[t].view(-1, 1, 1)
+            noise = (noisy - ab.sqrt() * a0) / (1 - ab).sqrt()
+            return {"epsilon": noise, "sample": a0, "v_prediction": ab.sqrt() * noise - (1 - ab).sqrt() * a0}[kind]
+        return model
+
+    for kind in ("epsilon", "sample", "v_prediction"):
+        loss = diffusion_loss(oracle(kind), sched, a0, None, torch.Generator().manual_seed(0), prediction_type)
+        assert (loss.item() < 1e-8) == (kind == prediction_type), (kind, loss.item())

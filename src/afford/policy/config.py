@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field, fields
 from afford.data.recipe import DataRecipe
 
 SAMPLERS = ("ddim", "ddpm")
+PREDICTION_TYPES = ("epsilon", "sample", "v_prediction")  # what the denoiser regresses
 DENOISERS = ("unet", "mlp")
 
 
@@ -112,9 +113,9 @@ class SchedulerConfig:
                 "scheduler timestep_spacing must be 'leading', 'trailing' or 'linspace', "
                 f"got {self.timestep_spacing!r}"
             )
-        if self.prediction_type not in ("epsilon", "sample"):
+        if self.prediction_type not in PREDICTION_TYPES:
             raise ValueError(
-                f"scheduler prediction_type must be 'epsilon' or 'sample', got {self.prediction_type!r}"
+                f"scheduler prediction_type must be one of {PREDICTION_TYPES}, got {self.prediction_type!r}"
             )
 
     def to_dict(self) -> dict:
@@ -244,17 +245,35 @@ PRESETS: dict[str, TrainConfig] = {
         warmup_steps=50,
         checkpoint_every=10,
     ),
-    # The default since issue 55: a residual MLP over the whole chunk instead of the U-Net's
-    # convolutions, the same steps, batch, lr and sampler as ``cpu`` (docs/policy.md, "A
-    # denoiser without convolutions").
+    # The default since issue 55: the ``cpu`` U-Net at half its widths (a quarter of its
+    # arithmetic a step) predicting the clean chunk, 90 epochs (a fifth of ``cpu``'s training
+    # arithmetic) and 4 DDIM steps. T1 from 10 demonstrations: 37/40 on seeds 300000+, where
+    # the same net predicting the noise needs ``cpu``'s widths (docs/policy.md, "A fifth of
+    # the arithmetic").
     "fast": TrainConfig(
         preset="fast",
+        down_dims=(32, 64),
+        step_embed_dim=64,
+        kernel_size=5,
+        n_groups=8,
+        scheduler=SchedulerConfig(num_inference_steps=4, prediction_type="sample"),
+        epochs=90,
+        batch_size=64,
+        lr=1e-3,
+        warmup_steps=50,
+        fused_adamw=True,
+        checkpoint_every=10,
+    ),
+    # A residual MLP over the whole chunk: a sixth of ``cpu``'s arithmetic and an act 5x
+    # quicker than ``fast``'s U-Net, but T1 66/80 over two trainings against ``fast``'s
+    # 37/40. It predicts the clean chunk: predicting the noise it fitted four windows no
+    # better than their mean and T1 failed (1/10, 0/10).
+    "mlp": TrainConfig(
+        preset="mlp",
         denoiser="mlp",
         width=384,
         blocks=3,
         step_embed_dim=64,
-        # The MLP predicts the clean chunk: predicting the noise, it fitted four windows no
-        # better than their mean in 250 steps and T1 failed (1/10, 0/10).
         scheduler=SchedulerConfig(num_inference_steps=8, prediction_type="sample"),
         epochs=120,
         batch_size=64,
@@ -265,8 +284,8 @@ PRESETS: dict[str, TrainConfig] = {
     ),
 }
 DEFAULT_PRESET = "fast"
-PRESET_HELP = ("fast (an MLP denoiser, minutes on a CPU), cpu (the small U-Net it replaced) or "
-               "paper (the paper's 8.09M-parameter U-Net, 4500 epochs)")
+PRESET_HELP = ("fast (a small U-Net, minutes on a CPU), mlp (an MLP denoiser, the quickest act), "
+               "cpu (the U-Net fast replaced) or paper (the paper's 8.09M-parameter U-Net, 4500 epochs)")
 
 
 def get_preset(name: str, **overrides) -> TrainConfig:

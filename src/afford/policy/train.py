@@ -297,12 +297,18 @@ def train_policy(
 
 def diffusion_loss(model, noise_scheduler, a0, cond, generator, prediction_type="epsilon"):
     """DDPM loss of one batch: noise the clean chunks ``a0`` at random diffusion steps and
-    regress the noise (or the clean chunk for ``prediction_type="sample"``)."""
+    regress the noise, the clean chunk (``"sample"``) or the velocity between them
+    (``"v_prediction"``, Salimans and Ho's v, which weights every noise level alike)."""
     noise = torch.randn(a0.shape, generator=generator, device=a0.device)
     t = torch.randint(0, noise_scheduler.config.num_train_timesteps, (a0.shape[0],),
                       generator=generator, device=a0.device)
     pred = model(noise_scheduler.add_noise(a0, noise, t), t, cond)
-    target = noise if prediction_type == "epsilon" else a0
+    if prediction_type == "epsilon":
+        target = noise
+    elif prediction_type == "sample":
+        target = a0
+    else:
+        target = noise_scheduler.get_velocity(a0, noise, t)
     return torch.nn.functional.mse_loss(pred.float(), target)
 
 
