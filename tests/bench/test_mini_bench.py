@@ -13,6 +13,7 @@ import pytest
 
 from afford.bench.hooks import Disturbance
 from afford.cli.main import main
+from afford.policy.config import DEFAULT_PRESET
 
 pytestmark = pytest.mark.slow
 
@@ -176,7 +177,8 @@ def test_miniature_sample_efficiency_gives_every_count_the_same_steps(cache, tmp
     assert all(r[2].endswith("/1)") for r in rows[1:])
     trained = {p.parent.parent.name.split("-n0-")[0]: json.loads(p.read_text())["epoch"]
                for p in (cache / "policies").glob("T1-oriented-*demos-*/checkpoint/config.json")}
-    assert trained["T1-oriented-1demos-cpu-e2"] == 2 and trained["T1-oriented-2demos-cpu-e1"] == 1
+    assert trained[f"T1-oriented-1demos-{DEFAULT_PRESET}-e2"] == 2
+    assert trained[f"T1-oriented-2demos-{DEFAULT_PRESET}-e1"] == 1
     assert (tmp_path / "sample_efficiency_ind.png").stat().st_size > 1000
 
 

@@ -1,9 +1,9 @@
 """``afford bench recipe``: success against training minutes, old recipe and new side by side.
 
 Each sub-task (``--tasks``) is trained with every preset of ``--presets`` (default: the
-``fast`` MLP recipe and the ``cpu`` U-Net it replaced) at every step budget of
-``--budgets`` (epochs), so that a reader sees where each recipe's success levels off and
-what reaching it costs. Around the first preset, one factor at a time can be changed as
+``fast`` recipe, a U-Net at half the widths predicting the clean chunk, and the ``cpu``
+U-Net it replaced) at every step budget of ``--budgets`` (epochs), so that a reader sees
+where each recipe's success levels off and what reaching it costs. Around the first preset, one factor at a time can be changed as
 well: U-Net widths (``--widths``), the observation history (``--obs-horizons``), the
 executed steps per chunk (``--executes``) and the normaliser's position margin
 (``--margins``). Every variant is evaluated on the same seeds. The table gives each
@@ -31,15 +31,15 @@ HELP = "training recipes side by side: success vs training minutes and arithmeti
 def add_arguments(p) -> None:
     from afford.bench.common import add_common_arguments
 
-    p.add_argument("--tasks", default="T1", help="sub-tasks, comma-separated (default T1)")
+    p.add_argument("--tasks", default="T1,T3,T6,T7", help="sub-tasks, comma-separated (default T1,T3,T6,T7)")
     p.add_argument("--repr", default="oriented", help="representation (default oriented)")
     p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
     p.add_argument("--layouts", default="ind,ood", help="evaluation layouts (default ind,ood)")
     p.add_argument("--presets", default="fast,cpu",
                    help="training presets side by side, comma-separated (default fast,cpu: the new "
                         "recipe and the one it replaced); --preset is ignored here")
-    p.add_argument("--budgets", default="30,60,120",
-                   help="training epochs to try with every preset (default 30,60,120)")
+    p.add_argument("--budgets", default="30,60,90,120",
+                   help="training epochs to try with every preset (default 30,60,90,120)")
     p.add_argument("--widths", default="",
                    help="U-Net widths to try around the first preset, levels joined by x (e.g. 32x64,128x256)")
     p.add_argument("--obs-horizons", default="", help="observation histories to try around the first preset (e.g. 3)")

@@ -1,7 +1,7 @@
 """State-based Diffusion Policy (Chi et al. 2023) on action chunks.
 
-``train_policy`` fits a denoiser (the paper's 1D U-Net, or the default preset's residual
-MLP) to (observation window, action chunk) pairs and writes safetensors checkpoints;
+``train_policy`` fits a denoiser (a 1D temporal U-Net as the paper's, or a residual MLP)
+to (observation window, action chunk) pairs and writes safetensors checkpoints;
 ``Policy.load(path).act(obs)`` samples the executed action steps. Inference needs no
 training code.
 
