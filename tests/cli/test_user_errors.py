@@ -3,6 +3,7 @@ is wrong, no traceback, and nothing written outside the output folder (issue 20)
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -207,3 +208,55 @@ def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeyp
 def test_exit_codes_are_documented():
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     assert "exit code 2" in readme
+
+
+class _RefusingArm:
+    """A robot whose connection fails: the run ends at once, its (empty) logs are written."""
+
+    def start(self):
+        from afford.compose.robot import RobotError
+
+        raise RobotError("connection refused")
+
+
+class _PassThroughView:
+    @classmethod
+    def open(cls, target, name=""):
+        return cls()
+
+    def wrap(self, robot, spec):
+        return robot
+
+    def wrap_policies(self, policies):
+        return policies
+
+    def close(self):
+        pass
+
+
+@pytest.mark.parametrize("extra", [["--robot", "franka:127.0.0.1"], ["--view", "v.rrd"]],
+                         ids=["robot", "view"])
+def test_a_spec_name_cannot_escape_on_the_robot_and_viewer_paths(extra, tmp_path, monkeypatch, capsys):
+    """Issue 61.1: the robot and viewer branch of afford run named its folder by spec.name."""
+    import sys
+
+    from afford.cli import robot as robot_cli
+    from afford.policy import Policy
+
+    monkeypatch.setattr(Policy, "load", classmethod(lambda cls, path, **kw: SimpleNamespace(representation="oriented")))
+    monkeypatch.setattr(robot_cli, "_make_robot", lambda args, spec: (_RefusingArm(), None))
+    viz = type(sys)("afford.viz")
+    viz.RunView = _PassThroughView
+    monkeypatch.setitem(sys.modules, "afford.viz", viz)
+    work = tmp_path / "a" / "b" / "c"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    fake_checkpoint(work / "runs")
+    spec = write_spec(work, name="x/../../../../PWNED")
+    assert main(["run", "--spec", spec, "--runs", "runs", *extra]) == 1  # the run was cut short
+    assert "connection refused" in capsys.readouterr().err
+    written = files(tmp_path) - {work / "spec.toml"}
+    runs = (work / "runs").resolve()
+    assert written and all(runs in p.resolve().parents for p in written), sorted(map(str, written))
+    kind = "franka" if "--robot" in extra else "sim"
+    assert (runs / f"run-x_.._.._.._.._PWNED-{kind}" / "summary.json").is_file()

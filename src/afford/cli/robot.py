@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from afford.cli.args import output_dir
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("robot", help="check a real robot (Franka through franky)")
@@ -169,11 +171,12 @@ def run_on_robot(args) -> int:
         spec = load_spec(resolve_spec_path(args.spec), runs_dir=args.runs)
         policies = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
                     for s in spec.subtasks}
+        # The spec's name is the user's text: only its sanitised form goes into a path.
+        out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.robot.partition(':')[0]}")
         robot, evaluate = _make_robot(args, spec)
     except (ValueError, FileNotFoundError, CheckpointError, ImportError) as exc:
         _fail("run", exc)
         return 2  # bad input, as the simulator's afford run answers it
-    out = Path(args.out or Path(args.runs) / f"run-{spec.name}-{args.robot.partition(':')[0]}")
     steps = []
     view = None
     if getattr(args, "view", None) is not None:
