@@ -94,3 +94,67 @@ def test_an_interrupted_json_write_leaves_the_old_file_and_no_temporary_one(tmp_
         pipeline.write_json_atomic(path, {"successes": 2})
     assert json.loads(path.read_text()) == {"successes": 1}
     assert [p.name for p in path.parent.iterdir()] == ["cell.json"]
+
+
+@pytest.fixture
+def checkout(tmp_path, monkeypatch):
+    """A committed checkout of a stand-in ``src/afford`` whose state git_state() reads."""
+    import subprocess
+
+    def git(*args, cwd):
+        subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=cwd, check=True,
+                       capture_output=True)
+
+    for name in ("repo", "other"):
+        root = tmp_path / name
+        (root / "src" / "afford").mkdir(parents=True)
+        (root / "pyproject.toml").write_text("[project]\nname = 'afford'\n")
+        (root / "src" / "afford" / "a.py").write_text("x = 1\n")
+        git("init", "-q", cwd=root)
+        git("add", ".", cwd=root)
+        git("commit", "-qm", "init", cwd=root)
+    for key in [k for k in __import__("os").environ if k.startswith("GIT_")]:
+        monkeypatch.delenv(key)
+    monkeypatch.setattr(provenance, "PACKAGE", tmp_path / "repo" / "src" / "afford")
+    provenance.git_state.cache_clear()
+    yield tmp_path / "repo"
+    provenance.git_state.cache_clear()
+
+
+def _refusal(out) -> str | None:
+    provenance.git_state.cache_clear()
+    try:
+        provenance.check_clean_results(out, allow_dirty=False)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def test_the_results_guard_reads_the_sources_checkout_and_refuses_when_git_cannot_tell(checkout, monkeypatch,
+                                                                                        tmp_path):
+    """Issue 61.2: GIT_DIR pointing elsewhere, git missing, or a checkout git refuses
+    ("dubious ownership") let a write into results/ through."""
+    results = checkout / "results" / "t"
+    assert _refusal(results) is None  # clean: allowed
+    (checkout / "src" / "afford" / "a.py").write_text("x = 2\n")
+    assert "uncommitted changes" in _refusal(results)
+    assert _refusal(tmp_path / "scratch") is None  # outside results/: always fine
+    # GIT_DIR / GIT_WORK_TREE naming another (clean) repository: still this checkout's state
+    monkeypatch.setenv("GIT_DIR", str(tmp_path / "other" / ".git"))
+    monkeypatch.setenv("GIT_WORK_TREE", str(tmp_path / "other"))
+    assert "uncommitted changes" in _refusal(results)
+    assert provenance.git_state()["root"] == str(checkout)
+    monkeypatch.delenv("GIT_DIR")
+    monkeypatch.delenv("GIT_WORK_TREE")
+    # git missing from PATH, or refusing to read the checkout: cannot tell, so refused
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    monkeypatch.setenv("PATH", str(bin_dir))
+    assert "cannot tell whether the tree has uncommitted changes (git could not run" in _refusal(results)
+    fake = bin_dir / "git"
+    fake.write_text("#!/bin/sh\necho \"fatal: detected dubious ownership in repository at '$PWD'\" >&2\nexit 128\n")
+    fake.chmod(0o755)
+    msg = _refusal(results)
+    assert "cannot tell" in msg and "dubious ownership" in msg and "--allow-dirty" in msg
+    provenance.check_clean_results(results, allow_dirty=True)  # told to: allowed (the file says so)
+    assert provenance.git_state()["commit"] is None

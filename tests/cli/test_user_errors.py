@@ -126,8 +126,8 @@ def _one_subtask(extra: str) -> str:
             f"threshold = 0.9\n{extra}")
 
 
-def _good_spec(w: Path) -> str:
-    fake_checkpoint(w / "runs")
+def _good_spec(w: Path, runs="runs") -> str:
+    fake_checkpoint(w / runs)
     return write_spec(w)
 
 
@@ -208,6 +208,47 @@ def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeyp
 def test_exit_codes_are_documented():
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     assert "exit code 2" in readme
+
+
+# Writing into the repository's results/ (afford.bench.provenance) from a tree with
+# uncommitted changes, or from one git cannot read, is refused for every command that can.
+RESULTS_CASES = [
+    ("demo", lambda w: ["demo", "--out", str(w / "results" / "demo"), "--cache", str(w / "c")]),
+    ("run", lambda w: ["run", "--spec", _good_spec(w), "--runs", str(w / "runs"), "--out", str(w / "results" / "x")]),
+    ("run: default out", lambda w: ["run", "--spec", _good_spec(w, runs="results"), "--runs", str(w / "results")]),
+    ("run: robot", lambda w: ["run", "--spec", _good_spec(w), "--runs", str(w / "runs"), "--robot", "franka:127.0.0.1",
+                              "--out", str(w / "results" / "arm")]),
+    ("bench", lambda w: ["bench", "table1", "--tasks", "T1", "--cache", str(w / "c"), "--out", str(w / "results")]),
+]
+GIT_STATES = {
+    "dirty": ({"commit": "abc1234567", "dirty": True, "diff_sha256": "feedbeef", "root": None, "error": None},
+              "from a tree with uncommitted changes"),
+    "git cannot tell": ({"commit": None, "dirty": None, "diff_sha256": None, "root": None,
+                         "error": "fatal: detected dubious ownership in repository at '/x'"},
+                        "cannot tell whether the tree has uncommitted changes (fatal: detected dubious ownership"),
+}
+
+
+@pytest.mark.parametrize("state", list(GIT_STATES))
+@pytest.mark.parametrize("name, argv", RESULTS_CASES, ids=[c[0] for c in RESULTS_CASES])
+def test_results_folder_is_refused_unless_the_tree_is_known_clean(name, argv, state, tmp_path, monkeypatch, capsys):
+    """Issue 61.2: demo and run wrote into results/ from a dirty tree, and a git that could
+    not answer (missing, "dubious ownership") let every command through."""
+    from afford.bench import provenance
+
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    git, message = GIT_STATES[state]
+    monkeypatch.setattr(provenance, "git_state", lambda: git)
+    monkeypatch.setattr(provenance, "source_root", lambda: work)  # the checkout is the work folder
+    args = argv(work)
+    before = files(tmp_path)
+    rc = main(args)
+    err = capsys.readouterr().err
+    assert rc == EXIT_USAGE and message in err and "--allow-dirty" in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert files(tmp_path) == before and not (work / "c").exists()
 
 
 class _RefusingArm:

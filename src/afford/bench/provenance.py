@@ -55,34 +55,60 @@ def source_hash(scope: str) -> str:
     return h.hexdigest()[:16]
 
 
-def _git(*args: str) -> str | None:
+# Variables that make git read another repository than the one the source lies in.
+_GIT_LOCATION_VARS = ("GIT_DIR", "GIT_WORK_TREE", "GIT_INDEX_FILE", "GIT_OBJECT_DIRECTORY", "GIT_COMMON_DIR",
+                      "GIT_ALTERNATE_OBJECT_DIRECTORIES", "GIT_NAMESPACE", "GIT_CEILING_DIRECTORIES",
+                      "GIT_DISCOVERY_ACROSS_FILESYSTEM", "GIT_PREFIX")
+
+
+class _GitFailed(Exception):
+    pass
+
+
+def _git(*args: str) -> str:
+    """``git ARGS`` in the source's checkout (whatever ``GIT_DIR`` says); :class:`_GitFailed`
+    with git's first line of complaint if git is missing or refuses (e.g. "dubious ownership")."""
+    env = {k: v for k, v in os.environ.items() if k not in _GIT_LOCATION_VARS}
     try:
         return subprocess.run(["git", *args], capture_output=True, text=True, cwd=PACKAGE, timeout=10,
-                              check=True).stdout
-    except (OSError, subprocess.SubprocessError):
-        return None
+                              check=True, env=env).stdout
+    except subprocess.CalledProcessError as exc:
+        lines = (exc.stderr or "").strip().splitlines()
+        raise _GitFailed(lines[0] if lines else f"git {args[0]} exited with {exc.returncode}") from None
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise _GitFailed(f"git could not run: {exc}") from None
+
+
+def source_root() -> Path | None:
+    """The checkout the source lies in, found without git: ``src/afford``'s grandparent when
+    it holds ``pyproject.toml`` (None for an installed package)."""
+    root = PACKAGE.parent.parent
+    return root if PACKAGE.parent.name == "src" and (root / "pyproject.toml").is_file() else None
 
 
 @functools.lru_cache(maxsize=1)
 def git_state() -> dict:
-    """``{"commit", "dirty", "diff_sha256", "root"}`` of the checkout the ``afford`` source
-    lies in (``commit`` None when it is not a git checkout, e.g. an installed wheel).
-    ``dirty``: tracked changes, or files in the package git does not track;
-    ``diff_sha256`` hashes ``git diff HEAD`` and those files."""
-    commit = _git("rev-parse", "--short=10", "HEAD")
-    if commit is None:
-        return {"commit": None, "dirty": None, "diff_sha256": None, "root": None}
-    status = _git("status", "--porcelain", "--untracked-files=no") or ""
-    # new files in the package count too: they change the code without changing the commit
-    untracked = (_git("ls-files", "--others", "--exclude-standard", "--full-name", "--", str(PACKAGE)) or "").split()
-    root = (_git("rev-parse", "--show-toplevel") or "").strip() or None
+    """``{"commit", "dirty", "diff_sha256", "root", "error"}`` of the checkout the ``afford``
+    source lies in. ``dirty``: tracked changes, or files in the package git does not track;
+    ``diff_sha256`` hashes ``git diff HEAD`` and those files. When git cannot say (not a
+    checkout, git missing, a checkout git will not read) ``commit`` and ``dirty`` are None
+    and ``error`` says why."""
+    try:
+        commit = _git("rev-parse", "--short=10", "HEAD")
+        status = _git("status", "--porcelain", "--untracked-files=no")
+        # new files in the package count too: they change the code without changing the commit
+        untracked = _git("ls-files", "--others", "--exclude-standard", "--full-name", "--", str(PACKAGE)).split()
+        root = _git("rev-parse", "--show-toplevel").strip() or None
+        diff = _git("diff", "HEAD", "--binary")
+    except _GitFailed as exc:
+        return {"commit": None, "dirty": None, "diff_sha256": None, "root": None, "error": str(exc)}
     dirty = bool(status.strip() or untracked)
-    h = hashlib.sha256((_git("diff", "HEAD", "--binary") or "").encode())
+    h = hashlib.sha256(diff.encode())
     for rel in sorted(untracked):
         path = Path(root or PACKAGE) / rel
         h.update(rel.encode() + b"\0" + (path.read_bytes() if path.is_file() else b""))
     return {"commit": commit.strip(), "dirty": dirty, "diff_sha256": h.hexdigest()[:16] if dirty else None,
-            "root": root}
+            "root": root, "error": None}
 
 
 def cpu_model() -> str:
@@ -135,18 +161,27 @@ def commit_label(p: dict) -> str:
 
 def results_folder() -> Path | None:
     """``results/`` of the checkout the source lies in (None outside a checkout)."""
-    root = git_state()["root"]
+    root = git_state()["root"] or source_root()
     return Path(root) / "results" if root else None
 
 
 def check_clean_results(out_dir, allow_dirty: bool) -> None:
     """Refuse to write into the repository's ``results/`` from a tree with uncommitted
-    changes: the file could not say which code made its numbers. ``allow_dirty`` lets it
-    through (the file then says so)."""
-    results, git = results_folder(), git_state()
-    if allow_dirty or results is None or not git["dirty"]:
+    changes, or from one whose state git cannot tell (git missing, or refusing the
+    checkout): the file could not say which code made its numbers. ``allow_dirty`` lets
+    it through (the file then says so)."""
+    if allow_dirty:
         return
+    git = git_state()
     out = Path(out_dir).resolve()
-    if out == results.resolve() or results.resolve() in out.parents:
-        raise InputError(f"refusing to write {out} from a tree with uncommitted changes (commit {git['commit']}); "
-                         "commit them first, or pass --allow-dirty and the file will say so")
+    guarded = {(Path(r) / "results").resolve() for r in (git["root"], source_root()) if r}
+    if not any(out == r or r in out.parents for r in guarded):
+        return
+    if git["dirty"] is False:
+        return
+    if git["dirty"] is None:
+        raise InputError(f"refusing to write {out}: cannot tell whether the tree has uncommitted changes "
+                         f"({git.get('error') or 'git gave no state'}); fix git, or pass --allow-dirty "
+                         "and the file will say so")
+    raise InputError(f"refusing to write {out} from a tree with uncommitted changes (commit {git['commit']}); "
+                     "commit them first, or pass --allow-dirty and the file will say so")

@@ -15,7 +15,13 @@ import argparse
 import time
 from pathlib import Path
 
-from afford.cli.args import nonnegative_int, output_dir, positive_int
+from afford.cli.args import (
+    add_allow_dirty,
+    check_results_folder,
+    nonnegative_int,
+    output_dir,
+    positive_int,
+)
 from afford.data.recipe import NOISE_COPIES
 from afford.errors import InputError, did_you_mean
 
@@ -39,6 +45,7 @@ def register(subparsers) -> None:
     p.add_argument("--noise-copies", type=nonnegative_int, default=None,
                    help=f"noisy copies of every training window (default {NOISE_COPIES}, the data recipe's)")
     p.add_argument("--no-video", action="store_true", help="skip the rollout video")
+    add_allow_dirty(p)
     p.set_defaults(func=_run)
 
 
@@ -55,6 +62,7 @@ def _run(args) -> int:
         raise InputError(f"unknown --repr {args.repr!r}{did_you_mean(args.repr, ALL_REPRESENTATIONS)}; "
                          f"choose from {ALL_REPRESENTATIONS}")
     out, cache = output_dir(args.out), output_dir(args.cache, "--cache")
+    check_results_folder(out, args)
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     t_start = time.time()

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from afford.cli.args import output_dir
+from afford.cli.args import check_results_folder, output_dir
 
 
 def register(subparsers) -> None:
@@ -159,6 +159,7 @@ def _make_robot(args, spec):
 def run_on_robot(args) -> int:
     """One run of the spec on ``--robot`` (the arm; or the simulator when streaming a view),
     logs to ``--out``; the robot is closed (the arm brought to rest) however the run ends."""
+    from afford.bench.results import git_commit
     from afford.compose import TaskRunner, close_robot, load_spec, start_robot
     from afford.compose.report import write_result_json, write_step_log
     from afford.compose.robot import RobotError
@@ -169,10 +170,11 @@ def run_on_robot(args) -> int:
 
     try:
         spec = load_spec(resolve_spec_path(args.spec), runs_dir=args.runs)
-        policies = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
-                    for s in spec.subtasks}
         # The spec's name is the user's text: only its sanitised form goes into a path.
         out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.robot.partition(':')[0]}")
+        check_results_folder(out, args)
+        policies = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
+                    for s in spec.subtasks}
         robot, evaluate = _make_robot(args, spec)
     except (ValueError, FileNotFoundError, CheckpointError, ImportError) as exc:
         _fail("run", exc)
@@ -207,7 +209,7 @@ def run_on_robot(args) -> int:
     write_result_json(result, out / "result.json")
     err = tracking_errors(result.steps)
     summary = {
-        "spec": spec.name, "robot": args.robot, "completed": result.completed,
+        "spec": spec.name, "robot": args.robot, "commit": git_commit(), "completed": result.completed,
         "stop_reason": f"error: {error}" if error else result.stop_reason,
         "steps": len(result.steps),
         "executed_steps": int(err.size),

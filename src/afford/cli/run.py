@@ -5,7 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from afford.cli.args import nonnegative_int, output_dir, output_file, positive_int
+from afford.cli.args import (
+    add_allow_dirty,
+    check_results_folder,
+    nonnegative_int,
+    output_dir,
+    output_file,
+    positive_int,
+)
 from afford.errors import InputError
 from afford.sim.catalog import LAYOUTS
 
@@ -44,10 +51,12 @@ def register(subparsers) -> None:
     p.add_argument("--view", nargs="?", const="spawn", default=None, metavar="RRD",
                    help="stream frames, action chunks and progress to the rerun viewer, or save "
                         "them to RRD (one episode; needs afford[viz])")
+    add_allow_dirty(p)
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
+    from afford.bench.results import git_commit
     from afford.bench.stats import format_rate
     from afford.compose import load_spec
     from afford.compose.report import plot_progress, write_result_json, write_step_log
@@ -65,6 +74,7 @@ def _run(args) -> int:
     spec = load_spec(resolve_spec_path(args.spec), runs_dir=args.runs)  # SpecError/CheckpointError: one line
     # The spec's name is the user's text: only its sanitised form goes into a path.
     out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.layout}")
+    check_results_folder(out, args)
     video = output_file(args.video, "--video") if args.video else None
     outcomes, results = evaluate(
         spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
@@ -85,7 +95,8 @@ def _run(args) -> int:
         key = "success" if o.success else o.failure
         classes[key] = classes.get(key, 0) + 1
     summary = {
-        "spec": spec.name, "layout": args.layout, "episodes": len(outcomes), "successes": wins,
+        "spec": spec.name, "layout": args.layout, "commit": git_commit(), "episodes": len(outcomes),
+        "successes": wins,
         "success_rate": wins / len(outcomes), "outcome_classes": classes,
         "episodes_detail": [o.__dict__ for o in outcomes], "logs": str(out), "progress_plot": str(plot) if plot else None,
     }
