@@ -301,3 +301,28 @@ def test_a_spec_name_cannot_escape_on_the_robot_and_viewer_paths(extra, tmp_path
     assert written and all(runs in p.resolve().parents for p in written), sorted(map(str, written))
     kind = "franka" if "--robot" in extra else "sim"
     assert (runs / f"run-x_.._.._.._.._PWNED-{kind}" / "summary.json").is_file()
+
+
+def test_a_second_train_on_one_out_is_refused_while_the_first_runs(tmp_path, monkeypatch, capsys):
+    """Issue 61.3: two afford train on one --out both exited 0 and the folder held one run."""
+    import fcntl
+
+    from afford.data import make_synthetic_episode, write_episodes
+
+    data, out = tmp_path / "data", tmp_path / "run"
+    write_episodes(data, [make_synthetic_episode(i, tasks=("T1",), steps_per_task=24) for i in range(2)])
+    argv = ["train", "--data", str(data), "--task", "T1", "--epochs", "1", "--noise-copies", "0", "--quiet",
+            "--out", str(out)]
+    out.mkdir()
+    with open(out / "train.lock", "w") as held:  # the first trainer, still training
+        fcntl.flock(held, fcntl.LOCK_EX)
+        held.write("pid 4242\n")
+        held.flush()
+        assert main(argv) == EXIT_USAGE
+        err = capsys.readouterr().err
+        assert "is being trained by another afford train (pid 4242)" in err, err
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+        assert not (out / "checkpoint").exists()
+    # the first one has finished (or was killed: the lock dies with it): training goes ahead
+    assert main(argv) == 0
+    assert (out / "checkpoint" / "config.json").is_file()

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import fcntl
+import os
 import sys
+from contextlib import contextmanager
+from pathlib import Path
 
 from afford.cli.args import nonnegative_float, nonnegative_int, output_dir, positive_int
 from afford.data.recipe import (
@@ -13,6 +17,8 @@ from afford.data.recipe import (
     SUBTASK_DATA,
     subtask_data,
 )
+
+LOCK_NAME = "train.lock"  # in --out, held while a run trains
 
 
 def _departures(field: str) -> str:
@@ -67,6 +73,36 @@ def register(subparsers) -> None:
     p.set_defaults(func=_train)
 
 
+@contextmanager
+def _out_lock(out):
+    """Hold ``OUT/train.lock`` (an exclusive ``flock``) while training: a second ``afford
+    train`` on the same --out is refused (exit 2) instead of both writing one folder. The
+    lock dies with its process; with ``accelerate launch`` only the first rank takes it."""
+    if os.environ.get("RANK", os.environ.get("LOCAL_RANK", "0")) != "0":
+        yield
+        return
+    from afford.errors import InputError
+
+    path = Path(out) / LOCK_NAME
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            who = fh.read().strip() or "another process"
+            raise InputError(f"--out {str(out)!r} is being trained by another afford train ({who}); "
+                             "wait for it, or choose another --out") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()}\n")
+        fh.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def _train(args) -> int:
     from afford.data import load_training_windows
     from afford.data.check import check_dataset
@@ -91,13 +127,14 @@ def _train(args) -> int:
                              f"(see `afford dataset check {args.data}`)")
         w = load_training_windows(args.data, representation=args.representation, task=args.task,
                                   recipe=config.data, seed=args.seed)
-        print(f"afford train: {len(w.obs)} windows of task {w.task!r} ({w.affordance}/{w.tool}), "
-              f"representation {w.representation!r}, state dim {w.state_dim}, preset {args.preset!r}, "
-              f"{config.data.noise_copies} noisy copies", file=sys.stderr)
-        result = train_on_windows(
-            w, config, args.out, seed=args.seed, resume=args.resume, progress=not args.quiet,
-            tensorboard=args.tensorboard, cpu=args.cpu, extra={"dataset": str(args.data)},
-        )
+        with _out_lock(args.out):
+            print(f"afford train: {len(w.obs)} windows of task {w.task!r} ({w.affordance}/{w.tool}), "
+                  f"representation {w.representation!r}, state dim {w.state_dim}, preset {args.preset!r}, "
+                  f"{config.data.noise_copies} noisy copies", file=sys.stderr)
+            result = train_on_windows(
+                w, config, args.out, seed=args.seed, resume=args.resume, progress=not args.quiet,
+                tensorboard=args.tensorboard, cpu=args.cpu, extra={"dataset": str(args.data)},
+            )
     except (ValueError, FileNotFoundError) as exc:
         print(f"afford train: error: {exc}", file=sys.stderr)
         return 2
