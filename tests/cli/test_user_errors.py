@@ -31,11 +31,11 @@ def write_spec(folder: Path, name="x", top="", safety="", affordance="cup_handle
     return str(path)
 
 
-def fake_checkpoint(runs: Path, task="T1", weights=b"not safetensors"):
+def fake_checkpoint(runs: Path, task="T1", weights=b"not safetensors", **config):
     ckpt = runs / task / "checkpoint"
     ckpt.mkdir(parents=True)
     (ckpt / "config.json").write_text(json.dumps({"format": "afford.policy.checkpoint", "version": 1,
-                                                  "representation": "oriented"}))
+                                                  "representation": "oriented", **config}))
     (ckpt / "weights.safetensors").write_bytes(weights)
 
 
@@ -66,6 +66,8 @@ CASES = [
     ("run: missing spec file", lambda w: ["run", "--spec", str(w / "nope.toml")], "task spec not found"),
     ("run: corrupt checkpoint config", lambda w: _corrupt_config(w), "is not valid JSON"),
     ("run: corrupt weights", lambda w: _corrupt_weights(w), "checkpoint"),
+    ("run: sha256 not a table", lambda w: _corrupt_weights(w, sha256="deadbeef"),
+     '"sha256" must map file names to 64-digit hex SHA-256 digests, got \'deadbeef\''),
     ("run: --cup 99", lambda w: ["run", "--spec", "cup_rearrangement", "--cup", "99"],
      "--cup must be a variant in 0..11, got 99"),
     ("run: --seed -5", lambda w: ["run", "--spec", "cup_rearrangement", "--seed", "-5"],
@@ -138,8 +140,9 @@ def _corrupt_config(w: Path) -> list:
     return ["run", "--spec", write_spec(w), "--runs", str(w / "runs")]
 
 
-def _corrupt_weights(w: Path) -> list:
-    return ["run", "--spec", _good_spec(w), "--runs", str(w / "runs"), "--out", str(w / "out")]
+def _corrupt_weights(w: Path, **config) -> list:
+    fake_checkpoint(w / "runs", **config)
+    return ["run", "--spec", write_spec(w), "--runs", str(w / "runs"), "--out", str(w / "out")]
 
 
 def _out_is_file(w: Path, argv: list) -> list:

@@ -150,6 +150,9 @@ def _edit_config(ckpt, fn):
 def test_config_that_does_not_match_the_weights(tiny_run, tmp_path):
     ckpt = _copy(tiny_run, tmp_path)
     _edit_config(ckpt, lambda c: c["network"].update(down_dims=[16, 64]))
+    with pytest.raises(CheckpointError, match="config.json was changed after the checkpoint was written"):
+        Policy.load(ckpt)
+    _reseal(ckpt)  # a config sealed with the weights, but for another network
     with pytest.raises(CheckpointError, match="do not match the network"):
         Policy.load(ckpt)
 
@@ -190,18 +193,60 @@ def test_nan_weights_are_refused(tiny_run, tmp_path):
     save_file(w, str(ckpt / "weights.safetensors"))
     with pytest.raises(CheckpointError, match="SHA-256 does not match"):
         Policy.load(ckpt)
-    _drop_hashes(ckpt)  # as a checkpoint written before hashes were recorded
+    _reseal(ckpt)  # hashes that match the NaN weights
     with pytest.raises(CheckpointError, match="NaN"):
         Policy.load(ckpt)
     Policy.load(ckpt, weights="model")  # the raw weights are still fine
 
 
-def _drop_hashes(ckpt):
-    import json
+def _reseal(ckpt):
+    """Record the current weights' hash and the current config's seal, as write_checkpoint does."""
+    from safetensors.torch import load_file, save_file
+
+    from afford.policy.checkpoint import config_sha256, file_sha256
 
     config = json.loads((ckpt / "config.json").read_text())
-    config.pop("sha256")
+    weights = ckpt / "weights.safetensors"
+    save_file(load_file(str(weights)), str(weights),
+              metadata={"format": "afford.policy.checkpoint", "config_sha256": config_sha256(config)})
+    config["sha256"]["weights.safetensors"] = file_sha256(weights)
     (ckpt / "config.json").write_text(json.dumps(config))
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda c: c.pop("sha256"), "records no SHA-256 for weights.safetensors"),
+    (lambda c: c.update(sha256="deadbeef"), '"sha256" must map file names to 64-digit hex SHA-256 digests'),
+    (lambda c: c.update(sha256={"weights.safetensors": "deadbeef"}), '"sha256" must map file names'),
+    (lambda c: c["normalizer"]["actions"]["low"].__setitem__(0, -1.5), "changed after the checkpoint was written"),
+    (lambda c: c.update(epoch=c["epoch"] + 1), "changed after the checkpoint was written"),
+])
+def test_a_config_without_hashes_or_edited_after_writing_is_refused(edit, message, tiny_run, tmp_path):
+    """Issue 61.4: no "sha256" loaded unchecked weights, "deadbeef" was a traceback, and the
+    config itself (normaliser bounds, quickest_reversal) was not covered by any hash."""
+    ckpt = _copy(tiny_run, tmp_path)
+    _edit_config(ckpt, edit)
+    with pytest.raises(CheckpointError, match=message):
+        Policy.load(ckpt)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda c: c["normalizer"]["actions"]["low"].__setitem__(0, c["normalizer"]["actions"]["low"][0] - 5),
+     "position bounds must lie within 5 m"),
+    (lambda c: c["normalizer"]["actions"].update(low=c["normalizer"]["actions"]["high"],
+                                                 high=c["normalizer"]["actions"]["low"]), "is below low"),
+    (lambda c: c["normalizer"]["obs"]["high"].__setitem__(c["normalizer"]["obs"]["kinds"].index("unit"), 2.0),
+     r"unit dimensions must span \[0, 1\]"),
+    (lambda c: c["normalizer"]["obs"].update(margin=1e9), r"margin must be in \[0, 10\]"),
+    (lambda c: c.update(quickest_reversal={"open": 1e308}), "quickest_reversal must map"),
+])
+def test_a_sealed_config_whose_values_no_training_writes_is_refused(edit, message, tiny_run, tmp_path):
+    """Issue 61.4: even resealed (or from before sealing), an inverted or 5 m-shifted
+    normaliser, or a reversal wait of 1e308 s, is refused by value."""
+    ckpt = _copy(tiny_run, tmp_path)
+    _edit_config(ckpt, edit)
+    _reseal(ckpt)
+    with pytest.raises(CheckpointError, match=message):
+        Policy.load(ckpt)
 
 
 def test_flipped_bytes_in_the_weights_are_refused_by_their_hash(tiny_run, tmp_path):

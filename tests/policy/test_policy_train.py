@@ -139,12 +139,24 @@ def test_a_checkpoint_keeps_the_demonstrations_quickest_gripper_reversal(tmp_pat
     assert Policy.load(r.checkpoint, jit=False).quickest_reversal == pytest.approx({"open": 0.6, "close": 1.4})
     config_file = r.checkpoint / "config.json"
     good = json.loads(config_file.read_text())
-    for bad in ({"open": 0.0}, {"open": -1.0}, {"shut": 1.0}, {"close": True}, [0.6, 1.4], {"open": "soon"}):
+    for bad in ({"open": 0.0}, {"open": -1.0}, {"shut": 1.0}, {"close": True}, [0.6, 1.4], {"open": "soon"},
+                {"open": 1e308}):
         config_file.write_text(json.dumps({**good, "quickest_reversal": bad}))
         with pytest.raises(CheckpointError, match="quickest_reversal"):
             Policy.load(r.checkpoint)
-    config_file.write_text(json.dumps({k: v for k, v in good.items() if k != "quickest_reversal"}))
-    assert Policy.load(r.checkpoint, jit=False).quickest_reversal == {}  # trained before it was recorded
+    old = {k: v for k, v in good.items() if k != "quickest_reversal"}
+    config_file.write_text(json.dumps(old))
+    with pytest.raises(CheckpointError, match="config.json was changed after the checkpoint was written"):
+        Policy.load(r.checkpoint)
+    # trained before it was recorded (and before the config was sealed in the weights)
+    from safetensors.torch import load_file, save_file
+
+    from afford.policy.checkpoint import file_sha256
+
+    weights = r.checkpoint / "weights.safetensors"
+    save_file(load_file(str(weights)), str(weights), metadata={"format": "afford.policy.checkpoint"})
+    config_file.write_text(json.dumps({**old, "sha256": {**old["sha256"], weights.name: file_sha256(weights)}}))
+    assert Policy.load(r.checkpoint, jit=False).quickest_reversal == {}
 
 
 @pytest.mark.parametrize(

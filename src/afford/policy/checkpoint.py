@@ -6,7 +6,10 @@ and the raw weights (``model.*``). A checkpoint written during training also has
 counters, RNG, step) so that ``--resume`` continues exactly.
 
 ``config.json`` records the SHA-256 of each safetensors file (``"sha256"``); a file whose
-content no longer matches -- flipped bytes, a partial copy -- is refused on load.
+content no longer matches -- flipped bytes, a partial copy -- is refused on load, and so is
+a checkpoint that records no hash. The weights file's metadata records the SHA-256 of the
+config itself (``"config_sha256"``, over the config without its ``"sha256"``), so an
+edited or corrupted ``config.json`` is refused too.
 
 A run directory keeps its latest checkpoint in ``<run>/checkpoint``. It is
 replaced atomically (write ``checkpoint.tmp``, move the old one to
@@ -70,7 +73,24 @@ def read_config(ckpt_dir: Path) -> dict:
         raise CheckpointError(
             f"checkpoint {str(file)!r} has version {config.get('version')!r}; this code reads {VERSION}"
         )
+    hashes = config.get("sha256")
+    if hashes is not None and not (isinstance(hashes, dict) and all(
+            isinstance(v, str) and len(v) == 64 and all(c in "0123456789abcdef" for c in v)
+            for v in hashes.values())):
+        raise CheckpointError(f"checkpoint config {str(file)!r}: \"sha256\" must map file names to "
+                              f"64-digit hex SHA-256 digests, got {_short(hashes)}")
     return config
+
+
+def _short(value, n: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= n else text[:n] + "..."
+
+
+def config_sha256(config: dict) -> str:
+    """SHA-256 of a checkpoint config as written, without its ``"sha256"`` field."""
+    body = {k: v for k, v in config.items() if k != "sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
 def file_sha256(file) -> str:
@@ -90,14 +110,28 @@ def read_tensors(file: Path) -> dict:
     file = Path(file)
     if not file.is_file():
         raise CheckpointError(f"checkpoint file {str(file)!r} is missing")
-    expected = (read_config(file.parent).get("sha256") or {}).get(file.name)
-    if expected is not None and file_sha256(file) != expected:
+    config = read_config(file.parent)
+    expected = (config.get("sha256") or {}).get(file.name)
+    if expected is None:
+        raise CheckpointError(f"checkpoint {str(file.parent)!r}: {CONFIG_FILE} records no SHA-256 for "
+                              f"{file.name} (written before afford recorded hashes, or edited): retrain it")
+    if file_sha256(file) != expected:
         raise CheckpointError(f"checkpoint file {str(file)!r} is corrupt: its SHA-256 does not match "
                               f"the one recorded in {CONFIG_FILE}")
     try:
-        return load_file(str(file))
+        from safetensors import safe_open
+
+        with safe_open(str(file), framework="pt") as fh:
+            sealed = (fh.metadata() or {}).get("config_sha256")
+        tensors = load_file(str(file))
     except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
         raise CheckpointError(f"checkpoint file {str(file)!r} is corrupt: {exc}") from exc
+    # Checkpoints written before the config was sealed have no config_sha256: their config
+    # is checked field by field only (afford.policy.inference.validate_config).
+    if sealed is not None and sealed != config_sha256(config):
+        raise CheckpointError(f"checkpoint {str(file.parent)!r}: {CONFIG_FILE} was changed after the "
+                              f"checkpoint was written (its SHA-256 does not match the one sealed in {file.name})")
+    return tensors
 
 
 def split_prefix(tensors: dict, prefix: str) -> dict:
@@ -145,15 +179,18 @@ def write_checkpoint(ckpt_dir, config: dict, weights: dict, state_tensors=None, 
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
+    config = json.loads(json.dumps({"format": FORMAT, "version": VERSION, **config}))  # as it will read back
+    config.pop("sha256", None)
+    sealed = {"format": FORMAT, "config_sha256": config_sha256(config)}
     save_file({k: v.detach().contiguous().cpu() for k, v in weights.items()}, str(tmp / WEIGHTS_FILE),
-              metadata={"format": FORMAT})
+              metadata=sealed)
     hashes = {WEIGHTS_FILE: file_sha256(tmp / WEIGHTS_FILE)}
     if state_tensors is not None:
         save_file({k: v.detach().contiguous().cpu() for k, v in state_tensors.items()},
-                  str(tmp / STATE_FILE), metadata={"format": FORMAT})
+                  str(tmp / STATE_FILE), metadata=sealed)
         hashes[STATE_FILE] = file_sha256(tmp / STATE_FILE)
         _write_json(tmp / STATE_JSON, state_json or {})
-    config = {"format": FORMAT, "version": VERSION, **config, "sha256": hashes}
+    config = {**config, "sha256": hashes}
     _write_json(tmp / CONFIG_FILE, config)  # last: its presence marks a complete checkpoint
     if ckpt_dir.exists():
         if old.exists():

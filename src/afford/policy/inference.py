@@ -329,6 +329,32 @@ def build_policy_config(
     }
 
 
+# What a trained checkpoint's config can hold: positions (metres, in any frame the
+# representations use) within a few arm reaches, a margin of at most ten spans, a gripper
+# reversal no slower than a sub-task's longest time limit (afford.compose.spec).
+MAX_POSITION_M = 5.0
+MAX_MARGIN = 10.0
+MAX_REVERSAL_S = 24 * 3600.0
+
+
+def _normaliser_problem(norm: Normalizer) -> str | None:
+    """Why ``norm`` cannot be one ``Normalizer.fit`` wrote (None if it can)."""
+    kinds = np.array(norm.kinds)
+    if np.any(norm.high < norm.low):
+        i = int(np.argmax(norm.high < norm.low))
+        return f"dimension {i}: high {norm.high[i]:g} is below low {norm.low[i]:g}"
+    for kind, lo, hi in (("rot6d", -1.0, 1.0), ("unit", 0.0, 1.0)):
+        sel = kinds == kind
+        if np.any(norm.low[sel] != lo) or np.any(norm.high[sel] != hi):
+            return f"{kind} dimensions must span [{lo:g}, {hi:g}]"
+    pos = kinds == "position"
+    if np.any(np.abs(norm.low[pos]) > MAX_POSITION_M) or np.any(np.abs(norm.high[pos]) > MAX_POSITION_M):
+        return f"position bounds must lie within {MAX_POSITION_M:g} m, got {norm.low[pos].tolist()}..{norm.high[pos].tolist()}"
+    if not (math.isfinite(norm.margin) and 0 <= norm.margin <= MAX_MARGIN):
+        return f"margin must be in [0, {MAX_MARGIN:g}], got {norm.margin!r}"
+    return None
+
+
 def validate_config(config: dict, where) -> None:
     """Consistency of a checkpoint config; raises CheckpointError naming the field."""
     required = ("representation", "state_dim", "action_dim", "obs_horizon", "action_horizon",
@@ -355,6 +381,10 @@ def validate_config(config: dict, where) -> None:
         act_norm.check_layout(rep.action_fields, "action normaliser")
     except (ValueError, TypeError, KeyError) as exc:
         raise CheckpointError(f"checkpoint {str(where)!r} has a mismatched normaliser: {exc}") from exc
+    for what, norm in (("obs", obs_norm), ("actions", act_norm)):
+        problem = _normaliser_problem(norm)
+        if problem:
+            raise CheckpointError(f"checkpoint config in {str(where)!r}: normalizer.{what} {problem}")
     if config.get("tool_grasp") is not None:
         try:
             check_pose(np.asarray(config["tool_grasp"], dtype=np.float64), "tool_grasp")
@@ -368,10 +398,11 @@ def validate_config(config: dict, where) -> None:
     reversal = config.get("quickest_reversal")
     if reversal is not None and not (
             isinstance(reversal, dict) and set(reversal) <= {"open", "close"}
-            and all(isinstance(s, (int, float)) and not isinstance(s, bool) and math.isfinite(s) and s > 0
+            and all(isinstance(s, (int, float)) and not isinstance(s, bool) and 0 < s <= MAX_REVERSAL_S
                     for s in reversal.values())):
         raise CheckpointError(f"checkpoint config in {str(where)!r}: quickest_reversal must map \"open\" "
-                              f"and/or \"close\" to a positive number of seconds, got {reversal!r}")
+                              f"and/or \"close\" to a number of seconds in (0, {MAX_REVERSAL_S:g}], "
+                              f"got {reversal!r}")
     sd, ad, oh = config["state_dim"], config["action_dim"], config["obs_horizon"]
     checks = [
         ("network.action_dim", net.action_dim, ad),
