@@ -127,6 +127,25 @@ class EpisodeOutcome:
         return None if self.success else failure_reason(self.outcomes, self.stop_reason)
 
 
+def check_sim_spec(spec) -> None:
+    """Refuse (:class:`afford.compose.SpecError`) a spec the simulator cannot run, before any
+    policy loads: sub-tasks it does not know or out of its order, or a ``rate_hz`` whose
+    period is not a whole number of its control ticks."""
+    from afford.compose.spec import SpecError
+    from afford.sim.catalog import CONTROL_DT, check_tasks
+
+    where = f"{spec.source}: " if getattr(spec, "source", None) else ""
+    try:
+        check_tasks(spec.subtask_names)
+    except ValueError as exc:
+        raise SpecError(f"{where}the simulator cannot run sub-tasks {list(spec.subtask_names)}: {exc}") from None
+    ticks = 1.0 / (spec.rate_hz * CONTROL_DT)
+    if round(ticks) < 1 or abs(ticks - round(ticks)) > 1e-6:
+        rates = ", ".join(f"{1.0 / (k * CONTROL_DT):g}" for k in (1, 2, 3, 4, 5, 10))
+        raise SpecError(f"{where}rate_hz = {spec.rate_hz:g} is not a whole number of the simulator's "
+                        f"{CONTROL_DT:g} s ticks per control period; use one of {rates}, ...")
+
+
 def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int = 0, teapot: int = 0,
              video: Path | None = None, keep_results: bool = False, progress: bool = True,
              mobile_base: bool = False, make_on_tick=None, perception: str = "truth"):
@@ -142,6 +161,7 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
     """
     if perception not in PERCEPTION_SOURCES:
         raise ValueError(f"perception must be one of {PERCEPTION_SOURCES}, got {perception!r}")
+    check_sim_spec(spec)
     from tqdm import tqdm
 
     from afford.compose import TaskRunner

@@ -74,6 +74,13 @@ CASES = [
      "argument --seed: must be >= 0, got -5"),
     ("run: --out is a file", lambda w: _out_is_file(w, ["run", "--spec", _good_spec(w), "--runs", str(w / "runs")]),
      "is a file, not a folder"),
+    ("run: rate_hz 3", lambda w: _sim_spec(w, top="rate_hz = 3"),
+     "rate_hz = 3 is not a whole number of the simulator's 0.1 s ticks per control period"),
+    ("run: rate_hz 1000", lambda w: _sim_spec(w, top="rate_hz = 1000"), "rate_hz = 1000 is not a whole number"),
+    ("run: sub-tasks out of order", lambda w: _sim_spec(w, tasks=("T2", "T1")),
+     "the simulator cannot run sub-tasks ['T2', 'T1']: tasks must be consecutive"),
+    ("run: unknown sub-task", lambda w: _sim_spec(w, tasks=("T9",)),
+     "the simulator cannot run sub-tasks ['T9']: unknown sub-task 'T9'"),
     ("run: misspelled built-in spec", lambda w: ["run", "--spec", "cup_rearangement"],
      "no built-in spec 'cup_rearangement' (did you mean 'cup_rearrangement'?)"),
     ("collect: --seed -1", lambda w: ["collect", "--task", "T1", "--out", str(w / "d"), "--seed", "-1"],
@@ -131,6 +138,15 @@ def _one_subtask(extra: str) -> str:
 def _good_spec(w: Path, runs="runs") -> str:
     fake_checkpoint(w / runs)
     return write_spec(w)
+
+
+def _sim_spec(w: Path, top="", tasks=("T1",)) -> list:
+    """A spec whose checkpoints exist, with sub-tasks ``tasks``, run on the simulator."""
+    body = "".join(f'[[subtask]]\nname = "{t}"\npolicy = "{{runs}}/{t}"\naffordance = "cup_handle"\n'
+                   f'tool = "ee"\nthreshold = 0.9\n' for t in tasks)
+    for t in tasks:
+        fake_checkpoint(w / "runs", task=t)
+    return ["run", "--spec", _spec_text(w, f"{top}\n{body}"), "--runs", str(w / "runs"), "--out", str(w / "o")]
 
 
 def _corrupt_config(w: Path) -> list:

@@ -148,9 +148,11 @@ def _make_robot(args, spec):
     kind, _host = parse_robot_arg(args.robot)
     if kind == "franka":
         return make_franka(args, rate_hz=spec.rate_hz), None
+    from afford.evaluation import check_sim_spec
     from afford.robots import SimRobot
     from afford.sim import TeaWorld
 
+    check_sim_spec(spec)
     env = TeaWorld(layout=args.layout, cup=args.cup, teapot=args.teapot, mobile_base=args.mobile_base)
     robot = SimRobot(env, env.reset(seed=args.seed, tasks=spec.subtask_names))
     return robot, robot.evaluate

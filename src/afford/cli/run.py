@@ -61,7 +61,7 @@ def _run(args) -> int:
     from afford.compose import load_spec
     from afford.compose.report import plot_progress, write_result_json, write_step_log
     from afford.compose.spec import resolve_spec_path
-    from afford.evaluation import evaluate
+    from afford.evaluation import check_sim_spec, evaluate
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
     if args.robot != "sim" or args.view is not None:  # one run on a robot, or one streamed episode
@@ -72,6 +72,7 @@ def _run(args) -> int:
         if value >= count:
             raise InputError(f"{flag} must be a variant in 0..{count - 1}, got {value}")
     spec = load_spec(resolve_spec_path(args.spec), runs_dir=args.runs)  # SpecError/CheckpointError: one line
+    check_sim_spec(spec)  # before anything is written or loaded
     # The spec's name is the user's text: only its sanitised form goes into a path.
     out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.layout}")
     check_results_folder(out, args)
