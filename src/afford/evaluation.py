@@ -132,13 +132,23 @@ def check_sim_spec(spec) -> None:
     policy loads: sub-tasks it does not know or out of its order, or a ``rate_hz`` whose
     period is not a whole number of its control ticks."""
     from afford.compose.spec import SpecError
-    from afford.sim.catalog import CONTROL_DT, check_tasks
+    from afford.sim.catalog import CONTROL_DT, TASK_ORDER, check_tasks
 
     where = f"{spec.source}: " if getattr(spec, "source", None) else ""
     try:
         check_tasks(spec.subtask_names)
     except ValueError as exc:
         raise SpecError(f"{where}the simulator cannot run sub-tasks {list(spec.subtask_names)}: {exc}") from None
+    from afford.policy.checkpoint import CheckpointError, read_config, resolve_checkpoint
+
+    for step in spec.subtasks:  # the world stages and judges a sub-task by its name
+        try:
+            trained = read_config(resolve_checkpoint(step.policy)).get("task")
+        except CheckpointError:
+            continue  # refused, naming the file, where the policy loads
+        if isinstance(trained, str) and trained in TASK_ORDER and trained != step.name:
+            raise SpecError(f"{where}sub-task {step.name!r}: checkpoint {step.policy} was trained on "
+                            f"sub-task {trained!r}")
     ticks = 1.0 / (spec.rate_hz * CONTROL_DT)
     if round(ticks) < 1 or abs(ticks - round(ticks)) > 1e-6:
         rates = ", ".join(f"{1.0 / (k * CONTROL_DT):g}" for k in (1, 2, 3, 4, 5, 10))

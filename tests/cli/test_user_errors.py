@@ -31,11 +31,11 @@ def write_spec(folder: Path, name="x", top="", safety="", affordance="cup_handle
     return str(path)
 
 
-def fake_checkpoint(runs: Path, task="T1", weights=b"not safetensors", **config):
+def fake_checkpoint(runs: Path, task="T1", weights=b"not safetensors", config=None):
     ckpt = runs / task / "checkpoint"
     ckpt.mkdir(parents=True)
     (ckpt / "config.json").write_text(json.dumps({"format": "afford.policy.checkpoint", "version": 1,
-                                                  "representation": "oriented", **config}))
+                                                  "representation": "oriented", **(config or {})}))
     (ckpt / "weights.safetensors").write_bytes(weights)
 
 
@@ -81,6 +81,12 @@ CASES = [
      "the simulator cannot run sub-tasks ['T2', 'T1']: tasks must be consecutive"),
     ("run: unknown sub-task", lambda w: _sim_spec(w, tasks=("T9",)),
      "the simulator cannot run sub-tasks ['T9']: unknown sub-task 'T9'"),
+    ("run: checkpoint of another affordance", lambda w: _sim_spec(w, config={"affordance": "saucer_center"}),
+     "runs/T1 was trained with affordance 'saucer_center', but the spec gives 'cup_handle'"),
+    ("run: checkpoint of another tool", lambda w: _sim_spec(w, config={"affordance": "cup_handle", "tool": "spout"}),
+     "was trained with tool 'spout', but the spec gives 'ee'"),
+    ("run: checkpoint of another sub-task", lambda w: _sim_spec(w, tasks=("T2",), config={"task": "T1"}),
+     "runs/T2 was trained on sub-task 'T1'"),
     ("run: misspelled built-in spec", lambda w: ["run", "--spec", "cup_rearangement"],
      "no built-in spec 'cup_rearangement' (did you mean 'cup_rearrangement'?)"),
     ("collect: --seed -1", lambda w: ["collect", "--task", "T1", "--out", str(w / "d"), "--seed", "-1"],
@@ -140,12 +146,12 @@ def _good_spec(w: Path, runs="runs") -> str:
     return write_spec(w)
 
 
-def _sim_spec(w: Path, top="", tasks=("T1",)) -> list:
+def _sim_spec(w: Path, top="", tasks=("T1",), config=None) -> list:
     """A spec whose checkpoints exist, with sub-tasks ``tasks``, run on the simulator."""
     body = "".join(f'[[subtask]]\nname = "{t}"\npolicy = "{{runs}}/{t}"\naffordance = "cup_handle"\n'
                    f'tool = "ee"\nthreshold = 0.9\n' for t in tasks)
     for t in tasks:
-        fake_checkpoint(w / "runs", task=t)
+        fake_checkpoint(w / "runs", task=t, config=config)
     return ["run", "--spec", _spec_text(w, f"{top}\n{body}"), "--runs", str(w / "runs"), "--out", str(w / "o")]
 
 
@@ -157,7 +163,7 @@ def _corrupt_config(w: Path) -> list:
 
 
 def _corrupt_weights(w: Path, **config) -> list:
-    fake_checkpoint(w / "runs", **config)
+    fake_checkpoint(w / "runs", config=config)
     return ["run", "--spec", write_spec(w), "--runs", str(w / "runs"), "--out", str(w / "out")]
 
 

@@ -339,6 +339,15 @@ def load_spec(path, runs_dir=None, check_checkpoints: bool = True) -> TaskSpec:
                     f"{path}: sub-task {step.name!r}: checkpoint {step.policy} was trained for "
                     f"representation {rep!r}, but the spec runs {spec.representation!r}"
                 )
+            # The policy sees the world in its affordance's frame, moving its tool: it cannot
+            # serve another (a checkpoint from before they were recorded has neither).
+            for what in ("affordance", "tool"):
+                trained, wanted = config.get(what), getattr(step, what)
+                if trained is not None and trained != wanted:
+                    raise SpecError(
+                        f"{path}: sub-task {step.name!r}: checkpoint {step.policy} was trained with "
+                        f"{what} {trained!r}, but the spec gives {wanted!r}"
+                    )
     return spec
 
 
