@@ -87,3 +87,22 @@ def test_disagreeing_specs_are_reported(tmp_path):
     write_thresholds(tmp_path / "serve_tea.toml", {"T1": 0.61})
     with pytest.raises(ValueError, match="disagree on T1"):
         shipped_thresholds(tmp_path)
+
+
+@pytest.mark.parametrize("text", [
+    # the header with spaces (valid TOML), keys after the threshold, single quotes, an inline array
+    'name = "x"\n[[ subtask ]]\nname = "T1"\nthreshold = 0.9\n\n[[ subtask ]]  # two\nname = "T2"\nthreshold = 0.8\n',
+    'name = "x"\n[[subtask]]\nthreshold = 0.9\nname = \'T1\'\n\n[[subtask]]\nthreshold = 0.8  # keep\nname = "T2"\n',
+    'name = "x"\nsubtask = [{name = "T1", threshold = 0.9}, {name = "T2", threshold = 0.8}]\n',
+])
+def test_write_edits_the_named_subtask_however_the_toml_is_written(text, tmp_path):
+    """Issue 61.7: with `[[ subtask ]]` headers the regex edit changed the wrong sub-task."""
+    path = tmp_path / "spec.toml"
+    path.write_text(text)
+    assert write_thresholds(path, {"T2": 0.55}) == ["T2"]
+    assert spec_thresholds(path) == {"T1": 0.9, "T2": 0.55}
+    assert ("# keep" in path.read_text()) == ("# keep" in text) and ("# two" in path.read_text()) == ("# two" in text)
+    path.write_text("name = [\n")
+    with pytest.raises(ValueError, match="not valid TOML"):
+        write_thresholds(path, {"T2": 0.55})
+    assert path.read_text() == "name = [\n"

@@ -3,14 +3,15 @@
 The shipped specs (``src/afford/specs/*.toml``) are the one place the default
 per-sub-task thresholds live: ``afford sim thresholds --write`` derives them from
 the demonstrations (``afford.sim.thresholds``) and rewrites the ``threshold``
-lines in place, keeping every comment; the benches read them back with
+values in place through tomlkit, keeping every comment; the benches read them back with
 :func:`shipped_thresholds`. A spec (or a bench's ``--threshold``) overrides them.
 """
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
+
+from afford.errors import InputError
 
 try:
     import tomllib
@@ -18,8 +19,6 @@ except ImportError:  # Python 3.10
     import tomli as tomllib
 
 SPECS_DIR = Path(__file__).resolve().parent.parent / "specs"
-_NAME = re.compile(r'^\s*name\s*=\s*"([^"]+)"')
-_THRESHOLD = re.compile(r"^(\s*threshold\s*=\s*)([0-9.eE+-]+)(.*)$")
 
 
 def spec_thresholds(path) -> dict[str, float]:
@@ -43,29 +42,44 @@ def shipped_thresholds(specs_dir=SPECS_DIR) -> dict[str, float]:
 def write_thresholds(path, thresholds: dict[str, float], note: str = "") -> list[str]:
     """Rewrite the ``threshold`` of each ``[[subtask]]`` of ``path`` named in ``thresholds``.
 
-    Only the number changes (and its trailing comment, set to ``note`` when given);
-    returns the sub-tasks changed. The file must still parse afterwards.
+    The spec is edited through a style-preserving TOML library (tomlkit), so however its
+    tables are written (``[[ subtask ]]``, keys in any order, an inline array of tables)
+    the right sub-task changes; only the number changes (and its trailing comment, set to
+    ``note`` when given), every other line and comment stays. Returns the sub-tasks
+    changed; a spec that is not valid TOML is refused (:class:`InputError`), untouched.
     """
+    import tomlkit
+    from tomlkit.exceptions import TOMLKitError
+
     path = Path(path)
     for name, value in thresholds.items():
         if not 0.0 < float(value) <= 1.0:
             raise ValueError(f"threshold of {name} must be in (0, 1], got {value}")
-    lines = path.read_text().splitlines(keepends=True)
-    current, changed = None, []
-    for i, line in enumerate(lines):
-        if line.strip() == "[[subtask]]":
-            current = None
+    try:
+        text = path.read_text()
+        tomllib.loads(text)
+        doc = tomlkit.parse(text)
+    except OSError as exc:
+        raise InputError(f"spec {str(path)!r}: {exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, TOMLKitError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    subtasks = doc.get("subtask")
+    changed = []
+    for table in subtasks if isinstance(subtasks, list) else ():
+        name = table.get("name") if isinstance(table, dict) else None
+        if name not in thresholds or "threshold" not in table:
             continue
-        m = _NAME.match(line)
-        if m:
-            current = m.group(1)
-            continue
-        m = _THRESHOLD.match(line.rstrip("\n"))
-        if m and current in thresholds:
-            comment = f"  # {note}" if note else m.group(3)
-            lines[i] = f"{m.group(1)}{float(thresholds[current]):g}{comment}\n"
-            changed.append(current)
-    text = "".join(lines)
+        old = table["threshold"]
+        new = tomlkit.item(float(f"{float(thresholds[name]):g}"))
+        trivia = getattr(old, "trivia", None)
+        if note:
+            new.comment(note)
+            new.trivia.comment_ws = "  "
+        elif trivia is not None:
+            new.trivia.comment_ws, new.trivia.comment = trivia.comment_ws, trivia.comment
+        table["threshold"] = new
+        changed.append(str(name))
+    text = tomlkit.dumps(doc)
     tomllib.loads(text)  # never leave a spec that does not parse
     path.write_text(text)
     return changed
