@@ -87,6 +87,10 @@ CASES = [
      "was trained with tool 'spout', but the spec gives 'ee'"),
     ("run: checkpoint of another sub-task", lambda w: _sim_spec(w, tasks=("T2",), config={"task": "T1"}),
      "runs/T2 was trained on sub-task 'T1'"),
+    ("run: --video out.xyz", lambda w: ["run", "--spec", _good_spec(w), "--runs", str(w / "runs"), "--video",
+                                        str(w / "out.xyz")], "--video"),
+    ("sim demo: --video out.xyz", lambda w: ["sim", "demo", "--video", str(w / "v" / "out.xyz")],
+     "cannot write a video as '.xyz'; use one of .mp4, .mkv, .mov, .avi"),
     ("run: misspelled built-in spec", lambda w: ["run", "--spec", "cup_rearangement"],
      "no built-in spec 'cup_rearangement' (did you mean 'cup_rearrangement'?)"),
     ("collect: --seed -1", lambda w: ["collect", "--task", "T1", "--out", str(w / "d"), "--seed", "-1"],
@@ -228,6 +232,26 @@ def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeyp
     assert all(out in p.resolve().parents or p.resolve().parent == (work / "runs" / "T1" / "checkpoint").resolve()
                for p in written), sorted(map(str, written))
     assert (out / "summary.json").is_file()
+
+
+def test_a_spec_name_matplotlib_cannot_draw_loses_no_results(tmp_path, monkeypatch, capsys):
+    """Issue 61.8: name = '$\\frac$' failed in matplotlib after every episode had run, so no
+    summary.json; the title is drawn as plain text, and the results are written first."""
+    from afford import evaluation
+    from afford.compose import RunResult, StepLog
+
+    def fake_evaluate(spec, layout, episodes, **kw):
+        result = RunResult(spec=spec.name, steps=[StepLog(0.0, "T1", 0.1, 0.0, [0, 0, 0], [0, 0, 0], "ok")])
+        return [evaluation.EpisodeOutcome(0, False, "T1: time_limit", {}, {}, {}, 0)], [result]
+
+    monkeypatch.setattr(evaluation, "evaluate", fake_evaluate)
+    monkeypatch.chdir(tmp_path)
+    fake_checkpoint(tmp_path / "runs")
+    spec = write_spec(tmp_path, name="$\\frac$")
+    assert main(["run", "--spec", spec, "--runs", "runs", "--episodes", "1", "--out", "o"]) == 0
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["episodes"] == 1 and summary["progress_plot"] == str(Path("o") / "progress.png")
+    assert (tmp_path / "o" / "progress.png").is_file()
 
 
 def test_exit_codes_are_documented():

@@ -73,6 +73,19 @@ def output_file(path, flag: str) -> Path:
     return path
 
 
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")  # what ffmpeg writes with libx264
+
+
+def video_file(path, flag: str = "--video") -> Path:
+    """``path`` as an output video (see :func:`output_file`) whose suffix names a container
+    the H.264 writer knows: refused now, not after the first episode."""
+    path = Path(path)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise InputError(f"{flag} {str(path)!r}: cannot write a video as {path.suffix or 'a file without a suffix'!r}; "
+                         f"use one of {', '.join(VIDEO_SUFFIXES)}")
+    return output_file(path, flag)
+
+
 def add_allow_dirty(p) -> None:
     """``--allow-dirty``, as the benches have it (afford.bench.provenance.check_clean_results)."""
     p.add_argument("--allow-dirty", action="store_true",

@@ -10,8 +10,8 @@ from afford.cli.args import (
     check_results_folder,
     nonnegative_int,
     output_dir,
-    output_file,
     positive_int,
+    video_file,
 )
 from afford.errors import InputError
 from afford.sim.catalog import LAYOUTS
@@ -76,7 +76,7 @@ def _run(args) -> int:
     # The spec's name is the user's text: only its sanitised form goes into a path.
     out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.layout}")
     check_results_folder(out, args)
-    video = output_file(args.video, "--video") if args.video else None
+    video = video_file(args.video) if args.video else None
     outcomes, results = evaluate(
         spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
         video=video, keep_results=True, progress=not args.json,
@@ -85,11 +85,6 @@ def _run(args) -> int:
     for o, r in zip(outcomes, results, strict=True):
         write_step_log(r, out / "episodes" / f"seed{o.seed}.csv")
         write_result_json(r, out / "episodes" / f"seed{o.seed}.json")
-    plot = None  # every episode may have stopped before its first executed step (max_refusals = 1)
-    if any(r.steps for r in results):
-        plot = plot_progress(results, out / "progress.png",
-                             thresholds={s.name: s.threshold for s in spec.subtasks},
-                             title=f"{spec.name} ({args.layout})")
     wins = sum(o.success for o in outcomes)
     classes: dict[str, int] = {}
     for o in outcomes:
@@ -99,9 +94,16 @@ def _run(args) -> int:
         "spec": spec.name, "layout": args.layout, "commit": git_commit(), "episodes": len(outcomes),
         "successes": wins,
         "success_rate": wins / len(outcomes), "outcome_classes": classes,
-        "episodes_detail": [o.__dict__ for o in outcomes], "logs": str(out), "progress_plot": str(plot) if plot else None,
+        "episodes_detail": [o.__dict__ for o in outcomes], "logs": str(out), "progress_plot": None,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))  # the results first, then the plot
+    plot = None  # every episode may have stopped before its first executed step (max_refusals = 1)
+    if any(r.steps for r in results):
+        plot = plot_progress(results, out / "progress.png",
+                             thresholds={s.name: s.threshold for s in spec.subtasks},
+                             title=f"{spec.name} ({args.layout})")
+        summary["progress_plot"] = str(plot)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if args.json:
         print(json.dumps(summary))
         return 0

@@ -21,7 +21,7 @@ import json
 import statistics
 import sys
 
-from afford.cli.args import nonnegative_int, output_file, positive_float, positive_int
+from afford.cli.args import nonnegative_int, positive_float, positive_int, video_file
 from afford.errors import InputError
 from afford.sim.catalog import LAYOUTS, OUTCOMES, TASK_ORDER, check_tasks
 
@@ -116,7 +116,7 @@ def _demo(args) -> int:
     if args.video:
         import imageio.v2 as imageio
 
-        writer = imageio.get_writer(output_file(args.video, "--video"), fps=10, macro_block_size=1)
+        writer = imageio.get_writer(video_file(args.video), fps=10, macro_block_size=1)
 
     def hook(e, obs):
         writer.append_data(e.render("front")["front"])

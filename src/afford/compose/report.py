@@ -30,6 +30,12 @@ def write_result_json(result: RunResult, path) -> Path:
     return path
 
 
+def _plain(text) -> str:
+    """``text`` shown as written: a spec's name may hold '$' that matplotlib would parse as
+    (possibly invalid) mathtext and fail on while drawing."""
+    return str(text).replace("$", r"\$")
+
+
 def plot_progress(results: list[RunResult], path, thresholds: dict[str, float] | None = None,
                   title: str = "Predicted self-progress", markers: list[float] | None = None,
                   successes: list[bool] | None = None) -> Path:
@@ -68,12 +74,12 @@ def plot_progress(results: list[RunResult], path, thresholds: dict[str, float] |
         for m in markers or []:
             first = next((s.t for r in results for s in r.steps if s.subtask == name), 0.0)
             ax.axvline(m - first, ls=":", color="grey")
-        ax.set_title(name)
+        ax.set_title(_plain(name))
         ax.set_xlabel("time in sub-task [s]")
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("predicted progress")
-    fig.suptitle(title + "  (green: success, red: failure)", fontsize=10)
+    fig.suptitle(_plain(title) + "  (green: success, red: failure)", fontsize=10)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
