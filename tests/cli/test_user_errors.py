@@ -107,6 +107,11 @@ CASES = [
      "argument --max-per-kind: must be >= 0, got -1"),
     ("dataset info: info.json a list", lambda w: ["dataset", "info", _info_json(w, "[1, 2]")],
      "must be a JSON object, got list"),
+    ("dataset info: collect.json a list", lambda w: ["dataset", "info", _collect_log(w, "[1, 2]")],
+     "collect.json: must hold a JSON object, got list"),
+    ("collect: resumed with collect.json a list", lambda w: ["collect", "--task", "T1", "--demos", "1", "--out",
+                                                             _collect_log(w, "[1, 2]")],
+     "collect.json: must hold a JSON object, got list"),
     ("dataset import: non-object line", lambda w: ["dataset", "import", _jsonl(w, "[1, 2]\n"), "--out", str(w / "o"),
                                                    "--fps", "10", "--subtask", "T1=cup_handle:ee"],
      "line 1 must be a JSON object, got list"),
@@ -179,6 +184,15 @@ def _out_is_file(w: Path, argv: list) -> list:
 def _info_json(w: Path, text: str) -> str:
     (w / "ds" / "meta").mkdir(parents=True)
     (w / "ds" / "meta" / "info.json").write_text(text)
+    return str(w / "ds")
+
+
+def _collect_log(w: Path, text: str) -> str:
+    """A recorded dataset whose meta/collect.json holds ``text``."""
+    from afford.data import make_synthetic_episode, write_episodes
+
+    write_episodes(w / "ds", [make_synthetic_episode(0, tasks=("T1",), steps_per_task=6)])
+    (w / "ds" / "meta" / "collect.json").write_text(text)
     return str(w / "ds")
 
 

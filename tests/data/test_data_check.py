@@ -200,3 +200,64 @@ def test_unlisted_file_unexpected_field_and_corrupt_episode_table(ds):
     meta = ds / "meta/episodes/chunk-000/file-000.parquet"
     meta.write_bytes(meta.read_bytes()[:100])
     assert _lines(ds)[0].startswith("meta/episodes/chunk-000/file-000.parquet: cannot read (truncated or corrupt?)")
+
+
+def _video_dataset(tmp_path):
+    root = tmp_path / "vid"
+    eps = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=6) for i in range(2)]
+    for ep in eps:
+        ep.images = {"front": np.full((ep.length, 16, 16, 3), 60 + 40 * ep.seed, np.uint8)}
+    write_episodes(root, eps)
+    return root
+
+
+def _edit_json(path, fn):
+    value = json.loads(path.read_text())
+    fn(value)
+    path.write_text(json.dumps(value))
+
+
+def _set_episode_column(root, column, values):
+    path = root / "meta/episodes/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    table = table.set_column(table.column_names.index(column), column, pa.array(values, type=pa.int64()))
+    pq.write_table(table, path)
+
+
+@pytest.mark.parametrize("fps", [0, None, -10])
+def test_a_bad_fps_with_videos_is_a_problem_not_a_crash(fps, tmp_path):
+    """Issue 61.9: fps 0 or null with videos raised (ZeroDivisionError, TypeError)."""
+    root = _video_dataset(tmp_path)
+    _edit_json(root / "meta/info.json", lambda i: i.update(fps=fps))
+    lines = _lines(root)
+    assert f"meta/info.json: field fps: must be a positive number, got {fps!r}" in lines, lines
+
+
+def test_malformed_metadata_is_a_problem_not_a_crash(ds, capsys):
+    """Issue 61.9: a ragged stats mean, a null data/chunk_index, info.json as a directory."""
+    stats = ds / "meta/stats.json"
+    _edit_json(stats, lambda s: s["observation.state"].update(mean=[[1.0], [2.0, 3.0]]))
+    assert any("field observation.state: mean is not a regular array of numbers" in line for line in _lines(ds))
+    _set_episode_column(ds, "data/chunk_index", [0, None, 0])
+    lines = _lines(ds)
+    assert "meta/episodes/chunk-000/file-000.parquet: episode 1, field data/chunk_index: row 1: must be a whole " \
+           "number >= 0, got None" in lines, lines
+    (ds / "meta/info.json").unlink()
+    (ds / "meta/info.json").mkdir()
+    assert _lines(ds) == ["meta/info.json: cannot read it (Is a directory)"]
+    assert main(["dataset", "check", str(ds)]) == 1 and "Is a directory" in capsys.readouterr().out
+
+
+def test_a_collect_log_that_is_not_one_is_refused_in_one_line(ds, capsys):
+    """Issue 61.9: meta/collect.json holding a list crashed `dataset info` and a resumed collect."""
+    from afford.data.record import _read_log
+
+    (ds / "meta/collect.json").write_text("[1, 2]")
+    assert main(["dataset", "info", str(ds)]) == 2
+    err = capsys.readouterr().err
+    assert "collect.json: must hold a JSON object, got list" in err and len(err.strip().splitlines()) == 1, err
+    with pytest.raises(ValueError, match="collect.json: must hold a JSON object, got list"):
+        _read_log(ds)
+    (ds / "meta/collect.json").write_text('{"attempts": [{"seed": "one"}]}')
+    with pytest.raises(ValueError, match="attempt #1 must be an object with a whole-number seed"):
+        _read_log(ds)

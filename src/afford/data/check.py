@@ -46,6 +46,8 @@ _REQUIRED_INFO = ("codebase_version", "fps", "features", "total_episodes", "tota
 LEROBOT_EPISODE_COLUMNS = ("episode_index", "tasks", "length", "data/chunk_index", "data/file_index",
                            "dataset_from_index", "dataset_to_index")
 LEROBOT_ROW_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+_INDEX_COLUMNS = ("episode_index", "length", "data/chunk_index", "data/file_index", "dataset_from_index",
+                  "dataset_to_index")
 _AFFORD_EPISODE_COLUMNS = ("subtasks", "success", "outcome")
 _VIDEO_COLUMNS = ("chunk_index", "file_index", "from_timestamp", "to_timestamp")
 # LeRobotDataset's default tolerance_s: its video decoder wants the frame of a row within this
@@ -98,8 +100,11 @@ def _read_json(root: Path, rel: str, rep: _Report, required: bool = True):
         return None
     try:
         value = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         rep.add(f"not valid JSON ({exc})", file=rel)
+        return None
+    except OSError as exc:  # a directory, unreadable
+        rep.add(f"cannot read it ({exc.strerror or exc})", file=rel)
         return None
     if not isinstance(value, dict):
         rep.add(f"must hold a JSON object, got {type(value).__name__}", file=rel)
@@ -190,8 +195,15 @@ def _read_episode_rows(root: Path, video_keys: list[str], afford: bool, rep: _Re
         if missing:
             return None
         keep = [c for c in table.column_names if not c.startswith("stats/")]
-        for r in table.select(keep).to_pylist():
+        for k, r in enumerate(table.select(keep).to_pylist()):
             r["_file"] = rel
+            bad = [c for c in _INDEX_COLUMNS
+                   if isinstance(r[c], bool) or not isinstance(r[c], int) or r[c] < 0]
+            if bad:
+                for c in bad:
+                    rep.add(f"row {k}: must be a whole number >= 0, got {r[c]!r}",
+                            r["episode_index"] if "episode_index" not in bad else None, None, c, rel)
+                continue
             if afford:
                 try:
                     r["subtasks"] = json.loads(r["subtasks"] or "{}")
@@ -229,7 +241,11 @@ def _check_stats(root: Path, feats: dict, rep: _Report) -> None:
             rep.add(f"statistics lack {missing}", field=name, file=STATS_PATH)
             continue
         want = [3, 1, 1] if spec["dtype"] in ("video", "image") else [int(np.prod(spec["shape"]))]
-        got = list(np.shape(s["mean"]))
+        try:
+            got = list(np.shape(np.asarray(s["mean"], dtype=np.float64)))
+        except (ValueError, TypeError):
+            rep.add(f"mean is not a regular array of numbers: {s['mean']!r}"[:200], field=name, file=STATS_PATH)
+            continue
         if spec["dtype"] not in ("video", "image") and got != want and not (want == [1] and got == []):
             rep.add(f"mean has shape {got}, expected {want}", field=name, file=STATS_PATH)
 
@@ -389,16 +405,18 @@ def _check_rows(table: pa.Table, row: dict, feats: dict, n_tasks: int | None, af
                             ep, None, "subtasks", file)
 
 
-def _check_videos(root: Path, row: dict, info: dict, video_keys: list[str], rep: _Report) -> None:
+def _check_videos(root: Path, row: dict, info: dict, video_keys: list[str], rep: _Report,
+                  fps: float | None) -> None:
+    """Each video of one episode exists and covers it (its timing only with a valid fps,
+    whose fault is reported with info.json)."""
     from afford.data.video import count_frames
 
     ep = int(row["episode_index"])
-    fps = float(info["fps"])
     for key in video_keys:
         try:
             rel = info["video_path"].format(video_key=key, chunk_index=int(row[f"videos/{key}/chunk_index"]),
                                             file_index=int(row[f"videos/{key}/file_index"]))
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
             rep.add(f"cannot form the video path ({exc})", ep, None, key, INFO_PATH)
             continue
         path = (root / rel).resolve()
@@ -413,8 +431,16 @@ def _check_videos(root: Path, row: dict, info: dict, video_keys: list[str], rep:
         except Exception as exc:
             rep.add(f"cannot read the video ({exc})", ep, None, key, rel)
             continue
-        start = float(row[f"videos/{key}/from_timestamp"])
-        end = float(row[f"videos/{key}/to_timestamp"])
+        try:
+            start = float(row[f"videos/{key}/from_timestamp"])
+            end = float(row[f"videos/{key}/to_timestamp"])
+        except (TypeError, ValueError):
+            rep.add(f"from_timestamp..to_timestamp {row[f'videos/{key}/from_timestamp']!r}.."
+                    f"{row[f'videos/{key}/to_timestamp']!r} is not a pair of numbers", ep, None,
+                    f"videos/{key}/from_timestamp", row["_file"])
+            continue
+        if fps is None:
+            continue
         need = int(round(start * fps)) + int(row["length"])
         for column, message in video_span_problems(start, end, int(row["length"]), fps):
             rep.add(message, ep, None, f"videos/{key}/{column}", row["_file"])
@@ -478,7 +504,7 @@ def check_dataset(root, max_per_kind: int = 5) -> list[Problem]:
         try:
             rel = template.format(chunk_index=n // int(info.get("chunks_size") or 1000),
                                   file_index=n % int(info.get("chunks_size") or 1000))
-        except (KeyError, ValueError, IndexError) as exc:
+        except (KeyError, ValueError, IndexError, TypeError, AttributeError) as exc:
             rep.add(f"cannot form data file paths ({exc})", field="data_path", file=INFO_PATH)
             break
         path = root / rel
@@ -508,7 +534,7 @@ def check_dataset(root, max_per_kind: int = 5) -> list[Problem]:
         for r in eps:
             part = table.filter(pa.array(ep_col == int(r["episode_index"])))
             _check_rows(part, r, feats, None if tasks is None else len(tasks), afford_meta, rep, rel, fps)
-            _check_videos(root, r, info, video_keys, rep)
+            _check_videos(root, r, info, video_keys, rep, fps)
     for path in sorted((root / "data").glob("*/*.parquet")):
         try:
             chunk = int(path.parent.name.split("-")[1])

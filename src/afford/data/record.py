@@ -25,7 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from afford.data.episode import EpisodeBuilder
-from afford.data.storage import DatasetWriter
+from afford.data.storage import DatasetWriter, collect_log_problem
 from afford.sim.rollout import run_episode
 
 COLLECT_LOG = "meta/collect.json"
@@ -44,9 +44,16 @@ def _read_log(root: Path) -> dict | None:
     if not p.exists():
         return None
     try:
-        return json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
+        log = json.loads(p.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{p}: invalid JSON ({exc})") from exc
+    except OSError as exc:
+        raise ValueError(f"{p}: cannot read it ({exc.strerror or exc})") from exc
+    problem = collect_log_problem(log)
+    if problem:
+        raise ValueError(f"{p}: {problem}")
+    log.setdefault("attempts", [])
+    return log
 
 
 def _write_log(root: Path, log: dict) -> None:

@@ -910,6 +910,21 @@ class Dataset:
             yield self.episode(i)
 
 
+def collect_log_problem(log) -> str | None:
+    """Why ``log`` (parsed ``meta/collect.json``) is not a collect log, or None: an object
+    whose ``attempts`` is a list of objects, each with a whole-number ``seed`` >= 0."""
+    if not isinstance(log, dict):
+        return f"must hold a JSON object, got {type(log).__name__}"
+    attempts = log.get("attempts", [])
+    if not isinstance(attempts, list):
+        return f"attempts must be a list, got {type(attempts).__name__}"
+    for i, a in enumerate(attempts):
+        seed = a.get("seed") if isinstance(a, dict) else None
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            return f"attempt #{i + 1} must be an object with a whole-number seed >= 0, got {a!r}"[:200]
+    return None
+
+
 def write_episodes(root, episodes, fps: float | None = None) -> list[int]:
     """Convenience: append ``episodes`` to the dataset at ``root``."""
     with DatasetWriter(root, fps=fps) as w:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from afford.data.storage import Dataset
+from afford.data.storage import Dataset, collect_log_problem
 from afford.data.windows import subtask_frames
 from afford.frames import make_representation, matrix_from_rot6d, seen_affordances, seen_tools
 
@@ -94,7 +94,14 @@ def dataset_summary(root, representation: str = "oriented") -> dict:
     collect = None
     log_path = Path(root) / "meta" / "collect.json"
     if log_path.exists():
-        attempts = json.loads(log_path.read_text()).get("attempts", [])
+        try:
+            log = json.loads(log_path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
+            raise ValueError(f"{log_path}: cannot read it as JSON ({exc})") from exc
+        problem = collect_log_problem(log)
+        if problem:
+            raise ValueError(f"{log_path}: {problem}")
+        attempts = log.get("attempts", [])
         failed = [a for a in attempts if not a.get("success")]
         collect = {"attempts": len(attempts), "failed": len(failed),
                    "failures": [f"seed {a['seed']}: {a.get('outcome', '')}" for a in failed]}
