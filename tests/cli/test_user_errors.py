@@ -107,6 +107,8 @@ CASES = [
      "argument --max-per-kind: must be >= 0, got -1"),
     ("dataset info: info.json a list", lambda w: ["dataset", "info", _info_json(w, "[1, 2]")],
      "must be a JSON object, got list"),
+    ("dataset info: fps -10", lambda w: ["dataset", "info", _with_info(w, fps=-10)],
+     "meta/info.json: fps must be a positive number, got -10"),
     ("dataset info: collect.json a list", lambda w: ["dataset", "info", _collect_log(w, "[1, 2]")],
      "collect.json: must hold a JSON object, got list"),
     ("collect: resumed with collect.json a list", lambda w: ["collect", "--task", "T1", "--demos", "1", "--out",
@@ -184,6 +186,16 @@ def _out_is_file(w: Path, argv: list) -> list:
 def _info_json(w: Path, text: str) -> str:
     (w / "ds" / "meta").mkdir(parents=True)
     (w / "ds" / "meta" / "info.json").write_text(text)
+    return str(w / "ds")
+
+
+def _with_info(w: Path, **fields) -> str:
+    """A recorded dataset whose meta/info.json has ``fields`` changed."""
+    from afford.data import make_synthetic_episode, write_episodes
+
+    write_episodes(w / "ds", [make_synthetic_episode(0, tasks=("T1",), steps_per_task=6)])
+    info = w / "ds" / "meta" / "info.json"
+    info.write_text(json.dumps({**json.loads(info.read_text()), **fields}))
     return str(w / "ds")
 
 

@@ -261,3 +261,31 @@ def test_a_collect_log_that_is_not_one_is_refused_in_one_line(ds, capsys):
     (ds / "meta/collect.json").write_text('{"attempts": [{"seed": "one"}]}')
     with pytest.raises(ValueError, match="attempt #1 must be an object with a whole-number seed"):
         _read_log(ds)
+
+
+def test_data_path_is_the_one_training_reads(ds, tmp_path):
+    """Issue 61.10: info.json's data_path could point outside the dataset at a clean copy, so
+    the check read files that training (which reads the fixed layout) never reads."""
+    import shutil
+
+    shutil.copytree(ds, tmp_path / "clean")
+    (ds / DATA).write_bytes((ds / DATA).read_bytes()[:100])  # the file training reads: corrupt
+    _edit_json(ds / "meta/info.json",
+               lambda i: i.update(data_path="../clean/data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"))
+    lines = _lines(ds)
+    assert any(line.startswith("meta/info.json: field data_path: is '../clean/") for line in lines), lines
+    assert any(f"cannot read data file {DATA}" in line for line in lines), lines
+
+
+def test_a_gap_in_the_episode_indices_is_a_problem(ds):
+    """Issue 61.10: episodes 0, 1, 3 checked OK."""
+    path = ds / "meta/episodes/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    table = table.set_column(table.column_names.index("episode_index"), "episode_index",
+                             pa.array([0, 1, 3], type=table.schema.field("episode_index").type))
+    pq.write_table(table, path)
+    _rewrite(ds, 2, lambda t: t.set_column(t.column_names.index("episode_index"), "episode_index",
+                                           pa.array([3] * t.num_rows, type=t.schema.field("episode_index").type)))
+    lines = _lines(ds)
+    assert any("episode indices must run 0..2 (LeRobot reads episode k at row k), but [2] is missing" in line
+               for line in lines), lines

@@ -26,6 +26,7 @@ from afford.data.storage import (
     AFFORD_PATH,
     BASE_FEATURES,
     CODEBASE_VERSION,
+    DATA_PATH,
     EPISODES_META_KEY,
     FORMAT_NAME,
     FORMAT_VERSION,
@@ -215,6 +216,11 @@ def _read_episode_rows(root: Path, video_keys: list[str], afford: bool, rep: _Re
     if len(set(seen)) != len(seen):
         rep.add(f"lists an episode index twice: {sorted(seen)}", file=out[0]["_file"])
     out.sort(key=lambda r: r["episode_index"])
+    gaps = sorted(set(range(len(out))) - set(seen))
+    if gaps and len(set(seen)) == len(seen):
+        rep.add(f"episode indices must run 0..{len(out) - 1} (LeRobot reads episode k at row k), "
+                f"but {gaps[:5]} {'are' if len(gaps) > 1 else 'is'} missing", field="episode_index",
+                file=out[0]["_file"])
     start = 0
     for r in out:
         if r["dataset_from_index"] != start or r["dataset_to_index"] - r["dataset_from_index"] != r["length"]:
@@ -500,6 +506,9 @@ def check_dataset(root, max_per_kind: int = 5) -> list[Problem]:
     for r in rows:
         by_file.setdefault(file_number(r["data/chunk_index"], r["data/file_index"]), []).append(r)
     template = info.get("data_path", "")
+    if afford_meta is not None and template != DATA_PATH:  # afford reads the fixed layout, so check that
+        rep.add(f"is {template!r}, but afford reads its data from {DATA_PATH!r}", field="data_path", file=INFO_PATH)
+        template = DATA_PATH
     for n, eps in sorted(by_file.items()):
         try:
             rel = template.format(chunk_index=n // int(info.get("chunks_size") or 1000),
@@ -508,6 +517,9 @@ def check_dataset(root, max_per_kind: int = 5) -> list[Problem]:
             rep.add(f"cannot form data file paths ({exc})", field="data_path", file=INFO_PATH)
             break
         path = root / rel
+        if not path.resolve().is_relative_to(root.resolve()):
+            rep.add(f"data file {rel} lies outside the dataset", field="data_path", file=INFO_PATH)
+            continue
         if not path.exists():
             for r in eps:
                 rep.add(f"data file {rel} is missing", r["episode_index"])

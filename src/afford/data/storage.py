@@ -851,7 +851,10 @@ class Dataset:
 
     @property
     def fps(self) -> float:
-        return float(self.info["fps"])
+        fps = self.info.get("fps")
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not np.isfinite(fps) or fps <= 0:
+            raise ValueError(f"{self.root / INFO_PATH}: fps must be a positive number, got {fps!r}")
+        return float(fps)
 
     @property
     def subtasks(self) -> dict:
