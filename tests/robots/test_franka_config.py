@@ -117,7 +117,7 @@ def test_marker_source_tracks_a_recording_without_a_simulator(tmp_path):
 
 
 def test_cli_refuses_bad_robot_arguments(tmp_path, capsys):
-    assert main(["robot", "check", "--robot", "ur5:1.2.3.4"]) == 1
+    assert main(["robot", "check", "--robot", "ur5:1.2.3.4"]) == 2  # bad input (issue 61.13)
     assert "franka:HOST" in capsys.readouterr().err
     assert main(["run", "--spec", "cup_rearrangement", "--robot", "franka:", "--runs", str(tmp_path)]) == 2
     assert "afford run:" in capsys.readouterr().err

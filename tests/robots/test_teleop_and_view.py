@@ -116,7 +116,7 @@ def test_view_writes_an_rrd_that_rerun_reads_back(teleop_dataset, tmp_path, caps
                      "/world/ep000/trajectories/T1", "/frames/T1/ep000", "/progress/T1/ep000",
                      "/gripper/ep000"):
         assert expected in paths, sorted(paths)
-    assert main(["view", str(out), "--save", str(tmp_path / "x.rrd"), "--episodes", "3"]) == 1
+    assert main(["view", str(out), "--save", str(tmp_path / "x.rrd"), "--episodes", "3"]) == 2  # issue 61.13
     assert "out of range" in capsys.readouterr().err
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from afford.cli.args import check_results_folder, output_dir
+from afford.errors import EXIT_USAGE
 
 
 def register(subparsers) -> None:
@@ -35,9 +36,10 @@ def register(subparsers) -> None:
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
 
 
-def _fail(cmd: str, msg) -> int:
+def _fail(cmd: str, msg, code: int = EXIT_USAGE) -> int:
+    """One line on stderr; exit 2 (bad input) unless ``code`` says otherwise (1: the arm failed)."""
     print(f"afford {cmd}: {msg}", file=sys.stderr)
-    return 1
+    return code
 
 
 def make_franka(args, rate_hz: float | None = None, home: bool = True):
@@ -123,8 +125,8 @@ def _check(args) -> int:
             report["tick_period"] = _ms(robot.ticks[1:] or robot.ticks)
         robot.stop()
         report["stopped"] = not bool(robot.robot.is_in_control)
-    except RobotError as exc:
-        return _fail("robot check", exc)
+    except RobotError as exc:  # the arm or its connection failed: not bad input
+        return _fail("robot check", exc, code=1)
     finally:
         robot.close()
     if args.json:
@@ -179,8 +181,7 @@ def run_on_robot(args) -> int:
                     for s in spec.subtasks}
         robot, evaluate = _make_robot(args, spec)
     except (ValueError, FileNotFoundError, CheckpointError, ImportError) as exc:
-        _fail("run", exc)
-        return 2  # bad input, as the simulator's afford run answers it
+        return _fail("run", exc)  # bad input, as the simulator's afford run answers it
     steps = []
     view = None
     if getattr(args, "view", None) is not None:

@@ -40,9 +40,9 @@ def _run(args) -> int:
         from afford.viz import log_dataset
 
         log_dataset(args.dataset, args.save or "spawn", args.repr, episodes)
-    except (ValueError, FileNotFoundError, ImportError) as exc:
+    except (ValueError, FileNotFoundError, ImportError) as exc:  # bad input, or afford[viz] missing
         print(f"afford view: {exc}", file=sys.stderr)
-        return 1
+        return 2
     if args.save:
         print(f"{args.save}: {args.dataset} logged (open with `rerun {args.save}`)")
     return 0
