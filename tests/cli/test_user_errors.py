@@ -144,6 +144,14 @@ CASES = [
      "none: not a dataset (missing meta/info.json)"),
     ("view: --episodes 99", lambda w: ["view", _with_info(w), "--save", str(w / "v.rrd"), "--episodes", "99"],
      "episode 99 out of range"),
+    ("collect: --out a symlink loop", lambda w: ["collect", "--task", "T1", "--demos", "1", "--out", _loop(w)],
+     "cannot be resolved (Symlink loop"),
+    ("train: --out a symlink loop", lambda w: ["train", "--data", str(w), "--out", _loop(w)], "cannot be resolved"),
+    ("dataset info: --plot where no folder can be", lambda w: ["dataset", "info", _with_info(w), "--plot",
+                                                               str(_taken(w) / "funnel.png")],
+     "is a file, not a folder"),
+    ("sim thresholds: --specs missing", lambda w: ["sim", "thresholds", "--tasks", "T1", "--write", "--specs",
+                                                   str(w / "none.toml")], "--specs: "),
     ("bench: unknown task", lambda w: ["bench", "table1", "--tasks", "T9", "--cache", str(w / "c"),
                                        "--out", str(w / "r")], "unknown task ['T9']"),
 ]
@@ -195,6 +203,17 @@ def _info_json(w: Path, text: str) -> str:
     (w / "ds" / "meta").mkdir(parents=True)
     (w / "ds" / "meta" / "info.json").write_text(text)
     return str(w / "ds")
+
+
+def _loop(w: Path) -> str:
+    (w / "a").symlink_to(w / "b")
+    (w / "b").symlink_to(w / "a")
+    return str(w / "a")
+
+
+def _taken(w: Path) -> Path:
+    (w / "taken").write_text("a file")
+    return w / "taken"
 
 
 def _with_info(w: Path, **fields) -> str:
@@ -409,3 +428,61 @@ def test_a_second_train_on_one_out_is_refused_while_the_first_runs(tmp_path, mon
     # the first one has finished (or was killed: the lock dies with it): training goes ahead
     assert main(argv) == 0
     assert (out / "checkpoint" / "config.json").is_file()
+
+
+# Issue 61.11: an output the machine refuses (read-only mount, full disk) was a traceback.
+READ_ONLY_CASES = [
+    ("train", lambda w: ["train", "--data", str(w), "--out", str(w / "ro" / "run")]),
+    ("collect", lambda w: ["collect", "--task", "T1", "--demos", "1", "--out", str(w / "ro" / "d")]),
+    ("run", lambda w: ["run", "--spec", _good_spec(w), "--runs", str(w / "runs"), "--out", str(w / "ro" / "o")]),
+    ("dataset import", lambda w: ["dataset", "import", _jsonl(w, "{}\n"), "--out", str(w / "ro" / "o"), "--fps", "10",
+                                  "--subtask", "T1=cup_handle:ee"]),
+]
+
+
+@pytest.mark.parametrize("name, argv", READ_ONLY_CASES, ids=[c[0] for c in READ_ONLY_CASES])
+def test_an_output_folder_on_a_read_only_mount_is_refused_before_any_work(name, argv, tmp_path, monkeypatch,
+                                                                          capsys):
+    import os
+
+    work = tmp_path / "work"
+    (work / "ro").mkdir(parents=True)
+    monkeypatch.chdir(work)
+    real_access = os.access
+    # as os.access answers for a read-only mount (EROFS), whoever runs the test
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if (mode & os.W_OK and str(p) == str(work / "ro"))
+                        else real_access(p, mode, **kw))
+    args = argv(work)
+    before = files(tmp_path)
+    assert main(args) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert f"{str(work / 'ro')!r} is not writable (read-only, or no permission)" in err, err
+    assert len(err.strip().splitlines()) == 1 and files(tmp_path) == before
+
+
+def test_a_full_disk_is_one_line_naming_the_file(tmp_path, monkeypatch, capsys):
+    import errno
+
+    from afford.data import make_synthetic_episode, write_episodes
+
+    data = tmp_path / "data"
+    write_episodes(data, [make_synthetic_episode(i, tasks=("T1",), steps_per_task=24) for i in range(2)])
+
+    def full(tensors, filename, metadata=None):  # what safetensors raises on ENOSPC
+        raise RuntimeError("Error while serializing: I/O error: No space left on device (os error 28)")
+
+    monkeypatch.setattr("safetensors.torch.save_file", full)
+    argv = ["train", "--data", str(data), "--task", "T1", "--epochs", "1", "--noise-copies", "0", "--quiet",
+            "--out", str(tmp_path / "run")]
+    assert main(argv) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1].startswith("afford train: ") and "No space left on device" in err, err
+    assert "weights.safetensors" in err.strip().splitlines()[-1] and "Traceback" not in err
+    assert not (tmp_path / "run" / "checkpoint").exists()  # the half-written one stays aside, in .tmp
+    # pyarrow's full disk is an OSError with the OS's errno
+    monkeypatch.setattr("afford.data.storage.DatasetWriter.add_episode",
+                        lambda self, ep: (_ for _ in ()).throw(OSError(errno.ENOSPC, "No space left on device",
+                                                                       "d/data/chunk-000/file-000.parquet")))
+    assert main(["collect", "--task", "T1", "--demos", "1", "--out", str(tmp_path / "d")]) == EXIT_USAGE
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == "afford collect: d/data/chunk-000/file-000.parquet: No space left on device", err

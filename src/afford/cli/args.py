@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 
 from afford.errors import InputError
@@ -54,13 +55,24 @@ def positive_float(text: str) -> float:
 
 
 def output_dir(path, flag: str = "--out") -> Path:
-    """``path`` as an output folder: refused if something other than a folder is there."""
+    """``path`` as an output folder: refused if something other than a folder is there, if
+    it cannot be resolved (a symlink loop), or if the nearest folder that exists is not
+    writable (a read-only mount, no permission) -- before any work starts."""
     path = Path(path)
+    try:
+        path.resolve()
+    except (RuntimeError, OSError) as exc:  # RuntimeError: "Symlink loop from ..."
+        raise InputError(f"{flag} {str(path)!r} cannot be resolved ({exc})") from None
+    if path.is_symlink() and not path.exists():
+        raise InputError(f"{flag} {str(path)!r} is a broken symbolic link")
     if path.exists() and not path.is_dir():
         raise InputError(f"{flag} {str(path)!r} is a file, not a folder")
     for parent in path.parents:
         if parent.exists() and not parent.is_dir():
             raise InputError(f"{flag} {str(path)!r}: {str(parent)!r} is a file, not a folder")
+    existing = next((p for p in (path, *path.parents) if p.exists()), None)
+    if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
+        raise InputError(f"{flag} {str(path)!r}: {str(existing)!r} is not writable (read-only, or no permission)")
     return path
 
 

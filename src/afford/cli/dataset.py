@@ -86,6 +86,10 @@ def _check(args) -> int:
 def _info(args) -> int:
     from afford.data.summary import dataset_summary, format_summary, plot_funnel
 
+    if args.plot:  # a --plot that cannot be written is refused before the work
+        from afford.cli.args import output_file
+
+        output_file(args.plot, "--plot")
     try:
         s = dataset_summary(args.dir, representation=args.representation)
         print(json.dumps(s, indent=2) if args.json else format_summary(s))
@@ -101,8 +105,10 @@ def _info(args) -> int:
 def _import(args) -> int:
     from pathlib import Path
 
+    from afford.cli.args import output_dir
     from afford.data.importer import import_recordings, parse_subtask_specs
 
+    output_dir(args.out)  # a file, a symlink loop, a read-only folder: refused before reading
     try:
         subtasks = parse_subtask_specs(args.subtask)
         fmt = args.format or ("lerobot" if len(args.sources) == 1 and Path(args.sources[0]).is_dir() else None)

@@ -4,7 +4,8 @@ Every sub-command module exposes ``register(subparsers)``; heavy imports (torch,
 MuJoCo) happen inside the handlers so that ``afford --help`` stays instant.
 
 Exit codes: 0 success; 2 (``afford.errors.EXIT_USAGE``) a user error -- a bad
-argument, spec, checkpoint or dataset -- printed as one line on stderr; 1 a check
+argument, spec, checkpoint or dataset, or an output the machine refuses (full disk,
+read-only mount, symlink loop) -- printed as one line on stderr; 1 a check
 that ran and found problems (``afford dataset check``) or an internal error, which
 keeps its traceback; 130 interrupted.
 """
@@ -12,6 +13,7 @@ keeps its traceback; 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
@@ -69,9 +71,28 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:  # bad input, not a bug: one line, no traceback
         print(f"{_command_name(args)}: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as exc:
+        if not _environment_error(exc):
+            raise  # a bug keeps its traceback
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"{_command_name(args)}: {where}{exc.strerror or exc}".splitlines()[0], file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print("afford: interrupted", file=sys.stderr)
         return 130
+
+
+# What the machine, not afford, refused: a full disk, a read-only mount, no permission, a
+# symlink loop. Each is one line naming the file (exit 2); nothing written is corrupt, every
+# writer replaces its files atomically.
+ENVIRONMENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.ELOOP,
+                                errno.ENAMETOOLONG, errno.ENOTDIR, errno.EISDIR, errno.EMFILE, errno.EFBIG})
+
+
+def _environment_error(exc: OSError) -> bool:
+    # pyarrow's and safetensors' I/O errors carry the OS's words, not always an errno
+    text = str(exc)
+    return exc.errno in ENVIRONMENT_ERRNOS or "No space left on device" in text or "Read-only file system" in text
 
 
 def _command_name(args) -> str:

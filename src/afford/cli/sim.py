@@ -20,6 +20,7 @@ import argparse
 import json
 import statistics
 import sys
+from pathlib import Path
 
 from afford.cli.args import nonnegative_int, positive_float, positive_int, video_file
 from afford.errors import InputError
@@ -171,6 +172,9 @@ def _thresholds(args) -> int:
         tasks = check_tasks(_parse_tasks(args.tasks))
     except ValueError as exc:
         raise InputError(f"--tasks: {exc}") from exc
+    for spec in args.specs or ():  # found now, not after deriving
+        if not Path(spec).is_file():
+            raise InputError(f"--specs: {spec!r} is not a spec file")
     estimates = derive_thresholds(tasks, demos=args.demos, layout=args.layout, seed=args.seed,
                                   progress=not args.json)
     values = {k: e.threshold for k, e in estimates.items()}
@@ -182,8 +186,6 @@ def _thresholds(args) -> int:
             print(f"{e.task}: threshold {e.threshold:.2f} (success holds from at latest "
                   f"{100 * e.latest:.0f}% of {len(e.holds_from)}/{e.demos} successful demonstrations)")
     if args.write:
-        from pathlib import Path
-
         paths = [Path(p) for p in args.specs] if args.specs else sorted(SPECS_DIR.glob("*.toml"))
         note = f"derived: afford sim thresholds --demos {args.demos} --layout {args.layout}"
         for path in paths:

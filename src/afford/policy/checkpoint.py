@@ -19,6 +19,7 @@ checkpoint at most one interval old.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -182,12 +183,10 @@ def write_checkpoint(ckpt_dir, config: dict, weights: dict, state_tensors=None, 
     config = json.loads(json.dumps({"format": FORMAT, "version": VERSION, **config}))  # as it will read back
     config.pop("sha256", None)
     sealed = {"format": FORMAT, "config_sha256": config_sha256(config)}
-    save_file({k: v.detach().contiguous().cpu() for k, v in weights.items()}, str(tmp / WEIGHTS_FILE),
-              metadata=sealed)
+    _save(save_file, weights, tmp / WEIGHTS_FILE, sealed)
     hashes = {WEIGHTS_FILE: file_sha256(tmp / WEIGHTS_FILE)}
     if state_tensors is not None:
-        save_file({k: v.detach().contiguous().cpu() for k, v in state_tensors.items()},
-                  str(tmp / STATE_FILE), metadata=sealed)
+        _save(save_file, state_tensors, tmp / STATE_FILE, sealed)
         hashes[STATE_FILE] = file_sha256(tmp / STATE_FILE)
         _write_json(tmp / STATE_JSON, state_json or {})
     config = {**config, "sha256": hashes}
@@ -199,6 +198,17 @@ def write_checkpoint(ckpt_dir, config: dict, weights: dict, state_tensors=None, 
     os.replace(tmp, ckpt_dir)
     if old.exists():
         shutil.rmtree(old)
+
+
+def _save(save_file, tensors: dict, file: Path, metadata: dict) -> None:
+    """safetensors' ``save_file``; a full disk is an ``OSError`` (ENOSPC) naming the file, as
+    from any other writer (safetensors reports it as its own error type)."""
+    try:
+        save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(file), metadata=metadata)
+    except Exception as exc:
+        if "No space left on device" in str(exc) or "os error 28" in str(exc):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(file)) from exc
+        raise
 
 
 def _write_json(file: Path, data: dict) -> None:
