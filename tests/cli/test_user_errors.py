@@ -93,6 +93,21 @@ CASES = [
      "cannot write a video as '.xyz'; use one of .mp4, .mkv, .mov, .avi"),
     ("run: misspelled built-in spec", lambda w: ["run", "--spec", "cup_rearangement"],
      "no built-in spec 'cup_rearangement' (did you mean 'cup_rearrangement'?)"),
+    ("run: --seed 2**64", lambda w: ["run", "--spec", "cup_rearrangement", "--seed", "18446744073709551616"],
+     "argument --seed: must be <= 4294967295, got 18446744073709551616"),
+    ("run: --seed + --episodes past the last seed", lambda w: ["run", "--spec", "cup_rearrangement", "--seed",
+                                                               "4294967290", "--episodes", "20"],
+     "the last episode's seed would exceed 4294967295"),
+    ("train: --seed 2**64", lambda w: ["train", "--data", str(w), "--out", str(w / "o"), "--seed", str(2**64)],
+     "argument --seed: must be <= 4294967295"),
+    ("record: --episodes 0", lambda w: ["record", "--task", "T1", "--out", str(w / "r"), "--episodes", "0"],
+     "argument --episodes: must be >= 1, got 0"),
+    ("run: TOML nested 3000 deep", lambda w: ["run", "--spec", _spec_text(w, "x = " + "[" * 3000 + "]" * 3000)],
+     "not valid TOML: maximum recursion depth exceeded"),
+    ("run: config.json nested 10^5 deep", lambda w: _deep_config(w), "is not valid JSON: maximum recursion depth"),
+    ("dataset import: episode ids all NaN", lambda w: ["dataset", "import", _nan_episodes(w), "--out", str(w / "o"),
+                                                       "--fps", "10", "--subtask", "T1=cup_handle:ee"],
+     "episode id of row 0 is not a finite number"),
     ("collect: --seed -1", lambda w: ["collect", "--task", "T1", "--out", str(w / "d"), "--seed", "-1"],
      "argument --seed: must be >= 0, got -1"),
     ("collect: --demos 0", lambda w: ["collect", "--task", "T1", "--out", str(w / "d"), "--demos", "0"],
@@ -203,6 +218,32 @@ def _info_json(w: Path, text: str) -> str:
     (w / "ds" / "meta").mkdir(parents=True)
     (w / "ds" / "meta" / "info.json").write_text(text)
     return str(w / "ds")
+
+
+def _deep_config(w: Path) -> list:
+    ckpt = w / "runs" / "T1" / "checkpoint"
+    ckpt.mkdir(parents=True)
+    (ckpt / "config.json").write_text("[" * 100_000 + "]" * 100_000)
+    return ["run", "--spec", write_spec(w), "--runs", str(w / "runs")]
+
+
+def _nan_episodes(w: Path) -> str:
+    """A CSV recording whose episode column is empty in every row (NaN to a CSV reader)."""
+    from afford.data import make_synthetic_episode
+    from afford.data.importer import episode_to_columns
+
+    cols = episode_to_columns(make_synthetic_episode(0, tasks=("T1",), steps_per_task=6))
+    cols["episode"] = [float("nan")] * len(cols["subtask"])
+    path = w / "rec.csv"
+    import csv
+
+    names = list(cols)
+    with path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(names)
+        for i in range(len(cols["subtask"])):
+            writer.writerow(["" if names[k] == "episode" else cols[names[k]][i] for k in range(len(names))])
+    return str(path)
 
 
 def _loop(w: Path) -> str:

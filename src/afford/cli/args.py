@@ -32,6 +32,15 @@ def int_at_least(low: int):
 
 positive_int = int_at_least(1)
 nonnegative_int = int_at_least(0)
+MAX_SEED = 2**32 - 1  # what every random generator afford seeds (numpy, torch, MuJoCo's) takes
+
+
+def seed_int(text: str) -> int:
+    """An argparse ``type`` for ``--seed``: a whole number in [0, MAX_SEED]."""
+    value = nonnegative_int(text)
+    if value > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be <= {MAX_SEED}, got {value}")
+    return value
 
 
 def nonnegative_float(text: str) -> float:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from afford.cli.args import nonnegative_int, output_dir, positive_int
+from afford.cli.args import output_dir, positive_int, seed_int
 
 
 def register(subparsers) -> None:
@@ -17,7 +17,7 @@ def register(subparsers) -> None:
     p.add_argument("--demos", type=positive_int, default=10, help="successful demonstrations wanted (default 10)")
     p.add_argument("--layout", default="ind", help="world layout (default ind)")
     p.add_argument("--out", required=True, help="dataset directory (created, or resumed)")
-    p.add_argument("--seed", type=nonnegative_int, default=0, help="first seed; attempt k uses seed+k (default 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="first seed; attempt k uses seed+k (default 0)")
     p.add_argument("--max-attempts", type=positive_int, default=None,
                    help="give up after this many attempts in this run (default 3*demos+10)")
     p.add_argument("--images", action="store_true",

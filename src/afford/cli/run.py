@@ -6,11 +6,13 @@ import json
 from pathlib import Path
 
 from afford.cli.args import (
+    MAX_SEED,
     add_allow_dirty,
     check_results_folder,
     nonnegative_int,
     output_dir,
     positive_int,
+    seed_int,
     video_file,
 )
 from afford.errors import InputError
@@ -37,7 +39,7 @@ def register(subparsers) -> None:
                         "parts of the workspace) or a robustness set: start_noise, yaw_extrap, sector "
                         "(default ind; see docs/sim.md)")
     p.add_argument("--episodes", type=positive_int, default=20, help="evaluation episodes (default 20)")
-    p.add_argument("--seed", type=nonnegative_int, default=100_000, help="seed of the first episode")
+    p.add_argument("--seed", type=seed_int, default=100_000, help="seed of the first episode")
     p.add_argument("--cup", type=nonnegative_int, default=0, help="cup variant (intra-category experiments)")
     p.add_argument("--teapot", type=nonnegative_int, default=0, help="teapot variant")
     p.add_argument("--mobile-base", action="store_true", help="put the arm on a planar mobile base")
@@ -68,6 +70,9 @@ def _run(args) -> int:
         from afford.cli.robot import run_on_robot
 
         return run_on_robot(args)
+    if args.seed + args.episodes - 1 > MAX_SEED:
+        raise InputError(f"--seed {args.seed} + --episodes {args.episodes}: the last episode's seed would exceed "
+                         f"{MAX_SEED}")
     for flag, value, count in (("--cup", args.cup, CUP_VARIANTS), ("--teapot", args.teapot, TEAPOT_VARIANTS)):
         if value >= count:
             raise InputError(f"{flag} must be a variant in 0..{count - 1}, got {value}")

@@ -22,7 +22,7 @@ import statistics
 import sys
 from pathlib import Path
 
-from afford.cli.args import nonnegative_int, positive_float, positive_int, video_file
+from afford.cli.args import nonnegative_int, positive_float, positive_int, seed_int, video_file
 from afford.errors import InputError
 from afford.sim.catalog import LAYOUTS, OUTCOMES, TASK_ORDER, check_tasks
 
@@ -38,7 +38,7 @@ def register(subparsers) -> None:
                    help="ind (the demonstrations), ood (the paper's held-out set) or a robustness "
                         "set: start_noise, yaw_extrap, sector (default ind; see docs/sim.md)")
     d.add_argument("--episodes", type=positive_int, default=20, help="number of episodes (default 20)")
-    d.add_argument("--seed", type=nonnegative_int, default=0, help="first episode seed (default 0)")
+    d.add_argument("--seed", type=seed_int, default=0, help="first episode seed (default 0)")
     d.add_argument("--cup", type=nonnegative_int, default=0, help="cup variant index (default 0)")
     d.add_argument("--teapot", type=nonnegative_int, default=0, help="teapot variant index (default 0)")
     d.add_argument("--physics-dt", type=positive_float, default=0.002,
@@ -50,7 +50,7 @@ def register(subparsers) -> None:
     t.add_argument("--tasks", default="all", help="sub-tasks, comma-separated, or 'all' (default all)")
     t.add_argument("--demos", type=positive_int, default=10,
                    help="demonstrations per sub-task, seeds from --seed on, as recorded for training (default 10)")
-    t.add_argument("--seed", type=nonnegative_int, default=0, help="first demonstration seed (default 0)")
+    t.add_argument("--seed", type=seed_int, default=0, help="first demonstration seed (default 0)")
     t.add_argument("--layout", default="ind", choices=LAYOUTS, help="layout (default ind)")
     t.add_argument("--write", action="store_true", help="write the thresholds into the specs")
     t.add_argument("--specs", nargs="*", default=None,

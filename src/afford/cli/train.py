@@ -9,7 +9,7 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from afford.cli.args import nonnegative_float, nonnegative_int, output_dir, positive_int
+from afford.cli.args import nonnegative_float, nonnegative_int, output_dir, positive_int, seed_int
 from afford.data.recipe import (
     NOISE_COPIES,
     NOISE_SIGMA,
@@ -48,7 +48,7 @@ def register(subparsers) -> None:
     p.add_argument("--epochs", type=positive_int, help="override the preset's epoch count")
     p.add_argument("--batch-size", type=positive_int, help="override the preset's batch size")
     p.add_argument("--checkpoint-every", type=positive_int, help="epochs between checkpoints")
-    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     # The data recipe (afford.data.DataRecipe); its defaults are the only defaults.
     p.add_argument("--noise-copies", type=nonnegative_int,

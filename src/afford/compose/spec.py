@@ -325,8 +325,8 @@ def load_spec(path, runs_dir=None, check_checkpoints: bool = True) -> TaskSpec:
         raise SpecError(f"task spec not found: {path}")
     try:
         data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SpecError(f"{path}: not valid TOML: {exc}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc or 'nested too deep'}") from None
     spec = spec_from_dict(data, source=path, runs_dir=Path(runs_dir) if runs_dir else None)
     if check_checkpoints:
         from afford.policy.checkpoint import read_config, resolve_checkpoint

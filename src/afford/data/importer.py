@@ -185,6 +185,9 @@ def read_recordings(sources, fps: float, subtasks: dict, fmt: str | None = None,
         if n == 0:
             raise ValueError(f"{path}: no rows")
         ep_col = np.asarray(cols.pop("episode", np.zeros(n, dtype=np.int64)))
+        if ep_col.dtype.kind == "f" and not np.all(np.isfinite(ep_col)):  # NaN never equals itself
+            raise ValueError(f"{path}: episode id of row {int(np.flatnonzero(~np.isfinite(ep_col))[0])} "
+                             "is not a finite number")
         _, first = np.unique(ep_col, return_index=True)
         for value in ep_col[np.sort(first)]:
             rows = np.flatnonzero(ep_col == value)

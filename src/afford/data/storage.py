@@ -478,8 +478,10 @@ def read_info(root) -> dict:
         raise ValueError(f"{root}: not a dataset (missing {INFO_PATH})")
     try:
         info = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: invalid JSON ({exc})") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise ValueError(f"{path}: invalid JSON ({exc or 'nested too deep'})") from None
+    except OSError as exc:  # a directory, unreadable
+        raise ValueError(f"{path}: cannot read it ({exc.strerror or exc})") from None
     if not isinstance(info, dict):
         raise ValueError(f"{path}: must be a JSON object, got {type(info).__name__}")
     return info
@@ -497,8 +499,8 @@ def read_afford_meta(root, info: dict | None = None) -> dict:
     if path.exists():
         try:
             meta = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: invalid JSON ({exc})") from exc
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            raise ValueError(f"{path}: invalid JSON ({exc or 'nested too deep'})") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
             raise ValueError(f"{path}: format is {meta.get('format') if isinstance(meta, dict) else meta!r}, "
                              f"expected {FORMAT_NAME!r}")

@@ -199,8 +199,8 @@ class MarkerLayout:
             raise ValueError(f"perception config {str(path)!r} does not exist")
         try:
             d = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"perception config {str(path)!r} is not valid TOML: {exc}") from exc
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            raise ValueError(f"perception config {str(path)!r} is not valid TOML: {exc or 'nested too deep'}") from None
         return cls.from_dict(d)
 
     def to_toml(self) -> str:

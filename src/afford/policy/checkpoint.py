@@ -63,8 +63,8 @@ def read_config(ckpt_dir: Path) -> dict:
         config = json.loads(file.read_text())
     except FileNotFoundError as exc:
         raise CheckpointError(f"checkpoint config {str(file)!r} is missing") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CheckpointError(f"checkpoint config {str(file)!r} is not valid JSON: {exc}") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise CheckpointError(f"checkpoint config {str(file)!r} is not valid JSON: {exc or 'nested too deep'}") from None
     if not isinstance(config, dict) or config.get("format") != FORMAT:
         raise CheckpointError(
             f"{str(file)!r} is not an afford policy checkpoint config "

@@ -187,8 +187,8 @@ def load_franka_config(path=None, host: str | None = None) -> FrankaConfig:
             raise FileNotFoundError(f"robot config not found: {path}")
         try:
             data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc}") from exc
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc or 'nested too deep'}") from None
         cfg = franka_config_from_dict(data, source=path)
     if host:
         cfg = replace(cfg, host=host)
