@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from afford.cli.args import positive_float, positive_int, seed_int
+from afford.cli.args import seed_int
 
 
 def register(subparsers) -> None:
@@ -30,13 +30,13 @@ def register(subparsers) -> None:
                    help="sub-task(s) in order, comma-separated: simulator names (T1,T2) or "
                         "NAME:AFFORDANCE:TOOL for other sub-tasks on the arm")
     p.add_argument("--out", required=True, help="dataset directory (created, or appended to)")
-    p.add_argument("--episodes", type=positive_int, default=1, help="episodes to keep (default 1)")
+    p.add_argument("--episodes", type=int, default=1, help="episodes to keep (default 1)")
     p.add_argument("--layout", default="ind", help="simulator layout (default ind)")
     p.add_argument("--seed", type=seed_int, default=0, help="simulator seed of the first episode")
-    p.add_argument("--max-steps", type=positive_int, default=3000, help="ticks per episode at most (default 3000)")
-    p.add_argument("--step", type=positive_float, default=0.01, help="metres per key press (default 0.01)")
-    p.add_argument("--turn", type=positive_float, default=0.05, help="radians per key press (default 0.05)")
-    p.add_argument("--speed", type=positive_float, default=0.1, help="SpaceMouse full-scale speed, m/s (default 0.1)")
+    p.add_argument("--max-steps", type=int, default=3000, help="ticks per episode at most (default 3000)")
+    p.add_argument("--step", type=float, default=0.01, help="metres per key press (default 0.01)")
+    p.add_argument("--turn", type=float, default=0.05, help="radians per key press (default 0.05)")
+    p.add_argument("--speed", type=float, default=0.1, help="SpaceMouse full-scale speed, m/s (default 0.1)")
     p.add_argument("--keep-failed", action="store_true",
                    help="also keep simulator episodes that the success predicates reject")
     p.add_argument("--view", nargs="?", const="spawn", default=None, metavar="RRD",
