@@ -160,6 +160,19 @@ def _make_robot(args, spec):
     return robot, robot.evaluate
 
 
+def _check_arm_speed(args, spec) -> None:
+    """On the arm, a target may lead the EE by at most its published Cartesian speed."""
+    from afford.compose.spec import SpecError
+    from afford.robots.franka import MAX_CARTESIAN_SPEED, parse_robot_arg
+
+    speed = spec.rate_hz * spec.safety.max_step
+    if parse_robot_arg(args.robot)[0] == "franka" and speed > MAX_CARTESIAN_SPEED * (1 + 1e-9):
+        raise SpecError(f"{spec.source or spec.name}: rate_hz = {spec.rate_hz:g} with safety.max_step = "
+                        f"{spec.safety.max_step:g} m lets a target lead the arm by {speed:g} m/s, above the "
+                        f"Franka's {MAX_CARTESIAN_SPEED:g} m/s: lower max_step to "
+                        f"{MAX_CARTESIAN_SPEED / spec.rate_hz:.4g} m or less")
+
+
 def run_on_robot(args) -> int:
     """One run of the spec on ``--robot`` (the arm; or the simulator when streaming a view),
     logs to ``--out``; the robot is closed (the arm brought to rest) however the run ends."""
@@ -174,6 +187,7 @@ def run_on_robot(args) -> int:
 
     try:
         spec = load_spec(resolve_spec_path(args.spec), runs_dir=args.runs)
+        _check_arm_speed(args, spec)
         # The spec's name is the user's text: only its sanitised form goes into a path.
         out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.robot.partition(':')[0]}")
         check_results_folder(out, args)

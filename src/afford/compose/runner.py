@@ -130,6 +130,9 @@ class SafetyFilter:
         inside = 1.0 - 1e-6  # land just inside the limits, so check() cannot refuse on rounding
         p_now = X_WE_now[:3, 3]
         jump = float(np.linalg.norm(X[:3, 3] - p_now))
+        reach = float(np.linalg.norm(np.subtract(self.limits.workspace_max, self.limits.workspace_min)))
+        if not jump <= reach:  # farther than the workspace is wide: nonsense, refused by check()
+            return X_WE_target, None
         if jump > self.limits.max_step and np.isfinite(jump):
             X[:3, 3] = p_now + (X[:3, 3] - p_now) * (inside * self.limits.max_step / jump)
             notes.append(f"jump {jump:.3f} m")

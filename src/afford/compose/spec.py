@@ -124,6 +124,10 @@ MAX_STEP_RANGE = (1e-4, 0.5)  # metres per tick
 MAX_TURN_RANGE = (1e-4, math.pi)  # radians per tick
 MAX_REFUSALS_RANGE = (1, 10_000)
 RATE_RANGE = (0.1, 1000.0)  # Hz
+# The speed a spec lets a target lead the EE by, rate_hz * max_step: at most what the
+# per-tick range allows at the default 10 Hz, whatever the rate (a real arm bounds it by
+# its own published limit: afford.robots.franka.MAX_CARTESIAN_SPEED).
+MAX_SPEED = 5.0  # m/s
 TIME_LIMIT_RANGE = (0.01, 24 * 3600.0)  # seconds
 DEBOUNCE_RANGE = (1, 1000)
 GRIPPER_CHANGES_RANGE = (0, 1000)
@@ -304,11 +308,16 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
     except SpecError as exc:
         raise SpecError(f"{where}{exc}") from None
     name = _text(data.get("name", source.stem if source else "task"), "name", where)
+    rate_hz = _number(data.get("rate_hz", 10.0), "rate_hz", where, *RATE_RANGE)
+    if rate_hz * safety.max_step > MAX_SPEED * (1 + 1e-9):
+        raise SpecError(f"{where}rate_hz = {rate_hz:g} with safety.max_step = {safety.max_step:g} m lets a target "
+                        f"lead the arm by {rate_hz * safety.max_step:g} m/s, above {MAX_SPEED:g} m/s: lower max_step "
+                        f"to {MAX_SPEED / rate_hz:.4g} m or less")
     return TaskSpec(
         name=name,
         subtasks=tuple(steps),
         representation=rep,
-        rate_hz=_number(data.get("rate_hz", 10.0), "rate_hz", where, *RATE_RANGE),
+        rate_hz=rate_hz,
         safety=safety,
         source=source,
     )

@@ -82,6 +82,22 @@ def franka_hand_X_FE() -> np.ndarray:
     return make_pose(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), [0.0, 0.0, FRANKA_HAND_TCP])
 
 
+# The arm's published limits (Franka Panda and FR3 datasheets, libfranka): what a config
+# may ask for. Joint limits are the envelope of the two arms; stiffnesses the FCI's
+# recommended maxima for Cartesian impedance; the gripper is the Franka Hand's.
+JOINT_LIMITS = ((-2.8973, -1.7837, -2.9007, -3.0718, -2.8973, -0.0175, -3.0159),
+                (2.8973, 1.7837, 2.9007, -0.0698, 2.8973, 4.5169, 3.0159))
+MAX_CARTESIAN_SPEED = 1.7  # m/s: the published end-effector translation limit; a spec's rate_hz * max_step
+PHYSICAL_MAX = {
+    "rate_hz": (1000.0, "Hz (the 1 kHz control loop)"),
+    "translational_stiffness": (3000.0, "N/m"),
+    "rotational_stiffness": (300.0, "N m/rad"),
+    "gripper_open_width": (0.08, "m"),
+    "gripper_speed": (0.1, "m/s"),
+    "gripper_force": (140.0, "N (the Franka Hand's maximum)"),
+}
+
+
 @dataclass(frozen=True)
 class FrankaConfig:
     host: str = ""
@@ -107,6 +123,9 @@ class FrankaConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
                 raise ValueError(f"{self._where()}{name} must be a positive number, got {v!r}")
+            if v > PHYSICAL_MAX[name][0]:
+                raise ValueError(f"{self._where()}{name} must be at most {PHYSICAL_MAX[name][0]:g} "
+                                 f"{PHYSICAL_MAX[name][1]}, got {v!r}")
         if not 0 < self.relative_dynamics_factor <= 1:
             raise ValueError(f"{self._where()}motion.relative_dynamics_factor must be in (0, 1], "
                              f"got {self.relative_dynamics_factor!r}")
@@ -118,6 +137,11 @@ class FrankaConfig:
             q = np.asarray(self.home_q, dtype=np.float64)
             if q.shape != (7,) or not np.all(np.isfinite(q)):
                 raise ValueError(f"{self._where()}home_q must be 7 joint angles (radians), got {self.home_q!r}")
+            outside = [j for j in range(7) if not JOINT_LIMITS[0][j] <= q[j] <= JOINT_LIMITS[1][j]]
+            if outside:
+                j = outside[0]
+                raise ValueError(f"{self._where()}home_q joint {j + 1} is {q[j]:g} rad, outside the arm's limits "
+                                 f"[{JOINT_LIMITS[0][j]:g}, {JOINT_LIMITS[1][j]:g}] rad")
 
     def _where(self) -> str:
         return f"{self.source}: " if self.source else ""
