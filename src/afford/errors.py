@@ -20,5 +20,9 @@ class InputError(ValueError):
 
 def did_you_mean(word, choices) -> str:
     """`` (did you mean 'x'?)`` for the nearest of ``choices`` to ``word``, or ``""``."""
-    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1, cutoff=0.6)
+    word, choices = str(word), [str(c) for c in choices]
+    # a known name the word begins with ("oriented_gravity": the gravity-aligned "oriented")
+    # before the nearest spelling ("oriented_paper")
+    prefixes = sorted((c for c in choices if c and word.startswith(c) and c != word), key=len, reverse=True)
+    close = prefixes[:1] or difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
     return f" (did you mean {close[0]!r}?)" if close else ""

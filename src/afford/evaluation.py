@@ -105,7 +105,13 @@ def failure_reason(outcomes: dict, stop_reason: str) -> str | None:
     failed = [(k, v) for k, v in outcomes.items() if v != "success"]
     if not failed and stop_reason == "completed":
         return None
-    name, outcome = failed[0] if failed else (stop_reason.split(":")[0], "not reached")
+    if failed:
+        name, outcome = failed[0]
+    else:
+        name, _, why = stop_reason.partition(":")
+        # judged a success at its end, but its progress never crossed the threshold
+        outcome = (f"succeeded but never switched ({why.strip() or 'stopped'})" if outcomes.get(name) == "success"
+                   else "not reached")
     if "refused" in stop_reason:
         return f"{name}: {outcome} (stopped after refused actions)"
     return f"{name}: {outcome}"
@@ -158,7 +164,7 @@ def check_sim_spec(spec) -> None:
 
 def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int = 0, teapot: int = 0,
              video: Path | None = None, keep_results: bool = False, progress: bool = True,
-             mobile_base: bool = False, make_on_tick=None, perception: str = "truth"):
+             mobile_base: bool = False, make_on_tick=None, perception: str = "truth", on_episode=None):
     """Run ``spec`` on ``episodes`` seeded layouts; returns ``(outcomes, run_results)``.
 
     ``run_results`` (the full per-step logs) are kept only with ``keep_results``;
@@ -168,6 +174,8 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
     ``make_on_tick()``, when given, builds each episode's own ``on_tick(env, obs)``
     hook (a disturbance, a moving base), so hooks may keep per-episode state; a hook's
     ``disturbed_at`` attribute (when it moved an object) goes into the outcome.
+    ``on_episode(outcome, run_result)``, when given, gets each episode as it ends (to
+    write its logs then, instead of keeping every episode's in memory).
     """
     if perception not in PERCEPTION_SOURCES:
         raise ValueError(f"perception must be one of {PERCEPTION_SOURCES}, got {perception!r}")
@@ -213,6 +221,8 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
             events=dict(robot.events), refusals=sum(e["event"] == "refused" for e in result.events),
             disturbed_at=getattr(on_tick, "disturbed_at", None),
         ))
+        if on_episode is not None:
+            on_episode(outcomes[-1], result)
         if keep_results:
             results.append(result)
         bar.set_postfix(success=f"{sum(o.success for o in outcomes)}/{len(outcomes)}")

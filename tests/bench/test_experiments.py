@@ -135,6 +135,9 @@ def test_failure_reason_names_the_failed_sub_task_and_its_outcome():
     assert failure_reason({"T1": "joint_limit"}, "T1: time_limit") == "T1: joint_limit"
     assert failure_reason({"T1": "timeout"}, "T1: stopped: 20 consecutive refused actions (x)") == (
         "T1: timeout (stopped after refused actions)")
+    # issue 61.15: judged a success, but its progress never crossed the switch: not "not reached"
+    assert failure_reason({"T1": "success"}, "T1: time_limit") == "T1: succeeded but never switched (time_limit)"
+    assert failure_reason({}, "T1: time_limit") == "T1: not reached"
 
 
 def _record(k, n, *failures):

@@ -53,6 +53,9 @@ CASES = [
      "safety.max_refusals must be a whole number in [1, 10000], got 0"),
     ("run: misspelled safety key", lambda w: ["run", "--spec", write_spec(w, safety="max_stepp = 0.001")],
      "unknown key 'max_stepp' in [safety] (did you mean 'max_step'?)"),
+    ("run: representation oriented_gravity",
+     lambda w: ["run", "--spec", _spec_text(w, 'representation = "oriented_gravity"\n' + _one_subtask(""))],
+     "unknown representation 'oriented_gravity' (did you mean 'oriented'?)"),
     ("run: misspelled top key", lambda w: ["run", "--spec", write_spec(w, top='representaton = "global"')],
      "unknown key 'representaton' in the spec (did you mean 'representation'?)"),
     ("run: threshold list", lambda w: ["run", "--spec", write_spec(w, threshold="[0.5]")],
@@ -76,7 +79,7 @@ CASES = [
      "is a file, not a folder"),
     ("run: rate_hz 3", lambda w: _sim_spec(w, top="rate_hz = 3"),
      "rate_hz = 3 is not a whole number of the simulator's 0.1 s ticks per control period"),
-    ("run: rate_hz 1000", lambda w: _sim_spec(w, top="rate_hz = 1000"), "rate_hz = 1000 is not a whole number"),
+    ("run: rate_hz 20", lambda w: _sim_spec(w, top="rate_hz = 20"), "rate_hz = 20 is not a whole number"),
     ("run: sub-tasks out of order", lambda w: _sim_spec(w, tasks=("T2", "T1")),
      "the simulator cannot run sub-tasks ['T2', 'T1']: tasks must be consecutive"),
     ("run: unknown sub-task", lambda w: _sim_spec(w, tasks=("T9",)),
@@ -151,6 +154,19 @@ CASES = [
                                     "--out", str(w / "r")], "--demos must be >= 1, got 0"),
     ("bench policy: --batch-size 0", lambda w: ["bench", "policy", "--batch-size", "0"],
      "--batch-size must be >= 1, got 0"),
+    ("run: rate_hz 1000 with max_step 0.5", lambda w: ["run", "--spec", write_spec(w, top="rate_hz = 1000",
+                                                                            safety="max_step = 0.5")],
+     "lets a target lead the arm by 500 m/s, above 5 m/s: lower max_step to 0.005 m or less"),
+    ("run --robot franka: 2 m/s", lambda w: ["run", "--spec", write_spec(w, safety="max_step = 0.2"), "--robot",
+                                             "franka:127.0.0.1"],
+     "lets a target lead the arm by 2 m/s, above the Franka's 1.7 m/s: lower max_step to 0.17 m or less"),
+    ("robot check: stiffness 1e12", lambda w: _franka(w, "[impedance]\ntranslational_stiffness = 1e12\n"),
+     "translational_stiffness must be at most 3000 N/m, got 1000000000000.0"),
+    ("robot check: gripper force 1e6 N", lambda w: _franka(w, "[gripper]\nforce = 1e6\n"),
+     "gripper_force must be at most 140 N"),
+    ("robot check: rate_hz 1e9", lambda w: _franka(w, "rate_hz = 1e9\n"), "rate_hz must be at most 1000 Hz"),
+    ("robot check: home_q of 100 rad", lambda w: _franka(w, "home_q = [100, 0, 0, -2, 0, 1.5, 0]\n"),
+     "home_q joint 1 is 100 rad, outside the arm's limits [-2.8973, 2.8973] rad"),
     ("robot check: --move 0.5", lambda w: ["robot", "check", "--robot", "franka:127.0.0.1", "--move", "0.5"],
      "--move must be in [0, 0.05] metres, got 0.5"),
     ("robot check: --robot bogus", lambda w: ["robot", "check", "--robot", "bogus"],
@@ -246,6 +262,11 @@ def _nan_episodes(w: Path) -> str:
     return str(path)
 
 
+def _franka(w: Path, text: str) -> list:
+    (w / "franka.toml").write_text(text)
+    return ["robot", "check", "--robot", "franka:127.0.0.1", "--robot-config", str(w / "franka.toml")]
+
+
 def _loop(w: Path) -> str:
     (w / "a").symlink_to(w / "b")
     (w / "b").symlink_to(w / "a")
@@ -312,7 +333,10 @@ def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeyp
 
     def fake_evaluate(spec, layout, episodes, **kw):
         result = RunResult(spec=spec.name, steps=[StepLog(0.0, "T1", 0.1, 0.0, [0, 0, 0], [0, 0, 0], "ok")])
-        return [evaluation.EpisodeOutcome(0, False, "T1: time_limit", {}, {}, {}, 0)], [result]
+        outcome = evaluation.EpisodeOutcome(0, False, "T1: time_limit", {}, {}, {}, 0)
+        if kw.get("on_episode"):
+            kw["on_episode"](outcome, result)
+        return [outcome], [result] if kw.get("keep_results") else []
 
     monkeypatch.setattr(evaluation, "evaluate", fake_evaluate)
     work = tmp_path / "a" / "b"
@@ -336,7 +360,10 @@ def test_a_spec_name_matplotlib_cannot_draw_loses_no_results(tmp_path, monkeypat
 
     def fake_evaluate(spec, layout, episodes, **kw):
         result = RunResult(spec=spec.name, steps=[StepLog(0.0, "T1", 0.1, 0.0, [0, 0, 0], [0, 0, 0], "ok")])
-        return [evaluation.EpisodeOutcome(0, False, "T1: time_limit", {}, {}, {}, 0)], [result]
+        outcome = evaluation.EpisodeOutcome(0, False, "T1: time_limit", {}, {}, {}, 0)
+        if kw.get("on_episode"):
+            kw["on_episode"](outcome, result)
+        return [outcome], [result] if kw.get("keep_results") else []
 
     monkeypatch.setattr(evaluation, "evaluate", fake_evaluate)
     monkeypatch.chdir(tmp_path)
@@ -346,6 +373,38 @@ def test_a_spec_name_matplotlib_cannot_draw_loses_no_results(tmp_path, monkeypat
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["episodes"] == 1 and summary["progress_plot"] == str(Path("o") / "progress.png")
     assert (tmp_path / "o" / "progress.png").is_file()
+    assert (tmp_path / "o" / "episodes" / "seed0.csv").is_file()  # written as the episode ended
+
+
+def test_run_writes_each_episodes_log_as_it_ends_and_keeps_only_what_the_plot_needs(tmp_path, monkeypatch):
+    """Issue 61.16: afford run kept every episode's full step log in memory until the end."""
+    from afford import evaluation
+    from afford.compose import RunResult, StepLog, report
+
+    seen = {}
+
+    def fake_evaluate(spec, layout, episodes, **kw):
+        assert not kw.get("keep_results") and kw.get("on_episode")  # nothing kept by evaluate
+        outcomes = []
+        for i in range(episodes):
+            steps = [StepLog(0.1 * k, "T1", 0.01 * k, 1.0, [0.1, 0.2, 0.3], [0.1, 0.2, 0.3], "ok") for k in range(50)]
+            outcome = evaluation.EpisodeOutcome(i, False, "T1: time_limit", {}, {}, {}, 0)
+            kw["on_episode"](outcome, RunResult(spec=spec.name, steps=steps))
+            seen[i] = (tmp_path / "o" / "episodes" / f"seed{i}.csv").is_file()  # on disk before the next one
+            outcomes.append(outcome)
+        return outcomes, []
+
+    kept = []
+    real_plot = report.plot_progress
+    monkeypatch.setattr(report, "plot_progress", lambda results, *a, **kw: kept.extend(results) or real_plot(
+        results, *a, **kw))
+    monkeypatch.setattr(evaluation, "evaluate", fake_evaluate)
+    monkeypatch.chdir(tmp_path)
+    fake_checkpoint(tmp_path / "runs")
+    assert main(["run", "--spec", write_spec(tmp_path), "--runs", "runs", "--episodes", "3", "--out", "o"]) == 0
+    assert seen == {0: True, 1: True, 2: True}
+    assert len(kept) == 3 and all(s.target == () and s.ee == () for r in kept for s in r.steps)
+    assert (tmp_path / "o" / "episodes" / "seed2.csv").read_text().count("\n") == 51
 
 
 def test_exit_codes_are_documented():
@@ -527,3 +586,24 @@ def test_a_full_disk_is_one_line_naming_the_file(tmp_path, monkeypatch, capsys):
     assert main(["collect", "--task", "T1", "--demos", "1", "--out", str(tmp_path / "d")]) == EXIT_USAGE
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1] == "afford collect: d/data/chunk-000/file-000.parquet: No space left on device", err
+
+
+def test_a_target_farther_than_the_workspace_is_refused_not_approached():
+    """Issue 61.14: with on_jump = "clamp" a target 10^6 m away was followed at full speed
+    to the workspace wall; a target farther than the workspace is wide is a refusal."""
+    import numpy as np
+
+    from afford.compose import SafetyLimits
+    from afford.compose.runner import SafetyFilter
+
+    f = SafetyFilter(SafetyLimits())
+    now = np.eye(4)
+    now[:3, 3] = [0.5, 0.0, 0.3]
+    far = now.copy()
+    far[0, 3] = 1e6
+    X, note = f.limit(far, now)
+    assert note is None and "outside the workspace" in f.check(X, 0.0, now)
+    near = now.copy()
+    near[0, 3] += 0.3  # a far but sensible target: still approached at max_step
+    X, note = f.limit(near, now)
+    assert note == "clamped jump 0.300 m" and f.check(X, 0.0, now) is None

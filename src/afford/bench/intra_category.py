@@ -79,8 +79,8 @@ def run(args) -> int:
         table.notes.append(f"{TASK_GROUPS[task][0]}: {solved}/{total} unseen objects solved in at least "
                            f"half their episodes (paper, one trial each: {paper}).")
     table.notes.append("Failures name the first sub-task that did not succeed and the simulator's outcome; "
-                       "'not reached' means that sub-task's predicate held but its progress never passed "
-                       "the switch before the time limit.")
+                       "'succeeded but never switched' means that sub-task's predicate held but its progress "
+                       "never passed the switch before the time limit.")
     table.notes.append("Affordance poses are the simulator's ground truth (no perception in the loop).")
     print(table.write(Path(args.out), time.time() - t0, records, allow_dirty=args.allow_dirty).read_text())
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 from afford.cli.args import (
@@ -60,7 +61,7 @@ def register(subparsers) -> None:
 def _run(args) -> int:
     from afford.bench.results import git_commit
     from afford.bench.stats import format_rate
-    from afford.compose import load_spec
+    from afford.compose import StepLog, load_spec
     from afford.compose.report import plot_progress, write_result_json, write_step_log
     from afford.compose.spec import resolve_spec_path
     from afford.evaluation import check_sim_spec, evaluate
@@ -82,14 +83,19 @@ def _run(args) -> int:
     out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.layout}")
     check_results_folder(out, args)
     video = video_file(args.video) if args.video else None
-    outcomes, results = evaluate(
-        spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
-        video=video, keep_results=True, progress=not args.json,
-        mobile_base=args.mobile_base,
-    )
-    for o, r in zip(outcomes, results, strict=True):
+    results = []  # per episode only what the progress plot draws; the full logs go to disk as it ends
+
+    def keep(o, r):
         write_step_log(r, out / "episodes" / f"seed{o.seed}.csv")
         write_result_json(r, out / "episodes" / f"seed{o.seed}.json")
+        results.append(replace(r, steps=[StepLog(s.t, s.subtask, s.progress, 0.0, (), (), "") for s in r.steps],
+                               events=[]))
+
+    outcomes, _ = evaluate(
+        spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
+        video=video, keep_results=False, progress=not args.json,
+        mobile_base=args.mobile_base, on_episode=keep,
+    )
     wins = sum(o.success for o in outcomes)
     classes: dict[str, int] = {}
     for o in outcomes:
