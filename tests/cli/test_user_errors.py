@@ -157,8 +157,9 @@ CASES = [
     ("run: rate_hz 1000 with max_step 0.5", lambda w: ["run", "--spec", write_spec(w, top="rate_hz = 1000",
                                                                             safety="max_step = 0.5")],
      "lets a target lead the arm by 500 m/s, above 5 m/s: lower max_step to 0.005 m or less"),
-    ("run --robot franka: 2 m/s", lambda w: ["run", "--spec", write_spec(w, safety="max_step = 0.2"), "--robot",
-                                             "franka:127.0.0.1"],
+    ("run --robot franka: 2 m/s", lambda w: (fake_checkpoint(w / "runs"), [
+        "run", "--spec", write_spec(w, safety="max_step = 0.2"), "--runs", str(w / "runs"), "--robot",
+        "franka:127.0.0.1"])[1],
      "lets a target lead the arm by 2 m/s, above the Franka's 1.7 m/s: lower max_step to 0.17 m or less"),
     ("robot check: stiffness 1e12", lambda w: _franka(w, "[impedance]\ntranslational_stiffness = 1e12\n"),
      "translational_stiffness must be at most 3000 N/m, got 1000000000000.0"),
