@@ -105,7 +105,13 @@ def failure_reason(outcomes: dict, stop_reason: str) -> str | None:
     failed = [(k, v) for k, v in outcomes.items() if v != "success"]
     if not failed and stop_reason == "completed":
         return None
-    name, outcome = failed[0] if failed else (stop_reason.split(":")[0], "not reached")
+    if failed:
+        name, outcome = failed[0]
+    else:
+        name, _, why = stop_reason.partition(":")
+        # judged a success at its end, but its progress never crossed the threshold
+        outcome = (f"succeeded but never switched ({why.strip() or 'stopped'})" if outcomes.get(name) == "success"
+                   else "not reached")
     if "refused" in stop_reason:
         return f"{name}: {outcome} (stopped after refused actions)"
     return f"{name}: {outcome}"
@@ -127,9 +133,38 @@ class EpisodeOutcome:
         return None if self.success else failure_reason(self.outcomes, self.stop_reason)
 
 
+def check_sim_spec(spec) -> None:
+    """Refuse (:class:`afford.compose.SpecError`) a spec the simulator cannot run, before any
+    policy loads: sub-tasks it does not know or out of its order, or a ``rate_hz`` whose
+    period is not a whole number of its control ticks."""
+    from afford.compose.spec import SpecError
+    from afford.sim.catalog import CONTROL_DT, TASK_ORDER, check_tasks
+
+    where = f"{spec.source}: " if getattr(spec, "source", None) else ""
+    try:
+        check_tasks(spec.subtask_names)
+    except ValueError as exc:
+        raise SpecError(f"{where}the simulator cannot run sub-tasks {list(spec.subtask_names)}: {exc}") from None
+    from afford.policy.checkpoint import CheckpointError, read_config, resolve_checkpoint
+
+    for step in spec.subtasks:  # the world stages and judges a sub-task by its name
+        try:
+            trained = read_config(resolve_checkpoint(step.policy)).get("task")
+        except CheckpointError:
+            continue  # refused, naming the file, where the policy loads
+        if isinstance(trained, str) and trained in TASK_ORDER and trained != step.name:
+            raise SpecError(f"{where}sub-task {step.name!r}: checkpoint {step.policy} was trained on "
+                            f"sub-task {trained!r}")
+    ticks = 1.0 / (spec.rate_hz * CONTROL_DT)
+    if round(ticks) < 1 or abs(ticks - round(ticks)) > 1e-6:
+        rates = ", ".join(f"{1.0 / (k * CONTROL_DT):g}" for k in (1, 2, 3, 4, 5, 10))
+        raise SpecError(f"{where}rate_hz = {spec.rate_hz:g} is not a whole number of the simulator's "
+                        f"{CONTROL_DT:g} s ticks per control period; use one of {rates}, ...")
+
+
 def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int = 0, teapot: int = 0,
              video: Path | None = None, keep_results: bool = False, progress: bool = True,
-             mobile_base: bool = False, make_on_tick=None, perception: str = "truth"):
+             mobile_base: bool = False, make_on_tick=None, perception: str = "truth", on_episode=None):
     """Run ``spec`` on ``episodes`` seeded layouts; returns ``(outcomes, run_results)``.
 
     ``run_results`` (the full per-step logs) are kept only with ``keep_results``;
@@ -139,9 +174,12 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
     ``make_on_tick()``, when given, builds each episode's own ``on_tick(env, obs)``
     hook (a disturbance, a moving base), so hooks may keep per-episode state; a hook's
     ``disturbed_at`` attribute (when it moved an object) goes into the outcome.
+    ``on_episode(outcome, run_result)``, when given, gets each episode as it ends (to
+    write its logs then, instead of keeping every episode's in memory).
     """
     if perception not in PERCEPTION_SOURCES:
         raise ValueError(f"perception must be one of {PERCEPTION_SOURCES}, got {perception!r}")
+    check_sim_spec(spec)
     from tqdm import tqdm
 
     from afford.compose import TaskRunner
@@ -183,6 +221,8 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
             events=dict(robot.events), refusals=sum(e["event"] == "refused" for e in result.events),
             disturbed_at=getattr(on_tick, "disturbed_at", None),
         ))
+        if on_episode is not None:
+            on_episode(outcomes[-1], result)
         if keep_results:
             results.append(result)
         bar.set_postfix(success=f"{sum(o.success for o in outcomes)}/{len(outcomes)}")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 
 from afford.errors import InputError
@@ -31,6 +32,15 @@ def int_at_least(low: int):
 
 positive_int = int_at_least(1)
 nonnegative_int = int_at_least(0)
+MAX_SEED = 2**32 - 1  # what every random generator afford seeds (numpy, torch, MuJoCo's) takes
+
+
+def seed_int(text: str) -> int:
+    """An argparse ``type`` for ``--seed``: a whole number in [0, MAX_SEED]."""
+    value = nonnegative_int(text)
+    if value > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be <= {MAX_SEED}, got {value}")
+    return value
 
 
 def nonnegative_float(text: str) -> float:
@@ -54,13 +64,24 @@ def positive_float(text: str) -> float:
 
 
 def output_dir(path, flag: str = "--out") -> Path:
-    """``path`` as an output folder: refused if something other than a folder is there."""
+    """``path`` as an output folder: refused if something other than a folder is there, if
+    it cannot be resolved (a symlink loop), or if the nearest folder that exists is not
+    writable (a read-only mount, no permission) -- before any work starts."""
     path = Path(path)
+    try:
+        path.resolve()
+    except (RuntimeError, OSError) as exc:  # RuntimeError: "Symlink loop from ..."
+        raise InputError(f"{flag} {str(path)!r} cannot be resolved ({exc})") from None
+    if path.is_symlink() and not path.exists():
+        raise InputError(f"{flag} {str(path)!r} is a broken symbolic link")
     if path.exists() and not path.is_dir():
         raise InputError(f"{flag} {str(path)!r} is a file, not a folder")
     for parent in path.parents:
         if parent.exists() and not parent.is_dir():
             raise InputError(f"{flag} {str(path)!r}: {str(parent)!r} is a file, not a folder")
+    existing = next((p for p in (path, *path.parents) if p.exists()), None)
+    if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
+        raise InputError(f"{flag} {str(path)!r}: {str(existing)!r} is not writable (read-only, or no permission)")
     return path
 
 
@@ -71,3 +92,31 @@ def output_file(path, flag: str) -> Path:
         raise InputError(f"{flag} {str(path)!r} is a folder, not a file")
     output_dir(path.parent, flag).mkdir(parents=True, exist_ok=True)
     return path
+
+
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")  # what ffmpeg writes with libx264
+
+
+def video_file(path, flag: str = "--video") -> Path:
+    """``path`` as an output video (see :func:`output_file`) whose suffix names a container
+    the H.264 writer knows: refused now, not after the first episode."""
+    path = Path(path)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise InputError(f"{flag} {str(path)!r}: cannot write a video as {path.suffix or 'a file without a suffix'!r}; "
+                         f"use one of {', '.join(VIDEO_SUFFIXES)}")
+    return output_file(path, flag)
+
+
+def add_allow_dirty(p) -> None:
+    """``--allow-dirty``, as the benches have it (afford.bench.provenance.check_clean_results)."""
+    p.add_argument("--allow-dirty", action="store_true",
+                   help="write into the repository's results/ although the tree has uncommitted changes "
+                        "or git cannot tell (the files say so); default: refuse")
+
+
+def check_results_folder(out, args) -> None:
+    """Refuse an output folder in the repository's ``results/`` from a tree with uncommitted
+    changes, or one git cannot read, unless ``--allow-dirty``."""
+    from afford.bench.provenance import check_clean_results
+
+    check_clean_results(out, getattr(args, "allow_dirty", False))

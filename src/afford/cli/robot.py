@@ -9,6 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
+from afford.cli.args import check_results_folder, output_dir
+from afford.errors import EXIT_USAGE
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("robot", help="check a real robot (Franka through franky)")
@@ -33,9 +36,10 @@ def register(subparsers) -> None:
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
 
 
-def _fail(cmd: str, msg) -> int:
+def _fail(cmd: str, msg, code: int = EXIT_USAGE) -> int:
+    """One line on stderr; exit 2 (bad input) unless ``code`` says otherwise (1: the arm failed)."""
     print(f"afford {cmd}: {msg}", file=sys.stderr)
-    return 1
+    return code
 
 
 def make_franka(args, rate_hz: float | None = None, home: bool = True):
@@ -121,8 +125,8 @@ def _check(args) -> int:
             report["tick_period"] = _ms(robot.ticks[1:] or robot.ticks)
         robot.stop()
         report["stopped"] = not bool(robot.robot.is_in_control)
-    except RobotError as exc:
-        return _fail("robot check", exc)
+    except RobotError as exc:  # the arm or its connection failed: not bad input
+        return _fail("robot check", exc, code=1)
     finally:
         robot.close()
     if args.json:
@@ -146,17 +150,33 @@ def _make_robot(args, spec):
     kind, _host = parse_robot_arg(args.robot)
     if kind == "franka":
         return make_franka(args, rate_hz=spec.rate_hz), None
+    from afford.evaluation import check_sim_spec
     from afford.robots import SimRobot
     from afford.sim import TeaWorld
 
+    check_sim_spec(spec)
     env = TeaWorld(layout=args.layout, cup=args.cup, teapot=args.teapot, mobile_base=args.mobile_base)
     robot = SimRobot(env, env.reset(seed=args.seed, tasks=spec.subtask_names))
     return robot, robot.evaluate
 
 
+def _check_arm_speed(args, spec) -> None:
+    """On the arm, a target may lead the EE by at most its published Cartesian speed."""
+    from afford.compose.spec import SpecError
+    from afford.robots.franka import MAX_CARTESIAN_SPEED, parse_robot_arg
+
+    speed = spec.rate_hz * spec.safety.max_step
+    if parse_robot_arg(args.robot)[0] == "franka" and speed > MAX_CARTESIAN_SPEED * (1 + 1e-9):
+        raise SpecError(f"{spec.source or spec.name}: rate_hz = {spec.rate_hz:g} with safety.max_step = "
+                        f"{spec.safety.max_step:g} m lets a target lead the arm by {speed:g} m/s, above the "
+                        f"Franka's {MAX_CARTESIAN_SPEED:g} m/s: lower max_step to "
+                        f"{MAX_CARTESIAN_SPEED / spec.rate_hz:.4g} m or less")
+
+
 def run_on_robot(args) -> int:
     """One run of the spec on ``--robot`` (the arm; or the simulator when streaming a view),
     logs to ``--out``; the robot is closed (the arm brought to rest) however the run ends."""
+    from afford.bench.results import git_commit
     from afford.compose import TaskRunner, close_robot, load_spec, start_robot
     from afford.compose.report import write_result_json, write_step_log
     from afford.compose.robot import RobotError
@@ -167,13 +187,15 @@ def run_on_robot(args) -> int:
 
     try:
         spec = load_spec(resolve_spec_path(args.spec), runs_dir=args.runs)
+        _check_arm_speed(args, spec)
+        # The spec's name is the user's text: only its sanitised form goes into a path.
+        out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.robot.partition(':')[0]}")
+        check_results_folder(out, args)
         policies = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
                     for s in spec.subtasks}
         robot, evaluate = _make_robot(args, spec)
     except (ValueError, FileNotFoundError, CheckpointError, ImportError) as exc:
-        _fail("run", exc)
-        return 2  # bad input, as the simulator's afford run answers it
-    out = Path(args.out or Path(args.runs) / f"run-{spec.name}-{args.robot.partition(':')[0]}")
+        return _fail("run", exc)  # bad input, as the simulator's afford run answers it
     steps = []
     view = None
     if getattr(args, "view", None) is not None:
@@ -204,7 +226,7 @@ def run_on_robot(args) -> int:
     write_result_json(result, out / "result.json")
     err = tracking_errors(result.steps)
     summary = {
-        "spec": spec.name, "robot": args.robot, "completed": result.completed,
+        "spec": spec.name, "robot": args.robot, "commit": git_commit(), "completed": result.completed,
         "stop_reason": f"error: {error}" if error else result.stop_reason,
         "steps": len(result.steps),
         "executed_steps": int(err.size),

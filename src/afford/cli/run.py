@@ -3,9 +3,19 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
-from afford.cli.args import nonnegative_int, output_dir, output_file, positive_int
+from afford.cli.args import (
+    MAX_SEED,
+    add_allow_dirty,
+    check_results_folder,
+    nonnegative_int,
+    output_dir,
+    positive_int,
+    seed_int,
+    video_file,
+)
 from afford.errors import InputError
 from afford.sim.catalog import LAYOUTS
 
@@ -30,7 +40,7 @@ def register(subparsers) -> None:
                         "parts of the workspace) or a robustness set: start_noise, yaw_extrap, sector "
                         "(default ind; see docs/sim.md)")
     p.add_argument("--episodes", type=positive_int, default=20, help="evaluation episodes (default 20)")
-    p.add_argument("--seed", type=nonnegative_int, default=100_000, help="seed of the first episode")
+    p.add_argument("--seed", type=seed_int, default=100_000, help="seed of the first episode")
     p.add_argument("--cup", type=nonnegative_int, default=0, help="cup variant (intra-category experiments)")
     p.add_argument("--teapot", type=nonnegative_int, default=0, help="teapot variant")
     p.add_argument("--mobile-base", action="store_true", help="put the arm on a planar mobile base")
@@ -44,52 +54,67 @@ def register(subparsers) -> None:
     p.add_argument("--view", nargs="?", const="spawn", default=None, metavar="RRD",
                    help="stream frames, action chunks and progress to the rerun viewer, or save "
                         "them to RRD (one episode; needs afford[viz])")
+    add_allow_dirty(p)
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
+    from afford.bench.results import git_commit
     from afford.bench.stats import format_rate
-    from afford.compose import load_spec
+    from afford.compose import StepLog, load_spec
     from afford.compose.report import plot_progress, write_result_json, write_step_log
     from afford.compose.spec import resolve_spec_path
-    from afford.evaluation import evaluate
+    from afford.evaluation import check_sim_spec, evaluate
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
     if args.robot != "sim" or args.view is not None:  # one run on a robot, or one streamed episode
         from afford.cli.robot import run_on_robot
 
         return run_on_robot(args)
+    if args.seed + args.episodes - 1 > MAX_SEED:
+        raise InputError(f"--seed {args.seed} + --episodes {args.episodes}: the last episode's seed would exceed "
+                         f"{MAX_SEED}")
     for flag, value, count in (("--cup", args.cup, CUP_VARIANTS), ("--teapot", args.teapot, TEAPOT_VARIANTS)):
         if value >= count:
             raise InputError(f"{flag} must be a variant in 0..{count - 1}, got {value}")
     spec = load_spec(resolve_spec_path(args.spec), runs_dir=args.runs)  # SpecError/CheckpointError: one line
+    check_sim_spec(spec)  # before anything is written or loaded
     # The spec's name is the user's text: only its sanitised form goes into a path.
     out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.layout}")
-    video = output_file(args.video, "--video") if args.video else None
-    outcomes, results = evaluate(
-        spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
-        video=video, keep_results=True, progress=not args.json,
-        mobile_base=args.mobile_base,
-    )
-    for o, r in zip(outcomes, results, strict=True):
+    check_results_folder(out, args)
+    video = video_file(args.video) if args.video else None
+    results = []  # per episode only what the progress plot draws; the full logs go to disk as it ends
+
+    def keep(o, r):
         write_step_log(r, out / "episodes" / f"seed{o.seed}.csv")
         write_result_json(r, out / "episodes" / f"seed{o.seed}.json")
-    plot = None  # every episode may have stopped before its first executed step (max_refusals = 1)
-    if any(r.steps for r in results):
-        plot = plot_progress(results, out / "progress.png",
-                             thresholds={s.name: s.threshold for s in spec.subtasks},
-                             title=f"{spec.name} ({args.layout})")
+        results.append(replace(r, steps=[StepLog(s.t, s.subtask, s.progress, 0.0, (), (), "") for s in r.steps],
+                               events=[]))
+
+    outcomes, _ = evaluate(
+        spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
+        video=video, keep_results=False, progress=not args.json,
+        mobile_base=args.mobile_base, on_episode=keep,
+    )
     wins = sum(o.success for o in outcomes)
     classes: dict[str, int] = {}
     for o in outcomes:
         key = "success" if o.success else o.failure
         classes[key] = classes.get(key, 0) + 1
     summary = {
-        "spec": spec.name, "layout": args.layout, "episodes": len(outcomes), "successes": wins,
+        "spec": spec.name, "layout": args.layout, "commit": git_commit(), "episodes": len(outcomes),
+        "successes": wins,
         "success_rate": wins / len(outcomes), "outcome_classes": classes,
-        "episodes_detail": [o.__dict__ for o in outcomes], "logs": str(out), "progress_plot": str(plot) if plot else None,
+        "episodes_detail": [o.__dict__ for o in outcomes], "logs": str(out), "progress_plot": None,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))  # the results first, then the plot
+    plot = None  # every episode may have stopped before its first executed step (max_refusals = 1)
+    if any(r.steps for r in results):
+        plot = plot_progress(results, out / "progress.png",
+                             thresholds={s.name: s.threshold for s in spec.subtasks},
+                             title=f"{spec.name} ({args.layout})")
+        summary["progress_plot"] = str(plot)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if args.json:
         print(json.dumps(summary))
         return 0

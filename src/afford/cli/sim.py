@@ -20,8 +20,9 @@ import argparse
 import json
 import statistics
 import sys
+from pathlib import Path
 
-from afford.cli.args import nonnegative_int, output_file, positive_float, positive_int
+from afford.cli.args import nonnegative_int, positive_float, positive_int, seed_int, video_file
 from afford.errors import InputError
 from afford.sim.catalog import LAYOUTS, OUTCOMES, TASK_ORDER, check_tasks
 
@@ -37,7 +38,7 @@ def register(subparsers) -> None:
                    help="ind (the demonstrations), ood (the paper's held-out set) or a robustness "
                         "set: start_noise, yaw_extrap, sector (default ind; see docs/sim.md)")
     d.add_argument("--episodes", type=positive_int, default=20, help="number of episodes (default 20)")
-    d.add_argument("--seed", type=nonnegative_int, default=0, help="first episode seed (default 0)")
+    d.add_argument("--seed", type=seed_int, default=0, help="first episode seed (default 0)")
     d.add_argument("--cup", type=nonnegative_int, default=0, help="cup variant index (default 0)")
     d.add_argument("--teapot", type=nonnegative_int, default=0, help="teapot variant index (default 0)")
     d.add_argument("--physics-dt", type=positive_float, default=0.002,
@@ -49,7 +50,7 @@ def register(subparsers) -> None:
     t.add_argument("--tasks", default="all", help="sub-tasks, comma-separated, or 'all' (default all)")
     t.add_argument("--demos", type=positive_int, default=10,
                    help="demonstrations per sub-task, seeds from --seed on, as recorded for training (default 10)")
-    t.add_argument("--seed", type=nonnegative_int, default=0, help="first demonstration seed (default 0)")
+    t.add_argument("--seed", type=seed_int, default=0, help="first demonstration seed (default 0)")
     t.add_argument("--layout", default="ind", choices=LAYOUTS, help="layout (default ind)")
     t.add_argument("--write", action="store_true", help="write the thresholds into the specs")
     t.add_argument("--specs", nargs="*", default=None,
@@ -116,7 +117,7 @@ def _demo(args) -> int:
     if args.video:
         import imageio.v2 as imageio
 
-        writer = imageio.get_writer(output_file(args.video, "--video"), fps=10, macro_block_size=1)
+        writer = imageio.get_writer(video_file(args.video), fps=10, macro_block_size=1)
 
     def hook(e, obs):
         writer.append_data(e.render("front")["front"])
@@ -171,6 +172,9 @@ def _thresholds(args) -> int:
         tasks = check_tasks(_parse_tasks(args.tasks))
     except ValueError as exc:
         raise InputError(f"--tasks: {exc}") from exc
+    for spec in args.specs or ():  # found now, not after deriving
+        if not Path(spec).is_file():
+            raise InputError(f"--specs: {spec!r} is not a spec file")
     estimates = derive_thresholds(tasks, demos=args.demos, layout=args.layout, seed=args.seed,
                                   progress=not args.json)
     values = {k: e.threshold for k, e in estimates.items()}
@@ -182,8 +186,6 @@ def _thresholds(args) -> int:
             print(f"{e.task}: threshold {e.threshold:.2f} (success holds from at latest "
                   f"{100 * e.latest:.0f}% of {len(e.holds_from)}/{e.demos} successful demonstrations)")
     if args.write:
-        from pathlib import Path
-
         paths = [Path(p) for p in args.specs] if args.specs else sorted(SPECS_DIR.glob("*.toml"))
         note = f"derived: afford sim thresholds --demos {args.demos} --layout {args.layout}"
         for path in paths:

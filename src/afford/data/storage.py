@@ -478,8 +478,10 @@ def read_info(root) -> dict:
         raise ValueError(f"{root}: not a dataset (missing {INFO_PATH})")
     try:
         info = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: invalid JSON ({exc})") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise ValueError(f"{path}: invalid JSON ({exc or 'nested too deep'})") from None
+    except OSError as exc:  # a directory, unreadable
+        raise ValueError(f"{path}: cannot read it ({exc.strerror or exc})") from None
     if not isinstance(info, dict):
         raise ValueError(f"{path}: must be a JSON object, got {type(info).__name__}")
     return info
@@ -497,8 +499,8 @@ def read_afford_meta(root, info: dict | None = None) -> dict:
     if path.exists():
         try:
             meta = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: invalid JSON ({exc})") from exc
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            raise ValueError(f"{path}: invalid JSON ({exc or 'nested too deep'})") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
             raise ValueError(f"{path}: format is {meta.get('format') if isinstance(meta, dict) else meta!r}, "
                              f"expected {FORMAT_NAME!r}")
@@ -851,7 +853,10 @@ class Dataset:
 
     @property
     def fps(self) -> float:
-        return float(self.info["fps"])
+        fps = self.info.get("fps")
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not np.isfinite(fps) or fps <= 0:
+            raise ValueError(f"{self.root / INFO_PATH}: fps must be a positive number, got {fps!r}")
+        return float(fps)
 
     @property
     def subtasks(self) -> dict:
@@ -908,6 +913,21 @@ class Dataset:
     def __iter__(self):
         for i in range(len(self)):
             yield self.episode(i)
+
+
+def collect_log_problem(log) -> str | None:
+    """Why ``log`` (parsed ``meta/collect.json``) is not a collect log, or None: an object
+    whose ``attempts`` is a list of objects, each with a whole-number ``seed`` >= 0."""
+    if not isinstance(log, dict):
+        return f"must hold a JSON object, got {type(log).__name__}"
+    attempts = log.get("attempts", [])
+    if not isinstance(attempts, list):
+        return f"attempts must be a list, got {type(attempts).__name__}"
+    for i, a in enumerate(attempts):
+        seed = a.get("seed") if isinstance(a, dict) else None
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            return f"attempt #{i + 1} must be an object with a whole-number seed >= 0, got {a!r}"[:200]
+    return None
 
 
 def write_episodes(root, episodes, fps: float | None = None) -> list[int]:
