@@ -16,10 +16,10 @@ def test_every_preset_at_every_budget_then_one_factor_at_a_time_around_the_first
     found = variants(["cpu", "fast"], budgets=[50, preset_epochs], widths=[(64, 128), (32, 64)],
                      obs_horizons=[2, 3], executes=[8, 14], margins=[0.2, 0.5])
     assert [v.label for v in found] == ["cpu preset", "cpu 50 epochs", "fast preset", "fast 50 epochs",
-                                        "cpu widths 32x64", "cpu obs history 3", "cpu execute 14", "cpu margin 0.5"]
+                                        "fast 120 epochs", "cpu widths 32x64", "cpu obs history 3", "cpu execute 14", "cpu margin 0.5"]
     assert found[1] == Variant("cpu 50 epochs", "cpu", epochs=50)
     assert found[3] == Variant("fast 50 epochs", "fast", epochs=50)
-    assert found[5].overrides == (("data.obs_horizon", 3),) and found[5].preset == "cpu"
+    assert found[6].overrides == (("data.obs_horizon", 3),) and found[6].preset == "cpu"
     assert [v.label for v in variants(["fast"], budgets=[get_preset("fast").epochs])] == ["fast preset"]
 
 
@@ -55,6 +55,5 @@ def test_miniature_recipe_bench(tmp_path):
     configs = [json.loads(p.read_text()) for p in (cache / "policies").glob("*/checkpoint/config.json")]
     assert sorted(c["obs_horizon"] for c in configs) == [2, 2, 2, 2, 2, 2, 3]
     assert sorted(c["action_execute"] for c in configs) == [8, 8, 8, 8, 8, 8, 14]
-    unets = [c for c in configs if c["network"]["denoiser"] == "unet"]
-    assert sorted(c["network"]["down_dims"][0] for c in unets) == [8, 16, 16, 16, 16]
+    assert sorted(c["network"]["down_dims"][0] for c in configs) == [8] + [16] * 6  # both presets are U-Nets
     assert sorted(c["preset"] for c in configs) == ["cpu"] * 5 + ["fast"] * 2
