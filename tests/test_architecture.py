@@ -122,7 +122,8 @@ def _loaded_after(code: str) -> set[str]:
 
 
 def test_the_simulators_names_layouts_and_rollout_load_without_mujoco():
-    loaded = _loaded_after("from afford.sim.catalog import LAYOUTS, SUBTASKS, CONTROL_DT\n"
+    loaded = _loaded_after("from afford.sim.catalog import LAYOUTS, CONTROL_DT\n"
+                           "from afford.sim.subtasks import SUBTASKS\n"
                            "import afford.sim.layouts, afford.sim.rollout, afford.sim.demos\n"
                            "from afford.sim import TASK_ORDER")
     assert "afford.sim.rollout" in loaded

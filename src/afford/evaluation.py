@@ -39,7 +39,7 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
     from afford.compose import spec_from_dict
     from afford.compose.thresholds import shipped_thresholds
     from afford.sim import CONTROL_DT, SUBTASKS
-    from afford.sim.catalog import homed_start
+    from afford.sim.subtasks import homed_start
 
     shipped = shipped_thresholds()
     subtasks = []
@@ -47,7 +47,7 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
         s = SUBTASKS[t]
         subtasks.append({
             "name": t, "policy": str(policy_dirs[t]), "affordance": s.affordance, "tool": s.tool,
-            "threshold": (thresholds or {}).get(t, shipped.get(t, s.progress_threshold)),
+            "threshold": (thresholds or {}).get(t, shipped.get(t, s.threshold)),
             "time_limit": s.max_steps * CONTROL_DT, "gripper_changes": s.gripper_changes,
             "home_first": homed_start(t) and t != tasks[0],  # the first one starts homed at reset
             "retarget_tool": s.retarget_tool, "symmetric_affordance": s.symmetric_affordance,

@@ -32,7 +32,7 @@ def test_shipped_specs_agree_and_every_subtask_has_one():
 
 
 def test_shipped_specs_let_through_the_gripper_changes_the_demonstrations_make():
-    from afford.sim.catalog import SUBTASKS
+    from afford.sim.subtasks import SUBTASKS
 
     for path in sorted(SPECS_DIR.glob("*.toml")):
         spec = load_spec(path, check_checkpoints=False)
@@ -42,7 +42,7 @@ def test_shipped_specs_let_through_the_gripper_changes_the_demonstrations_make()
 
 def test_shipped_specs_retarget_a_held_tool_and_treat_the_cup_as_round_where_the_catalog_does():
     from afford.evaluation import make_spec
-    from afford.sim.catalog import SUBTASKS
+    from afford.sim.subtasks import SUBTASKS
 
     for path in sorted(SPECS_DIR.glob("*.toml")):
         spec = load_spec(path, check_checkpoints=False)
@@ -57,7 +57,7 @@ def test_shipped_specs_retarget_a_held_tool_and_treat_the_cup_as_round_where_the
 
 
 def test_shipped_specs_home_the_arm_before_a_later_subtask_demonstrated_from_home():
-    from afford.sim.catalog import homed_start
+    from afford.sim.subtasks import homed_start
 
     for path in sorted(SPECS_DIR.glob("*.toml")):
         spec = load_spec(path, check_checkpoints=False)

@@ -77,8 +77,8 @@ def _plain_lerobot(afford_root, out):
 def recording(tmp_path_factory):
     from afford.perception.sim_adapter import layout_from_marker_layout
     from afford.sim import TeaWorld
-    from afford.sim.catalog import SUBTASKS
     from afford.sim.demos import homed_over
+    from afford.sim.subtasks import SUBTASKS
 
     tmp = tmp_path_factory.mktemp("tea")
     env = TeaWorld("ind", seed=0, image_size=SIZE)

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from afford.data.record import record_episode
-from afford.sim.catalog import SETTLE_TICKS, SUBTASKS
+from afford.sim.catalog import SETTLE_TICKS
 from afford.sim.rollout import run_episode, run_subtask
+from afford.sim.subtasks import SUBTASKS
 
 
 class TickWorld:

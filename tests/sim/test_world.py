@@ -151,7 +151,7 @@ def test_every_subtask_names_frames_the_world_observes():
     assert list(SUBTASKS) == [f"T{i}" for i in range(1, 8)]
     for name, s in SUBTASKS.items():
         assert s.affordance in obs.affordances and s.tool in obs.tools, name
-        assert 0 < s.progress_threshold < 1 and s.max_steps > 0, name
+        assert 0 < s.threshold < 1 and s.max_steps > 0, name
         np.testing.assert_allclose(obs.affordances[s.affordance][3], [0, 0, 0, 1])  # a pose, not a point
 
 
@@ -223,7 +223,7 @@ def test_a_failed_warm_up_draws_the_next_layout_and_gives_up_with_a_clear_error(
 
     world = TeaWorld(layout="ind")
     first = episode.sample_layout("ind", np.random.default_rng(3), False)
-    first_q0 = episode.home_q(first, episode.HOME_OBJECT["T2"])
+    first_q0 = episode.home_q(first, SUBTASKS["T2"].home_object)
     monkeypatch.setattr(episode, "run_subtask", fail_first)
     obs = world.reset(seed=3, tasks=("T2",))
     assert calls == ["T1", "T1"]
@@ -242,8 +242,8 @@ def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():
     then judged from the homed hand, where its policy's frame is anchored, not from where
     the hand was as the runner began the sub-task."""
     from afford.robots import SimRobot
-    from afford.sim.catalog import homed_start
     from afford.sim.episode import HOMING_SPEED
+    from afford.sim.subtasks import homed_start
 
     assert [t for t in SUBTASKS if homed_start(t)] == ["T1", "T3", "T6"]
     world = TeaWorld(layout="ind")

@@ -10,21 +10,10 @@ from afford.compose.spec import ON_JUMP
 from afford.errors import InputError
 from afford.policy.config import DEFAULT_PRESET, PRESET_HELP
 from afford.sim.catalog import LAYOUTS  # noqa: F401  (the benches read the layout names from here)
+from afford.sim.subtasks import task_groups
 
-TASK_GROUPS = {
-    # name: (label, sub-tasks)
-    "T1": ("(T1) rotate and grasp cup", ("T1",)),
-    "T2": ("(T2) place cup on saucer", ("T2",)),
-    "T3": ("(T3) rotate and grasp teapot", ("T3",)),
-    "T4": ("(T4) pour tea into cup", ("T4",)),
-    "T5": ("(T5) place teapot on table", ("T5",)),
-    "T6": ("(T6) pick up teaspoon with sugar", ("T6",)),
-    "T7": ("(T7) stir spoon in cup", ("T7",)),
-    "cup_rearrangement": ("(T1+T2) cup rearrangement", ("T1", "T2")),
-    "utilise_teapot": ("(T3+T4+T5) utilise teapot", ("T3", "T4", "T5")),
-    "add_sugar": ("(T6+T7) add sugar", ("T6", "T7")),
-    "serve_tea": ("(T1..T7) serve tea", ("T1", "T2", "T3", "T4", "T5", "T6", "T7")),
-}
+# the rows: every sub-task on its own, then the composites (afford.sim.subtasks)
+TASK_GROUPS = task_groups()  # name: (label, sub-tasks)
 REPR_LABELS = {
     "oriented": "Oriented affordance (ours)",  # gravity-aligned
     "oriented_paper": "Oriented, paper's minimal rotation",

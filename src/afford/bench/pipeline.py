@@ -27,9 +27,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from afford.bench import provenance
-from afford.data.recipe import NOISE_COPIES, subtask_data  # NOISE_COPIES: 5, as the authors
+from afford.data.recipe import NOISE_COPIES  # 5, as the authors
 from afford.evaluation import DEMO_SEED0
 from afford.policy.config import DEFAULT_PRESET
+from afford.sim.subtasks import subtask_data
 
 
 def _tag(tasks: Sequence[str]) -> str:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from afford.sim.subtasks import task_groups
+
 NAME = "table1"
 HELP = "Table 1: base tasks, composites and serve-tea for each representation (ind and ood)"
 
@@ -32,7 +34,7 @@ PAPER = {
 # The paper's held-out set moves the objects to other parts of the workspace: our "ood" layout.
 # The robustness sets (start_noise, yaw_extrap, sector) have no column in the paper.
 PAPER_LAYOUT = {"ind": "IND", "ood": "OOD", "start_noise": None, "yaw_extrap": None, "sector": None}
-DEFAULT_TASKS = "T1,T2,T3,T4,T5,T6,T7,cup_rearrangement,utilise_teapot,add_sugar,serve_tea"
+DEFAULT_TASKS = ",".join(task_groups())  # every sub-task, then the composites
 DEFAULT_REPRS = "oriented,oriented_paper,end_effector,global,affordance"
 
 

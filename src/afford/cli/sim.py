@@ -23,7 +23,8 @@ import sys
 
 from afford.cli.args import nonnegative_int, output_file, positive_float, positive_int
 from afford.errors import InputError
-from afford.sim.catalog import LAYOUTS, OUTCOMES, TASK_ORDER, check_tasks
+from afford.sim.catalog import LAYOUTS, OUTCOMES
+from afford.sim.subtasks import TASK_ORDER, check_tasks
 
 
 def register(subparsers) -> None:

@@ -6,19 +6,14 @@ import argparse
 import sys
 
 from afford.cli.args import nonnegative_float, nonnegative_int, output_dir, positive_int
-from afford.data.recipe import (
-    NOISE_COPIES,
-    NOISE_SIGMA,
-    POSITION_MARGIN,
-    SUBTASK_DATA,
-    subtask_data,
-)
+from afford.data.recipe import NOISE_COPIES, NOISE_SIGMA, POSITION_MARGIN
 from afford.policy.config import DEFAULT_PRESET, PRESET_HELP
+from afford.sim.subtasks import SUBTASK_DATA, subtask_data
 
 
 def _departures(field: str) -> str:
     """``"T3: 0.003, T7: 0.003 by default"``: the sub-tasks whose own recipe sets ``field``
-    (``afford.data.recipe.SUBTASK_DATA``), for the help text."""
+    (``afford.sim.subtasks``, each sub-task's ``data``), for the help text."""
     own = [f"{t}: {d[field]}" for t, d in SUBTASK_DATA.items() if field in d]
     return ", ".join(own) + " by default" if own else "the same for every sub-task"
 

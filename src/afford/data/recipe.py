@@ -8,9 +8,10 @@ lives inside the training config (``TrainConfig.data``), so it is written into e
 checkpoint, enters the windows' data hash and is compared field by field when a run
 resumes. Its defaults are the only defaults: ``afford train``, ``afford demo``, the
 benches and :func:`afford.data.load_training_windows` all read them from here, and so
-are the measured departures of single sub-tasks (:data:`SUBTASK_DATA`: T7 sees its
-progress; T3's and T7's copies are noisy by 3 mm, the scale of their contacts), which
-``afford train --task`` and the benches apply beneath what a caller sets.
+are the measured departures of single sub-tasks, each in its own module's ``data``
+(``afford.sim.subtasks``: T7 sees its progress; T3's and T7's copies are noisy by
+:data:`CONTACT_NOISE_SIGMA`, the scale of their contacts), which ``afford train --task``
+and the benches apply beneath what a caller sets. The data layer knows no sub-task.
 
 Default ``noise_copies = 5`` (sigma 0.01 m / rad on the observed poses): what the
 authors' code does, and what every result reported in the README used before T3 and T7
@@ -35,24 +36,12 @@ POSITION_MARGIN = 0.2  # afford.data.normalize.DEFAULT_POSITION_MARGIN
 PROGRESS_NOISE = 0.05
 
 
-# Sub-tasks whose measured recipe departs from the defaults (docs/policy.md, "Progress as
-# an input", "Copies noisy at the scale of the contact"). T7 stirs for a demonstrated number
-# of revolutions and then leaves: without a memory of its progress the policy skipped the
-# stir in a third of the episodes. T7's stir draws a 10-12 mm circle and T3's open fingers
-# drag a 1 cm bar: the default 1 cm of copy noise on the hand (or tool) and on the target
-# hid where the scoop was on the circle and whether the fingers straddled the bar; 3 mm
-# does not.
+# Copy noise at the scale of a contact (docs/policy.md, "Copies noisy at the scale of the
+# contact"): T7's stir draws a 10-12 mm circle and T3's open fingers drag a 1 cm bar; the
+# default 1 cm of copy noise on the hand (or tool) and on the target hid where the scoop was
+# on the circle and whether the fingers straddled the bar; 3 mm does not. The sub-tasks
+# that use it say so in their ``data`` (afford.sim.subtasks).
 CONTACT_NOISE_SIGMA = 0.003
-SUBTASK_DATA: dict[str, dict] = {
-    "T3": {"noise_sigma": CONTACT_NOISE_SIGMA},
-    "T7": {"progress_input": True, "noise_sigma": CONTACT_NOISE_SIGMA},
-}
-
-
-def subtask_data(task: str | None) -> dict:
-    """The data-recipe fields ``task`` trains with by default (empty for most sub-tasks);
-    what a caller sets explicitly goes on top."""
-    return dict(SUBTASK_DATA.get(task, {})) if task is not None else {}
 
 
 @dataclass(frozen=True)

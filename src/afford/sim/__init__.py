@@ -4,6 +4,7 @@ variants, the seven sub-tasks with simulator-state success predicates, seeded
 layouts and scripted demonstrators. See docs/sim.md.
 
 The package imports lazily (PEP 562): ``afford.sim.catalog`` (names and numbers),
+``afford.sim.subtasks`` (the sub-tasks, one module each),
 ``afford.sim.layouts``, ``afford.sim.demos`` and ``afford.sim.rollout`` load
 without MuJoCo; MuJoCo loads with the first name that needs it (``TeaWorld``).
 """
@@ -18,8 +19,9 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 _HOME = {
     "CONTROL_DT": "catalog", "LAYOUTS": "catalog", "OUTCOMES": "catalog",
-    "SETTLE_TICKS": "catalog", "SUBTASKS": "catalog", "TASK_ORDER": "catalog",
-    "SubTaskSpec": "catalog", "check_tasks": "catalog", "spreads_demonstrations": "catalog",
+    "SETTLE_TICKS": "catalog",
+    "COMPOSITES": "subtasks", "SUBTASKS": "subtasks", "TASK_ORDER": "subtasks", "SubTask": "subtasks",
+    "check_tasks": "subtasks", "spreads_demonstrations": "subtasks",
     "CUP_VARIANTS": "objects", "TEAPOT_VARIANTS": "objects",
     "Demonstrator": "demos", "make_demonstrator": "demos",
     "EpisodeResult": "rollout", "run_episode": "rollout", "run_subtask": "rollout",

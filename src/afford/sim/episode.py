@@ -14,32 +14,20 @@ from __future__ import annotations
 import numpy as np
 
 from afford.panda import dh_forward_kinematics
-from afford.sim import objects as ob
 from afford.sim import tasks as predicates
-from afford.sim.catalog import (
-    CONTROL_DT,
-    EVENT_NAMES,
-    EVENT_OUTCOME,
-    LAYOUTS,
-    SUBTASKS,
-    TASK_ORDER,
-    WARMUP,
-    check_tasks,
-)
+from afford.sim.catalog import CONTROL_DT, EVENT_NAMES, EVENT_OUTCOME, LAYOUTS
 from afford.sim.demos import make_demonstrator
 from afford.sim.layouts import (
-    HOME_OBJECT,
     demo_fraction,
     home_q,
     sample_layout,
     spread_yaw,
-    turned_yaw,
 )
 from afford.sim.rollout import run_subtask
 from afford.sim.scene import PHYSICS_DT
+from afford.sim.subtasks import SUBTASKS, check_tasks
 from afford.sim.world import Observation, TeaPhysics
 
-STAGED_TEA_ML = 150.0  # tea in the cup when T3..T5 count as done
 STAGING_ATTEMPTS = 4  # layouts drawn from an episode's seed before reset gives up
 HOMING_SPEED = 0.6  # rad/s: the fastest joint of a homing move at its peak (Franka: 2.2-2.6)
 HOMING_SETTLE_TICKS = 5  # ticks the homed pose is held before the sub-task begins
@@ -105,7 +93,7 @@ class TeaWorld:
                 sample = spread_yaw(sample, spread, demo_fraction(demo))
             # the homed start, facing the first object (as the authors' robot does before
             # every episode); later sub-tasks of a composite start where the last one ended
-            self.q0 = home_q(sample, HOME_OBJECT[tasks[0]])
+            self.q0 = home_q(sample, SUBTASKS[tasks[0]].home_object)
             if self._stage(tasks[0], sample, rng):
                 self.begin_subtask(tasks[0])
                 return self.observe(render)
@@ -116,28 +104,25 @@ class TeaWorld:
         """Bring the world to the start condition of ``task``; False if a warm-up failed.
 
         Resting prerequisites are staged by placing objects where earlier sub-tasks
-        leave them (cup on the saucer, teapot on its spot, tea in the cup; the cup's and
-        the teapot's handles turned as T1 and T3 leave them); held
+        leave them (each earlier sub-task's ``stage_done``: the cup on the saucer, the
+        teapot on its spot, tea in the cup; the cup's and the teapot's handles turned as
+        T1 and T3 leave them); held
         prerequisites are produced by running the earlier sub-tasks' demonstrators
-        through the one rollout loop (``WARMUP``), with the ticks then discarded. If
+        through the one rollout loop (``SubTask.warmup``), with the ticks then discarded. If
         such a warm-up fails (a start the demonstrator cannot work from, e.g. a
         ``start_noise`` pose it cannot turn the cup from), ``reset`` draws the next
         layout from the seed's stream: the episode stays a pure function of the seed.
         """
-        k = TASK_ORDER.index(task)
+        order = tuple(SUBTASKS)
         phys = self.physics
         phys.reset_scene(sample, self.q0)
         self._clear_log()
-        if k >= 2:  # T1+T2 done: cup upright on the saucer
-            sx, sy, _ = sample.poses["saucer"]
-            phys.place_object("cup", sx, sy, turned_yaw(sample, "cup"), z=ob.SAUCER_THICK)
-        if k >= 5:  # T3..T5 done: teapot on its spot, tea in the cup
-            px, py, _ = sample.poses["place"]
-            phys.place_object("teapot", px, py, turned_yaw(sample, "teapot"))
-            phys.fill_cup(STAGED_TEA_ML)
+        for done in order[:order.index(task)]:  # e.g. T1+T2 done: the cup upright on the saucer
+            if SUBTASKS[done].stage_done is not None:
+                SUBTASKS[done].stage_done(phys, sample)
         phys.forward()
         sub = np.random.default_rng(rng.integers(2**63))
-        for w in WARMUP.get(task, ()):
+        for w in SUBTASKS[task].warmup:
             self.begin_subtask(w)
             if not run_subtask(self, w, make_demonstrator(w, rng=sub), self.observe()).success:
                 return False
@@ -148,10 +133,10 @@ class TeaWorld:
     # ------------------------------------------------------------------ homing
     def home_q(self, task: str) -> np.ndarray:
         """The joints ``task``'s demonstrations begin from on this layout: the homed arm
-        facing its object (``HOME_OBJECT``), with the layout's joint spread."""
+        facing its object (``SubTask.home_object``), with the layout's joint spread."""
         if task not in SUBTASKS:
             raise ValueError(f"unknown sub-task {task!r}; expected one of {tuple(SUBTASKS)}")
-        return home_q(self.physics.layout_sample, HOME_OBJECT[task])
+        return home_q(self.physics.layout_sample, SUBTASKS[task].home_object)
 
     def homing_path(self, task: str, peak_speed: float = HOMING_SPEED) -> list[np.ndarray]:
         """Base-frame TCP targets, one a tick, from the arm's joints now to ``home_q(task)``.

@@ -35,7 +35,7 @@ right over our objects (56 cm out, the cup is at 42-61 cm), and then the oriente
 frame's x-axis, turned at t0 from the handle toward the tool, points wherever the
 handle happens to sit instead of toward the robot: a rotate-and-grasp policy could not
 see where to stop turning (docs/sim.md). ``afford.sim.TeaWorld`` homes on the first
-sub-task it runs (``HOME_OBJECT``).
+sub-task it runs (its ``home_object``, afford.sim.subtasks).
 
 World frame: table top at z = 0, robot base at the origin facing +x. Object yaws are
 the body's yaw (the cup's handle points along its body +x, the teapot's spout along
@@ -99,10 +99,6 @@ START_Q_SPREAD = {"ind": 0.04, "ood": 0.04, "start_noise": 0.22, "yaw_extrap": 0
                   "sector": 0.04}
 START_BASE_SPREAD = {"ind": 0.0, "ood": 0.03}  # metres, only with a mobile base
 HOME_JOINTS = np.array([0.0, D(-45), 0.0, D(-150), 0.0, D(105), D(45)])  # joint 1: the bearing
-# the object the homed arm faces: the first sub-task's target, or the object of the
-# sub-task whose demonstration stages it (T2 starts from T1's grasp, and so on)
-HOME_OBJECT = {"T1": "cup", "T2": "cup", "T3": "teapot", "T4": "teapot", "T5": "teapot",
-               "T6": "spoon", "T7": "spoon"}
 
 # footprint circles: (object, offset along its yaw, radius); pairs that may overlap
 # (the teapot's start and its place spot are never occupied at the same time). The

@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 
 from afford.sim import objects as ob
-from afford.sim.catalog import SUBTASKS, TASK_ORDER
 from afford.sim.layouts import TURNED_HANDLE
+from afford.sim.subtasks import SUBTASKS, TASK_ORDER
 
 POUR_TARGET_ML = 100.0
 POUR_MAX_SPILL_ML = 10.0

@@ -53,9 +53,9 @@ def derive_thresholds(tasks, demos: int = 10, layout: str = "ind", seed: int = 0
     for training, from seed ``seed`` on) and derive each sub-task's switch threshold."""
     from tqdm import tqdm
 
-    from afford.sim.catalog import check_tasks
     from afford.sim.episode import TeaWorld  # MuJoCo: loaded only when thresholds are derived
     from afford.sim.rollout import run_demo_episode
+    from afford.sim.subtasks import check_tasks
 
     tasks = check_tasks(tasks)
     if demos < 1:

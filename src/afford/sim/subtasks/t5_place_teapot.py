@@ -1,0 +1,26 @@
+"""T5, place the teapot: carry the poured teapot to its marked spot on the table, set it
+down upright and let go."""
+
+from __future__ import annotations
+
+from afford.sim.layouts import turned_yaw
+from afford.sim.subtasks.base import SubTask
+
+STAGED_TEA_ML = 150.0  # tea in the cup when T3..T5 count as done
+
+
+def stage_done(phys, sample) -> None:
+    """T3..T5 done: the teapot on its spot, its handle turned as T3 leaves it, tea in the cup."""
+    px, py, _ = sample.poses["place"]
+    phys.place_object("teapot", px, py, turned_yaw(sample, "teapot"))
+    phys.fill_cup(STAGED_TEA_ML)
+
+
+SUBTASK = SubTask(
+    name="T5",
+    description="place the teapot upright on the marked table spot and release it",
+    label="place teapot on table",
+    affordance="teapot_place", tool="ee", target_object="table", max_steps=200,
+    threshold=0.6, home_object="teapot", warmup=("T3", "T4"),
+    stage_done=stage_done,
+)
