@@ -147,9 +147,10 @@ def test_the_physics_knows_nothing_of_tasks_episodes_or_demonstrators():
                 todo.append(m)
         return seen
 
-    assert not {"afford.sim.tasks", "afford.sim.episode", "afford.sim.demos", "afford.sim.rollout"} \
-        & reach("afford.sim.world")
-    assert "afford.sim.episode" not in reach("afford.sim.tasks")
+    assert not {"afford.sim.predicates", "afford.sim.subtasks", "afford.sim.episode", "afford.sim.demos",
+                "afford.sim.rollout"} & reach("afford.sim.world")
+    assert "afford.sim.episode" not in reach("afford.sim.predicates")
+    assert not {"afford.sim.episode", "afford.sim.world", "afford.sim.rollout"} & reach("afford.sim.subtasks")
 
 
 def _package(module: str) -> str:
@@ -192,3 +193,27 @@ def test_the_panda_is_numbers_on_the_ground_floor():
     loaded = _loaded_after("import afford.panda")
     assert not {m for m in loaded if m.startswith("afford.")} - {"afford.panda"}
     assert "mujoco" not in loaded and "torch" not in loaded
+
+
+def test_the_data_recipe_knows_no_subtask():
+    """The data recipe names no sub-task: their departures from its defaults live in their
+    modules (``SubTask.data``, afford.sim.subtasks), and the callers above both (afford
+    train, the benches) put them beneath what is set. (data.record runs the simulator's one
+    rollout loop, ``afford.sim.rollout``, so data as a whole does reach sim.)"""
+    g = import_graph()
+    seen, todo = set(), ["afford.data.recipe"]
+    while todo:
+        for m in g[todo.pop()] - seen:
+            seen.add(m)
+            todo.append(m)
+    assert not {m for m in seen if m.startswith("afford.sim")}
+    import afford.data.recipe as recipe
+
+    assert not hasattr(recipe, "SUBTASK_DATA") and not hasattr(recipe, "subtask_data")
+
+
+def test_the_subtask_registry_loads_without_mujoco_or_torch():
+    loaded = _loaded_after("from afford.sim.subtasks import SUBTASKS\n"
+                           "assert all(s.success for s in SUBTASKS.values())")
+    assert "afford.sim.subtasks.t1_rotate_grasp_cup" in loaded
+    assert not {"mujoco", "torch", "afford.sim.world", "afford.sim.episode"} & loaded

@@ -240,7 +240,7 @@ def test_rotate_and_grasp_turns_the_object_by_contact_then_grasps_it(task, obj):
     handle has come round, then the handle is grasped."""
     import math
 
-    from afford.sim.tasks import handle_turned
+    from afford.sim.predicates import handle_turned
 
     env = TeaWorld(layout="ind")
     seed, _ = _turn_start(env, task, obj)
@@ -280,7 +280,7 @@ def test_rotate_and_grasp_is_judged_by_the_handle_turned_toward_the_gripper_as_i
     10.5 cm off its axis, from up to ~50 deg off the robot's bearing."""
     import math
 
-    from afford.sim.tasks import handle_turned
+    from afford.sim.predicates import handle_turned
 
     env = TeaWorld(layout=layout)
     for seed in range(20):  # a start where the two directions differ

@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 
 from afford.panda import dh_forward_kinematics
-from afford.sim import tasks as predicates
 from afford.sim.catalog import CONTROL_DT, EVENT_NAMES, EVENT_OUTCOME, LAYOUTS
 from afford.sim.demos import make_demonstrator
 from afford.sim.layouts import (
@@ -169,10 +168,12 @@ class TeaWorld:
 
     def note_start(self, name: str) -> None:
         """Note, from the world as it is now, the direction sub-task ``name``'s predicate
-        measures its turn from (``afford.sim.tasks.note_start``): called by
+        measures its turn from (its ``SubTask.note_start``, T1's and T3's): called by
         :meth:`begin_subtask`, and by ``SimRobot.home`` once a ``home_first`` sub-task's
         arm is homed."""
-        predicates.note_start(self.physics, name)
+        s = SUBTASKS.get(name)
+        if s is not None and s.note_start is not None:
+            s.note_start(self.physics)
 
     def subtask_start_time(self, name: str) -> float | None:
         """Seconds from reset at which sub-task ``name`` began, or None if it has not."""
@@ -180,8 +181,11 @@ class TeaWorld:
         return None if tick is None else tick * CONTROL_DT
 
     def subtask_success(self, name: str) -> bool:
-        """Whether sub-task ``name``'s success predicate holds in the current state."""
-        return predicates.subtask_success(self.physics, name)
+        """Whether sub-task ``name``'s success predicate (``SubTask.success``) holds in the
+        current state."""
+        if name not in SUBTASKS:
+            raise ValueError(f"unknown sub-task {name!r}; expected one of {tuple(SUBTASKS)}")
+        return bool(SUBTASKS[name].success(self.physics))
 
     def outcome(self, name: str) -> str:
         """The first failure event since ``name`` began (joint limit, drop, knock-over,

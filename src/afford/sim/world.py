@@ -5,7 +5,7 @@ one 10 Hz control tick per ``step`` (the end-effector (TCP) pose target is
 interpolated from the previous target over the tick and tracked by the
 operational-space controller at the physics rate, 500 Hz) and returns that tick's
 failure flags, observes and renders. Grasps, tea, sugar and stirring are simulated
-here; what counts as a sub-task's success is ``afford.sim.tasks``, and episodes
+here; what counts as a sub-task's success is its module's ``success`` (``afford.sim.subtasks``), and episodes
 (reset with staging, sub-task starts, the event log, outcomes) are
 ``afford.sim.episode.TeaWorld``.
 """
@@ -159,7 +159,7 @@ class TeaPhysics:
         for o in GRASPABLE:
             d.eq_active[self.weld[o]] = 0
         self.held = None
-        # object -> world yaw its handle is to be turned toward (afford.sim.tasks.note_start)
+        # object -> world yaw its handle is to be turned toward (afford.sim.predicates.note_turn_start)
         self.turn_toward: dict[str, float] = {}
         self.place_object("cup", *L.poses["cup"])
         self.place_object("saucer", *L.poses["saucer"])

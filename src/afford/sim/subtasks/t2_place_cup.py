@@ -3,9 +3,25 @@ let go."""
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
 from afford.sim import objects as ob
+from afford.sim import predicates as pr
 from afford.sim.layouts import turned_yaw
 from afford.sim.subtasks.base import SubTask
+
+
+def success(world) -> bool:
+    """The cup released upright on the saucer within 3 cm of its centre, the hand clear."""
+    pairs = pr.contact_bodies(world)
+    X_C, X_S = world.site_pose("cup_base"), world.site_pose("saucer_center")
+    off = np.linalg.norm(X_C[:2, 3] - X_S[:2, 3])
+    tcp_far = np.linalg.norm(world.site_pose("tcp")[:3, 3] - world.site_pose("cup_handle")[:3, 3])
+    return (pr.resting_released(world, "cup", "saucer", pairs) and off < 0.03
+            and world.tilt("cup") < math.radians(10) and world.tilt("saucer") < math.radians(10)
+            and tcp_far > 0.02)
 
 
 def stage_done(phys, sample) -> None:
@@ -20,5 +36,5 @@ SUBTASK = SubTask(
     label="place cup on saucer",
     affordance="saucer_center", tool="ee", target_object="saucer", max_steps=200,
     threshold=0.87, home_object="cup", warmup=("T1",),
-    stage_done=stage_done,
+    success=success, stage_done=stage_done,
 )

@@ -3,7 +3,16 @@ flat side and lift it straight up, sugar on the scoop."""
 
 from __future__ import annotations
 
+from afford.sim import predicates as pr
 from afford.sim.subtasks.base import SubTask
+
+
+def success(world) -> bool:
+    """The spoon held by its handle with its sugar, the scoop 2 cm above the bowl's rim."""
+    scoop_z = world.site_pose("spoon_scoop")[2, 3]
+    rim_z = world.site_pose("bowl_center")[2, 3]
+    return (pr.held_by_handle(world, "spoon") and world.sugar_loaded
+            and scoop_z > rim_z + 0.02)
 
 SUBTASK = SubTask(
     name="T6",
@@ -11,4 +20,5 @@ SUBTASK = SubTask(
     label="pick up teaspoon with sugar",
     affordance="spoon_handle", tool="ee", target_object="spoon", max_steps=200,
     threshold=0.95, home_object="spoon",
+    success=success,
 )
