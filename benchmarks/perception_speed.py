@@ -210,8 +210,8 @@ def rearrange(n_seeds: int, cameras: tuple[str, ...], image_size=(480, 640)) -> 
     os.environ.setdefault("MUJOCO_GL", "egl")
     from afford.perception.sim_adapter import SimMarkerPerception
     from afford.sim import TeaWorld
-    from afford.sim.demos import make_demonstrator
     from afford.sim.rollout import run_episode
+    from afford.sim.subtasks import make_demonstrator
 
     env = TeaWorld(image_size=image_size)
     tasks = ("T1", "T2")

@@ -214,6 +214,6 @@ def test_the_data_recipe_knows_no_subtask():
 
 def test_the_subtask_registry_loads_without_mujoco_or_torch():
     loaded = _loaded_after("from afford.sim.subtasks import SUBTASKS\n"
-                           "assert all(s.success for s in SUBTASKS.values())")
+                           "assert all(s.success and s.plan for s in SUBTASKS.values())")
     assert "afford.sim.subtasks.t1_rotate_grasp_cup" in loaded
     assert not {"mujoco", "torch", "afford.sim.world", "afford.sim.episode"} & loaded

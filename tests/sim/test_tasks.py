@@ -73,7 +73,7 @@ def test_the_pour_raises_the_spout_as_the_cup_fills():
     tea in the cup, so the spout stands about POUR_RISE higher at the end of the pour than
     where the tea began to flow, and never far below where the tea already in the cup puts
     it; and the teapot tilts further all the while (it never holds a tilt)."""
-    from afford.sim.demos import POUR_RISE
+    from afford.sim.subtasks.t4_pour import POUR_RISE
 
     env = TeaWorld(layout="ind")
     obs = env.reset(seed=1, tasks=("T4",))
@@ -312,6 +312,7 @@ def test_a_pinch_of_nearly_half_a_turn_keeps_the_wrist_in_range():
     from types import SimpleNamespace
 
     from afford.sim import demos
+    from afford.sim.subtasks import t1_rotate_grasp_cup as t1
 
     X_WE = demos.homed_over(np.eye(4) + np.array([[0, 0, 0, 0.3], [0] * 4, [0] * 4, [0] * 4]), z=0.38)
     obs = SimpleNamespace(q=np.radians([0, -45, 0, -150, 0, 105, 45]), X_WE=X_WE, X_WB=np.eye(4))
@@ -319,15 +320,15 @@ def test_a_pinch_of_nearly_half_a_turn_keeps_the_wrist_in_range():
     long_way, in_range, cases = [], 0, 0
     for phi0 in np.radians(np.arange(-180, 180, 10)):
         for turn in np.radians(np.arange(-175, 180, 10)):  # every turn alike, as the layouts draw them
-            delta, off, s = demos._pinch_grip(obs, c, r_wall, phi0, phi0 + turn, yaw_bias=0.6)
-            assert off * delta < 0 and abs(off) in (demos.PINCH_FROM_HANDLE, demos.PINCH_NEAR_HANDLE)
+            delta, off, s = t1.pinch_grip(obs, c, r_wall, phi0, phi0 + turn, yaw_bias=0.6)
+            assert off * delta < 0 and abs(off) in (t1.PINCH_FROM_HANDLE, t1.PINCH_NEAR_HANDLE)
             short_by = abs((delta - turn + np.pi) % (2 * np.pi) - np.pi)
-            assert short_by <= demos.PINCH_SHORTFALL + 1e-9, (phi0, turn)
+            assert short_by <= t1.PINCH_SHORTFALL + 1e-9, (phi0, turn)
             assert short_by < 1e-9 or abs(turn) > np.pi / 2  # only half turns fall short
             long_way.append(abs(delta) > np.pi)
-            assert not long_way[-1] or abs(turn) > np.pi - demos.PINCH_LONG_WAY
-            q7 = demos._pinch_sweep(obs, c, r_wall, phi0, off, s, delta)
-            in_range += max(map(abs, q7)) <= demos.PINCH_Q7_RANGE + 1e-9
+            assert not long_way[-1] or abs(turn) > np.pi - t1.PINCH_LONG_WAY
+            q7 = t1.pinch_sweep(obs, c, r_wall, phi0, off, s, delta)
+            in_range += max(map(abs, q7)) <= t1.PINCH_Q7_RANGE + 1e-9
             cases += 1
     assert any(long_way) and not all(long_way)
     assert in_range >= 0.95 * cases, f"{in_range}/{cases}"
@@ -354,7 +355,7 @@ def test_the_teapot_is_always_grasped_the_same_way_round():
         assert r.success
         last = env.observe()
         XE, XT = last.X_WE, last.tools["teapot_spout"]
-        grips.append(math.degrees(demos._wrap(demos._yaw(XE) - demos._yaw(XT))))
+        grips.append(math.degrees(demos.wrap(demos._yaw(XE) - demos._yaw(XT))))
         sides.add(actors[-1].ctx["regrasp"])
     assert sides == {True, False}  # both kinds of drag are in these four seeds
     assert max(map(abs, grips)) < 10, grips

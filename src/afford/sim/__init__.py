@@ -23,7 +23,7 @@ _HOME = {
     "COMPOSITES": "subtasks", "SUBTASKS": "subtasks", "TASK_ORDER": "subtasks", "SubTask": "subtasks",
     "check_tasks": "subtasks", "spreads_demonstrations": "subtasks",
     "CUP_VARIANTS": "objects", "TEAPOT_VARIANTS": "objects",
-    "Demonstrator": "demos", "make_demonstrator": "demos",
+    "Demonstrator": "demos", "make_demonstrator": "subtasks",
     "EpisodeResult": "rollout", "run_episode": "rollout", "run_subtask": "rollout",
     "PHYSICS_DT": "scene",
     "Observation": "world", "TeaPhysics": "world",

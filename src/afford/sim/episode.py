@@ -15,7 +15,6 @@ import numpy as np
 
 from afford.panda import dh_forward_kinematics
 from afford.sim.catalog import CONTROL_DT, EVENT_NAMES, EVENT_OUTCOME, LAYOUTS
-from afford.sim.demos import make_demonstrator
 from afford.sim.layouts import (
     demo_fraction,
     home_q,
@@ -24,7 +23,7 @@ from afford.sim.layouts import (
 )
 from afford.sim.rollout import run_subtask
 from afford.sim.scene import PHYSICS_DT
-from afford.sim.subtasks import SUBTASKS, check_tasks
+from afford.sim.subtasks import SUBTASKS, check_tasks, make_demonstrator
 from afford.sim.world import Observation, TeaPhysics
 
 STAGING_ATTEMPTS = 4  # layouts drawn from an episode's seed before reset gives up

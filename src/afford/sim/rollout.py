@@ -23,8 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from afford.sim.catalog import SETTLE_TICKS
-from afford.sim.demos import make_demonstrator
-from afford.sim.subtasks import SUBTASKS, check_tasks
+from afford.sim.subtasks import SUBTASKS, check_tasks, make_demonstrator
 
 
 @dataclass

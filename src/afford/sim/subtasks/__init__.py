@@ -16,6 +16,9 @@ command line reads the names at start-up.
 
 from __future__ import annotations
 
+import numpy as np
+
+from afford.sim.demos import Demonstrator
 from afford.sim.subtasks import (
     t1_rotate_grasp_cup,
     t2_place_cup,
@@ -64,6 +67,17 @@ def check_tasks(tasks) -> tuple:
     return tasks
 
 
+def make_demonstrator(task: str, rng: np.random.Generator | None = None) -> Demonstrator:
+    """Scripted demonstrator for sub-task ``task`` (its ``SubTask.plan``)."""
+    if task not in SUBTASKS:
+        raise ValueError(f"unknown sub-task {task!r}; expected one of {tuple(SUBTASKS)}")
+    if rng is None:
+        rng = np.random.default_rng()
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+    return Demonstrator(task, rng, SUBTASKS[task].plan)
+
+
 def homed_start(task: str) -> bool:
     """Whether ``task``'s demonstrations begin at the homed arm with an empty hand (T1, T3,
     T6): in a composite the runner homes the arm before it (``home_first``)."""
@@ -95,4 +109,4 @@ def task_groups() -> dict[str, tuple[str, tuple]]:
 
 
 __all__ = ["COMPOSITES", "Composite", "SUBTASKS", "SUBTASK_DATA", "SubTask", "TASK_ORDER", "check_tasks",
-           "homed_start", "spreads_demonstrations", "subtask_data", "task_groups"]
+           "homed_start", "make_demonstrator", "spreads_demonstrations", "subtask_data", "task_groups"]

@@ -9,6 +9,9 @@ import numpy as np
 
 from afford.sim import objects as ob
 from afford.sim import predicates as pr
+from afford.sim.demos import (
+    plan_place,
+)
 from afford.sim.layouts import turned_yaw
 from afford.sim.subtasks.base import SubTask
 
@@ -30,11 +33,14 @@ def stage_done(phys, sample) -> None:
     phys.place_object("cup", sx, sy, turned_yaw(sample, "cup"), z=ob.SAUCER_THICK)
 
 
+plan = plan_place("cup_base", "saucer_center", clearance=0.006, max_off=0.006)
+
+
 SUBTASK = SubTask(
     name="T2",
     description="place the cup upright on the saucer and release it",
     label="place cup on saucer",
     affordance="saucer_center", tool="ee", target_object="saucer", max_steps=200,
     threshold=0.87, home_object="cup", warmup=("T1",),
-    success=success, stage_done=stage_done,
+    success=success, plan=plan, stage_done=stage_done,
 )

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from afford.sim import predicates as pr
+from afford.sim.demos import plan_place
 from afford.sim.layouts import turned_yaw
 from afford.sim.subtasks.base import SubTask
 
@@ -32,11 +33,14 @@ def stage_done(phys, sample) -> None:
     phys.fill_cup(STAGED_TEA_ML)
 
 
+plan = plan_place("teapot_base", "teapot_place", clearance=0.006, max_off=0.01)
+
+
 SUBTASK = SubTask(
     name="T5",
     description="place the teapot upright on the marked table spot and release it",
     label="place teapot on table",
     affordance="teapot_place", tool="ee", target_object="table", max_steps=200,
     threshold=0.6, home_object="teapot", warmup=("T3", "T4"),
-    success=success, stage_done=stage_done,
+    success=success, plan=plan, stage_done=stage_done,
 )

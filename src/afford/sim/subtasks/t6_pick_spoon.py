@@ -4,6 +4,9 @@ flat side and lift it straight up, sugar on the scoop."""
 from __future__ import annotations
 
 from afford.sim import predicates as pr
+from afford.sim.demos import (
+    plan_handle_grasp,
+)
 from afford.sim.subtasks.base import SubTask
 
 
@@ -14,11 +17,18 @@ def success(world) -> bool:
     return (pr.held_by_handle(world, "spoon") and world.sugar_loaded
             and scoop_z > rim_z + 0.02)
 
+
+def plan(obs, rng, ctx):
+    # grasp the standing spoon square to its flat side and lift it straight up: the
+    # scoop leaves the sugar level enough (< 30 degrees) to keep its load
+    return plan_handle_grasp("spoon_handle", normal=True)(obs, rng, ctx)
+
+
 SUBTASK = SubTask(
     name="T6",
     description="pick up the teaspoon with sugar standing in the sugar bowl",
     label="pick up teaspoon with sugar",
     affordance="spoon_handle", tool="ee", target_object="spoon", max_steps=200,
     threshold=0.95, home_object="spoon",
-    success=success,
+    success=success, plan=plan,
 )
