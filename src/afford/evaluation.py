@@ -32,26 +32,20 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
               safety: dict | None = None):
     """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names.
 
-    Each sub-task switches at ``thresholds[t]`` if given, else at the threshold of the
-    shipped specs (derived from the demonstrations, ``afford sim thresholds``). A later
-    sub-task whose demonstrations began at the homed arm (T3, T6) starts there
-    (``home_first``), as in the shipped specs."""
+    The fields are the sub-task registry's, as in the shipped specs
+    (``afford.sim.subtasks.specs.subtask_fields``): each sub-task switches at
+    ``thresholds[t]`` if given, else at its own threshold (``SubTask.threshold``, derived
+    from the demonstrations by ``afford sim thresholds``). A later sub-task whose
+    demonstrations began at the homed arm (T3, T6) starts there (``home_first``)."""
     from afford.compose import spec_from_dict
-    from afford.compose.thresholds import shipped_thresholds
-    from afford.sim import CONTROL_DT, SUBTASKS
-    from afford.sim.subtasks import homed_start
+    from afford.sim.subtasks.specs import subtask_fields
 
-    shipped = shipped_thresholds()
     subtasks = []
-    for t in tasks:
-        s = SUBTASKS[t]
-        subtasks.append({
-            "name": t, "policy": str(policy_dirs[t]), "affordance": s.affordance, "tool": s.tool,
-            "threshold": (thresholds or {}).get(t, shipped.get(t, s.threshold)),
-            "time_limit": s.max_steps * CONTROL_DT, "gripper_changes": s.gripper_changes,
-            "home_first": homed_start(t) and t != tasks[0],  # the first one starts homed at reset
-            "retarget_tool": s.retarget_tool, "symmetric_affordance": s.symmetric_affordance,
-        })
+    for i, t in enumerate(tasks):
+        fields = subtask_fields(t, first=i == 0)
+        if thresholds and t in thresholds:
+            fields["threshold"] = thresholds[t]
+        subtasks.append({"name": t, "policy": str(policy_dirs[t]), **fields})
     return spec_from_dict({"name": name or "+".join(tasks), "representation": representation,
                            "subtask": subtasks, "safety": safety or {}})
 

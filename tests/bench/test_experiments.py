@@ -91,11 +91,11 @@ def test_a_cell_spec_carries_its_threshold_and_safety_mode(tmp_path):
     spec = cell_spec(Cell(("T1", "T2"), "oriented", threshold=0.95, on_jump="clamp"), dirs)
     assert [s.threshold for s in spec.subtasks] == [0.95, 0.95]
     assert spec.safety.on_jump == "clamp" and spec.subtasks[1].policy == tmp_path / "T2"
-    # Without one, each sub-task switches at the shipped specs' threshold (derived from the demos).
-    from afford.compose.thresholds import shipped_thresholds
+    # Without one, each sub-task switches at its own threshold (derived from the demos).
+    from afford.sim.subtasks import SUBTASKS
 
     assert [s.threshold for s in cell_spec(Cell(("T1",), "oriented"), dirs).subtasks] == \
-        [shipped_thresholds()["T1"]]
+        [SUBTASKS["T1"].threshold]
 
 
 def test_policies_are_shared_between_cells_that_need_the_same_training():

@@ -1,16 +1,13 @@
-"""Switch thresholds: derived from when success starts to hold, written into specs in place."""
+"""Switch thresholds: derived from when success starts to hold; the shipped specs carry
+each sub-task's own (afford.sim.subtasks); a spec of one's own is rewritten in place."""
 
 import shutil
 
 import pytest
 
-from afford.compose.spec import load_spec
-from afford.compose.thresholds import (
-    SPECS_DIR,
-    shipped_thresholds,
-    spec_thresholds,
-    write_thresholds,
-)
+from afford.compose.spec import load_spec, spec_thresholds, write_thresholds
+from afford.sim.subtasks import SUBTASKS, homed_start
+from afford.sim.subtasks.specs import SPECS_DIR
 from afford.sim.thresholds import threshold_from_holds
 
 
@@ -25,24 +22,25 @@ def test_threshold_is_the_latest_hold_plus_margin_within_bounds():
         threshold_from_holds([1.5])
 
 
-def test_shipped_specs_agree_and_every_subtask_has_one():
-    shipped = shipped_thresholds()
-    assert sorted(shipped) == [f"T{i}" for i in range(1, 8)]
-    assert all(0.5 <= v <= 0.95 for v in shipped.values())
+def test_shipped_specs_switch_each_subtask_at_its_own_threshold():
+    seen = set()
+    for path in sorted(SPECS_DIR.glob("*.toml")):
+        for name, value in spec_thresholds(path).items():
+            assert value == SUBTASKS[name].threshold, (path.name, name)
+            seen.add(name)
+    assert sorted(seen) == [f"T{i}" for i in range(1, 8)]
+    assert all(0.5 <= s.threshold <= 0.95 for s in SUBTASKS.values())
 
 
 def test_shipped_specs_let_through_the_gripper_changes_the_demonstrations_make():
-    from afford.sim.subtasks import SUBTASKS
-
     for path in sorted(SPECS_DIR.glob("*.toml")):
         spec = load_spec(path, check_checkpoints=False)
         for step in spec.subtasks:
             assert spec.gripper_changes(step) == SUBTASKS[step.name].gripper_changes, (path.name, step.name)
 
 
-def test_shipped_specs_retarget_a_held_tool_and_treat_the_cup_as_round_where_the_catalog_does():
+def test_shipped_specs_retarget_a_held_tool_and_treat_the_cup_as_round_where_the_registry_does():
     from afford.evaluation import make_spec
-    from afford.sim.subtasks import SUBTASKS
 
     for path in sorted(SPECS_DIR.glob("*.toml")):
         spec = load_spec(path, check_checkpoints=False)
@@ -57,8 +55,6 @@ def test_shipped_specs_retarget_a_held_tool_and_treat_the_cup_as_round_where_the
 
 
 def test_shipped_specs_home_the_arm_before_a_later_subtask_demonstrated_from_home():
-    from afford.sim.subtasks import homed_start
-
     for path in sorted(SPECS_DIR.glob("*.toml")):
         spec = load_spec(path, check_checkpoints=False)
         for i, step in enumerate(spec.subtasks):
@@ -79,11 +75,3 @@ def test_write_changes_only_the_numbers_and_the_spec_still_loads(tmp_path):
     assert load_spec(path, check_checkpoints=False).subtasks[1].threshold == 0.83
     with pytest.raises(ValueError, match="threshold of T1 must be in"):
         write_thresholds(path, {"T1": 1.5})
-
-
-def test_disagreeing_specs_are_reported(tmp_path):
-    for name in ("cup_rearrangement", "serve_tea"):
-        shutil.copy(SPECS_DIR / f"{name}.toml", tmp_path / f"{name}.toml")
-    write_thresholds(tmp_path / "serve_tea.toml", {"T1": 0.61})
-    with pytest.raises(ValueError, match="disagree on T1"):
-        shipped_thresholds(tmp_path)

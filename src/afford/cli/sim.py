@@ -52,9 +52,11 @@ def register(subparsers) -> None:
                    help="demonstrations per sub-task, seeds from --seed on, as recorded for training (default 10)")
     t.add_argument("--seed", type=nonnegative_int, default=0, help="first demonstration seed (default 0)")
     t.add_argument("--layout", default="ind", choices=LAYOUTS, help="layout (default ind)")
-    t.add_argument("--write", action="store_true", help="write the thresholds into the specs")
+    t.add_argument("--write", action="store_true",
+                   help="write the thresholds into the sub-task modules (afford.sim.subtasks) and the "
+                        "shipped specs made from them, or into --specs")
     t.add_argument("--specs", nargs="*", default=None,
-                   help="spec files to write into (default: the shipped specs, src/afford/specs/*.toml)")
+                   help="spec files of one's own to write into instead (their threshold lines, in place)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=_thresholds)
     lay = sub.add_parser("layouts", help="top view of every layout's object regions (PNG)")
@@ -165,7 +167,6 @@ def _thresholds(args) -> int:
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from afford.compose.thresholds import SPECS_DIR, write_thresholds
     from afford.sim.thresholds import derive_thresholds
 
     try:
@@ -182,12 +183,21 @@ def _thresholds(args) -> int:
         for e in estimates.values():
             print(f"{e.task}: threshold {e.threshold:.2f} (success holds from at latest "
                   f"{100 * e.latest:.0f}% of {len(e.holds_from)}/{e.demos} successful demonstrations)")
-    if args.write:
+    if args.write and args.specs:  # specs of one's own: their threshold lines, in place
         from pathlib import Path
 
-        paths = [Path(p) for p in args.specs] if args.specs else sorted(SPECS_DIR.glob("*.toml"))
+        from afford.compose.spec import write_thresholds
+
         note = f"derived: afford sim thresholds --demos {args.demos} --layout {args.layout}"
-        for path in paths:
+        for path in (Path(p) for p in args.specs):
             changed = write_thresholds(path, values, note=note)
             print(f"{path}: {', '.join(changed) or 'nothing to change'}", file=sys.stderr)
+    elif args.write:  # the sub-tasks' own thresholds, and the shipped specs made from them
+        from afford.sim.subtasks.specs import THRESHOLD_NOTE, write_thresholds
+
+        changed = write_thresholds(values)
+        print(f"sub-task modules and shipped specs: {', '.join(changed) or 'nothing to change'}",
+              file=sys.stderr)
+        if f"--demos {args.demos} --layout {args.layout}" not in THRESHOLD_NOTE:
+            print(f"note: the shipped specs still say '{THRESHOLD_NOTE}'", file=sys.stderr)
     return 0

@@ -359,3 +359,48 @@ def resolve_spec_path(arg: str) -> Path:
     if path.suffix == ".toml" or path.exists():
         return path
     return builtin_spec_path(arg)
+
+
+# ---------------------------------------------------------------- a spec file's thresholds
+# ``afford sim thresholds --write --specs FILES`` rewrites the ``threshold`` lines of a
+# spec of one's own in place, keeping every comment. The shipped specs are generated from
+# the sub-task registry instead (afford.sim.subtasks.specs), where the thresholds live.
+_NAME = re.compile(r'^\s*name\s*=\s*"([^"]+)"')
+_THRESHOLD = re.compile(r"^(\s*threshold\s*=\s*)([0-9.eE+-]+)(.*)$")
+
+
+def spec_thresholds(path) -> dict[str, float]:
+    """``{sub-task: threshold}`` of one spec file."""
+    data = tomllib.loads(Path(path).read_text())
+    return {s["name"]: float(s["threshold"]) for s in data.get("subtask", []) if "threshold" in s}
+
+
+def write_thresholds(path, thresholds: dict[str, float], note: str = "") -> list[str]:
+    """Rewrite the ``threshold`` of each ``[[subtask]]`` of ``path`` named in ``thresholds``.
+
+    Only the number changes (and its trailing comment, set to ``note`` when given);
+    returns the sub-tasks changed. The file must still parse afterwards.
+    """
+    path = Path(path)
+    for name, value in thresholds.items():
+        if not 0.0 < float(value) <= 1.0:
+            raise ValueError(f"threshold of {name} must be in (0, 1], got {value}")
+    lines = path.read_text().splitlines(keepends=True)
+    current, changed = None, []
+    for i, line in enumerate(lines):
+        if line.strip() == "[[subtask]]":
+            current = None
+            continue
+        m = _NAME.match(line)
+        if m:
+            current = m.group(1)
+            continue
+        m = _THRESHOLD.match(line.rstrip("\n"))
+        if m and current in thresholds:
+            comment = f"  # {note}" if note else m.group(3)
+            lines[i] = f"{m.group(1)}{float(thresholds[current]):g}{comment}\n"
+            changed.append(current)
+    text = "".join(lines)
+    tomllib.loads(text)  # never leave a spec that does not parse
+    path.write_text(text)
+    return changed

@@ -11,8 +11,10 @@ kept within ``THRESHOLD_BOUNDS``: above the top bound predicted progress is too
 close to its ceiling of 1 to be crossed reliably, and the authors' thresholds lay
 between 0.80 and 0.94.
 
-``afford sim thresholds`` prints them (``--write`` puts them into the shipped specs,
-``afford.compose.thresholds``); a spec's own ``threshold`` still overrides them.
+``afford sim thresholds`` prints them; ``--write`` puts them into the sub-task modules
+(``SubTask.threshold``, the one default every spec, ``make_spec`` and bench reads) and
+writes the shipped specs again from them (``afford.sim.subtasks.specs``). A spec's own
+``threshold`` or a bench's ``--threshold`` still overrides them.
 """
 
 from __future__ import annotations

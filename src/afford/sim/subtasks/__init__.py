@@ -8,7 +8,7 @@ A module ``tN_<what>.py`` defines ``SUBTASK``, a :class:`SubTask`: its spec fiel
 predicate, its scripted demonstrator's plan, the object the homed arm faces, its held
 prerequisites (``warmup``) and resting result (``stage_done``), and its data-recipe
 departures. Adding a sub-task is writing one such module and naming it in
-``_MODULES`` (docs/sim.md, "Adding a sub-task").
+``MODULES`` (docs/sim.md, "Adding a sub-task").
 
 Imports numpy only (MuJoCo loads with the world, ``afford.sim.TeaWorld``), so the
 command line reads the names at start-up.
@@ -30,10 +30,10 @@ from afford.sim.subtasks import (
 )
 from afford.sim.subtasks.base import Composite, SubTask
 
-_MODULES = (t1_rotate_grasp_cup, t2_place_cup, t3_rotate_grasp_teapot, t4_pour, t5_place_teapot,
+MODULES = (t1_rotate_grasp_cup, t2_place_cup, t3_rotate_grasp_teapot, t4_pour, t5_place_teapot,
             t6_pick_spoon, t7_stir)
 # name -> SubTask, in the order a composite runs them (a composite's sub-tasks are consecutive)
-SUBTASKS: dict[str, SubTask] = {m.SUBTASK.name: m.SUBTASK for m in _MODULES}
+SUBTASKS: dict[str, SubTask] = {m.SUBTASK.name: m.SUBTASK for m in MODULES}
 TASK_ORDER = tuple(SUBTASKS)  # the shipped sub-tasks, in order
 
 COMPOSITES: dict[str, Composite] = {c.name: c for c in (
