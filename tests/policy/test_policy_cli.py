@@ -79,16 +79,18 @@ def test_afford_bench_policy_json(capsys):
 
 
 def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_path, capsys, monkeypatch):
-    from afford.data import recipe
+    import dataclasses
+
+    from afford.sim import subtasks as registry
 
     t7 = {"progress_input": True, "noise_sigma": 0.003}  # measured: docs/policy.md
-    assert recipe.subtask_data("T7") == t7
-    assert recipe.subtask_data("T3") == {"noise_sigma": 0.003}
-    assert recipe.subtask_data("T1") == recipe.subtask_data(None) == {}
-    recipe.subtask_data("T7")["progress_input"] = False  # a copy: the table stays as it is
-    assert recipe.SUBTASK_DATA["T7"] == t7
-    # The synthetic episodes have T1 and T2 only: give T1 the entry T7 has.
-    monkeypatch.setitem(recipe.SUBTASK_DATA, "T1", {"progress_input": True, "noise_sigma": 0.003})
+    assert registry.subtask_data("T7") == t7
+    assert registry.subtask_data("T3") == {"noise_sigma": 0.003}
+    assert registry.subtask_data("T1") == registry.subtask_data(None) == {}
+    registry.subtask_data("T7")["progress_input"] = False  # a copy: the entry stays as it is
+    assert dict(registry.SUBTASKS["T7"].data) == registry.SUBTASK_DATA["T7"] == t7
+    # The synthetic episodes have T1 and T2 only: give T1 the data T7 has.
+    monkeypatch.setitem(registry.SUBTASKS, "T1", dataclasses.replace(registry.SUBTASKS["T1"], data=t7))
     data = tmp_path / "data"
     write_episodes(data, [make_synthetic_episode(i, tasks=("T1",), steps_per_task=24) for i in range(2)])
     base = ["train", "--data", str(data), "--repr", "oriented", "--preset", "cpu", "--task", "T1",

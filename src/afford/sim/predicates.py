@@ -87,6 +87,14 @@ def note_turn_start(world, obj: str) -> None:
     world.turn_toward[obj] = _yaw_from(world.site_pose(f"{obj}_handle")[:2, 3], world.site_pose("tcp")[:2, 3])
 
 
+def turned_and_grasped(world, obj: str) -> bool:
+    """Rotate and grasp done (T1, T3): ``obj`` held by its handle, its base lifted over
+    3 cm, upright within 20 deg, the handle turned round (:func:`handle_turned`)."""
+    base_z = world.site_pose(f"{obj}_base")[2, 3]
+    return (held_by_handle(world, obj) and base_z > 0.03 and world.tilt(obj) < math.radians(20)
+            and handle_turned(world, obj))
+
+
 def handle_turned(world, obj: str) -> bool:
     """The handle's direction from the object's axis within TURN_TOLERANCE of
     ``TURNED_HANDLE`` measured from the direction it is turned toward: the gripper as

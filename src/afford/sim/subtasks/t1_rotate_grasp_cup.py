@@ -32,9 +32,7 @@ from afford.sim.subtasks.base import SubTask
 
 def success(world) -> bool:
     """The cup held by its handle, lifted, upright within 20 deg, the handle turned round."""
-    base_z = world.site_pose("cup_base")[2, 3]
-    return (pr.held_by_handle(world, "cup") and base_z > 0.03 and world.tilt("cup") < math.radians(20)
-            and pr.handle_turned(world, "cup"))
+    return pr.turned_and_grasped(world, "cup")
 
 
 def note_start(world) -> None:

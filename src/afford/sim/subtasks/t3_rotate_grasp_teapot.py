@@ -33,9 +33,7 @@ from afford.sim.subtasks.base import SubTask
 
 def success(world) -> bool:
     """The teapot held by its handle, lifted, upright within 20 deg, the handle turned round."""
-    base_z = world.site_pose("teapot_base")[2, 3]
-    return (pr.held_by_handle(world, "teapot") and base_z > 0.03
-            and world.tilt("teapot") < math.radians(20) and pr.handle_turned(world, "teapot"))
+    return pr.turned_and_grasped(world, "teapot")
 
 
 def note_start(world) -> None:
