@@ -14,32 +14,18 @@ from __future__ import annotations
 import numpy as np
 
 from afford.panda import dh_forward_kinematics
-from afford.sim import objects as ob
-from afford.sim import tasks as predicates
-from afford.sim.catalog import (
-    CONTROL_DT,
-    EVENT_NAMES,
-    EVENT_OUTCOME,
-    LAYOUTS,
-    SUBTASKS,
-    TASK_ORDER,
-    WARMUP,
-    check_tasks,
-)
-from afford.sim.demos import make_demonstrator
+from afford.sim.catalog import CONTROL_DT, EVENT_NAMES, EVENT_OUTCOME, LAYOUTS
 from afford.sim.layouts import (
-    HOME_OBJECT,
     demo_fraction,
     home_q,
     sample_layout,
     spread_yaw,
-    turned_yaw,
 )
 from afford.sim.rollout import run_subtask
 from afford.sim.scene import PHYSICS_DT
+from afford.sim.subtasks import SUBTASKS, check_tasks, make_demonstrator
 from afford.sim.world import Observation, TeaPhysics
 
-STAGED_TEA_ML = 150.0  # tea in the cup when T3..T5 count as done
 STAGING_ATTEMPTS = 4  # layouts drawn from an episode's seed before reset gives up
 HOMING_SPEED = 0.6  # rad/s: the fastest joint of a homing move at its peak (Franka: 2.2-2.6)
 HOMING_SETTLE_TICKS = 5  # ticks the homed pose is held before the sub-task begins
@@ -105,7 +91,7 @@ class TeaWorld:
                 sample = spread_yaw(sample, spread, demo_fraction(demo))
             # the homed start, facing the first object (as the authors' robot does before
             # every episode); later sub-tasks of a composite start where the last one ended
-            self.q0 = home_q(sample, HOME_OBJECT[tasks[0]])
+            self.q0 = home_q(sample, SUBTASKS[tasks[0]].home_object)
             if self._stage(tasks[0], sample, rng):
                 self.begin_subtask(tasks[0])
                 return self.observe(render)
@@ -116,28 +102,25 @@ class TeaWorld:
         """Bring the world to the start condition of ``task``; False if a warm-up failed.
 
         Resting prerequisites are staged by placing objects where earlier sub-tasks
-        leave them (cup on the saucer, teapot on its spot, tea in the cup; the cup's and
-        the teapot's handles turned as T1 and T3 leave them); held
+        leave them (each earlier sub-task's ``stage_done``: the cup on the saucer, the
+        teapot on its spot, tea in the cup; the cup's and the teapot's handles turned as
+        T1 and T3 leave them); held
         prerequisites are produced by running the earlier sub-tasks' demonstrators
-        through the one rollout loop (``WARMUP``), with the ticks then discarded. If
+        through the one rollout loop (``SubTask.warmup``), with the ticks then discarded. If
         such a warm-up fails (a start the demonstrator cannot work from, e.g. a
         ``start_noise`` pose it cannot turn the cup from), ``reset`` draws the next
         layout from the seed's stream: the episode stays a pure function of the seed.
         """
-        k = TASK_ORDER.index(task)
+        order = tuple(SUBTASKS)
         phys = self.physics
         phys.reset_scene(sample, self.q0)
         self._clear_log()
-        if k >= 2:  # T1+T2 done: cup upright on the saucer
-            sx, sy, _ = sample.poses["saucer"]
-            phys.place_object("cup", sx, sy, turned_yaw(sample, "cup"), z=ob.SAUCER_THICK)
-        if k >= 5:  # T3..T5 done: teapot on its spot, tea in the cup
-            px, py, _ = sample.poses["place"]
-            phys.place_object("teapot", px, py, turned_yaw(sample, "teapot"))
-            phys.fill_cup(STAGED_TEA_ML)
+        for done in order[:order.index(task)]:  # e.g. T1+T2 done: the cup upright on the saucer
+            if SUBTASKS[done].stage_done is not None:
+                SUBTASKS[done].stage_done(phys, sample)
         phys.forward()
         sub = np.random.default_rng(rng.integers(2**63))
-        for w in WARMUP.get(task, ()):
+        for w in SUBTASKS[task].warmup:
             self.begin_subtask(w)
             if not run_subtask(self, w, make_demonstrator(w, rng=sub), self.observe()).success:
                 return False
@@ -148,10 +131,10 @@ class TeaWorld:
     # ------------------------------------------------------------------ homing
     def home_q(self, task: str) -> np.ndarray:
         """The joints ``task``'s demonstrations begin from on this layout: the homed arm
-        facing its object (``HOME_OBJECT``), with the layout's joint spread."""
+        facing its object (``SubTask.home_object``), with the layout's joint spread."""
         if task not in SUBTASKS:
             raise ValueError(f"unknown sub-task {task!r}; expected one of {tuple(SUBTASKS)}")
-        return home_q(self.physics.layout_sample, HOME_OBJECT[task])
+        return home_q(self.physics.layout_sample, SUBTASKS[task].home_object)
 
     def homing_path(self, task: str, peak_speed: float = HOMING_SPEED) -> list[np.ndarray]:
         """Base-frame TCP targets, one a tick, from the arm's joints now to ``home_q(task)``.
@@ -184,10 +167,12 @@ class TeaWorld:
 
     def note_start(self, name: str) -> None:
         """Note, from the world as it is now, the direction sub-task ``name``'s predicate
-        measures its turn from (``afford.sim.tasks.note_start``): called by
+        measures its turn from (its ``SubTask.note_start``, T1's and T3's): called by
         :meth:`begin_subtask`, and by ``SimRobot.home`` once a ``home_first`` sub-task's
         arm is homed."""
-        predicates.note_start(self.physics, name)
+        s = SUBTASKS.get(name)
+        if s is not None and s.note_start is not None:
+            s.note_start(self.physics)
 
     def subtask_start_time(self, name: str) -> float | None:
         """Seconds from reset at which sub-task ``name`` began, or None if it has not."""
@@ -195,8 +180,11 @@ class TeaWorld:
         return None if tick is None else tick * CONTROL_DT
 
     def subtask_success(self, name: str) -> bool:
-        """Whether sub-task ``name``'s success predicate holds in the current state."""
-        return predicates.subtask_success(self.physics, name)
+        """Whether sub-task ``name``'s success predicate (``SubTask.success``) holds in the
+        current state."""
+        if name not in SUBTASKS:
+            raise ValueError(f"unknown sub-task {name!r}; expected one of {tuple(SUBTASKS)}")
+        return bool(SUBTASKS[name].success(self.physics))
 
     def outcome(self, name: str) -> str:
         """The first failure event since ``name`` began (joint limit, drop, knock-over,
