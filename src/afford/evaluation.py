@@ -132,7 +132,8 @@ def check_sim_spec(spec) -> None:
     policy loads: sub-tasks it does not know or out of its order, or a ``rate_hz`` whose
     period is not a whole number of its control ticks."""
     from afford.compose.spec import SpecError
-    from afford.sim.catalog import CONTROL_DT, TASK_ORDER, check_tasks
+    from afford.sim.catalog import CONTROL_DT
+    from afford.sim.subtasks import TASK_ORDER, check_tasks
 
     where = f"{spec.source}: " if getattr(spec, "source", None) else ""
     try:
