@@ -46,6 +46,12 @@ class Conv1dBlock(nn.Sequential):
         )
 
 
+def step_encoder(dim: int) -> nn.Sequential:
+    """The diffusion step as a ``dim``-D vector: sinusoidal features through a small MLP
+    (Chi et al.'s, shared by both denoisers)."""
+    return nn.Sequential(SinusoidalStepEmbedding(dim), nn.Linear(dim, 4 * dim), nn.Mish(), nn.Linear(4 * dim, dim))
+
+
 class ConditionalResidualBlock1D(nn.Module):
     """Two conv blocks; the first one's output is FiLM-modulated by the condition."""
 
@@ -77,9 +83,7 @@ class ConditionalUnet1D(nn.Module):
         self.config = config
         c = config
         e = c.step_embed_dim
-        self.step_encoder = nn.Sequential(
-            SinusoidalStepEmbedding(e), nn.Linear(e, 4 * e), nn.Mish(), nn.Linear(4 * e, e)
-        )
+        self.step_encoder = step_encoder(e)
         film_dim = e + c.cond_dim
         dims = [c.action_dim, *c.down_dims]
         pairs = list(zip(dims[:-1], dims[1:], strict=True))
@@ -171,9 +175,7 @@ class ConditionalResidualMLP(nn.Module):
         self.config = config
         c = config
         e = c.step_embed_dim
-        self.step_encoder = nn.Sequential(
-            SinusoidalStepEmbedding(e), nn.Linear(e, 4 * e), nn.Mish(), nn.Linear(4 * e, e)
-        )
+        self.step_encoder = step_encoder(e)
         film_dim = e + c.cond_dim
         flat = c.horizon * c.action_dim
         self.inp = nn.Linear(flat + film_dim, c.width)
