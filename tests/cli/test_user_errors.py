@@ -145,6 +145,8 @@ CASES = [
                                               "--cache", str(w / "c")], "--at must be >= 0 seconds"),
     ("demo: --repr bogus", lambda w: ["demo", "--repr", "bogus", "--out", str(w / "r"), "--cache", str(w / "c")],
      "unknown --repr 'bogus'"),
+    ("demo: --preset quick", lambda w: ["demo", "--preset", "quick", "--out", str(w / "r"), "--cache", str(w / "c")],
+     "unknown --preset 'quick'"),
     ("perception calibrate: non-dict", lambda w: ["perception", "calibrate", "--observations", _obs(w, "[5]"),
                                                   "--marker-id", "1", "--marker-length", "0.04"],
      "observation 0: must be an object with image, camera and X_WA, got 5"),

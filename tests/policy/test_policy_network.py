@@ -104,3 +104,10 @@ def test_the_default_preset_trains_with_at_most_a_fifth_of_the_cpu_presets_arith
     assert fast.batch_size == cpu.batch_size
     assert arithmetic("fast") <= arithmetic("cpu") / 5, (arithmetic("fast"), arithmetic("cpu"))
     assert arithmetic("mlp") <= arithmetic("cpu") / 5
+
+
+def test_an_unknown_prediction_type_is_refused_naming_the_choices():
+    from afford.policy.config import SchedulerConfig
+
+    with pytest.raises(ValueError, match=r"prediction_type must be one of \('epsilon', 'sample', 'v_prediction'\)"):
+        SchedulerConfig(prediction_type="velocity")

@@ -122,10 +122,6 @@ class ConditionalUnet1D(nn.Module):
         start = c.down_dims[0]
         self.final = nn.Sequential(Conv1dBlock(start, start, k, g), nn.Conv1d(start, c.action_dim, 1))
 
-    @property
-    def horizon_multiple(self) -> int:
-        return 2 ** (len(self.config.down_dims) - 1)
-
     def forward(self, sample: torch.Tensor, timestep, cond: torch.Tensor) -> torch.Tensor:
         t = timestep if torch.is_tensor(timestep) else torch.as_tensor(timestep, device=sample.device)
         if t.ndim == 0:
@@ -166,9 +162,10 @@ class ConditionalResidualMLPBlock(nn.Module):
 
 
 class ConditionalResidualMLP(nn.Module):
-    """eps_theta over the flattened chunk: ``forward(sample (B, T, action_dim), timestep,
-    cond (B, cond_dim))`` -> the predicted noise with the shape of ``sample``; ``T`` must
-    be the configured ``horizon``."""
+    """The denoiser over the flattened chunk: ``forward(sample (B, T, action_dim), timestep,
+    cond (B, cond_dim))`` -> what the scheduler's ``prediction_type`` names (the noise, the
+    clean chunk or the velocity) with the shape of ``sample``; ``T`` must be the configured
+    ``horizon``."""
 
     def __init__(self, config: NetworkConfig):
         super().__init__()
@@ -181,10 +178,6 @@ class ConditionalResidualMLP(nn.Module):
         self.inp = nn.Linear(flat + film_dim, c.width)
         self.blocks = nn.ModuleList(ConditionalResidualMLPBlock(c.width, film_dim) for _ in range(c.blocks))
         self.out = nn.Sequential(nn.LayerNorm(c.width), nn.Mish(), nn.Linear(c.width, flat))
-
-    @property
-    def horizon_multiple(self) -> int:
-        return 1
 
     def forward(self, sample: torch.Tensor, timestep, cond: torch.Tensor) -> torch.Tensor:
         t = timestep if torch.is_tensor(timestep) else torch.as_tensor(timestep, device=sample.device)
