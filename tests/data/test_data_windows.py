@@ -97,6 +97,23 @@ def test_padding_repeats_first_and_last_steps(root):
     np.testing.assert_allclose(w.decode(last).X_WE[8], ep.X_WE_target[e - 1], atol=2e-5)
 
 
+def test_end_windows_observe_the_demonstrations_end_with_a_chunk_that_holds_at_progress_1(root):
+    root, eps = root
+    plain = load_training_windows(root, representation="oriented", task="T1", noise_copies=0)
+    w = load_training_windows(root, representation="oriented", task="T1", noise_copies=0, end_windows=7)
+    assert len(w) == len(plain) + 7 * len(eps)
+    assert w.data_hash != plain.data_hash
+    ep = eps[0]
+    s, e = _segment(ep, "T1")
+    last = np.flatnonzero(w.episode_index == 0)[-1]
+    assert w.step_index[last] == e - 1  # the final step observed, as the policy sees it when done
+    tail = w.actions[last, 1:]  # every executed action holds the final target, progress 1
+    assert np.all(tail == tail[0]) and tail[0, 10] == 1.0
+    np.testing.assert_allclose(w.decode(last).X_WE[1], ep.X_WE_target[e - 1], atol=2e-5)
+    with pytest.raises(ValueError, match="end_windows .8. runs past the demonstration's last step: at most 7"):
+        load_training_windows(root, task="T1", noise_copies=0, end_windows=8)
+
+
 def test_task_selection_errors(root):
     root, _ = root
     with pytest.raises(ValueError, match="different affordance/tool.*cup_rim/spout"):

@@ -60,10 +60,14 @@ class DataRecipe:
     # of ``progress_noise`` on it, so the state can correct a drifting estimate.
     progress_input: bool = False
     progress_noise: float = PROGRESS_NOISE
+    # Windows past Diffusion Policy's last start (``action_execute - 1`` padded steps): each
+    # observes a later step of the demonstration's end, up to its last, with a chunk that
+    # holds the final pose at progress 1, so the finished state is one the policy has seen.
+    end_windows: int = 0
 
     def __post_init__(self):
         for name, lo in (("noise_copies", 0), ("subsample", 1), ("obs_horizon", 1),
-                         ("action_horizon", 1), ("action_execute", 1)):
+                         ("action_horizon", 1), ("action_execute", 1), ("end_windows", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
                 raise ValueError(f"data {name} must be an integer >= {lo}, got {value!r}")
@@ -82,6 +86,16 @@ class DataRecipe:
             raise ValueError(
                 f"data action_execute ({self.action_execute}) does not fit action_horizon "
                 f"({self.action_horizon}) after obs_horizon ({self.obs_horizon})")
+        if self.end_windows > self.max_end_windows:
+            raise ValueError(
+                f"data end_windows ({self.end_windows}) runs past the demonstration's last step: at "
+                f"most {self.max_end_windows} with action_horizon {self.action_horizon}, "
+                f"action_execute {self.action_execute} and obs_horizon {self.obs_horizon}")
+
+    @property
+    def max_end_windows(self) -> int:
+        """The ``end_windows`` whose last window observes the demonstration's last step."""
+        return self.action_horizon - self.action_execute - self.obs_horizon + 1
 
     def replace(self, **changes) -> DataRecipe:
         unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})

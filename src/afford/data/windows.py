@@ -255,7 +255,7 @@ def load_training_windows(
         )
     (affordance, tool), labels = next(iter(pairs.items()))
 
-    pad_before, pad_after = obs_horizon - 1, action_execute - 1
+    pad_before, pad_after = obs_horizon - 1, action_execute - 1 + recipe.end_windows
     rng = np.random.default_rng(seed)
     progress_rng = np.random.default_rng((int(seed), 1))  # its own stream: the pose noise stays as it is
     h = hashlib.sha256()

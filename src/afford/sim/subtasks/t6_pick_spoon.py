@@ -3,6 +3,7 @@ flat side and lift it straight up, sugar on the scoop."""
 
 from __future__ import annotations
 
+from afford.data.recipe import DataRecipe
 from afford.sim import predicates as pr
 from afford.sim.demos import (
     plan_handle_grasp,
@@ -31,4 +32,9 @@ SUBTASK = SubTask(
     affordance="spoon_handle", tool="ee", target_object="spoon", max_steps=200,
     threshold=0.95, home_object="spoon",
     success=success, plan=plan,
+    # Its demonstrations end the moment the scoop clears the rim, so a learned T6 that has
+    # lifted the spoon sat in a state no window observed: its progress levelled at 0.92-0.96
+    # under the 0.95 switch and the hand drifted on into a joint limit. Windows that observe
+    # the last steps, holding there at progress 1, teach it that it is done (docs/policy.md).
+    data={"end_windows": DataRecipe().max_end_windows},
 )
