@@ -209,3 +209,20 @@ def test_a_cell_another_bench_finished_meanwhile_is_taken_not_evaluated_again(tm
     assert _eval_job((str(tmp_path), cell, no_policy, True)) == finished
     with pytest.raises(CheckpointError, match="no-policy"):
         _eval_job((str(tmp_path), cell, no_policy, False))
+
+
+def test_the_training_bar_counts_no_epochs_of_a_stale_policy_waiting_to_be_set_aside(tmp_path):
+    import json
+
+    from afford.bench import provenance
+    from afford.bench.experiments import _epochs_done
+    from afford.bench.pipeline import write_stamp
+
+    folder = tmp_path / "T2-oriented-10demos-fast-s0"
+    (folder / "checkpoint").mkdir(parents=True)
+    (folder / "checkpoint" / "config.json").write_text(json.dumps({"epoch": 90, "complete": True}))
+    write_stamp(folder / "provenance.json", provenance.stamp("training"))
+    assert _epochs_done(folder) == 90
+    stale = {**provenance.stamp("training"), "source_sha256": "0" * 16}  # trained by other code
+    write_stamp(folder / "provenance.json", stale)
+    assert _epochs_done(folder) == 0

@@ -272,6 +272,9 @@ def train_policies(cache, recipes: dict, workers: int | None = None, progress: b
 
 
 def _epochs_done(policy_dir: Path) -> int:
+    # A stale folder still holds its old, finished checkpoint until its job sets it aside.
+    if provenance.is_stale(read_stamp(policy_dir / "provenance.json"), "training"):
+        return 0
     for name in ("checkpoint", "checkpoint.old"):
         try:
             return int(json.loads((policy_dir / name / "config.json").read_text()).get("epoch", 0))

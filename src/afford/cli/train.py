@@ -64,6 +64,10 @@ def register(subparsers) -> None:
                         "the sub-task has got; docs/policy.md, 'Progress as an input'); default: on for "
                         f"{', '.join(t for t, d in SUBTASK_DATA.items() if d.get('progress_input'))}, "
                         "off for the other sub-tasks")
+    p.add_argument("--end-windows", type=nonnegative_int,
+                   help="windows past the last Diffusion-Policy window, observing the demonstrations' "
+                        "final steps with a chunk that holds at progress 1 (default 0; "
+                        f"{_departures('end_windows')}; at most 7 with the default horizons)")
     p.add_argument("--tensorboard", action="store_true", help="log to OUT/tensorboard (needs tensorboard)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even if a GPU is present")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -115,7 +119,8 @@ def _train(args) -> int:
                                   ("subsample", args.subsample), ("obs_horizon", args.obs_horizon),
                                   ("action_execute", args.action_execute),
                                   ("position_margin", args.position_margin),
-                                  ("progress_input", args.progress_input)) if v is not None}
+                                  ("progress_input", args.progress_input),
+                                  ("end_windows", args.end_windows)) if v is not None}
         data = {**subtask_data(args.task), **data}  # e.g. T7 conditions on its progress
         config = get_preset(args.preset, **overrides, **({"data": data} if data else {}))
         problems = check_dataset(args.data, max_per_kind=1)  # train only on what `dataset check` accepts
