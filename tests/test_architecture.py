@@ -195,6 +195,17 @@ def test_the_panda_is_numbers_on_the_ground_floor():
     assert "mujoco" not in loaded and "torch" not in loaded
 
 
+def test_the_shared_file_helpers_are_on_the_ground_floor():
+    """afford.files (the one TOML reader, the one figure writer) imports nothing of afford,
+    so every package may use it; the MJCF number formatter is the simulator's own."""
+    g = import_graph()
+    assert g["afford.files"] == set()
+    assert {"afford.compose.spec", "afford.perception.config", "afford.compose.report", "afford.data.summary",
+            "afford.sim.layout_figure"} <= {m for m, deps in g.items() if "afford.files" in deps}
+    assert {"afford.sim.scene", "afford.sim.objects", "afford.sim.panda"} <= {
+        m for m, deps in g.items() if "afford.sim.mjcf" in deps}
+
+
 def test_the_data_recipe_knows_no_subtask():
     """The data recipe names no sub-task: their departures from its defaults live in their
     modules (``SubTask.data``, afford.sim.subtasks), and the callers above both (afford

@@ -130,9 +130,7 @@ def test_a_registry_entry_alone_makes_demo_collect_train_and_a_spec_work(tmp_pat
     assert spec.subtasks[0].time_limit == pytest.approx(15.0)
     text = registry_specs.render_spec(SimpleNamespace(name="hover", tag="T8", label="hover", summary="hover.",
                                                       tasks=("T8",)))
-    try:
-        import tomllib
-    except ImportError:  # Python 3.10
-        import tomli as tomllib
-    loaded = spec_from_dict(tomllib.loads(text.replace("{runs}", str(tmp_path / "runs"))))
+    from afford.files import loads_toml
+
+    loaded = spec_from_dict(loads_toml(text.replace("{runs}", str(tmp_path / "runs"))))
     assert loaded.subtasks[0].policy == run and loaded.subtasks[0].threshold == 0.9

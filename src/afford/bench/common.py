@@ -8,6 +8,7 @@ from afford.bench.pipeline import NOISE_COPIES
 from afford.bench.stats import format_rate, wilson_interval
 from afford.compose.spec import ON_JUMP
 from afford.errors import InputError
+from afford.files import save_figure
 from afford.policy.config import DEFAULT_PRESET, PRESET_HELP
 from afford.sim.catalog import LAYOUTS  # noqa: F401  (the benches read the layout names from here)
 from afford.sim.subtasks import task_groups
@@ -113,7 +114,6 @@ def rate_interval(record: dict) -> tuple[float, float, float]:
 
 def save_rate_figure(fig, ax, path: Path, title: str, xlabel: str) -> Path:
     """Finish a success-rate plot (0-1 axis, grid, legend) and write it to ``path``."""
-    import matplotlib.pyplot as plt
 
     ax.set_xlabel(xlabel)
     ax.set_ylabel("success rate")
@@ -121,11 +121,7 @@ def save_rate_figure(fig, ax, path: Path, title: str, xlabel: str) -> Path:
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def bar_plot(groups: list[str], series: dict[str, list[dict]], path: Path, title: str,
@@ -151,11 +147,7 @@ def bar_plot(groups: list[str], series: dict[str, list[dict]], path: Path, title
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=7)
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def failure_counts(record: dict, by_subtask: bool = False) -> dict[str, int]:

@@ -35,6 +35,7 @@ import numpy as np
 
 from afford.bench.hooks import SHIFT_FRAMES, TARGETS, Disturbance
 from afford.errors import InputError
+from afford.files import save_figure
 
 NAME = "disturbance"
 HELP = "move the target object back part-way through a sub-task: progress should drop and recover"
@@ -163,11 +164,7 @@ def plot_disturbance(curves: list[Curve], path: Path, subtask: str, what: str) -
         ax.grid(alpha=0.3)
     ax_pairs.set_ylabel("predicted progress")
     fig.suptitle(f"Self-progress with a disturbance: {what} (dotted line)", fontsize=10)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 @dataclass

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from afford.compose.runner import RunResult
+from afford.files import save_figure
 
 
 def write_step_log(result: RunResult, path) -> Path:
@@ -80,9 +81,4 @@ def plot_progress(results: list[RunResult], path, thresholds: dict[str, float] |
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("predicted progress")
     fig.suptitle(_plain(title) + "  (green: success, red: failure)", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)

@@ -43,12 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
-
 from afford.errors import InputError, did_you_mean
+from afford.files import TOMLDecodeError, loads_toml, read_toml
 from afford.frames import ALL_REPRESENTATIONS
 
 
@@ -332,10 +328,7 @@ def load_spec(path, runs_dir=None, check_checkpoints: bool = True) -> TaskSpec:
     path = Path(path)
     if not path.is_file():
         raise SpecError(f"task spec not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
-        raise SpecError(f"{path}: not valid TOML: {exc or 'nested too deep'}") from None
+    data = read_toml(path, SpecError)
     spec = spec_from_dict(data, source=path, runs_dir=Path(runs_dir) if runs_dir else None)
     if check_checkpoints:
         from afford.policy.checkpoint import read_config, resolve_checkpoint
@@ -388,7 +381,7 @@ def resolve_spec_path(arg: str) -> Path:
 
 def spec_thresholds(path) -> dict[str, float]:
     """``{sub-task: threshold}`` of one spec file."""
-    data = tomllib.loads(Path(path).read_text())
+    data = read_toml(path, InputError)
     return {s["name"]: float(s["threshold"]) for s in data.get("subtask", []) if "threshold" in s}
 
 
@@ -410,11 +403,11 @@ def write_thresholds(path, thresholds: dict[str, float], note: str = "") -> list
             raise ValueError(f"threshold of {name} must be in (0, 1], got {value}")
     try:
         text = path.read_text()
-        tomllib.loads(text)
+        loads_toml(text)
         doc = tomlkit.parse(text)
     except OSError as exc:
         raise InputError(f"spec {str(path)!r}: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, TOMLKitError, UnicodeDecodeError) as exc:
+    except (TOMLDecodeError, TOMLKitError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
     subtasks = doc.get("subtask")
     changed = []
@@ -433,6 +426,6 @@ def write_thresholds(path, thresholds: dict[str, float], note: str = "") -> list
         table["threshold"] = new
         changed.append(str(name))
     text = tomlkit.dumps(doc)
-    tomllib.loads(text)  # never leave a spec that does not parse
+    loads_toml(text)  # never leave a spec that does not parse
     path.write_text(text)
     return changed

@@ -15,6 +15,7 @@ import numpy as np
 
 from afford.data.storage import Dataset, collect_log_problem
 from afford.data.windows import subtask_frames
+from afford.files import save_figure
 from afford.frames import make_representation, matrix_from_rot6d, seen_affordances, seen_tools
 
 
@@ -208,9 +209,4 @@ def plot_funnel(root, out, task: str | None = None, representation: str = "orien
             ax.set_xlabel("x (m)")
             ax.set_ylabel("y (m)")
             ax.set_zlabel("z (m)")
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=90)

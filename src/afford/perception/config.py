@@ -30,11 +30,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
+from afford.files import read_toml
 from afford.frames import check_pose, invert_pose, make_pose
 from afford.perception.aruco import DICTIONARIES
 
@@ -197,11 +193,7 @@ class MarkerLayout:
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"perception config {str(path)!r} does not exist")
-        try:
-            d = tomllib.loads(path.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
-            raise ValueError(f"perception config {str(path)!r} is not valid TOML: {exc or 'nested too deep'}") from None
-        return cls.from_dict(d)
+        return cls.from_dict(read_toml(path, name=f"perception config {str(path)!r}"))
 
     def to_toml(self) -> str:
         """Serialise (``xyz`` + ``quat_wxyz`` for every pose)."""

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from afford.files import save_figure
 from afford.sim.catalog import LAYOUTS, ROBUSTNESS
 from afford.sim.layouts import sample_layout
 
@@ -46,9 +47,4 @@ def plot_layouts(out, samples: int = 300, seed: int = 0) -> Path:
     axes[0].set_ylabel("y (m)")
     axes[-1].legend(loc="lower right", fontsize=7, markerscale=3)
     fig.suptitle("object centres per layout (dashed: the demonstrations' ind regions)")
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=80)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=80)

@@ -28,15 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from afford.sim.markers import MARKERS, marker_geom_name
+from afford.sim.mjcf import vec
 
 OBJ_CONTYPE = 2
 OBJ_CONAFFINITY = 1 | 2 | 4
 CUP_VARIANTS = 12
 TEAPOT_VARIANTS = 4
-
-
-def _f(v) -> str:
-    return " ".join(f"{float(x):.8g}" for x in np.ravel(v))
 
 
 @dataclass(frozen=True)
@@ -110,9 +107,9 @@ def _ring(name: str, r_out: float, wall: float, z0: float, z1: float, n: int,
         a = 2 * np.pi * i / n
         parts.append(
             f'<geom name="{name}_wall{i}" class="{cls}" type="box" '
-            f'pos="{_f([rc * np.cos(a), rc * np.sin(a), (z0 + z1) / 2])}" '
-            f'euler="0 0 {a:.8g}" size="{_f([wall / 2, half_chord, (z1 - z0) / 2])}" '
-            f'rgba="{_f(rgba)}"/>'
+            f'pos="{vec([rc * np.cos(a), rc * np.sin(a), (z0 + z1) / 2])}" '
+            f'euler="0 0 {a:.8g}" size="{vec([wall / 2, half_chord, (z1 - z0) / 2])}" '
+            f'rgba="{vec(rgba)}"/>'
         )
     return "".join(parts)
 
@@ -137,14 +134,14 @@ def _handle(prefix: str, r_wall: float, offset: float, hh: float, hz: float, thi
     strut_len = offset + thick / 2
     x_strut = s * (r_wall - 0.003 + strut_len / 2)
     top, bot = hz + hh / 2 - thick / 2, hz - hh / 2 + thick / 2
-    c = _f(rgba)
+    c = vec(rgba)
     return (
-        f'<geom name="{prefix}_handle_bar" class="obj" type="box" pos="{_f([x_bar, 0, hz])}" '
-        f'size="{_f([thick / 2, thick / 2, hh / 2])}" rgba="{c}"/>'
-        f'<geom name="{prefix}_handle_top" class="obj" type="box" pos="{_f([x_strut, 0, top])}" '
-        f'size="{_f([strut_len / 2 + 0.0015, thick / 2, thick / 2])}" rgba="{c}"/>'
-        f'<geom name="{prefix}_handle_bot" class="obj" type="box" pos="{_f([x_strut, 0, bot])}" '
-        f'size="{_f([strut_len / 2 + 0.0015, thick / 2, thick / 2])}" rgba="{c}"/>'
+        f'<geom name="{prefix}_handle_bar" class="obj" type="box" pos="{vec([x_bar, 0, hz])}" '
+        f'size="{vec([thick / 2, thick / 2, hh / 2])}" rgba="{c}"/>'
+        f'<geom name="{prefix}_handle_top" class="obj" type="box" pos="{vec([x_strut, 0, top])}" '
+        f'size="{vec([strut_len / 2 + 0.0015, thick / 2, thick / 2])}" rgba="{c}"/>'
+        f'<geom name="{prefix}_handle_bot" class="obj" type="box" pos="{vec([x_strut, 0, bot])}" '
+        f'size="{vec([strut_len / 2 + 0.0015, thick / 2, thick / 2])}" rgba="{c}"/>'
     )
 
 
@@ -167,9 +164,9 @@ def _wall_markers(obj: str, materials: dict[int, str] | None, radius: float, z: 
         out.append(
             f'<geom name="{marker_geom_name(obj, mid)}" class="vis" type="box" '
             f'material="{materials[mid]}" '
-            f'pos="{_f((radius + MARKER_STANDOFF + MARKER_THICK / 2) * n + [0, 0, z])}" '
-            f'xyaxes="{_f([-n[1], n[0], 0, 0, 0, 1])}" '
-            f'size="{_f([plate / 2, plate / 2, MARKER_THICK / 2])}"/>'
+            f'pos="{vec((radius + MARKER_STANDOFF + MARKER_THICK / 2) * n + [0, 0, z])}" '
+            f'xyaxes="{vec([-n[1], n[0], 0, 0, 0, 1])}" '
+            f'size="{vec([plate / 2, plate / 2, MARKER_THICK / 2])}"/>'
         )
     return "".join(out)
 
@@ -181,7 +178,7 @@ def cup_body(p: CupParams, pos, yaw: float, markers: dict[int, str] | None) -> s
     inner = p.radius - p.wall
     mass_geoms = (
         f'<geom name="cup_bottom" class="obj" type="cylinder" pos="0 0 0.003" '
-        f'size="{p.radius - 0.002:.6g} 0.003" rgba="{_f(rgba)}"/>'
+        f'size="{p.radius - 0.002:.6g} 0.003" rgba="{vec(rgba)}"/>'
         + _ring("cup", p.radius, p.wall, 0.004, p.height, n, rgba, "obj")
         + _handle("cup", p.radius, p.handle_offset, p.handle_height, p.handle_z,
                   p.handle_thick, rgba, +1.0)
@@ -189,12 +186,12 @@ def cup_body(p: CupParams, pos, yaw: float, markers: dict[int, str] | None) -> s
     # one plate per marker on the wall's faces, half way up, none on the handle side
     mk = _wall_markers("cup", markers, p.radius, p.height / 2, min(0.8 * p.height, 0.03))
     return f"""
-    <body name="cup" pos="{_f(pos)}" euler="0 0 {yaw:.8g}">
+    <body name="cup" pos="{vec(pos)}" euler="0 0 {yaw:.8g}">
       <freejoint name="cup_free"/>
       <inertial pos="0 0 {p.height * 0.4:.6g}" mass="{p.mass:.6g}"
-                diaginertia="{_f([p.mass * (p.radius ** 2 / 2 + p.height ** 2 / 12)] * 2 + [p.mass * p.radius ** 2])}"/>
+                diaginertia="{vec([p.mass * (p.radius ** 2 / 2 + p.height ** 2 / 12)] * 2 + [p.mass * p.radius ** 2])}"/>
       {mass_geoms}{mk}
-      <site name="cup_handle" pos="{_f([p.radius + p.handle_offset, 0, p.handle_z])}" size="0.003"/>
+      <site name="cup_handle" pos="{vec([p.radius + p.handle_offset, 0, p.handle_z])}" size="0.003"/>
       <site name="cup_center" pos="0 0 {p.height:.6g}" size="0.003"/>
       <site name="cup_base" pos="0 0 0" size="0.003"/>
       <geom name="cup_tea" class="vis" type="cylinder" pos="0 0 0.006" size="{inner - 0.001:.6g} 0.0005"
@@ -212,11 +209,11 @@ def saucer_body(pos, yaw: float, markers: dict[int, str] | None) -> str:
         ((mid, _),) = MARKERS["saucer"]
         mk = (f'<geom name="{marker_geom_name("saucer", mid)}" class="vis" type="box" '
               f'material="{markers[mid]}" '
-              f'pos="{_f([SAUCER_RADIUS + 0.016, 0, 0.0008])}" size="0.014 0.014 0.0008"/>'
-              f'<geom class="vis" type="box" pos="{_f([SAUCER_RADIUS + 0.008, 0, 0.0005])}" '
+              f'pos="{vec([SAUCER_RADIUS + 0.016, 0, 0.0008])}" size="0.014 0.014 0.0008"/>'
+              f'<geom class="vis" type="box" pos="{vec([SAUCER_RADIUS + 0.008, 0, 0.0005])}" '
               f'size="0.012 0.006 0.0005" rgba="0.9 0.9 0.9 1"/>')
     return f"""
-    <body name="saucer" pos="{_f(pos)}" euler="0 0 {yaw:.8g}">
+    <body name="saucer" pos="{vec(pos)}" euler="0 0 {yaw:.8g}">
       <freejoint name="saucer_free"/>
       <geom name="saucer_plate" class="obj" type="cylinder" pos="0 0 {SAUCER_THICK / 2}"
             size="{SAUCER_RADIUS} {SAUCER_THICK / 2}" mass="0.15" rgba="0.93 0.93 0.88 1"/>
@@ -226,21 +223,21 @@ def saucer_body(pos, yaw: float, markers: dict[int, str] | None) -> str:
 
 
 def teapot_body(p: TeapotParams, pos, yaw: float, markers: dict[int, str] | None) -> str:
-    c = _f(p.rgba)
+    c = vec(p.rgba)
     ca, sa = np.cos(p.spout_angle), np.sin(p.spout_angle)
     x0, z0 = p.radius - 0.01, p.spout_z + 0.01
     tip = np.array([x0 + p.spout_len * ca, 0.0, z0 + p.spout_len * sa])
     spout = (f'<geom name="teapot_spout_g" class="obj" type="capsule" '
-             f'fromto="{_f([x0, 0, z0])} {_f(tip)}" size="0.009" rgba="{c}"/>')
+             f'fromto="{vec([x0, 0, z0])} {vec(tip)}" size="0.009" rgba="{c}"/>')
     # 40 mm plates around the body, 45% up, none on the spout or the handle side
     mk = _wall_markers("teapot", markers, p.radius, p.height * 0.45, 0.04)
     # spout tool frame: x along the spout axis, z perpendicular in the vertical plane
     spout_quat = [np.cos(-p.spout_angle / 2), 0.0, np.sin(-p.spout_angle / 2), 0.0]
     return f"""
-    <body name="teapot" pos="{_f(pos)}" euler="0 0 {yaw:.8g}">
+    <body name="teapot" pos="{vec(pos)}" euler="0 0 {yaw:.8g}">
       <freejoint name="teapot_free"/>
       <inertial pos="0 0 {p.height * 0.4:.6g}" mass="{p.mass:.6g}"
-                diaginertia="{_f([p.mass * (p.radius ** 2 / 4 + p.height ** 2 / 12)] * 2 + [p.mass * p.radius ** 2 / 2])}"/>
+                diaginertia="{vec([p.mass * (p.radius ** 2 / 4 + p.height ** 2 / 12)] * 2 + [p.mass * p.radius ** 2 / 2])}"/>
       <geom name="teapot_pot" class="obj" type="cylinder" pos="0 0 {p.height / 2:.6g}"
             size="{p.radius:.6g} {p.height / 2:.6g}" rgba="{c}"/>
       <geom name="teapot_lid" class="obj" type="cylinder" pos="0 0 {p.height + 0.008:.6g}"
@@ -248,9 +245,9 @@ def teapot_body(p: TeapotParams, pos, yaw: float, markers: dict[int, str] | None
       {spout}
       {_handle("teapot", p.radius, p.handle_offset, p.handle_height, p.handle_z, p.handle_thick, p.rgba, -1.0)}
       {mk}
-      <site name="teapot_handle" pos="{_f([-(p.radius + p.handle_offset), 0, p.handle_z])}"
+      <site name="teapot_handle" pos="{vec([-(p.radius + p.handle_offset), 0, p.handle_z])}"
             euler="0 0 3.14159265359" size="0.003"/>
-      <site name="teapot_spout" pos="{_f(tip)}" quat="{_f(spout_quat)}" size="0.003"/>
+      <site name="teapot_spout" pos="{vec(tip)}" quat="{vec(spout_quat)}" size="0.003"/>
       <site name="teapot_base" pos="0 0 0" size="0.003"/>
     </body>"""
 
@@ -267,13 +264,13 @@ def bowl_body(pos, yaw: float, markers: dict[int, str] | None) -> str:
         ((mid, _),) = MARKERS["bowl"]
         mk = (f'<geom name="{marker_geom_name("bowl", mid)}" class="vis" type="box" '
               f'material="{markers[mid]}" '
-              f'pos="{_f([-BOWL_RADIUS - 0.0006, 0, BOWL_HEIGHT / 2])}" euler="0 -1.5707963 0" '
+              f'pos="{vec([-BOWL_RADIUS - 0.0006, 0, BOWL_HEIGHT / 2])}" euler="0 -1.5707963 0" '
               f'size="0.016 0.016 0.0005"/>')
     return f"""
-    <body name="bowl" pos="{_f(pos)}" euler="0 0 {yaw:.8g}">
+    <body name="bowl" pos="{vec(pos)}" euler="0 0 {yaw:.8g}">
       <freejoint name="bowl_free"/>
       <geom name="bowl_bottom" class="obj" type="cylinder" pos="0 0 0.004"
-            size="{BOWL_RADIUS - 0.002} 0.004" mass="0.15" rgba="{_f(rgba)}"/>
+            size="{BOWL_RADIUS - 0.002} 0.004" mass="0.15" rgba="{vec(rgba)}"/>
       {_ring("bowl", BOWL_RADIUS, 0.005, 0.006, BOWL_HEIGHT, 12, rgba, "obj")}
       <geom name="bowl_sugar" class="vis" type="cylinder" pos="0 0 {BOWL_SUGAR_Z / 2}"
             size="{BOWL_RADIUS - 0.006} {BOWL_SUGAR_Z / 2 - 0.001}" rgba="1 1 1 1"/>
@@ -312,7 +309,7 @@ def spoon_body(pos, yaw: float) -> str:
     """Teaspoon; body origin = grasp point, x toward the scoop."""
     rgba = "0.75 0.75 0.78 1"
     return f"""
-    <body name="spoon" pos="{_f(pos)}" euler="0 0 {yaw:.8g}">
+    <body name="spoon" pos="{vec(pos)}" euler="0 0 {yaw:.8g}">
       <freejoint name="spoon_free"/>
       <geom name="spoon_shaft" class="obj" type="box" pos="0.03 0 0"
             size="0.06 0.006 {SPOON_THICK / 2}" mass="0.025" rgba="{rgba}"/>

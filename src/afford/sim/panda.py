@@ -16,16 +16,13 @@ from __future__ import annotations
 import numpy as np
 
 from afford.panda import DH, FINGER_TRAVEL, FLANGE_D, HAND_YAW, Q_MAX, Q_MIN, TAU_MAX, TCP_OFFSET
+from afford.sim.mjcf import vec
 
 LINK_MASS = (4.97, 0.65, 3.23, 3.59, 1.23, 1.67, 0.74)
 HAND_MASS = 0.73
 
 ROBOT_CONTYPE = 4  # collision bits: 1 static world, 2 objects, 4 robot
 ROBOT_CONAFFINITY = 1 | 2
-
-
-def _fmt(v) -> str:
-    return " ".join(f"{float(x):.10g}" for x in np.ravel(v))
 
 
 def _quat_rx(alpha: float) -> np.ndarray:
@@ -48,7 +45,7 @@ def _capsule(p0, p1, radius: float, name: str = "", mass: float | None = None) -
     m = f' mass="{mass:.4g}"' if mass is not None else ""
     n = f' name="{name}"' if name else ""
     return (
-        f'<geom{n} class="robot" type="capsule" fromto="{_fmt(p0)} {_fmt(p1)}" '
+        f'<geom{n} class="robot" type="capsule" fromto="{vec(p0, 10)} {vec(p1, 10)}" '
         f'size="{radius:.4g}"{m}/>'
     )
 
@@ -56,7 +53,7 @@ def _capsule(p0, p1, radius: float, name: str = "", mass: float | None = None) -
 def _sphere(p, radius: float, name: str = "", mass: float | None = None) -> str:
     m = f' mass="{mass:.4g}"' if mass is not None else ""
     n = f' name="{name}"' if name else ""
-    return f'<geom{n} class="robot" type="sphere" pos="{_fmt(p)}" size="{radius:.4g}"{m}/>'
+    return f'<geom{n} class="robot" type="sphere" pos="{vec(p, 10)}" size="{radius:.4g}"{m}/>'
 
 
 def panda_defaults() -> str:
@@ -100,7 +97,7 @@ def panda_body(name: str = "panda") -> str:
             geoms.append(_capsule([0, 0, -0.22], [0, 0, 0], 0.045))
         q_lo, q_hi = Q_MIN[i], Q_MAX[i]
         parts.append(
-            f'<body name="link{i + 1}" pos="{_fmt(pos)}" quat="{_fmt(quat)}">'
+            f'<body name="link{i + 1}" pos="{vec(pos, 10)}" quat="{vec(quat, 10)}">'
             f'<joint name="joint{i + 1}" class="robot" axis="0 0 1" '
             f'range="{q_lo:.5f} {q_hi:.5f}" limited="true"/>' + "".join(geoms)
         )
@@ -110,7 +107,7 @@ def panda_body(name: str = "panda") -> str:
     half = HAND_YAW / 2
     hand_quat = np.array([np.cos(half), 0.0, 0.0, np.sin(half)])
     hand = f"""
-      <body name="hand" pos="0 0 {FLANGE_D}" quat="{_fmt(hand_quat)}">
+      <body name="hand" pos="0 0 {FLANGE_D}" quat="{vec(hand_quat, 10)}">
         <inertial pos="0 0 0.03" mass="{HAND_MASS}" diaginertia="0.002 0.0005 0.002"/>
         <geom name="palm" class="robot" type="box" pos="0 0 0.03" size="0.025 0.1 0.028"
               rgba="0.95 0.95 0.95 1" mass="0"/>

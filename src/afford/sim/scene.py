@@ -8,6 +8,7 @@ import numpy as np
 from afford.sim import objects as ob
 from afford.sim import panda
 from afford.sim.markers import MARKERS, marker_png
+from afford.sim.mjcf import vec
 
 PHYSICS_DT = 0.002
 N_DROPS = 40  # visual spheres that show the tea stream
@@ -21,10 +22,6 @@ CAMERAS = {
 }
 
 
-def _f(v) -> str:
-    return " ".join(f"{float(x):.8g}" for x in np.ravel(v))
-
-
 def _camera_xml(name: str, pos, lookat, fovy: float) -> str:
     pos, lookat = np.asarray(pos, float), np.asarray(lookat, float)
     fwd = lookat - pos
@@ -32,7 +29,7 @@ def _camera_xml(name: str, pos, lookat, fovy: float) -> str:
     right = np.cross(fwd, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
     up = np.cross(right, fwd)
-    return f'<camera name="{name}" pos="{_f(pos)}" xyaxes="{_f(right)} {_f(up)}" fovy="{fovy}"/>'
+    return f'<camera name="{name}" pos="{vec(pos)}" xyaxes="{vec(right)} {vec(up)}" fovy="{fovy}"/>'
 
 
 def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
@@ -96,7 +93,7 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
     <light pos="0.5 0 2.0" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.5 0.5 0.5"/>
     <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.3 0.3 0.32 1"
           contype="1" conaffinity="6"/>
-    <geom name="table" type="box" pos="{TABLE_CENTER_X} 0 {-TABLE_HALF[2]}" size="{_f(TABLE_HALF)}"
+    <geom name="table" type="box" pos="{TABLE_CENTER_X} 0 {-TABLE_HALF[2]}" size="{vec(TABLE_HALF)}"
           material="table_mat" contype="1" conaffinity="6" friction="0.8 0.005 0.0001"/>
     {cams}
     <body name="base" mocap="true" pos="0 0 0">
@@ -105,7 +102,7 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
       <site name="base" pos="0 0 0" size="0.005"/>
       {robot}
     </body>
-    <body name="place_spot" mocap="true" pos="{_f(far[0])}">
+    <body name="place_spot" mocap="true" pos="{vec(far[0])}">
       <geom class="vis" type="cylinder" size="0.05 0.0005" rgba="0.2 0.6 0.2 0.5"/>
       <site name="teapot_place" pos="0 0 0" size="0.003"/>
     </body>
