@@ -206,6 +206,30 @@ def test_the_shared_file_helpers_are_on_the_ground_floor():
         m for m, deps in g.items() if "afford.sim.mjcf" in deps}
 
 
+def test_the_bench_engine_imports_no_experiment_and_no_bench_module_the_cli():
+    """afford.bench.engine (cells, cache, provenance, results files) is below the
+    experiments that use it: none of its modules imports an experiment, and nothing in
+    afford.bench imports the command line."""
+    g = import_graph()
+    engine = {m for m in g if m.startswith("afford.bench.engine")}
+    assert {"afford.bench.engine.cells", "afford.bench.engine.pipeline", "afford.bench.engine.provenance"} <= engine
+    for m in engine:
+        above = {d for d in g[m] if d.startswith("afford.bench.") and d not in engine}
+        assert not above, f"{m} imports {sorted(above)}"
+    for m in (m for m in g if m.startswith("afford.bench")):
+        assert not {d for d in g[m] if d.startswith("afford.cli")}, m
+
+
+def test_every_code_input_of_the_provenance_stamps_exists():
+    """A path in CODE_INPUTS that no longer exists (a module moved) would hash as nothing,
+    and the stamps would stop seeing changes to it."""
+    from afford.bench.engine.provenance import CODE_INPUTS
+
+    for scope, paths in CODE_INPUTS.items():
+        for rel in paths:
+            assert (ROOT / rel).exists(), f"{scope}: {rel} is not under {ROOT}"
+
+
 def test_the_data_recipe_knows_no_subtask():
     """The data recipe names no sub-task: their departures from its defaults live in their
     modules (``SubTask.data``, afford.sim.subtasks), and the callers above both (afford

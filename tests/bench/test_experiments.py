@@ -3,8 +3,8 @@ from dataclasses import fields, replace
 
 import pytest
 
-from afford.bench.experiments import Cell, _ray, run_cells
-from afford.bench.hooks import BaseMotion, Disturbance
+from afford.bench.engine.cells import Cell, _ray, run_cells
+from afford.bench.engine.hooks import BaseMotion, Disturbance
 from afford.bench.intra_category import objects_solved, parse_variants
 from afford.errors import InputError
 from afford.evaluation import EVAL_SEED0
@@ -85,7 +85,7 @@ def test_cells_refuse_settings_that_cannot_run():
 
 
 def test_a_cell_spec_carries_its_threshold_and_safety_mode(tmp_path):
-    from afford.bench.experiments import cell_spec
+    from afford.bench.engine.cells import cell_spec
 
     dirs = {"T1": tmp_path / "T1", "T2": tmp_path / "T2"}
     spec = cell_spec(Cell(("T1", "T2"), "oriented", threshold=0.95, on_jump="clamp"), dirs)
@@ -192,8 +192,8 @@ def test_a_cell_another_bench_finished_meanwhile_is_taken_not_evaluated_again(tm
     # other evaluated it. Its evaluation job must take that record, not run it again.
     import json
 
-    from afford.bench import provenance
-    from afford.bench.experiments import _eval_job
+    from afford.bench.engine import provenance
+    from afford.bench.engine.cells import _eval_job
     from afford.policy.checkpoint import CheckpointError
 
     cell = Cell(("T1",), "oriented", 2, "ind", 1)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from afford.bench.disturbance import progress_change, progress_dropped
-from afford.bench.hooks import BaseMotion, Disturbance
+from afford.bench.engine.hooks import BaseMotion, Disturbance
 from afford.sim import TeaWorld
 
 
@@ -85,7 +85,7 @@ def test_t1_disturbance_turns_the_cup_back_once_the_hand_has_let_go():
     """The default T1 disturbance waits until the hand has pinched, turned and let go of
     the cup and risen over its rim, then puts the cup back at its starting yaw and says
     when; while the fingers pinch the cup it is in the hand and left alone."""
-    from afford.bench.hooks import CLEAR_ABOVE
+    from afford.bench.engine.hooks import CLEAR_ABOVE
 
     env = TeaWorld(layout="ind")
     seed, free_at = _turned_seed(env)

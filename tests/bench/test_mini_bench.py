@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-from afford.bench.hooks import Disturbance
+from afford.bench.engine.hooks import Disturbance
 from afford.cli.main import main
 from afford.policy.config import DEFAULT_PRESET
 
@@ -51,7 +51,7 @@ def test_composite_switches_sub_policies_on_the_simulator(cache, monkeypatch):
     from dataclasses import replace
 
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+    from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos, ensure_policy
     from afford.evaluation import evaluate, make_spec
     from afford.sim import TeaWorld
 
@@ -102,7 +102,7 @@ def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache):
     from dataclasses import replace
 
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+    from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos, ensure_policy
     from afford.evaluation import evaluate, make_spec
 
     data = ensure_demos(cache, ["T1"], 2, progress=False)
@@ -139,7 +139,7 @@ def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys):
     import shutil
 
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+    from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos, ensure_policy
 
     data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
     runs = tmp_path / "runs"
@@ -203,10 +203,10 @@ def test_miniature_disturbance_bench_writes_its_table_and_plot(cache, tmp_path):
 
 
 def test_cells_carry_provenance_and_are_recomputed_when_their_code_changes(tmp_path, monkeypatch):
-    from afford.bench import provenance
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.pipeline import ensure_demos
+    from afford.bench.engine import provenance
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.pipeline import ensure_demos
 
     cache = tmp_path / "cache"
     cell = Cell(("T1",), "oriented", 2, "ind", 1, epochs=2, overrides=TINY_OVERRIDES, noise_copies=0,
@@ -252,7 +252,12 @@ def test_a_policy_is_trained_again_when_its_recording_comes_back_with_other_demo
     import shutil
 
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.pipeline import PolicyRecipe, demos_stamp_path, ensure_demos, ensure_policy
+    from afford.bench.engine.pipeline import (
+        PolicyRecipe,
+        demos_stamp_path,
+        ensure_demos,
+        ensure_policy,
+    )
     from afford.policy.checkpoint import read_config, resolve_checkpoint
 
     cache = tmp_path / "cache"
@@ -310,7 +315,7 @@ def test_a_second_trainer_of_one_policy_waits_until_the_first_lets_go(tmp_path):
     import threading
 
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos, ensure_policy
+    from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos, ensure_policy
 
     cache = tmp_path / "cache"
     recipe = PolicyRecipe("T2", "oriented", 1, epochs=1, noise_copies=0, overrides=TINY_OVERRIDES)

@@ -1,9 +1,9 @@
-"""Provenance of cached artefacts and result files (afford.bench.provenance)."""
+"""Provenance of cached artefacts and result files (afford.bench.engine.provenance)."""
 
 import pytest
 
-from afford.bench import provenance
-from afford.bench.results import ResultTable
+from afford.bench.engine import provenance
+from afford.bench.engine.results import ResultTable
 from afford.cli.main import main
 
 
@@ -81,7 +81,7 @@ def test_an_interrupted_json_write_leaves_the_old_file_and_no_temporary_one(tmp_
     import json
     import os
 
-    from afford.bench import pipeline
+    from afford.bench.engine import pipeline
 
     path = tmp_path / "cells" / "cell.json"
     pipeline.write_json_atomic(path, {"successes": 1})

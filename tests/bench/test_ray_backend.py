@@ -23,7 +23,7 @@ class CrashOnce:
         self.marker = marker
 
     def __call__(self, job):
-        from afford.bench.experiments import _eval_job
+        from afford.bench.engine.cells import _eval_job
 
         if not os.path.exists(self.marker):
             open(self.marker, "w").close()
@@ -43,7 +43,7 @@ def cluster():
 
 def test_ray_backend_matches_local_and_retries_a_killed_worker(tmp_path, cluster):
     from afford.bench.common import TINY_OVERRIDES
-    from afford.bench.experiments import Cell, _map, load_cell, run_cells
+    from afford.bench.engine.cells import Cell, _map, load_cell, run_cells
 
     cell = Cell(("T1",), "oriented", 2, "ind", 1, epochs=2, overrides=TINY_OVERRIDES, noise_copies=0)
     (local,) = run_cells(tmp_path / "local", [cell], workers=1, progress=False, backend="local")

@@ -3,7 +3,7 @@ import math
 import pytest
 from scipy.optimize import brentq
 
-from afford.bench.stats import Z_95, format_rate, wilson_interval
+from afford.bench.engine.stats import Z_95, format_rate, wilson_interval
 
 
 def wilson_by_inversion(k, n, z=Z_95):
@@ -40,7 +40,7 @@ def test_format_rate():
 
 
 def test_result_table_records_provenance(tmp_path):
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.results import ResultTable
 
     table = ResultTable("demo", "A table", ["task", "success"], rows=[["T1", "80%"]], command="afford bench x")
     md = table.write(tmp_path, wall_time_s=90).read_text()
@@ -51,7 +51,7 @@ def test_result_table_records_provenance(tmp_path):
 
 def test_result_table_states_the_cells_own_time(tmp_path):
     """A rerun from the cache takes seconds; the file still says what the cells cost."""
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.results import ResultTable
 
     table = ResultTable("demo", "A table", ["task"], command="afford bench x")
     md = table.write(tmp_path, wall_time_s=3, records=[{"wall_s": 120.0}, {"wall_s": 240.0}]).read_text()

@@ -415,7 +415,7 @@ def test_exit_codes_are_documented():
     assert "exit code 2" in readme
 
 
-# Writing into the repository's results/ (afford.bench.provenance) from a tree with
+# Writing into the repository's results/ (afford.bench.engine.provenance) from a tree with
 # uncommitted changes, or from one git cannot read, is refused for every command that can.
 RESULTS_CASES = [
     ("demo", lambda w: ["demo", "--out", str(w / "results" / "demo"), "--cache", str(w / "c")]),
@@ -439,7 +439,7 @@ GIT_STATES = {
 def test_results_folder_is_refused_unless_the_tree_is_known_clean(name, argv, state, tmp_path, monkeypatch, capsys):
     """Issue 61.2: demo and run wrote into results/ from a dirty tree, and a git that could
     not answer (missing, "dubious ownership") let every command through."""
-    from afford.bench import provenance
+    from afford.bench.engine import provenance
 
     work = tmp_path / "work"
     work.mkdir()

@@ -167,7 +167,7 @@ def test_a_failed_or_refused_command_leaves_the_arm_stopped(arm, franka_sim_host
 def _tiny_t1_policy(cache):
     """A tiny T1 policy trained for one epoch on one scripted demonstration (not converged:
     these tests check the machinery on the arm, not the method)."""
-    from afford.bench.pipeline import ensure_demos
+    from afford.bench.engine.pipeline import ensure_demos
     from afford.data import load_training_windows
     from afford.policy.config import SchedulerConfig, TrainConfig
     from afford.policy.train import train_policy

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from afford.bench.pipeline import NOISE_COPIES
-from afford.bench.stats import format_rate, wilson_interval
+from afford.bench.engine.pipeline import NOISE_COPIES
+from afford.bench.engine.stats import format_rate, wilson_interval
 from afford.compose.spec import ON_JUMP
 from afford.errors import InputError
 from afford.files import save_figure
@@ -59,8 +59,8 @@ def add_provenance_arguments(p) -> None:
 
 
 def check_output(args) -> None:
-    """Refuse, before any work, a bench that could not write its results (afford.bench.provenance)."""
-    from afford.bench.provenance import check_clean_results
+    """Refuse, before any work, a bench that could not write its results (afford.bench.engine.provenance)."""
+    from afford.bench.engine.provenance import check_clean_results
 
     check_clean_results(args.out, args.allow_dirty)
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from afford.bench.hooks import SHIFT_FRAMES, TARGETS, Disturbance
+from afford.bench.engine.hooks import SHIFT_FRAMES, TARGETS, Disturbance
 from afford.errors import InputError
 from afford.files import save_figure
 
@@ -213,9 +213,9 @@ def summarise(rec_plain: dict, rec_dist: dict, disturbance: Disturbance, tasks) 
 
 def run(args) -> int:
     from afford.bench.common import cell_options, check_output, rate
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
-    from afford.bench.stats import format_rate
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import ResultTable
+    from afford.bench.engine.stats import format_rate
 
     t0 = time.time()
     opts = cell_options(args)

@@ -73,9 +73,9 @@ def run(args) -> int:
         check_output,
         split_list,
     )
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
-    from afford.bench.stats import format_rate
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import ResultTable
+    from afford.bench.engine.stats import format_rate
     from afford.frames import ALL_REPRESENTATIONS
 
     t0 = time.time()

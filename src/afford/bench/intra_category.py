@@ -54,8 +54,8 @@ def objects_solved(tasks: list[str], records: list[dict]) -> dict[str, tuple[int
 
 def run(args) -> int:
     from afford.bench.common import TASK_GROUPS, cell_options, check_output, failure_counts, rate
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import ResultTable
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
     t0 = time.time()

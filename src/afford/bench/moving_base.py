@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from afford.bench.hooks import BaseMotion
+from afford.bench.engine.hooks import BaseMotion
 
 NAME = "moving-base"
 HELP = "cup rearrangement with the robot base standing still vs moving during execution"
@@ -28,8 +28,8 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from afford.bench.common import TASK_GROUPS, cell_options, check_output, rate
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
     check_output(args)

@@ -33,8 +33,8 @@ def run(args) -> int:
         rate,
         split_list,
     )
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
     layouts = split_list(args.layouts, LAYOUTS, "layout")

@@ -85,7 +85,7 @@ def variants(presets, budgets, widths=(), obs_horizons=(), executes=(), margins=
 def cheapest_at_plateau(rows: list[dict]) -> dict:
     """The row with the least training time whose pooled success reaches the lower 95% Wilson
     bound of the best row's (``rows``: dicts with ``successes``, ``episodes``, ``train_s``)."""
-    from afford.bench.stats import wilson_interval
+    from afford.bench.engine.stats import wilson_interval
 
     best = max(rows, key=lambda r: (r["successes"] / r["episodes"], -r["train_s"]))
     floor = wilson_interval(best["successes"], best["episodes"])[0]
@@ -137,8 +137,8 @@ def _training_cost(cache, recipe) -> dict:
 
 def run(args) -> int:
     from afford.bench.common import LAYOUTS, TASK_GROUPS, cell_options, pooled, rate, split_list
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import ResultTable
     from afford.frames import ALL_REPRESENTATIONS
     from afford.policy.config import PRESETS
 

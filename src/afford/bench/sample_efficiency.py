@@ -51,8 +51,8 @@ def run(args) -> int:
         rate_interval,
         split_list,
     )
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import ResultTable
     from afford.frames import ALL_REPRESENTATIONS
     from afford.policy import get_preset
 

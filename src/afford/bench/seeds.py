@@ -44,8 +44,8 @@ def run(args) -> int:
         rate,
         split_list,
     )
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import ResultTable
     from afford.frames import ALL_REPRESENTATIONS
 
     t0 = time.time()

@@ -106,7 +106,7 @@ def angle_span(deg) -> tuple[float, float]:
 
 def run(args) -> int:
     from afford.bench.common import LAYOUTS, REPR_LABELS, check_output, split_list
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.results import ResultTable
     from afford.evaluation import DEMO_SEED0, EVAL_SEED0
     from afford.frames import ALL_REPRESENTATIONS, make_representation
     from afford.sim import SUBTASKS

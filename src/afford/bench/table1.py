@@ -76,8 +76,8 @@ def representation_table(args, name: str, title: str, tasks, reprs, layouts, pap
         check_output,
         rate,
     )
-    from afford.bench.experiments import Cell, run_cells
-    from afford.bench.results import ResultTable
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
     check_output(args)

@@ -108,7 +108,7 @@ def video_file(path, flag: str = "--video") -> Path:
 
 
 def add_allow_dirty(p) -> None:
-    """``--allow-dirty``, as the benches have it (afford.bench.provenance.check_clean_results)."""
+    """``--allow-dirty``, as the benches have it (afford.bench.engine.provenance.check_clean_results)."""
     p.add_argument("--allow-dirty", action="store_true",
                    help="write into the repository's results/ although the tree has uncommitted changes "
                         "or git cannot tell (the files say so); default: refuse")
@@ -117,6 +117,6 @@ def add_allow_dirty(p) -> None:
 def check_results_folder(out, args) -> None:
     """Refuse an output folder in the repository's ``results/`` from a tree with uncommitted
     changes, or one git cannot read, unless ``--allow-dirty``."""
-    from afford.bench.provenance import check_clean_results
+    from afford.bench.engine.provenance import check_clean_results
 
     check_clean_results(out, getattr(args, "allow_dirty", False))

@@ -53,9 +53,9 @@ def register(subparsers) -> None:
 
 
 def _run(args) -> int:
-    from afford.bench.experiments import train_policies
-    from afford.bench.pipeline import PolicyRecipe, ensure_demos
-    from afford.bench.stats import format_rate
+    from afford.bench.engine.cells import train_policies
+    from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos
+    from afford.bench.engine.stats import format_rate
     from afford.compose.report import plot_progress
     from afford.data.summary import plot_funnel
     from afford.evaluation import evaluate, make_spec
@@ -125,7 +125,7 @@ def _fmt_failures(failures: dict) -> str:
 
 
 def _write_report(out: Path, args, rows, plots, funnel, timings, total, video_made: bool) -> None:
-    from afford.bench.results import command_line, git_commit, machine_description
+    from afford.bench.engine.results import command_line, git_commit, machine_description
 
     lines = [
         "# afford demo: cup rearrangement from 10 demonstrations",

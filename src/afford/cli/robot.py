@@ -176,7 +176,7 @@ def _check_arm_speed(args, spec) -> None:
 def run_on_robot(args) -> int:
     """One run of the spec on ``--robot`` (the arm; or the simulator when streaming a view),
     logs to ``--out``; the robot is closed (the arm brought to rest) however the run ends."""
-    from afford.bench.results import git_commit
+    from afford.bench.engine.results import git_commit
     from afford.compose import TaskRunner, close_robot, load_spec, start_robot
     from afford.compose.report import write_result_json, write_step_log
     from afford.compose.robot import RobotError

@@ -59,8 +59,8 @@ def register(subparsers) -> None:
 
 
 def _run(args) -> int:
-    from afford.bench.results import git_commit
-    from afford.bench.stats import format_rate
+    from afford.bench.engine.results import git_commit
+    from afford.bench.engine.stats import format_rate
     from afford.compose import StepLog, load_spec
     from afford.compose.report import plot_progress, write_result_json, write_step_log
     from afford.compose.spec import resolve_spec_path

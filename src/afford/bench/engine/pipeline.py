@@ -7,9 +7,9 @@ Every artefact lives under one cache folder and is named by what made it:
 * ``policies/<task>-<repr>-<n>demos-<preset>[-<non-default options>]-s<seed>``
   (:attr:`PolicyRecipe.name`): a trained sub-policy (``train_policy(..., resume=True)``
   continues a killed run; ``<name>.lock`` beside it keeps a second trainer waiting);
-* finished evaluation cells are cached by the caller (``afford.bench.experiments``).
+* finished evaluation cells are cached by the caller (``afford.bench.engine.cells``).
 
-Each recording and policy carries a provenance stamp (``afford.bench.provenance``:
+Each recording and policy carries a provenance stamp (``afford.bench.engine.provenance``:
 ``demos/<name>.provenance.json``, ``policies/<name>/provenance.json``). One made by other
 code inputs than today's is *stale*: it is moved aside to ``<name>.stale-<hash>`` (nothing
 is deleted) and made again, unless ``reuse_stale`` keeps it.
@@ -26,7 +26,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from afford.bench import provenance
+from afford.bench.engine import provenance
 from afford.data.recipe import NOISE_COPIES  # 5, as the authors
 from afford.evaluation import DEMO_SEED0
 from afford.policy.config import DEFAULT_PRESET

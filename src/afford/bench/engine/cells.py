@@ -6,7 +6,7 @@ with one representation, trained on ``demos`` demonstrations, on one layout.
 train every needed policy, evaluate every cell -- each a parallel map over the
 unique jobs (so two cells never train the same policy at once). Each finished
 cell is written to ``<cache>/cells/<key>.json`` with its provenance
-(``afford.bench.provenance``: commit, dirty flag and diff hash, machine, its own
+(``afford.bench.engine.provenance``: commit, dirty flag and diff hash, machine, its own
 evaluation time, the hash of its code inputs); an interrupted bench skips them when
 rerun, and trained policies and recordings are reused as well. A cell whose code
 inputs changed since is evaluated again unless ``reuse_stale``.
@@ -21,9 +21,9 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from afford.bench import provenance
-from afford.bench.hooks import BaseMotion, Disturbance
-from afford.bench.pipeline import NOISE_COPIES, PolicyRecipe, read_stamp, write_json_atomic
+from afford.bench.engine import provenance
+from afford.bench.engine.hooks import BaseMotion, Disturbance
+from afford.bench.engine.pipeline import NOISE_COPIES, PolicyRecipe, read_stamp, write_json_atomic
 from afford.errors import InputError
 from afford.evaluation import EVAL_SEED0, PERCEPTION_SOURCES
 from afford.policy.config import DEFAULT_PRESET
@@ -135,7 +135,7 @@ def _frozen(value):
 
 def _demos_job(args):
     cache, (tasks, cup, teapot), demos, reuse_stale = args
-    from afford.bench.pipeline import ensure_demos, limit_threads
+    from afford.bench.engine.pipeline import ensure_demos, limit_threads
 
     limit_threads(1)
     return str(ensure_demos(cache, tasks, demos, cup=cup, teapot=teapot, progress=False, reuse_stale=reuse_stale))
@@ -143,7 +143,7 @@ def _demos_job(args):
 
 def _train_job(args):
     cache, data_dir, recipe, reuse_stale = args
-    from afford.bench.pipeline import ensure_policy, limit_threads
+    from afford.bench.engine.pipeline import ensure_policy, limit_threads
 
     limit_threads(1)
     return str(ensure_policy(cache, data_dir, recipe, progress=False, reuse_stale=reuse_stale))
@@ -151,7 +151,7 @@ def _train_job(args):
 
 def _eval_job(args):
     cache, cell, policy_dirs, reuse_stale = args
-    from afford.bench.pipeline import limit_threads
+    from afford.bench.engine.pipeline import limit_threads
     from afford.evaluation import evaluate
 
     # Another bench on the same cache may have evaluated this cell since this one made its

@@ -1,7 +1,7 @@
 """Result files of an experiment: Markdown, CSV and the provenance of the numbers.
 
 Every ``results/<name>.md`` states the exact command, the machine and the commit that
-assembled it, and -- from each cell's own stamp (``afford.bench.provenance``) -- the
+assembled it, and -- from each cell's own stamp (``afford.bench.engine.provenance``) -- the
 commits, machines and code hashes its cells were evaluated with, so a number can always
 be traced to the code that made it.
 """
@@ -20,14 +20,14 @@ from pathlib import Path
 def git_commit() -> str:
     """The commit of the ``afford`` source (not of the working directory), ``-dirty`` when
     it has uncommitted changes."""
-    from afford.bench.provenance import git_state
+    from afford.bench.engine.provenance import git_state
 
     git = git_state()
     return "unknown" if git["commit"] is None else git["commit"] + ("-dirty" if git["dirty"] else "")
 
 
 def machine_description() -> str:
-    from afford.bench.provenance import machine
+    from afford.bench.engine.provenance import machine
 
     return f"{machine()}, {platform.system()} {platform.release()}, Python {platform.python_version()}"
 
@@ -53,12 +53,12 @@ class ResultTable:
 
     def write(self, out_dir, wall_time_s: float, records=(), allow_dirty: bool = False) -> Path:
         """Writes ``<name>.csv`` and ``<name>.md``; ``records`` are the cells the rows came from
-        (``afford.bench.experiments.run_cells``). The file names the commits, machines and
+        (``afford.bench.engine.cells.run_cells``). The file names the commits, machines and
         code hashes its cells were evaluated with (a table may be assembled from cells
         cached at other commits) and each cell's own evaluation time: a rerun that finds
         every cell cached takes seconds, which alone would say nothing. Writing into the
         repository's ``results/`` from a dirty tree is refused unless ``allow_dirty``."""
-        from afford.bench.provenance import check_clean_results, git_state
+        from afford.bench.engine.provenance import check_clean_results, git_state
 
         check_clean_results(out_dir, allow_dirty)
         records = list(records)
@@ -106,14 +106,14 @@ def _counted(values) -> str:
 
 def _cell_provenance(records) -> list[str]:
     """Lines naming the distinct commits, machines and evaluation-code hashes of ``records``."""
-    from afford.bench.provenance import commit_label
+    from afford.bench.engine.provenance import commit_label
 
     if not records:
         return []
     stamps = [r.get("provenance") or {} for r in records]
     lines = [f"- cells evaluated at commit: {_counted(commit_label(p) for p in stamps)}",
              f"- cells evaluated on: {_counted(p.get('machine', 'unknown') for p in stamps)}",
-             f"- cells' evaluation code (sha256 of afford.bench.provenance.CODE_INPUTS): "
+             f"- cells' evaluation code (sha256 of afford.bench.engine.provenance.CODE_INPUTS): "
              f"{_counted(p.get('source_sha256', 'unknown') for p in stamps)}"]
     stale = sum(bool(r.get("reused_stale")) for r in records)
     if stale:

@@ -2,7 +2,7 @@
 
 A :class:`Disturbance` moves a sub-task's target object once, part-way through it (the
 paper's disturbance figure); a :class:`BaseMotion` drives the mobile base during
-execution. Both are frozen dataclasses that a :class:`afford.bench.experiments.Cell`
+execution. Both are frozen dataclasses that a :class:`afford.bench.engine.cells.Cell`
 holds and puts in its cache key; calling one builds a fresh ``on_tick(env, obs)`` hook
 for one episode (``afford.evaluation.evaluate(make_on_tick=...)``), so hooks may keep
 per-episode state. This module imports nothing of the bench, so the engine

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from afford.errors import InputError
 
-PACKAGE = Path(__file__).resolve().parent.parent  # src/afford
+PACKAGE = Path(__file__).resolve().parents[2]  # src/afford
 
 # What each kind of artefact's numbers depend on, as paths under src/afford. The
 # evaluation scope covers everything an episode runs through; formatting and caching
@@ -29,7 +29,7 @@ CODE_INPUTS = {
     "recording": ("sim", "data", "frames"),
     "training": ("frames", "data", "policy"),
     "evaluation": ("frames", "data", "policy", "compose", "sim", "robots", "perception",
-                   "evaluation.py", "bench/hooks.py"),
+                   "evaluation.py", "bench/engine/hooks.py"),
 }
 
 
