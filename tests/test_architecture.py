@@ -218,6 +218,13 @@ def test_the_bench_engine_imports_no_experiment_and_no_bench_module_the_cli():
         assert not above, f"{m} imports {sorted(above)}"
     for m in (m for m in g if m.startswith("afford.bench")):
         assert not {d for d in g[m] if d.startswith("afford.cli")}, m
+    # the experiments are functions over typed configs: none of them parses a command line
+    for name, path in module_names().items():
+        if name.startswith("afford.bench"):
+            tree = ast.parse(path.read_text())
+            imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+            imported |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+            assert "argparse" not in imported, f"{name} imports argparse"
 
 
 def test_every_code_input_of_the_provenance_stamps_exists():

@@ -5,7 +5,8 @@ import pytest
 
 from afford.bench.engine.cells import Cell, _ray, run_cells
 from afford.bench.engine.hooks import BaseMotion, Disturbance
-from afford.bench.intra_category import objects_solved, parse_variants
+from afford.bench.intra_category import objects_solved
+from afford.cli.bench import parse_variants
 from afford.errors import InputError
 from afford.evaluation import EVAL_SEED0
 

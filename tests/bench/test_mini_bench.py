@@ -11,7 +11,9 @@ import json
 import numpy as np
 import pytest
 
+from afford.bench import table1
 from afford.bench.engine.hooks import Disturbance
+from afford.bench.table1 import Table1Config
 from afford.cli.main import main
 from afford.policy.config import DEFAULT_PRESET
 
@@ -23,11 +25,9 @@ def cache(tmp_path_factory):
     return tmp_path_factory.mktemp("bench-cache")
 
 
-def test_miniature_table1_runs_end_to_end_and_resumes(cache, tmp_path):
-    argv = ["bench", "table1", "--tasks", "T1", "--reprs", "oriented,global", "--layouts", "ind,ood",
-            "--episodes", "2", "--demos", "2", "--tiny", "--workers", "1",
-            "--cache", str(cache), "--out", str(tmp_path)]
-    assert main(argv) == 0
+def test_miniature_table1_runs_end_to_end_and_resumes(cache, tmp_path, tiny):
+    config = Table1Config(("T1",), ("oriented", "global"), 2, ("ind", "ood"), tiny(cache, tmp_path, episodes=2))
+    assert table1.run(config) == tmp_path / "table1.md"
     md = (tmp_path / "table1.md").read_text()
     assert "- command:" in md and "- git commit:" in md and "- machine:" in md
     rows = list(csv.reader((tmp_path / "table1.csv").open()))
@@ -42,21 +42,20 @@ def test_miniature_table1_runs_end_to_end_and_resumes(cache, tmp_path):
     assert {o["seed"] for o in record["outcomes"]} == {100_000, 100_001}
     # A rerun finds every cell cached and rewrites the same table.
     before = {p.name: p.stat().st_mtime for p in cells}
-    assert main(argv) == 0
+    table1.run(config)
     assert {p.name: p.stat().st_mtime for p in sorted((cache / "cells").glob("*.json"))} == before
     assert list(csv.reader((tmp_path / "table1.csv").open())) == rows
 
 
-def test_composite_switches_sub_policies_on_the_simulator(cache, monkeypatch):
+def test_composite_switches_sub_policies_on_the_simulator(cache, monkeypatch, tiny_overrides):
     from dataclasses import replace
 
-    from afford.bench.common import TINY_OVERRIDES
     from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos, ensure_policy
     from afford.evaluation import evaluate, make_spec
     from afford.sim import TeaWorld
 
     data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
-    policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=TINY_OVERRIDES),
+    policies = {t: ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=tiny_overrides),
                                  progress=False) for t in ("T1", "T2")}
     # A very low threshold makes even an untrained progress head switch, so both run; the
     # safety limits are opened (to the widest a spec allows) so that the untrained policy's wild
@@ -98,16 +97,15 @@ def test_composite_switches_sub_policies_on_the_simulator(cache, monkeypatch):
     assert np.delete(jumps, n1).max(initial=0.0) < 0.01
 
 
-def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache):
+def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache, tiny_overrides):
     from dataclasses import replace
 
-    from afford.bench.common import TINY_OVERRIDES
     from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos, ensure_policy
     from afford.evaluation import evaluate, make_spec
 
     data = ensure_demos(cache, ["T1"], 2, progress=False)
     policy = ensure_policy(cache, data, PolicyRecipe("T1", "oriented", 2, epochs=2, noise_copies=0,
-                                                     overrides=TINY_OVERRIDES), progress=False)
+                                                     overrides=tiny_overrides), progress=False)
     seen = []  # (hook number, episode time) of every tick
     made = []  # hook numbers, in the order evaluate asked for them
 
@@ -134,17 +132,16 @@ def test_bench_rejects_unknown_names(tmp_path, capsys):
     assert "unknown representation ['pixels']" in capsys.readouterr().err
 
 
-def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys):
+def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys, tiny_overrides):
     """`afford run --spec cup_rearrangement --runs DIR` finds policies trained into DIR/T1, DIR/T2."""
     import shutil
 
-    from afford.bench.common import TINY_OVERRIDES
     from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos, ensure_policy
 
     data = ensure_demos(cache, ["T1", "T2"], 2, progress=False)
     runs = tmp_path / "runs"
     for t in ("T1", "T2"):
-        src = ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=TINY_OVERRIDES),
+        src = ensure_policy(cache, data, PolicyRecipe(t, "oriented", 2, epochs=2, noise_copies=0, overrides=tiny_overrides),
                             progress=False)
         shutil.copytree(src, runs / t)
     out = tmp_path / "out"
@@ -165,14 +162,14 @@ def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys):
     assert "trained for representation 'oriented'" in capsys.readouterr().err
 
 
-def test_miniature_sample_efficiency_gives_every_count_the_same_steps(cache, tmp_path):
-    argv = ["bench", "sample-efficiency", "--task", "T1", "--reprs", "oriented", "--layouts", "ind",
-            "--demos", "2,1", "--episodes", "1", "--tiny", "--workers", "1",
-            "--cache", str(cache), "--out", str(tmp_path)]
-    assert main(argv) == 0
+def test_miniature_sample_efficiency_gives_every_count_the_same_steps(cache, tmp_path, tiny):
+    from afford.bench import sample_efficiency
+
+    sample_efficiency.run(sample_efficiency.SampleEfficiencyConfig(
+        demos=(2, 1), reprs=("oriented",), task="T1", layouts=("ind",), settings=tiny(cache, tmp_path)))
     rows = list(csv.reader((tmp_path / "sample_efficiency.csv").open()))
     assert rows[0] == ["Demos", "Epochs", "Oriented affordance (ours) (ind)"]
-    # the smallest count trains the --tiny epochs (2); twice the demos, half the epochs
+    # the smallest count trains the tiny settings' epochs (2); twice the demos, half the epochs
     assert [r[:2] for r in rows[1:]] == [["1", "2"], ["2", "1"]]
     assert all(r[2].endswith("/1)") for r in rows[1:])
     trained = {p.parent.parent.name.split("-n0-")[0]: json.loads(p.read_text())["epoch"]
@@ -189,10 +186,11 @@ def test_sample_efficiency_refuses_bad_counts(tmp_path, capsys):
     assert "at least 1" in capsys.readouterr().err
 
 
-def test_miniature_disturbance_bench_writes_its_table_and_plot(cache, tmp_path):
-    argv = ["bench", "disturbance", "--subtask", "T2", "--at", "0", "--episodes", "1", "--demos", "2",
-            "--tiny", "--workers", "1", "--cache", str(cache), "--out", str(tmp_path)]
-    assert main(argv) == 0
+def test_miniature_disturbance_bench_writes_its_table_and_plot(cache, tmp_path, tiny):
+    from afford.bench import disturbance
+
+    disturbance.run(disturbance.DisturbanceConfig(Disturbance.default("T2", at_s=0.0), demos=2,
+                                                  settings=tiny(cache, tmp_path)))
     rows = list(csv.reader((tmp_path / "disturbance_T2.csv").open()))
     assert rows[0] == ["Condition", "T2 success", "Disturbed", "Progress dropped", "Recovered",
                        "Progress vs undisturbed"]
@@ -202,14 +200,13 @@ def test_miniature_disturbance_bench_writes_its_table_and_plot(cache, tmp_path):
     assert (tmp_path / "disturbance_T2.png").stat().st_size > 1000
 
 
-def test_cells_carry_provenance_and_are_recomputed_when_their_code_changes(tmp_path, monkeypatch):
-    from afford.bench.common import TINY_OVERRIDES
+def test_cells_carry_provenance_and_are_recomputed_when_their_code_changes(tmp_path, monkeypatch, tiny_overrides):
     from afford.bench.engine import provenance
     from afford.bench.engine.cells import Cell, run_cells
     from afford.bench.engine.pipeline import ensure_demos
 
     cache = tmp_path / "cache"
-    cell = Cell(("T1",), "oriented", 2, "ind", 1, epochs=2, overrides=TINY_OVERRIDES, noise_copies=0,
+    cell = Cell(("T1",), "oriented", 2, "ind", 1, epochs=2, overrides=tiny_overrides, noise_copies=0,
                 seed0=100_005)
     (rec,) = run_cells(cache, [cell], workers=1, progress=False)
     stamp = rec["provenance"]
@@ -245,13 +242,12 @@ def test_cells_carry_provenance_and_are_recomputed_when_their_code_changes(tmp_p
     assert len(list(data.parent.glob(data.name + ".provenance.json.stale-*"))) == 1  # and its stamp
 
 
-def test_a_policy_is_trained_again_when_its_recording_comes_back_with_other_demonstrations(tmp_path):
+def test_a_policy_is_trained_again_when_its_recording_comes_back_with_other_demonstrations(tmp_path, tiny_overrides):
     """A changed demonstrator re-records a recording under the same name; the policy
     trained on the old one must not be reused, while a recording that came back the same
     keeps its policy."""
     import shutil
 
-    from afford.bench.common import TINY_OVERRIDES
     from afford.bench.engine.pipeline import (
         PolicyRecipe,
         demos_stamp_path,
@@ -261,7 +257,7 @@ def test_a_policy_is_trained_again_when_its_recording_comes_back_with_other_demo
     from afford.policy.checkpoint import read_config, resolve_checkpoint
 
     cache = tmp_path / "cache"
-    recipe = PolicyRecipe("T2", "oriented", 1, epochs=1, noise_copies=0, overrides=TINY_OVERRIDES)
+    recipe = PolicyRecipe("T2", "oriented", 1, epochs=1, noise_copies=0, overrides=tiny_overrides)
     data = ensure_demos(cache, ["T2"], 1, progress=False)
     policy = ensure_policy(cache, data, recipe, progress=False)
     first = read_config(resolve_checkpoint(policy))["data_hash"]
@@ -281,44 +277,40 @@ def test_a_policy_is_trained_again_when_its_recording_comes_back_with_other_demo
     assert len(list(policy.parent.glob(policy.name + ".stale-*"))) == 1
 
 
-def _tiny(name, cache, out, *extra):
-    return ["bench", name, "--episodes", "1", "--demos", "2", "--tiny", "--workers", "1",
-            "--cache", str(cache), "--out", str(out), *extra]
+def test_miniature_moving_base_perception_and_frame_variant_benches(cache, tmp_path, tiny):
+    from afford.bench import frame_variant, moving_base, perception
 
-
-def test_miniature_moving_base_perception_and_frame_variant_benches(cache, tmp_path):
-    assert main(_tiny("moving-base", cache, tmp_path)) == 0
+    moving_base.run(moving_base.MovingBaseConfig(demos=2, settings=tiny(cache, tmp_path)))
     rows = list(csv.reader((tmp_path / "moving_base.csv").open()))
     assert [r[0] for r in rows[1:]] == ["standing still", "moving (<= 0.04 m/s, 0.08 rad/s)"]
     cells = [json.loads(p.read_text()) for p in (cache / "cells").glob("T1+T2-oriented-2d-ind-1ep-*.json")]
     assert {(c["cell"]["mobile_base"], str(c["cell"]["base_motion"])) for c in cells} >= {
         (True, "None"), (True, str({"speed": 0.04, "turn": 0.08, "period_s": 4.0}))}
 
-    assert main(_tiny("perception", cache, tmp_path, "--layouts", "ind")) == 0
+    perception.run(perception.PerceptionConfig(demos=2, layouts=("ind",), settings=tiny(cache, tmp_path)))
     rows = list(csv.reader((tmp_path / "perception.csv").open()))
     assert rows[0] == ["Affordance poses", "IND", "failures", "Paper"]
     assert [r[3] for r in rows[1:]] == ["-", "80% (ArUco)"] and all(r[1].endswith("/1)") for r in rows[1:])
     assert "marker-free pipeline (FoundationPose) 70%" in (tmp_path / "perception.md").read_text()
 
-    assert main(_tiny("frame-variant", cache, tmp_path, "--tasks", "T1")) == 0
+    frame_variant.run(frame_variant.FrameVariantConfig(("T1",), demos=2, settings=tiny(cache, tmp_path)))
     rows = list(csv.reader((tmp_path / "frame_variant.csv").open()))
     assert rows[0][2:] == ["Oriented, paper's minimal rotation IND", "Oriented, paper's minimal rotation OOD",
                            "Oriented affordance (ours) IND", "Oriented affordance (ours) OOD"]
     assert list((cache / "policies").glob("T1-oriented_paper-2demos-*")) and len(rows) == 2
 
 
-def test_a_second_trainer_of_one_policy_waits_until_the_first_lets_go(tmp_path):
+def test_a_second_trainer_of_one_policy_waits_until_the_first_lets_go(tmp_path, tiny_overrides):
     """Two benches on one cache asking for the same policy: the second must not train it
     beside the first (they would overwrite each other's checkpoint) but wait until the first
     lets go, then take what it left: here nothing, so it trains."""
     import fcntl
     import threading
 
-    from afford.bench.common import TINY_OVERRIDES
     from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos, ensure_policy
 
     cache = tmp_path / "cache"
-    recipe = PolicyRecipe("T2", "oriented", 1, epochs=1, noise_copies=0, overrides=TINY_OVERRIDES)
+    recipe = PolicyRecipe("T2", "oriented", 1, epochs=1, noise_copies=0, overrides=tiny_overrides)
     data = ensure_demos(cache, ["T2"], 1, progress=False)
     policy = cache / "policies" / recipe.name
     policy.parent.mkdir(parents=True)
@@ -333,8 +325,10 @@ def test_a_second_trainer_of_one_policy_waits_until_the_first_lets_go(tmp_path):
     assert not second.is_alive() and (policy / "checkpoint").exists()
 
 
-def test_miniature_seeds_bench_trains_each_seed_apart_and_shares_seed_0_with_table1(cache, tmp_path):
-    assert main(_tiny("seeds", cache, tmp_path, "--tasks", "T2", "--seeds", "0,3", "--layouts", "ind")) == 0
+def test_miniature_seeds_bench_trains_each_seed_apart_and_shares_seed_0_with_table1(cache, tmp_path, tiny):
+    from afford.bench import seeds
+
+    seeds.run(seeds.SeedsConfig(("T2",), seeds=(0, 3), demos=2, layouts=("ind",), settings=tiny(cache, tmp_path)))
     rows = list(csv.reader((tmp_path / "seeds.csv").open()))
     assert rows[0] == ["Task", "seed 0 IND", "seed 3 IND", "all seeds IND", "seed range IND"]
     assert rows[1][0] == "(T2) place cup on saucer" and len(rows) == 2  # one row: nothing to pool
@@ -345,7 +339,7 @@ def test_miniature_seeds_bench_trains_each_seed_apart_and_shares_seed_0_with_tab
     assert (tmp_path / "seeds_ind.png").stat().st_size > 1000
     # seed 0 is table1's policy and cell: table1 finds it cached
     before = set((cache / "cells").glob("T2-oriented-2d-ind-1ep-*.json"))
-    assert main(_tiny("table1", cache, tmp_path, "--tasks", "T2", "--reprs", "oriented", "--layouts", "ind")) == 0
+    table1.run(Table1Config(("T2",), ("oriented",), 2, ("ind",), tiny(cache, tmp_path)))
     assert set((cache / "cells").glob("T2-oriented-2d-ind-1ep-*.json")) == before
 
 

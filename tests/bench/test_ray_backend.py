@@ -41,11 +41,10 @@ def cluster():
     ray.shutdown()
 
 
-def test_ray_backend_matches_local_and_retries_a_killed_worker(tmp_path, cluster):
-    from afford.bench.common import TINY_OVERRIDES
+def test_ray_backend_matches_local_and_retries_a_killed_worker(tmp_path, cluster, tiny_overrides):
     from afford.bench.engine.cells import Cell, _map, load_cell, run_cells
 
-    cell = Cell(("T1",), "oriented", 2, "ind", 1, epochs=2, overrides=TINY_OVERRIDES, noise_copies=0)
+    cell = Cell(("T1",), "oriented", 2, "ind", 1, epochs=2, overrides=tiny_overrides, noise_copies=0)
     (local,) = run_cells(tmp_path / "local", [cell], workers=1, progress=False, backend="local")
     cache = tmp_path / "ray"
     (on_ray,) = run_cells(cache, [cell], workers=2, progress=False, backend="ray")  # record, train, evaluate

@@ -2,12 +2,13 @@
 
 import csv
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from afford.bench.recipe import Variant, cheapest_at_plateau, variants
-from afford.cli.main import main
+from afford.bench.recipe import RecipeConfig, Variant, cheapest_at_plateau, run, variants
+from afford.cli.bench import parse_config
 from afford.policy import get_preset
 
 
@@ -33,13 +34,15 @@ def test_cheapest_variant_within_the_best_ones_interval():
 
 
 @pytest.mark.slow
-def test_miniature_recipe_bench(tmp_path):
+def test_miniature_recipe_bench(tmp_path, tiny):
     cache = tmp_path / "cache"
-    argv = ["bench", "recipe", "--tasks", "T1", "--layouts", "ind", "--episodes", "1", "--demos", "2",
-            "--tiny", "--workers", "1", "--presets", "cpu,fast", "--budgets", "1", "--widths", "8x16",
-            "--obs-horizons", "3",
-            "--executes", "14", "--margins", "0.2", "--cache", str(cache), "--out", str(tmp_path)]
-    assert main(argv) == 0
+    argv = ["recipe", "--tasks", "T1", "--layouts", "ind", "--demos", "2", "--presets", "cpu,fast",
+            "--budgets", "1", "--widths", "8x16", "--obs-horizons", "3", "--executes", "14", "--margins", "0.2"]
+    config = replace(parse_config(argv), settings=tiny(cache, tmp_path))
+    assert config == RecipeConfig(("T1",), demos=2, layouts=("ind",), presets=("cpu", "fast"), budgets=(1,),
+                                  widths=((8, 16),), obs_horizons=(3,), executes=(14,), margins=(0.2,),
+                                  settings=tiny(cache, tmp_path))
+    assert run(config) == tmp_path / "recipe.md"
     rows = list(csv.reader((tmp_path / "recipe.csv").open()))
     assert rows[0] == ["Sub-task", "Variant", "Train min", "Steps", "GFLOP a step", "Training TFLOP",
                        "Success (ind)"]

@@ -154,8 +154,6 @@ CASES = [
                                        "--out", str(w / "r")], "--episodes must be >= 1, got 0"),
     ("bench: --demos 0", lambda w: ["bench", "failure-modes", "--demos", "0", "--cache", str(w / "c"),
                                     "--out", str(w / "r")], "--demos must be >= 1, got 0"),
-    ("bench policy: --batch-size 0", lambda w: ["bench", "policy", "--batch-size", "0"],
-     "--batch-size must be >= 1, got 0"),
     ("run: rate_hz 1000 with max_step 0.5", lambda w: ["run", "--spec", write_spec(w, top="rate_hz = 1000",
                                                                             safety="max_step = 0.5")],
      "lets a target lead the arm by 500 m/s, above 5 m/s: lower max_step to 0.005 m or less"),

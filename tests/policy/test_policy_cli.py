@@ -1,6 +1,4 @@
-import json
 
-import numpy as np
 
 from afford.cli.main import main
 from afford.data import load_training_windows, make_synthetic_episode, write_episodes
@@ -39,43 +37,6 @@ def test_afford_train_bad_input(tmp_path, capsys):
     assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "r"),
                  "--preset", "huge"]) == 2
     assert "unknown preset 'huge'" in capsys.readouterr().err
-
-
-def test_afford_bench_policy_json(capsys):
-    assert main(["bench", "policy", "--presets", "cpu", "--min-time", "0", "--repeats", "1", "--batch-size", "16",
-                 "--json"]) == 0
-    res = json.loads(capsys.readouterr().out)["results"][0]
-    # what is measured, not how fast this machine happens to be today (no timing assertions)
-    from afford.policy import get_preset
-    from afford.policy.network import ConditionalUnet1D, count_parameters
-
-    cfg = get_preset("cpu")
-    assert res["preset"] == "cpu" and res["train_batch"] == 16
-    assert res["parameters"] == count_parameters(ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 16)))
-    assert res["ddpm_steps"] == cfg.scheduler.num_train_timesteps == 100
-    assert res["fast_sampler"] == f"{cfg.scheduler.sampler}-{cfg.scheduler.num_inference_steps}"
-    for b in (1, 32):
-        assert np.isfinite(res[f"ddpm_b{b}_ms"]) and np.isfinite(res[f"fast_b{b}_ms"])
-        assert np.isclose(res[f"ratio_b{b}"], res[f"ddpm_b{b}_ms"] / res[f"fast_b{b}_ms"])
-    from afford.policy.inference import COHERENT_CANDIDATES
-
-    assert res["candidates"] == COHERENT_CANDIDATES and np.isfinite(res["act_b1_ms"])
-    # The arithmetic floors: the act counts one forward at batch `candidates` per denoising
-    # step; a training step at batch 16 counts its backward too, so more than twice the
-    # forward at its batch (twice the forward at batch `candidates`, 8).
-    import torch
-    from torch.utils.flop_counter import FlopCounterMode
-
-    model = ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 16)).eval()
-    with FlopCounterMode(display=False) as fc, torch.inference_mode():
-        model(torch.zeros(COHERENT_CANDIDATES, 16, 11), torch.zeros(COHERENT_CANDIDATES, dtype=torch.long),
-              torch.zeros(COHERENT_CANDIDATES, 32))
-    steps = cfg.scheduler.num_inference_steps
-    assert np.isclose(res["act_b1_gflop"], steps * fc.get_total_flops() / 1e9)
-    assert res["train_step_gflop"] > 2 * (16 / COHERENT_CANDIDATES) * fc.get_total_flops() / 1e9  # fwd + bwd
-    assert res["matmul_gflops"] > 0
-    assert np.isclose(res["act_b1_floor_ms"], 1e3 * res["act_b1_gflop"] / res["matmul_gflops"])
-    assert np.isclose(res["train_step_floor_ms"], 1e3 * res["train_step_gflop"] / res["matmul_gflops"])
 
 
 def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_path, capsys, monkeypatch):

@@ -1,9 +1,13 @@
 import pytest
 import torch
 
-from afford.bench.policy import train_step_gflop
 from afford.policy import PRESETS, ConditionalUnet1D, NetworkConfig, count_parameters
-from afford.policy.network import ConditionalResidualMLP, horizon_problem, make_network
+from afford.policy.network import (
+    ConditionalResidualMLP,
+    horizon_problem,
+    make_network,
+    train_step_gflop,
+)
 
 
 def test_output_has_the_shape_of_the_noisy_chunk():

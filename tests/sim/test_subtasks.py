@@ -63,7 +63,7 @@ def test_the_benches_rows_come_from_the_registry():
     assert TASK_GROUPS == task_groups()
     assert TASK_GROUPS["T1"] == ("(T1) rotate and grasp cup", ("T1",))
     assert TASK_GROUPS["serve_tea"] == ("(T1..T7) serve tea", tuple(f"T{i}" for i in range(1, 8)))
-    assert DEFAULT_TASKS.split(",") == list(TASK_GROUPS)
+    assert list(DEFAULT_TASKS) == list(TASK_GROUPS)
     assert all(set(rows) <= set(TASK_GROUPS) for rows in PAPER.values())
 
 

@@ -1,7 +1,8 @@
-"""What the experiment benches share: arguments, summaries and plots."""
+"""What the experiments share: their common settings, their rows and labels, summaries and plots."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from afford.bench.engine.pipeline import NOISE_COPIES
@@ -9,7 +10,7 @@ from afford.bench.engine.stats import format_rate, wilson_interval
 from afford.compose.spec import ON_JUMP
 from afford.errors import InputError
 from afford.files import save_figure
-from afford.policy.config import DEFAULT_PRESET, PRESET_HELP
+from afford.policy.config import DEFAULT_PRESET, PRESETS
 from afford.sim.catalog import LAYOUTS  # noqa: F401  (the benches read the layout names from here)
 from afford.sim.subtasks import task_groups
 
@@ -22,78 +23,80 @@ REPR_LABELS = {
     "end_effector": "End effector",
     "global": "Global",
 }
-# Tiny networks and training for the test suite's miniature benches.
-TINY_OVERRIDES = (("down_dims", (16, 32)), ("step_embed_dim", 16), ("n_groups", 4), ("width", 32), ("blocks", 1),
-                  ("checkpoint_every", 1))
 
 
-def add_common_arguments(p, episodes: int = 20) -> None:
-    p.add_argument("--episodes", type=int, default=episodes, help=f"evaluation episodes per cell (default {episodes})")
-    p.add_argument("--cache", default=".cache/afford-bench",
-                   help="recordings, policies and finished cells; rerunning resumes (default .cache/afford-bench)")
-    p.add_argument("--out", default="results", help="folder for <name>.md/.csv/.png (default results)")
-    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
-    p.add_argument("--epochs", type=int, default=None, help="override the training preset's epochs")
-    p.add_argument("--preset", default=DEFAULT_PRESET, help=f"policy preset: {PRESET_HELP} (default {DEFAULT_PRESET})")
-    p.add_argument("--noise-copies", type=int, default=NOISE_COPIES,
-                   help=f"noisy copies of every training window (default {NOISE_COPIES}, as the authors)")
-    p.add_argument("--on-jump", choices=ON_JUMP, default="clamp",
-                   help="what the safety filter does with a target beyond max_step/max_turn: clamp it "
-                        "(move at most max_step toward it, like an impedance controller; default, as "
-                        "afford run) or refuse it (hold and re-plan)")
-    p.add_argument("--threshold", type=_unit_interval, default=None,
-                   help="progress threshold that switches every sub-task (default: each sub-task's own, "
-                        "afford.sim.SUBTASKS)")
-    p.add_argument("--tiny", action="store_true",
-                   help="tiny networks and 2 training epochs: checks the machinery, not the method")
-    add_provenance_arguments(p)
-    p.add_argument("--reuse-stale", action="store_true",
-                   help="reuse cached cells, policies and recordings made by other code than today's "
-                        "(the results file says how many); default: make them again")
+@dataclass(frozen=True)
+class Settings:
+    """What every experiment that runs cells shares: how many episodes a cell has, how its
+    policies are trained and switched, and where the cache and the results files are."""
+
+    episodes: int = 20  # evaluation episodes per cell
+    cache: str = ".cache/afford-bench"  # recordings, policies and finished cells; a rerun resumes
+    out: str = "results"  # folder for <name>.md/.csv/.png
+    workers: int | None = None  # parallel processes; None: all cores
+    preset: str = DEFAULT_PRESET  # policy preset (afford.policy.config.PRESETS)
+    epochs: int | None = None  # None: the preset's
+    noise_copies: int = NOISE_COPIES  # noisy copies of every training window
+    overrides: tuple[tuple[str, object], ...] = ()  # extra TrainConfig fields (the tests' tiny networks)
+    on_jump: str = "clamp"  # the safety filter's answer to a far target (afford.compose.spec.ON_JUMP)
+    threshold: float | None = None  # progress threshold of every sub-task; None: each sub-task's own
+    allow_dirty: bool = False  # write into the repository's results/ from a tree with uncommitted changes
+    reuse_stale: bool = False  # reuse cached artefacts made by other code than today's
+
+    def __post_init__(self):
+        if self.preset not in PRESETS:
+            raise InputError(f"unknown preset {self.preset!r}; choose from {sorted(PRESETS)}")
+        if self.on_jump not in ON_JUMP:
+            raise InputError(f"on_jump must be one of {ON_JUMP}, got {self.on_jump!r}")
+        if self.threshold is not None and not 0.0 < self.threshold < 1.0:
+            raise InputError(f"a switch threshold lies between 0 and 1, got {self.threshold}")
+        object.__setattr__(self, "overrides", tuple((str(k), v) for k, v in self.overrides))
+
+    def cell_options(self) -> dict:
+        """The :class:`~afford.bench.engine.cells.Cell` fields these settings decide."""
+        return {"preset": self.preset, "epochs": self.epochs, "noise_copies": self.noise_copies,
+                "overrides": self.overrides, "on_jump": self.on_jump, "threshold": self.threshold}
+
+    def run_cells(self, cells):
+        """The records of ``cells`` (:func:`~afford.bench.engine.cells.run_cells`) in this cache."""
+        from afford.bench.engine.cells import run_cells
+
+        return run_cells(self.cache, cells, self.workers, reuse_stale=self.reuse_stale)
 
 
-def add_provenance_arguments(p) -> None:
-    p.add_argument("--allow-dirty", action="store_true",
-                   help="write into the repository's results/ although the tree has uncommitted changes "
-                        "(the file says so); default: refuse")
-
-
-def check_output(args) -> None:
+def check_output(out, allow_dirty: bool) -> None:
     """Refuse, before any work, a bench that could not write its results (afford.bench.engine.provenance)."""
     from afford.bench.engine.provenance import check_clean_results
 
-    check_clean_results(args.out, args.allow_dirty)
+    check_clean_results(out, allow_dirty)
 
 
-def _unit_interval(value: str) -> float:
-    import argparse
-
-    try:
-        x = float(value)
-    except ValueError:
-        x = float("nan")
-    if not 0.0 < x < 1.0:
-        raise argparse.ArgumentTypeError(f"must be a number between 0 and 1, got {value!r}")
-    return x
-
-
-def cell_options(args) -> dict:
-    common = {"on_jump": args.on_jump, "threshold": args.threshold}
-    if args.tiny:
-        return {"preset": args.preset, "epochs": args.epochs or 2, "overrides": TINY_OVERRIDES, "noise_copies": 0,
-                **common}
-    return {"preset": args.preset, "epochs": args.epochs, "noise_copies": args.noise_copies, **common}
-
-
-def split_list(value: str, known=None, what="value") -> list[str]:
-    items = [v.strip() for v in value.split(",") if v.strip()]
+def known(items, choices, what: str) -> tuple:
+    """``items`` as a tuple, each one of ``choices``; an :class:`InputError` names the others."""
+    items = (items,) if isinstance(items, str) else tuple(items)
     if not items:
         raise InputError(f"empty {what} list")
-    if known is not None:
-        bad = [v for v in items if v not in known]
-        if bad:
-            raise InputError(f"unknown {what} {bad}; choose from {sorted(known)}")
+    bad = [v for v in items if v not in choices]
+    if bad:
+        raise InputError(f"unknown {what} {bad}; choose from {sorted(choices)}")
     return items
+
+
+def check_fields(config, **choices) -> None:
+    """Check every field named in ``choices`` of a frozen config against its ``(choices, what)``
+    with :func:`known`, storing it back as a tuple (a list from Python becomes one)."""
+    for name, (options, what) in choices.items():
+        value = getattr(config, name)
+        items = known(value, options, what)
+        object.__setattr__(config, name, value if isinstance(value, str) else items)
+
+
+def check_counts(**counts) -> None:
+    """Each of ``counts`` (a whole number, or a tuple of them) is at least 1."""
+    for name, value in counts.items():
+        values = value if isinstance(value, tuple) else (value,)
+        if not values or any(int(v) < 1 for v in values):
+            raise InputError(f"{name} must be >= 1, got {value}")
 
 
 def rate(record: dict) -> str:

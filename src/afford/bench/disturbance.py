@@ -33,56 +33,27 @@ from pathlib import Path
 
 import numpy as np
 
-from afford.bench.engine.hooks import SHIFT_FRAMES, TARGETS, Disturbance
-from afford.errors import InputError
+from afford.bench.common import Settings, check_counts, check_fields
+from afford.bench.engine.hooks import Disturbance
 from afford.files import save_figure
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "disturbance"
 HELP = "move the target object back part-way through a sub-task: progress should drop and recover"
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+@dataclass(frozen=True)
+class DisturbanceConfig:
+    """The same cells with and without ``disturbance`` (default: T1's, the cup turned back)."""
 
-    def defaults(field, fmt):
-        return ", ".join(f"{k} {fmt(getattr(s, field))}" for k, s in TARGETS.items())
+    disturbance: Disturbance = field(default_factory=Disturbance.default)
+    repr: str = "oriented"
+    demos: int = 10  # demonstrations per sub-task
+    settings: Settings = field(default_factory=Settings)
 
-    p.add_argument("--subtask", choices=tuple(TARGETS), default="T1",
-                   help="the sub-task disturbed: T1 (rotate and grasp: the cup is turned back to its "
-                        "starting yaw part-way through the turn) or T2 (the saucer is moved while the "
-                        "held cup is carried to it); default T1")
-    p.add_argument("--repr", default="oriented", help="representation (default oriented)")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    p.add_argument("--at", type=float, default=None,
-                   help="seconds after the hand let go of the cup (T1) or into the sub-task (T2) when the "
-                        f"object is moved (default {defaults('at_s', str)})")
-    p.add_argument("--shift", default=None,
-                   help="how far the object is pushed, 'dx,dy' in centimetres, in --shift-frame (default "
-                        + defaults("shift", lambda v: ",".join(f"{x * 100:g}" for x in v)) + ")")
-    p.add_argument("--shift-frame", choices=SHIFT_FRAMES, default=None,
-                   help="frame of --shift: world, or approach (x away from the gripper, y to its left); "
-                        f"default {defaults('frame', str)}")
-    p.add_argument("--turn", type=float, default=None,
-                   help="how far the object is turned, degrees (default: T1 turns the cup back by what "
-                        "it was turned since T1 began, T2 does not turn the saucer)")
-    add_common_arguments(p)
-
-
-def disturbance_from_args(args) -> Disturbance:
-    """The cell's disturbance: the sub-task's default push with the given options applied."""
-    shift = None
-    if args.shift is not None:
-        try:
-            dx, dy = (float(v) / 100 for v in args.shift.split(","))
-        except ValueError as exc:
-            raise InputError(f"--shift must be 'dx,dy' in centimetres, got {args.shift!r}") from exc
-        shift = (dx, dy)
-    if args.at is not None and not args.at >= 0:
-        raise InputError(f"--at must be >= 0 seconds, got {args.at}")
-    turn = None if args.turn is None else float(np.radians(args.turn))
-    undo = None if args.turn is None else False  # an explicit turn replaces T1's undo
-    return Disturbance.default(args.subtask, at_s=args.at, shift=shift, turn_rad=turn, frame=args.shift_frame,
-                               undo=undo)
+    def __post_init__(self):
+        check_fields(self, repr=(ALL_REPRESENTATIONS, "representation"))
+        check_counts(demos=self.demos)
 
 
 def _after(trace, subtask, start, lo, hi):
@@ -211,24 +182,24 @@ def summarise(rec_plain: dict, rec_dist: dict, disturbance: Disturbance, tasks) 
     return out
 
 
-def run(args) -> int:
-    from afford.bench.common import cell_options, check_output, rate
-    from afford.bench.engine.cells import Cell, run_cells
+def run(config: DisturbanceConfig) -> Path:
+    from afford.bench.common import check_output, rate
+    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
     from afford.bench.engine.stats import format_rate
 
     t0 = time.time()
-    opts = cell_options(args)
-    disturbance = disturbance_from_args(args)
-    check_output(args)  # after the arguments: a bad one is the first thing to hear of
+    settings, disturbance = config.settings, config.disturbance
+    opts = settings.cell_options()
+    check_output(settings.out, settings.allow_dirty)
     sub, at, (dx, dy), turn, frame = (disturbance.subtask, disturbance.at_s, disturbance.shift,
                                       disturbance.turn_rad, disturbance.frame)
     s = disturbance.target
     tasks = s.tasks
-    plain = Cell(tasks, args.repr, args.demos, "ind", args.episodes, keep_steps=True, **opts)
-    disturbed = Cell(tasks, args.repr, args.demos, "ind", args.episodes, keep_steps=True,
+    plain = Cell(tasks, config.repr, config.demos, "ind", settings.episodes, keep_steps=True, **opts)
+    disturbed = Cell(tasks, config.repr, config.demos, "ind", settings.episodes, keep_steps=True,
                      disturbance=disturbance, **opts)
-    rec_plain, rec_dist = run_cells(args.cache, [plain, disturbed], args.workers, reuse_stale=args.reuse_stale)
+    rec_plain, rec_dist = settings.run_cells([plain, disturbed])
     summary = summarise(rec_plain, rec_dist, disturbance, tasks)
     along = " away from the gripper" if frame == "approach" and dy == 0 else ""
     when = (f"{at:g} s after the hand let go of it" if disturbance.after_release else f"{at:g} s into {sub}")
@@ -271,8 +242,7 @@ def run(args) -> int:
     table.notes.append("Paper (real robot): progress 'immediately decreases as the task is partially reset and "
                        "gradually increases as the robot proceeds'; no success rate is reported.")
     if summary.curves:
-        png = plot_disturbance(summary.curves, Path(args.out) / f"{table.name}.png", sub, what)
+        png = plot_disturbance(summary.curves, Path(settings.out) / f"{table.name}.png", sub, what)
         table.plots.append(png.name)
-    print(table.write(Path(args.out), time.time() - t0, [rec_plain, rec_dist],
-                      allow_dirty=args.allow_dirty).read_text())
-    return 0
+    return table.write(Path(settings.out), time.time() - t0, [rec_plain, rec_dist],
+                       allow_dirty=settings.allow_dirty)

@@ -14,7 +14,11 @@ has no safety-stop class.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+
+from afford.bench.common import LAYOUTS, Settings, check_counts, check_fields
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "failure-modes"
 HELP = "failure classes of oriented vs non-oriented frames on cup rearrangement"
@@ -25,13 +29,16 @@ CLASSES = {"joint_limit": "joint limit", "timeout": "out of distribution", "time
 LABELS = ["joint limit", "out of distribution", "tracking error", SAFETY_STOP]
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+@dataclass(frozen=True)
+class FailureModesConfig:
+    reprs: tuple[str, ...] = ("oriented", "affordance")
+    layouts: tuple[str, ...] = ("ind", "ood")  # pooled together
+    demos: int = 10  # demonstrations per sub-task
+    settings: Settings = field(default_factory=Settings)
 
-    p.add_argument("--reprs", default="oriented,affordance", help="representations (default oriented,affordance)")
-    p.add_argument("--layouts", default="ind,ood", help="layouts pooled together (default ind,ood)")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    add_common_arguments(p)
+    def __post_init__(self):
+        check_fields(self, reprs=(ALL_REPRESENTATIONS, "representation"), layouts=(LAYOUTS, "layout"))
+        check_counts(demos=self.demos)
 
 
 def classify(reason: str) -> str:
@@ -64,28 +71,19 @@ def share_cells(wins: int, n: int, classes: dict[str, int]) -> list[str]:
             + [", ".join(f"{k}: {v}" for k, v in other.items()) or "-"])
 
 
-def run(args) -> int:
-    from afford.bench.common import (
-        LAYOUTS,
-        REPR_LABELS,
-        TASK_GROUPS,
-        cell_options,
-        check_output,
-        split_list,
-    )
-    from afford.bench.engine.cells import Cell, run_cells
+def run(config: FailureModesConfig) -> Path:
+    from afford.bench.common import REPR_LABELS, TASK_GROUPS, check_output
+    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
     from afford.bench.engine.stats import format_rate
-    from afford.frames import ALL_REPRESENTATIONS
 
     t0 = time.time()
-    reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
-    layouts = split_list(args.layouts, LAYOUTS, "layout")
-    check_output(args)  # after the arguments: a bad one is the first thing to hear of
+    settings, reprs, layouts = config.settings, config.reprs, config.layouts
+    check_output(settings.out, settings.allow_dirty)
     tasks = TASK_GROUPS["cup_rearrangement"][1]
-    opts = cell_options(args)
-    cells = [Cell(tasks, r, args.demos, lay, args.episodes, **opts) for r in reprs for lay in layouts]
-    records = run_cells(args.cache, cells, args.workers, reuse_stale=args.reuse_stale)
+    opts = settings.cell_options()
+    cells = [Cell(tasks, r, config.demos, lay, settings.episodes, **opts) for r in reprs for lay in layouts]
+    records = settings.run_cells(cells)
     paper_labels = LABELS[:3]
     table = ResultTable(NAME.replace("-", "_"), "Failure modes on cup rearrangement (share of failures)",
                         ["Frame", "Success", *LABELS, "other failures",
@@ -96,10 +94,9 @@ def run(args) -> int:
         paper = PAPER.get(r, ("-",) * 4)
         table.rows.append([REPR_LABELS[r], format_rate(wins, n), *share_cells(wins, n, classes), *paper])
     table.notes.append(
-        f"Pooled over layouts {', '.join(layouts)} ({args.episodes} episodes each). Shares are of the failed "
+        f"Pooled over layouts {', '.join(layouts)} ({settings.episodes} episodes each). Shares are of the failed "
         "episodes. Safety stop: the safety filter refused consecutive far targets and stopped the run "
         "(`--on-jump`); the other classes are the simulator's outcome of the sub-task that failed. "
         "Ground-truth affordance poses, so no tracking errors can occur here."
     )
-    print(table.write(Path(args.out), time.time() - t0, records, allow_dirty=args.allow_dirty).read_text())
-    return 0
+    return table.write(Path(settings.out), time.time() - t0, records, allow_dirty=settings.allow_dirty)

@@ -7,27 +7,31 @@ only. Same demonstrations, same seeds, both on ind and ood layouts.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from afford.bench.common import TASK_GROUPS, Settings, check_counts, check_fields
+
 NAME = "frame-variant"
 HELP = "paper (minimal rotation) vs gravity-aligned oriented frame"
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+@dataclass(frozen=True)
+class FrameVariantConfig:
+    tasks: tuple[str, ...] = ("cup_rearrangement", "utilise_teapot")
+    demos: int = 10  # demonstrations per sub-task
+    settings: Settings = field(default_factory=Settings)
 
-    p.add_argument("--tasks", default="cup_rearrangement,utilise_teapot",
-                   help="rows (default cup_rearrangement,utilise_teapot)")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    add_common_arguments(p)
+    def __post_init__(self):
+        check_fields(self, tasks=(TASK_GROUPS, "task"))
+        check_counts(demos=self.demos)
 
 
-def run(args) -> int:
-    from afford.bench.common import TASK_GROUPS, split_list
+def run(config: FrameVariantConfig) -> Path:
     from afford.bench.table1 import representation_table
 
-    path = representation_table(
-        args, NAME.replace("-", "_"), "Oriented frame variants: minimal rotation vs gravity-aligned",
-        tasks=split_list(args.tasks, TASK_GROUPS, "task"), reprs=("oriented_paper", "oriented"),
-        layouts=("ind", "ood"), paper=None,
+    return representation_table(
+        config.settings, config.demos, NAME.replace("-", "_"),
+        "Oriented frame variants: minimal rotation vs gravity-aligned",
+        tasks=config.tasks, reprs=("oriented_paper", "oriented"), layouts=("ind", "ood"), paper=None,
         note="Not in the paper: its text uses the minimal rotation, its released code the yaw-only turn.")
-    print(path.read_text())
-    return 0

@@ -5,41 +5,35 @@ teapot 3/3 teapots)."""
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from afford.bench.common import LAYOUTS, Settings, check_counts, check_fields
 from afford.errors import InputError
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "intra-category"
 HELP = "train on cup 0 / teapot 0, evaluate on every unseen cup and teapot variant"
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import LAYOUTS, add_common_arguments
+@dataclass(frozen=True)
+class IntraCategoryConfig:
+    cups: tuple[int, ...] = tuple(range(1, 11))  # unseen cup variants evaluated
+    teapots: tuple[int, ...] = (1, 2, 3)  # unseen teapot variants evaluated
+    repr: str = "oriented"
+    layout: str = "ind"
+    demos: int = 10  # demonstrations per sub-task (of cup 0 and teapot 0)
+    settings: Settings = field(default_factory=lambda: Settings(episodes=5))
 
-    p.add_argument("--cups", default="1-10", help="unseen cup variants, a range or list (default 1-10)")
-    p.add_argument("--teapots", default="1-3", help="unseen teapot variants (default 1-3)")
-    p.add_argument("--repr", default="oriented", help="representation (default oriented)")
-    p.add_argument("--layout", default="ind", choices=LAYOUTS, help="layout (default ind)")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    add_common_arguments(p, episodes=5)
+    def __post_init__(self):
+        from afford.sim.objects import CUP_VARIANTS, TEAPOT_VARIANTS
 
-
-def parse_variants(text: str, count: int, what: str) -> list[int]:
-    out = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        lo, _, hi = part.partition("-")
-        try:
-            rng = range(int(lo), int(hi or lo) + 1)
-        except ValueError as exc:
-            raise InputError(f"bad {what} variant list {text!r}") from exc
-        out += list(rng)
-    bad = [v for v in out if not 0 <= v < count]
-    if bad or not out:
-        raise InputError(f"{what} variants must be in 0..{count - 1}, got {text!r}")
-    return out
+        check_fields(self, repr=(ALL_REPRESENTATIONS, "representation"), layout=(LAYOUTS, "layout"))
+        for what, variants, count in (("cup", self.cups, CUP_VARIANTS), ("teapot", self.teapots, TEAPOT_VARIANTS)):
+            if not variants or any(not 0 <= v < count for v in variants):
+                raise InputError(f"{what} variants must be in 0..{count - 1}, got {variants}")
+            object.__setattr__(self, what + "s", tuple(int(v) for v in variants))
+        check_counts(demos=self.demos)
 
 
 def objects_solved(tasks: list[str], records: list[dict]) -> dict[str, tuple[int, int]]:
@@ -52,22 +46,22 @@ def objects_solved(tasks: list[str], records: list[dict]) -> dict[str, tuple[int
     return {t: (s, n) for t, (s, n) in out.items()}
 
 
-def run(args) -> int:
-    from afford.bench.common import TASK_GROUPS, cell_options, check_output, failure_counts, rate
-    from afford.bench.engine.cells import Cell, run_cells
+def run(config: IntraCategoryConfig) -> Path:
+    from afford.bench.common import TASK_GROUPS, check_output, failure_counts, rate
+    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
-    from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
     t0 = time.time()
-    cups = parse_variants(args.cups, CUP_VARIANTS, "cup")
-    teapots = parse_variants(args.teapots, TEAPOT_VARIANTS, "teapot")
-    check_output(args)  # after the arguments: a bad one is the first thing to hear of
-    opts = cell_options(args)
-    rows = [("cup_rearrangement", "cup", c, Cell(TASK_GROUPS["cup_rearrangement"][1], args.repr, args.demos,
-                                                 args.layout, args.episodes, cup=c, **opts)) for c in cups]
-    rows += [("utilise_teapot", "teapot", j, Cell(TASK_GROUPS["utilise_teapot"][1], args.repr, args.demos,
-                                                  args.layout, args.episodes, teapot=j, **opts)) for j in teapots]
-    records = run_cells(args.cache, [r[3] for r in rows], args.workers, reuse_stale=args.reuse_stale)
+    settings = config.settings
+    check_output(settings.out, settings.allow_dirty)
+    opts = settings.cell_options()
+    rows = [("cup_rearrangement", "cup", c, Cell(TASK_GROUPS["cup_rearrangement"][1], config.repr, config.demos,
+                                                 config.layout, settings.episodes, cup=c, **opts))
+            for c in config.cups]
+    rows += [("utilise_teapot", "teapot", j, Cell(TASK_GROUPS["utilise_teapot"][1], config.repr, config.demos,
+                                                  config.layout, settings.episodes, teapot=j, **opts))
+             for j in config.teapots]
+    records = settings.run_cells([r[3] for r in rows])
     table = ResultTable(NAME.replace("-", "_"), "Intra-category generalisation (trained on cup 0 and teapot 0)",
                         ["Task", "Object", "Success", "Failures (first failed sub-task)"])
     for (task, kind, k, _), rec in zip(rows, records, strict=True):
@@ -82,5 +76,4 @@ def run(args) -> int:
                        "'succeeded but never switched' means that sub-task's predicate held but its progress "
                        "never passed the switch before the time limit.")
     table.notes.append("Affordance poses are the simulator's ground truth (no perception in the loop).")
-    print(table.write(Path(args.out), time.time() - t0, records, allow_dirty=args.allow_dirty).read_text())
-    return 0
+    return table.write(Path(settings.out), time.time() - t0, records, allow_dirty=settings.allow_dirty)

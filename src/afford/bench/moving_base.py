@@ -9,37 +9,44 @@ targets are sent in the moving base frame, so the task frame is unaffected.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from afford.bench.common import LAYOUTS, Settings, check_counts, check_fields
 from afford.bench.engine.hooks import BaseMotion
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "moving-base"
 HELP = "cup rearrangement with the robot base standing still vs moving during execution"
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import LAYOUTS, add_common_arguments
+@dataclass(frozen=True)
+class MovingBaseConfig:
+    repr: str = "oriented"
+    demos: int = 10  # demonstrations per sub-task
+    layout: str = "ind"
+    motion: BaseMotion = field(default_factory=BaseMotion)  # how the base drives in the moving row
+    settings: Settings = field(default_factory=Settings)
 
-    p.add_argument("--repr", default="oriented", help="representation (default oriented)")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    p.add_argument("--layout", default="ind", choices=LAYOUTS, help="layout (default ind)")
-    add_common_arguments(p)
+    def __post_init__(self):
+        check_fields(self, repr=(ALL_REPRESENTATIONS, "representation"), layout=(LAYOUTS, "layout"))
+        check_counts(demos=self.demos)
 
 
-def run(args) -> int:
-    from afford.bench.common import TASK_GROUPS, cell_options, check_output, rate
-    from afford.bench.engine.cells import Cell, run_cells
+def run(config: MovingBaseConfig) -> Path:
+    from afford.bench.common import TASK_GROUPS, check_output, rate
+    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
-    check_output(args)
+    settings, motion = config.settings, config.motion
+    check_output(settings.out, settings.allow_dirty)
     tasks = TASK_GROUPS["cup_rearrangement"][1]
-    opts = cell_options(args)
-    motion = BaseMotion()
-    still = Cell(tasks, args.repr, args.demos, args.layout, args.episodes, mobile_base=True, **opts)
-    moving = Cell(tasks, args.repr, args.demos, args.layout, args.episodes, mobile_base=True,
+    opts = settings.cell_options()
+    still = Cell(tasks, config.repr, config.demos, config.layout, settings.episodes, mobile_base=True, **opts)
+    moving = Cell(tasks, config.repr, config.demos, config.layout, settings.episodes, mobile_base=True,
                   base_motion=motion, **opts)
-    rec_still, rec_moving = run_cells(args.cache, [still, moving], args.workers, reuse_stale=args.reuse_stale)
+    rec_still, rec_moving = settings.run_cells([still, moving])
     table = ResultTable(NAME.replace("-", "_"), "Cup rearrangement on a mobile base",
                         ["Base", "Cup rearrangement", "Episodes"])
     table.rows.append(["standing still", rate(rec_still), rec_still["episodes"]])
@@ -47,6 +54,5 @@ def run(args) -> int:
                        rec_moving["episodes"]])
     table.notes.append("Same policies (trained with a fixed base) and the same seeds in both rows. "
                        "Paper: task performance is maintained regardless of the moving base (qualitative).")
-    print(table.write(Path(args.out), time.time() - t0, [rec_still, rec_moving],
-                      allow_dirty=args.allow_dirty).read_text())
-    return 0
+    return table.write(Path(settings.out), time.time() - t0, [rec_still, rec_moving],
+                       allow_dirty=settings.allow_dirty)

@@ -8,44 +8,42 @@ markers are its ground truth. Our ground-truth row is the simulator's poses."""
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+
+from afford.bench.common import LAYOUTS, Settings, check_counts, check_fields
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "perception"
 HELP = "cup rearrangement with marker-tracked vs ground-truth affordance frames"
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+@dataclass(frozen=True)
+class PerceptionConfig:
+    repr: str = "oriented"
+    demos: int = 10  # demonstrations per sub-task
+    layouts: tuple[str, ...] = ("ind", "ood")
+    settings: Settings = field(default_factory=Settings)
 
-    p.add_argument("--repr", default="oriented", help="representation (default oriented)")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    p.add_argument("--layouts", default="ind,ood", help="layouts (default ind,ood)")
-    add_common_arguments(p)
+    def __post_init__(self):
+        check_fields(self, repr=(ALL_REPRESENTATIONS, "representation"), layouts=(LAYOUTS, "layout"))
+        check_counts(demos=self.demos)
 
 
-def run(args) -> int:
-    from afford.bench.common import (
-        LAYOUTS,
-        TASK_GROUPS,
-        cell_options,
-        check_output,
-        failure_counts,
-        rate,
-        split_list,
-    )
-    from afford.bench.engine.cells import Cell, run_cells
+def run(config: PerceptionConfig) -> Path:
+    from afford.bench.common import TASK_GROUPS, check_output, failure_counts, rate
+    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
-    layouts = split_list(args.layouts, LAYOUTS, "layout")
-    check_output(args)  # after the arguments: a bad one is the first thing to hear of
+    settings, layouts = config.settings, config.layouts
+    check_output(settings.out, settings.allow_dirty)
     tasks = TASK_GROUPS["cup_rearrangement"][1]
-    opts = cell_options(args)
-    cells = {(src, lay): Cell(tasks, args.repr, args.demos, lay, args.episodes,
+    opts = settings.cell_options()
+    cells = {(src, lay): Cell(tasks, config.repr, config.demos, lay, settings.episodes,
                               perception=src, **opts)
              for src in ("truth", "markers") for lay in layouts}
-    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers,
-                                        reuse_stale=args.reuse_stale), strict=True))
+    records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
     table = ResultTable(NAME, "Cup rearrangement: ArUco-tracked vs ground-truth affordance frames",
                         ["Affordance poses"] + [lay.upper() for lay in layouts] + ["failures", "Paper"])
     for src, label, paper in (("truth", "simulator ground truth", "-"),
@@ -59,5 +57,4 @@ def run(args) -> int:
     table.notes.append("Same policies (trained on ground-truth demonstrations) and seeds in both rows. "
                        "Paper, Table 'Ablation Study': ArUco markers 80%, its marker-free pipeline "
                        "(FoundationPose) 70%, 10 real trials each; it has no ground-truth row.")
-    print(table.write(Path(args.out), time.time() - t0, records.values(), allow_dirty=args.allow_dirty).read_text())
-    return 0
+    return table.write(Path(settings.out), time.time() - t0, records.values(), allow_dirty=settings.allow_dirty)

@@ -19,36 +19,55 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from afford.bench.common import LAYOUTS, TASK_GROUPS, Settings, check_counts, check_fields
 from afford.errors import InputError
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "recipe"
 HELP = "training recipes side by side: success vs training minutes and arithmetic"
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+SUBTASK_ROWS = tuple(t for t, (_, tasks) in TASK_GROUPS.items() if len(tasks) == 1)
 
-    p.add_argument("--tasks", default="T1,T3,T6,T7", help="sub-tasks, comma-separated (default T1,T3,T6,T7)")
-    p.add_argument("--repr", default="oriented", help="representation (default oriented)")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    p.add_argument("--layouts", default="ind,ood", help="evaluation layouts (default ind,ood)")
-    p.add_argument("--presets", default="fast,cpu",
-                   help="training presets side by side, comma-separated (default fast,cpu: the new "
-                        "recipe and the one it replaced); --preset is ignored here")
-    p.add_argument("--budgets", default="30,60,90,120",
-                   help="training epochs to try with every preset (default 30,60,90,120)")
-    p.add_argument("--widths", default="",
-                   help="U-Net widths to try around the first preset, levels joined by x (e.g. 32x64,128x256)")
-    p.add_argument("--obs-horizons", default="", help="observation histories to try around the first preset (e.g. 3)")
-    p.add_argument("--executes", default="",
-                   help="executed steps per 16-step chunk to try around the first preset (e.g. 14)")
-    p.add_argument("--margins", default="",
-                   help="normaliser position margins to try around the first preset, share of the span per side "
-                        "(e.g. 0.5)")
-    add_common_arguments(p)
+
+@dataclass(frozen=True)
+class RecipeConfig:
+    """Every preset of ``presets`` at every budget of ``budgets`` (epochs), then one factor at a
+    time changed around the first preset; ``settings.preset`` is not used here."""
+
+    tasks: tuple[str, ...] = ("T1", "T3", "T6", "T7")  # sub-tasks
+    repr: str = "oriented"
+    demos: int = 10  # demonstrations per sub-task
+    layouts: tuple[str, ...] = ("ind", "ood")
+    presets: tuple[str, ...] = ("fast", "cpu")  # the new recipe and the one it replaced
+    budgets: tuple[int, ...] = (30, 60, 90, 120)  # training epochs tried with every preset
+    widths: tuple[tuple[int, ...], ...] = ()  # U-Net widths tried around the first preset
+    obs_horizons: tuple[int, ...] = ()  # observation histories tried around the first preset
+    executes: tuple[int, ...] = ()  # executed steps per 16-step chunk tried around the first preset
+    margins: tuple[float, ...] = ()  # normaliser position margins (share of the span per side)
+    settings: Settings = field(default_factory=Settings)
+
+    def __post_init__(self):
+        from afford.policy.config import PRESETS
+
+        check_fields(self, tasks=(SUBTASK_ROWS, "sub-task"), repr=(ALL_REPRESENTATIONS, "representation"),
+                     layouts=(LAYOUTS, "layout"), presets=(PRESETS, "preset"))
+        check_counts(demos=self.demos, budgets=tuple(self.budgets))
+        for name in ("obs_horizons", "executes"):  # empty: not varied
+            if any(int(v) < 1 for v in getattr(self, name)):
+                raise InputError(f"{name} must be >= 1, got {getattr(self, name)}")
+        widths = tuple(tuple(int(d) for d in w) for w in self.widths)
+        if any(not w or min(w) < 1 for w in widths):
+            raise InputError(f"U-Net widths are positive, got {self.widths}")
+        if any(m < 0 for m in self.margins):
+            raise InputError(f"position margins are >= 0, got {self.margins}")
+        for name, value in (("budgets", tuple(self.budgets)), ("widths", widths),
+                            ("obs_horizons", tuple(self.obs_horizons)), ("executes", tuple(self.executes)),
+                            ("margins", tuple(float(m) for m in self.margins))):
+            object.__setattr__(self, name, value)
 
 
 @dataclass(frozen=True)
@@ -93,40 +112,9 @@ def cheapest_at_plateau(rows: list[dict]) -> dict:
     return min(ok, key=lambda r: r["train_s"])
 
 
-def _numbers(value: str, what: str, cast=int, empty_ok: bool = False):
-    """A comma-separated list of whole numbers >= 1 (``cast=int``) or numbers >= 0 (``float``);
-    with ``empty_ok``, an empty string is the empty list."""
-    from afford.bench.common import split_list
-
-    if empty_ok and not value.strip():
-        return []
-    kind, floor, bound = ("whole numbers", 1, "at least 1") if cast is int else ("numbers", 0, ">= 0")
-    try:
-        out = [cast(v) for v in split_list(value, what=what)]
-    except ValueError as exc:
-        raise InputError(f"{what} wants {kind} separated by commas (got {value!r})") from exc
-    if min(out) < floor:
-        raise InputError(f"{what} must be {bound} (got {value!r})")
-    return out
-
-
-def _widths(value: str) -> list[tuple[int, ...]]:
-    from afford.bench.common import split_list
-
-    if not value.strip():
-        return []
-    try:
-        out = [tuple(int(d) for d in w.split("x")) for w in split_list(value, what="width")]
-    except ValueError as exc:
-        raise InputError(f"--widths wants levels joined by x, e.g. 64x128 (got {value!r})") from exc
-    if any(d < 1 for w in out for d in w):
-        raise InputError(f"--widths must be positive (got {value!r})")
-    return out
-
-
 def _training_cost(cache, recipe) -> dict:
     """A trained policy's wall time, optimiser steps and their arithmetic, from its checkpoint."""
-    from afford.bench.policy import train_step_gflop
+    from afford.policy.network import train_step_gflop
 
     cfg = json.loads((Path(cache) / "policies" / recipe.name / "checkpoint" / "config.json").read_text())
     gflop = train_step_gflop(cfg["network"], int(cfg["train"]["batch_size"]))
@@ -135,43 +123,37 @@ def _training_cost(cache, recipe) -> dict:
             "step_gflop": gflop, "tflop": steps * gflop / 1e3}
 
 
-def run(args) -> int:
-    from afford.bench.common import LAYOUTS, TASK_GROUPS, cell_options, pooled, rate, split_list
-    from afford.bench.engine.cells import Cell, run_cells
+def run(config: RecipeConfig) -> Path:
+    from afford.bench.common import check_output, pooled, rate
+    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
-    from afford.frames import ALL_REPRESENTATIONS
-    from afford.policy.config import PRESETS
 
     t0 = time.time()
-    tasks = split_list(args.tasks, [t for t in TASK_GROUPS if len(TASK_GROUPS[t][1]) == 1], "sub-task")
-    rep = split_list(args.repr, ALL_REPRESENTATIONS, "representation")[0]
-    layouts = split_list(args.layouts, LAYOUTS, "layout")
-    opts = cell_options(args)
-    presets = split_list(args.presets, PRESETS, "preset")
-    found = variants(presets, _numbers(args.budgets, "--budgets"), _widths(args.widths),
-                     _numbers(args.obs_horizons, "--obs-horizons", empty_ok=True),
-                     _numbers(args.executes, "--executes", empty_ok=True),
-                     _numbers(args.margins, "--margins", float, empty_ok=True))
+    settings, tasks, rep, layouts = config.settings, config.tasks, config.repr, config.layouts
+    check_output(settings.out, settings.allow_dirty)
+    opts = settings.cell_options()
+    found = variants(config.presets, config.budgets, config.widths, config.obs_horizons, config.executes,
+                     config.margins)
     cells = {}
     for task in tasks:
         for v in found:
-            # A variant's fields win over the common ones (--tiny's small networks, --epochs).
-            merged = dict(opts["overrides"] if "overrides" in opts else ())
+            # A variant's fields win over the common ones (the tests' tiny networks, --epochs).
+            merged = dict(opts["overrides"])
             merged.update(dict(v.overrides))
             cell_opts = {**opts, "preset": v.preset, "overrides": tuple(merged.items()),
                          "epochs": v.epochs if v.epochs is not None else opts["epochs"]}
             for lay in layouts:
-                cells[(task, v.label, lay)] = Cell((task,), rep, args.demos, lay, args.episodes, **cell_opts)
-    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers), strict=True))
+                cells[(task, v.label, lay)] = Cell((task,), rep, config.demos, lay, settings.episodes, **cell_opts)
+    records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
 
-    table = ResultTable(NAME, f"Training recipe: success vs training time ({rep}, {args.demos} demos)",
+    table = ResultTable(NAME, f"Training recipe: success vs training time ({rep}, {config.demos} demos)",
                         ["Sub-task", "Variant", "Train min", "Steps", "GFLOP a step", "Training TFLOP"]
                         + [f"Success ({lay})" for lay in layouts])
     summary: dict[str, list[dict]] = {}
     for task in tasks:
         for v in found:
             cell = cells[(task, v.label, layouts[0])]
-            cost = _training_cost(args.cache, cell.recipes()[task])
+            cost = _training_cost(settings.cache, cell.recipes()[task])
             recs = [records[(task, v.label, lay)] for lay in layouts]
             table.rows.append([task, v.label, f"{cost['train_s'] / 60:.1f}", str(cost["steps"]),
                                f"{cost['step_gflop']:.2f}", f"{cost['tflop']:.1f}"] + [rate(r) for r in recs])
@@ -188,13 +170,12 @@ def run(args) -> int:
                        "train minutes are wall time of the training itself, with the policies of a call training "
                        "side by side, one core each; TFLOP = optimiser steps x the convolution and matmul "
                        "arithmetic of one training step (forward and backward, torch.utils.flop_counter).")
-    out = Path(args.out)
+    out = Path(settings.out)
     for lay in layouts:
         png = out / f"recipe_{lay}.png"
         _plot(summary, lay, png, f"{rep}, {lay}")
         table.plots.append(png.name)
-    print(table.write(out, time.time() - t0, records.values()).read_text())
-    return 0
+    return table.write(out, time.time() - t0, records.values(), allow_dirty=settings.allow_dirty)
 
 
 def _plot(summary: dict, layout: str, path: Path, title: str) -> None:

@@ -15,9 +15,12 @@ every count (the paper's setting), at k times the training time.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from afford.bench.common import LAYOUTS, TASK_GROUPS, Settings, check_counts, check_fields
 from afford.errors import InputError
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "sample-efficiency"
 HELP = "success vs number of demonstrations, oriented vs non-oriented frame (cup rearrangement)"
@@ -25,68 +28,61 @@ PAPER_NOTE = (
     "Paper (real robot, Fig. 'Additional Comparisons' b): the non-oriented frame nearly halves success "
     "at 10 demos and stays below 80% at 50; the oriented frame reaches 100% with 30 demos."
 )
+BUDGETS = ("steps", "epochs")
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+@dataclass(frozen=True)
+class SampleEfficiencyConfig:
+    demos: tuple[int, ...] = (10, 20, 30, 50)  # demonstration counts (sorted, each once)
+    reprs: tuple[str, ...] = ("oriented", "affordance")
+    task: str = "cup_rearrangement"  # the row (a task group)
+    layouts: tuple[str, ...] = ("ind", "ood")
+    budget: str = "steps"  # steps: the same optimiser steps for every count; epochs: the preset's epochs
+    settings: Settings = field(default_factory=Settings)
 
-    p.add_argument("--demos", default="10,20,30,50", help="demonstration counts (default 10,20,30,50)")
-    p.add_argument("--reprs", default="oriented,affordance", help="representations (default oriented,affordance)")
-    p.add_argument("--task", default="cup_rearrangement", help="task row (default cup_rearrangement)")
-    p.add_argument("--layouts", default="ind,ood", help="evaluation layouts (default ind,ood)")
-    p.add_argument("--budget", choices=("steps", "epochs"), default="steps",
-                   help="steps: every count trains for the same number of optimiser steps (default); "
-                        "epochs: every count trains for the preset's epochs")
-    add_common_arguments(p)
+    def __post_init__(self):
+        check_fields(self, reprs=(ALL_REPRESENTATIONS, "representation"), task=(TASK_GROUPS, "task"),
+                     layouts=(LAYOUTS, "layout"))
+        if self.budget not in BUDGETS:
+            raise InputError(f"unknown budget {self.budget!r}; choose from {BUDGETS}")
+        counts = tuple(sorted({int(n) for n in self.demos}))
+        check_counts(demos=counts)
+        object.__setattr__(self, "demos", counts)
 
 
-def run(args) -> int:
-    from afford.bench.common import (
-        LAYOUTS,
-        REPR_LABELS,
-        TASK_GROUPS,
-        cell_options,
-        check_output,
-        rate,
-        rate_interval,
-        split_list,
-    )
-    from afford.bench.engine.cells import Cell, run_cells
+def run(config: SampleEfficiencyConfig) -> Path:
+    from afford.bench.common import REPR_LABELS, check_output, rate, rate_interval
+    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
-    from afford.frames import ALL_REPRESENTATIONS
     from afford.policy import get_preset
 
     t0 = time.time()
-    counts = demo_counts(args.demos)
-    reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
-    layouts = split_list(args.layouts, LAYOUTS, "layout")
-    tasks = TASK_GROUPS[split_list(args.task, TASK_GROUPS, "task")[0]][1]
-    check_output(args)  # after the arguments: a bad one is the first thing to hear of
-    opts = cell_options(args)
-    preset_epochs = get_preset(args.preset).epochs
-    if args.budget == "steps":
+    settings, counts, reprs, layouts = config.settings, config.demos, config.reprs, config.layouts
+    tasks = TASK_GROUPS[config.task][1]
+    check_output(settings.out, settings.allow_dirty)
+    opts = settings.cell_options()
+    preset_epochs = get_preset(settings.preset).epochs
+    if config.budget == "steps":
         epochs = equal_step_epochs(counts, opts["epochs"], preset_epochs)
     else:
         epochs = dict.fromkeys(counts, opts["epochs"])
-    cells = {(r, n, lay): Cell(tasks, r, n, lay, args.episodes, **{**opts, "epochs": epochs[n]})
+    cells = {(r, n, lay): Cell(tasks, r, n, lay, settings.episodes, **{**opts, "epochs": epochs[n]})
              for r in reprs for n in counts for lay in layouts}
-    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers,
-                                        reuse_stale=args.reuse_stale), strict=True))
-    table = ResultTable(NAME.replace("-", "_"), f"Sample efficiency: {args.task} vs demonstrations",
+    records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
+    table = ResultTable(NAME.replace("-", "_"), f"Sample efficiency: {config.task} vs demonstrations",
                         ["Demos", "Epochs"] + [f"{REPR_LABELS[r]} ({lay})" for r in reprs for lay in layouts])
     for n in counts:
         table.rows.append([n, epochs[n] or preset_epochs]
                           + [rate(records[(r, n, lay)]) for r in reprs for lay in layouts])
-    table.notes.append(f"Training budget: {BUDGET_NOTES[args.budget]}")
+    table.notes.append(f"Training budget: {BUDGET_NOTES[config.budget]}")
     table.notes.append(PAPER_NOTE)
-    out = Path(args.out)
+    out = Path(settings.out)
     for lay in layouts:
         png = out / f"sample_efficiency_{lay}.png"
         _plot(counts, {REPR_LABELS[r]: [rate_interval(records[(r, n, lay)]) for n in counts] for r in reprs},
-              png, f"{args.task}, {lay}")
+              png, f"{config.task}, {lay}")
         table.plots.append(png.name)
-    print(table.write(out, time.time() - t0, records.values(), allow_dirty=args.allow_dirty).read_text())
-    return 0
+    return table.write(out, time.time() - t0, records.values(), allow_dirty=settings.allow_dirty)
 
 
 BUDGET_NOTES = {
@@ -94,18 +90,6 @@ BUDGET_NOTES = {
              "preset's epochs, a count k times larger for 1/k of them).",
     "epochs": "the preset's epochs for every count, so larger counts train for proportionally longer.",
 }
-
-
-def demo_counts(value: str) -> list[int]:
-    from afford.bench.common import split_list
-
-    try:
-        counts = sorted({int(n) for n in split_list(value, what="demo count")})
-    except ValueError as exc:
-        raise InputError(f"--demos wants whole numbers like 10,20,30,50 (got {value!r})") from exc
-    if counts[0] < 1:
-        raise InputError(f"--demos counts must be at least 1 (got {value!r})")
-    return counts
 
 
 def equal_step_epochs(counts: list[int], epochs: int | None, preset_epochs: int) -> dict[int, int | None]:

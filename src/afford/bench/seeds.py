@@ -11,57 +11,51 @@ the policy every other bench trains, so its cells are shared with Table 1.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from afford.bench.common import LAYOUTS, TASK_GROUPS, Settings, check_counts, check_fields
 from afford.errors import InputError
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "seeds"
 HELP = "success over training seeds: the base tasks' sub-policies retrained with several seeds in one frame"
-DEFAULT_TASKS = "T1,T2,T3,T4,T5,T6,T7"
+DEFAULT_TASKS = ("T1", "T2", "T3", "T4", "T5", "T6", "T7")
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+@dataclass(frozen=True)
+class SeedsConfig:
+    tasks: tuple[str, ...] = DEFAULT_TASKS
+    repr: str = "oriented"
+    seeds: tuple[int, ...] = (0, 1, 2)  # training seeds; 0 is the policy every other bench trains
+    demos: int = 10  # demonstrations per sub-task
+    layouts: tuple[str, ...] = ("ind", "ood")
+    settings: Settings = field(default_factory=Settings)
 
-    p.add_argument("--tasks", default=DEFAULT_TASKS, help=f"rows (default {DEFAULT_TASKS})")
-    p.add_argument("--repr", default="oriented", help="representation (default oriented)")
-    p.add_argument("--seeds", default="0,1,2",
-                   help="training seeds (default 0,1,2; seed 0 is the policy every other bench trains)")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    p.add_argument("--layouts", default="ind,ood", help="layouts (default ind,ood)")
-    add_common_arguments(p)
+    def __post_init__(self):
+        check_fields(self, tasks=(TASK_GROUPS, "task"), repr=(ALL_REPRESENTATIONS, "representation"),
+                     layouts=(LAYOUTS, "layout"))
+        seeds = tuple(dict.fromkeys(int(s) for s in self.seeds))
+        if not seeds or min(seeds) < 0:
+            raise InputError(f"training seeds are whole numbers >= 0, got {self.seeds}")
+        object.__setattr__(self, "seeds", seeds)
+        check_counts(demos=self.demos)
 
 
-def run(args) -> int:
-    from afford.bench.common import (
-        LAYOUTS,
-        REPR_LABELS,
-        TASK_GROUPS,
-        bar_plot,
-        cell_options,
-        check_output,
-        pooled,
-        rate,
-        split_list,
-    )
-    from afford.bench.engine.cells import Cell, run_cells
+def run(config: SeedsConfig) -> Path:
+    from afford.bench.common import REPR_LABELS, bar_plot, check_output, pooled, rate
+    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
-    from afford.frames import ALL_REPRESENTATIONS
 
     t0 = time.time()
-    tasks = split_list(args.tasks, TASK_GROUPS, "task")
-    representation, *more = split_list(args.repr, ALL_REPRESENTATIONS, "representation")
-    if more:
-        raise InputError(f"--repr takes one representation (got {args.repr!r}); run the bench once for each")
-    seeds = training_seeds(args.seeds)
-    layouts = split_list(args.layouts, LAYOUTS, "layout")
-    check_output(args)  # after the arguments: a bad one is the first thing to hear of
-    opts = cell_options(args)
-    cells = {(t, s, lay): Cell(TASK_GROUPS[t][1], representation, args.demos, lay, args.episodes,
+    settings, tasks, seeds, layouts, representation = (config.settings, config.tasks, config.seeds,
+                                                       config.layouts, config.repr)
+    check_output(settings.out, settings.allow_dirty)
+    opts = settings.cell_options()
+    cells = {(t, s, lay): Cell(TASK_GROUPS[t][1], representation, config.demos, lay, settings.episodes,
                                train_seed=s, **opts)
              for t in tasks for s in seeds for lay in layouts}
-    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers,
-                                        reuse_stale=args.reuse_stale), strict=True))
+    records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
     table = ResultTable(NAME, f"Training seeds: {REPR_LABELS[representation]}, success per training seed",
                         ["Task"] + [f"seed {s} {lay.upper()}" for s in seeds for lay in layouts]
                         + [f"all seeds {lay.upper()}" for lay in layouts]
@@ -75,31 +69,18 @@ def run(args) -> int:
                           + [rate(pooled([per_seed[(s, lay)] for s in seeds])) for lay in layouts]
                           + [seed_range([per_seed[(s, lay)] for s in seeds]) for lay in layouts])
     table.notes.append(
-        f"{args.demos} demonstrations a sub-task, the same recording and the same {args.episodes} evaluation "
+        f"{config.demos} demonstrations a sub-task, the same recording and the same {settings.episodes} evaluation "
         "seeds for every training seed; a composite row retrains all its sub-policies with the seed. "
         "'all seeds' pools the seeds' episodes; 'seed range' is the lowest and highest per-seed rate: "
         "when it is wider than a per-seed Wilson interval, the training seed matters more than the episodes' chance.")
-    out = Path(args.out)
+    out = Path(settings.out)
     for lay in layouts:
         png = out / f"{NAME}_{lay}.png"
         bar_plot([TASK_GROUPS[t][0] for t in tasks],
                  {f"training seed {s}": [records[(t, s, lay)] for t in tasks] for s in seeds},
                  png, f"{REPR_LABELS[representation]} per training seed, {lay.upper()} layouts")
         table.plots.append(png.name)
-    print(table.write(out, time.time() - t0, records.values(), allow_dirty=args.allow_dirty).read_text())
-    return 0
-
-
-def training_seeds(value: str) -> list[int]:
-    from afford.bench.common import split_list
-
-    try:
-        seeds = list(dict.fromkeys(int(s) for s in split_list(value, what="training seed")))
-    except ValueError as exc:
-        raise InputError(f"--seeds wants whole numbers like 0,1,2 (got {value!r})") from exc
-    if min(seeds) < 0:
-        raise InputError(f"--seeds must be 0 or more (got {value!r})")
-    return seeds
+    return table.write(out, time.time() - t0, records.values(), allow_dirty=settings.allow_dirty)
 
 
 def seed_range(records: list[dict]) -> str:

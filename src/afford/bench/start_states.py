@@ -16,27 +16,40 @@ The frames are the representations' own code (``Representation.anchor`` and
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from afford.bench.common import LAYOUTS, check_counts, check_fields
 from afford.errors import InputError
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "start-states"
 HELP = "how far each evaluation start lies from the nearest demonstration start, in each frame"
-DEFAULT_REPRS = "oriented,oriented_paper,affordance,end_effector,global"
+DEFAULT_REPRS = ("oriented", "oriented_paper", "affordance", "end_effector", "global")
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import LAYOUTS, add_provenance_arguments
+@dataclass(frozen=True)
+class StartStatesConfig:
+    """What is compared: ``task``'s first ``demos`` demonstration starts and ``episodes``
+    evaluation starts of each layout, in each representation's frame. Nothing is trained."""
 
-    p.add_argument("--task", default="T1", help="sub-task whose start states are compared (default T1)")
-    p.add_argument("--reprs", default=DEFAULT_REPRS, help=f"representations (default {DEFAULT_REPRS})")
-    p.add_argument("--layouts", default=",".join(LAYOUTS), help=f"evaluation layouts (default {','.join(LAYOUTS)})")
-    p.add_argument("--demos", type=int, default=10, help="demonstration starts to compare with (default 10)")
-    p.add_argument("--episodes", type=int, default=20, help="evaluation starts per layout (default 20)")
-    p.add_argument("--out", default="results", help="folder for start_states.md/.csv (default results)")
-    add_provenance_arguments(p)
+    task: str = "T1"
+    reprs: tuple[str, ...] = DEFAULT_REPRS
+    layouts: tuple[str, ...] = LAYOUTS
+    demos: int = 10  # demonstration starts to compare with
+    episodes: int = 20  # evaluation starts per layout
+    out: str = "results"  # folder for start_states.md/.csv
+    allow_dirty: bool = False  # write into the repository's results/ from a tree with uncommitted changes
+
+    def __post_init__(self):
+        from afford.sim.subtasks import SUBTASKS
+
+        if self.task not in SUBTASKS:
+            raise InputError(f"unknown sub-task {self.task!r}; choose from {sorted(SUBTASKS)}")
+        check_fields(self, reprs=(ALL_REPRESENTATIONS, "representation"), layouts=(LAYOUTS, "layout"))
+        check_counts(demos=self.demos, episodes=self.episodes)
 
 
 def start_poses(task: str, layout: str, seeds) -> list[dict]:
@@ -104,28 +117,24 @@ def angle_span(deg) -> tuple[float, float]:
     return float(v.min()), float(v.max())
 
 
-def run(args) -> int:
-    from afford.bench.common import LAYOUTS, REPR_LABELS, check_output, split_list
+def run(config: StartStatesConfig) -> tuple[Path, Path]:
+    """Write ``start_states.md/.csv`` (distances in each frame) and ``start_states_bearing.md/.csv``
+    (the world-frame bearings); both paths."""
+    from afford.bench.common import REPR_LABELS, check_output
     from afford.bench.engine.results import ResultTable
     from afford.evaluation import DEMO_SEED0, EVAL_SEED0
-    from afford.frames import ALL_REPRESENTATIONS, make_representation
+    from afford.frames import make_representation
     from afford.sim import SUBTASKS
 
-    if args.task not in SUBTASKS:
-        raise InputError(f"unknown sub-task {args.task!r}; choose from {sorted(SUBTASKS)}")
-    for name in ("demos", "episodes"):
-        if getattr(args, name) < 1:
-            raise InputError(f"--{name} must be >= 1, got {getattr(args, name)}")
     t0 = time.time()
-    reprs = split_list(args.reprs, ALL_REPRESENTATIONS, "representation")
-    layouts = split_list(args.layouts, LAYOUTS, "layout")
-    check_output(args)  # after the arguments: a bad one is the first thing to hear of
-    demo_poses = start_poses(args.task, "ind", range(DEMO_SEED0, DEMO_SEED0 + args.demos))
-    eval_poses = {lay: start_poses(args.task, lay, range(EVAL_SEED0, EVAL_SEED0 + args.episodes))
+    reprs, layouts, task, n_demos, episodes = config.reprs, config.layouts, config.task, config.demos, config.episodes
+    check_output(config.out, config.allow_dirty)
+    demo_poses = start_poses(task, "ind", range(DEMO_SEED0, DEMO_SEED0 + n_demos))
+    eval_poses = {lay: start_poses(task, lay, range(EVAL_SEED0, EVAL_SEED0 + episodes))
                   for lay in layouts}
-    spec = SUBTASKS[args.task]
+    spec = SUBTASKS[task]
     table = ResultTable(NAME.replace("-", "_"),
-                        f"Start states of {args.task} against the nearest demonstration start "
+                        f"Start states of {task} against the nearest demonstration start "
                         "(median [max] over evaluation episodes)",
                         ["Frame", "Layout", f"{spec.tool} rotation (deg)", f"{spec.affordance} rotation (deg)",
                          f"{spec.tool} position (cm)", f"{spec.affordance} position (cm)"])
@@ -136,22 +145,21 @@ def run(args) -> int:
             d = nearest_distances([in_frame(rep, p) for p in eval_poses[lay]], demos)
             table.rows.append([REPR_LABELS[r], lay, *[f"{np.median(c):.1f} [{c.max():.1f}]" for c in d.T]])
     table.notes.append(
-        f"Demonstration starts: ind seeds {DEMO_SEED0}-{DEMO_SEED0 + args.demos - 1}, as `afford bench` records "
-        f"them; evaluation starts: seeds {EVAL_SEED0}-{EVAL_SEED0 + args.episodes - 1} of each layout, as it "
+        f"Demonstration starts: ind seeds {DEMO_SEED0}-{DEMO_SEED0 + n_demos - 1}, as `afford bench` records "
+        f"them; evaluation starts: seeds {EVAL_SEED0}-{EVAL_SEED0 + episodes - 1} of each layout, as it "
         "evaluates them. Each component's distance is to its own nearest demonstration start. The oriented "
         "frames leave the target's position out of the state (it is their origin), the baselines include it.")
-    print(table.write(Path(args.out), time.time() - t0, allow_dirty=args.allow_dirty).read_text())
+    distances = table.write(Path(config.out), time.time() - t0, allow_dirty=config.allow_dirty)
     world = ResultTable(f"{NAME.replace('-', '_')}_bearing",
-                        f"Start of {args.task} in the world frame: bearing from {spec.affordance} to {spec.tool} "
+                        f"Start of {task} in the world frame: bearing from {spec.affordance} to {spec.tool} "
                         f"and the {spec.affordance}'s yaw relative to it (degrees, min..max)",
                         ["Starts", "Bearing", f"{spec.affordance} yaw relative to the bearing"])
-    groups = [(f"demonstrations (ind seeds {DEMO_SEED0}-{DEMO_SEED0 + args.demos - 1})", demo_poses)]
-    groups += [(f"{lay} (seeds {EVAL_SEED0}-{EVAL_SEED0 + args.episodes - 1})", eval_poses[lay]) for lay in layouts]
+    groups = [(f"demonstrations (ind seeds {DEMO_SEED0}-{DEMO_SEED0 + n_demos - 1})", demo_poses)]
+    groups += [(f"{lay} (seeds {EVAL_SEED0}-{EVAL_SEED0 + episodes - 1})", eval_poses[lay]) for lay in layouts]
     for label, poses in groups:
         b = bearings(poses)
         world.rows.append([label, *["{:.0f}..{:.0f}".format(*angle_span(c)) for c in b.T]])
     world.notes.append("The oriented frame turns its x axis toward the bearing, so it sees the affordance's "
                        "yaw relative to the bearing; the non-oriented affordance frame sees neither (it turns "
                        "with the object).")
-    print(world.write(Path(args.out), time.time() - t0, allow_dirty=args.allow_dirty).read_text())
-    return 0
+    return distances, world.write(Path(config.out), time.time() - t0, allow_dirty=config.allow_dirty)

@@ -9,9 +9,11 @@ sub-policies, switched by self-progress.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from afford.sim.subtasks import task_groups
+from afford.bench.common import LAYOUTS, TASK_GROUPS, Settings, check_counts, check_fields
+from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "table1"
 HELP = "Table 1: base tasks, composites and serve-tea for each representation (ind and ood)"
@@ -34,74 +36,65 @@ PAPER = {
 # The paper's held-out set moves the objects to other parts of the workspace: our "ood" layout.
 # The robustness sets (start_noise, yaw_extrap, sector) have no column in the paper.
 PAPER_LAYOUT = {"ind": "IND", "ood": "OOD", "start_noise": None, "yaw_extrap": None, "sector": None}
-DEFAULT_TASKS = ",".join(task_groups())  # every sub-task, then the composites
-DEFAULT_REPRS = "oriented,oriented_paper,end_effector,global,affordance"
+DEFAULT_TASKS = tuple(TASK_GROUPS)  # every sub-task, then the composites
+DEFAULT_REPRS = ("oriented", "oriented_paper", "end_effector", "global", "affordance")
 
 
-def add_arguments(p) -> None:
-    from afford.bench.common import add_common_arguments
+@dataclass(frozen=True)
+class Table1Config:
+    """Rows (tasks) x columns (representation and layout) of cells."""
 
-    p.add_argument("--tasks", default=DEFAULT_TASKS, help=f"rows (default {DEFAULT_TASKS})")
-    p.add_argument("--reprs", default=DEFAULT_REPRS, help=f"representations (default {DEFAULT_REPRS})")
-    p.add_argument("--demos", type=int, default=10, help="demonstrations per sub-task (default 10)")
-    p.add_argument("--layouts", default="ind,ood", help="layouts (default ind,ood)")
-    add_common_arguments(p)
+    tasks: tuple[str, ...] = DEFAULT_TASKS
+    reprs: tuple[str, ...] = DEFAULT_REPRS
+    demos: int = 10  # demonstrations per sub-task
+    layouts: tuple[str, ...] = ("ind", "ood")
+    settings: Settings = field(default_factory=Settings)
+
+    def __post_init__(self):
+        check_fields(self, tasks=(TASK_GROUPS, "task"), reprs=(ALL_REPRESENTATIONS, "representation"),
+                     layouts=(LAYOUTS, "layout"))
+        check_counts(demos=self.demos)
 
 
-def run(args) -> int:
-    from afford.bench.common import LAYOUTS, TASK_GROUPS, split_list
-    from afford.frames import ALL_REPRESENTATIONS
-
+def run(config: Table1Config) -> Path:
+    """Evaluate every cell of ``config`` (cached cells are reused) and write ``table1.md/.csv/.png``."""
     note = ("Paper numbers are the real-robot results of Rana et al. (CoRL 2025), Table 1, for the oriented "
             "affordance frame; the paper's end-effector and global numbers are in `afford.bench.table1.PAPER`. "
             "Baselines also receive the target object's position.")
-    path = representation_table(
-        args, NAME, "Table 1 in simulation: success rates (95% Wilson intervals)",
-        tasks=split_list(args.tasks, TASK_GROUPS, "task"),
-        reprs=split_list(args.reprs, ALL_REPRESENTATIONS, "representation"),
-        layouts=split_list(args.layouts, LAYOUTS, "layout"),
-        paper=PAPER["oriented"], note=note)
-    print(path.read_text())
-    return 0
+    return representation_table(config.settings, config.demos, NAME,
+                                "Table 1 in simulation: success rates (95% Wilson intervals)",
+                                config.tasks, config.reprs, config.layouts, paper=PAPER["oriented"], note=note)
 
 
-def representation_table(args, name: str, title: str, tasks, reprs, layouts, paper: dict | None,
-                         note: str) -> Path:
+def representation_table(settings: Settings, demos: int, name: str, title: str, tasks, reprs, layouts,
+                         paper: dict | None, note: str) -> Path:
     """Rows of tasks x columns of representation and layout, with per-layout bar plots."""
-    from afford.bench.common import (
-        REPR_LABELS,
-        TASK_GROUPS,
-        bar_plot,
-        cell_options,
-        check_output,
-        rate,
-    )
-    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.common import REPR_LABELS, bar_plot, check_output, rate
+    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
-    check_output(args)
-    opts = cell_options(args)
-    cells = {(t, r, lay): Cell(TASK_GROUPS[t][1], r, args.demos, lay, args.episodes, **opts)
+    check_output(settings.out, settings.allow_dirty)
+    opts = settings.cell_options()
+    cells = {(t, r, lay): Cell(TASK_GROUPS[t][1], r, demos, lay, settings.episodes, **opts)
              for t in tasks for r in reprs for lay in layouts}
-    records = dict(zip(cells, run_cells(args.cache, list(cells.values()), args.workers,
-                                        reuse_stale=args.reuse_stale), strict=True))
+    records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
     columns = ["Task", "Demos"] + [f"{REPR_LABELS[r]} {lay.upper()}" for r in reprs for lay in layouts]
     paper_columns = [c for c in dict.fromkeys(PAPER_LAYOUT[lay] for lay in layouts) if c]
     if paper:
         columns += [f"Paper ours {lay}" for lay in paper_columns]
     table = ResultTable(name, title, columns)
     for t in tasks:
-        row = [TASK_GROUPS[t][0], args.demos] + [rate(records[(t, r, lay)]) for r in reprs for lay in layouts]
+        row = [TASK_GROUPS[t][0], demos] + [rate(records[(t, r, lay)]) for r in reprs for lay in layouts]
         if paper:
             row += [f"{paper[t][('IND', 'OOD').index(lay)]:.1f}%" if t in paper else "-" for lay in paper_columns]
         table.rows.append(row)
-    table.notes.append(f"{note} Success is judged by the simulator's predicates; {args.episodes} episodes "
+    table.notes.append(f"{note} Success is judged by the simulator's predicates; {settings.episodes} episodes "
                        "per cell, evaluation seeds shared by every representation.")
-    out = Path(args.out)
+    out = Path(settings.out)
     for lay in layouts:
         png = out / f"{name}_{lay}.png"
         bar_plot(list(tasks), {REPR_LABELS[r]: [records[(t, r, lay)] for t in tasks] for r in reprs},
                  png, f"{title.split(':')[0]}, {lay.upper()} layouts")
         table.plots.append(png.name)
-    return table.write(out, time.time() - t0, records.values(), allow_dirty=args.allow_dirty)
+    return table.write(out, time.time() - t0, records.values(), allow_dirty=settings.allow_dirty)

@@ -210,3 +210,25 @@ def horizon_problem(config: NetworkConfig, action_horizon: int) -> str | None:
 
 def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
+
+
+def gflop(fn) -> float:
+    """Floating-point operations (GFLOP) of the convolutions and matmuls ``fn()`` runs
+    (``torch.utils.flop_counter``; elementwise work is not counted)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return counter.get_total_flops() / 1e9
+
+
+def train_step_gflop(network: dict, batch_size: int) -> float:
+    """GFLOP of one training step (forward and backward) of the denoiser ``network`` (a
+    checkpoint's ``network`` config) at ``batch_size``: what ``afford bench recipe`` multiplies
+    by a policy's steps."""
+    cfg = NetworkConfig.from_dict(network)
+    model = make_network(cfg)
+    x = torch.zeros(batch_size, cfg.horizon, cfg.action_dim)
+    t = torch.zeros(batch_size, dtype=torch.long)
+    c = torch.zeros(batch_size, cfg.cond_dim)
+    return gflop(lambda: model(x, t, c).square().mean().backward())

@@ -1,4 +1,4 @@
-"""``afford bench policy``: size and speed of the diffusion policy per preset.
+"""Size and speed of the diffusion policy per preset (CPU).
 
 Measures, side by side in one run: parameter count (11-D actions, 2 x 16-D
 observations), one full training step at the preset's batch (forward, backward, AdamW,
@@ -11,33 +11,66 @@ convolutions' and matmuls' floating-point operations) and divides it by this cor
 rate on a plain float32 matmul, measured in the same run: the time the work would
 take at that rate, a floor no kernel on this machine beats by much. A target below
 its floor needs less arithmetic (a narrower net, fewer calls), not faster code.
+
+    PYTHONPATH=src python benchmarks/policy_speed.py [--presets fast,cpu,paper] [--threads 1] [--json]
+    PYTHONPATH=src python benchmarks/policy_speed.py --quality --presets cpu --threads 1
+
+(Before issue 56 this was ``afford bench policy``; the numbers in docs/policy.md and
+docs/journal.md that cite that command were measured with this same code.)
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
+import sys
 import time
 
-NAME = "policy"
-HELP = "parameter count, training step time and sampling latency of the policy presets"
+from afford.policy.network import gflop as _gflop
 
 
-def add_arguments(p) -> None:
+def _at_least(low: int):
+    def parse(value: str) -> int:
+        try:
+            n = int(value)
+        except ValueError:
+            n = low - 1
+        if n < low:
+            raise argparse.ArgumentTypeError(f"must be a whole number >= {low}, got {value!r}")
+        return n
+    return parse
+
+
+def _seconds(value: str) -> float:
+    try:
+        x = float(value)
+    except ValueError:
+        x = float("nan")
+    if not (math.isfinite(x) and x >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {value!r}")
+    return x
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="policy_speed.py", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--presets", default="fast,cpu,paper", help="comma-separated presets (default fast,cpu,paper)")
-    p.add_argument("--batch-size", type=int, default=None, help="training batch (default: each preset's own)")
-    p.add_argument("--min-time", type=float, default=1.0,
+    p.add_argument("--batch-size", type=_at_least(1), default=None, help="training batch (default: each preset's own)")
+    p.add_argument("--min-time", type=_seconds, default=1.0,
                    help="seconds each measurement repeats for, at least (default 1.0)")
-    p.add_argument("--repeats", type=int, default=5,
+    p.add_argument("--repeats", type=_at_least(1), default=5,
                    help="calls each measurement makes, at least (default 5)")
-    p.add_argument("--state-dim", type=int, default=16, help="state dimension (default 16)")
-    p.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
+    p.add_argument("--state-dim", type=_at_least(1), default=16, help="state dimension (default 16)")
+    p.add_argument("--threads", type=_at_least(1), help="torch threads (default: torch's choice)")
     p.add_argument("--quality", action="store_true",
                    help="instead: train the first preset on 10 synthetic demos and report the "
                         "sampled actions' errors per sampler on those and 2 held-out demos")
-    p.add_argument("--epochs", type=int, help="with --quality: override the preset's epochs")
+    p.add_argument("--epochs", type=_at_least(1), help="with --quality: override the preset's epochs")
     p.add_argument("--out", default=".cache/afford-bench-policy",
                    help="with --quality: run directory (resumable; default %(default)s)")
+    return p
 
 
 def _timeit(fn, min_time: float, min_reps: int = 3, warmup: int = 1) -> float:
@@ -53,32 +86,6 @@ def _timeit(fn, min_time: float, min_reps: int = 3, warmup: int = 1) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
-
-
-def _gflop(fn) -> float:
-    """Floating-point operations (GFLOP) of the convolutions and matmuls ``fn`` runs."""
-    from torch.utils.flop_counter import FlopCounterMode
-
-    with FlopCounterMode(display=False) as counter:
-        fn()
-    return counter.get_total_flops() / 1e9
-
-
-def train_step_gflop(network: dict, batch_size: int) -> float:
-    """GFLOP of one training step (forward and backward) of the denoiser ``network`` (a
-    checkpoint's ``network`` config) at ``batch_size``: what ``afford bench recipe`` multiplies
-    by a policy's steps."""
-    import torch
-
-    from afford.policy.config import NetworkConfig
-    from afford.policy.network import make_network
-
-    cfg = NetworkConfig.from_dict(network)
-    model = make_network(cfg)
-    x = torch.zeros(batch_size, cfg.horizon, cfg.action_dim)
-    t = torch.zeros(batch_size, dtype=torch.long)
-    c = torch.zeros(batch_size, cfg.cond_dim)
-    return _gflop(lambda: model(x, t, c).square().mean().backward())
 
 
 def matmul_gflops(min_time: float, repeats: int, n: int = 512) -> float:
@@ -193,9 +200,8 @@ def _load():
         return None
 
 
-def run(args) -> int:
-    import sys
-
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
     import torch
 
     if args.threads:
@@ -205,7 +211,7 @@ def run(args) -> int:
 
     for n in names:
         if n not in PRESETS:
-            print(f"afford bench policy: error: unknown preset {n!r}; choose from {sorted(PRESETS)}",
+            print(f"policy_speed.py: error: unknown preset {n!r}; choose from {sorted(PRESETS)}",
                   file=sys.stderr)
             return 2
     if args.quality:
@@ -310,3 +316,7 @@ def _quality(args, preset: str) -> int:
         print(f"| {r['sampler']} | {r['split']} | {r['pos_mm']:.1f} | {r['rot6d']:.3f} | "
               f"{r['gripper']:.3f} | {r['progress']:.3f} |")
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,53 @@
+"""``afford bench`` only parses: its words become the experiments' typed configs."""
+
+import importlib
+
+import pytest
+
+from afford.bench.common import Settings
+from afford.bench.engine.hooks import Disturbance
+from afford.cli.bench import BENCHES, parse_config
+from afford.errors import InputError
+
+CONFIGS = {"afford.bench.table1": "Table1Config", "afford.bench.seeds": "SeedsConfig",
+           "afford.bench.sample_efficiency": "SampleEfficiencyConfig",
+           "afford.bench.failure_modes": "FailureModesConfig", "afford.bench.frame_variant": "FrameVariantConfig",
+           "afford.bench.intra_category": "IntraCategoryConfig", "afford.bench.start_states": "StartStatesConfig",
+           "afford.bench.disturbance": "DisturbanceConfig", "afford.bench.moving_base": "MovingBaseConfig",
+           "afford.bench.perception": "PerceptionConfig", "afford.bench.recipe": "RecipeConfig"}
+
+
+@pytest.mark.parametrize("bench", BENCHES, ids=lambda b: b.module.rsplit(".", 1)[1])
+def test_no_words_give_the_experiments_own_defaults(bench):
+    """One set of defaults: what the command line offers is what the config holds."""
+    module = importlib.import_module(bench.module)
+    assert parse_config([module.NAME]) == getattr(module, CONFIGS[bench.module])()
+
+
+def test_the_words_reach_the_config():
+    from afford.bench.disturbance import DisturbanceConfig
+    from afford.bench.table1 import Table1Config
+
+    common = ["--episodes", "2", "--cache", "c", "--out", "o", "--workers", "1", "--preset", "cpu", "--epochs", "3",
+              "--noise-copies", "0", "--on-jump", "refuse", "--threshold", "0.9", "--allow-dirty", "--reuse-stale"]
+    settings = Settings(episodes=2, cache="c", out="o", workers=1, preset="cpu", epochs=3, noise_copies=0,
+                        on_jump="refuse", threshold=0.9, allow_dirty=True, reuse_stale=True)
+    assert parse_config(["table1", "--tasks", "T1, cup_rearrangement", "--reprs", "global", "--demos", "4",
+                         "--layouts", "ood", *common]) == Table1Config(("T1", "cup_rearrangement"), ("global",), 4,
+                                                                       ("ood",), settings)
+    config = parse_config(["disturbance", "--subtask", "T2", "--at", "1.5", "--shift", "3,-2", "--turn", "90"])
+    assert config == DisturbanceConfig(Disturbance.default("T2", at_s=1.5, shift=(0.03, -0.02), turn_rad=1.5707963267948966,
+                                                           undo=False))
+
+
+def test_a_config_checks_itself_whoever_builds_it():
+    from afford.bench.seeds import SeedsConfig
+    from afford.bench.table1 import Table1Config
+
+    with pytest.raises(InputError, match=r"unknown task \['T9'\]"):
+        Table1Config(tasks=("T9",))
+    with pytest.raises(InputError, match="unknown preset 'huge'"):
+        Settings(preset="huge")
+    with pytest.raises(InputError, match="training seeds"):
+        SeedsConfig(seeds=(-1,))
+    assert Table1Config(tasks=["T1"]).tasks == ("T1",)  # a list from Python becomes a tuple
