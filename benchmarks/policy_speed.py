@@ -23,33 +23,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 
+from afford.cli.args import nonnegative_float, positive_int
 from afford.policy.network import gflop as _gflop
-
-
-def _at_least(low: int):
-    def parse(value: str) -> int:
-        try:
-            n = int(value)
-        except ValueError:
-            n = low - 1
-        if n < low:
-            raise argparse.ArgumentTypeError(f"must be a whole number >= {low}, got {value!r}")
-        return n
-    return parse
-
-
-def _seconds(value: str) -> float:
-    try:
-        x = float(value)
-    except ValueError:
-        x = float("nan")
-    if not (math.isfinite(x) and x >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {value!r}")
-    return x
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,17 +35,17 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--presets", default="fast,cpu,paper", help="comma-separated presets (default fast,cpu,paper)")
-    p.add_argument("--batch-size", type=_at_least(1), default=None, help="training batch (default: each preset's own)")
-    p.add_argument("--min-time", type=_seconds, default=1.0,
+    p.add_argument("--batch-size", type=positive_int, default=None, help="training batch (default: each preset's own)")
+    p.add_argument("--min-time", type=nonnegative_float, default=1.0,
                    help="seconds each measurement repeats for, at least (default 1.0)")
-    p.add_argument("--repeats", type=_at_least(1), default=5,
+    p.add_argument("--repeats", type=positive_int, default=5,
                    help="calls each measurement makes, at least (default 5)")
-    p.add_argument("--state-dim", type=_at_least(1), default=16, help="state dimension (default 16)")
-    p.add_argument("--threads", type=_at_least(1), help="torch threads (default: torch's choice)")
+    p.add_argument("--state-dim", type=positive_int, default=16, help="state dimension (default 16)")
+    p.add_argument("--threads", type=positive_int, help="torch threads (default: torch's choice)")
     p.add_argument("--quality", action="store_true",
                    help="instead: train the first preset on 10 synthetic demos and report the "
                         "sampled actions' errors per sampler on those and 2 held-out demos")
-    p.add_argument("--epochs", type=_at_least(1), help="with --quality: override the preset's epochs")
+    p.add_argument("--epochs", type=positive_int, help="with --quality: override the preset's epochs")
     p.add_argument("--out", default=".cache/afford-bench-policy",
                    help="with --quality: run directory (resumable; default %(default)s)")
     return p

@@ -58,6 +58,6 @@ def test_the_policy_speed_benchmark_measures_what_it_says(capsys):
 def test_the_policy_speed_benchmark_refuses_bad_counts_and_presets(capsys):
     with pytest.raises(SystemExit) as exc:
         policy_speed().main(["--batch-size", "0"])
-    assert exc.value.code == 2 and "--batch-size: must be a whole number >= 1, got '0'" in capsys.readouterr().err
+    assert exc.value.code == 2 and "--batch-size: must be >= 1, got 0" in capsys.readouterr().err
     assert policy_speed().main(["--presets", "huge"]) == 2
     assert "unknown preset 'huge'" in capsys.readouterr().err
