@@ -21,9 +21,10 @@ import numpy as np
 
 
 def main() -> int:
-    from afford.bench.engine.pipeline import EVAL_SEED0, ensure_demos
+    from afford.bench.engine.pipeline import ensure_demos
     from afford.bench.start_states import start_poses
     from afford.data import Normalizer, load_training_windows
+    from afford.evaluation import EVAL_SEED0
     from afford.frames import make_representation, rotation_angle
     from afford.frames.representations import ACTION_HORIZON
 
