@@ -11,7 +11,7 @@ shortest); an untrained policy never puts the cup on the saucer.
 
 import pytest
 
-from afford.bench.experiments import Cell, run_cells
+from afford.bench.engine.cells import Cell, run_cells
 
 TASK = "T2"
 EPOCHS = 30  # a third of the preset's: the plateau comes earlier on T2 (docs/bench.md)

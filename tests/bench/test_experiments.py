@@ -215,9 +215,9 @@ def test_a_cell_another_bench_finished_meanwhile_is_taken_not_evaluated_again(tm
 def test_the_training_bar_counts_no_epochs_of_a_stale_policy_waiting_to_be_set_aside(tmp_path):
     import json
 
-    from afford.bench import provenance
-    from afford.bench.experiments import _epochs_done
-    from afford.bench.pipeline import write_stamp
+    from afford.bench.engine import provenance
+    from afford.bench.engine.cells import _epochs_done
+    from afford.bench.engine.pipeline import write_stamp
 
     folder = tmp_path / "T2-oriented-10demos-fast-s0"
     (folder / "checkpoint").mkdir(parents=True)
