@@ -1,8 +1,9 @@
-"""Run by LeRobot's interpreter (Python >= 3.12, lerobot 0.6.x), not by afford's.
+"""Run by LeRobot's interpreter (Python >= 3.12, ``make lerobot-venv``), not by afford's.
 
 ``python lerobot_probe.py DATASET_DIR OUT.npz``: opens the dataset with
 ``LeRobotDataset``, iterates every frame, builds ``delta_timestamps`` windows and
-one DataLoader batch, and saves what it read for the afford-side test to compare.
+one DataLoader batch, and saves what it read for the afford-side test to compare,
+with the largest gap between keyframes of each video (pyav's packets, as LeRobot seeks).
 Warnings LeRobot logs while loading are saved too (the test wants none).
 """
 
@@ -56,10 +57,26 @@ def main(root: str, out: str) -> None:
     res["subtask"] = np.asarray([ds[i]["subtask"] for i in range(len(ds))], dtype=str)
     res["task"] = np.asarray([ds[i]["task"] for i in range(len(ds))], dtype=str)
     meta = {"num_episodes": ds.num_episodes, "num_frames": ds.num_frames,
+            "tasks": list(ds.meta.tasks.index), "keyframe_gaps": keyframe_gaps(root),
             "stats_keys": sorted(ds.meta.stats or {}), "video_keys": list(ds.meta.video_keys),
             "warnings": [str(c.message) for c in caught] + log.messages}
     res["meta"] = np.asarray(json.dumps(meta))
     np.savez(out, **res)
+
+
+def keyframe_gaps(root: str) -> dict:
+    """Per video file: the most frames from one keyframe to the next (or to the end)."""
+    from pathlib import Path
+
+    import av
+
+    gaps = {}
+    for path in sorted(Path(root).glob("videos/*/chunk-*/*.mp4")):
+        with av.open(str(path)) as c:
+            keys = [p.is_keyframe for p in c.demux(c.streams.video[0]) if p.size]
+        at = [i for i, k in enumerate(keys) if k] + [len(keys)]
+        gaps[str(path.relative_to(root))] = max(b - a for a, b in zip(at, at[1:], strict=False))
+    return gaps
 
 
 if __name__ == "__main__":

@@ -146,9 +146,13 @@ def test_upgrade_is_lossless_at_float64(tmp_path, capsys):
 LEROBOT_PYTHON = os.environ.get("AFFORD_LEROBOT_PYTHON")
 
 
+needs_lerobot = pytest.mark.skipif(
+    not LEROBOT_PYTHON, reason="set AFFORD_LEROBOT_PYTHON to the Python of `make lerobot-venv` (LeRobot in "
+    "its own Python 3.12 environment; `make test` does both)")
+
+
 @pytest.mark.lerobot
-@pytest.mark.skipif(not LEROBOT_PYTHON, reason="set AFFORD_LEROBOT_PYTHON to a Python >= 3.12 with "
-                    "lerobot[dataset]==0.6.x installed (LeRobot cannot share afford's environment)")
+@needs_lerobot
 def test_lerobot_opens_an_afford_dataset(tmp_path):
     root = tmp_path / "afford_ds"
     eps = [make_synthetic_episode(i, tasks=("T1", "T2"), steps_per_task=(14, 18)) for i in range(2)]
@@ -165,6 +169,9 @@ def test_lerobot_opens_an_afford_dataset(tmp_path):
     got = np.load(out)
     meta = json.loads(str(got["meta"]))
     assert meta["warnings"] == []
+    assert meta["tasks"] == ["T1", "T2"]  # synthetic sub-tasks give no instruction: the label
+    # A keyframe every other frame, as LeRobot's own encoder: no sample decodes far.
+    assert meta["keyframe_gaps"] and max(meta["keyframe_gaps"].values()) <= 2, meta["keyframe_gaps"]
     assert meta["num_episodes"] == 2 and meta["num_frames"] == sum(e.length for e in eps)
     assert {"observation.state", "action", "X_WE", "observation.images.front"} <= set(meta["stats_keys"])
     ds = Dataset(root)
@@ -189,6 +196,47 @@ def test_lerobot_opens_an_afford_dataset(tmp_path):
     frames = np.concatenate([ds.episode(i, images=True).images["front"] for i in range(len(ds))])
     theirs = np.round(got["image/observation.images.front"] * 255).astype(int).transpose(0, 2, 3, 1)
     assert np.abs(theirs - frames).max() <= 1
+
+
+def _lerobot_train(root: Path, out: Path, steps: int, *extra: str) -> list[float]:
+    """``lerobot-train`` of LeRobot's diffusion policy, as a LeRobot user runs it on a dataset
+    afford recorded (only sizes shrunk for the CPU); the loss of each step it logged."""
+    import re
+
+    cmd = [LEROBOT_PYTHON, "-m", "lerobot.scripts.lerobot_train", "--dataset.repo_id=afford/recorded",
+           f"--dataset.root={root}", "--dataset.video_backend=pyav", "--policy.type=diffusion",
+           "--policy.device=cpu", "--policy.push_to_hub=false", "--trackio.enable=false",
+           f"--output_dir={out}", f"--steps={steps}", "--batch_size=2", "--num_workers=0", "--log_freq=1",
+           "--save_checkpoint=false", "--policy.down_dims=[64,128]", *extra]
+    env = dict(os.environ, HF_HUB_OFFLINE="1", HF_LEROBOT_HOME=str(out.parent / "hf"), OMP_NUM_THREADS="2")
+    run = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    log = run.stdout + run.stderr
+    assert run.returncode == 0, log[-4000:]
+    assert "End of training" in log, log[-4000:]
+    return [float(x) for x in re.findall(r"step:\d+ .*? loss:([0-9.]+)", log)]
+
+
+@pytest.mark.lerobot
+@needs_lerobot
+def test_lerobot_trains_its_diffusion_policy_on_what_afford_recorded(tmp_path, capsys):
+    """A few ``lerobot-train`` steps on a state-only and on a camera recording of ``afford
+    collect``, nothing edited: the affordance as ``observation.environment_state`` (LeRobot's
+    diffusion and ACT policies refuse a dataset with neither it nor a camera), the sub-task's
+    instruction as the task string, videos it seeks in."""
+    from afford.sim import SUBTASKS
+
+    state_only, images = tmp_path / "t1", tmp_path / "t1_images"
+    assert main(["collect", "--task", "T1", "--demos", "1", "--out", str(state_only), "--seed", "0"]) == 0
+    assert main(["collect", "--task", "T1", "--demos", "1", "--out", str(images), "--seed", "0", "--images"]) == 0
+    capsys.readouterr()
+    info = json.loads((state_only / "meta/info.json").read_text())
+    assert info["features"]["observation.environment_state"]["shape"] == [9]
+    assert pd.read_parquet(state_only / "meta/tasks.parquet").index.tolist() == [SUBTASKS["T1"].instruction]
+    losses = _lerobot_train(state_only, tmp_path / "train_state", 2)
+    assert len(losses) == 2 and all(np.isfinite(losses)), losses
+    losses = _lerobot_train(images, tmp_path / "train_images", 1, "--policy.pretrained_backbone_weights=null",
+                            "--policy.use_group_norm=true")
+    assert len(losses) == 1 and all(np.isfinite(losses)), losses
 
 
 def test_check_names_file_and_field_of_lerobot_layout_problems(tmp_path):

@@ -90,6 +90,51 @@ def test_state_and_action_are_the_default_representation(tmp_path):
     assert action[ep.segments("T2")[0][1], -1] == 0.0 and action[-1, -1] == 1.0  # progress
 
 
+def test_environment_state_is_the_affordance_in_the_reference_frame(tmp_path):
+    """``observation.environment_state``, where LeRobot's policies look for the object: the
+    sub-task's affordance seen from the frame the state is in (p_RA, R_RA as 6D)."""
+    from afford.frames import (
+        invert_pose,
+        make_representation,
+        rot6d_from_matrix,
+        seen_affordances,
+        seen_tools,
+    )
+
+    ep = make_synthetic_episode(0, tasks=("T1", "T2"), steps_per_task=(20, 30))
+    write_episodes(tmp_path, [ep])
+    info = json.loads((tmp_path / "meta/info.json").read_text())
+    assert info["features"]["observation.environment_state"]["shape"] == [9]
+    env = np.stack(pd.read_parquet(tmp_path / "data")["observation.environment_state"].to_numpy())
+    state = np.stack(pd.read_parquet(tmp_path / "data")["observation.state"].to_numpy())
+    rep = make_representation("oriented")
+    for label, s, e in ep.segments():
+        spec = ep.subtasks[label]
+        X_WA = seen_affordances(ep.affordances[spec["affordance"]][s:e], ep.X_WE[s:e], ep.gripper[s:e])
+        X_WT = seen_tools(ep.tools[spec["tool"]][s:e], ep.X_WE[s:e], ep.gripper[s:e])
+        anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
+        X_RA = invert_pose(rep.reference(anchor, X_WA, ep.X_WE[s:e])) @ X_WA
+        np.testing.assert_allclose(env[s:e, :3], X_RA[:, :3, 3], atol=1e-6)
+        np.testing.assert_allclose(env[s:e, 3:], rot6d_from_matrix(X_RA[:, :3, :3]), atol=1e-6)
+    np.testing.assert_allclose(env[:, 3:], state[:, 10:16], atol=1e-6)  # R_RA, as the state has it
+    assert np.abs(env[:, :3]).max() < 1e-6  # nothing carried here: the origin follows the affordance
+
+
+def test_task_strings_are_the_sub_tasks_instructions(tmp_path):
+    ep = make_synthetic_episode(0, tasks=("T1", "T2"), steps_per_task=(20, 30))
+    ep.subtasks["T1"]["instruction"] = "Pick up the mug by its handle."
+    write_episodes(tmp_path, [ep])
+    tasks = pd.read_parquet(tmp_path / "meta/tasks.parquet")
+    assert tasks.index.tolist() == ["Pick up the mug by its handle.", "T2"]  # no instruction: the label
+    rows = pd.read_parquet(tmp_path / "data")
+    assert [tasks.index[i] for i in rows["task_index"]] == [
+        "Pick up the mug by its handle." if s == "T1" else "T2" for s in rows["subtask"]]
+    assert pd.read_parquet(tmp_path / "meta/episodes")["tasks"][0].tolist() == ["Pick up the mug by its handle.", "T2"]
+    back = Dataset(tmp_path).episode(0)
+    assert list(back.subtask) == list(ep.subtask) and back.subtasks["T1"]["instruction"].startswith("Pick up")
+    assert check_dataset(tmp_path) == []
+
+
 def test_plain_pandas_reads_steps_and_metadata(tmp_path):
     eps = [make_synthetic_episode(i, steps_per_task=12) for i in range(2)]
     write_episodes(tmp_path, eps)
@@ -229,9 +274,24 @@ def test_camera_frames_are_stored_as_video(tmp_path):
     assert back.shape == frames.shape and back.dtype == np.uint8
     assert np.abs(back.astype(int) - frames).mean() < 4.0
     assert check_dataset(tmp_path) == []
+    assert _keyframe_gap(tmp_path / video) <= 2  # LeRobot's g=2: a seek decodes at most one frame more
     (tmp_path / video).unlink()
     assert [str(p) for p in check_dataset(tmp_path)] == [
         f"episode 0, field observation.images.front: video {video} is missing"]
+
+
+def _keyframe_gap(path) -> int:
+    """The most frames from one keyframe to the next (or to the end), by ffmpeg's showinfo."""
+    import re
+
+    import imageio_ffmpeg
+
+    run = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path), "-vf", "showinfo",
+                          "-f", "null", "-"], capture_output=True, text=True, check=True)
+    keys = [k == "1" for k in re.findall(r"iskey:(\d)", run.stderr)]
+    assert keys, run.stderr[-2000:]
+    at = [i for i, k in enumerate(keys) if k] + [len(keys)]
+    return max(b - a for a, b in zip(at, at[1:], strict=False))
 
 
 @pytest.mark.parametrize("images", [False, True])

@@ -105,7 +105,7 @@ def _hover_plan(obs, rng, ctx):
 
 T8 = SubTask(
     name="T8", description="hover the open hand over the cup", label="hover over cup",
-    affordance="cup_center", tool="ee", target_object="cup", max_steps=150, threshold=0.9,
+    instruction="Hold the open hand over the cup.", affordance="cup_center", tool="ee", target_object="cup", max_steps=150, threshold=0.9,
     home_object="cup", success=_hover_success, plan=_hover_plan,
 )
 

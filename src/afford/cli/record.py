@@ -54,13 +54,14 @@ def parse_tasks(value: str) -> tuple[list[str], dict]:
             name, aff, tool = parts
         elif len(parts) == 1 and item in SUBTASKS:
             name, aff, tool = item, SUBTASKS[item].affordance, SUBTASKS[item].tool
+            specs[name] = {"instruction": SUBTASKS[item].instruction}
         else:
             raise ValueError(f"--task item {item!r} is neither a simulator sub-task {sorted(SUBTASKS)} "
                              f"nor NAME:AFFORDANCE:TOOL")
-        if name in specs:
+        if name in names:
             raise ValueError(f"--task names {name!r} twice")
         names.append(name)
-        specs[name] = {"affordance": aff, "tool": tool}
+        specs[name] = {"affordance": aff, "tool": tool, **specs.get(name, {})}
     if not names:
         raise ValueError(f"empty --task {value!r}")
     return names, specs
@@ -151,4 +152,4 @@ def _sim_spec(name: str) -> dict | None:
     from afford.sim import SUBTASKS
 
     s = SUBTASKS.get(name)
-    return None if s is None else {"affordance": s.affordance, "tool": s.tool}
+    return None if s is None else {"affordance": s.affordance, "tool": s.tool, "instruction": s.instruction}

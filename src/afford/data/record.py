@@ -75,13 +75,13 @@ def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[
     loop (``afford.sim.rollout``: its stopping rule, settle ticks and success);
     returns ``(episode, success)``. Every tick is stored, settle ticks included.
 
-    ``subtask_specs[name]`` needs ``affordance``, ``tool`` and ``max_steps``. With ``images`` the
+    ``subtask_specs[name]`` needs ``affordance``, ``tool`` and ``max_steps`` (its
+    ``instruction``, where it has one, becomes the episode's task string). With ``images`` the
     world is asked to render (``render=True``) and its colour frames are stored as
     video. ``demo = k`` tells the world this is the recording's k-th demonstration
     (``reset(demo=k)``: the simulated world spreads a turned object's yaw over them).
     """
-    b = EpisodeBuilder(fps, {t: {"affordance": subtask_specs[t].affordance,
-                                  "tool": subtask_specs[t].tool} for t in tasks})
+    b = EpisodeBuilder(fps, {t: episode_subtask(subtask_specs[t]) for t in tasks})
     t0 = []  # the reset observation's time
 
     def add(name, obs, X_WE_target, gripper_cmd, _next_obs):
@@ -204,3 +204,12 @@ def record_demonstrations(
             bar.close()
         res.total = have_n
     return res
+
+
+def episode_subtask(spec) -> dict:
+    """An episode's sub-task entry from a sub-task spec (``affordance``, ``tool``, and its
+    ``instruction`` where it has one: the dataset's task string for it, docs/data.md)."""
+    entry = {"affordance": spec.affordance, "tool": spec.tool}
+    if getattr(spec, "instruction", None):
+        entry["instruction"] = str(spec.instruction)
+    return entry

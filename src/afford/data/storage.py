@@ -4,7 +4,7 @@
 
     DIR/
       meta/info.json                             LeRobot's: fps, features, counts, path templates
-      meta/tasks.parquet                         task string -> task_index (a task is a sub-task label)
+      meta/tasks.parquet                         task string -> task_index (a sub-task's instruction)
       meta/stats.json                            per-feature min/max/mean/std/count/quantiles
       meta/episodes/chunk-000/file-000.parquet   one row per episode (LeRobot's columns + afford's)
       meta/afford.json                           afford's own: format version, representation, sub-task map
@@ -24,9 +24,10 @@ next open; a crash mid-write leaves the previous file intact.
 
 Raw poses stay float64 4x4 transforms flattened row-major (features of shape
 ``[16]`` whose ``names`` are ``POSE_NAMES``): lossless. Beside them every row has
-``observation.state`` and ``action`` (float32) in the layout of the dataset's
-representation (``oriented`` by default: 16-D state, 11-D action, see
-``encode_steps``), which is what LeRobot policies train on. afford's extras
+``observation.state``, ``observation.environment_state`` (the affordance) and
+``action`` (float32) in the layout of the dataset's representation (``oriented`` by
+default: 16-D state, 9-D affordance, 11-D action, see ``encode_steps``), which is what
+LeRobot policies train on; a row's task is its sub-task's instruction. afford's extras
 (poses, ``subtask``, success, outcome) are extra features and episode columns,
 which LeRobot carries along untouched.
 
@@ -68,6 +69,11 @@ EPISODE_META_KEY = b"afford.episode"  # format 1: one episode's metadata per dat
 EPISODES_META_KEY = b"afford.episodes"  # format 2: the metadata of every episode in the file
 DEFAULT_REPRESENTATION = "oriented"
 STATE_KEY = "observation.state"
+# What LeRobot's policies read as the object's state (``OBS_ENV_STATE``): its diffusion and
+# ACT policies refuse a dataset with neither a camera nor this feature. Here: the sub-task's
+# affordance seen from the reference frame, ``p_RA`` (3) and ``R_RA`` as 6D (6).
+ENV_STATE_KEY = "observation.environment_state"
+ENV_STATE_NAMES = [f"p_RA.{a}" for a in "xyz"] + [f"R_RA.6d.{i}" for i in range(6)]
 ACTION_KEY = "action"
 CAMERA_PREFIX = "observation.images."
 LEGACY_CAMERA_PREFIX = "image."
@@ -159,6 +165,9 @@ def episode_features(ep: Episode, representation: str = DEFAULT_REPRESENTATION) 
                     "description": f"{rep.name} representation: R is the sub-task's reference frame"},
         ACTION_KEY: {"dtype": "float32", "shape": [rep.action_dim], "names": action_names,
                      "description": f"{rep.name} representation of X_WE_target, gripper_cmd and progress"},
+        ENV_STATE_KEY: {"dtype": "float32", "shape": [len(ENV_STATE_NAMES)], "names": list(ENV_STATE_NAMES),
+                        "description": f"the sub-task's affordance in the {rep.name} reference frame R "
+                                       "(what LeRobot's policies read as the environment's state)"},
     }
     feats.update({k: dict(v) for k, v in BASE_FEATURES.items()})
     if ep.q is not None:
@@ -182,20 +191,31 @@ def episode_features(ep: Episode, representation: str = DEFAULT_REPRESENTATION) 
     return feats
 
 
-def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION) -> tuple[np.ndarray, np.ndarray]:
-    """Per-step ``observation.state`` (T, state_dim) and ``action`` (T, 11), float64.
+def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION,
+                 environment: bool = False) -> tuple[np.ndarray, ...]:
+    """Per-step ``observation.state`` (T, state_dim) and ``action`` (T, 11), float64, and
+    with ``environment`` also ``observation.environment_state`` (T, 9): the affordance in
+    the reference frame (``p_RA``, ``R_RA`` as 6D), as the state encodes it.
 
     As ``load_training_windows`` does, each sub-task segment is anchored at its
     first step and progress runs linearly from 0 to 1 over it; the action of step
     t is step t's target seen from the reference frame at t (a policy that
     predicts chunks takes the following rows' actions as they are).
     """
-    from afford.frames import make_representation, progress_labels, seen_affordances, seen_tools
+    from afford.frames import (
+        invert_pose,
+        make_representation,
+        progress_labels,
+        rot6d_from_matrix,
+        seen_affordances,
+        seen_tools,
+    )
 
     rep = make_representation(representation)
     T = ep.length
     state = np.empty((T, rep.state_dim))
     action = np.empty((T, rep.action_dim))
+    env = np.empty((T, len(ENV_STATE_NAMES)))
     for label, s, e in ep.segments():
         spec = ep.subtasks[label]
         X_WE = ep.X_WE[s:e]
@@ -209,7 +229,17 @@ def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION) -> t
         state[s:e] = rep.encode_state(anchor, X_WT, ep.gripper[s:e], X_WA, X_WE)
         action[s:e] = rep.encode_actions(anchor, ep.X_WE_target[s:e, None], ep.gripper_cmd[s:e, None],
                                          progress[:, None], X_WA, X_WE)[:, 0]
-    return state, action
+        if environment:
+            X_RA = invert_pose(rep.reference(anchor, X_WA, X_WE)) @ X_WA
+            env[s:e] = np.concatenate([X_RA[:, :3, 3], rot6d_from_matrix(X_RA[:, :3, :3])], axis=-1)
+    return (state, action, env) if environment else (state, action)
+
+
+def task_text(ep: Episode, label: str) -> str:
+    """LeRobot's task string of sub-task ``label``: its ``instruction`` (natural language, what a
+    language-conditioned policy reads) where the episode's sub-task map gives one, else the label."""
+    text = (ep.subtasks.get(str(label)) or {}).get("instruction")
+    return str(text) if text else str(label)
 
 
 def _fixed_list(arr: np.ndarray, width: int, dtype=np.float64) -> pa.Array:
@@ -223,12 +253,15 @@ def _json_fps(fps: float):
 
 def episode_columns(ep: Episode, index: int, first_row: int, task_index: dict[str, int],
                     representation: str = DEFAULT_REPRESENTATION) -> dict[str, pa.Array]:
-    """Step rows of one episode as Arrow arrays, in the order of ``episode_features``."""
+    """Step rows of one episode as Arrow arrays, in the order of ``episode_features``;
+    ``task_index`` maps a task string (:func:`task_text`) to its row of the task table."""
     T = ep.length
-    state, action = encode_steps(ep, representation)
+    text = {str(label): task_text(ep, label) for label in dict.fromkeys(ep.subtask)}
+    state, action, env = encode_steps(ep, representation, environment=True)
     cols: dict[str, pa.Array] = {
         STATE_KEY: _fixed_list(state, state.shape[1], np.float32),
         ACTION_KEY: _fixed_list(action, action.shape[1], np.float32),
+        ENV_STATE_KEY: _fixed_list(env, env.shape[1], np.float32),
         "X_WE": _fixed_list(ep.X_WE, 16),
         "gripper": pa.array(np.asarray(ep.gripper, dtype=np.float64)),
         "X_WE_target": _fixed_list(ep.X_WE_target, 16),
@@ -238,7 +271,7 @@ def episode_columns(ep: Episode, index: int, first_row: int, task_index: dict[st
         "frame_index": pa.array(np.arange(T, dtype=np.int64)),
         "episode_index": pa.array(np.full(T, index, dtype=np.int64)),
         "index": pa.array(np.arange(first_row, first_row + T, dtype=np.int64)),
-        "task_index": pa.array(np.array([task_index[str(s)] for s in ep.subtask], dtype=np.int64)),
+        "task_index": pa.array(np.array([task_index[text[str(s)]] for s in ep.subtask], dtype=np.int64)),
     }
     if ep.q is not None:
         cols["q"] = _fixed_list(ep.q, ep.q.shape[1])
@@ -653,7 +686,7 @@ class DatasetWriter:
 
     # -- writing -------------------------------------------------------------------
     def _tasks(self) -> list[str]:
-        """Task strings in order of first use (a task is a sub-task label)."""
+        """Task strings in order of first use (a sub-task's instruction, or its label)."""
         return list(dict.fromkeys(t for r in self.episodes for t in r["tasks"]))
 
     def add_episode(self, ep: Episode, video_files: dict[str, Path] | None = None) -> int:
@@ -680,13 +713,15 @@ class DatasetWriter:
             def key(f):
                 return {k: (v["dtype"], list(v["shape"])) for k, v in f.items()}
             have, got = key(self.info["features"]), key(feats)
+            if ENV_STATE_KEY not in have:  # a dataset written before it existed keeps its columns
+                got.pop(ENV_STATE_KEY, None)
             if have != got:
                 diff = sorted(set(have) ^ set(got)) or sorted(k for k in got if got[k] != have[k])
                 raise ValueError(f"episode features differ from the dataset's: {diff}")
         index = self.episodes[-1]["episode_index"] + 1 if self.episodes else 0
         first_row = self.episodes[-1]["dataset_to_index"] if self.episodes else 0
         tasks = self._tasks()
-        tasks += [t for t in dict.fromkeys(str(s) for s in ep.subtask) if t not in tasks]
+        tasks += [t for t in dict.fromkeys(task_text(ep, s) for s in ep.subtask) if t not in tasks]
         cols = episode_columns(ep, index, first_row, {t: i for i, t in enumerate(tasks)},
                                self.afford["representation"])
         order = [k for k in self.info["features"] if k in cols]
@@ -747,7 +782,7 @@ class DatasetWriter:
     def _meta_row(self, ep: Episode, index: int, first_row: int) -> dict:
         return dict(
             ep.meta(),
-            tasks=list(dict.fromkeys(str(s) for s in ep.subtask)),  # LeRobot's: the tasks of its rows
+            tasks=list(dict.fromkeys(task_text(ep, s) for s in ep.subtask)),  # LeRobot's: the tasks of its rows
             **{"afford/tasks": list(ep.tasks)},  # afford's: the sub-tasks the episode was recorded for
             episode_index=index,
             length=ep.length,

@@ -1,6 +1,10 @@
 """Camera frames stored as one H.264 MP4 per camera and episode (LeRobot-style),
 not as raw bytes in the step rows. ``yuv444p`` at CRF 18 keeps colour detail
-(mean absolute error about 2-3 grey levels on rendered frames)."""
+(mean absolute error about 2-3 grey levels on rendered frames). A keyframe every
+``KEYFRAME_INTERVAL`` frames, as LeRobot's own encoder (``g=2``): a reader that seeks to
+one frame (LeRobot's, for every sample) decodes at most one frame before it; with
+x264's default of one keyframe per 250 frames every sample decoded its episode from the
+start (docs/data.md, measured)."""
 
 from __future__ import annotations
 
@@ -9,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+KEYFRAME_INTERVAL = 2  # LeRobot's encode_video_frames(g=2)
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 
 
@@ -22,7 +27,7 @@ def write_video(path: Path, frames: np.ndarray, fps: float) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.mp4")
     w = iio.get_writer(tmp, format="FFMPEG", fps=float(fps), codec="libx264", quality=None,
-                       pixelformat="yuv444p", ffmpeg_params=["-crf", "18"], macro_block_size=1,
+                       pixelformat="yuv444p", ffmpeg_params=["-crf", "18", "-g", str(KEYFRAME_INTERVAL)], macro_block_size=1,
                        ffmpeg_log_level="error")
     try:
         for f in frames:

@@ -175,5 +175,7 @@ def _keep(writer, res: TeleopResult, ep, status: str, layout: str, seed, keep_fa
     ep.layout, ep.seed = layout, seed
     index = writer.add_episode(ep)
     res.saved.append(index)
-    print_fn(f"episode {index} saved ({ep.length} steps, {', '.join(ep.tasks)}: {ep.outcome})")
+    # A failed outcome names its sub-tasks already ("T1: timeout"); a success does not.
+    verdict = f"{', '.join(ep.tasks)}: success" if ep.success else ep.outcome
+    print_fn(f"episode {index} saved ({ep.length} steps, {verdict})")
     return 1

@@ -21,6 +21,9 @@ class SubTask:
     name: str
     description: str
     label: str  # the benches' row label: "(T1) <label>"
+    # What a person would be told to do, in plain language: the task string its recorded
+    # episodes carry (LeRobot's ``task``, what a language-conditioned policy reads).
+    instruction: str
     affordance: str  # key of Observation.affordances the sub-task acts on
     tool: str  # key of Observation.tools
     target_object: str
@@ -70,6 +73,8 @@ class SubTask:
         object.__setattr__(self, "warmup", tuple(self.warmup))
         object.__setattr__(self, "data", _frozen(self.data))
         object.__setattr__(self, "spec_notes", _frozen(self.spec_notes))
+        if not isinstance(self.instruction, str) or not self.instruction.strip():
+            raise ValueError(f"sub-task {self.name}: instruction must be a non-empty sentence, got {self.instruction!r}")
         if not 0.0 < float(self.threshold) <= 1.0:
             raise ValueError(f"sub-task {self.name}: threshold must be in (0, 1], got {self.threshold!r}")
         if not isinstance(self.max_steps, int) or self.max_steps < 1:

@@ -194,6 +194,7 @@ SUBTASK = SubTask(
     description="rotate and grasp: turn the cup (pinching its wall) until the handle faces the robot, "
                 "then grasp the handle",
     label="rotate and grasp cup",
+    instruction="Turn the cup until its handle faces the robot, then pick it up by the handle.",
     affordance="cup_handle", tool="ee", target_object="cup", max_steps=300,
     threshold=0.95, home_object="cup",
     gripper_changes=3,

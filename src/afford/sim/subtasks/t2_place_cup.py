@@ -40,6 +40,7 @@ SUBTASK = SubTask(
     name="T2",
     description="place the cup upright on the saucer and release it",
     label="place cup on saucer",
+    instruction="Put the cup upright on the saucer and let go of it.",
     affordance="saucer_center", tool="ee", target_object="saucer", max_steps=200,
     threshold=0.87, home_object="cup", warmup=("T1",),
     success=success, plan=plan, stage_done=stage_done,

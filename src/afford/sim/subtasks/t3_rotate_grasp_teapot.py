@@ -132,6 +132,7 @@ SUBTASK = SubTask(
     description="rotate and grasp: turn the teapot by its handle until the spout faces the cup's side, "
                 "then grasp the handle",
     label="rotate and grasp teapot",
+    instruction="Turn the teapot by its handle until the spout faces the cup, then pick it up.",
     affordance="teapot_handle", tool="ee", target_object="teapot",
     max_steps=400,  # 40 s: a drag the other way round re-grasps
     threshold=0.95, home_object="teapot",

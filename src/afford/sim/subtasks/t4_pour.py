@@ -111,6 +111,7 @@ SUBTASK = SubTask(
     name="T4",
     description="pour tea from the spout into the cup without spilling",
     label="pour tea into cup",
+    instruction="Pour tea from the teapot into the cup without spilling.",
     affordance="cup_center", tool="teapot_spout", target_object="cup", max_steps=300,
     threshold=0.9, home_object="teapot", warmup=("T3",),
     symmetric_affordance=True,

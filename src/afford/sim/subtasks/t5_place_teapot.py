@@ -40,6 +40,7 @@ SUBTASK = SubTask(
     name="T5",
     description="place the teapot upright on the marked table spot and release it",
     label="place teapot on table",
+    instruction="Put the teapot down upright on its spot on the table and let go of it.",
     affordance="teapot_place", tool="ee", target_object="table", max_steps=200,
     threshold=0.6, home_object="teapot", warmup=("T3", "T4"),
     success=success, plan=plan, stage_done=stage_done,

@@ -28,6 +28,7 @@ SUBTASK = SubTask(
     name="T6",
     description="pick up the teaspoon with sugar standing in the sugar bowl",
     label="pick up teaspoon with sugar",
+    instruction="Pick up the teaspoon with sugar from the sugar bowl.",
     affordance="spoon_handle", tool="ee", target_object="spoon", max_steps=200,
     threshold=0.95, home_object="spoon",
     success=success, plan=plan,

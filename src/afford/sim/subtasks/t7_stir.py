@@ -174,6 +174,7 @@ SUBTASK = SubTask(
     name="T7",
     description="put the sugar into the cup, stir, and place the spoon on the saucer",
     label="stir spoon in cup",
+    instruction="Put the sugar into the cup, stir, and lay the spoon on the saucer.",
     affordance="cup_center", tool="spoon_scoop", target_object="cup", max_steps=400,
     threshold=0.95, home_object="spoon", warmup=("T6",),
     symmetric_affordance=True,
