@@ -157,6 +157,15 @@ def check_sim_spec(spec) -> None:
                         f"{CONTROL_DT:g} s ticks per control period; use one of {rates}, ...")
 
 
+class EvaluationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`evaluate`: the outcomes (and kept results) of the episodes run,
+    the interrupted one last (its ``stop_reason`` says so; ``on_episode`` got it too)."""
+
+    def __init__(self, outcomes: list, results: list):
+        super().__init__(f"interrupted after {len(outcomes)} episode(s)")
+        self.outcomes, self.results = outcomes, results
+
+
 def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int = 0, teapot: int = 0,
              video: Path | None = None, keep_results: bool = False, progress: bool = True,
              mobile_base: bool = False, make_on_tick=None, perception: str = "truth", on_episode=None):
@@ -178,6 +187,7 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
     from tqdm import tqdm
 
     from afford.compose import TaskRunner
+    from afford.compose.runner import RunResult
     from afford.policy import Policy
     from afford.robots import SimRobot
     from afford.sim import TeaWorld
@@ -206,7 +216,13 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
             outcome_classes[name] = "success" if ok else env.outcome(name)
             return ok
 
-        result = TaskRunner(spec, policies, evaluate=judge).run(robot)
+        result = RunResult(spec=spec.name)
+        try:
+            TaskRunner(spec, policies, evaluate=judge).run(robot, result=result)
+        except KeyboardInterrupt:  # Ctrl-C: the episode under way is reported as interrupted
+            interrupted = True
+        else:
+            interrupted = False
         if video and i == 0:
             robot.save_video(video)
         outcomes.append(EpisodeOutcome(
@@ -220,5 +236,7 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
             on_episode(outcomes[-1], result)
         if keep_results:
             results.append(result)
+        if interrupted:
+            raise EvaluationInterrupted(outcomes, results)
         bar.set_postfix(success=f"{sum(o.success for o in outcomes)}/{len(outcomes)}")
     return outcomes, results

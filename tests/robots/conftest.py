@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import subprocess
@@ -38,14 +39,15 @@ def _die_with_parent() -> None:
         pass
 
 
-@pytest.fixture(scope="session")
-def franka_sim_host(tmp_path_factory):
-    """Start ``franky-sim --simulator mujoco`` (headless, loopback only); stop it afterwards."""
+@contextlib.contextmanager
+def running_franky_sim(log_dir):
+    """``franky-sim --simulator mujoco`` (headless, loopback only) on a free address, yielded as
+    ``(host, process)``; stopped afterwards (a test may kill it earlier)."""
     pytest.importorskip("franky", reason="the franka extra is not installed (pip install 'afford[franka]')")
-    pytest.importorskip("franky_sim", reason="franky-sim is not installed (pip install 'afford[franka]')")
+    pytest.importorskip("franky_sim", reason="franky-sim is not installed (pip install 'afford[franka-sim]')")
     host = _free_loopback_host()
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}  # headless: it never renders
-    log = tmp_path_factory.mktemp("franky-sim") / "server.log"
+    log = log_dir / "server.log"
     with open(log, "w") as out:  # a file, not a pipe: a full pipe would stall the simulator
         proc = subprocess.Popen(
             [sys.executable, "-m", "franky_sim.run_server", "--simulator", "mujoco", "--hostname", host],
@@ -59,11 +61,19 @@ def franka_sim_host(tmp_path_factory):
             if time.monotonic() > deadline:
                 raise RuntimeError(f"franky-sim did not come up within 60 s: {log.read_text()}")
             time.sleep(0.2)
-        yield host
+        yield host, proc
     finally:
-        proc.terminate()
+        if proc.poll() is None:
+            proc.terminate()
         try:
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="session")
+def franka_sim_host(tmp_path_factory):
+    """A franky-sim for the whole session (its address)."""
+    with running_franky_sim(tmp_path_factory.mktemp("franky-sim")) as (host, _proc):
+        yield host

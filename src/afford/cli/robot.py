@@ -191,6 +191,7 @@ def run_on_robot(args) -> int:
         # The spec's name is the user's text: only its sanitised form goes into a path.
         out = output_dir(args.out or Path(args.runs) / f"run-{spec.file_name}-{args.robot.partition(':')[0]}")
         check_results_folder(out, args)
+        out.mkdir(parents=True, exist_ok=True)  # up front: an interrupted run still has its logs
         policies = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
                     for s in spec.subtasks}
         robot, evaluate = _make_robot(args, spec)
@@ -205,32 +206,42 @@ def run_on_robot(args) -> int:
         robot = view.wrap(robot, spec)
         policies = view.wrap_policies(policies)
     runner = TaskRunner(spec, policies, evaluate=evaluate)
-    error = None
+    error = interrupted = None
     result = RunResult(spec=spec.name)
     try:
-        start_robot(robot)
-        result = runner.run(robot, on_step=steps.append)
-    except RobotError as exc:
-        error = str(exc)
-    except ValueError as exc:  # e.g. an affordance the spec needs is not provided
-        error = str(exc)
-    finally:
-        close_robot(robot)
-        if view is not None:
-            view.close()
-    if error is not None:  # the run was cut short: keep what was executed
+        try:
+            start_robot(robot)
+            runner.run(robot, on_step=steps.append, result=result)
+        except RobotError as exc:
+            error = str(exc)
+        except ValueError as exc:  # e.g. an affordance the spec needs is not provided
+            error = str(exc)
+        except KeyboardInterrupt:
+            interrupted = "interrupted: Ctrl-C (KeyboardInterrupt)"
+        finally:
+            close_robot(robot)  # the arm at rest first, however the run ended
+            if view is not None:
+                view.close()
+    except KeyboardInterrupt:  # a second Ctrl-C while the arm was brought to rest: still write the logs
+        interrupted = "interrupted: Ctrl-C (KeyboardInterrupt)"
+    if error is not None or interrupted is not None:  # the run was cut short: keep what was executed
         result.steps = list(steps)
-        result.events.append({"t": steps[-1].t if steps else 0.0, "subtask": steps[-1].subtask if steps else "",
-                              "event": "error", "reason": error})
+        if error is not None:
+            result.events.append({"t": steps[-1].t if steps else 0.0,
+                                  "subtask": steps[-1].subtask if steps else "", "event": "error", "reason": error})
     write_step_log(result, out / "steps.csv")
     write_result_json(result, out / "result.json")
     err = tracking_errors(result.steps)
+    overruns = [e for e in result.events if e["event"] == "overrun"]
     summary = {
         "spec": spec.name, "robot": args.robot, "commit": git_commit(), "completed": result.completed,
-        "stop_reason": f"error: {error}" if error else result.stop_reason,
+        "stop_reason": f"error: {error}" if error else interrupted or result.stop_reason,
         "steps": len(result.steps),
         "executed_steps": int(err.size),
         "refused_steps": sum(s.status.startswith("refused") for s in result.steps),
+        # late control ticks (a robot that keeps wall-clock time): each dropped, not caught up
+        "overruns": {"count": len(overruns), "dropped_ticks": sum(e["dropped"] for e in overruns),
+                     "max_late_s": max((e["late_s"] for e in overruns), default=0.0)},
         "tracking_error_mm": ({"median": round(float(np.median(err)) * 1e3, 2),
                                "p95": round(float(np.percentile(err, 95)) * 1e3, 2),
                                "max": round(float(np.max(err)) * 1e3, 2)} if err.size else None),
@@ -247,8 +258,15 @@ def run_on_robot(args) -> int:
         if err.size:
             t = summary["tracking_error_mm"]
             print(f"  tracking error median {t['median']} mm, p95 {t['p95']} mm, max {t['max']} mm")
+        if overruns:
+            o = summary["overruns"]
+            print(f"  {o['count']} late tick(s), up to {o['max_late_s']:.3f} s late: {o['dropped_ticks']} "
+                  "tick(s) dropped, not caught up (events in result.json)")
         print(f"logs: {out}")
     if error is not None:
         print(f"afford run: {error}", file=sys.stderr)
         return 1
+    if interrupted is not None:
+        print(f"afford run: {interrupted}; the arm was brought to rest, logs in {out}", file=sys.stderr)
+        return 130
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -64,7 +65,7 @@ def _run(args) -> int:
     from afford.compose import StepLog, load_spec
     from afford.compose.report import plot_progress, write_result_json, write_step_log
     from afford.compose.spec import resolve_spec_path
-    from afford.evaluation import check_sim_spec, evaluate
+    from afford.evaluation import EvaluationInterrupted, check_sim_spec, evaluate
     from afford.sim import CUP_VARIANTS, TEAPOT_VARIANTS
 
     if args.robot != "sim" or args.view is not None:  # one run on a robot, or one streamed episode
@@ -91,11 +92,17 @@ def _run(args) -> int:
         results.append(replace(r, steps=[StepLog(s.t, s.subtask, s.progress, 0.0, (), (), "") for s in r.steps],
                                events=[]))
 
-    outcomes, _ = evaluate(
-        spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
-        video=video, keep_results=False, progress=not args.json,
-        mobile_base=args.mobile_base, on_episode=keep,
-    )
+    out.mkdir(parents=True, exist_ok=True)  # up front: an interrupted run still has its logs
+    interrupted = None
+    try:
+        outcomes, _ = evaluate(
+            spec, args.layout, args.episodes, seed0=args.seed, cup=args.cup, teapot=args.teapot,
+            video=video, keep_results=False, progress=not args.json,
+            mobile_base=args.mobile_base, on_episode=keep,
+        )
+    except EvaluationInterrupted as exc:  # Ctrl-C: the episodes so far, the interrupted one last
+        outcomes = exc.outcomes
+        interrupted = f"Ctrl-C in episode seed {outcomes[-1].seed}: {outcomes[-1].stop_reason}"
     wins = sum(o.success for o in outcomes)
     classes: dict[str, int] = {}
     for o in outcomes:
@@ -106,6 +113,7 @@ def _run(args) -> int:
         "successes": wins,
         "success_rate": wins / len(outcomes), "outcome_classes": classes,
         "episodes_detail": [o.__dict__ for o in outcomes], "logs": str(out), "progress_plot": None,
+        "interrupted": interrupted,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))  # the results first, then the plot
     plot = None  # every episode may have stopped before its first executed step (max_refusals = 1)
@@ -115,9 +123,12 @@ def _run(args) -> int:
                              title=f"{spec.name} ({args.layout})")
         summary["progress_plot"] = str(plot)
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if interrupted is not None:
+        print(f"afford run: interrupted ({interrupted}); {len(outcomes)} episode(s) logged in {out}",
+              file=sys.stderr)
     if args.json:
         print(json.dumps(summary))
-        return 0
+        return 130 if interrupted else 0
     print(f"{spec.name} on {args.layout}: success {format_rate(wins, len(outcomes))}")
     for key, n in sorted(classes.items(), key=lambda kv: -kv[1]):
         print(f"  {n:3d} x {key}")
@@ -127,4 +138,4 @@ def _run(args) -> int:
             print(f"  {step.name} switched in {len(times)}/{len(outcomes)} episodes, "
                   f"median at {sorted(times)[len(times) // 2]:.1f} s")
     print(f"logs: {out}/episodes, progress plot: {plot or 'none (no executed steps)'}" + (f", video: {args.video}" if args.video else ""))
-    return 0
+    return 130 if interrupted else 0

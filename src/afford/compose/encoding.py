@@ -102,7 +102,13 @@ class ObservationEncoder:
     def decode(self, actions: np.ndarray, state):
         """The policy's actions as world-frame hand targets, gripper and progress
         (``DecodedActions``), against the affordance as shown in ``state``."""
-        return self.representation.decode_actions(self.anchor, actions, self.affordance(state), state.X_WE)
+        return self.decoder(state)(actions)
+
+    def decoder(self, state):
+        """``decode`` against ``state`` as it is now, for actions that arrive later (a chunk
+        predicted while the robot moves on): the affordance as shown is fixed here."""
+        X_WA, X_WE, anchor = self.affordance(state), np.array(state.X_WE, dtype=np.float64), self.anchor
+        return lambda actions: self.representation.decode_actions(anchor, actions, X_WA, X_WE)
 
 
 class ToolRetarget:

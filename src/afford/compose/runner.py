@@ -36,7 +36,7 @@ from afford.compose.encoding import ObservationEncoder, ToolRetarget
 from afford.compose.gripper import GripperLatch
 from afford.compose.hold import PoseHold
 from afford.compose.rate import at_rate
-from afford.compose.robot import Robot, RobotState, SubPolicy
+from afford.compose.robot import Robot, RobotError, RobotState, SubPolicy
 from afford.compose.spec import SafetyLimits, TaskSpec
 from afford.compose.switch import ProgressSwitch
 from afford.frames import (
@@ -244,7 +244,8 @@ class TaskRunner:
     the policy's demonstrations (``quickest_reversal``).
     """
 
-    def __init__(self, spec: TaskSpec, policies: dict[str, SubPolicy], evaluate=None):
+    def __init__(self, spec: TaskSpec, policies: dict[str, SubPolicy], evaluate=None,
+                 asynchronous: bool | None = None):
         missing = [s.name for s in spec.subtasks if s.name not in policies]
         if missing:
             raise ValueError(f"no policy for sub-task(s) {missing}")
@@ -260,10 +261,21 @@ class TaskRunner:
         self.representation = make_representation(spec.representation)
         self.safety = SafetyFilter(spec.safety)
         self.evaluate = evaluate  # optional callable(subtask_name) -> bool
+        # Predict the next chunk while the current one executes: on a robot whose ticks are
+        # wall-clock time (``wall_clock``), by default; a simulator's time stands still while
+        # the policy thinks, so it waits for each chunk (and stays reproducible).
+        self.asynchronous = asynchronous
 
-    def run(self, robot: Robot, on_step=None) -> RunResult:
+    def run(self, robot: Robot, on_step=None, result: RunResult | None = None) -> RunResult:
+        """Run the spec once; returns its :class:`RunResult` (``result``, where given, is filled).
+
+        An exception from the robot or the policy (a :class:`RobotError`, a lost connection)
+        or a ``KeyboardInterrupt`` (Ctrl-C) ends the run: the sub-task it interrupted goes into
+        ``result.subtasks`` with ``reason`` saying what ended it (:func:`interruption`), an
+        ``interrupted`` event is logged, and the exception goes on to the caller, who still
+        holds ``result`` with every step executed until then."""
         robot = at_rate(robot, self.spec.rate_hz)  # each target lasts one period of the spec's rate
-        result = RunResult(spec=self.spec.name)
+        result = result if result is not None else RunResult(spec=self.spec.name)
         state = robot.observe()
         # Initial scan: every affordance the spec needs must be visible before moving.
         if isinstance(getattr(state, "affordances", None), dict) and isinstance(getattr(state, "tools", None), dict):
@@ -275,14 +287,26 @@ class TaskRunner:
         self._pose = PoseHold()  # where a hold holds, across sub-tasks
         self._latch = GripperLatch()  # its command carries over from one sub-task to the next
         for step in self.spec.subtasks:
-            if hasattr(robot, "begin_subtask"):  # optional: lets the robot attribute what follows
-                robot.begin_subtask(step.name)
-            if step.home_first:  # where its demonstrations began; the robot's own joint motion
-                result.events.append({"t": _finite_time(state), "subtask": step.name, "event": "home",
-                                      "reason": "home_first"})
-                robot.home(step.name)
-                state = robot.observe()
-            state, sub = self._run_subtask(robot, state, step, result, on_step)
+            self.current = None
+            try:
+                if hasattr(robot, "begin_subtask"):  # optional: lets the robot attribute what follows
+                    robot.begin_subtask(step.name)
+                if step.home_first:  # where its demonstrations began; the robot's own joint motion
+                    result.events.append({"t": _finite_time(state), "subtask": step.name, "event": "home",
+                                          "reason": "home_first"})
+                    robot.home(step.name)
+                    state = robot.observe()
+                state, sub = self._run_subtask(robot, state, step, result, on_step)
+            except BaseException as exc:  # Ctrl-C, a lost robot: the log says where it stopped and why
+                reason = interruption(exc)
+                run = self.current
+                t = run.now() if run is not None else _finite_time(state)
+                start = run.clock.t0 if run is not None and run.clock.t0 is not None else t
+                result.subtasks.append(SubTaskResult(step.name, start if start is not None else float("nan"),
+                                                     t if t is not None else float("nan"), False, reason,
+                                                     max_progress=run.switch.peak if run is not None else 0.0))
+                result.events.append({"t": t, "subtask": step.name, "event": "interrupted", "reason": reason})
+                raise
             if self.evaluate is not None:
                 sub.success = bool(self.evaluate(step.name))
             result.subtasks.append(sub)
@@ -308,6 +332,12 @@ class TaskRunner:
         forget_plan()
         run = _SubtaskRun(robot, state, step, result, on_step, 1.0 / self.spec.rate_hz, safety.max_refusals,
                           self._pose, latch, switch, forget_plan)
+        asynchronous = self.asynchronous
+        if asynchronous is None:
+            asynchronous = bool(getattr(robot, "wall_clock", False)) and not hasattr(robot, "control_dt")
+        planner = (_AsyncPlanner if asynchronous else _Planner)(policy, retarget, 1.0 / self.spec.rate_hz,
+                                                               forget_plan)
+        self.current = run  # what an interrupted run reports (``interrupted``)
         try:
             while True:
                 if run.elapsed() >= step.time_limit:
@@ -336,7 +366,7 @@ class TaskRunner:
                                run.state.X_WE)
                     continue
                 frame.begin(encoded)
-                chunk, problem = _plan(policy, frame, retarget, run.state)
+                chunk, problem = planner.next_chunk(frame, run.state, run.clock.ticks)
                 if problem is not None:
                     run.refuse(problem, float("nan"), float("nan"), np.full((4, 4), np.nan))
                     continue
@@ -368,10 +398,14 @@ class TaskRunner:
                     frame.push(encoded)
                     if run.elapsed() >= step.time_limit or step.affordance in run.state.lost:
                         break
+                    planner.ticked(frame, run.state, run.clock.ticks, len(chunk) - executed)
                 if executed < len(chunk):
                     forget_plan()
+                    planner.cancel()
         except _Stopped as stopped:
             return stopped.outcome
+        finally:
+            planner.close()
 
     def _vet(self, robot, state, target, grip: float, progress: float):
         """``(target, note, reason)``: the target as the safety filter lets it through, a note
@@ -407,6 +441,15 @@ class TaskRunner:
         result.steps.append(log)
         if on_step is not None:
             on_step(log)
+
+
+def interruption(exc: BaseException) -> str:
+    """What a sub-task's ``reason`` says when ``exc`` ended the run."""
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted: Ctrl-C (KeyboardInterrupt)"
+    if isinstance(exc, RobotError):
+        return f"interrupted: robot error: {exc}"
+    return f"interrupted: {type(exc).__name__}: {exc}"
 
 
 def _finite_time(state) -> float | None:
@@ -473,10 +516,17 @@ class _SubtaskRun:
         self.result.events.append({"t": self.now(), "subtask": self.step.name, "event": kind, "reason": reason})
 
     def tick(self) -> None:
-        """One control tick was spent: observe the robot again."""
+        """One control tick was spent: observe the robot again (and log the ticks a robot
+        that keeps wall-clock time reports late: ``take_overruns``)."""
         self.clock.ticks += 1
         self.state = self.robot.observe()
         self.problem = observation_problem(self.state, self.step)
+        take = getattr(self.robot, "take_overruns", None)
+        for o in (take() if callable(take) else ()):
+            self.result.events.append({
+                "t": self.now(), "subtask": self.step.name, "event": "overrun",
+                "reason": f"tick {o['late_s']:.3f} s late: {o['dropped']} tick(s) dropped, not caught up",
+                "late_s": o["late_s"], "dropped": o["dropped"]})
 
     def log(self, progress, grip, target, status: str) -> None:
         TaskRunner._log(self.result, self.state, self.step.name, progress, grip, target, status, self.on_step)
@@ -513,13 +563,116 @@ class _SubtaskRun:
 def _plan(policy, frame: ObservationEncoder, retarget: ToolRetarget, state) -> tuple[list, str | None]:
     """The policy's next chunk on the frame's history, as ``[(X_WE target, gripper,
     progress), ...]`` with the tool retargeted, or the reason it is refused."""
-    actions, problem = _as_chunk(policy.act(frame.window()))
+    return _decoded(policy.act(frame.window()), frame.decoder(state), retarget, frame.grasp)
+
+
+def _decoded(raw, decode, retarget: ToolRetarget, grasp) -> tuple[list, str | None]:
+    actions, problem = _as_chunk(raw)
     if problem is not None:
         return [], problem
     try:
         with np.errstate(over="ignore", invalid="ignore"):
-            decoded = frame.decode(actions, state)
-            targets = retarget(decoded.X_WE, frame.grasp)
+            decoded = decode(actions)
+            targets = retarget(decoded.X_WE, grasp)
         return list(zip(targets, decoded.gripper, decoded.progress, strict=True)), None
     except ValueError as exc:  # e.g. a degenerate 6D rotation
         return [], f"undecodable action: {exc}"
+
+
+class _Planner:
+    """Where the loop's chunks come from: the policy, asked when the last chunk is spent
+    (the simulator's way: its clock waits for the policy)."""
+
+    def __init__(self, policy, retarget: ToolRetarget, period: float, forget_plan):
+        self.policy, self.retarget, self.period, self.forget_plan = policy, retarget, period, forget_plan
+
+    def next_chunk(self, frame: ObservationEncoder, state, ticks: int) -> tuple[list, str | None]:
+        return _plan(self.policy, frame, self.retarget, state)
+
+    def ticked(self, frame: ObservationEncoder, state, ticks: int, remaining: int) -> None:
+        """A step of the chunk was executed and observed; ``remaining`` steps of it are left."""
+
+    def cancel(self) -> None:
+        """The chunk was left before its end: a prediction under way is not wanted."""
+
+    def close(self) -> None:
+        pass
+
+
+class _AsyncPlanner(_Planner):
+    """Predicts the next chunk in a worker thread while the current one executes, so a robot
+    that keeps wall-clock time gets a target every tick however long the policy takes.
+
+    ``lead`` steps before the current chunk's end (as many control periods as the last
+    prediction took, at least 1 and at most half a chunk), the latest observation history
+    is handed to the policy; when the chunk is spent its answer is taken (waited for if it
+    is not ready: the robot holds its last target, and a robot that keeps time reports the
+    late tick), and its first steps, which belong to the ticks executed since that
+    observation, are skipped. The policy's own plan (``reset``) is forgotten before each
+    prediction: it assumes each chunk starts where the last one's executed steps ended."""
+
+    def __init__(self, policy, retarget, period, forget_plan):
+        from concurrent.futures import ThreadPoolExecutor
+
+        super().__init__(policy, retarget, period, forget_plan)
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="afford-policy")
+        self.pending = None  # (future, decode, grasp, ticks at its observation)
+        self.busy = None  # the worker's last future, cancelled ones included: one act at a time
+        self.lead = 1
+        self.n_execute = None
+
+    def _act(self, window):
+        import time
+
+        t = time.perf_counter()
+        out = self.policy.act(window)
+        return out, time.perf_counter() - t
+
+    def _learn(self, seconds: float, n: int) -> None:
+        self.n_execute = n
+        self.lead = int(min(max(1, np.ceil(seconds / self.period)), max(1, n // 2)))
+
+    def _wait_idle(self) -> None:
+        if self.busy is not None:
+            try:
+                self.busy.result()
+            except Exception:
+                pass
+            self.busy = None
+
+    def next_chunk(self, frame, state, ticks):
+        if self.pending is None:  # nothing under way (a sub-task's start, after a refusal): ask now
+            self._wait_idle()
+            raw, seconds = self._act(frame.window())
+            chunk, problem = _decoded(raw, frame.decoder(state), self.retarget, frame.grasp)
+            self._learn(seconds, len(chunk))
+            return chunk, problem
+        future, decode, grasp, at = self.pending
+        self.pending = None
+        try:
+            raw, seconds = future.result()
+        except Exception as exc:  # the policy raised in the worker: refused, as a malformed output
+            return [], f"policy failed: {type(exc).__name__}: {exc}"
+        chunk, problem = _decoded(raw, decode, self.retarget, grasp)
+        if problem is not None:
+            return [], problem
+        self._learn(seconds, len(chunk))
+        skip = ticks - at  # its first steps were meant for ticks already executed
+        if skip >= len(chunk):  # nothing of it is still ahead: ask again, now
+            return self.next_chunk(frame, state, ticks)
+        return chunk[skip:], None
+
+    def ticked(self, frame, state, ticks, remaining):
+        if self.pending is None and remaining <= self.lead:
+            self._wait_idle()
+            self.forget_plan()
+            window = frame.window().copy()
+            self.busy = self.pool.submit(self._act, window)
+            self.pending = (self.busy, frame.decoder(state), frame.grasp, ticks)
+
+    def cancel(self):
+        self.pending = None  # its answer is not used; the worker finishes it (see busy)
+
+    def close(self):
+        self.pending = None
+        self.pool.shutdown(wait=True)

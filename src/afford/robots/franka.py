@@ -61,6 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from afford import panda
+from afford.compose.rate import Pacer
 from afford.compose.robot import RobotError, RobotState
 from afford.frames import check_pose, invert_pose
 
@@ -261,6 +262,7 @@ class FrankaRobot:
         self._F_T_EE = None
         self.last_state = None
         self.ticks: list[float] = []  # measured tick periods, seconds
+        self.pacer: Pacer | None = None  # holds rate_hz on the wall clock (afford.compose.rate)
 
     # ------------------------------------------------------------ lifecycle
     def connect(self, timeout: float = CONNECT_TIMEOUT_S) -> None:
@@ -347,9 +349,11 @@ class FrankaRobot:
             kwargs["damping"] = np.asarray(self.config.damping, dtype=np.float64)
         self.tracker = self.franky.CartesianImpedanceTracker(
             self.robot, translational_stiffness=self.config.translational_stiffness,
-            rotational_stiffness=self.config.rotational_stiffness,
-            period=1.0 / self.config.rate_hz, **kwargs)
-        self.tracker.tick()  # anchors the tick schedule
+            rotational_stiffness=self.config.rotational_stiffness, **kwargs)
+        # The tracker only measures its ticks (no period): its own schedule catches up after
+        # a late tick, sending the missed ones back to back. afford's Pacer drops them.
+        self.tracker.tick()
+        self.pacer = Pacer(1.0 / self.config.rate_hz)
 
     def stop(self) -> None:
         """Bring the arm to rest (torque stop) and end the tracker; the connection stays."""
@@ -427,11 +431,10 @@ class FrankaRobot:
             O_T_EE = X @ self._X_FE_inv @ self._F_T_EE
             self.tracker.set_target(f.Affine(O_T_EE))
             self._gripper(g > 0.5)
-            dt = self.tracker.tick()
-            if dt is None:  # the controller is no longer in control: it faulted
+            if self.tracker.tick() is None:  # the controller is no longer in control: it faulted
                 self.robot.join_motion(timeout=1.0)  # raises the stored ControlException
                 raise RobotError("the impedance controller stopped without an error")
-            self.ticks.append(float(dt))
+            self.ticks.append(float(self.pacer.wait()))
         except RobotError as exc:
             self._safe_stop()
             raise RobotError(f"franka: {exc}; the arm was stopped") from exc
@@ -439,6 +442,12 @@ class FrankaRobot:
             self._safe_stop()
             raise RobotError(f"franka: control failed ({type(exc).__name__}: {exc}); "
                              f"the arm was stopped") from exc
+
+    wall_clock = True  # ticks are wall-clock time: the runner predicts while a chunk executes
+
+    def take_overruns(self) -> list[dict]:
+        """The late ticks since the last call (``Pacer.overruns``): each dropped, not caught up."""
+        return self.pacer.take_overruns() if self.pacer is not None else []
 
     @property
     def gripper_busy(self) -> bool:
