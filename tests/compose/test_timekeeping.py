@@ -182,3 +182,18 @@ def test_an_interrupted_run_keeps_its_steps_and_names_the_subtask_and_reason(exc
     assert result.events[-1] == {"t": pytest.approx(second.end_time), "subtask": "S2", "event": "interrupted",
                                  "reason": reason}
     assert result.stop_reason == f"S2: {reason}"
+
+
+def test_a_paced_simulator_steps_on_the_wall_clock():
+    """``Paced``: each command of a simulator held to the rate (teleop in real time)."""
+    from afford.compose.rate import Paced
+
+    clock = FakeClock()
+    sim = FakeRobot(obj_pose())
+    sim.env = "the world"
+    robot = Paced(sim, rate_hz=10)
+    robot.pacer.clock, robot.pacer.sleep = clock, clock.sleep
+    for _ in range(5):
+        robot.command(np.eye(4), 0.0)
+    assert clock.t == pytest.approx(0.5) and sim.t == pytest.approx(0.5)  # wall time = simulated time
+    assert robot.env == "the world" and robot.take_overruns() == []

@@ -7,6 +7,7 @@ franky (the real client library) talks to it exactly as it would to an arm.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -267,3 +268,109 @@ def _steps(path) -> list[dict]:
                      "target": np.array([float(r[f"target_{a}"]) for a in "xyz"]),
                      "ee": np.array([float(r[f"ee_{a}"]) for a in "xyz"])})
     return rows
+
+
+class _SlowPolicy:
+    """Wraps Policy.load's policies: each chunk takes ``seconds`` longer (a loaded machine)."""
+
+    def __init__(self, seconds):
+        self.seconds = seconds
+
+    def load(self, original):
+        from afford.compose.robot import PolicyWrapper
+
+        seconds = self.seconds
+
+        class Slow(PolicyWrapper):
+            def act(self, obs_history):
+                time.sleep(seconds)
+                return self.policy.act(obs_history)
+
+        return lambda *a, **kw: Slow(original(*a, **kw))
+
+
+def _record_sends(monkeypatch):
+    """Wall-clock times at which afford's Franka adapter sends its targets."""
+    from afford.robots.franka import FrankaRobot
+
+    sent, original = [], FrankaRobot.command
+
+    def command(self, X_BE_target, gripper):
+        sent.append(time.perf_counter())
+        return original(self, X_BE_target, gripper)
+
+    monkeypatch.setattr(FrankaRobot, "command", command)
+    return sent
+
+
+def test_a_slow_policy_on_the_arm_never_bunches_its_targets(franka_sim_host, tiny_policy, tmp_path, capsys,
+                                                             monkeypatch):
+    """Inference of 0.35 s a chunk at 10 Hz: the next chunk is predicted while the arm executes
+    the current one, and a late tick is dropped and logged, never caught up."""
+    from afford.cli.main import main
+    from afford.policy import Policy
+
+    monkeypatch.setattr(Policy, "load", _SlowPolicy(0.35).load(Policy.load))
+    sent = _record_sends(monkeypatch)
+    config, spec = _write_run_files(tmp_path, franka_sim_host, tiny_policy,
+                                    'on_jump = "clamp"\nmax_step = 0.02\nmax_refusals = 1000')
+    rc = main(["run", "--robot", f"franka:{franka_sim_host}", "--robot-config", str(config),
+               "--spec", str(spec), "--out", str(tmp_path / "out"), "--json"])
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rc == 0 and summary["stop_reason"] == "T1: time_limit", summary
+    gaps = np.diff(sent)
+    assert len(sent) >= 10 and gaps.min() >= 0.05, np.round(gaps, 3)  # never closer than half a period
+    events = json.loads((tmp_path / "out" / "result.json").read_text())["events"]
+    overruns = [e for e in events if e["event"] == "overrun"]
+    assert summary["overruns"]["count"] == len(overruns)
+    assert summary["overruns"]["dropped_ticks"] == sum(e["dropped"] for e in overruns)
+
+
+def test_ctrl_c_and_a_killed_server_keep_the_logs(tiny_policy, tmp_path, capsys, monkeypatch):
+    """Ctrl-C in the middle of the run, then franky-sim killed under a second run: both write
+    steps.csv, result.json and summary.json naming the interrupted sub-task and the reason."""
+    from afford.cli.main import main
+    from afford.robots.franka import FrankaRobot
+
+    from .conftest import running_franky_sim
+
+    original = FrankaRobot.command
+    count = {"n": 0}
+
+    def interrupted_command(self, X_BE_target, gripper):
+        count["n"] += 1
+        if count["n"] == 8:
+            raise KeyboardInterrupt
+        return original(self, X_BE_target, gripper)
+
+    with running_franky_sim(tmp_path) as (host, server):
+        config, spec = _write_run_files(tmp_path, host, tiny_policy,
+                                        'on_jump = "clamp"\nmax_step = 0.02\nmax_refusals = 1000')
+        args = ["run", "--robot", f"franka:{host}", "--robot-config", str(config), "--spec", str(spec), "--json"]
+        monkeypatch.setattr(FrankaRobot, "command", interrupted_command)
+        assert main([*args, "--out", str(tmp_path / "ctrl-c")]) == 130
+        monkeypatch.setattr(FrankaRobot, "command", original)
+        summary = json.loads((tmp_path / "ctrl-c" / "summary.json").read_text())
+        assert summary["stop_reason"] == "interrupted: Ctrl-C (KeyboardInterrupt)"
+        assert summary["subtasks"] == [{"name": "T1", "switched": False, "reason": summary["stop_reason"],
+                                        "duration_s": summary["subtasks"][0]["duration_s"]}]
+        assert summary["steps"] == 7 and len(_steps(tmp_path / "ctrl-c" / "steps.csv")) == 7
+        in_control, dq = _at_rest(host)
+        assert not in_control and dq < 0.02  # the arm was brought to rest first
+
+        def kill_after(self, X_BE_target, gripper):  # the server dies mid-run
+            count["n"] += 1
+            if count["n"] == 20:
+                server.kill()
+                server.wait(timeout=10)
+            return original(self, X_BE_target, gripper)
+
+        monkeypatch.setattr(FrankaRobot, "command", kill_after)
+        capsys.readouterr()
+        assert main([*args, "--out", str(tmp_path / "killed")]) == 1
+        assert "afford run: franka:" in capsys.readouterr().err
+    summary = json.loads((tmp_path / "killed" / "summary.json").read_text())
+    assert summary["stop_reason"].startswith("error: franka:"), summary
+    (t1,) = summary["subtasks"]
+    assert t1["name"] == "T1" and not t1["switched"] and t1["reason"].startswith("interrupted: robot error: franka:")
+    assert summary["steps"] >= 5 and len(_steps(tmp_path / "killed" / "steps.csv")) == summary["steps"]

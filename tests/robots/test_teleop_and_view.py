@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import time
 
 import numpy as np
 import pytest
@@ -90,12 +91,18 @@ def test_record_cli_with_typed_keys_marks_sub_tasks(tmp_path, monkeypatch, capsy
     os.close(w)
     monkeypatch.setattr("sys.stdin", os.fdopen(r))
     out = tmp_path / "kb"
+    started = time.monotonic()
     rc = main(["record", "--robot", "sim", "--teleop", "keyboard", "--task", "T1,T2", "--out", str(out),
                "--keep-failed", "--step", "0.01"])
-    assert rc == 0, capsys.readouterr().err
+    took = time.monotonic() - started
+    err = capsys.readouterr().err
+    assert rc == 0, err
     from afford.data.storage import Dataset
 
     ep = Dataset(out).episode(0)
+    # The simulator runs in real time while a person drives it: no faster than its 10 Hz ticks.
+    assert took >= 0.99 * (ep.length - 1) * 0.1, (took, ep.length)
+    assert "episode 0 saved" in err and "T1: T1:" not in err, err
     assert ep.tasks == ["T1", "T2"] and [s[0] for s in ep.segments()] == ["T1", "T2"]
     dz = ep.X_WE_target[:, 2, 3] - ep.X_WE[0, 2, 3]
     assert dz.max() > 0.015  # the four up keys raised the target

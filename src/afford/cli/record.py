@@ -37,6 +37,9 @@ def register(subparsers) -> None:
     p.add_argument("--step", type=float, default=0.01, help="metres per key press (default 0.01)")
     p.add_argument("--turn", type=float, default=0.05, help="radians per key press (default 0.05)")
     p.add_argument("--speed", type=float, default=0.1, help="SpaceMouse full-scale speed, m/s (default 0.1)")
+    p.add_argument("--no-realtime", action="store_true",
+                   help="in the simulator, step as fast as it can instead of in real time (input typed "
+                        "ahead from a file, a script)")
     p.add_argument("--keep-failed", action="store_true",
                    help="also keep simulator episodes that the success predicates reject")
     p.add_argument("--view", nargs="?", const="spawn", default=None, metavar="RRD",
@@ -88,6 +91,7 @@ def _run(args) -> int:
         return fail(exc)
     judge_for = None
     if kind == "sim":
+        from afford.compose.rate import Paced
         from afford.robots import SimRobot
         from afford.sim import CONTROL_DT, TeaWorld
 
@@ -99,7 +103,9 @@ def _run(args) -> int:
 
         def make_episode_robot(i):
             seed = args.seed + i
-            return SimRobot(env, env.reset(seed=seed, tasks=tuple(tasks))), seed
+            robot = SimRobot(env, env.reset(seed=seed, tasks=tuple(tasks)))
+            # In real time, as a person drives it (the simulator alone steps as fast as it can).
+            return (robot if args.no_realtime else Paced(robot, rate)), seed
 
         def judge_for(robot):
             return lambda name: (bool(robot.env.subtask_success(name)), str(robot.env.outcome(name)))
@@ -125,18 +131,21 @@ def _run(args) -> int:
     except (ImportError, RuntimeError) as exc:
         return fail(exc, 1)
     print(KEYBOARD_HELP, file=sys.stderr)
-    on_step = None
-    if view is not None:
-        def on_step(state, target, subtask):
+    status = sys.stderr.isatty()  # a person at a terminal: the target and the hand on one line
+
+    def on_step(state, target, subtask):
+        if view is not None:
             view.observed(state)
             view.commanded(target)
+        if status:
+            print("\r" + target_line(subtask, target, state), end="", file=sys.stderr, flush=True)
     from afford.compose.robot import RobotError
 
     try:
         res = record_teleop_episodes(args.out, make_episode_robot, device, specs, tasks, args.episodes,
                                      fps=rate, layout=args.layout if kind == "sim" else "",
                                      judge_for=judge_for, keep_failed=args.keep_failed,
-                                     print_fn=lambda m: print(m, file=sys.stderr),
+                                     print_fn=lambda m: print(("\n" if status else "") + m, file=sys.stderr),
                                      max_steps=args.max_steps, on_step=on_step)
     except (ValueError, RobotError) as exc:
         return fail(exc, 1)
@@ -146,6 +155,13 @@ def _run(args) -> int:
             view.close()
     print(f"{args.out}: saved {len(res.saved)} episode(s) {res.saved}; dropped {len(res.discarded)}")
     return 0
+
+
+def target_line(subtask: str, target, state) -> str:
+    """One status line while recording: the target the keys move and the hand following it."""
+    t, e = target[:3, 3], state.X_WE[:3, 3]
+    return (f"{subtask}  target x {t[0]:+.3f} y {t[1]:+.3f} z {t[2]:+.3f} m   hand x {e[0]:+.3f} "
+            f"y {e[1]:+.3f} z {e[2]:+.3f} m   gripper {state.gripper:.2f}  ")
 
 
 def _sim_spec(name: str) -> dict | None:

@@ -89,3 +89,26 @@ class Pacer:
         new = self.overruns[self._taken:]
         self._taken = len(self.overruns)
         return new
+
+
+class Paced:
+    """``robot`` (a simulator) with each ``command`` held to the wall clock at ``rate_hz`` by a
+    :class:`Pacer`, so that a person driving it sees it move in real time; everything else is
+    the robot's. (A simulator steps as fast as it can: keyboard teleop ran 100 s of simulated
+    time in 18 s, and an episode hit its step budget before a person's first key.)"""
+
+    def __init__(self, robot, rate_hz: float):
+        self.robot = robot
+        self.pacer = Pacer(1.0 / float(rate_hz))
+
+    def command(self, X_BE_target, gripper) -> None:
+        self.robot.command(X_BE_target, gripper)
+        self.pacer.wait()
+
+    def take_overruns(self) -> list[dict]:
+        return self.pacer.take_overruns()
+
+    def __getattr__(self, name: str):
+        if name == "robot":
+            raise AttributeError(name)
+        return getattr(self.robot, name)
