@@ -134,7 +134,7 @@ def test_bench_rejects_unknown_names(tmp_path, capsys):
     assert "unknown representation ['pixels']" in capsys.readouterr().err
 
 
-def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys):
+def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys, monkeypatch):
     """`afford run --spec cup_rearrangement --runs DIR` finds policies trained into DIR/T1, DIR/T2."""
     import shutil
 
@@ -163,6 +163,28 @@ def test_afford_run_cli_with_a_shipped_spec(cache, tmp_path, capsys):
                     .replace('representation = "oriented"', 'representation = "global"'))
     assert main(["run", "--spec", str(spec), "--runs", str(runs), "--episodes", "1"]) == 2
     assert "trained for representation 'oriented'" in capsys.readouterr().err
+    # Ctrl-C in the middle of an episode: the episodes so far and the interrupted one are logged.
+    from afford.robots import SimRobot
+
+    calls, command = {"n": 0}, SimRobot.command
+
+    def interrupted(self, X_BE_target, gripper):
+        calls["n"] += 1
+        if calls["n"] == 30:
+            raise KeyboardInterrupt
+        return command(self, X_BE_target, gripper)
+
+    monkeypatch.setattr(SimRobot, "command", interrupted)
+    capsys.readouterr()
+    out = tmp_path / "interrupted"
+    assert main(["run", "--spec", "cup_rearrangement", "--runs", str(runs), "--episodes", "3",
+                 "--out", str(out), "--json"]) == 130
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 1 and summary["successes"] == 0
+    assert summary["interrupted"] == ("Ctrl-C in episode seed 100000: T1: interrupted: Ctrl-C (KeyboardInterrupt)")
+    result = json.loads((out / "episodes" / "seed100000.json").read_text())
+    assert result["subtasks"][-1]["reason"] == "interrupted: Ctrl-C (KeyboardInterrupt)"
+    assert (out / "episodes" / "seed100000.csv").read_text().count("\n") >= 2  # its steps, header and all
 
 
 def test_miniature_sample_efficiency_gives_every_count_the_same_steps(cache, tmp_path):
