@@ -7,6 +7,7 @@ import pytest
 from afford.cli.main import main
 from afford.data import Dataset, load_training_windows
 from afford.data.check import check_dataset
+from afford.sim import SUBTASKS
 
 
 def test_collect_records_checks_and_resumes(tmp_path, capsys):
@@ -25,7 +26,8 @@ def test_collect_records_checks_and_resumes(tmp_path, capsys):
     assert stored == [a["seed"] for a in log["attempts"] if a["success"]]
     assert stored[0] == 0 and len(set(stored)) == 2
     ep = ds.episode(0)
-    assert ep.subtasks == {"T1": {"affordance": "cup_handle", "tool": "ee"}} and ep.q.shape[1] == 7
+    assert ep.subtasks == {"T1": {"affordance": "cup_handle", "tool": "ee",
+                                  "instruction": SUBTASKS["T1"].instruction}} and ep.q.shape[1] == 7
     assert check_dataset(out) == []
     w = load_training_windows(out, "oriented", task="T1")
     assert w.obs.shape[1:] == (2, 16) and (w.affordance, w.tool) == ("cup_handle", "ee")
@@ -38,7 +40,8 @@ def test_collect_composite_task_splits_by_subtask(tmp_path, capsys):
     assert main(["collect", "--task", "T1,T2", "--demos", "1", "--layout", "ind", "--out", str(out)]) == 0
     ep = Dataset(out).episode(0)
     assert [s[0] for s in ep.segments()] == ["T1", "T2"] and ep.success
-    assert ep.subtasks["T2"] == {"affordance": "saucer_center", "tool": "ee"}
+    assert ep.subtasks["T2"] == {"affordance": "saucer_center", "tool": "ee",
+                                 "instruction": SUBTASKS["T2"].instruction}
     w1 = load_training_windows(out, task="T1", noise_copies=0)
     w2 = load_training_windows(out, task="T2", noise_copies=0)
     assert (w1.affordance, w2.affordance) == ("cup_handle", "saucer_center")
