@@ -63,13 +63,8 @@ import numpy as np
 from afford import panda
 from afford.compose.rate import Pacer
 from afford.compose.robot import RobotError, RobotState
+from afford.files import read_toml
 from afford.frames import check_pose, invert_pose
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
-
 
 _NEVER_FREED: list = []  # franky objects that must outlive a pending asynchronous call
 
@@ -207,11 +202,7 @@ def load_franka_config(path=None, host: str | None = None) -> FrankaConfig:
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"robot config not found: {path}")
-        try:
-            data = tomllib.loads(path.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc or 'nested too deep'}") from None
-        cfg = franka_config_from_dict(data, source=path)
+        cfg = franka_config_from_dict(read_toml(path), source=path)
     if host:
         cfg = replace(cfg, host=host)
     if not cfg.host:
