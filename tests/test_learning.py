@@ -14,7 +14,9 @@ import pytest
 from afford.bench.engine.cells import Cell, run_cells
 
 TASK = "T2"
-EPOCHS = 30  # a third of the preset's: the plateau comes earlier on T2 (docs/bench.md)
+# A third of the preset's epochs. Measured on these seeds (3ff8d92, AMD EPYC VM): 1 epoch
+# 0/10, 5 epochs 2/10, 30 epochs 10/10 in 51 s; a policy that learns less fails the test.
+EPOCHS = 30
 EPISODES = 10
 SEED0 = 700_000  # evaluation seeds of this test alone
 AT_LEAST = 7  # of 10
