@@ -422,10 +422,12 @@ class FrankaRobot:
             O_T_EE = X @ self._X_FE_inv @ self._F_T_EE
             self.tracker.set_target(f.Affine(O_T_EE))
             self._gripper(g > 0.5)
+            # Wait out the period first, then ask whether the controller is still in control:
+            # a fault or a preemption shows in ``is_in_control`` only some time after it.
+            self.ticks.append(float(self.pacer.wait()))
             if self.tracker.tick() is None:  # the controller is no longer in control: it faulted
                 self.robot.join_motion(timeout=1.0)  # raises the stored ControlException
                 raise RobotError("the impedance controller stopped without an error")
-            self.ticks.append(float(self.pacer.wait()))
         except RobotError as exc:
             self._safe_stop()
             raise RobotError(f"franka: {exc}; the arm was stopped") from exc
