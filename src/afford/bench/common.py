@@ -9,6 +9,7 @@ from afford.bench.engine.pipeline import NOISE_COPIES
 from afford.bench.engine.stats import format_rate, wilson_interval
 from afford.compose.spec import ON_JUMP
 from afford.errors import InputError
+from afford.evaluation import EVAL_SEED0
 from afford.files import save_figure
 from afford.policy.config import DEFAULT_PRESET, PRESETS
 from afford.sim.catalog import LAYOUTS  # noqa: F401  (the benches read the layout names from here)
@@ -42,6 +43,7 @@ class Settings:
     threshold: float | None = None  # progress threshold of every sub-task; None: each sub-task's own
     allow_dirty: bool = False  # write into the repository's results/ from a tree with uncommitted changes
     reuse_stale: bool = False  # reuse cached artefacts made by other code than today's
+    seed0: int = EVAL_SEED0  # first evaluation seed of every cell (afford.bench.engine.seed_ranges)
 
     def __post_init__(self):
         if self.preset not in PRESETS:
@@ -50,12 +52,15 @@ class Settings:
             raise InputError(f"on_jump must be one of {ON_JUMP}, got {self.on_jump!r}")
         if self.threshold is not None and not 0.0 < self.threshold < 1.0:
             raise InputError(f"a switch threshold lies between 0 and 1, got {self.threshold}")
+        if isinstance(self.seed0, bool) or not isinstance(self.seed0, int) or self.seed0 < 0:
+            raise InputError(f"the first evaluation seed is a whole number >= 0, got {self.seed0!r}")
         object.__setattr__(self, "overrides", tuple((str(k), v) for k, v in self.overrides))
 
     def cell_options(self) -> dict:
         """The :class:`~afford.bench.engine.cells.Cell` fields these settings decide."""
         return {"preset": self.preset, "epochs": self.epochs, "noise_copies": self.noise_copies,
-                "overrides": self.overrides, "on_jump": self.on_jump, "threshold": self.threshold}
+                "overrides": self.overrides, "on_jump": self.on_jump, "threshold": self.threshold,
+                "seed0": self.seed0}
 
     def run_cells(self, cells):
         """The records of ``cells`` (:func:`~afford.bench.engine.cells.run_cells`) in this cache."""

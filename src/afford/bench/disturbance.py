@@ -182,24 +182,29 @@ def summarise(rec_plain: dict, rec_dist: dict, disturbance: Disturbance, tasks) 
     return out
 
 
+def cells(config: DisturbanceConfig) -> list:
+    """The cells ``run(config)`` evaluates: undisturbed, then disturbed (progress kept)."""
+    from afford.bench.engine.cells import Cell
+
+    settings, disturbance = config.settings, config.disturbance
+    opts = settings.cell_options()
+    return [Cell(disturbance.target.tasks, config.repr, config.demos, "ind", settings.episodes, keep_steps=True,
+                 disturbance=d, **opts) for d in (None, disturbance)]
+
+
 def run(config: DisturbanceConfig) -> Path:
     from afford.bench.common import check_output, rate
-    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
     from afford.bench.engine.stats import format_rate
 
     t0 = time.time()
     settings, disturbance = config.settings, config.disturbance
-    opts = settings.cell_options()
     check_output(settings.out, settings.allow_dirty)
     sub, at, (dx, dy), turn, frame = (disturbance.subtask, disturbance.at_s, disturbance.shift,
                                       disturbance.turn_rad, disturbance.frame)
     s = disturbance.target
     tasks = s.tasks
-    plain = Cell(tasks, config.repr, config.demos, "ind", settings.episodes, keep_steps=True, **opts)
-    disturbed = Cell(tasks, config.repr, config.demos, "ind", settings.episodes, keep_steps=True,
-                     disturbance=disturbance, **opts)
-    rec_plain, rec_dist = settings.run_cells([plain, disturbed])
+    rec_plain, rec_dist = settings.run_cells(cells(config))
     summary = summarise(rec_plain, rec_dist, disturbance, tasks)
     along = " away from the gripper" if frame == "approach" and dy == 0 else ""
     when = (f"{at:g} s after the hand let go of it" if disturbance.after_release else f"{at:g} s into {sub}")

@@ -71,25 +71,32 @@ def share_cells(wins: int, n: int, classes: dict[str, int]) -> list[str]:
             + [", ".join(f"{k}: {v}" for k, v in other.items()) or "-"])
 
 
-def run(config: FailureModesConfig) -> Path:
-    from afford.bench.common import REPR_LABELS, TASK_GROUPS, check_output
+def cells(config: FailureModesConfig) -> list:
+    """The cells ``run(config)`` evaluates (what ``afford bench paper`` plans with)."""
+    from afford.bench.common import TASK_GROUPS
     from afford.bench.engine.cells import Cell
+
+    tasks, settings = TASK_GROUPS["cup_rearrangement"][1], config.settings
+    return [Cell(tasks, r, config.demos, lay, settings.episodes, **settings.cell_options())
+            for r in config.reprs for lay in config.layouts]
+
+
+def run(config: FailureModesConfig) -> Path:
+    from afford.bench.common import REPR_LABELS, check_output
     from afford.bench.engine.results import ResultTable
     from afford.bench.engine.stats import format_rate
 
     t0 = time.time()
     settings, reprs, layouts = config.settings, config.reprs, config.layouts
     check_output(settings.out, settings.allow_dirty)
-    tasks = TASK_GROUPS["cup_rearrangement"][1]
-    opts = settings.cell_options()
-    cells = [Cell(tasks, r, config.demos, lay, settings.episodes, **opts) for r in reprs for lay in layouts]
-    records = settings.run_cells(cells)
+    planned = cells(config)
+    records = settings.run_cells(planned)
     paper_labels = LABELS[:3]
     table = ResultTable(NAME.replace("-", "_"), "Failure modes on cup rearrangement (share of failures)",
                         ["Frame", "Success", *LABELS, "other failures",
                          "Paper success", *[f"Paper {lab}" for lab in paper_labels]])
     for r in reprs:
-        wins, n, classes = failure_shares([rec for rec, c in zip(records, cells, strict=True)
+        wins, n, classes = failure_shares([rec for rec, c in zip(records, planned, strict=True)
                                            if c.representation == r])
         paper = PAPER.get(r, ("-",) * 4)
         table.rows.append([REPR_LABELS[r], format_rate(wins, n), *share_cells(wins, n, classes), *paper])

@@ -46,14 +46,12 @@ def objects_solved(tasks: list[str], records: list[dict]) -> dict[str, tuple[int
     return {t: (s, n) for t, (s, n) in out.items()}
 
 
-def run(config: IntraCategoryConfig) -> Path:
-    from afford.bench.common import TASK_GROUPS, check_output, failure_counts, rate
+def _rows(config: IntraCategoryConfig) -> list[tuple]:
+    """``(task, object kind, variant, Cell)`` per row."""
+    from afford.bench.common import TASK_GROUPS
     from afford.bench.engine.cells import Cell
-    from afford.bench.engine.results import ResultTable
 
-    t0 = time.time()
     settings = config.settings
-    check_output(settings.out, settings.allow_dirty)
     opts = settings.cell_options()
     rows = [("cup_rearrangement", "cup", c, Cell(TASK_GROUPS["cup_rearrangement"][1], config.repr, config.demos,
                                                  config.layout, settings.episodes, cup=c, **opts))
@@ -61,6 +59,22 @@ def run(config: IntraCategoryConfig) -> Path:
     rows += [("utilise_teapot", "teapot", j, Cell(TASK_GROUPS["utilise_teapot"][1], config.repr, config.demos,
                                                   config.layout, settings.episodes, teapot=j, **opts))
              for j in config.teapots]
+    return rows
+
+
+def cells(config: IntraCategoryConfig) -> list:
+    """The cells ``run(config)`` evaluates (what ``afford bench paper`` plans with)."""
+    return [r[3] for r in _rows(config)]
+
+
+def run(config: IntraCategoryConfig) -> Path:
+    from afford.bench.common import TASK_GROUPS, check_output, failure_counts, rate
+    from afford.bench.engine.results import ResultTable
+
+    t0 = time.time()
+    settings = config.settings
+    check_output(settings.out, settings.allow_dirty)
+    rows = _rows(config)
     records = settings.run_cells([r[3] for r in rows])
     table = ResultTable(NAME.replace("-", "_"), "Intra-category generalisation (trained on cup 0 and teapot 0)",
                         ["Task", "Object", "Success", "Failures (first failed sub-task)"])

@@ -33,20 +33,25 @@ class MovingBaseConfig:
         check_counts(demos=self.demos)
 
 
-def run(config: MovingBaseConfig) -> Path:
-    from afford.bench.common import TASK_GROUPS, check_output, rate
+def cells(config: MovingBaseConfig) -> list:
+    """The cells ``run(config)`` evaluates, standing still then moving."""
+    from afford.bench.common import TASK_GROUPS
     from afford.bench.engine.cells import Cell
+
+    settings, tasks = config.settings, TASK_GROUPS["cup_rearrangement"][1]
+    opts = settings.cell_options()
+    return [Cell(tasks, config.repr, config.demos, config.layout, settings.episodes, mobile_base=True,
+                 base_motion=motion, **opts) for motion in (None, config.motion)]
+
+
+def run(config: MovingBaseConfig) -> Path:
+    from afford.bench.common import check_output, rate
     from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
     settings, motion = config.settings, config.motion
     check_output(settings.out, settings.allow_dirty)
-    tasks = TASK_GROUPS["cup_rearrangement"][1]
-    opts = settings.cell_options()
-    still = Cell(tasks, config.repr, config.demos, config.layout, settings.episodes, mobile_base=True, **opts)
-    moving = Cell(tasks, config.repr, config.demos, config.layout, settings.episodes, mobile_base=True,
-                  base_motion=motion, **opts)
-    rec_still, rec_moving = settings.run_cells([still, moving])
+    rec_still, rec_moving = settings.run_cells(cells(config))
     table = ResultTable(NAME.replace("-", "_"), "Cup rearrangement on a mobile base",
                         ["Base", "Cup rearrangement", "Episodes"])
     table.rows.append(["standing still", rate(rec_still), rec_still["episodes"]])

@@ -30,19 +30,29 @@ class PerceptionConfig:
         check_counts(demos=self.demos)
 
 
-def run(config: PerceptionConfig) -> Path:
-    from afford.bench.common import TASK_GROUPS, check_output, failure_counts, rate
+def _cells(config: PerceptionConfig) -> dict:
+    from afford.bench.common import TASK_GROUPS
     from afford.bench.engine.cells import Cell
+
+    settings, tasks = config.settings, TASK_GROUPS["cup_rearrangement"][1]
+    opts = settings.cell_options()
+    return {(src, lay): Cell(tasks, config.repr, config.demos, lay, settings.episodes, perception=src, **opts)
+            for src in ("truth", "markers") for lay in config.layouts}
+
+
+def cells(config: PerceptionConfig) -> list:
+    """The cells ``run(config)`` evaluates (what ``afford bench paper`` plans with)."""
+    return list(_cells(config).values())
+
+
+def run(config: PerceptionConfig) -> Path:
+    from afford.bench.common import check_output, failure_counts, rate
     from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
     settings, layouts = config.settings, config.layouts
     check_output(settings.out, settings.allow_dirty)
-    tasks = TASK_GROUPS["cup_rearrangement"][1]
-    opts = settings.cell_options()
-    cells = {(src, lay): Cell(tasks, config.repr, config.demos, lay, settings.episodes,
-                              perception=src, **opts)
-             for src in ("truth", "markers") for lay in layouts}
+    cells = _cells(config)
     records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
     table = ResultTable(NAME, "Cup rearrangement: ArUco-tracked vs ground-truth affordance frames",
                         ["Affordance poses"] + [lay.upper() for lay in layouts] + ["failures", "Paper"])

@@ -50,24 +50,38 @@ class SampleEfficiencyConfig:
         object.__setattr__(self, "demos", counts)
 
 
-def run(config: SampleEfficiencyConfig) -> Path:
-    from afford.bench.common import REPR_LABELS, check_output, rate, rate_interval
+def _cells(config: SampleEfficiencyConfig) -> tuple[dict, dict]:
+    """``({(repr, demos, layout): Cell}, {demos: epochs})``."""
     from afford.bench.engine.cells import Cell
-    from afford.bench.engine.results import ResultTable
     from afford.policy import get_preset
 
-    t0 = time.time()
-    settings, counts, reprs, layouts = config.settings, config.demos, config.reprs, config.layouts
-    tasks = TASK_GROUPS[config.task][1]
-    check_output(settings.out, settings.allow_dirty)
+    settings, counts = config.settings, config.demos
     opts = settings.cell_options()
     preset_epochs = get_preset(settings.preset).epochs
     if config.budget == "steps":
         epochs = equal_step_epochs(counts, opts["epochs"], preset_epochs)
     else:
         epochs = dict.fromkeys(counts, opts["epochs"])
-    cells = {(r, n, lay): Cell(tasks, r, n, lay, settings.episodes, **{**opts, "epochs": epochs[n]})
-             for r in reprs for n in counts for lay in layouts}
+    tasks = TASK_GROUPS[config.task][1]
+    return ({(r, n, lay): Cell(tasks, r, n, lay, settings.episodes, **{**opts, "epochs": epochs[n]})
+             for r in config.reprs for n in counts for lay in config.layouts}, epochs)
+
+
+def cells(config: SampleEfficiencyConfig) -> list:
+    """The cells ``run(config)`` evaluates (what ``afford bench paper`` plans with)."""
+    return list(_cells(config)[0].values())
+
+
+def run(config: SampleEfficiencyConfig) -> Path:
+    from afford.bench.common import REPR_LABELS, check_output, rate, rate_interval
+    from afford.bench.engine.results import ResultTable
+    from afford.policy import get_preset
+
+    t0 = time.time()
+    settings, counts, reprs, layouts = config.settings, config.demos, config.reprs, config.layouts
+    check_output(settings.out, settings.allow_dirty)
+    preset_epochs = get_preset(settings.preset).epochs
+    cells, epochs = _cells(config)
     records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
     table = ResultTable(NAME.replace("-", "_"), f"Sample efficiency: {config.task} vs demonstrations",
                         ["Demos", "Epochs"] + [f"{REPR_LABELS[r]} ({lay})" for r in reprs for lay in layouts])

@@ -42,19 +42,29 @@ class SeedsConfig:
         check_counts(demos=self.demos)
 
 
+def _cells(config: SeedsConfig) -> dict:
+    from afford.bench.engine.cells import Cell
+
+    settings, opts = config.settings, config.settings.cell_options()
+    return {(t, s, lay): Cell(TASK_GROUPS[t][1], config.repr, config.demos, lay, settings.episodes,
+                              train_seed=s, **opts)
+            for t in config.tasks for s in config.seeds for lay in config.layouts}
+
+
+def cells(config: SeedsConfig) -> list:
+    """The cells ``run(config)`` evaluates (what ``afford bench paper`` plans with)."""
+    return list(_cells(config).values())
+
+
 def run(config: SeedsConfig) -> Path:
     from afford.bench.common import REPR_LABELS, bar_plot, check_output, pooled, rate
-    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
     settings, tasks, seeds, layouts, representation = (config.settings, config.tasks, config.seeds,
                                                        config.layouts, config.repr)
     check_output(settings.out, settings.allow_dirty)
-    opts = settings.cell_options()
-    cells = {(t, s, lay): Cell(TASK_GROUPS[t][1], representation, config.demos, lay, settings.episodes,
-                               train_seed=s, **opts)
-             for t in tasks for s in seeds for lay in layouts}
+    cells = _cells(config)
     records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
     table = ResultTable(NAME, f"Training seeds: {REPR_LABELS[representation]}, success per training seed",
                         ["Task"] + [f"seed {s} {lay.upper()}" for s in seeds for lay in layouts]

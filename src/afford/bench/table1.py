@@ -56,6 +56,21 @@ class Table1Config:
         check_counts(demos=self.demos)
 
 
+def cells(config: Table1Config) -> list:
+    """The cells ``run(config)`` evaluates (what ``afford bench paper`` plans with)."""
+    return list(representation_cells(config.settings, config.demos, config.tasks, config.reprs,
+                                      config.layouts).values())
+
+
+def representation_cells(settings: Settings, demos: int, tasks, reprs, layouts) -> dict:
+    """``{(task, repr, layout): Cell}`` of a rows-by-representations table."""
+    from afford.bench.engine.cells import Cell
+
+    opts = settings.cell_options()
+    return {(t, r, lay): Cell(TASK_GROUPS[t][1], r, demos, lay, settings.episodes, **opts)
+            for t in tasks for r in reprs for lay in layouts}
+
+
 def run(config: Table1Config) -> Path:
     """Evaluate every cell of ``config`` (cached cells are reused) and write ``table1.md/.csv/.png``."""
     note = ("Paper numbers are the real-robot results of Rana et al. (CoRL 2025), Table 1, for the oriented "
@@ -70,14 +85,11 @@ def representation_table(settings: Settings, demos: int, name: str, title: str, 
                          paper: dict | None, note: str) -> Path:
     """Rows of tasks x columns of representation and layout, with per-layout bar plots."""
     from afford.bench.common import REPR_LABELS, bar_plot, check_output, rate
-    from afford.bench.engine.cells import Cell
     from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
     check_output(settings.out, settings.allow_dirty)
-    opts = settings.cell_options()
-    cells = {(t, r, lay): Cell(TASK_GROUPS[t][1], r, demos, lay, settings.episodes, **opts)
-             for t in tasks for r in reprs for lay in layouts}
+    cells = representation_cells(settings, demos, tasks, reprs, layouts)
     records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
     columns = ["Task", "Demos"] + [f"{REPR_LABELS[r]} {lay.upper()}" for r in reprs for lay in layouts]
     paper_columns = [c for c in dict.fromkeys(PAPER_LAYOUT[lay] for lay in layouts) if c]

@@ -121,16 +121,17 @@ def _unit_interval(value: str) -> float:
 # --- what the cell-running experiments share ------------------------------------------------
 
 
-def add_common_arguments(p, episodes: int = 20) -> None:
+def add_common_arguments(p, episodes: int = 20, out: str | None = None) -> None:
     from afford.bench.common import Settings
     from afford.compose.spec import ON_JUMP
     from afford.policy.config import PRESET_HELP
 
     d = Settings()
+    out = out or d.out
     p.add_argument("--episodes", type=int, default=episodes, help=f"evaluation episodes per cell (default {episodes})")
     p.add_argument("--cache", default=d.cache,
                    help=f"recordings, policies and finished cells; rerunning resumes (default {d.cache})")
-    p.add_argument("--out", default=d.out, help=f"folder for <name>.md/.csv/.png (default {d.out})")
+    p.add_argument("--out", default=out, help=f"folder for <name>.md/.csv/.png (default {out})")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
     p.add_argument("--epochs", type=int, default=None, help="override the training preset's epochs")
     p.add_argument("--preset", default=d.preset, help=f"policy preset: {PRESET_HELP} (default {d.preset})")
@@ -149,12 +150,13 @@ def add_common_arguments(p, episodes: int = 20) -> None:
                         "(the results file says how many); default: make them again")
 
 
-def settings(args):
+def settings(args, **fixed):
+    """The shared options as Settings; ``fixed`` adds fields no option sets (the paper's seeds)."""
     from afford.bench.common import Settings
 
     return Settings(episodes=args.episodes, cache=args.cache, out=args.out, workers=args.workers,
                     preset=args.preset, epochs=args.epochs, noise_copies=args.noise_copies, on_jump=args.on_jump,
-                    threshold=args.threshold, allow_dirty=args.allow_dirty, reuse_stale=args.reuse_stale)
+                    threshold=args.threshold, allow_dirty=args.allow_dirty, reuse_stale=args.reuse_stale, **fixed)
 
 
 def _demos(p, what: str = "demonstrations per sub-task") -> None:
@@ -408,8 +410,44 @@ def _recipe(args):
         margins=tuple(numbers(args.margins, "--margins", float, empty_ok=True)), settings=settings(args))
 
 
+def _paper_args(p):
+    from afford.bench.paper import DEFAULT_PARTS, PARTS, PaperConfig
+
+    d = PaperConfig()
+    p.add_argument("--parts", default=",".join(DEFAULT_PARTS),
+                   help=f"parts to run, from {','.join(PARTS)} (default {','.join(DEFAULT_PARTS)})")
+    p.add_argument("--tasks", default=",".join(d.tasks), help="Table 1's and the robustness sets' rows (default all)")
+    p.add_argument("--reprs", default=",".join(d.reprs), help=f"Table 1's frames (default {','.join(d.reprs)})")
+    p.add_argument("--robustness-reprs", default=",".join(d.robustness_reprs),
+                   help="frames on the robustness sets (default: Table 1's)")
+    p.add_argument("--seeds", default="0,1,2", help="training seeds of the oriented base rows (default 0,1,2)")
+    p.add_argument("--sample-demos", default="10,20,30,50",
+                   help="sample efficiency's demonstration counts (default 10,20,30,50)")
+    _demos(p)
+    p.add_argument("--dry-run", action="store_true", help="print the plan and its time estimate, run nothing")
+    p.add_argument("--timings-from", default="",
+                   help="more bench caches, comma-separated, whose checkpoints and cells time the estimate "
+                        "(the --cache is always read)")
+    add_common_arguments(p, out="results/paper")
+
+
+def _paper(args):
+    from afford.bench.engine.seed_ranges import REPORT_SEED0
+    from afford.bench.paper import PaperConfig
+
+    return PaperConfig(parts=tuple(split_list(args.parts, "part")), tasks=tuple(split_list(args.tasks, "task")),
+                       reprs=tuple(split_list(args.reprs, "representation")),
+                       robustness_reprs=tuple(split_list(args.robustness_reprs, "representation")),
+                       seeds=training_seeds(args.seeds),
+                       sample_demos=tuple(numbers(args.sample_demos, "--sample-demos", example="10,20,30,50")),
+                       demos=args.demos, settings=settings(args, seed0=REPORT_SEED0), dry_run=args.dry_run,
+                       timings_from=tuple(split_list(args.timings_from, "cache")) if args.timings_from.strip()
+                       else ())
+
+
 # One line per experiment, in the order they appear in --help.
 BENCHES = [
+    Bench("afford.bench.paper", _paper_args, _paper),
     Bench("afford.bench.table1", _table1_args, _table1),
     Bench("afford.bench.seeds", _seeds_args, _seeds),
     Bench("afford.bench.sample_efficiency", _sample_efficiency_args, _sample_efficiency),

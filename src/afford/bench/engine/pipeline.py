@@ -82,6 +82,13 @@ def demos_stamp_path(out: Path) -> Path:
     return out.with_name(out.name + ".provenance.json")
 
 
+def demos_dir(cache, tasks: Sequence[str], layout: str = "ind", seed: int = DEMO_SEED0, cup: int = 0,
+              teapot: int = 0) -> Path:
+    """The folder of a recording in ``cache``."""
+    objects = "" if (cup, teapot) == (0, 0) else f"-c{cup}p{teapot}"
+    return Path(cache) / "demos" / f"{_tag(tasks)}-{layout}{objects}-s{seed}"
+
+
 def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", seed: int = DEMO_SEED0,
                  cup: int = 0, teapot: int = 0, progress: bool = True, reuse_stale: bool = False) -> Path:
     """A dataset of ``demos`` successful scripted episodes of ``tasks`` (recorded once)."""
@@ -89,8 +96,7 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
     from afford.data.storage import read_episodes_meta
     from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator, spreads_demonstrations
 
-    objects = "" if (cup, teapot) == (0, 0) else f"-c{cup}p{teapot}"
-    out = Path(cache) / "demos" / f"{_tag(tasks)}-{layout}{objects}-s{seed}"
+    out = demos_dir(cache, tasks, layout, seed, cup, teapot)
     stamp_path = demos_stamp_path(out)
     stamp = read_stamp(stamp_path)
     if out.exists() and not reuse_stale and provenance.is_stale(stamp, "recording"):
@@ -149,27 +155,12 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
     from; a folder stamped by other training code, or trained on other windows than the
     recording gives now (it was recorded again, by changed demonstrators), is set aside
     and trained afresh unless ``reuse_stale``."""
-    from dataclasses import replace
-
     from afford.data import load_training_windows
-    from afford.policy import get_preset
     from afford.policy.checkpoint import CheckpointError, read_config, resolve_checkpoint
     from afford.policy.train import train_on_windows
 
     out = Path(cache) / "policies" / recipe.name
-    config = get_preset(recipe.preset)
-    if recipe.epochs:
-        config = replace(config, epochs=int(recipe.epochs))
-    # Overrides name TrainConfig fields, data-recipe fields as "data.<field>" and the
-    # noise schedule's as "scheduler.<field>".
-    data = {k[len("data."):]: v for k, v in recipe.overrides if k.startswith("data.")}
-    schedule = {k[len("scheduler."):]: v for k, v in recipe.overrides if k.startswith("scheduler.")}
-    train = {k: v for k, v in recipe.overrides if not k.startswith(("data.", "scheduler."))}
-    if schedule:
-        train["scheduler"] = replace(config.scheduler, **schedule)
-    if train:
-        config = replace(config, **train)
-    config = config.replace(data={**subtask_data(recipe.task), "noise_copies": recipe.noise_copies, **data})
+    config = recipe_config(recipe)
     # A recording may hold more episodes than this recipe asks for (sample-efficiency sweeps
     # extend one recording): train on its first ``demos`` episodes.
     windows = load_training_windows(data_dir, representation=recipe.representation, task=recipe.task,
@@ -196,6 +187,28 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
         train_on_windows(windows, config, out, seed=recipe.seed, resume=resume,
                          progress=progress, cpu=True, extra={"demos": recipe.demos})
     return out
+
+
+def recipe_config(recipe: PolicyRecipe):
+    """The TrainConfig ``recipe`` trains with: its preset, epochs and overrides, and its
+    sub-task's data recipe with its noisy copies."""
+    from dataclasses import replace
+
+    from afford.policy import get_preset
+
+    config = get_preset(recipe.preset)
+    if recipe.epochs:
+        config = replace(config, epochs=int(recipe.epochs))
+    # Overrides name TrainConfig fields, data-recipe fields as "data.<field>" and the
+    # noise schedule's as "scheduler.<field>".
+    data = {k[len("data."):]: v for k, v in recipe.overrides if k.startswith("data.")}
+    schedule = {k[len("scheduler."):]: v for k, v in recipe.overrides if k.startswith("scheduler.")}
+    train = {k: v for k, v in recipe.overrides if not k.startswith(("data.", "scheduler."))}
+    if schedule:
+        train["scheduler"] = replace(config.scheduler, **schedule)
+    if train:
+        config = replace(config, **train)
+    return config.replace(data={**subtask_data(recipe.task), "noise_copies": recipe.noise_copies, **data})
 
 
 @contextmanager

@@ -2,13 +2,18 @@
 
 Every ``results/<name>.md`` states the exact command, the machine and the commit that
 assembled it, and -- from each cell's own stamp (``afford.bench.engine.provenance``) -- the
-commits, machines and code hashes its cells were evaluated with, so a number can always
-be traced to the code that made it.
+commits, machines and code hashes its cells were evaluated with and the evaluation seeds
+they ran (``afford.bench.engine.seed_ranges``), so a number can always be traced to the
+code that made it. A file whose cells were evaluated at several commits says so in its
+first line. Beside it, ``cells/<key>.json`` holds each cell's record (every episode's
+outcome and the provenance stamp; per-step logs are left in the cache), and
+``cells/index.json`` which table of the folder each record belongs to.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import platform
 import shlex
 import sys
@@ -50,6 +55,7 @@ class ResultTable:
     notes: list[str] = field(default_factory=list)
     plots: list[str] = field(default_factory=list)  # file names next to the .md
     command: str = field(default_factory=command_line)
+    keep_cells: bool = True  # write the records under cells/ (a summary of other tables' cells does not)
 
     def write(self, out_dir, wall_time_s: float, records=(), allow_dirty: bool = False) -> Path:
         """Writes ``<name>.csv`` and ``<name>.md``; ``records`` are the cells the rows came from
@@ -70,7 +76,7 @@ class ResultTable:
             writer.writerows(self.rows)
         git = git_state()
         lines = [
-            f"# {self.title}",
+            f"# {self.title}{_mixed_commits(records)}",
             "",
             f"- command: `{self.command}`",
             f"- machine: {machine_description()}",
@@ -80,6 +86,14 @@ class ResultTable:
             lines.append(f"- written from a tree with uncommitted changes (diff sha256 "
                          f"{git['diff_sha256']})")
         lines += _cell_provenance(records)
+        if records:
+            from afford.bench.engine.seed_ranges import describe_seeds
+
+            lines.append(f"- evaluation seeds: {describe_seeds(records) or 'not recorded in the cells'}")
+            keyed = [r for r in records if "key" in r]
+            if keyed and self.keep_cells:
+                lines.append(f"- cell records: `cells/` ({len(keyed)} JSON files named by cell key, listed "
+                             f"under `{self.name}` in `cells/index.json`)")
         lines += [
             f"- finished: {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
             f"- wall time: {wall_time_s / 60:.1f} min{_cell_time(records)}",
@@ -94,7 +108,56 @@ class ResultTable:
             lines += ["", f"![{plot}]({plot})"]
         path = out_dir / f"{self.name}.md"
         path.write_text("\n".join(lines) + "\n")
+        if self.keep_cells and any("key" in r for r in records):
+            write_cell_records(out_dir, self.name, [r for r in records if "key" in r])
         return path
+
+
+MIXED_COMMITS = "cells from"  # the first line's mark of a file mixing commits: "(cells from 3 commits)"
+
+
+def _mixed_commits(records) -> str:
+    """`` (cells from N commits: a, b)`` when ``records`` were evaluated at several commits."""
+    from afford.bench.engine.provenance import commit_label
+
+    commits = list(dict.fromkeys(commit_label(r.get("provenance") or {}) for r in records))
+    if len(commits) < 2:
+        return ""
+    return f" ({MIXED_COMMITS} {len(commits)} commits: {', '.join(commits)})"
+
+
+def cell_record(record: dict) -> dict:
+    """What of a cell's record is kept in the repository: everything but its per-step logs
+    (``progress``, kept by ``keep_steps`` cells; the cache keeps them)."""
+    out = {k: v for k, v in record.items() if k != "progress"}
+    if "progress" in record:
+        out["steps_left_in_cache"] = True
+    return out
+
+
+def write_cell_records(out_dir, table: str, records) -> Path:
+    """``<out_dir>/cells/<key>.json`` for each of ``records`` and ``cells/index.json`` mapping
+    ``table`` to their keys. Records that no table of the index names any more (those of an
+    earlier run of this table with other cells) are removed; other tables' records stay."""
+    from afford.bench.engine.pipeline import write_json_atomic
+
+    folder = Path(out_dir) / "cells"
+    folder.mkdir(parents=True, exist_ok=True)
+    index_path = folder / "index.json"
+    try:
+        index = json.loads(index_path.read_text())
+    except (OSError, ValueError):
+        index = {}
+    keys = list(dict.fromkeys(r["key"] for r in records))
+    index[table] = keys
+    for r in records:
+        write_json_atomic(folder / f"{r['key']}.json", cell_record(r))
+    kept = {k for ks in index.values() for k in ks}
+    for stale in folder.glob("*.json"):
+        if stale.name != "index.json" and stale.stem not in kept:
+            stale.unlink()
+    write_json_atomic(index_path, dict(sorted(index.items())), indent=1)
+    return folder
 
 
 def _counted(values) -> str:
