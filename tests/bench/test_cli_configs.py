@@ -14,7 +14,8 @@ CONFIGS = {"afford.bench.table1": "Table1Config", "afford.bench.seeds": "SeedsCo
            "afford.bench.failure_modes": "FailureModesConfig", "afford.bench.frame_variant": "FrameVariantConfig",
            "afford.bench.intra_category": "IntraCategoryConfig", "afford.bench.start_states": "StartStatesConfig",
            "afford.bench.disturbance": "DisturbanceConfig", "afford.bench.moving_base": "MovingBaseConfig",
-           "afford.bench.perception": "PerceptionConfig", "afford.bench.recipe": "RecipeConfig"}
+           "afford.bench.perception": "PerceptionConfig", "afford.bench.recipe": "RecipeConfig",
+           "afford.bench.paper": "PaperConfig", "afford.bench.report": "ReportConfig"}
 
 
 @pytest.mark.parametrize("bench", BENCHES, ids=lambda b: b.module.rsplit(".", 1)[1])
@@ -51,3 +52,16 @@ def test_a_config_checks_itself_whoever_builds_it():
     with pytest.raises(InputError, match="training seeds"):
         SeedsConfig(seeds=(-1,))
     assert Table1Config(tasks=["T1"]).tasks == ("T1",)  # a list from Python becomes a tuple
+
+
+def test_paper_words_become_its_config_on_the_reporting_seeds():
+    from afford.bench.engine.seed_ranges import REPORT_SEED0
+
+    config = parse_config(["paper", "--parts", "table1,robustness", "--reprs", "oriented,global", "--seeds", "0,1",
+                           "--dry-run", "--timings-from", "/a,/b", "--episodes", "5"])
+    assert config.parts == ("table1", "robustness") and config.reprs == ("oriented", "global")
+    assert config.seeds == (0, 1) and config.dry_run and config.timings_from == ("/a", "/b")
+    assert config.settings.seed0 == REPORT_SEED0 and config.settings.episodes == 5
+    assert config.settings.out == "results/paper"
+    with pytest.raises(InputError, match="unknown part"):
+        parse_config(["paper", "--parts", "table2"])

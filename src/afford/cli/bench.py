@@ -29,6 +29,7 @@ class Bench:
     module: str  # the experiment: NAME, HELP, its docstring (the --help text), a config and run(config)
     arguments: Callable[[argparse.ArgumentParser], None]  # adds its own arguments
     config: Callable[[argparse.Namespace], object]  # the parsed arguments as its config
+    show_files: bool = True  # print the files run(config) wrote (report says what it did itself)
 
 
 # --- parsing helpers ---------------------------------------------------------------------
@@ -445,9 +446,26 @@ def _paper(args):
                        else ())
 
 
+def _report_args(p):
+    from afford.bench.report import DEFAULT_DOCUMENTS
+
+    p.add_argument("--check", action="store_true",
+                   help="change nothing; fail (exit 2) naming each block that differs from results/")
+    p.add_argument("--documents", default=",".join(DEFAULT_DOCUMENTS),
+                   help=f"documents to render, relative to --root (default {','.join(DEFAULT_DOCUMENTS)})")
+    p.add_argument("--root", default=".", help="the checkout holding them and results/ (default .)")
+
+
+def _report(args):
+    from afford.bench.report import ReportConfig
+
+    return ReportConfig(args.root, tuple(split_list(args.documents, "document")), args.check)
+
+
 # One line per experiment, in the order they appear in --help.
 BENCHES = [
     Bench("afford.bench.paper", _paper_args, _paper),
+    Bench("afford.bench.report", _report_args, _report, show_files=False),
     Bench("afford.bench.table1", _table1_args, _table1),
     Bench("afford.bench.seeds", _seeds_args, _seeds),
     Bench("afford.bench.sample_efficiency", _sample_efficiency_args, _sample_efficiency),
@@ -512,6 +530,8 @@ def _guarded(bench: Bench):
         check_counts(args)
         config = bench.config(args)
         written = importlib.import_module(bench.module).run(config)
+        if not bench.show_files:
+            return 0
         for path in written if isinstance(written, tuple) else (written,):
             print(Path(path).read_text())
         return 0
