@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_readme_numbers_agree_with_the_results_files():
-    run(ReportConfig(str(ROOT), ("README.md",), check=True), say=lambda _: None)
+    run(ReportConfig(str(ROOT), check=True), say=lambda _: None)  # README.md and the docs with blocks
 
 
 def test_every_table_of_the_readme_results_section_is_generated():

@@ -42,7 +42,7 @@ from afford.errors import InputError
 
 NAME = "report"
 HELP = "render the README's results tables from results/ (between <!-- afford-report:NAME --> comments)"
-DEFAULT_DOCUMENTS = ("README.md",)
+DEFAULT_DOCUMENTS = ("README.md", "docs/perception.md")
 SPEC = "results/report.toml"
 OPEN = re.compile(r"<!-- afford-report:([A-Za-z0-9_-]+) -->")
 CLOSE = "<!-- /afford-report -->"

@@ -75,6 +75,13 @@ def _run(args) -> int:
     if args.seed + args.episodes - 1 > MAX_SEED:
         raise InputError(f"--seed {args.seed} + --episodes {args.episodes}: the last episode's seed would exceed "
                          f"{MAX_SEED}")
+    from afford.bench.engine.seed_ranges import SEED_RANGES
+
+    lo, hi = SEED_RANGES["reporting"]
+    if args.seed < hi and args.seed + args.episodes > lo:
+        raise InputError(f"--seed {args.seed} + --episodes {args.episodes} reach into the reporting seeds "
+                         f"{lo}-{hi - 1}, which only `afford bench paper` evaluates (docs/bench.md, \"Seeds\"); "
+                         "iterate on the development seeds from 100000")
     for flag, value, count in (("--cup", args.cup, CUP_VARIANTS), ("--teapot", args.teapot, TEAPOT_VARIANTS)):
         if value >= count:
             raise InputError(f"{flag} must be a variant in 0..{count - 1}, got {value}")
