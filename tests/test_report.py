@@ -110,10 +110,12 @@ def test_check_names_the_block_that_disagrees(tmp_path):
         "[n]\nkind = \"text\"\ntemplate = \"{0} and {1}\"\nvalues = " + json.dumps(spec["n"]["values"]) + "\n")
     (tmp_path / "README.md").write_text("pool <!-- afford-report:n -->19/20 and 18/20<!-- /afford-report -->\n")
     with pytest.raises(ReportError, match="README.md: block 'n' differs"):
-        run(ReportConfig(str(tmp_path), check=True), say=lambda _: None)
-    run(ReportConfig(str(tmp_path)), say=lambda _: None)
+        run(ReportConfig(str(tmp_path), ("README.md",), check=True), say=lambda _: None)
+    run(ReportConfig(str(tmp_path), ("README.md",)), say=lambda _: None)
     assert "18/20 and 18/20" in (tmp_path / "README.md").read_text()
-    run(ReportConfig(str(tmp_path), check=True), say=lambda _: None)
+    run(ReportConfig(str(tmp_path), ("README.md",), check=True), say=lambda _: None)
+    with pytest.raises(ReportError, match="document .*docs/x.md does not exist"):
+        run(ReportConfig(str(tmp_path), ("docs/x.md",)), say=lambda _: None)
 
 
 def test_results_files_mixing_commits_are_marked_in_their_first_line(tmp_path):
