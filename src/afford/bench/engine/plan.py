@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import math
 import statistics
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -217,26 +218,26 @@ def schedule(durations, workers: int) -> float:
     return max(loads)
 
 
-def training_seconds(recipe: PolicyRecipe, refs: References, notes: set) -> float:
+def training_seconds(recipe: PolicyRecipe, refs: References, notes: Counter) -> float:
     """Seconds of one core to train ``recipe``: steps from the preset's arithmetic, seconds per
     step-GFLOP from ``refs`` (else :data:`FALLBACK`)."""
     config = recipe_config(recipe)
     per_demo = refs.windows_per_demo.get(recipe.task)
     if per_demo:
         windows_per_demo = statistics.median(per_demo)
-        notes.add("windows")
+        notes.update(("windows",))
     else:
         windows_per_demo = FALLBACK["windows_per_demo"].get(recipe.task, max(FALLBACK["windows_per_demo"].values()))
-        notes.add("fallback windows")
+        notes.update(("fallback windows",))
     windows = windows_per_demo * recipe.demos * (1 + recipe.noise_copies)
     steps = config.epochs * math.ceil(windows / config.batch_size)
     dims = refs.network.get(recipe.task) or FALLBACK["network"]
     step_gflop = _gflop(_network_dict(config, dims), config.batch_size)
     per_gflop = refs.s_per_gflop.get(recipe.task)
     if per_gflop:
-        notes.add("train speed")
+        notes.update(("train speed",))
         return steps * step_gflop * statistics.median(per_gflop)
-    notes.add("fallback train speed")
+    notes.update(("fallback train speed",))
     base = _network_dict(recipe_config(PolicyRecipe(recipe.task, recipe.representation, 10, FALLBACK["preset"])),
                          FALLBACK["network"])
     s_per_step = FALLBACK["s_per_step"].get(recipe.task, max(FALLBACK["s_per_step"].values()))
@@ -256,23 +257,23 @@ def _network_dict(config, dims: dict) -> dict:
     return net if isinstance(net, dict) else asdict(net)
 
 
-def evaluation_seconds(cell, refs: References, notes: set) -> float:
+def evaluation_seconds(cell, refs: References, notes: Counter) -> float:
     """Seconds of one core to evaluate ``cell``."""
     tasks = "+".join(cell.tasks)
     same = refs.eval_s.get((tasks, cell.representation))
     if same:
-        notes.add("eval same frame")
+        notes.update(("eval same frame",))
         per_episode = statistics.median(same)
     else:
         other = [v for (t, _), vs in refs.eval_s.items() if t == tasks for v in vs]
         if other:
-            notes.add("eval other frame")
+            notes.update(("eval other frame",))
             per_episode = statistics.median(other)
         elif tasks in FALLBACK["eval_s_per_episode"]:
-            notes.add("fallback eval")
+            notes.update(("fallback eval",))
             per_episode = FALLBACK["eval_s_per_episode"][tasks]
         else:  # the sum of the sub-tasks' own rows (each staged on its own: an overestimate)
-            notes.add("eval sum of rows")
+            notes.update(("eval sum of rows",))
             per_episode = sum(_row_seconds(t, cell.representation, refs) for t in cell.tasks)
     return per_episode * cell.episodes
 
@@ -303,7 +304,7 @@ NOTES = {
 
 def estimate(plan: Plan, refs: References, workers: int) -> Estimate:
     """Wall time of ``plan`` on ``workers`` cores, from ``refs`` (and :data:`FALLBACK`)."""
-    notes: set = set()
+    notes: Counter = Counter()
     record = [n * RECORD_S_PER_DEMO for n in plan.recordings.values()]
     train = [training_seconds(r, refs, notes) for r in plan.trainings]
     evaluate = [evaluation_seconds(c, refs, notes) for c in plan.todo]
@@ -313,7 +314,7 @@ def estimate(plan: Plan, refs: References, workers: int) -> Estimate:
     where = (f"{refs.trainings} checkpoints and {refs.cells} cells in {', '.join(refs.caches)}" if refs.caches
              else "no reference cache")
     sources = [f"timing references: {where}"]
-    sources += [NOTES[n] for n in NOTES if n in notes]
+    sources += [f"{NOTES[n]} ({notes[n]} {'cells' if 'eval' in n else 'trainings'})" for n in NOTES if n in notes]
     if plan.recordings:
         sources.append(f"recording: {RECORD_S_PER_DEMO:g} s a demonstration (afford demo at cc8ff0e recorded "
                        "10 in 10 s)")
