@@ -10,8 +10,8 @@ one demonstration of that sub-task. For a segment of L steps:
   has let go of seen carried by its last grasp: :mod:`afford.frames.held`);
 * progress is ``progress_labels(L)`` (linear 0..1 over the segment);
 * windows follow Diffusion Policy's sequence sampler: 16-step windows with
-  ``pad_before = obs_horizon - 1`` and ``pad_after = action_execute - 1``,
-  padding by repeating the first / last step. The observation is the first
+  ``pad_before = obs_horizon - 1`` and ``pad_after = action_execute - 1``
+  (plus the recipe's ``end_windows``), padding by repeating the first / last step. The observation is the first
   ``obs_horizon`` steps of the window (``[t-1, t]``), the actions are all 16
   (``[t-1 .. t+14]``), encoded with the reference poses ``X_WA(t)``, ``X_WE(t)``
   of the latest observation step ``t``; the runner executes ``actions[1:9]``.
