@@ -330,8 +330,9 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(name, argv, message, tm
     assert files(tmp_path) == before  # refused before anything was written
 
 
-def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeypatch, capsys):
-    """name = "x/../../ESCAPED": the logs land in a folder with a sanitised name, inside --runs."""
+def _one_failed_episode_per_evaluation(monkeypatch):
+    """``evaluation.evaluate`` replaced by one failed one-step episode: the run's writing
+    of results is what these tests look at, not the policy."""
     from afford import evaluation
     from afford.compose import RunResult, StepLog
 
@@ -343,6 +344,11 @@ def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeyp
         return [outcome], [result] if kw.get("keep_results") else []
 
     monkeypatch.setattr(evaluation, "evaluate", fake_evaluate)
+
+
+def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeypatch, capsys):
+    """name = "x/../../ESCAPED": the logs land in a folder with a sanitised name, inside --runs."""
+    _one_failed_episode_per_evaluation(monkeypatch)
     work = tmp_path / "a" / "b"
     work.mkdir(parents=True)
     monkeypatch.chdir(work)
@@ -359,17 +365,7 @@ def test_a_spec_name_cannot_lead_the_output_outside_its_folder(tmp_path, monkeyp
 def test_a_spec_name_matplotlib_cannot_draw_loses_no_results(tmp_path, monkeypatch, capsys):
     """Issue 61.8: name = '$\\frac$' failed in matplotlib after every episode had run, so no
     summary.json; the title is drawn as plain text, and the results are written first."""
-    from afford import evaluation
-    from afford.compose import RunResult, StepLog
-
-    def fake_evaluate(spec, layout, episodes, **kw):
-        result = RunResult(spec=spec.name, steps=[StepLog(0.0, "T1", 0.1, 0.0, [0, 0, 0], [0, 0, 0], "ok")])
-        outcome = evaluation.EpisodeOutcome(0, False, "T1: time_limit", {}, {}, {}, 0)
-        if kw.get("on_episode"):
-            kw["on_episode"](outcome, result)
-        return [outcome], [result] if kw.get("keep_results") else []
-
-    monkeypatch.setattr(evaluation, "evaluate", fake_evaluate)
+    _one_failed_episode_per_evaluation(monkeypatch)
     monkeypatch.chdir(tmp_path)
     fake_checkpoint(tmp_path / "runs")
     spec = write_spec(tmp_path, name="$\\frac$")

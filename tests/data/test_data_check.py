@@ -143,11 +143,7 @@ def test_timestamps_off_lerobots_grid(ds, change, expect):
 
 
 def test_video_span_inconsistent_with_episode_length(tmp_path):
-    root = tmp_path / "vid"
-    eps = [make_synthetic_episode(i, tasks=("T1",), steps_per_task=6) for i in range(2)]
-    for ep in eps:
-        ep.images = {"front": np.full((ep.length, 16, 16, 3), 60 + 40 * ep.seed, np.uint8)}
-    write_episodes(root, eps)
+    root = _video_dataset(tmp_path)
     assert _lines(root) == []
     path = root / "meta/episodes/chunk-000/file-000.parquet"
     table = pq.read_table(path)
