@@ -23,7 +23,13 @@ from pathlib import Path
 
 from afford.bench.engine import provenance
 from afford.bench.engine.hooks import BaseMotion, Disturbance
-from afford.bench.engine.pipeline import NOISE_COPIES, PolicyRecipe, read_stamp, write_json_atomic
+from afford.bench.engine.pipeline import (
+    NOISE_COPIES,
+    PolicyRecipe,
+    current_checkpoint,
+    read_stamp,
+    write_json_atomic,
+)
 from afford.errors import InputError
 from afford.evaluation import EVAL_SEED0, PERCEPTION_SOURCES
 from afford.policy.config import DEFAULT_PRESET
@@ -272,15 +278,7 @@ def train_policies(cache, recipes: dict, workers: int | None = None, progress: b
 
 
 def _epochs_done(policy_dir: Path) -> int:
-    # A stale folder still holds its old, finished checkpoint until its job sets it aside.
-    if provenance.is_stale(read_stamp(policy_dir / "provenance.json"), "training"):
-        return 0
-    for name in ("checkpoint", "checkpoint.old"):
-        try:
-            return int(json.loads((policy_dir / name / "config.json").read_text()).get("epoch", 0))
-        except (OSError, ValueError):
-            continue
-    return 0
+    return int(current_checkpoint(policy_dir).get("epoch", 0))
 
 
 def load_cell(cache, cell: Cell) -> dict | None:

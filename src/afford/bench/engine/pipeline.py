@@ -52,6 +52,21 @@ def read_stamp(path: Path) -> dict | None:
         return None
 
 
+def current_checkpoint(policy_dir: Path, reuse_stale: bool = False) -> dict:
+    """The config of the checkpoint in ``policy_dir`` (its ``epoch``, whether ``complete``),
+    or ``{}`` where there is none or other training code made it (a stale folder keeps its
+    old checkpoint until its training job sets it aside) unless ``reuse_stale``."""
+    policy_dir = Path(policy_dir)
+    if not reuse_stale and provenance.is_stale(read_stamp(policy_dir / "provenance.json"), "training"):
+        return {}
+    for name in ("checkpoint", "checkpoint.old"):
+        try:
+            return json.loads((policy_dir / name / "config.json").read_text())
+        except (OSError, ValueError):
+            continue
+    return {}
+
+
 def write_json_atomic(path: Path, value, indent: int | None = None) -> None:
     """``value`` as JSON at ``path``, complete or absent (never half-written); the
     temporary file carries the pid, so two processes writing one path never share it."""

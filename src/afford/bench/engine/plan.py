@@ -32,7 +32,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from afford.bench.engine import provenance
-from afford.bench.engine.pipeline import PolicyRecipe, demos_dir, read_stamp, recipe_config
+from afford.bench.engine.pipeline import (
+    PolicyRecipe,
+    current_checkpoint,
+    demos_dir,
+    read_stamp,
+    recipe_config,
+)
 
 # Measured at cc8ff0e on the 2-core AMD EPYC VM (one torch thread a job), fast preset,
 # oriented frame, 10 demonstrations with 5 noisy copies: per sub-task, the training windows
@@ -110,13 +116,7 @@ def _recorded(cache, dataset, demos: int, reuse_stale: bool) -> bool:
 
 
 def _trained(cache, recipe: PolicyRecipe, reuse_stale: bool) -> bool:
-    out = Path(cache) / "policies" / recipe.name
-    if not reuse_stale and provenance.is_stale(read_stamp(out / "provenance.json"), "training"):
-        return False
-    try:
-        return bool(json.loads((out / "checkpoint" / "config.json").read_text()).get("complete"))
-    except (OSError, ValueError):
-        return False
+    return bool(current_checkpoint(Path(cache) / "policies" / recipe.name, reuse_stale).get("complete"))
 
 
 # --- timing references ---------------------------------------------------------------------
