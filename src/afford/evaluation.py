@@ -86,8 +86,10 @@ class SeededPolicy(PolicyWrapper):
         super().__init__(policy)
         self.generator = torch.Generator().manual_seed(int(seed))
 
-    def act(self, obs_history):
-        return self.policy.act(obs_history, generator=self.generator)
+    def act(self, obs_history, images=None):
+        if images is None:
+            return self.policy.act(obs_history, generator=self.generator)
+        return self.policy.act(obs_history, generator=self.generator, images=images)
 
 
 def failure_reason(outcomes: dict, stop_reason: str) -> str | None:
@@ -157,6 +159,13 @@ def check_sim_spec(spec) -> None:
                         f"{CONTROL_DT:g} s ticks per control period; use one of {rates}, ...")
 
 
+def policy_cameras(policies) -> tuple[tuple[str, ...], set]:
+    """The cameras any of ``policies`` sees (in order) and the image sizes they take."""
+    cameras = tuple(dict.fromkeys(c for p in policies for c in getattr(p, "cameras", ())))
+    sizes = {tuple(p.image_size) for p in policies if getattr(p, "cameras", ())}
+    return cameras, sizes
+
+
 class EvaluationInterrupted(KeyboardInterrupt):
     """Ctrl-C during :func:`evaluate`: the outcomes (and kept results) of the episodes run,
     the interrupted one last (its ``stop_reason`` says so; ``on_episode`` got it too)."""
@@ -195,6 +204,12 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
     loaded = {s.name: Policy.load(s.policy, expect_representation=spec.representation)
               for s in spec.subtasks}
     size = {"image_size": MARKER_IMAGE_SIZE} if perception == "markers" else {}
+    cameras, image_sizes = policy_cameras(loaded.values())
+    if image_sizes:
+        if size or len(image_sizes) > 1:
+            raise ValueError(f"the image-based policies take images of {sorted(image_sizes)} pixels"
+                             + (" and markers need 960x1280" if size else "") + ": the world renders one size")
+        size = {"image_size": next(iter(image_sizes))}
     env = TeaWorld(layout=layout, cup=cup, teapot=teapot, mobile_base=mobile_base, **size)
     outcomes, results = [], []
     bar = tqdm(range(episodes), desc=f"eval {spec.name} {layout}", unit="ep", disable=not progress,
@@ -205,7 +220,7 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
         tracker = marker_tracker(env) if perception == "markers" else None
         on_tick = make_on_tick() if make_on_tick else None
         robot = SimRobot(env, obs, tracker=tracker, video_camera="front" if (video and i == 0) else None,
-                         on_tick=on_tick)
+                         on_tick=on_tick, cameras=cameras)
         policies = {name: SeededPolicy(pol, seed) for name, pol in loaded.items()}
         outcome_classes = {}
 

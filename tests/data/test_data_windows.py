@@ -45,7 +45,7 @@ def test_shapes_and_decode_to_recorded_targets(root, rep_name):
     N = sum(L - 7 for L in lengths)  # starts -1 .. L-9
     assert w.obs.shape == (N, 2, rep.state_dim) and w.obs.dtype == np.float32
     assert w.actions.shape == (N, 16, 11) and w.actions.dtype == np.float32
-    assert w.state_dim == rep.state_dim == (16 if rep_name.startswith("oriented") else 19)
+    assert w.state_dim == rep.state_dim == (16 if rep_name.startswith("oriented") else 10 if rep_name == "image" else 19)
     assert (w.representation, w.task, w.affordance, w.tool) == (rep_name, "T2", "cup_rim", "spout")
     assert len(w.data_hash) == 64
     dec = w.decode(slice(None))

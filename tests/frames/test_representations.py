@@ -45,7 +45,7 @@ def test_shapes_and_dims(name):
     rep = make_representation(name)
     X_WA, X_WT, X_WE, X_WE_target, g, gc = scene(0)
     _, states, actions = encode(rep, X_WA, X_WT, X_WE, X_WE_target, g, gc)
-    expected_state = 16 if name.startswith("oriented") else 19
+    expected_state = 16 if name.startswith("oriented") else 10 if name == "image" else 19
     assert rep.state_dim == expected_state
     assert states.shape == (3, expected_state)
     assert actions.shape == (N_STEPS, ACTION_DIM)
@@ -69,7 +69,8 @@ def test_encode_then_decode_returns_the_world_targets(seed, name):
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 10_000), st.sampled_from(ALL_REPRESENTATIONS))
 def test_rigid_motion_of_the_whole_scene(seed, name):
-    """Every relative representation is invariant to moving the whole scene; global is not."""
+    """Every relative representation is invariant to moving the whole scene; global is not, and
+    the image-based policy's state is the hand in the world (its actions are relative)."""
     rep = make_representation(name)
     X_WA, X_WT, X_WE, X_WE_target, g, gc = scene(seed)
     rng = np.random.default_rng(seed + 1)
@@ -81,9 +82,23 @@ def test_rigid_motion_of_the_whole_scene(seed, name):
     if name == "global":
         assert not np.allclose(s0, s1, atol=1e-6)
         assert not np.allclose(a0, a1, atol=1e-6)
+    elif name == "image":
+        assert not np.allclose(s0, s1, atol=1e-6)
+        np.testing.assert_allclose(a1, a0, atol=1e-9)
     else:
         np.testing.assert_allclose(s1, s0, atol=1e-9)
         np.testing.assert_allclose(a1, a0, atol=1e-9)
+
+
+def test_the_image_state_sees_the_hand_and_no_object():
+    rep = make_representation("image")
+    X_WA, X_WT, X_WE, X_WE_target, g, gc = scene(3)
+    _, states, _ = encode(rep, X_WA, X_WT, X_WE, X_WE_target, g, gc)
+    rng = np.random.default_rng(0)
+    moved_tools = np.stack([random_pose(rng, scale=1.0) @ X for X in X_WT])
+    _, states_moved, _ = encode(rep, random_pose(rng, scale=1.0) @ X_WA, moved_tools, X_WE, X_WE_target, g, gc)
+    np.testing.assert_array_equal(states_moved, states)
+    np.testing.assert_allclose(states[:, :3], X_WE[:, :3, 3])
 
 
 def test_oriented_paper_state_places_the_tool_on_the_funnel_axis_whatever_the_bearing():

@@ -23,6 +23,7 @@ REPR_LABELS = {
     "affordance": "Non-oriented affordance",
     "end_effector": "End effector",
     "global": "Global",
+    "image": "Image-based",
 }
 
 

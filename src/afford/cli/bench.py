@@ -229,6 +229,25 @@ def _sample_efficiency(args):
                                   args.budget, settings(args))
 
 
+def _image_baseline_args(p):
+    p.add_argument("--demos", default="10,30,100",
+                   help="the image-based policy's demonstration counts (default 10,30,100; the paper's point is 300)")
+    p.add_argument("--task", default="cup_rearrangement", help="task row (default cup_rearrangement)")
+    p.add_argument("--layouts", default="ind,ood", help="evaluation layouts (default ind,ood)")
+    p.add_argument("--image-preset", default="image",
+                   help="the image-based policy's preset: image (a small CNN per camera, for a CPU; default) "
+                        "or image_resnet (ResNet-18 encoders, for a GPU); --preset trains the oriented policy")
+    add_common_arguments(p)
+
+
+def _image_baseline(args):
+    from afford.bench.image_baseline import ImageBaselineConfig
+
+    counts = numbers(args.demos, "--demos", example="10,30,100")
+    return ImageBaselineConfig(tuple(counts), split_list(args.task, "task")[0],
+                               tuple(split_list(args.layouts, "layout")), args.image_preset, settings(args))
+
+
 def _failure_modes_args(p):
     p.add_argument("--reprs", default="oriented,affordance", help="representations (default oriented,affordance)")
     p.add_argument("--layouts", default="ind,ood", help="layouts pooled together (default ind,ood)")
@@ -469,6 +488,7 @@ BENCHES = [
     Bench("afford.bench.table1", _table1_args, _table1),
     Bench("afford.bench.seeds", _seeds_args, _seeds),
     Bench("afford.bench.sample_efficiency", _sample_efficiency_args, _sample_efficiency),
+    Bench("afford.bench.image_baseline", _image_baseline_args, _image_baseline),
     Bench("afford.bench.failure_modes", _failure_modes_args, _failure_modes),
     Bench("afford.bench.frame_variant", _frame_variant_args, _frame_variant),
     Bench("afford.bench.intra_category", _intra_category_args, _intra_category),

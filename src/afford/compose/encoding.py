@@ -6,7 +6,7 @@ if round (``symmetric_affordance``) and held where the gripper closed while the 
 carries it (``afford.frames.AffordanceHold``), the tool carried by its last grasp once
 let go (``afford.frames.ToolRelease``), and, for a policy trained with
 ``progress_input``, its own last predicted progress. It keeps the policy's observation
-history and decodes the policy's actions in the same frame. :class:`ToolRetarget` moves
+history (with the camera frames of each observed step, for an image-based policy) and decodes the policy's actions in the same frame. :class:`ToolRetarget` moves
 each decoded hand target so that the tool held now lands where the demonstrations'
 grasp would have put it.
 """
@@ -34,10 +34,12 @@ class ObservationEncoder:
     ``representation`` is an :func:`afford.frames.make_representation`; ``step`` the
     sub-task (its ``affordance``, ``tool`` and ``symmetric_affordance``); ``horizon`` the
     policy's observation history (``obs_horizon``); ``remembers``: the policy is shown its
-    own last predicted progress with each state (``progress_input``).
+    own last predicted progress with each state (``progress_input``); ``cameras``: the
+    cameras whose frames an image-based policy sees with each state.
     """
 
-    def __init__(self, representation, step, horizon: int = OBS_HISTORY, remembers: bool = False):
+    def __init__(self, representation, step, horizon: int = OBS_HISTORY, remembers: bool = False,
+                 cameras=()):
         self.representation = representation
         self.step = step
         self.horizon = horizon
@@ -46,6 +48,9 @@ class ObservationEncoder:
         self.turn = 0.0  # radians a round affordance is shown turned about its axis (fixed at the anchor)
         self.memory = 0.0  # the progress predicted for the step just executed (0 before the first)
         self.history: deque | None = None
+        self.cameras = tuple(cameras)
+        self.frames: deque | None = None  # the observed steps' camera frames, beside history
+        self._seen: dict = {}  # the frames of the state encoded last
         self._held = AffordanceHold()  # where the policy is shown a target the hand carries
         self._tool = ToolRelease()  # where it is shown a tool the hand has let go of
 
@@ -80,6 +85,7 @@ class ObservationEncoder:
             return None
         if not np.all(np.isfinite(obs)):
             return None
+        self._seen = {cam: state.images[cam] for cam in self.cameras}
         return np.append(obs, self.memory) if self.remembers else obs
 
     def remember(self, progress: float) -> None:
@@ -91,9 +97,23 @@ class ObservationEncoder:
         later observations enter it by :meth:`push` only."""
         if self.history is None:
             self.history = deque([encoded] * self.horizon, maxlen=self.horizon)
+            self.frames = deque([self._seen] * self.horizon, maxlen=self.horizon)
 
     def push(self, encoded: np.ndarray) -> None:
+        """``encoded`` (the state :meth:`encode` gave last) enters the history, with its frames."""
         self.history.append(encoded)
+        self.frames.append(self._seen)
+
+    def missing_cameras(self, state) -> list[str]:
+        """The cameras the policy sees that ``state`` carries no frame of."""
+        return [cam for cam in self.cameras if cam not in getattr(state, "images", {})]
+
+    def observed(self) -> tuple[np.ndarray, dict | None]:
+        """What the policy acts on: the state history, and the frames of its steps (camera ->
+        (horizon, H, W, 3)) for an image-based policy, else None."""
+        if not self.cameras:
+            return self.window(), None
+        return self.window(), {cam: np.stack([f[cam] for f in self.frames]) for cam in self.cameras}
 
     def window(self) -> np.ndarray:
         """The observation history the policy acts on, ``(horizon, state_dim)``."""

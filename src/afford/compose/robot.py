@@ -6,7 +6,8 @@ A real-robot adapter implements :class:`Robot`:
   state, every tool frame (``"ee"`` at least; a held tool's frame from forward
   kinematics plus the grasp) and every tracked affordance frame in the world
   (or odometry/map) frame W, plus the names of affordances whose tracking is
-  currently lost.
+  currently lost; for an image-based policy, also ``images``, the latest frame of each
+  camera it sees (camera -> H x W x 3 uint8).
 * ``command(X_BE_target, gripper)`` sends one end-effector pose target in the
   robot *base* frame B and a gripper command in [0, 1] (1 = close), then returns
   once the next control tick is due (a simulator steps its physics for one tick;
@@ -54,6 +55,7 @@ class RobotState:
     affordances: dict[str, np.ndarray]
     X_WB: np.ndarray = field(default_factory=lambda: np.eye(4))
     lost: frozenset[str] = frozenset()
+    images: dict[str, np.ndarray] = field(default_factory=dict)  # camera -> H x W x 3 uint8
 
 
 @runtime_checkable
@@ -90,13 +92,15 @@ class SubPolicy(Protocol):
     ``progress_input`` (default False): the policy wants, as the last dimension of each
     state, the progress it predicted for the step before (``state_dim`` counts it);
     ``quickest_reversal``, per way the gripper goes (``"open"``, ``"close"``), the shortest
-    time (s) its demonstrations took to undo a gripper change, which the latch waits for.
+    time (s) its demonstrations took to undo a gripper change, which the latch waits for;
+    ``cameras`` (default none): an image-based policy's cameras, whose frames of the observed
+    steps ``act`` then takes as ``images`` (camera -> (obs_horizon, H, W, 3)).
     """
 
     representation: str
     state_dim: int
 
-    def act(self, obs_history: np.ndarray) -> np.ndarray:
+    def act(self, obs_history: np.ndarray, images=None) -> np.ndarray:
         """(obs_horizon, state_dim) raw states -> (n_execute, 11) raw actions."""
         ...
 

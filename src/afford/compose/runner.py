@@ -323,7 +323,8 @@ class TaskRunner:
             self.spec.gripper_changes(step), safety.relatch_drop, safety.reversal_wait,
             getattr(policy, "quickest_reversal", None), command=self._latch.command)
         frame = ObservationEncoder(self.representation, step, int(getattr(policy, "obs_horizon", OBS_HISTORY)),
-                                   remembers=bool(getattr(policy, "progress_input", False)))
+                                   remembers=bool(getattr(policy, "progress_input", False)),
+                                   cameras=getattr(policy, "cameras", ()))
         retarget = ToolRetarget(getattr(policy, "tool_grasp", None), step.retarget_tool)
         switch = ProgressSwitch(step.threshold, step.debounce, safety.progress_rise)
         # A policy that keeps to its own plan (``Policy.reset``) forgets it when the sub-task
@@ -360,6 +361,11 @@ class TaskRunner:
                     except ValueError as exc:
                         run.refuse(f"cannot anchor the frame: {exc}", 0.0, latch.command, run.state.X_WE)
                         continue
+                missing = frame.missing_cameras(run.state)
+                if missing:
+                    run.refuse(f"the policy sees cameras {missing}, which the robot's observation lacks",
+                               0.0, latch.command, run.state.X_WE)
+                    continue
                 encoded = frame.encode(run.state)
                 if encoded is None:
                     run.refuse("observation cannot be encoded in the anchored frame", 0.0, latch.command,
@@ -563,7 +569,13 @@ class _SubtaskRun:
 def _plan(policy, frame: ObservationEncoder, retarget: ToolRetarget, state) -> tuple[list, str | None]:
     """The policy's next chunk on the frame's history, as ``[(X_WE target, gripper,
     progress), ...]`` with the tool retargeted, or the reason it is refused."""
-    return _decoded(policy.act(frame.window()), frame.decoder(state), retarget, frame.grasp)
+    return _decoded(_act(policy, frame.observed()), frame.decoder(state), retarget, frame.grasp)
+
+
+def _act(policy, observed: tuple):
+    """``policy.act`` on ``ObservationEncoder.observed()``: states, and images where it sees some."""
+    window, images = observed
+    return policy.act(window) if images is None else policy.act(window, images=images)
 
 
 def _decoded(raw, decode, retarget: ToolRetarget, grasp) -> tuple[list, str | None]:
@@ -621,11 +633,11 @@ class _AsyncPlanner(_Planner):
         self.lead = 1
         self.n_execute = None
 
-    def _act(self, window):
+    def _act(self, observed):
         import time
 
         t = time.perf_counter()
-        out = self.policy.act(window)
+        out = _act(self.policy, observed)
         return out, time.perf_counter() - t
 
     def _learn(self, seconds: float, n: int) -> None:
@@ -643,7 +655,7 @@ class _AsyncPlanner(_Planner):
     def next_chunk(self, frame, state, ticks):
         if self.pending is None:  # nothing under way (a sub-task's start, after a refusal): ask now
             self._wait_idle()
-            raw, seconds = self._act(frame.window())
+            raw, seconds = self._act(frame.observed())
             chunk, problem = _decoded(raw, frame.decoder(state), self.retarget, frame.grasp)
             self._learn(seconds, len(chunk))
             return chunk, problem
@@ -666,8 +678,8 @@ class _AsyncPlanner(_Planner):
         if self.pending is None and remaining <= self.lead:
             self._wait_idle()
             self.forget_plan()
-            window = frame.window().copy()
-            self.busy = self.pool.submit(self._act, window)
+            window, images = frame.observed()
+            self.busy = self.pool.submit(self._act, (window.copy(), images))
             self.pending = (self.busy, frame.decoder(state), frame.grasp, ticks)
 
     def cancel(self):

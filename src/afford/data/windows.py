@@ -47,6 +47,11 @@ quickest after a let-go, a let-go 0.6 s after a pinch). Commands are binarised a
 the runner does; a way no segment reverses into is absent. The runner makes a policy's
 reversals wait for it (``safety.reversal_wait``; docs/compose.md, "Gripper latch").
 
+With ``cameras`` (the image-based baseline) the windows also carry the recorded camera
+frames: ``frames[camera]`` holds each used step's image once, ``frame_index`` (N,
+obs_horizon) names the frames of each window's observed steps (noisy copies share the
+clean one's: the pose noise mimics tracking, and a camera needs no tracking).
+
 With ``recipe.progress_input`` every observed step also carries its progress label as
 the last state dimension (noisy copies add ``progress_noise`` to it); the runner feeds
 the policy's own prediction back there (docs/policy.md, "Progress as an input").
@@ -125,6 +130,10 @@ class TrainingWindows:
     affordance_bearing: float | None = None
     # Per way the gripper goes, the shortest time (s) from a change to the next, made that way.
     quickest_reversal: dict[str, float] = field(default_factory=dict)
+    # Camera -> (F, H, W, 3) uint8 frames, and the frames of each window's observed steps
+    # (N, obs_horizon); empty / None without cameras.
+    frames: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    frame_index: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.obs.shape[0])
@@ -190,6 +199,18 @@ def _as_episodes(source) -> tuple[list[Episode], float | None]:
     return list(ds), ds.fps
 
 
+def _with_images(source, episodes: list[Episode]) -> list[Episode]:
+    """``episodes`` of the dataset ``source`` read again with their camera frames (only the
+    chosen ones are decoded); episodes given in memory keep the images they hold."""
+    from afford.data.storage import Dataset
+
+    if isinstance(source, Episode) or isinstance(source, (list, tuple)):
+        return episodes
+    ds = source if isinstance(source, Dataset) else Dataset(source)
+    position = {row["episode_index"]: i for i, row in enumerate(ds.episodes)}
+    return [ds.episode(position[ep.index], images=True) for ep in episodes]
+
+
 def _hash_segment(h, ep_index, label, idx, arrays) -> None:
     h.update(f"{ep_index}|{label}|{idx[0]}|{idx[-1]}|{len(idx)}|".encode())
     for a in arrays:
@@ -204,6 +225,7 @@ def load_training_windows(
     seed: int = 0,
     only_success: bool = True,
     episodes=None,
+    cameras=(),
     **recipe_fields,
 ) -> TrainingWindows:
     """Training windows of ``task`` (None: every segment; they must share an affordance).
@@ -214,9 +236,10 @@ def load_training_windows(
     ``seed`` seeds the noisy copies. Failed episodes are skipped unless
     ``only_success=False``. ``episodes`` limits the demonstrations used: an int
     keeps the first n (after the success filter), a sequence keeps those episode
-    indices.
+    indices. ``cameras`` names the recorded cameras whose frames the windows carry.
     """
     rep = make_representation(representation)
+    cameras = tuple(cameras or ())
     recipe = (recipe or DataRecipe()).replace(**recipe_fields)
     obs_horizon, action_horizon = recipe.obs_horizon, recipe.action_horizon
     action_execute, subsample = recipe.action_execute, recipe.subsample
@@ -238,6 +261,8 @@ def load_training_windows(
         episodes = [by_index[i] for i in wanted]
     if not episodes:
         raise ValueError(f"{path}: no {'successful ' if only_success else ''}episodes")
+    if cameras:
+        episodes = _with_images(path, episodes)
 
     # Which segments, and do they agree on the affordance and tool?
     chosen = [(ep, seg) for ep in episodes for seg in ep.segments(task)]
@@ -254,6 +279,11 @@ def load_training_windows(
             f"{ {f'{a}/{t}': sorted(v) for (a, t), v in pairs.items()} }; pick one with task="
         )
     (affordance, tool), labels = next(iter(pairs.items()))
+    for ep in {id(ep): ep for ep, _ in chosen}.values():
+        missing = [c for c in cameras if c not in ep.images]
+        if missing:
+            raise ValueError(f"episode {ep.index} has no images of camera(s) {missing} (recorded: "
+                             f"{sorted(ep.images) or 'none'}); record with images (afford record --images)")
 
     pad_before, pad_after = obs_horizon - 1, action_execute - 1 + recipe.end_windows
     rng = np.random.default_rng(seed)
@@ -261,7 +291,9 @@ def load_training_windows(
     h = hashlib.sha256()
     # The recipe and the noise seed change the windows as much as the recording does.
     h.update(f"{sorted(recipe.to_dict().items())}|seed={int(seed) if noise_copies else 0}|".encode())
-    out = {k: [] for k in ("obs", "act", "ep", "step", "seg", "copy", "XA", "XE")}
+    out = {k: [] for k in ("obs", "act", "ep", "step", "seg", "copy", "XA", "XE", "frame")}
+    frames: dict[str, list] = {c: [] for c in cameras}
+    n_frames = 0
     anchors: list[Anchor] = []
     seg_lengths: list[int] = []
     grasps: list[np.ndarray] = []  # hand-to-tool poses of every clean step
@@ -285,6 +317,12 @@ def load_training_windows(
             if len(win) == 0:
                 continue
             _hash_segment(h, ep.index, label, idx, (X_WT, X_WA, X_WE, grip, target, cmd))
+            for cam in cameras:
+                frames[cam].append(ep.images[cam][idx])
+                h.update(cam.encode())
+                h.update(np.ascontiguousarray(frames[cam][-1]).tobytes())
+            seen_frames = n_frames + win[:, :obs_horizon]
+            n_frames += L if cameras else 0
             holding = grip > GRIPPER_CLOSED  # after the release the tool lies where it was put
             if not np.array_equal(X_WT, X_WE) and holding.any():
                 grasps.append((invert_pose(X_WE) @ X_WT)[holding])
@@ -322,6 +360,7 @@ def load_training_windows(
                 out["copy"].append(np.full(len(win), c))
                 out["XA"].append(nA[ref])
                 out["XE"].append(nE[ref])
+                out["frame"].append(seen_frames)
                 anchors.append(anchor)
     if not out["obs"]:
         raise ValueError(
@@ -355,6 +394,8 @@ def load_training_windows(
         tool_grasp=average_poses(np.concatenate(grasps)) if grasps else None,
         affordance_bearing=_mean_or_none(bearings),
         quickest_reversal=reversals,
+        frames={c: np.concatenate(v) for c, v in frames.items()},
+        frame_index=np.concatenate(out["frame"]).astype(np.int64) if cameras else None,
     )
 
 

@@ -11,6 +11,10 @@ only in how R is chosen (``reference``):
 ``affordance``      R_WA(t0) anchored (no R_align), origin follows p_WA(t)
 ``end_effector``    the end-effector frame E at the observation time
 ``global``          the world frame W
+``image``           the image-based baseline's: the end-effector frame E at the
+                    observation time for actions (as UMI), and a state that sees no
+                    object, only the hand (its pose in W and the gripper); the policy
+                    sees the objects in camera images (``afford.policy.vision``)
 ==================  ==========================================================
 
 ``oriented`` is the gravity-aligned variant because the minimal rotation keeps a
@@ -25,6 +29,10 @@ object position ``p_RA`` (3) -> 19-D, as in the paper.
 Action step (11-D): ``p_RE`` (3), ``R_RE`` as 6D (6), gripper command (1),
 self-progress (1). Actions of a chunk share the reference of the observation
 they were predicted from; ``decode_actions`` returns world-frame EE targets.
+
+``image`` (10-D state): ``p_WE`` (3), ``R_WE`` as 6D (6), gripper state (1). The hand's
+pose is in W because the cameras are fixed in W: the policy can relate what it sees to
+where its hand is, as Diffusion Policy's image policies do with their proprioception.
 """
 
 from __future__ import annotations
@@ -42,7 +50,9 @@ ACTION_HORIZON = 16  # predicted per chunk
 ACTION_EXECUTE = 8  # executed per chunk (receding horizon)
 OBS_HISTORY = 2
 REPRESENTATIONS = ("oriented", "affordance", "end_effector", "global")
-ALL_REPRESENTATIONS = REPRESENTATIONS + ("oriented_paper",)
+ALL_REPRESENTATIONS = REPRESENTATIONS + ("oriented_paper", "image")
+# Representations whose policy also sees camera images (and whose state sees no object).
+IMAGE_REPRESENTATIONS = ("image",)
 # Names that meant something else before: a clear error instead of a silent change of frame.
 RENAMED_REPRESENTATIONS = {
     "oriented_gravity": "the gravity-aligned frame is now called 'oriented' "
@@ -244,6 +254,32 @@ class GlobalRepresentation(Representation):
         return np.broadcast_to(np.eye(4), np.broadcast_shapes(X_WA.shape, X_WE.shape)).copy()
 
 
+class ImageRepresentation(EndEffectorRepresentation):
+    """Baseline: an image-based policy's proprioception. Actions relative to the end
+    effector at the observation time (as UMI); the state is the hand alone, so the target
+    object is known only from the cameras."""
+
+    name = "image"
+    includes_target_position = False
+
+    @property
+    def state_dim(self) -> int:
+        return 10
+
+    @property
+    def state_fields(self) -> tuple[str, ...]:
+        return (POSITION,) * 3 + (ROT6D,) * 6 + (UNIT,)
+
+    def encode_state(self, anchor: Anchor, X_WT, gripper, X_WA, X_WE) -> np.ndarray:
+        X_WE = check_pose(X_WE, "X_WE")
+        gripper = np.asarray(gripper, dtype=np.float64)
+        if gripper.shape != X_WE.shape[:-2]:
+            raise ValueError(f"gripper must have shape {X_WE.shape[:-2]}, got {gripper.shape}")
+        if not np.all(np.isfinite(gripper)):
+            raise ValueError("gripper state contains NaN or inf")
+        return np.concatenate([X_WE[..., :3, 3], rot6d_from_matrix(X_WE[..., :3, :3]), gripper[..., None]], axis=-1)
+
+
 def make_representation(name: str) -> Representation:
     """Representation by name: one of ``ALL_REPRESENTATIONS``."""
     factories = {
@@ -252,6 +288,7 @@ def make_representation(name: str) -> Representation:
         "affordance": AffordanceRepresentation,
         "end_effector": EndEffectorRepresentation,
         "global": GlobalRepresentation,
+        "image": ImageRepresentation,
     }
     if name in RENAMED_REPRESENTATIONS:
         raise ValueError(f"representation {name!r} was renamed: {RENAMED_REPRESENTATIONS[name]}")

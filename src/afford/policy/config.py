@@ -21,6 +21,47 @@ from afford.data.recipe import DataRecipe
 SAMPLERS = ("ddim", "ddpm")
 PREDICTION_TYPES = ("epsilon", "sample", "v_prediction")  # what the denoiser regresses
 DENOISERS = ("unet", "mlp")
+BACKBONES = ("small", "resnet18")  # the image encoders of afford.policy.vision
+CAMERAS = ("front", "wrist")  # the tea world's cameras an image policy may see
+
+
+@dataclass(frozen=True)
+class VisionConfig:
+    """The image encoder of an image-conditioned policy (``afford.policy.vision``).
+
+    One encoder per camera (``backbone``: ``small``, a four-layer CNN for a CPU, or
+    ``resnet18``, Chi et al.'s ResNet-18 with GroupNorm), spatial softmax over its last
+    feature map, and a linear layer to ``features`` numbers per camera and observed step.
+    Images are ``image_size`` (height, width) RGB as recorded; training shifts each by up
+    to ``shift`` pixels (a random crop of the replicate-padded image)."""
+
+    cameras: tuple[str, ...] = CAMERAS
+    image_size: tuple[int, int] = (48, 64)
+    backbone: str = "small"
+    features: int = 64
+    shift: int = 3
+
+    def __post_init__(self):
+        object.__setattr__(self, "cameras", tuple(str(c) for c in self.cameras))
+        object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))
+        if not self.cameras or len(set(self.cameras)) != len(self.cameras):
+            raise ValueError(f"vision cameras must name one or more distinct cameras, got {self.cameras}")
+        if self.backbone not in BACKBONES:
+            raise ValueError(f"vision backbone must be one of {BACKBONES}, got {self.backbone!r}")
+        if len(self.image_size) != 2 or min(self.image_size) < 16:
+            raise ValueError(f"vision image_size must be (height, width), each >= 16 pixels, got {self.image_size}")
+        for name, lo in (("features", 1), ("shift", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+                raise ValueError(f"vision {name} must be an integer >= {lo}, got {value!r}")
+
+    def to_dict(self) -> dict:
+        return {"cameras": list(self.cameras), "image_size": list(self.image_size), "backbone": self.backbone,
+                "features": self.features, "shift": self.shift}
+
+    @classmethod
+    def from_dict(cls, d) -> VisionConfig:
+        return _from_dict(cls, d, "vision")
 
 
 @dataclass(frozen=True)
@@ -154,6 +195,7 @@ class TrainConfig:
     checkpoint_every: int = 100  # epochs; a killed run loses at most this many
     mixed_precision: str = "no"  # passed to accelerate ("no", "fp16", "bf16")
     data: DataRecipe = field(default_factory=DataRecipe)  # how the windows are cut
+    vision: VisionConfig | None = None  # the image encoder; only the image-based baseline has one
 
     def __post_init__(self):
         object.__setattr__(self, "down_dims", tuple(int(d) for d in self.down_dims))
@@ -162,6 +204,10 @@ class TrainConfig:
             object.__setattr__(self, "scheduler", SchedulerConfig.from_dict(self.scheduler))
         if isinstance(self.data, dict):
             object.__setattr__(self, "data", DataRecipe.from_dict(self.data))
+        if isinstance(self.vision, dict):
+            object.__setattr__(self, "vision", VisionConfig.from_dict(self.vision))
+        if self.vision is not None and not isinstance(self.vision, VisionConfig):
+            raise ValueError(f"train vision must be a VisionConfig or none, got {type(self.vision).__name__}")
         if not isinstance(self.data, DataRecipe):
             raise ValueError(f"train data must be a DataRecipe, got {type(self.data).__name__}")
         for name in ("epochs", "batch_size", "checkpoint_every"):
@@ -210,6 +256,10 @@ class TrainConfig:
         d = asdict(self)
         d["down_dims"] = list(self.down_dims)
         d["betas"] = list(self.betas)
+        # Written only where there is one, so that every other checkpoint's config reads as before.
+        vision = d.pop("vision")
+        if vision is not None:
+            d["vision"] = self.vision.to_dict()
         return d
 
     @classmethod
@@ -282,10 +332,45 @@ PRESETS: dict[str, TrainConfig] = {
         fused_adamw=True,
         checkpoint_every=10,
     ),
+    # The image-based baseline (Chi et al.'s image Diffusion Policy, UMI's end-effector
+    # actions): ``fast``'s denoiser conditioned on a small CNN per camera at 48x64 pixels.
+    # An image policy's step costs about 4x an oriented one's here, so it trains 30 epochs
+    # (a third of ``fast``'s steps on the same demonstrations; docs/policy.md, "The
+    # image-based baseline", says what more steps did).
+    "image": TrainConfig(
+        preset="image",
+        down_dims=(32, 64),
+        step_embed_dim=64,
+        kernel_size=5,
+        n_groups=8,
+        scheduler=SchedulerConfig(num_inference_steps=4, prediction_type="sample"),
+        epochs=30,
+        batch_size=64,
+        lr=1e-3,
+        warmup_steps=50,
+        fused_adamw=True,
+        checkpoint_every=5,
+        vision=VisionConfig(),
+    ),
+    # The same with Chi et al.'s ResNet-18 encoders at 96x128, for a GPU.
+    "image_resnet": TrainConfig(
+        preset="image_resnet",
+        down_dims=(256, 512, 1024),
+        step_embed_dim=128,
+        scheduler=SchedulerConfig(num_inference_steps=8),
+        epochs=300,
+        batch_size=64,
+        lr=1e-4,
+        checkpoint_every=10,
+        vision=VisionConfig(image_size=(96, 128), backbone="resnet18", features=64, shift=6),
+    ),
 }
 DEFAULT_PRESET = "fast"
+IMAGE_PRESET = "image"  # the preset an image policy trains with unless told otherwise
 PRESET_HELP = ("fast (a small U-Net, minutes on a CPU), mlp (an MLP denoiser, the quickest act), "
-               "cpu (the U-Net fast replaced) or paper (the paper's 8.09M-parameter U-Net, 4500 epochs)")
+               "cpu (the U-Net fast replaced), paper (the paper's 8.09M-parameter U-Net, 4500 epochs), "
+               "image (the image-based baseline: a small CNN per camera) or image_resnet (its ResNet-18 "
+               "encoders, for a GPU)")
 
 
 def get_preset(name: str, **overrides) -> TrainConfig:

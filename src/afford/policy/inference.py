@@ -11,7 +11,12 @@ import torch
 
 from afford.data.normalize import Normalizer
 from afford.frames import check_pose
-from afford.frames.representations import ACTION_GRIPPER, ACTION_PROGRESS, make_representation
+from afford.frames.representations import (
+    ACTION_GRIPPER,
+    ACTION_PROGRESS,
+    IMAGE_REPRESENTATIONS,
+    make_representation,
+)
 from afford.policy.checkpoint import (
     WEIGHTS_FILE,
     CheckpointError,
@@ -21,9 +26,10 @@ from afford.policy.checkpoint import (
     resolve_checkpoint,
     split_prefix,
 )
-from afford.policy.config import SchedulerConfig
-from afford.policy.network import NetworkConfig, horizon_problem, make_network
+from afford.policy.config import SchedulerConfig, VisionConfig
+from afford.policy.network import NetworkConfig, horizon_problem
 from afford.policy.schedulers import make_sampler
+from afford.policy.vision import make_policy_network, vision_cond_dim
 
 # Chunks sampled at once per step of one environment, of which the one that best continues
 # the last chunk is executed (docs/policy.md, "Keeping to the plan"); 1: plain sampling.
@@ -45,6 +51,10 @@ class Policy:
     consecutive chunks do not flip between the modes of an ambiguous state (a pinch
     let go of, or kept). ``reset()`` forgets the plan: call it when a sub-task starts
     and whenever the steps returned were not all executed.
+
+    An image-based policy (``cameras`` not empty) also takes ``images``: camera ->
+    ``(obs_horizon, H, W, 3)`` uint8 (or ``(B, obs_horizon, H, W, 3)``), the frames of the
+    observed steps; the image encoders run once per call, the denoiser once per step.
     """
 
     def __init__(self, model: torch.nn.Module, config: dict, device="cpu", jit: bool = True,
@@ -58,7 +68,9 @@ class Policy:
         self.model = model.to(self.device).eval()
         for p in self.model.parameters():
             p.requires_grad_(False)
-        self._net = self._trace(self.model) if jit else self.model
+        self.vision = VisionConfig.from_dict(config["vision"]) if config.get("vision") else None
+        denoiser = self.model.denoiser if self.vision is not None else self.model
+        self._net = self._trace(denoiser) if jit else denoiser
         norm = config["normalizer"]
         self.obs_normalizer = Normalizer.from_dict(norm["obs"])
         self.action_normalizer = Normalizer.from_dict(norm["actions"])
@@ -107,7 +119,8 @@ class Policy:
                 f"checkpoint {str(ckpt)!r} was trained on representation "
                 f"{config['representation']!r}, expected {expect_representation!r}"
             )
-        model = make_network(NetworkConfig.from_dict(config["network"]))
+        vision = VisionConfig.from_dict(config["vision"]) if config.get("vision") else None
+        model = make_policy_network(NetworkConfig.from_dict(config["network"]), vision)
         tensors = read_tensors(ckpt / WEIGHTS_FILE)
         load_state_checked(model, split_prefix(tensors, weights), weights, ckpt / WEIGHTS_FILE)
         return cls(model, config, device=device, jit=jit,
@@ -176,6 +189,16 @@ class Policy:
         return bool(self.config.get("progress_input", False))
 
     @property
+    def cameras(self) -> tuple[str, ...]:
+        """The cameras an image-based policy sees (empty for every other policy)."""
+        return () if self.vision is None else self.vision.cameras
+
+    @property
+    def image_size(self) -> tuple[int, int] | None:
+        """(height, width) of the images an image-based policy takes; None for the others."""
+        return None if self.vision is None else self.vision.image_size
+
+    @property
     def denoising_steps(self) -> int:
         """How many network forwards one default :meth:`act` makes: its sampler's steps."""
         _, timesteps, _ = self._sampler(None, None)
@@ -221,8 +244,33 @@ class Policy:
             raise ValueError("obs_history contains NaN or inf")
         return obs, single
 
+    def _check_images(self, images, batch: int, single: bool) -> torch.Tensor | None:
+        """``images`` as (B, obs_horizon, cameras, H, W, 3) uint8, checked against the
+        cameras and size this policy was trained on; None for a policy without cameras."""
+        if self.vision is None:
+            if images:
+                raise ValueError(f"this {self.representation!r} policy sees no camera images; got {sorted(images)}")
+            return None
+        if not isinstance(images, dict):
+            raise ValueError(f"this image-based policy needs images of cameras {list(self.cameras)} "
+                             f"(camera -> frames of the observed steps), got {type(images).__name__}")
+        missing = [c for c in self.cameras if c not in images]
+        if missing:
+            raise ValueError(f"this policy was trained on cameras {list(self.cameras)}; the images lack "
+                             f"{missing} (given: {sorted(images)})")
+        want = (self.obs_horizon, *self.image_size, 3)
+        stacked = []
+        for cam in self.cameras:
+            a = np.asarray(images[cam])
+            a = a[None] if single else a
+            if a.dtype != np.uint8 or tuple(a.shape) != (batch, *want):
+                raise ValueError(f"camera {cam!r} images must be uint8 {want if single else (batch, *want)} "
+                                 f"(observed steps, height, width, RGB), got {a.dtype} {np.shape(images[cam])}")
+            stacked.append(a)
+        return torch.from_numpy(np.stack(stacked, axis=2)).to(self.device)
+
     def predict_chunk(self, obs_history, seed=None, generator=None, sampler=None, steps=None,
-                      eta=None):
+                      eta=None, images=None):
         """The full ``(B, 16, 11)`` (or ``(16, 11)``) raw action chunk.
 
         ``seed`` (int) or ``generator`` (a ``torch.Generator`` on the policy's device)
@@ -232,12 +280,14 @@ class Policy:
         count and noise (0 deterministic, 1 default).
         """
         obs, single = self._check_obs(obs_history)
-        actions = self._sample(obs, seed, generator, sampler, steps, eta)
+        pixels = self._check_images(images, obs.shape[0], single)
+        actions = self._sample(obs, seed, generator, sampler, steps, eta, pixels)
         return actions[0] if single else actions
 
-    def _sample(self, obs: np.ndarray, seed, generator, sampler, steps, eta) -> np.ndarray:
-        """``(B, 16, 11)`` raw chunks for a checked ``(B, 2, D)`` history (predict_chunk's
-        arguments)."""
+    def _sample(self, obs: np.ndarray, seed, generator, sampler, steps, eta, pixels=None,
+                repeat: int = 1) -> np.ndarray:
+        """``(B * repeat, 16, 11)`` raw chunks for a checked ``(B, 2, D)`` history and its
+        checked images (predict_chunk's arguments), each history ``repeat`` times."""
         if seed is not None and generator is not None:
             raise ValueError("pass seed or generator, not both")
         if seed is not None:
@@ -245,10 +295,13 @@ class Policy:
         elif generator is None:
             generator = self._generator
         scheduler, timesteps, step_kwargs = self._sampler(sampler, steps, eta)
-        batch = obs.shape[0]
         with torch.inference_mode():
-            cond = torch.from_numpy(self.obs_normalizer.normalize(obs).reshape(batch, -1))
+            cond = torch.from_numpy(self.obs_normalizer.normalize(obs).reshape(obs.shape[0], -1))
             cond = cond.to(self.device, torch.float32)
+            if pixels is not None:
+                cond = self.model.condition(cond, pixels)
+            cond = cond.repeat_interleave(repeat, dim=0)
+            batch = cond.shape[0]
             x = torch.randn(
                 (batch, self.action_horizon, self.action_dim),
                 generator=generator,
@@ -263,7 +316,7 @@ class Policy:
         np.clip(actions[..., ACTION_PROGRESS], 0.0, 1.0, out=actions[..., ACTION_PROGRESS])
         return actions
 
-    def act(self, obs_history, seed=None, generator=None, sampler=None, steps=None, eta=None):
+    def act(self, obs_history, seed=None, generator=None, sampler=None, steps=None, eta=None, images=None):
         """The executed steps of the chunk: ``(8, 11)`` or ``(B, 8, 11)``.
 
         The chunk starts at the first observation (Diffusion Policy alignment), so
@@ -275,11 +328,11 @@ class Policy:
         start, end = self.obs_horizon - 1, self.obs_horizon - 1 + self.action_execute
         if self.candidates == 1 or np.ndim(obs_history) != 2:
             chunk = self.predict_chunk(obs_history, seed=seed, generator=generator,
-                                       sampler=sampler, steps=steps, eta=eta)
+                                       sampler=sampler, steps=steps, eta=eta, images=images)
             return chunk[..., start:end, :]
         obs, _ = self._check_obs(obs_history)  # checked once, as the caller passed it
-        chunks = self._sample(np.repeat(obs, self.candidates, axis=0), seed, generator, sampler,
-                              steps, eta)
+        pixels = self._check_images(images, 1, True)
+        chunks = self._sample(obs, seed, generator, sampler, steps, eta, pixels, repeat=self.candidates)
         chosen = chunks[coherent_choice(chunks[:, start:], self._plan, self.action_normalizer)]
         self._plan = chosen[end:]
         return chosen[start:end]
@@ -368,6 +421,13 @@ def validate_config(config: dict, where) -> None:
         rep = make_representation(config["representation"])
     except (ValueError, TypeError, KeyError) as exc:
         raise CheckpointError(f"checkpoint config in {str(where)!r} is malformed: {exc}") from exc
+    try:
+        vision = VisionConfig.from_dict(config["vision"]) if config.get("vision") is not None else None
+    except (ValueError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint config in {str(where)!r}: vision is malformed: {exc}") from exc
+    if (vision is None) != (rep.name not in IMAGE_REPRESENTATIONS):
+        raise CheckpointError(f"checkpoint config in {str(where)!r}: representation {rep.name!r} "
+                              f"{'needs' if vision is None else 'takes no'} image encoder (vision)")
     if not isinstance(config.get("progress_input", False), bool):
         raise CheckpointError(f"checkpoint config in {str(where)!r}: progress_input must be true or false, "
                               f"got {config['progress_input']!r}")
@@ -406,7 +466,7 @@ def validate_config(config: dict, where) -> None:
     sd, ad, oh = config["state_dim"], config["action_dim"], config["obs_horizon"]
     checks = [
         ("network.action_dim", net.action_dim, ad),
-        ("network.cond_dim", net.cond_dim, oh * sd),
+        ("network.cond_dim", net.cond_dim, oh * sd + vision_cond_dim(vision, oh)),
         ("normalizer.obs dimension", obs_norm.dim, sd),
         ("normalizer.actions dimension", act_norm.dim, ad),
     ]

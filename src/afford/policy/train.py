@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from afford.data.normalize import Normalizer
-from afford.frames.representations import ALL_REPRESENTATIONS, make_representation
+from afford.frames.representations import ALL_REPRESENTATIONS, IMAGE_REPRESENTATIONS, make_representation
 from afford.policy.checkpoint import (
     LATEST,
     STATE_FILE,
@@ -41,8 +41,9 @@ from afford.policy.checkpoint import (
 )
 from afford.policy.config import TrainConfig, get_preset
 from afford.policy.inference import build_policy_config
-from afford.policy.network import count_parameters, horizon_problem, make_network
+from afford.policy.network import count_parameters, horizon_problem
 from afford.policy.schedulers import make_train_scheduler
+from afford.policy.vision import make_policy_network, shift_images, vision_cond_dim
 
 
 @dataclass
@@ -103,6 +104,8 @@ def train_policy(
     cpu: bool = False,
     stop_after_epoch: int | None = None,
     extra: dict | None = None,
+    frames: dict | None = None,
+    frame_index=None,
 ) -> TrainResult:
     """Train a policy on windows ``obs (N, 2, D)`` -> ``actions (N, 16, 11)`` (raw units).
 
@@ -110,7 +113,9 @@ def train_policy(
     end. ``resume=True`` continues from it (the data, config and normaliser must match);
     ``stop_after_epoch`` ends the call early, as a kill after that epoch would
     (used to test resuming). ``extra`` is copied into the checkpoint config
-    (e.g. affordance and tool names from the dataset).
+    (e.g. affordance and tool names from the dataset). A config with ``vision`` (the
+    image-based baseline) also needs each window's camera images: ``frames`` (camera ->
+    (F, H, W, 3) uint8) and ``frame_index`` (N, obs_horizon) into them.
     """
     from accelerate import Accelerator
     from diffusers.optimization import (
@@ -140,6 +145,7 @@ def train_policy(
             f"windows have state dim {state_dim} and action dim {action_dim}; representation "
             f"{representation!r}{seen} has {len(obs_fields)} and {rep.action_dim}"
         )
+    frames, frame_index = _check_images(config, representation, frames, frame_index, obs.shape[:2])
     fitted = (Normalizer.fit(obs, obs_fields, recipe.position_margin),
               Normalizer.fit(actions, rep.action_fields, recipe.position_margin))
     data_hash = data_hash or hash_arrays(obs, actions)
@@ -172,13 +178,14 @@ def train_policy(
     else:
         obs_norm, act_norm = fitted
 
-    net_config = config.network(action_dim=action_dim, cond_dim=obs_horizon * state_dim,
-                                horizon=action_horizon)
+    net_config = config.network(
+        action_dim=action_dim, cond_dim=obs_horizon * state_dim + vision_cond_dim(config.vision, obs_horizon),
+        horizon=action_horizon)
     problem = horizon_problem(net_config, action_horizon)
     if problem:
         raise ValueError(problem)
     torch.manual_seed(seed)  # deterministic initial weights
-    model = make_network(net_config)
+    model = make_policy_network(net_config, config.vision)
     if not 1 <= action_execute <= action_horizon - obs_horizon + 1:
         raise ValueError(f"action_execute {action_execute} does not fit action_horizon {action_horizon}")
     noise_scheduler = make_train_scheduler(config.scheduler)
@@ -222,6 +229,16 @@ def train_policy(
     raw_optimizer = optimizer.optimizer if hasattr(optimizer, "optimizer") else optimizer
     obs_t = torch.from_numpy(obs_norm.normalize(obs).reshape(n, -1).astype(np.float32)).to(device)
     act_t = torch.from_numpy(act_norm.normalize(actions).astype(np.float32)).to(device)
+    if frames:
+        frame_t = [torch.from_numpy(frames[cam]).to(device) for cam in config.vision.cameras]
+        index_t = torch.from_numpy(frame_index).to(device)
+
+    def batch_images(idx):
+        """The batch's images (B, obs_horizon, cameras, H, W, 3), shifted; None without vision."""
+        if not frames:
+            return None
+        fi = index_t[idx]
+        return shift_images(torch.stack([f[fi] for f in frame_t], dim=2), config.vision.shift, noise_gen)
 
     policy_config = build_policy_config(
         representation, net_config, config.scheduler, obs_norm, act_norm,
@@ -229,6 +246,7 @@ def train_policy(
         task=task, data_hash=data_hash, num_windows=n, preset=config.preset,
         train=config.to_dict(), seed=seed, parameters=count_parameters(raw_model),
         progress_input=recipe.progress_input, **(extra or {}),
+        **({"vision": config.vision.to_dict()} if config.vision else {}),
     )
 
     def save(epoch_done: int):
@@ -263,7 +281,7 @@ def train_policy(
             a0 = act_t[idx]
             with accelerator.autocast():
                 loss = diffusion_loss(model, noise_scheduler, a0, obs_t[idx], noise_gen,
-                                      config.scheduler.prediction_type)
+                                      config.scheduler.prediction_type, images=batch_images(idx))
             accelerator.backward(loss)
             optimizer.step()
             lr_schedule.step()
@@ -295,14 +313,16 @@ def train_policy(
                        count_parameters(raw_model))
 
 
-def diffusion_loss(model, noise_scheduler, a0, cond, generator, prediction_type="epsilon"):
+def diffusion_loss(model, noise_scheduler, a0, cond, generator, prediction_type="epsilon", images=None):
     """DDPM loss of one batch: noise the clean chunks ``a0`` at random diffusion steps and
     regress the noise, the clean chunk (``"sample"``) or the velocity between them
-    (``"v_prediction"``, Salimans and Ho's v, which weights every noise level alike)."""
+    (``"v_prediction"``, Salimans and Ho's v, which weights every noise level alike).
+    ``images``, for an image-conditioned network, enter its condition with ``cond``."""
     noise = torch.randn(a0.shape, generator=generator, device=a0.device)
     t = torch.randint(0, noise_scheduler.config.num_train_timesteps, (a0.shape[0],),
                       generator=generator, device=a0.device)
-    pred = model(noise_scheduler.add_noise(a0, noise, t), t, cond)
+    noisy = noise_scheduler.add_noise(a0, noise, t)
+    pred = model(noisy, t, cond) if images is None else model(noisy, t, cond, images)
     if prediction_type == "epsilon":
         target = noise
     elif prediction_type == "sample":
@@ -310,6 +330,40 @@ def diffusion_loss(model, noise_scheduler, a0, cond, generator, prediction_type=
     else:
         target = noise_scheduler.get_velocity(a0, noise, t)
     return torch.nn.functional.mse_loss(pred.float(), target)
+
+
+def _check_images(config, representation, frames, frame_index, windows_shape):
+    """The frames and frame index a config with ``vision`` trains on, checked (``(None, None)``
+    for every other config)."""
+    vision = config.vision
+    if representation in IMAGE_REPRESENTATIONS and vision is None:
+        raise ValueError(f"representation {representation!r} sees camera images: train it with a preset that "
+                         "has an image encoder (--preset image)")
+    if vision is None:
+        if frames:
+            raise ValueError(f"the windows carry camera images but preset {config.preset!r} has no image encoder")
+        return None, None
+    if representation not in IMAGE_REPRESENTATIONS:
+        raise ValueError(f"preset {config.preset!r} has an image encoder; train it on representation "
+                         f"{IMAGE_REPRESENTATIONS[0]!r}, not {representation!r}")
+    if not frames or frame_index is None:
+        raise ValueError(f"preset {config.preset!r} needs camera images: windows cut with "
+                         f"cameras={list(vision.cameras)} from a recording made with images")
+    missing = [c for c in vision.cameras if c not in frames]
+    if missing:
+        raise ValueError(f"preset {config.preset!r} sees cameras {list(vision.cameras)}; the windows carry "
+                         f"{sorted(frames)} (no {missing})")
+    frames = {c: np.ascontiguousarray(frames[c], dtype=np.uint8) for c in vision.cameras}
+    for cam, f in frames.items():
+        if f.ndim != 4 or tuple(f.shape[1:]) != (*vision.image_size, 3):
+            raise ValueError(f"camera {cam!r} frames are {f.shape[1:]} but preset {config.preset!r} takes "
+                             f"{(*vision.image_size, 3)} (height, width, RGB); record at that size")
+    frame_index = np.asarray(frame_index, dtype=np.int64)
+    n_frames = min(len(f) for f in frames.values())
+    if frame_index.shape != tuple(windows_shape) or frame_index.min() < 0 or frame_index.max() >= n_frames:
+        raise ValueError(f"frame_index must be (N, obs_horizon) = {tuple(windows_shape)} indices into the "
+                         f"{n_frames} frames, got shape {frame_index.shape}")
+    return frames, frame_index
 
 
 def _steps_per_epoch(n, batch_size, world):
@@ -408,7 +462,8 @@ def train_on_windows(windows, config: TrainConfig | str, out_dir, seed: int = 0,
     if windows.quickest_reversal:  # how soon the runner lets the gripper undo a change
         info["quickest_reversal"] = {way: round(float(s), 6) for way, s in sorted(windows.quickest_reversal.items())}
     return train_policy(windows.obs, windows.actions, config, out_dir, representation=windows.representation,
-                        data_hash=windows.data_hash, task=windows.task, seed=seed, extra=info, **kwargs)
+                        data_hash=windows.data_hash, task=windows.task, seed=seed, extra=info,
+                        frames=windows.frames, frame_index=windows.frame_index, **kwargs)
 
 
 def _saved_normalizers(saved, fitted, where):

@@ -16,13 +16,16 @@ class SimRobot:
     Affordance poses come from simulator truth unless a ``tracker`` is given:
     a callable ``tracker(env, obs) -> (affordances: dict, lost: set)`` (the
     marker-based perception pipeline provides one). ``video_camera`` records an
-    RGB frame per control tick for :meth:`save_video`.
+    RGB frame per control tick for :meth:`save_video`. ``cameras`` are rendered into each
+    observation (``RobotState.images``) for an image-based policy.
     """
 
     control_dt = CONTROL_DT  # one command() = one tick of the world (the runner paces rate_hz on it)
 
-    def __init__(self, env, obs, tracker=None, video_camera: str | None = None, on_tick=None):
+    def __init__(self, env, obs, tracker=None, video_camera: str | None = None, on_tick=None,
+                 cameras=()):
         self.env = env
+        self.cameras = tuple(cameras)
         self.obs = obs
         self.tracker = tracker
         self.video_camera = video_camera
@@ -48,6 +51,7 @@ class SimRobot:
             affordances=affordances,
             X_WB=obs.X_WB,
             lost=frozenset(lost),
+            images={cam: self.env.render(cam)[cam] for cam in self.cameras},
         )
 
     def start(self) -> None:

@@ -238,7 +238,7 @@ class _ViewedPolicy(PolicyWrapper):
         super().__init__(policy)
         self.run_view = run_view
 
-    def act(self, obs_history):
-        actions = self.policy.act(obs_history)
+    def act(self, obs_history, images=None):
+        actions = self.policy.act(obs_history) if images is None else self.policy.act(obs_history, images=images)
         self.run_view.predicted(actions)
         return actions

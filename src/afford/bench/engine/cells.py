@@ -84,6 +84,14 @@ class Cell:
             raise InputError(f"a training seed is a whole number >= 0, got {self.train_seed}")
         if self.base_motion is not None and not self.mobile_base:
             raise InputError("base_motion needs mobile_base=True")
+        from afford.frames import IMAGE_REPRESENTATIONS
+        from afford.policy.config import PRESETS
+
+        if self.preset in PRESETS and (PRESETS[self.preset].vision is None) == (
+                self.representation in IMAGE_REPRESENTATIONS):
+            raise InputError(f"representation {self.representation!r} and preset {self.preset!r} do not go "
+                             "together: an image-based policy trains with a preset that has an image encoder "
+                             "(image, image_resnet), every other one without")
         if self.disturbance is not None and self.disturbance.subtask not in self.tasks:
             raise InputError(f"the disturbance of {self.disturbance.subtask} needs it among the tasks {self.tasks}")
 
@@ -111,8 +119,17 @@ class Cell:
                 for t in self.tasks}
 
     def datasets(self) -> dict[str, tuple]:
-        """Sub-task -> (tasks, cup, teapot): the recording its policy learns from."""
-        return {t: ((t,), self.train_cup, self.train_teapot) for t in self.tasks}
+        """Sub-task -> (tasks, cup, teapot, image size): the recording its policy learns from
+        (with camera frames of that (height, width) for an image-based policy, else ``()``)."""
+        return {t: ((t,), self.train_cup, self.train_teapot, self.image_size) for t in self.tasks}
+
+    @property
+    def image_size(self) -> tuple[int, ...]:
+        """(height, width) of the camera frames its policies see; ``()`` where they see none."""
+        from afford.bench.engine.pipeline import recipe_config
+
+        vision = recipe_config(next(iter(self.recipes().values()))).vision
+        return () if vision is None else tuple(vision.image_size)
 
     def make_on_tick(self):
         """Builds each episode's per-tick world manipulation (disturbance, moving base), or None."""
@@ -140,11 +157,12 @@ def _frozen(value):
 
 
 def _demos_job(args):
-    cache, (tasks, cup, teapot), demos, reuse_stale = args
+    cache, (tasks, cup, teapot, images), demos, reuse_stale = args
     from afford.bench.engine.pipeline import ensure_demos, limit_threads
 
     limit_threads(1)
-    return str(ensure_demos(cache, tasks, demos, cup=cup, teapot=teapot, progress=False, reuse_stale=reuse_stale))
+    return str(ensure_demos(cache, tasks, demos, cup=cup, teapot=teapot, progress=False, reuse_stale=reuse_stale,
+                            images=images))
 
 
 def _train_job(args):

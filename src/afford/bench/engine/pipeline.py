@@ -98,20 +98,24 @@ def demos_stamp_path(out: Path) -> Path:
 
 
 def demos_dir(cache, tasks: Sequence[str], layout: str = "ind", seed: int = DEMO_SEED0, cup: int = 0,
-              teapot: int = 0) -> Path:
-    """The folder of a recording in ``cache``."""
+              teapot: int = 0, images: tuple = ()) -> Path:
+    """The folder of a recording in ``cache`` (``images``: the (height, width) of its camera frames)."""
     objects = "" if (cup, teapot) == (0, 0) else f"-c{cup}p{teapot}"
-    return Path(cache) / "demos" / f"{_tag(tasks)}-{layout}{objects}-s{seed}"
+    frames = f"-img{images[0]}x{images[1]}" if images else ""
+    return Path(cache) / "demos" / f"{_tag(tasks)}-{layout}{objects}{frames}-s{seed}"
 
 
 def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", seed: int = DEMO_SEED0,
-                 cup: int = 0, teapot: int = 0, progress: bool = True, reuse_stale: bool = False) -> Path:
-    """A dataset of ``demos`` successful scripted episodes of ``tasks`` (recorded once)."""
+                 cup: int = 0, teapot: int = 0, progress: bool = True, reuse_stale: bool = False,
+                 images: tuple = ()) -> Path:
+    """A dataset of ``demos`` successful scripted episodes of ``tasks`` (recorded once), with the
+    front and wrist cameras' frames at ``images`` = (height, width) where given."""
     from afford.data.record import record_demonstrations
     from afford.data.storage import read_episodes_meta
     from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator, spreads_demonstrations
 
-    out = demos_dir(cache, tasks, layout, seed, cup, teapot)
+    images = tuple(images or ())
+    out = demos_dir(cache, tasks, layout, seed, cup, teapot, images)
     stamp_path = demos_stamp_path(out)
     stamp = read_stamp(stamp_path)
     if out.exists() and not reuse_stale and provenance.is_stale(stamp, "recording"):
@@ -125,11 +129,12 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
     if sum(bool(r["success"]) for r in rows if list(r.get("afford/tasks", r["tasks"])) == list(tasks)) >= demos:
         return out
     if stamp is None or not rows:  # a fresh recording (one that resumes keeps the stamp it began with)
-        write_stamp(stamp_path, provenance.stamp("recording", tasks=list(tasks), layout=layout, seed=seed))
-    env = TeaWorld(layout=layout, cup=cup, teapot=teapot)
+        write_stamp(stamp_path, provenance.stamp("recording", tasks=list(tasks), layout=layout, seed=seed,
+                                                 **({"images": list(images)} if images else {})))
+    env = TeaWorld(layout=layout, cup=cup, teapot=teapot, **({"image_size": images} if images else {}))
     record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos,
                           fps=1.0 / CONTROL_DT, seed=seed, layout=layout, progress=progress,
-                          spread=spreads_demonstrations(tasks))
+                          spread=spreads_demonstrations(tasks), images=bool(images))
     return out
 
 
@@ -179,7 +184,8 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
     # A recording may hold more episodes than this recipe asks for (sample-efficiency sweeps
     # extend one recording): train on its first ``demos`` episodes.
     windows = load_training_windows(data_dir, representation=recipe.representation, task=recipe.task,
-                                    recipe=config.data, seed=recipe.seed, episodes=recipe.demos)
+                                    recipe=config.data, seed=recipe.seed, episodes=recipe.demos,
+                                    cameras=config.vision.cameras if config.vision else ())
     # Two benches sharing a cache may ask for the same policy: the second waits for the
     # first to finish, then finds it complete (the lock dies with a killed trainer).
     with _training_lock(out):
