@@ -26,7 +26,11 @@ import numpy as np
 import torch
 
 from afford.data.normalize import Normalizer
-from afford.frames.representations import ALL_REPRESENTATIONS, IMAGE_REPRESENTATIONS, make_representation
+from afford.frames.representations import (
+    ALL_REPRESENTATIONS,
+    IMAGE_REPRESENTATIONS,
+    make_representation,
+)
 from afford.policy.checkpoint import (
     LATEST,
     STATE_FILE,
