@@ -101,6 +101,7 @@ def demonstrations_to_match(counts, image_rates, reference: float) -> str:
 def run(config: ImageBaselineConfig) -> Path:
     from afford.bench.common import check_output, rate, rate_interval
     from afford.bench.engine.results import ResultTable
+    from afford.policy import get_preset
 
     t0 = time.time()
     settings, counts, layouts = config.settings, config.demos, config.layouts
@@ -117,7 +118,8 @@ def run(config: ImageBaselineConfig) -> Path:
     for rep, n in [("oriented", REFERENCE_DEMOS)] + [("image", n) for n in counts]:
         steps, seconds = training_cost(settings.cache, cells[(rep, n, layouts[0])])
         label = "Oriented affordance (ours)" if rep == "oriented" else "Image-based"
-        table.rows.append([label, n, epochs[n] if rep == "image" else (settings.epochs or "preset"), steps,
+        table.rows.append([label, n, (epochs[n] or get_preset(config.image_preset).epochs) if rep == "image"
+                           else (settings.epochs or get_preset(settings.preset).epochs), steps,
                            f"{seconds / 60:.1f}"] + [rate(records[(rep, n, lay)]) for lay in layouts])
     for lay in layouts:
         reference = success(("oriented", REFERENCE_DEMOS, lay))

@@ -35,6 +35,17 @@ nonnegative_int = int_at_least(0)
 MAX_SEED = 2**32 - 1  # what every random generator afford seeds (numpy, torch, MuJoCo's) takes
 
 
+def image_size(text: str) -> tuple[int, int]:
+    """An argparse ``type`` for an image size ``HxW`` (``48x64``), each side 16 pixels or more."""
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be HEIGHTxWIDTH in pixels, e.g. 48x64, got {text!r}") from None
+    if min(h, w) < 16:
+        raise argparse.ArgumentTypeError(f"each side must be >= 16 pixels, got {text!r}")
+    return h, w
+
+
 def seed_int(text: str) -> int:
     """An argparse ``type`` for ``--seed``: a whole number in [0, MAX_SEED]."""
     value = nonnegative_int(text)

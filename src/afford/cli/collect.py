@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from afford.cli.args import output_dir, positive_int, seed_int
+from afford.cli.args import image_size, output_dir, positive_int, seed_int
 
 
 def register(subparsers) -> None:
@@ -21,7 +21,9 @@ def register(subparsers) -> None:
     p.add_argument("--max-attempts", type=positive_int, default=None,
                    help="give up after this many attempts in this run (default 3*demos+10)")
     p.add_argument("--images", action="store_true",
-                   help="also store the world's colour camera frames (as MP4 per camera)")
+                   help="also store the front and wrist cameras' colour frames (as MP4 per camera)")
+    p.add_argument("--image-size", type=image_size, default=None, metavar="HxW",
+                   help="height x width of the stored frames (default 240x320; the image preset takes 48x64)")
     p.add_argument("--no-spread", dest="spread", action="store_false",
                    help="draw every demonstration's start independently from its seed; by default "
                         "the turned object's yaw (T3's teapot) is spread evenly over them")
@@ -40,7 +42,10 @@ def _run(args) -> int:
         return 2
     output_dir(args.out)
     try:
-        env = TeaWorld(layout=args.layout)
+        if args.image_size and not args.images:
+            print("afford collect: --image-size needs --images", file=sys.stderr)
+            return 2
+        env = TeaWorld(layout=args.layout, **({"image_size": args.image_size} if args.image_size else {}))
         res = record_demonstrations(
             args.out, env, make_demonstrator, SUBTASKS, tasks, args.demos, fps=1.0 / CONTROL_DT,
             seed=args.seed, layout=args.layout, max_attempts=args.max_attempts, images=args.images,

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from afford.cli.args import nonnegative_float, nonnegative_int, output_dir, positive_int, seed_int
 from afford.data.recipe import NOISE_COPIES, NOISE_SIGMA, POSITION_MARGIN
-from afford.policy.config import DEFAULT_PRESET, PRESET_HELP
+from afford.policy.config import DEFAULT_PRESET, IMAGE_PRESET, PRESET_HELP
 from afford.sim.subtasks import SUBTASK_DATA, subtask_data
 
 LOCK_NAME = "train.lock"  # in --out, held while a run trains
@@ -37,10 +37,11 @@ def register(subparsers) -> None:
     )
     p.add_argument("--data", required=True, help="dataset directory")
     p.add_argument("--repr", dest="representation", default="oriented",
-                   help="state/action representation (default oriented)")
+                   help="state/action representation (default oriented; image: the image-based baseline, "
+                        "which needs a recording with camera frames, `afford collect --images`)")
     p.add_argument("--task", help="sub-task label (default: every segment; they must share an affordance)")
-    p.add_argument("--preset", default=DEFAULT_PRESET,
-                   help=f"training recipe: {PRESET_HELP} (default {DEFAULT_PRESET})")
+    p.add_argument("--preset", default=None,
+                   help=f"training recipe: {PRESET_HELP} (default {DEFAULT_PRESET}; {IMAGE_PRESET} for --repr image)")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--epochs", type=positive_int, help="override the preset's epoch count")
     p.add_argument("--batch-size", type=positive_int, help="override the preset's batch size")
@@ -108,10 +109,13 @@ def _train(args) -> int:
     from afford.data import load_training_windows
     from afford.data.check import check_dataset
     from afford.errors import InputError
+    from afford.frames import IMAGE_REPRESENTATIONS
     from afford.policy.config import get_preset
     from afford.policy.train import train_on_windows
 
     output_dir(args.out)
+    if args.preset is None:
+        args.preset = IMAGE_PRESET if args.representation in IMAGE_REPRESENTATIONS else DEFAULT_PRESET
     try:
         overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
                                        ("checkpoint_every", args.checkpoint_every)) if v is not None}
@@ -128,7 +132,8 @@ def _train(args) -> int:
             raise InputError(f"--data {args.data}: {len(problems)} problem(s), first: {problems[0]} "
                              f"(see `afford dataset check {args.data}`)")
         w = load_training_windows(args.data, representation=args.representation, task=args.task,
-                                  recipe=config.data, seed=args.seed)
+                                  recipe=config.data, seed=args.seed,
+                                  cameras=config.vision.cameras if config.vision else ())
         with _out_lock(args.out):
             print(f"afford train: {len(w.obs)} windows of task {w.task!r} ({w.affordance}/{w.tool}), "
                   f"representation {w.representation!r}, state dim {w.state_dim}, preset {args.preset!r}, "

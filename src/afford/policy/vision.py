@@ -1,8 +1,8 @@
 """The image-based baseline's encoders: camera images -> a condition for the denoiser.
 
 As Chi et al. 2023 (Diffusion Policy, image variant): one encoder per camera, spatial
-softmax in place of global pooling (each channel of the last feature map becomes the
-expected image position of its activation, a "keypoint"), a linear layer to the
+softmax in place of global pooling (each of 32 maps projected from the last feature map
+becomes the expected image position of its activation, a "keypoint"), a linear layer to the
 configured number of features, GroupNorm instead of BatchNorm (batch statistics and an
 EMA of the weights do not mix). The features of every camera and observed step are
 concatenated with the flattened proprioceptive states and condition the same denoisers
@@ -18,6 +18,8 @@ the training augmentation (a random crop of the replicate-padded image, as DrQ).
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import nn
@@ -62,14 +64,29 @@ def resnet18() -> tuple[nn.Module, int]:
 
 
 BACKBONE_FACTORIES = {"small": small_cnn, "resnet18": resnet18}
+KEYPOINTS = 32  # spatial-softmax keypoints per camera (robomimic's default)
+# The softmax's starting temperature: at 1 the maps of a freshly made encoder gave near-uniform
+# weights, so that four different images' features differed by 0.03 and a tiny policy could not
+# tell them apart in 150 steps (tests/policy/test_vision.py); at 0.1 each keypoint starts sharp.
+INITIAL_TEMPERATURE = 0.1
 
 
 class SpatialSoftmax(nn.Module):
-    """(B, C, H, W) -> (B, 2C): per channel, the softmax-weighted mean image position in [-1, 1]."""
+    """(B, C, H, W) -> (B, 2K): a 1x1 convolution to ``keypoints`` maps, then per map the
+    softmax-weighted mean image position in [-1, 1] (x, then y), as robomimic's. The maps
+    are not normalised and the softmax has a learnt temperature, so a keypoint can sharpen
+    onto one spot; after a GroupNorm it could not (the weights stayed near uniform and the
+    keypoints of different images within 0.01 of each other)."""
+
+    def __init__(self, channels: int, keypoints: int = 32):
+        super().__init__()
+        self.maps = nn.Conv2d(channels, keypoints, 1)
+        self.log_temperature = nn.Parameter(torch.tensor(math.log(INITIAL_TEMPERATURE)))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        b, c, h, w = x.shape
-        weights = torch.softmax(x.flatten(2), dim=-1).view(b, c, h, w)
+        x = self.maps(x)
+        b, k, h, w = x.shape
+        weights = torch.softmax(x.flatten(2) / self.log_temperature.exp(), dim=-1).view(b, k, h, w)
         ys = torch.linspace(-1.0, 1.0, h, device=x.device, dtype=x.dtype)
         xs = torch.linspace(-1.0, 1.0, w, device=x.device, dtype=x.dtype)
         return torch.cat([(weights.sum(2) * xs).sum(-1), (weights.sum(3) * ys).sum(-1)], dim=-1)
@@ -81,8 +98,8 @@ class CameraEncoder(nn.Module):
     def __init__(self, config: VisionConfig):
         super().__init__()
         self.backbone, channels = BACKBONE_FACTORIES[config.backbone]()
-        self.keypoints = SpatialSoftmax()
-        self.out = nn.Linear(2 * channels, config.features)
+        self.keypoints = SpatialSoftmax(channels, KEYPOINTS)
+        self.out = nn.Linear(2 * KEYPOINTS, config.features)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         x = images.permute(0, 3, 1, 2).float() * (2.0 / 255.0) - 1.0
