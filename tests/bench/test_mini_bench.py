@@ -15,6 +15,7 @@ from afford.bench import table1
 from afford.bench.engine.hooks import Disturbance
 from afford.bench.table1 import Table1Config
 from afford.cli.main import main
+from afford.evaluation import DEMO_SEED0
 from afford.policy.config import DEFAULT_PRESET
 
 pytestmark = pytest.mark.slow
@@ -372,3 +373,34 @@ def test_seeds_bench_refuses_bad_seeds(tmp_path, capsys):
     assert "0 or more" in capsys.readouterr().err
     assert main(["bench", "seeds", "--repr", "oriented,global", "--cache", str(tmp_path)]) == 2
     assert "--repr takes one representation" in capsys.readouterr().err
+
+
+def test_miniature_image_baseline_trains_image_policies_on_camera_frames_and_resumes(cache, tmp_path, tiny):
+    from afford.bench import image_baseline
+
+    config = image_baseline.ImageBaselineConfig(demos=(1, 2), task="T1", layouts=("ind",), oriented_demos=2,
+                                                settings=tiny(cache, tmp_path))
+    image_baseline.run(config)
+    rows = list(csv.reader((tmp_path / "image_baseline.csv").open()))
+    assert rows[0] == ["Policy", "Demos", "Epochs", "Steps", "Train min", "success (ind)"]
+    assert [r[:3] for r in rows[1:]] == [["Oriented affordance (ours)", "2", "2"], ["Image-based", "1", "2"],
+                                         ["Image-based", "2", "1"]]
+    image_steps = [int(r[3]) for r in rows[2:]]
+    assert image_steps[0] > 0 and abs(image_steps[1] - image_steps[0]) <= 1  # one budget of steps
+    recording = cache / "demos" / f"T1-ind-img48x64-s{DEMO_SEED0}"
+    assert sorted(p.name for p in (recording / "videos").iterdir()) == ["observation.images.front",
+                                                                         "observation.images.wrist"]
+    checkpoint = next((cache / "policies").glob("T1-image-1demos-image-*-s0")) / "checkpoint" / "config.json"
+    saved = json.loads(checkpoint.read_text())
+    assert saved["vision"]["cameras"] == ["front", "wrist"] and saved["representation"] == "image"
+    md = (tmp_path / "image_baseline.md").read_text()
+    assert "ind: the image-based policy matches the oriented policy's" in md and "305" in md
+    assert (tmp_path / "image_baseline_ind.png").stat().st_size > 1000
+    # a rerun finds every cell done and trains nothing again
+    before = checkpoint.stat().st_mtime_ns
+    image_baseline.run(config)
+    assert checkpoint.stat().st_mtime_ns == before
+
+
+def test_image_baseline_refuses_a_preset_without_an_image_encoder(tmp_path):
+    assert main(["bench", "image-baseline", "--image-preset", "fast", "--cache", str(tmp_path)]) == 2

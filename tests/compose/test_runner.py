@@ -446,3 +446,40 @@ def test_a_round_affordance_is_shown_at_the_demonstrations_bearing_whatever_its_
     turned, _, _ = _seen_by_policy(1.1, demo, symmetric=False)
     assert not np.allclose(plain, turned) and not plain_events
     assert _seen_by_policy(0.3, None)[0] == pytest.approx(plain)
+
+
+class _Camera(FakeRobot):
+    """A fake robot whose observations carry a front camera frame showing the tick number."""
+
+    def observe(self):
+        state = super().observe()
+        state.images = {"front": np.full((4, 6, 3), round(self.t * 10), np.uint8)}
+        return state
+
+
+class _SeeingPolicy(ScriptedPolicy):
+    cameras = ("front",)
+
+    def act(self, obs_history, images=None):
+        self.frames = [*getattr(self, "frames", []), images]
+        return super().act(obs_history)
+
+
+def test_an_image_policy_sees_the_frames_of_its_observed_steps():
+    policy = _SeeingPolicy([0.0] * 8 + [1.0] * 8, representation="image", state_dim=10)
+    robot = _Camera(obj_pose())
+    spec_image = spec(n=1, representation="image")
+    result = TaskRunner(spec_image, {"S1": policy}).run(robot)
+    assert result.completed
+    first, second = policy.frames
+    assert first["front"].shape == (2, 4, 6, 3)
+    assert first["front"][:, 0, 0, 0].tolist() == [0, 0]  # the start's frame, twice
+    assert second["front"][:, 0, 0, 0].tolist() == [7, 8]  # the frames beside the states t = 0.7, 0.8 s
+
+
+def test_an_image_policy_is_refused_a_robot_without_its_camera():
+    policy = _SeeingPolicy([0.0], representation="image", state_dim=10)
+    result = TaskRunner(spec(n=1, representation="image", time_limit=1.0), {"S1": policy}).run(FakeRobot(obj_pose()))
+    assert not result.completed and policy.calls == 0
+    assert any("the policy sees cameras ['front'], which the robot's observation lacks" in e["reason"]
+               for e in result.events)

@@ -335,3 +335,32 @@ def test_windows_record_the_quickest_gripper_reversal_per_way_over_the_segments(
     plain = load_training_windows(base, task="T1", noise_copies=0)
     assert plain.quickest_reversal == {}  # the synthetic demonstrations close once
     assert plain.data_hash != w.data_hash  # the commands are part of what the windows are cut from
+
+
+def _with_frames(ep):
+    """``ep`` with a front camera whose frame at step t shows t in its first pixel."""
+    frames = np.zeros((ep.length, 4, 6, 3), np.uint8)
+    frames[:, 0, 0, 0] = np.arange(ep.length) % 256
+    ep.images = {"front": frames}
+    return ep
+
+
+def test_windows_carry_the_frames_of_their_observed_steps(root):
+    _, eps = root
+    eps = [_with_frames(make_synthetic_episode(i, tasks=("T1", "T2"), steps_per_task=(L2, L1 + 1))) for i in range(2)]
+    w = load_training_windows(eps, representation="image", task="T2", cameras=("front",), noise_copies=1)
+    assert w.frame_index.shape == (len(w), 2)
+    shown = w.frames["front"][w.frame_index][..., 0, 0, 0]  # (N, 2): the step each observed frame shows
+    # the frames of steps t-1 and t (one repeated where the sampler pads), clean and noisy copies alike
+    np.testing.assert_array_equal(shown[:, 1], w.step_index)
+    assert set(np.unique(shown[:, 1] - shown[:, 0])) == {0, 1} and shown.min() == L2
+    used = sum(e - s for ep in eps for (_, s, e) in ep.segments("T2"))
+    assert len(w.frames["front"]) == used  # each used step once, shared by the copies
+    plain = load_training_windows(eps, representation="image", task="T2", noise_copies=1)
+    assert plain.frame_index is None and not plain.frames and plain.data_hash != w.data_hash
+
+
+def test_windows_refuse_a_camera_the_recording_lacks(root):
+    path, _ = root
+    with pytest.raises(ValueError, match=r"no images of camera\(s\) \['front'\] \(recorded: none\); record with images"):
+        load_training_windows(path, representation="image", task="T2", cameras=("front",))

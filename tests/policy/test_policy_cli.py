@@ -69,3 +69,24 @@ def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_
         return read_config(resolve_checkpoint(tmp_path / run))["train"]["data"]["noise_sigma"]
 
     assert sigma("default") == 0.003 and sigma("off") == 0.01
+
+
+def test_afford_train_repr_image_trains_the_image_preset_on_a_recording_with_frames(tmp_path, capsys):
+    data = tmp_path / "img"
+    assert main(["collect", "--task", "T2", "--demos", "1", "--out", str(data), "--image-size", "48x64"]) == 2
+    assert "--image-size needs --images" in capsys.readouterr().err
+    assert main(["collect", "--task", "T2", "--demos", "1", "--out", str(data), "--images",
+                 "--image-size", "48x64"]) == 0
+    out = tmp_path / "run"
+    assert main(["train", "--data", str(data), "--repr", "image", "--task", "T2", "--out", str(out),
+                 "--epochs", "1", "--quiet"]) == 0
+    assert "preset 'image'" in capsys.readouterr().err
+    policy = Policy.load(out, expect_representation="image")
+    assert policy.cameras == ("front", "wrist") and policy.image_size == (48, 64)
+    plain = tmp_path / "plain"
+    write_episodes(plain, [make_synthetic_episode(0, tasks=("T1",), steps_per_task=30)])
+    assert main(["train", "--data", str(plain), "--repr", "image", "--out", str(tmp_path / "r2"), "--quiet"]) == 2
+    assert "has no images of camera(s) ['front', 'wrist']" in capsys.readouterr().err
+    assert main(["train", "--data", str(data), "--repr", "image", "--preset", "fast", "--task", "T2",
+                 "--out", str(tmp_path / "r3"), "--quiet"]) == 2
+    assert "train it with a preset that has an image encoder (--preset image)" in capsys.readouterr().err

@@ -29,7 +29,6 @@ NAME = "image-baseline"
 HELP = "demonstrations an image-based policy needs to match the oriented frame at 10 (cup rearrangement)"
 PAPER_NOTE = ("Paper (real robot, Fig. 'Ablation' c, d): the image-based policy failed completely with 10 "
               "demonstrations and needed 305 to match the oriented policy's 81.8% (a 30x increase).")
-REFERENCE_DEMOS = 10  # the oriented policy's demonstrations, as the paper's claim
 
 
 @dataclass(frozen=True)
@@ -38,6 +37,7 @@ class ImageBaselineConfig:
     task: str = "cup_rearrangement"  # the row (a task group)
     layouts: tuple[str, ...] = ("ind", "ood")
     image_preset: str = "image"  # the image policy's preset (Settings.preset trains the oriented one)
+    oriented_demos: int = 10  # the oriented policy's demonstrations, as in the paper's claim
     settings: Settings = field(default_factory=Settings)
 
     def __post_init__(self):
@@ -48,7 +48,7 @@ class ImageBaselineConfig:
             raise InputError(f"--image-preset must be a preset with an image encoder "
                              f"({sorted(n for n, p in PRESETS.items() if p.vision)}), got {self.image_preset!r}")
         counts = tuple(sorted({int(n) for n in self.demos}))
-        check_counts(demos=counts)
+        check_counts(demos=counts + (self.oriented_demos,))
         object.__setattr__(self, "demos", counts)
 
 
@@ -62,8 +62,8 @@ def _cells(config: ImageBaselineConfig) -> tuple[dict, dict]:
     opts = settings.cell_options()
     epochs = equal_step_epochs(counts, opts["epochs"], get_preset(config.image_preset).epochs)
     tasks = TASK_GROUPS[config.task][1]
-    cells = {("oriented", REFERENCE_DEMOS, lay): Cell(tasks, "oriented", REFERENCE_DEMOS, lay, settings.episodes,
-                                                      **opts)
+    ref = config.oriented_demos
+    cells = {("oriented", ref, lay): Cell(tasks, "oriented", ref, lay, settings.episodes, **opts)
              for lay in config.layouts}
     for n in counts:
         for lay in config.layouts:
@@ -89,13 +89,14 @@ def training_cost(cache, cell) -> tuple[int, float]:
     return steps, seconds
 
 
-def demonstrations_to_match(counts, image_rates, reference: float) -> str:
-    """The first count whose image success reaches ``reference``, as the demonstrations ratio to
-    10, or the lower bound the largest count gives."""
+def demonstrations_to_match(counts, image_rates, reference: float, reference_demos: int) -> str:
+    """The first count whose image success reaches ``reference`` (the oriented policy's, from
+    ``reference_demos``), with the ratio of demonstrations, or the lower bound the largest
+    count gives."""
     for n, rate in zip(counts, image_rates, strict=True):
         if rate >= reference:
-            return f"{n} ({n / REFERENCE_DEMOS:g}x)"
-    return f"> {counts[-1]} (> {counts[-1] / REFERENCE_DEMOS:g}x; {image_rates[-1]:.0%} at {counts[-1]})"
+            return f"{n} ({n / reference_demos:g}x)"
+    return f"> {counts[-1]} (> {counts[-1] / reference_demos:g}x; {image_rates[-1]:.0%} at {counts[-1]})"
 
 
 def run(config: ImageBaselineConfig) -> Path:
@@ -115,16 +116,17 @@ def run(config: ImageBaselineConfig) -> Path:
 
     table = ResultTable(NAME.replace("-", "_"), f"Image-based policy vs oriented frame: {config.task}",
                         ["Policy", "Demos", "Epochs", "Steps", "Train min"] + [f"success ({lay})" for lay in layouts])
-    for rep, n in [("oriented", REFERENCE_DEMOS)] + [("image", n) for n in counts]:
+    ref = config.oriented_demos
+    for rep, n in [("oriented", ref)] + [("image", n) for n in counts]:
         steps, seconds = training_cost(settings.cache, cells[(rep, n, layouts[0])])
         label = "Oriented affordance (ours)" if rep == "oriented" else "Image-based"
         table.rows.append([label, n, (epochs[n] or get_preset(config.image_preset).epochs) if rep == "image"
                            else (settings.epochs or get_preset(settings.preset).epochs), steps,
                            f"{seconds / 60:.1f}"] + [rate(records[(rep, n, lay)]) for lay in layouts])
     for lay in layouts:
-        reference = success(("oriented", REFERENCE_DEMOS, lay))
-        match = demonstrations_to_match(counts, [success(("image", n, lay)) for n in counts], reference)
-        table.notes.append(f"{lay}: the image-based policy matches the oriented policy's {reference:.0%} at 10 "
+        reference = success(("oriented", ref, lay))
+        match = demonstrations_to_match(counts, [success(("image", n, lay)) for n in counts], reference, ref)
+        table.notes.append(f"{lay}: the image-based policy matches the oriented policy's {reference:.0%} at {ref} "
                            f"demonstrations with {match} demonstrations.")
     table.notes.append(f"Budget: every image policy trains the same optimiser steps (preset "
                        f"{config.image_preset!r}; the smallest count its epochs, a count k times larger 1/k of "
@@ -135,12 +137,12 @@ def run(config: ImageBaselineConfig) -> Path:
     for lay in layouts:
         png = out / f"image_baseline_{lay}.png"
         _plot(counts, [rate_interval(records[("image", n, lay)]) for n in counts],
-              rate_interval(records[("oriented", REFERENCE_DEMOS, lay)]), png, f"{config.task}, {lay}")
+              rate_interval(records[("oriented", ref, lay)]), ref, png, f"{config.task}, {lay}")
         table.plots.append(png.name)
     return table.write(out, time.time() - t0, records.values(), allow_dirty=settings.allow_dirty)
 
 
-def _plot(counts, image, oriented, path: Path, title: str) -> None:
+def _plot(counts, image, oriented, oriented_demos: int, path: Path, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -152,6 +154,6 @@ def _plot(counts, image, oriented, path: Path, title: str) -> None:
     ax.errorbar(counts, [v[0] for v in image], yerr=[[v[0] - v[1] for v in image], [v[2] - v[0] for v in image]],
                 marker="o", capsize=3, label="Image-based")
     ax.axhspan(oriented[1], oriented[2], color="C1", alpha=0.15)
-    ax.axhline(oriented[0], color="C1", label=f"Oriented at {REFERENCE_DEMOS} demos")
+    ax.axhline(oriented[0], color="C1", label=f"Oriented at {oriented_demos} demos")
     ax.set_xscale("log")
     save_rate_figure(fig, ax, path, title, "demonstrations per sub-task (image-based)")

@@ -237,6 +237,8 @@ def _image_baseline_args(p):
     p.add_argument("--image-preset", default="image",
                    help="the image-based policy's preset: image (a small CNN per camera, for a CPU; default) "
                         "or image_resnet (ResNet-18 encoders, for a GPU); --preset trains the oriented policy")
+    p.add_argument("--oriented-demos", type=int, default=10,
+                   help="demonstrations of the oriented policy it is measured against (default 10, as the paper)")
     add_common_arguments(p)
 
 
@@ -245,7 +247,8 @@ def _image_baseline(args):
 
     counts = numbers(args.demos, "--demos", example="10,30,100")
     return ImageBaselineConfig(tuple(counts), split_list(args.task, "task")[0],
-                               tuple(split_list(args.layouts, "layout")), args.image_preset, settings(args))
+                               tuple(split_list(args.layouts, "layout")), args.image_preset, args.oriented_demos,
+                               settings(args))
 
 
 def _failure_modes_args(p):
