@@ -119,7 +119,8 @@ def run(config: ImageBaselineConfig) -> Path:
     ref = config.oriented_demos
     for rep, n in [("oriented", ref)] + [("image", n) for n in counts]:
         steps, seconds = training_cost(settings.cache, cells[(rep, n, layouts[0])])
-        label = "Oriented affordance (ours)" if rep == "oriented" else "Image-based"
+        # one label per row, so that `afford bench report` can name a row
+        label = f"{'Oriented affordance (ours)' if rep == 'oriented' else 'Image-based'}, {n} demos"
         table.rows.append([label, n, (epochs[n] or get_preset(config.image_preset).epochs) if rep == "image"
                            else (settings.epochs or get_preset(settings.preset).epochs), steps,
                            f"{seconds / 60:.1f}"] + [rate(records[(rep, n, lay)]) for lay in layouts])
