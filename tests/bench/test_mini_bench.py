@@ -384,7 +384,7 @@ def test_miniature_image_baseline_trains_image_policies_on_camera_frames_and_res
     rows = list(csv.reader((tmp_path / "image_baseline.csv").open()))
     assert rows[0] == ["Policy", "Demos", "Epochs", "Steps", "Train min", "success (ind)"]
     assert [r[:3] for r in rows[1:]] == [["Oriented affordance (ours), 2 demos", "2", "2"],
-                                         ["Image-based, 1 demos", "1", "2"], ["Image-based, 2 demos", "2", "1"]]
+                                         ["Image-based, 1 demo", "1", "2"], ["Image-based, 2 demos", "2", "1"]]
     image_steps = [int(r[3]) for r in rows[2:]]
     assert image_steps[0] > 0 and abs(image_steps[1] - image_steps[0]) <= 1  # one budget of steps
     recording = cache / "demos" / f"T1-ind-img48x64-s{DEMO_SEED0}"

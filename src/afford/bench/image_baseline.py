@@ -120,7 +120,7 @@ def run(config: ImageBaselineConfig) -> Path:
     for rep, n in [("oriented", ref)] + [("image", n) for n in counts]:
         steps, seconds = training_cost(settings.cache, cells[(rep, n, layouts[0])])
         # one label per row, so that `afford bench report` can name a row
-        label = f"{'Oriented affordance (ours)' if rep == 'oriented' else 'Image-based'}, {n} demos"
+        label = f"{'Oriented affordance (ours)' if rep == 'oriented' else 'Image-based'}, {n} demo{'s' * (n != 1)}"
         table.rows.append([label, n, (epochs[n] or get_preset(config.image_preset).epochs) if rep == "image"
                            else (settings.epochs or get_preset(settings.preset).epochs), steps,
                            f"{seconds / 60:.1f}"] + [rate(records[(rep, n, lay)]) for lay in layouts])
