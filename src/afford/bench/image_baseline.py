@@ -10,10 +10,11 @@ demonstrations of one recording with camera frames, against the oriented policy 
 on the first 10 of the same demonstrations (the same scripted episodes, seeds and
 evaluation episodes; the recording without frames holds the same episodes).
 
-Budget: every image policy gets the same number of optimiser steps (the smallest count
-trains the image preset's epochs, a count k times larger 1/k of them), as
-``afford bench sample-efficiency --budget steps``; the oriented policy trains its own
-preset. The table states each point's optimiser steps and training time.
+Budget: by default (``--budget steps``) every image policy gets the same number of
+optimiser steps (the smallest count trains the image preset's epochs, a count k times
+larger 1/k of them), as ``afford bench sample-efficiency``; ``--budget epochs`` gives every
+count the preset's epochs (k times the steps). The oriented policy trains its own preset.
+The table states each point's optimiser steps and training time.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ class ImageBaselineConfig:
     layouts: tuple[str, ...] = ("ind", "ood")
     image_preset: str = "image"  # the image policy's preset (Settings.preset trains the oriented one)
     oriented_demos: int = 10  # the oriented policy's demonstrations, as in the paper's claim
+    budget: str = "steps"  # steps: the same optimiser steps for every count; epochs: the preset's epochs
     settings: Settings = field(default_factory=Settings)
 
     def __post_init__(self):
@@ -47,6 +49,10 @@ class ImageBaselineConfig:
         if self.image_preset not in PRESETS or PRESETS[self.image_preset].vision is None:
             raise InputError(f"--image-preset must be a preset with an image encoder "
                              f"({sorted(n for n, p in PRESETS.items() if p.vision)}), got {self.image_preset!r}")
+        from afford.bench.sample_efficiency import BUDGETS
+
+        if self.budget not in BUDGETS:
+            raise InputError(f"unknown budget {self.budget!r}; choose from {BUDGETS}")
         counts = tuple(sorted({int(n) for n in self.demos}))
         check_counts(demos=counts + (self.oriented_demos,))
         object.__setattr__(self, "demos", counts)
@@ -60,7 +66,10 @@ def _cells(config: ImageBaselineConfig) -> tuple[dict, dict]:
 
     settings, counts = config.settings, config.demos
     opts = settings.cell_options()
-    epochs = equal_step_epochs(counts, opts["epochs"], get_preset(config.image_preset).epochs)
+    if config.budget == "steps":
+        epochs = equal_step_epochs(counts, opts["epochs"], get_preset(config.image_preset).epochs)
+    else:
+        epochs = dict.fromkeys(counts, opts["epochs"])
     tasks = TASK_GROUPS[config.task][1]
     ref = config.oriented_demos
     cells = {("oriented", ref, lay): Cell(tasks, "oriented", ref, lay, settings.episodes, **opts)
@@ -129,10 +138,11 @@ def run(config: ImageBaselineConfig) -> Path:
         match = demonstrations_to_match(counts, [success(("image", n, lay)) for n in counts], reference, ref)
         table.notes.append(f"{lay}: the image-based policy matches the oriented policy's {reference:.0%} at {ref} "
                            f"demonstrations with {match} demonstrations.")
-    table.notes.append(f"Budget: every image policy trains the same optimiser steps (preset "
-                       f"{config.image_preset!r}; the smallest count its epochs, a count k times larger 1/k of "
-                       f"them); the oriented policy trains preset {settings.preset!r}. Steps and minutes are "
-                       "summed over the task's sub-policies.")
+    budget = ("every image policy trains the same optimiser steps (the smallest count the preset's epochs, a "
+              "count k times larger 1/k of them)" if config.budget == "steps" else
+              "every image policy trains the preset's epochs (a count k times larger k times the steps)")
+    table.notes.append(f"Budget: {budget}, preset {config.image_preset!r}; the oriented policy trains preset "
+                       f"{settings.preset!r}. Steps and minutes are summed over the task's sub-policies.")
     table.notes.append(PAPER_NOTE)
     out = Path(settings.out)
     for lay in layouts:

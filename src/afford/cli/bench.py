@@ -239,6 +239,9 @@ def _image_baseline_args(p):
                         "or image_resnet (ResNet-18 encoders, for a GPU); --preset trains the oriented policy")
     p.add_argument("--oriented-demos", type=int, default=10,
                    help="demonstrations of the oriented policy it is measured against (default 10, as the paper)")
+    p.add_argument("--budget", choices=("steps", "epochs"), default="steps",
+                   help="steps: every count trains for the same number of optimiser steps (default); "
+                        "epochs: every count trains for the image preset's epochs")
     add_common_arguments(p)
 
 
@@ -248,7 +251,7 @@ def _image_baseline(args):
     counts = numbers(args.demos, "--demos", example="10,30,100")
     return ImageBaselineConfig(tuple(counts), split_list(args.task, "task")[0],
                                tuple(split_list(args.layouts, "layout")), args.image_preset, args.oriented_demos,
-                               settings(args))
+                               args.budget, settings(args))
 
 
 def _failure_modes_args(p):
