@@ -33,7 +33,7 @@ def test_the_full_paper_set_plans_every_table_once(tmp_path, tiny):
     assert plan.cached == [] and plan.episodes == 20 * len(plan.cells)
     # 7 sub-tasks x 5 frames, 2 more training seeds of the oriented 7, 3 more counts x T1, T2 x 2 frames
     assert len(plan.trainings) == 35 + 14 + 12
-    assert len(plan.recordings) == 7 and plan.recordings[(("T1",), 0, 0)] == 50
+    assert len(plan.recordings) == 7 and plan.recordings[(("T1",), 0, 0, ())] == 50
     assert estimate.total_s > 0 and set(estimate.wall_s) == {"record", "train", "evaluate"}
     text = "\n".join(paper.describe(*paper.plan(config)[:2], estimate, config))
     assert "500000-500019 (reporting seeds)" in text and "estimated wall time on 1 worker" in text
@@ -66,6 +66,13 @@ def test_estimate_uses_the_cache_checkpoints_and_cells(tmp_path):
     (cache / "cells").mkdir()
     (cache / "cells" / "x.json").write_text(json.dumps({
         "cell": {"tasks": ["T2"], "representation": "oriented"}, "wall_s": 40.0, "episodes": 20}))
+    # an image policy's checkpoint times its encoders too: it must not time the state policies' steps
+    image = cache / "policies" / "T2-image-10demos-image-s0" / "checkpoint"
+    image.mkdir(parents=True)
+    (image / "config.json").write_text(json.dumps({
+        "task": "T2", "step": 1000, "train_seconds": 600.0, "complete": True, "demos": 10, "num_windows": 6000,
+        "network": {**network, "cond_dim": 276}, "train": {"batch_size": 64, "data": {"noise_copies": 5}},
+        "vision": {"cameras": ["front", "wrist"], "image_size": [48, 64]}}))
     refs = read_references([cache, tmp_path / "absent"])
     assert refs.trainings == 1 and refs.cells == 1 and refs.caches == [str(cache)]
     cell = Cell(("T2",), "oriented", 10, "ind", 20)

@@ -64,7 +64,7 @@ class Plan:
     cells: list  # unique cells, in order
     cached: list  # of them, those with a usable record
     todo: list  # those to evaluate
-    recordings: dict  # (tasks, cup, teapot) -> demonstrations, for those not complete yet
+    recordings: dict  # (tasks, cup, teapot, image size) -> demonstrations, for those not complete yet
     trainings: list  # PolicyRecipe -> to train
     trained: int  # policies the todo cells need that are complete already
 
@@ -104,8 +104,8 @@ def _recorded(cache, dataset, demos: int, reuse_stale: bool) -> bool:
     from afford.bench.engine.pipeline import demos_stamp_path
     from afford.data.storage import read_episodes_meta
 
-    tasks, cup, teapot = dataset
-    out = demos_dir(cache, tasks, cup=cup, teapot=teapot)
+    tasks, cup, teapot, images = dataset
+    out = demos_dir(cache, tasks, cup=cup, teapot=teapot, images=images)
     if not reuse_stale and provenance.is_stale(read_stamp(demos_stamp_path(out)), "recording"):
         return False
     try:
@@ -153,7 +153,8 @@ def read_references(caches) -> References:
                 step_gflop = _gflop(c["network"], int(c["train"]["batch_size"]))
             except (OSError, ValueError, KeyError, TypeError):
                 continue
-            if not c.get("complete") or steps < 1 or seconds <= 0:
+            # an image policy's step is mostly its encoders', which the denoiser's GFLOP leave out
+            if not c.get("complete") or steps < 1 or seconds <= 0 or c.get("vision"):
                 continue
             refs.windows_per_demo.setdefault(task, []).append(per_demo)
             refs.s_per_gflop.setdefault(task, []).append(seconds / steps / step_gflop)
