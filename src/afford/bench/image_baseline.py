@@ -7,8 +7,9 @@ oriented policy's 81.8 %. Here: cup rearrangement (T1 then T2), the image-based 
 (representation ``image``, preset ``image``: the front and wrist cameras through a small
 CNN each, actions relative to the end effector) trained on the first 10, 30, 100, ...
 demonstrations of one recording with camera frames, against the oriented policy trained
-on the first 10 of the same demonstrations (the same scripted episodes, seeds and
-evaluation episodes; the recording without frames holds the same episodes).
+on the first 10 of the same demonstrations (the same seeds and evaluation episodes; its
+recording without frames holds the same episodes: their oriented windows have the same
+data hash, checked on T1 and T2 at 18d317c).
 
 Budget: by default (``--budget steps``) every image policy gets the same number of
 optimiser steps (the smallest count trains the image preset's epochs, a count k times

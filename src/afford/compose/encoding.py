@@ -6,9 +6,9 @@ if round (``symmetric_affordance``) and held where the gripper closed while the 
 carries it (``afford.frames.AffordanceHold``), the tool carried by its last grasp once
 let go (``afford.frames.ToolRelease``), and, for a policy trained with
 ``progress_input``, its own last predicted progress. It keeps the policy's observation
-history (with the camera frames of each observed step, for an image-based policy) and decodes the policy's actions in the same frame. :class:`ToolRetarget` moves
-each decoded hand target so that the tool held now lands where the demonstrations'
-grasp would have put it.
+history (with each observed step's camera frames, for an image-based policy) and decodes
+the policy's actions in the same frame. :class:`ToolRetarget` moves each decoded hand
+target so that the tool held now lands where the demonstrations' grasp would have put it.
 """
 
 from __future__ import annotations

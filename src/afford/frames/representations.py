@@ -73,6 +73,16 @@ FIELD_KINDS = (POSITION, ROT6D, UNIT)
 ACTION_FIELDS = (POSITION,) * 3 + (ROT6D,) * 6 + (UNIT, UNIT)
 
 
+def _checked_gripper(gripper, shape) -> np.ndarray:
+    """The gripper states as float64 of ``shape`` (one per pose), all finite."""
+    gripper = np.asarray(gripper, dtype=np.float64)
+    if gripper.shape != shape:
+        raise ValueError(f"gripper must have shape {shape}, got {gripper.shape}")
+    if not np.all(np.isfinite(gripper)):
+        raise ValueError("gripper state contains NaN or inf")
+    return gripper
+
+
 @dataclass(frozen=True)
 class Anchor:
     """What a representation fixed at sub-task start.
@@ -150,11 +160,7 @@ class Representation:
         X_WT = check_pose(X_WT, "X_WT")
         X_WA = check_pose(X_WA, "X_WA")
         X_WE = check_pose(X_WE, "X_WE")
-        gripper = np.asarray(gripper, dtype=np.float64)
-        if gripper.shape != X_WT.shape[:-2]:
-            raise ValueError(f"gripper must have shape {X_WT.shape[:-2]}, got {gripper.shape}")
-        if not np.all(np.isfinite(gripper)):
-            raise ValueError("gripper state contains NaN or inf")
+        gripper = _checked_gripper(gripper, X_WT.shape[:-2])
         X_RW = invert_pose(self.reference(anchor, X_WA, X_WE))
         X_RT = X_RW @ X_WT
         X_RA = X_RW @ X_WA
@@ -272,11 +278,7 @@ class ImageRepresentation(EndEffectorRepresentation):
 
     def encode_state(self, anchor: Anchor, X_WT, gripper, X_WA, X_WE) -> np.ndarray:
         X_WE = check_pose(X_WE, "X_WE")
-        gripper = np.asarray(gripper, dtype=np.float64)
-        if gripper.shape != X_WE.shape[:-2]:
-            raise ValueError(f"gripper must have shape {X_WE.shape[:-2]}, got {gripper.shape}")
-        if not np.all(np.isfinite(gripper)):
-            raise ValueError("gripper state contains NaN or inf")
+        gripper = _checked_gripper(gripper, X_WE.shape[:-2])
         return np.concatenate([X_WE[..., :3, 3], rot6d_from_matrix(X_WE[..., :3, :3]), gripper[..., None]], axis=-1)
 
 
