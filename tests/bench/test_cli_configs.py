@@ -11,6 +11,7 @@ from afford.errors import InputError
 
 CONFIGS = {"afford.bench.table1": "Table1Config", "afford.bench.seeds": "SeedsConfig",
            "afford.bench.sample_efficiency": "SampleEfficiencyConfig",
+           "afford.bench.image_baseline": "ImageBaselineConfig",
            "afford.bench.failure_modes": "FailureModesConfig", "afford.bench.frame_variant": "FrameVariantConfig",
            "afford.bench.intra_category": "IntraCategoryConfig", "afford.bench.start_states": "StartStatesConfig",
            "afford.bench.disturbance": "DisturbanceConfig", "afford.bench.moving_base": "MovingBaseConfig",
@@ -65,3 +66,14 @@ def test_paper_words_become_its_config_on_the_reporting_seeds():
     assert config.settings.out == "results/paper"
     with pytest.raises(InputError, match="unknown part"):
         parse_config(["paper", "--parts", "table2"])
+
+
+def test_image_baseline_words_become_its_config():
+    from afford.bench.image_baseline import ImageBaselineConfig
+
+    config = parse_config(["image-baseline", "--demos", "30,10", "--layouts", "ind", "--image-preset", "image_resnet",
+                           "--oriented-demos", "5", "--budget", "epochs", "--episodes", "3"])
+    assert config == ImageBaselineConfig((10, 30), "cup_rearrangement", ("ind",), "image_resnet", 5, "epochs",
+                                         Settings(episodes=3))
+    with pytest.raises(InputError, match="image encoder"):
+        ImageBaselineConfig(image_preset="fast")
