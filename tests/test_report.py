@@ -134,3 +134,22 @@ def test_readme_labels():
     assert readme_label("cup_rearrangement") == "cup rearrangement (T1+T2)"
     assert readme_label("utilise_teapot") == "utilise teapot (T3-T5)"
     assert readme_label("serve_tea") == "serve tea (T1-T7)"
+
+
+def test_the_demo_block_is_what_afford_demo_printed_from_its_report(tmp_path):
+    results = tmp_path / "results"
+    (results / "demo").mkdir(parents=True)
+    report = results / "demo" / "README.md"
+    report.write_text("# afford demo\n\n- wall time: 4.2 min (record 9 s, train 200 s)\n\n"
+                      "| layout | cup rearrangement (T1+T2) | T1 grasped (in those episodes) | failures |\n"
+                      "|---|---|---|---|\n| ind | 70.0% [39.7, 89.2] (7/10) | 80.0% [49.0, 94.3] (8/10) | 1x T1: timeout |\n")
+    spec = {"d": {"kind": "demo", "file": "demo/README.md", "stages": ["== 1/3 record"]}}
+    out = render_document("<!-- afford-report:d -->\n<!-- /afford-report -->", spec, results, tmp_path / "R.md")
+    assert out.splitlines()[1:-1] == [
+        "```", "== 1/3 record", "  ind: cup rearrangement 70.0% [39.7, 89.2] (7/10)", "",
+        "| layout | cup rearrangement (T1+T2) | T1 grasped (in those episodes) | failures |", "|---|---|---|---|",
+        "| ind | 70.0% [39.7, 89.2] (7/10) | 80.0% [49.0, 94.3] (8/10) | 1x T1: timeout |", "",
+        "report: report/README.md  (4.2 min)", "```"]
+    report.write_text(report.read_text().replace("- wall time: 4.2 min (record 9 s, train 200 s)\n", ""))
+    with pytest.raises(ReportError, match="has no '- wall time:' line"):
+        render_document("<!-- afford-report:d -->\n<!-- /afford-report -->", spec, results, tmp_path / "R.md")

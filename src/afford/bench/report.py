@@ -224,6 +224,25 @@ def render_text(spec: dict, results: Path, name: str) -> str:
         raise ReportError(f"report {name!r}: its template does not fit its {len(values)} values") from exc
 
 
+def render_demo(spec: dict, results: Path, name: str) -> str:
+    """What ``afford demo`` printed, from the report it wrote (``file``): its ``stages`` lines as
+    the spec gives them, each layout's cup-rearrangement rate, the report's table, its wall time;
+    as a code block."""
+    md = results / spec["file"]
+    header, rows = read_rows(md)
+    if header[:2] != ["layout", "cup rearrangement (T1+T2)"]:
+        raise ReportError(f"report {name!r}: {md}'s first table is not afford demo's (its header: {header})")
+    wall = header_line(md, "- wall time:")
+    if not wall:
+        raise ReportError(f"report {name!r}: {md} has no '- wall time:' line")
+    lines = ["```", *spec["stages"]]
+    lines += [f"  {r[0]}: cup rearrangement {r[1]}" for r in rows]
+    lines += ["", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines += ["", f"report: report/README.md  ({wall.split(' (')[0]})", "```"]
+    return "\n".join(lines)
+
+
 def render_block(name: str, specs: dict, results: Path, doc: Path) -> str:
     if name not in specs:
         raise ReportError(f"{doc} has a block {name!r} that {results / 'report.toml'} does not define "
@@ -234,7 +253,9 @@ def render_block(name: str, specs: dict, results: Path, doc: Path) -> str:
         return render_frames(spec, results, doc, name)
     if kind == "text":
         return render_text(spec, results, name)
-    raise ReportError(f"report {name!r}: unknown kind {kind!r} (frames or text)")
+    if kind == "demo":
+        return render_demo(spec, results, name)
+    raise ReportError(f"report {name!r}: unknown kind {kind!r} (frames, text or demo)")
 
 
 def render_document(text: str, specs: dict, results: Path, doc: Path) -> str:
