@@ -209,14 +209,19 @@ def _seeds(args):
                        args.demos, tuple(split_list(args.layouts, "layout")), settings(args))
 
 
-def _sample_efficiency_args(p):
-    p.add_argument("--demos", default="10,20,30,50", help="demonstration counts (default 10,20,30,50)")
-    p.add_argument("--reprs", default="oriented,affordance", help="representations (default oriented,affordance)")
+def _demo_sweep(p, epochs: str) -> None:
+    """The row, layouts and training budget of a sweep over demonstration counts."""
     p.add_argument("--task", default="cup_rearrangement", help="task row (default cup_rearrangement)")
     p.add_argument("--layouts", default="ind,ood", help="evaluation layouts (default ind,ood)")
     p.add_argument("--budget", choices=("steps", "epochs"), default="steps",
                    help="steps: every count trains for the same number of optimiser steps (default); "
-                        "epochs: every count trains for the preset's epochs")
+                        f"epochs: every count trains for {epochs}")
+
+
+def _sample_efficiency_args(p):
+    p.add_argument("--demos", default="10,20,30,50", help="demonstration counts (default 10,20,30,50)")
+    p.add_argument("--reprs", default="oriented,affordance", help="representations (default oriented,affordance)")
+    _demo_sweep(p, "the preset's epochs")
     add_common_arguments(p)
 
 
@@ -232,16 +237,12 @@ def _sample_efficiency(args):
 def _image_baseline_args(p):
     p.add_argument("--demos", default="10,30,100",
                    help="the image-based policy's demonstration counts (default 10,30,100; the paper's point is 300)")
-    p.add_argument("--task", default="cup_rearrangement", help="task row (default cup_rearrangement)")
-    p.add_argument("--layouts", default="ind,ood", help="evaluation layouts (default ind,ood)")
     p.add_argument("--image-preset", default="image",
                    help="the image-based policy's preset: image (a small CNN per camera, for a CPU; default) "
                         "or image_resnet (ResNet-18 encoders, for a GPU); --preset trains the oriented policy")
     p.add_argument("--oriented-demos", type=int, default=10,
                    help="demonstrations of the oriented policy it is measured against (default 10, as the paper)")
-    p.add_argument("--budget", choices=("steps", "epochs"), default="steps",
-                   help="steps: every count trains for the same number of optimiser steps (default); "
-                        "epochs: every count trains for the image preset's epochs")
+    _demo_sweep(p, "the image preset's epochs")
     add_common_arguments(p)
 
 
