@@ -283,7 +283,7 @@ def load_training_windows(
         missing = [c for c in cameras if c not in ep.images]
         if missing:
             raise ValueError(f"episode {ep.index} has no images of camera(s) {missing} (recorded: "
-                             f"{sorted(ep.images) or 'none'}); record with images (afford record --images)")
+                             f"{sorted(ep.images) or 'none'}); record with images (afford collect --images)")
 
     pad_before, pad_after = obs_horizon - 1, action_execute - 1 + recipe.end_windows
     rng = np.random.default_rng(seed)
