@@ -937,13 +937,20 @@ class Dataset:
         ep = episode_from_table(self.rows(i), row)
         ep.index = row["episode_index"]
         if images:
-            for key in self.video_keys:
-                frames = read_video(self.video_path(i, key))
-                if self.format_version > 1:
-                    start = int(round(float(row[f"videos/{key}/from_timestamp"]) * self.fps))
-                    frames = frames[start:start + ep.length]
-                ep.images[camera_name(key)] = frames
+            ep.images = self.camera_frames(i, ep.length)
         return ep
+
+    def camera_frames(self, i: int, length: int) -> dict[str, np.ndarray]:
+        """Camera -> (length, H, W, 3) uint8: the decoded frames of episode ``i`` (position in the
+        sorted metadata), ``length`` steps long."""
+        row, out = self.episodes[i], {}
+        for key in self.video_keys:
+            frames = read_video(self.video_path(i, key))
+            if self.format_version > 1:
+                start = int(round(float(row[f"videos/{key}/from_timestamp"]) * self.fps))
+                frames = frames[start:start + length]
+            out[camera_name(key)] = frames
+        return out
 
     def __iter__(self):
         for i in range(len(self)):

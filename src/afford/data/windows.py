@@ -199,16 +199,17 @@ def _as_episodes(source) -> tuple[list[Episode], float | None]:
     return list(ds), ds.fps
 
 
-def _with_images(source, episodes: list[Episode]) -> list[Episode]:
-    """``episodes`` of the dataset ``source`` read again with their camera frames (only the
-    chosen ones are decoded); episodes given in memory keep the images they hold."""
+def _add_images(source, episodes: list[Episode]) -> None:
+    """Decode the camera frames of ``episodes`` (the chosen ones only) from the dataset
+    ``source`` into them; episodes given in memory keep the images they hold."""
     from afford.data.storage import Dataset
 
     if isinstance(source, Episode) or isinstance(source, (list, tuple)):
-        return episodes
+        return
     ds = source if isinstance(source, Dataset) else Dataset(source)
     position = {row["episode_index"]: i for i, row in enumerate(ds.episodes)}
-    return [ds.episode(position[ep.index], images=True) for ep in episodes]
+    for ep in episodes:
+        ep.images = ds.camera_frames(position[ep.index], ep.length)
 
 
 def _hash_segment(h, ep_index, label, idx, arrays) -> None:
@@ -262,7 +263,7 @@ def load_training_windows(
     if not episodes:
         raise ValueError(f"{path}: no {'successful ' if only_success else ''}episodes")
     if cameras:
-        episodes = _with_images(path, episodes)
+        _add_images(path, episodes)
 
     # Which segments, and do they agree on the affordance and tool?
     chosen = [(ep, seg) for ep in episodes for seg in ep.segments(task)]
