@@ -63,6 +63,11 @@ class VisionConfig:
     def from_dict(cls, d) -> VisionConfig:
         return _from_dict(cls, d, "vision")
 
+    @classmethod
+    def of_checkpoint(cls, config: dict) -> VisionConfig | None:
+        """The image encoder a checkpoint config names (its ``vision``), None where it has none."""
+        return None if config.get("vision") is None else cls.from_dict(config["vision"])
+
 
 @dataclass(frozen=True)
 class NetworkConfig:

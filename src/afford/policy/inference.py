@@ -68,7 +68,7 @@ class Policy:
         self.model = model.to(self.device).eval()
         for p in self.model.parameters():
             p.requires_grad_(False)
-        self.vision = VisionConfig.from_dict(config["vision"]) if config.get("vision") else None
+        self.vision = VisionConfig.of_checkpoint(config)
         denoiser = self.model.denoiser if self.vision is not None else self.model
         self._net = self._trace(denoiser) if jit else denoiser
         norm = config["normalizer"]
@@ -119,8 +119,7 @@ class Policy:
                 f"checkpoint {str(ckpt)!r} was trained on representation "
                 f"{config['representation']!r}, expected {expect_representation!r}"
             )
-        vision = VisionConfig.from_dict(config["vision"]) if config.get("vision") else None
-        model = make_policy_network(NetworkConfig.from_dict(config["network"]), vision)
+        model = make_policy_network(NetworkConfig.from_dict(config["network"]), VisionConfig.of_checkpoint(config))
         tensors = read_tensors(ckpt / WEIGHTS_FILE)
         load_state_checked(model, split_prefix(tensors, weights), weights, ckpt / WEIGHTS_FILE)
         return cls(model, config, device=device, jit=jit,
@@ -422,7 +421,7 @@ def validate_config(config: dict, where) -> None:
     except (ValueError, TypeError, KeyError) as exc:
         raise CheckpointError(f"checkpoint config in {str(where)!r} is malformed: {exc}") from exc
     try:
-        vision = VisionConfig.from_dict(config["vision"]) if config.get("vision") is not None else None
+        vision = VisionConfig.of_checkpoint(config)
     except (ValueError, TypeError) as exc:
         raise CheckpointError(f"checkpoint config in {str(where)!r}: vision is malformed: {exc}") from exc
     if (vision is None) != (rep.name not in IMAGE_REPRESENTATIONS):
