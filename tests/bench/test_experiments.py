@@ -227,3 +227,13 @@ def test_the_training_bar_counts_no_epochs_of_a_stale_policy_waiting_to_be_set_a
     stale = {**provenance.stamp("training"), "source_sha256": "0" * 16}  # trained by other code
     write_stamp(folder / "provenance.json", stale)
     assert _epochs_done(folder) == 0
+
+
+def test_a_cell_pairs_the_image_representation_with_an_image_preset_only():
+    with pytest.raises(InputError, match="representation 'image' and preset 'fast' do not go together"):
+        Cell(("T1",), "image", 10)
+    with pytest.raises(InputError, match="representation 'oriented' and preset 'image' do not go together"):
+        Cell(("T1",), "oriented", 10, preset="image")
+    image = Cell(("T1",), "image", 10, preset="image")
+    assert image.datasets() == {"T1": (("T1",), 0, 0, (48, 64))}  # its recording has camera frames
+    assert Cell(("T1",), "oriented", 10).datasets() == {"T1": (("T1",), 0, 0, ())}

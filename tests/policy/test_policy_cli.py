@@ -90,3 +90,12 @@ def test_afford_train_repr_image_trains_the_image_preset_on_a_recording_with_fra
     assert main(["train", "--data", str(data), "--repr", "image", "--preset", "fast", "--task", "T2",
                  "--out", str(tmp_path / "r3"), "--quiet"]) == 2
     assert "train it with a preset that has an image encoder (--preset image)" in capsys.readouterr().err
+
+
+def test_afford_collect_refuses_an_image_size_that_is_not_height_by_width(tmp_path, capsys):
+    import pytest
+
+    for bad, message in (("48", "must be HEIGHTxWIDTH"), ("8x64", "each side must be >= 16 pixels")):
+        with pytest.raises(SystemExit) as exit_:
+            main(["collect", "--task", "T2", "--out", str(tmp_path / "d"), "--images", "--image-size", bad])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err

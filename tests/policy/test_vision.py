@@ -138,3 +138,14 @@ def test_the_presets_encoders_take_their_image_size():
         cond = net.condition(torch.zeros(2, 20), images)
         assert cond.shape == (2, 20 + 2 * 2 * config.vision.features)
         assert net(torch.zeros(2, 16, 11), torch.zeros(2, dtype=torch.long), cond).shape == (2, 16, 11)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"cameras": ()}, "one or more distinct cameras"), ({"cameras": ("front", "front")}, "distinct cameras"),
+    ({"backbone": "vit"}, "backbone must be one of"), ({"image_size": (8, 64)}, "each >= 16 pixels"),
+    ({"features": 0}, "features must be an integer >= 1"), ({"shift": -1}, "shift must be an integer >= 0")])
+def test_a_vision_config_names_what_is_wrong(changes, message):
+    with pytest.raises(ValueError, match=message):
+        VisionConfig(**changes)
+    with pytest.raises(ValueError, match="unknown fields"):
+        VisionConfig.from_dict({"cameras": ["front"], "colour": True})
