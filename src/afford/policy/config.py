@@ -339,7 +339,7 @@ PRESETS: dict[str, TrainConfig] = {
     ),
     # The image-based baseline (Chi et al.'s image Diffusion Policy, UMI's end-effector
     # actions): ``fast``'s denoiser conditioned on a small CNN per camera at 48x64 pixels.
-    # An image policy's step costs about 4x an oriented one's here, so it trains 30 epochs
+    # An image policy's step costs about 6x an oriented one's here, so it trains 30 epochs
     # (a third of ``fast``'s steps on the same demonstrations; docs/policy.md, "The
     # image-based baseline", says what more steps did).
     "image": TrainConfig(
