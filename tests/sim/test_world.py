@@ -144,6 +144,22 @@ def test_mobile_base_moves_the_arm_and_keeps_tracking():
     assert obs.X_WB[0, 3] > 0.09
 
 
+def test_a_driving_base_does_not_drag_a_held_world_target():
+    """The controller damps the TCP's world velocity, the base's motion included: damping
+    the joints' velocity alone held a world-fixed target 4.7 mm behind a base driving at
+    0.04 m/s and turning at 0.08 rad/s."""
+    w = TeaWorld(mobile_base=True)
+    X = w.reset(seed=0).X_WE.copy()
+    w.set_base_velocity(0.04, 0.02, 0.08)
+    obs, _ = _hold(w, X, n=10)
+    assert obs.X_WB[0, 3] > 0.03  # the base drove
+    assert np.linalg.norm(obs.X_WE[:3, 3] - X[:3, 3]) < 0.001
+    w.set_base_velocity(0.0, 0.0, 0.0)  # standing again: nothing of the drive is left over
+    assert w.controller.base_twist is not None
+    obs, _ = _hold(w, X, n=3)
+    assert w.controller.base_twist is None and np.linalg.norm(obs.X_WE[:3, 3] - X[:3, 3]) < 0.001
+
+
 def test_every_subtask_names_frames_the_world_observes():
     """The sub-task table is what specs and policies are built from: its affordance and tool
     names must be frames the world reports, its thresholds and time limits usable."""

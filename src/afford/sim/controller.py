@@ -43,6 +43,9 @@ class OSCController:
         self._Lt = np.zeros(6)
         self.payload_mass = 0.0
         self.payload_body = -1
+        # (v, wz, p): a driven base's linear velocity, yaw rate and position in the world
+        # (TeaPhysics sets it each physics step the base moves; None: standing still)
+        self.base_twist = None
 
     def torque(self, data: mujoco.MjData, p_target, R_target, v_target, w_target) -> np.ndarray:
         m = self.model
@@ -84,7 +87,16 @@ class OSCController:
             e[3:] *= 0.5 / n
         self._vt[:3] = v_target
         self._vt[3:] = w_target
-        F = self.kp * e + self.kd * (self._vt - J @ qd)
+        v = J @ qd  # the TCP's velocity relative to the base
+        if self.base_twist is not None:
+            # the target and its velocity are the world's: damp the TCP's world velocity,
+            # which on a driven base adds the base's motion at the TCP (a damping of the
+            # joints' velocity alone held a world-fixed target ~7 mm behind at 0.08 m/s)
+            v_b, wz, p_b = self.base_twist
+            v[0] += v_b[0] - wz * (p[1] - p_b[1])
+            v[1] += v_b[1] + wz * (p[0] - p_b[0])
+            v[5] += wz
+        F = self.kp * e + self.kd * (self._vt - v)
         LF = self._LF
         mujoco.mju_cholSolve(LF, A, F)
         tau = J.T @ LF + data.qfrc_bias[:7]

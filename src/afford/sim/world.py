@@ -153,6 +153,7 @@ class TeaPhysics:
         d.mocap_quat[self.base_mocap] = _yaw_quat(byaw)
         self._base_cmd = None  # (vx, vy, wz) in the base frame, or None
         self._base_goal = None
+        self.controller.base_twist = None  # the base standing still
         d.qpos[:7] = q0
         d.qpos[self.finger_q] = panda.FINGER_TRAVEL
         d.ctrl[7] = panda.FINGER_TRAVEL
@@ -280,6 +281,8 @@ class TeaPhysics:
             d.ctrl[:7] = self.controller.torque(d, p_t, R_t, v_t, w_t)
             if self._base_cmd is not None or self._base_goal is not None:
                 self._move_base_step()
+            else:
+                self.controller.base_twist = None
             mujoco.mj_step(m, d)
             if (k + 1) % self.monitor_every == 0:
                 self._monitor(g, flags)
@@ -498,6 +501,11 @@ class TeaPhysics:
         d = self.data
         d.mocap_pos[self.base_mocap][:2] = s[:2] + dp
         d.mocap_quat[self.base_mocap] = _yaw_quat(s[2] + dyaw)
+        # the base's odometry, as a mobile manipulator's controller gets it: the arm's own
+        # velocity (qvel) leaves out what the driven base adds
+        dt = self.physics_dt
+        self.controller.base_twist = (np.array([dp[0] / dt, dp[1] / dt, 0.0]), dyaw / dt,
+                                      d.mocap_pos[self.base_mocap].copy())
 
     # ------------------------------------------------------------------ observe
     def site_pose(self, name: str) -> np.ndarray:
