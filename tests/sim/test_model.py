@@ -58,6 +58,30 @@ def test_variants_differ_in_geometry():
     np.testing.assert_allclose(p[:3, 3], [c.radius + c.handle_offset, 0, c.handle_z], atol=1e-6)
 
 
+@pytest.mark.parametrize("teapot", range(TEAPOT_VARIANTS))
+def test_every_teapot_starts_to_pour_as_its_spout_frame_turns_horizontal(teapot):
+    """The spout frame's x is the pour axis (from the full pot's tea surface to the tip), so
+    a pour that follows the demonstrated tool path tilts every pot as far past the tilt
+    where its tea reaches the tip, whatever its spout's own angle (35-48 deg). (That the
+    stream, which leaves along the spout, lands in the cup: tests/sim/test_tasks.py.)"""
+    w = TeaWorld(teapot=teapot)
+    w.reset(seed=0)
+    m, d = w.physics.model, w.physics.data
+    adr = m.jnt_qposadr[m.joint("teapot_free").id]
+    flows = {}
+    for below_deg in (-1.0, 2.0):  # the pour axis 1 deg above, 2 deg below the horizontal
+        X_TS = np.linalg.inv(w.body_pose("teapot")) @ w.site_pose("teapot_spout")
+        tilt = np.arctan2(X_TS[2, 0], X_TS[0, 0]) + np.radians(below_deg)  # about the pot's y
+        half = tilt / 2  # the pot at the origin's yaw 0, tilted toward its spout
+        d.qpos[adr:adr + 7] = [0.4, 0.0, 0.3, np.cos(half), 0.0, np.sin(half), 0.0]
+        mujoco.mj_forward(m, d)
+        w.physics._tea_tick()
+        flows[below_deg] = w.tea_flow_ml_s
+        X_S = w.site_pose("teapot_spout")
+        assert abs(X_S[2, 0] + np.sin(np.radians(below_deg))) < 1e-6  # x where it was put
+    assert flows[-1.0] == 0.0 < flows[2.0]
+
+
 @pytest.mark.parametrize(
     "kwargs, field",
     [({"layout": "moon"}, "layout"), ({"cup": 99}, "cup"), ({"teapot": -1}, "teapot")],

@@ -10,7 +10,9 @@ tool frames are named sites (see ``AFFORDANCE_SITES``/``TOOL_SITES``); their axe
 * ``saucer_center``: centre of the saucer's top face; z up.
 * ``teapot_handle``: middle of the teapot handle bar; x radially outward (away
   from the spout), z up.
-* ``teapot_spout`` (tool): spout tip; x along the spout's outflow direction.
+* ``teapot_spout`` (tool): spout tip; x along the pour axis, from the full pot's tea
+  surface (on its axis) up to the tip, z in the pot's vertical plane through the spout
+  (``pour_axis_elevation``). Tea reaches the tip as x turns horizontal: a pour tilts from there.
 * ``teapot_base``: centre of the teapot's base.
 * ``bowl_center``: centre of the sugar bowl opening (rim height); z up.
 * ``spoon_handle``: the spoon's grasp point; x along the shaft toward the scoop,
@@ -222,17 +224,36 @@ def saucer_body(pos, yaw: float, markers: dict[int, str] | None) -> str:
     </body>"""
 
 
+def spout_tip(p: TeapotParams) -> np.ndarray:
+    """The spout's tip in the teapot's body frame (origin: the base's centre)."""
+    ca, sa = np.cos(p.spout_angle), np.sin(p.spout_angle)
+    return np.array([p.radius - 0.01 + p.spout_len * ca, 0.0, p.spout_z + 0.01 + p.spout_len * sa])
+
+
+def pour_axis_elevation(p: TeapotParams) -> float:
+    """Radians above the pot's horizontal of the line from the full pot's tea surface (on
+    its axis) to the spout's tip: the tilt at which tea reaches the tip. A frame along the
+    spout instead (35-48 deg over the variants, against 17-23 deg for this line) made one
+    demonstrated tilt pour teapot 2 30% slower than teapot 0, and a frame with the pot's
+    own axes teapot 1 too slowly to fill the cup."""
+    tip = spout_tip(p)
+    surface = p.capacity_ml * 1e-6 / (np.pi * p.radius**2)
+    return float(np.arctan2(tip[2] - surface, tip[0]))
+
+
 def teapot_body(p: TeapotParams, pos, yaw: float, markers: dict[int, str] | None) -> str:
     c = vec(p.rgba)
-    ca, sa = np.cos(p.spout_angle), np.sin(p.spout_angle)
     x0, z0 = p.radius - 0.01, p.spout_z + 0.01
-    tip = np.array([x0 + p.spout_len * ca, 0.0, z0 + p.spout_len * sa])
+    tip = spout_tip(p)
     spout = (f'<geom name="teapot_spout_g" class="obj" type="capsule" '
              f'fromto="{vec([x0, 0, z0])} {vec(tip)}" size="0.009" rgba="{c}"/>')
     # 40 mm plates around the body, 45% up, none on the spout or the handle side
     mk = _wall_markers("teapot", markers, p.radius, p.height * 0.45, 0.04)
-    # spout tool frame: x along the spout axis, z perpendicular in the vertical plane
-    spout_quat = [np.cos(-p.spout_angle / 2), 0.0, np.sin(-p.spout_angle / 2), 0.0]
+    # The spout tool frame's x is the pour axis, not the spout's (docs/sim.md, "The
+    # teapot's pour axis"): a policy that follows the demonstrated tool path then tilts
+    # every pot as far past the tilt where its tea reaches the tip.
+    e = pour_axis_elevation(p)
+    spout_quat = [np.cos(-e / 2), 0.0, np.sin(-e / 2), 0.0]
     return f"""
     <body name="teapot" pos="{vec(pos)}" euler="0 0 {yaw:.8g}">
       <freejoint name="teapot_free"/>
