@@ -140,3 +140,50 @@ def test_no_retargeting_without_a_demonstrated_grasp_a_held_tool_or_the_sub_task
     targets = np.stack([make_pose(DOWN, [0.4, 0.0, 0.3])])
     out = ToolRetarget(g if demo else None, enabled)(targets, g if now else None)
     assert out is targets
+
+
+def _pushed_start():
+    """An encoder anchored at a start and shown it once, and that start."""
+    start = _state(make_pose(DOWN, [0.3, 0.0, 0.4]))
+    enc = _encoder()
+    enc.anchor_at(start)
+    enc.begin(enc.encode(start))
+    return enc, start
+
+
+def test_an_affordance_pushed_away_from_the_tool_starts_the_sub_task_afresh():
+    """A saucer pushed 12 cm while the hand carries the cup: the frame is anchored again,
+    turned toward the tool as at a start, and the history holds only the pushed state."""
+    rep = make_representation("oriented")
+    enc, start = _pushed_start()
+    old_anchor = enc.anchor
+    pushed = _state(start.X_WE, obj=make_pose(rotation_z(0.3), [0.62, 0.22, 0.05]))
+    encoded = enc.encode(pushed)
+    assert enc.pushed == pytest.approx(np.hypot(0.02, 0.12))
+    expected = rep.anchor(pushed.affordances["obj"], pushed.X_WE[:3, 3])
+    np.testing.assert_allclose(enc.anchor.R_WR, expected.R_WR)
+    assert not np.allclose(enc.anchor.R_WR, old_anchor.R_WR)
+    np.testing.assert_array_equal(encoded, rep.encode_state(expected, pushed.X_WE, 0.0,
+                                                            pushed.affordances["obj"], pushed.X_WE))
+    enc.push(encoded)  # the emptied history is filled again, as at a start
+    np.testing.assert_array_equal(enc.window(), [encoded, encoded])
+    enc.encode(pushed)
+    assert enc.pushed == 0.0  # it stays where it was pushed: no second start
+
+
+@pytest.mark.parametrize("case", ["turned", "carried", "quick hand", "nudged"])
+def test_a_turned_carried_or_nudged_affordance_or_a_quick_hand_keeps_the_frame(case):
+    enc, start = _pushed_start()
+    anchor = enc.anchor
+    X_WE, obj = start.X_WE.copy(), start.affordances["obj"].copy()
+    if case == "turned":  # a handle going round its cup, turned back by someone: 6 cm, 30 deg
+        obj = make_pose(rotation_z(0.3 + np.radians(30)), obj[:3, 3] + [0.05, 0.03, 0.0])
+    elif case == "carried":  # the hand drags it along
+        X_WE[:3, 3] += [0.05, 0.03, 0.0]
+        obj[:3, 3] += [0.05, 0.03, 0.0]
+    elif case == "quick hand":  # the hand jumps 6 cm toward a still target
+        X_WE[:3, 3] += [0.06, 0.0, 0.0]
+    else:  # 2 cm: within what tracking and contact move it
+        obj[:3, 3] += [0.02, 0.0, 0.0]
+    enc.encode(_state(X_WE, obj=obj))
+    assert enc.pushed == 0.0 and enc.anchor is anchor and enc.history is not None

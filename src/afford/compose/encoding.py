@@ -23,9 +23,17 @@ from afford.frames import (
     ToolRelease,
     bearing,
     invert_pose,
+    rotation_angle,
     turned_about_axis,
     wrap_angle,
 )
+
+# Metres the affordance may move between two observations, apart from the tool, before it
+# counts as moved by someone else (a push, not the hand dragging or carrying it): 0.3 m/s.
+PUSH_JUMP = 0.03
+# A push turns the affordance less than this; one turned further (a cup turned back while
+# its handle was being turned) keeps its frame: the anchored bearing is where it must face.
+PUSH_MAX_TURN = np.radians(10.0)
 
 
 class ObservationEncoder:
@@ -53,6 +61,8 @@ class ObservationEncoder:
         self._seen: dict = {}  # the frames of the state encoded last
         self._held = AffordanceHold()  # where the policy is shown a target the hand carries
         self._tool = ToolRelease()  # where it is shown a tool the hand has let go of
+        self._apart = None  # (the affordance's pose, its position less the tool's) at the last encoding
+        self.pushed = 0.0  # metres the last encoding found the affordance pushed (0: not)
 
     @property
     def grasp(self) -> np.ndarray | None:
@@ -76,10 +86,31 @@ class ObservationEncoder:
 
     def encode(self, state) -> np.ndarray | None:
         """``state`` in the anchored frame, as the policy is shown it; ``None`` if it cannot
-        be encoded (a degenerate pose, a non-finite result)."""
+        be encoded (a degenerate pose, a non-finite result).
+
+        An affordance that moved more than ``PUSH_JUMP`` since the last observation while
+        the tool did not move with it, turning less than ``PUSH_MAX_TURN`` (someone pushed
+        the saucer away; not a cup turned back, whose handle must still face the anchored
+        bearing) starts the sub-task
+        afresh from here: the frame is anchored again, turned toward the tool as at a start,
+        and the history holds only this state (``pushed`` says how far; the runner then
+        re-plans). Anchored as it was, the push showed the cup beside the saucer's line
+        from the tool, where no demonstration had been, and the progress did not answer it."""
         try:
             X_WA = self.affordance(state)
             X_WT = self._tool(state.tools[self.step.tool], state.X_WE, state.gripper)
+            X_WA0, apart = X_WA.copy(), X_WA[:3, 3] - X_WT[:3, 3]
+            jump = 0.0
+            if self._apart is not None:  # moved itself, and apart from the tool (the hand may be quick)
+                last, last_apart = self._apart
+                jump = min(float(np.linalg.norm(X_WA0[:3, 3] - last[:3, 3])),
+                           float(np.linalg.norm(apart - last_apart)))
+                if rotation_angle(X_WA0[:3, :3], last[:3, :3]) >= PUSH_MAX_TURN:
+                    jump = 0.0  # turned, not pushed away
+            self._apart, self.pushed = (X_WA0, apart), 0.0
+            if jump > PUSH_JUMP and self.anchor is not None and np.all(np.isfinite(apart)):
+                self.anchor_at(state)
+                self.history, self.pushed = None, jump
             obs = self.representation.encode_state(self.anchor, X_WT, state.gripper, X_WA, state.X_WE)
         except ValueError:
             return None
@@ -100,7 +131,10 @@ class ObservationEncoder:
             self.frames = deque([self._seen] * self.horizon, maxlen=self.horizon)
 
     def push(self, encoded: np.ndarray) -> None:
-        """``encoded`` (the state :meth:`encode` gave last) enters the history, with its frames."""
+        """``encoded`` (the state :meth:`encode` gave last) enters the history, with its frames
+        (or fills it, after a push started the sub-task afresh)."""
+        if self.history is None:
+            return self.begin(encoded)
         self.history.append(encoded)
         self.frames.append(self._seen)
 

@@ -371,6 +371,7 @@ class TaskRunner:
                     run.refuse("observation cannot be encoded in the anchored frame", 0.0, latch.command,
                                run.state.X_WE)
                     continue
+                run.note_push(frame)
                 frame.begin(encoded)
                 chunk, problem = planner.next_chunk(frame, run.state, run.clock.ticks)
                 if problem is not None:
@@ -385,6 +386,7 @@ class TaskRunner:
                         encoded = frame.encode(run.state) if run.problem is None else None
                         if encoded is not None:
                             frame.push(encoded)
+                            run.note_push(frame)
                         break
                     run.refusals = 0
                     for note in latch.step(grip, progress, run.elapsed()):
@@ -402,8 +404,8 @@ class TaskRunner:
                     if encoded is None:
                         break
                     frame.push(encoded)
-                    if run.elapsed() >= step.time_limit or step.affordance in run.state.lost:
-                        break
+                    if run.note_push(frame) or run.elapsed() >= step.time_limit or step.affordance in run.state.lost:
+                        break  # (a pushed affordance: re-plan in the frame anchored afresh)
                     planner.ticked(frame, run.state, run.clock.ticks, len(chunk) - executed)
                 if executed < len(chunk):
                     forget_plan()
@@ -520,6 +522,14 @@ class _SubtaskRun:
 
     def event(self, kind: str, reason: str) -> None:
         self.result.events.append({"t": self.now(), "subtask": self.step.name, "event": kind, "reason": reason})
+
+    def note_push(self, frame) -> bool:
+        """Log it if the last encoding found the affordance pushed (and the frame anchored
+        afresh: ``ObservationEncoder.encode``); whether it did."""
+        if frame.pushed:
+            self.event("re-anchored", f"the affordance moved {100 * frame.pushed:.1f} cm apart from the tool "
+                                      "in one observation: the frame is anchored afresh")
+        return bool(frame.pushed)
 
     def tick(self) -> None:
         """One control tick was spent: observe the robot again (and log the ticks a robot
