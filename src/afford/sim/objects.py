@@ -233,7 +233,7 @@ def spout_tip(p: TeapotParams) -> np.ndarray:
 def pour_axis_elevation(p: TeapotParams) -> float:
     """Radians above the pot's horizontal of the line from the full pot's tea surface (on
     its axis) to the spout's tip: the tilt at which tea reaches the tip. A frame along the
-    spout instead (35-48 deg over the variants, against 17-23 deg for this line) made one
+    spout instead (35-48 deg over the variants, against 22-29 deg for this line) made one
     demonstrated tilt pour teapot 2 30% slower than teapot 0, and a frame with the pot's
     own axes teapot 1 too slowly to fill the cup."""
     tip = spout_tip(p)
