@@ -91,11 +91,11 @@ class ObservationEncoder:
         An affordance that moved more than ``PUSH_JUMP`` since the last observation while
         the tool did not move with it, turning less than ``PUSH_MAX_TURN`` (someone pushed
         the saucer away; not a cup turned back, whose handle must still face the anchored
-        bearing) starts the sub-task
-        afresh from here: the frame is anchored again, turned toward the tool as at a start,
-        and the history holds only this state (``pushed`` says how far; the runner then
-        re-plans). Anchored as it was, the push showed the cup beside the saucer's line
-        from the tool, where no demonstration had been, and the progress did not answer it."""
+        bearing), starts the sub-task afresh from here: the frame is anchored again, turned
+        toward the tool as at a start, and the history holds only this state (``pushed``
+        says how far; the runner then re-plans). Anchored as it was, the push showed the cup
+        beside the saucer's line from the tool, where no demonstration had been, and the
+        progress did not answer it."""
         try:
             X_WA = self.affordance(state)
             X_WT = self._tool(state.tools[self.step.tool], state.X_WE, state.gripper)

@@ -91,7 +91,8 @@ class OSCController:
         if self.base_twist is not None:
             # the target and its velocity are the world's: damp the TCP's world velocity,
             # which on a driven base adds the base's motion at the TCP (a damping of the
-            # joints' velocity alone held a world-fixed target ~7 mm behind at 0.08 m/s)
+            # joints' velocity alone held a world-fixed target 4.7 mm behind a base driving
+            # at 0.04 m/s and turning at 0.08 rad/s)
             v_b, wz, p_b = self.base_twist
             v[0] += v_b[0] - wz * (p[1] - p_b[1])
             v[1] += v_b[1] + wz * (p[0] - p_b[0])
