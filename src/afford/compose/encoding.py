@@ -61,7 +61,7 @@ class ObservationEncoder:
         self._seen: dict = {}  # the frames of the state encoded last
         self._held = AffordanceHold()  # where the policy is shown a target the hand carries
         self._tool = ToolRelease()  # where it is shown a tool the hand has let go of
-        self._apart = None  # (the affordance's pose, its position less the tool's) at the last encoding
+        self._last = None  # (the affordance's pose, the tool's position) at the last encoding
         self.pushed = 0.0  # metres the last encoding found the affordance pushed (0: not)
 
     @property
@@ -99,16 +99,8 @@ class ObservationEncoder:
         try:
             X_WA = self.affordance(state)
             X_WT = self._tool(state.tools[self.step.tool], state.X_WE, state.gripper)
-            X_WA0, apart = X_WA.copy(), X_WA[:3, 3] - X_WT[:3, 3]
-            jump = 0.0
-            if self._apart is not None:  # moved itself, and apart from the tool (the hand may be quick)
-                last, last_apart = self._apart
-                jump = min(float(np.linalg.norm(X_WA0[:3, 3] - last[:3, 3])),
-                           float(np.linalg.norm(apart - last_apart)))
-                if rotation_angle(X_WA0[:3, :3], last[:3, :3]) >= PUSH_MAX_TURN:
-                    jump = 0.0  # turned, not pushed away
-            self._apart, self.pushed = (X_WA0, apart), 0.0
-            if jump > PUSH_JUMP and self.anchor is not None and np.all(np.isfinite(apart)):
+            jump, self.pushed = self._push_since_last(X_WA, X_WT[:3, 3]), 0.0
+            if jump > PUSH_JUMP and self.anchor is not None:
                 self.anchor_at(state)
                 self.history, self.pushed = None, jump
             obs = self.representation.encode_state(self.anchor, X_WT, state.gripper, X_WA, state.X_WE)
@@ -118,6 +110,19 @@ class ObservationEncoder:
             return None
         self._seen = {cam: state.images[cam] for cam in self.cameras}
         return np.append(obs, self.memory) if self.remembers else obs
+
+    def _push_since_last(self, X_WA: np.ndarray, p_WT: np.ndarray) -> float:
+        """Metres the affordance moved since the last observation, and apart from the tool
+        (the least of the two: the hand may be quick, or carry it); 0 if it turned
+        ``PUSH_MAX_TURN`` or more, or a pose is not finite. Remembers this observation's."""
+        last, self._last = self._last, (X_WA.copy(), np.array(p_WT, dtype=np.float64))
+        if last is None or not (np.all(np.isfinite(X_WA)) and np.all(np.isfinite(p_WT))):
+            return 0.0
+        X_last, p_last = last
+        if rotation_angle(X_WA[:3, :3], X_last[:3, :3]) >= PUSH_MAX_TURN:
+            return 0.0  # turned, not pushed away
+        moved = X_WA[:3, 3] - X_last[:3, 3]
+        return min(float(np.linalg.norm(moved)), float(np.linalg.norm(moved - (p_WT - p_last))))
 
     def remember(self, progress: float) -> None:
         """The progress predicted for the step just executed, shown with the next states."""

@@ -78,7 +78,7 @@ class SpatialSoftmax(nn.Module):
     onto one spot; after a GroupNorm it could not (the weights stayed near uniform and the
     keypoints of different images within 0.01 of each other)."""
 
-    def __init__(self, channels: int, keypoints: int = 32):
+    def __init__(self, channels: int, keypoints: int = KEYPOINTS):
         super().__init__()
         self.maps = nn.Conv2d(channels, keypoints, 1)
         self.log_temperature = nn.Parameter(torch.tensor(math.log(INITIAL_TEMPERATURE)))

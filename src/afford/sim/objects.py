@@ -224,10 +224,14 @@ def saucer_body(pos, yaw: float, markers: dict[int, str] | None) -> str:
     </body>"""
 
 
+def spout_root(p: TeapotParams) -> np.ndarray:
+    """Where the spout's axis starts, inside the teapot's wall, in its body frame."""
+    return np.array([p.radius - 0.01, 0.0, p.spout_z + 0.01])
+
+
 def spout_tip(p: TeapotParams) -> np.ndarray:
     """The spout's tip in the teapot's body frame (origin: the base's centre)."""
-    ca, sa = np.cos(p.spout_angle), np.sin(p.spout_angle)
-    return np.array([p.radius - 0.01 + p.spout_len * ca, 0.0, p.spout_z + 0.01 + p.spout_len * sa])
+    return spout_root(p) + p.spout_len * np.array([np.cos(p.spout_angle), 0.0, np.sin(p.spout_angle)])
 
 
 def pour_axis_elevation(p: TeapotParams) -> float:
@@ -243,10 +247,9 @@ def pour_axis_elevation(p: TeapotParams) -> float:
 
 def teapot_body(p: TeapotParams, pos, yaw: float, markers: dict[int, str] | None) -> str:
     c = vec(p.rgba)
-    x0, z0 = p.radius - 0.01, p.spout_z + 0.01
     tip = spout_tip(p)
     spout = (f'<geom name="teapot_spout_g" class="obj" type="capsule" '
-             f'fromto="{vec([x0, 0, z0])} {vec(tip)}" size="0.009" rgba="{c}"/>')
+             f'fromto="{vec(spout_root(p))} {vec(tip)}" size="0.009" rgba="{c}"/>')
     # 40 mm plates around the body, 45% up, none on the spout or the handle side
     mk = _wall_markers("teapot", markers, p.radius, p.height * 0.45, 0.04)
     # The spout tool frame's x is the pour axis, not the spout's (docs/sim.md, "The
