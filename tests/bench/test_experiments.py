@@ -188,6 +188,28 @@ def test_intra_category_counts_objects_solved_in_at_least_half_their_episodes():
         "add_sugar": (1, 1)}  # exactly half counts
 
 
+def test_intra_category_pools_every_unseen_object_of_a_category_in_one_row(tmp_path, monkeypatch):
+    from afford.bench import intra_category
+    from afford.bench.common import Settings
+
+    timeout = ({"T1": "timeout"}, "T1: time_limit")
+    records = [_record(3, 5, *[timeout] * 2), _record(1, 5, *[timeout] * 4), _record(5, 5)]
+    monkeypatch.setattr(Settings, "run_cells", lambda self, cells: records[:len(cells)])
+    config = intra_category.IntraCategoryConfig(cups=(1, 2), teapots=(1,), settings=Settings(
+        episodes=5, out=str(tmp_path), allow_dirty=True))
+    md = intra_category.run(config)
+    rows = {(r[0], r[1]): r[2] for r in _csv_rows(md.with_suffix(".csv"))}
+    assert rows[("(T1+T2) cup rearrangement", "all unseen cups")].endswith("(4/10)")
+    assert rows[("(T3+T4+T5) utilise teapot", "all unseen teapots")].endswith("(5/5)")
+
+
+def _csv_rows(path):
+    import csv
+
+    with path.open(newline="") as f:
+        return list(csv.reader(f))[1:]
+
+
 def test_a_cell_another_bench_finished_meanwhile_is_taken_not_evaluated_again(tmp_path, monkeypatch):
     # Two benches on one cache: this one listed the cell as to do, then trained while the
     # other evaluated it. Its evaluation job must take that record, not run it again.

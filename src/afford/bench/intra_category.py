@@ -68,7 +68,7 @@ def cells(config: IntraCategoryConfig) -> list:
 
 
 def run(config: IntraCategoryConfig) -> Path:
-    from afford.bench.common import TASK_GROUPS, check_output, failure_counts, rate
+    from afford.bench.common import TASK_GROUPS, check_output, failure_counts, pooled, rate
     from afford.bench.engine.results import ResultTable
 
     t0 = time.time()
@@ -82,6 +82,11 @@ def run(config: IntraCategoryConfig) -> Path:
         fails = failure_counts(rec, by_subtask=True)
         table.rows.append([TASK_GROUPS[task][0], f"{kind} {k}", rate(rec),
                            ", ".join(f"{why} {n}" for why, n in sorted(fails.items())) or "-"])
+    for task, kind in (("cup_rearrangement", "cup"), ("utilise_teapot", "teapot")):
+        # every unseen object's episodes together: the count the README reports
+        mine = [rec for row, rec in zip(rows, records, strict=True) if row[0] == task]
+        if mine:
+            table.rows.append([TASK_GROUPS[task][0], f"all unseen {kind}s", rate(pooled(mine)), "-"])
     for task, (solved, total) in objects_solved([r[0] for r in rows], records).items():
         paper = "8/10" if task == "cup_rearrangement" else "3/3"
         table.notes.append(f"{TASK_GROUPS[task][0]}: {solved}/{total} unseen objects solved in at least "
