@@ -103,6 +103,17 @@ def test_a_text_block_fills_its_line(tmp_path):
                            tmp_path / "R.md") == "a <!-- afford-report:n -->18/20 and 18/20<!-- /afford-report --> b"
 
 
+def test_a_text_value_can_name_a_row_by_its_first_cells(tmp_path):
+    from afford.bench.report import lookup
+
+    path = tmp_path / "intra.csv"
+    path.write_text("Task,Object,Success\ncups,cup 1,(3/5)\ncups,all unseen cups,(8/10)\n")
+    assert lookup(path, "cups", "Success") == "(3/5)"  # the first row of that task
+    assert lookup(path, ["cups", "all unseen cups"], "Success") == "(8/10)"
+    with pytest.raises(ReportError, match="no row"):
+        lookup(path, ["cups", "cup 9"], "Success")
+
+
 def test_check_names_the_block_that_disagrees(tmp_path):
     results = _results(tmp_path, [T1])
     spec = {"n": {**SPEC["n"], "values": SPEC["n"]["values"][:1] * 2}}

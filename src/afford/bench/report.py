@@ -27,7 +27,8 @@ Kinds of block (``kind`` in ``report.toml``):
   ``paper`` file, then one line per frame naming its files, their cells' commits and
   evaluation seeds;
 * ``text``: ``template`` filled with ``values``, each ``[file, row, column]`` of a CSV or
-  of a Markdown file's first table, as ``k/n`` (``format = "count"``, the default) or as
+  of a Markdown file's first table (``row`` the row's first cell, or a list of its first
+  cells), as ``k/n`` (``format = "count"``, the default) or as
   written (``"as is"``).
 """
 
@@ -87,13 +88,16 @@ def read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
     return table[0], [r for r in table[2:]]  # table[1] is the |---| line
 
 
-def lookup(path: Path, row: str, column: str) -> str:
+def lookup(path: Path, row: str | list[str], column: str) -> str:
+    """The cell of ``column`` in the row whose first cell is ``row``, or whose first cells are
+    ``row`` when it is a list (a table whose first column repeats: one task, several objects)."""
     header, rows = read_rows(path)
     if column not in header:
         raise ReportError(f"{path} has no column {column!r} (its columns: {header})")
-    found = [r for r in rows if r and r[0] == row]
+    key = [row] if isinstance(row, str) else list(row)
+    found = [r for r in rows if r[:len(key)] == key]
     if not found:
-        raise ReportError(f"{path} has no row {row!r} (its rows: {[r[0] for r in rows if r]})")
+        raise ReportError(f"{path} has no row {row!r} (its rows: {[r[:len(key)] for r in rows if r]})")
     return found[0][header.index(column)]
 
 
