@@ -97,7 +97,8 @@ def lookup(path: Path, row: str | list[str], column: str) -> str:
     key = [row] if isinstance(row, str) else list(row)
     found = [r for r in rows if r[:len(key)] == key]
     if not found:
-        raise ReportError(f"{path} has no row {row!r} (its rows: {[r[:len(key)] for r in rows if r]})")
+        shown = [r[0] if isinstance(row, str) else r[:len(key)] for r in rows if r]
+        raise ReportError(f"{path} has no row {row!r} (its rows: {shown})")
     return found[0][header.index(column)]
 
 
