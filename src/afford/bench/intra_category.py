@@ -82,11 +82,10 @@ def run(config: IntraCategoryConfig) -> Path:
         fails = failure_counts(rec, by_subtask=True)
         table.rows.append([TASK_GROUPS[task][0], f"{kind} {k}", rate(rec),
                            ", ".join(f"{why} {n}" for why, n in sorted(fails.items())) or "-"])
-    for task, kind in (("cup_rearrangement", "cup"), ("utilise_teapot", "teapot")):
+    for task, kind in dict.fromkeys((r[0], r[1]) for r in rows):
         # every unseen object's episodes together: the count the README reports
         mine = [rec for row, rec in zip(rows, records, strict=True) if row[0] == task]
-        if mine:
-            table.rows.append([TASK_GROUPS[task][0], f"all unseen {kind}s", rate(pooled(mine)), "-"])
+        table.rows.append([TASK_GROUPS[task][0], f"all unseen {kind}s", rate(pooled(mine)), "-"])
     for task, (solved, total) in objects_solved([r[0] for r in rows], records).items():
         paper = "8/10" if task == "cup_rearrangement" else "3/3"
         table.notes.append(f"{TASK_GROUPS[task][0]}: {solved}/{total} unseen objects solved in at least "
