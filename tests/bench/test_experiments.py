@@ -259,3 +259,24 @@ def test_a_cell_pairs_the_image_representation_with_an_image_preset_only():
     image = Cell(("T1",), "image", 10, preset="image")
     assert image.datasets() == {"T1": (("T1",), 0, 0, (48, 64))}  # its recording has camera frames
     assert Cell(("T1",), "oriented", 10).datasets() == {"T1": (("T1",), 0, 0, ())}
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_failing_job_does_not_stop_the_others_and_its_error_comes_out_as_it_is(workers):
+    import math
+
+    from afford.bench.engine.cells import _map
+
+    ran = []
+
+    def job(x):  # in this process: it can say which jobs ran
+        ran.append(x)
+        return math.sqrt(x)
+
+    fn = job if workers == 1 else math.sqrt  # a pool needs a function it can send to its workers
+    with pytest.raises(ValueError, match="math domain error") as info:
+        _map(fn, [4.0, -1.0, -2.0, 9.0], workers, "evaluate", False)
+    assert "2 of 4 evaluate jobs failed; the others finished" in info.value.__notes__
+    if workers == 1:
+        assert ran == [4.0, -1.0, -2.0, 9.0]
+    assert _map(fn, [4.0, 9.0], workers, "evaluate", False) == [2.0, 3.0]

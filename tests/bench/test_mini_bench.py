@@ -404,3 +404,25 @@ def test_miniature_image_baseline_trains_image_policies_on_camera_frames_and_res
 
 def test_image_baseline_refuses_a_preset_without_an_image_encoder(tmp_path):
     assert main(["bench", "image-baseline", "--image-preset", "fast", "--cache", str(tmp_path)]) == 2
+
+
+def test_a_start_the_simulator_cannot_stage_is_left_out_of_its_cell_and_named(tmp_path, monkeypatch, tiny_overrides):
+    from afford.bench.engine.cells import Cell, run_cells
+    from afford.bench.engine.results import _cell_provenance
+    from afford.sim.episode import TeaWorld
+
+    stage = TeaWorld._stage
+    # every layout seed 100_011 draws defeats the warm-up: the sim's own reset gives up on it
+    monkeypatch.setattr(TeaWorld, "_stage", lambda self, *a: self.seed != 100_011 and stage(self, *a))
+    cell = Cell(("T1",), "oriented", 2, "ind", 3, epochs=2, overrides=tiny_overrides, noise_copies=0,
+                seed0=100_010)
+    (rec,) = run_cells(tmp_path, [cell], workers=1, progress=False)
+    assert [o["seed"] for o in rec["outcomes"]] == [100_010, 100_012] and rec["episodes"] == 2
+    (left_out,) = rec["unstaged"]
+    assert left_out["seed"] == 100_011 and "start condition of T1" in left_out["reason"]
+    assert any("seed 100011 of " + cell.key in line for line in _cell_provenance([rec]))
+
+    monkeypatch.setattr(TeaWorld, "_stage", lambda self, *a: False)  # no start at all: the cell fails
+    with pytest.raises(RuntimeError, match="none of the 3 starts"):
+        run_cells(tmp_path, [Cell(("T1",), "oriented", 2, "ind", 3, epochs=2, overrides=tiny_overrides,
+                                  noise_copies=0, seed0=100_020)], workers=1, progress=False)

@@ -35,6 +35,7 @@ from afford.evaluation import EVAL_SEED0, PERCEPTION_SOURCES
 from afford.policy.config import DEFAULT_PRESET
 
 RAY_RETRIES = 3  # a job whose worker process dies is run again this many times
+UNSTAGEABLE = "could not reach the start condition"  # how afford.sim.episode.Episode.reset gives up
 
 
 
@@ -186,10 +187,13 @@ def _eval_job(args):
     limit_threads(1)
     t0 = time.time()
     spec = cell_spec(cell, policy_dirs)
-    outcomes, results = evaluate(spec, cell.layout, cell.episodes, seed0=cell.seed0, cup=cell.cup,
-                                 teapot=cell.teapot, mobile_base=cell.mobile_base, progress=False,
-                                 keep_results=cell.keep_steps, perception=cell.perception,
-                                 make_on_tick=cell.make_on_tick())
+
+    def run(episodes, seed0, on_episode):
+        evaluate(spec, cell.layout, episodes, seed0=seed0, cup=cell.cup, teapot=cell.teapot,
+                 mobile_base=cell.mobile_base, progress=False, perception=cell.perception,
+                 make_on_tick=cell.make_on_tick(), on_episode=on_episode)
+
+    outcomes, results, unstaged = _evaluate_stageable(cell, run)
     wall_s = time.time() - t0
     record = {
         "cell": cell.identity(),
@@ -201,11 +205,48 @@ def _eval_job(args):
         "provenance": provenance.stamp("evaluation", wall_s=round(wall_s, 2), policies={
             t: read_stamp(Path(p) / "provenance.json") for t, p in policy_dirs.items()}),
     }
-    if results:
+    if unstaged:
+        record["unstaged"] = unstaged
+    if cell.keep_steps:
         record["progress"] = [[(s.t, s.subtask, s.progress) for s in r.steps] for r in results]
     # complete on disk or absent, even with two benches finishing one cell
     write_json_atomic(Path(cache) / "cells" / f"{cell.key}.json", record)
     return record
+
+
+def _evaluate_stageable(cell: Cell, run) -> tuple[list, list, list[dict]]:
+    """``(outcomes, run results, unstaged starts)`` of the cell's episodes, run through
+    ``run(episodes, seed0, on_episode)``.
+
+    A start the simulator cannot stage (every layout its seed draws defeats the earlier
+    sub-tasks' demonstrators in the warm-up) says nothing about the policy under test: it
+    is left out of the cell and listed, with the simulator's reason, so one such seed does
+    not cost the cell and the run. Every other episode is the one a single call would give
+    (an episode is a pure function of its seed)."""
+    outcomes, results, unstaged = [], [], []
+
+    def keep(outcome, result):
+        outcomes.append(outcome)
+        if cell.keep_steps:
+            results.append(result)
+
+    seed, end = cell.seed0, cell.seed0 + cell.episodes
+    while seed < end:
+        ran = len(outcomes)
+        try:
+            run(end - seed, seed, keep)
+            break
+        except RuntimeError as exc:
+            failed = seed + len(outcomes) - ran
+            # the sim's staging error is a plain RuntimeError; its message names the seed
+            if not (str(exc).startswith(UNSTAGEABLE) and f"(seed {failed})" in str(exc)):
+                raise
+            unstaged.append({"seed": failed, "reason": str(exc)})
+            seed = failed + 1
+    if not outcomes:
+        raise RuntimeError(f"none of the {cell.episodes} starts of cell {cell.key} could be staged: "
+                           f"{unstaged[0]['reason']}")
+    return outcomes, results, unstaged
 
 
 def cell_spec(cell: Cell, policy_dirs: dict):
@@ -234,35 +275,49 @@ def _call(fn, job):
 
 def _map(fn, jobs, workers: int, desc: str, progress: bool, backend: str = "local"):
     """``[fn(j) for j in jobs]`` in parallel. On Ray every job is a task with one CPU that is
-    run again (up to :data:`RAY_RETRIES` times) when its worker process dies; a Python
-    error in a job is not retried but raised here."""
+    run again (up to :data:`RAY_RETRIES` times) when its worker process dies. A Python error
+    in a job is not retried, and it does not stop the others: every job runs (each finished
+    cell is on disk), then the first error is raised, with a note of how many jobs failed."""
+    from concurrent.futures import as_completed
+
     from tqdm import tqdm
 
     if not jobs:
         return []
     bar = tqdm(total=len(jobs), desc=desc, unit="job", disable=not progress)
+    out, errors = [None] * len(jobs), {}
+
+    def settle(i, get):
+        try:
+            out[i] = get()
+        except Exception as exc:  # noqa: BLE001 -- kept, and raised once the other jobs are done
+            errors[i] = exc
+        bar.update(1)
+
     if backend == "ray":
         ray = _ray()
         task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)(_call)
         fn_ref = ray.put(fn)
         refs = [task.remote(fn_ref, j) for j in jobs]
+        index = {ref: i for i, ref in enumerate(refs)}
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            bar.update(len(done))
-        out = ray.get(refs)
+            for ref in done:
+                settle(index[ref], lambda ref=ref: ray.get(ref))
     elif workers <= 1:
-        out = []
-        for j in jobs:
-            out.append(fn(j))
-            bar.update(1)
+        for i, j in enumerate(jobs):
+            settle(i, lambda j=j: fn(j))
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            out = []
-            for r in pool.map(fn, jobs):
-                out.append(r)
-                bar.update(1)
+            futures = {pool.submit(fn, j): i for i, j in enumerate(jobs)}
+            for f in as_completed(futures):
+                settle(futures[f], f.result)
     bar.close()
+    if errors:
+        first = errors[min(errors)]  # raised as it is, so that the CLI still tells bad input apart
+        first.add_note(f"{len(errors)} of {len(jobs)} {desc} jobs failed; the others finished")
+        raise first
     return out
 
 

@@ -178,6 +178,10 @@ def _cell_provenance(records) -> list[str]:
              f"- cells evaluated on: {_counted(p.get('machine', 'unknown') for p in stamps)}",
              f"- cells' evaluation code (sha256 of afford.bench.engine.provenance.CODE_INPUTS): "
              f"{_counted(p.get('source_sha256', 'unknown') for p in stamps)}"]
+    unstaged = [f"seed {u['seed']} of {r['key']}" for r in records for u in r.get("unstaged", ())]
+    if unstaged:
+        lines.append(f"- **episode starts the simulator could not stage, left out of their cells (n counts the "
+                     f"others): {len(unstaged)}** -- {', '.join(unstaged)}")
     stale = sum(bool(r.get("reused_stale")) for r in records)
     if stale:
         lines.append(f"- **{stale} of {len(records)} cells reused although their code inputs changed since "
