@@ -22,14 +22,14 @@ def test_the_full_paper_set_plans_every_table_once(tmp_path, tiny):
     assert len(parts["table1"].cells) == 11 * 5 * 2  # every row x every frame x ind, ood
     assert len(parts["seeds"].cells) == 7 * 3 * 2  # T1-T7 x three training seeds x ind, ood
     assert len(parts["sample_efficiency"].cells) == 2 * 4 * 2
-    assert len(parts["robustness"].cells) == 11 * 5 * 3
+    assert len(parts["robustness"].cells) == 11 * 5 * 4  # the sets and, beside them, Table 1's ind cells
     every = [c for p in parts.values() for c in p.cells]
     assert {c.seed0 for c in every} == {REPORT_SEED0}
-    assert {c.layout for c in parts["robustness"].cells} == {"start_noise", "yaw_extrap", "sector"}
+    assert {c.layout for c in parts["robustness"].cells} == {"ind", "start_noise", "yaw_extrap", "sector"}
     _, plan, estimate = paper.plan(config)
     # shared cells counted once: seed 0 of the seeds part is Table 1's oriented base rows,
     # failure modes are Table 1's cup rearrangement cells, sample efficiency's 10 demos too
-    assert len(plan.cells) == 110 + (42 - 14) + (16 - 4) + 165
+    assert len(plan.cells) == 110 + (42 - 14) + (16 - 4) + 165  # robustness's ind cells are Table 1's
     assert plan.cached == [] and plan.episodes == 20 * len(plan.cells)
     # 7 sub-tasks x 5 frames, 2 more training seeds of the oriented 7, 3 more counts x T1, T2 x 2 frames
     assert len(plan.trainings) == 35 + 14 + 12
@@ -96,7 +96,7 @@ def test_miniature_paper_runs_on_the_reporting_seeds_and_resumes(tmp_path, tiny,
     assert "cells: 7 (0 cached, 7 to evaluate: 7 episodes)" in lines
     assert {p.relative_to(out).as_posix() for p in written} == {
         "table1/table1.md", "seeds/seeds.md", "robustness/robustness.md", "paper.md"}
-    for part, n in (("table1", 2), ("seeds", 4), ("robustness", 3)):
+    for part, n in (("table1", 2), ("seeds", 4), ("robustness", 4)):  # robustness: ind (Table 1's) + 3 sets
         md = (out / part / f"{part}.md").read_text()
         assert "- evaluation seeds: 500000-500000 (reporting seeds" in md
         index = json.loads((out / part / "cells" / "index.json").read_text())

@@ -14,7 +14,7 @@ modes' and sample efficiency's 10-demonstration points):
   demonstrations;
 * ``failure_modes``: the failure classes of cup rearrangement, oriented and non-oriented;
 * ``robustness``: Table 1's rows and frames on the robustness sets (``start_noise``,
-  ``yaw_extrap``, ``sector``), which have no paper column;
+  ``yaw_extrap``, ``sector``), which have no paper column, beside Table 1's ``ind`` cells;
 * on request (``--parts``): ``intra_category``, ``disturbance``, ``moving_base`` and
   ``perception`` (marker tracking renders three cameras at 1280x960: slow).
 
@@ -132,13 +132,16 @@ def parts(config: PaperConfig) -> list[Part]:
     for name in config.parts:
         if name == "robustness":
             s = settings("robustness")
+            # each row's ind cell (Table 1's, shared) beside the sets, so each set reads against it
+            layouts = ("ind", *ROBUSTNESS)
             out.append(Part(name, list(table1.representation_cells(s, config.demos, config.tasks,
-                                                                   config.robustness_reprs, ROBUSTNESS).values()),
-                            lambda s=s: table1.representation_table(
+                                                                   config.robustness_reprs, layouts).values()),
+                            lambda s=s, layouts=layouts: table1.representation_table(
                                 s, config.demos, "robustness",
                                 "Robustness sets: success rates (95% Wilson intervals)", config.tasks,
-                                config.robustness_reprs, ROBUSTNESS, paper=None,
-                                note="The robustness sets have no column in the paper: start_noise perturbs "
+                                config.robustness_reprs, layouts, paper=None,
+                                note="The ind columns are Table 1's cells. "
+                                     "The robustness sets have no column in the paper: start_noise perturbs "
                                      "every joint of the homed start, yaw_extrap turns the sugar bowl and the "
                                      "spoon past their demonstrated headings, sector turns the scene about the "
                                      "base (docs/sim.md).")))
