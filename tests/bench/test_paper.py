@@ -40,6 +40,14 @@ def test_the_full_paper_set_plans_every_table_once(tmp_path, tiny):
     assert "derived from:" in text
 
 
+def test_the_disturbance_part_measures_both_of_the_papers_disturbances(tmp_path, tiny):
+    config = PaperConfig(parts=("disturbance",), settings=tiny(tmp_path, tmp_path, seed0=REPORT_SEED0))
+    (part,) = paper.parts(config)
+    kinds = [(c.tasks, c.disturbance and c.disturbance.subtask) for c in part.cells]
+    # each undisturbed, then disturbed: T1's cup turned back within cup rearrangement, T2's saucer pushed
+    assert kinds == [(("T1", "T2"), None), (("T1", "T2"), "T1"), (("T2",), None), (("T2",), "T2")]
+
+
 def test_the_paper_refuses_other_seeds_and_unknown_parts(tmp_path, tiny):
     with pytest.raises(InputError, match="reporting seeds"):
         PaperConfig(settings=tiny(tmp_path, tmp_path))  # the development seeds

@@ -15,7 +15,8 @@ modes' and sample efficiency's 10-demonstration points):
 * ``failure_modes``: the failure classes of cup rearrangement, oriented and non-oriented;
 * ``robustness``: Table 1's rows and frames on the robustness sets (``start_noise``,
   ``yaw_extrap``, ``sector``), which have no paper column, beside Table 1's ``ind`` cells;
-* on request (``--parts``): ``intra_category``, ``disturbance``, ``moving_base`` and
+* on request (``--parts``): ``intra_category``, ``disturbance`` (T1's cup turned back and T2's
+  saucer pushed, as ``afford bench disturbance --subtask T1`` and ``T2``), ``moving_base`` and
   ``perception`` (marker tracking renders three cameras at 1280x960: slow).
 
 Every cell is evaluated on the *reporting* seeds (from
@@ -122,15 +123,20 @@ def parts(config: PaperConfig) -> list[Part]:
             ("oriented", "affordance"), ("ind", "ood"), config.demos, settings("failure_modes"))),
         "intra_category": (intra_category, intra_category.IntraCategoryConfig(
             demos=config.demos, settings=settings("intra_category", episodes=5))),
-        "disturbance": (disturbance, disturbance.DisturbanceConfig(demos=config.demos,
-                                                                   settings=settings("disturbance"))),
         "moving_base": (moving_base, moving_base.MovingBaseConfig(demos=config.demos,
                                                                   settings=settings("moving_base"))),
         "perception": (perception, perception.PerceptionConfig(demos=config.demos, settings=settings("perception"))),
     }
     out = []
     for name in config.parts:
-        if name == "robustness":
+        if name == "disturbance":  # both of the paper's kinds: T1's cup turned back, T2's saucer pushed
+            from afford.bench.engine.hooks import Disturbance
+
+            kinds = [disturbance.DisturbanceConfig(Disturbance.default(sub), demos=config.demos,
+                                                   settings=settings("disturbance")) for sub in ("T1", "T2")]
+            out.append(Part(name, [c for k in kinds for c in disturbance.cells(k)],
+                            lambda kinds=kinds: tuple(disturbance.run(k) for k in kinds)))
+        elif name == "robustness":
             s = settings("robustness")
             # each row's ind cell (Table 1's, shared) beside the sets, so each set reads against it
             layouts = ("ind", *ROBUSTNESS)
