@@ -18,7 +18,8 @@ def test_the_full_paper_set_plans_every_table_once(tmp_path, tiny):
     config = PaperConfig(settings=tiny(tmp_path / "cache", tmp_path / "out", episodes=20, seed0=REPORT_SEED0),
                          dry_run=True)
     parts = {p.name: p for p in paper.parts(config)}
-    assert list(parts) == ["table1", "seeds", "sample_efficiency", "failure_modes", "robustness"]
+    assert list(parts) == ["table1", "seeds", "sample_efficiency", "failure_modes", "robustness", "intra_category",
+                           "disturbance", "moving_base"]  # every part the README reports
     assert len(parts["table1"].cells) == 11 * 5 * 2  # every row x every frame x ind, ood
     assert len(parts["seeds"].cells) == 7 * 3 * 2  # T1-T7 x three training seeds x ind, ood
     assert len(parts["sample_efficiency"].cells) == 2 * 4 * 2
@@ -29,8 +30,9 @@ def test_the_full_paper_set_plans_every_table_once(tmp_path, tiny):
     _, plan, estimate = paper.plan(config)
     # shared cells counted once: seed 0 of the seeds part is Table 1's oriented base rows,
     # failure modes are Table 1's cup rearrangement cells, sample efficiency's 10 demos too
-    assert len(plan.cells) == 110 + (42 - 14) + (16 - 4) + 165  # robustness's ind cells are Table 1's
-    assert plan.cached == [] and plan.episodes == 20 * len(plan.cells)
+    # robustness's ind cells are Table 1's; 10 unseen cups and 3 teapots, 2 x 2 disturbance, 2 base cells
+    assert len(plan.cells) == 110 + (42 - 14) + (16 - 4) + 165 + 13 + 4 + 2
+    assert plan.cached == [] and plan.episodes == 20 * (len(plan.cells) - 13) + 5 * 13  # unseen objects: 5 each
     # 7 sub-tasks x 5 frames, 2 more training seeds of the oriented 7, 3 more counts x T1, T2 x 2 frames
     assert len(plan.trainings) == 35 + 14 + 12
     assert len(plan.recordings) == 7 and plan.recordings[(("T1",), 0, 0, ())] == 50
@@ -124,3 +126,20 @@ def test_miniature_paper_runs_on_the_reporting_seeds_and_resumes(tmp_path, tiny,
     assert "trainings: 0 policies to train (0 the cells need are trained already)" in lines
     paper.run(config, say=lines.append)
     assert (out / "seeds" / "seeds.csv").read_text() == before
+
+
+def test_without_references_each_frame_is_timed_by_its_own_fallback(tmp_path):
+    from afford.bench.engine.cells import Cell
+    from afford.bench.engine.plan import FALLBACK, References, estimate, make_plan
+
+    def timed(repr_, preset="fast"):
+        est = estimate(make_plan(tmp_path, [Cell(("T7",), repr_, 10, "ind", 20, preset=preset)]), References(), 1)
+        return est.core_s["evaluate"], " ".join(est.sources)
+
+    per_frame = FALLBACK["eval_s_per_episode"]["T7"]
+    assert per_frame["global"] > per_frame["oriented"]  # a frame that fails more runs to its time limits
+    for repr_ in ("oriented", "global"):
+        seconds, sources = timed(repr_)
+        assert seconds == pytest.approx(20 * per_frame[repr_]) and "the same tasks and frame" in sources
+    seconds, sources = timed("image", "image")  # no fallback of its own: the oriented frame's, and it says so
+    assert seconds == pytest.approx(20 * per_frame["oriented"]) and "the oriented frame's" in sources

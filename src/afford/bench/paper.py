@@ -15,9 +15,12 @@ modes' and sample efficiency's 10-demonstration points):
 * ``failure_modes``: the failure classes of cup rearrangement, oriented and non-oriented;
 * ``robustness``: Table 1's rows and frames on the robustness sets (``start_noise``,
   ``yaw_extrap``, ``sector``), which have no paper column, beside Table 1's ``ind`` cells;
-* on request (``--parts``): ``intra_category``, ``disturbance`` (T1's cup turned back and T2's
-  saucer pushed, as ``afford bench disturbance --subtask T1`` and ``T2``), ``moving_base`` and
-  ``perception`` (marker tracking renders three cameras at 1280x960: slow).
+* ``intra_category``: trained on cup 0 and teapot 0, evaluated on the unseen cups and teapots;
+* ``disturbance``: T1's cup turned back and T2's saucer pushed (as ``afford bench disturbance
+  --subtask T1`` and ``T2``);
+* ``moving_base``: cup rearrangement standing and on a moving base;
+* on request (``--parts``): ``perception`` (marker tracking renders three cameras at
+  1280x960: slow).
 
 Every cell is evaluated on the *reporting* seeds (from
 ``afford.bench.engine.seed_ranges.REPORT_SEED0``, 500000), which nothing else uses; the
@@ -43,9 +46,12 @@ from afford.frames import ALL_REPRESENTATIONS
 
 NAME = "paper"
 HELP = ("the README's tables about the paper (Table 1, training seeds, sample efficiency, failure modes, "
-        "robustness sets) in one run on the reporting seeds; prints the plan and its time first")
-DEFAULT_PARTS = ("table1", "seeds", "sample_efficiency", "failure_modes", "robustness")
-EXTRA_PARTS = ("intra_category", "disturbance", "moving_base", "perception")
+        "robustness sets, unseen objects, disturbances, a moving base) in one run on the reporting seeds; "
+        "prints the plan and its time first")
+# every part the README's results section reports
+DEFAULT_PARTS = ("table1", "seeds", "sample_efficiency", "failure_modes", "robustness", "intra_category",
+                 "disturbance", "moving_base")
+EXTRA_PARTS = ("perception",)
 PARTS = DEFAULT_PARTS + EXTRA_PARTS
 BASE_ROWS = ("T1", "T2", "T3", "T4", "T5", "T6", "T7")
 

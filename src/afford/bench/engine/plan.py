@@ -16,8 +16,8 @@ turns that into minutes from *timing references*:
 * a demonstration takes :data:`RECORD_S_PER_DEMO`.
 
 Where no reference cache has a number, :data:`FALLBACK` is used: what the cache of
-``results/table1/fast`` and ``results/seeds/fast`` recorded (commit cc8ff0e, the 2-core
-"AMD EPYC" VM, one torch thread a worker, the ``fast`` preset, the oriented frame). Each
+``results/paper/`` recorded (commit 93206ce, the 2-core "AMD EPYC" VM, two workers of one
+torch thread, the ``fast`` preset, every frame). Each
 phase's wall time is a greedy schedule of its jobs, longest first, on ``workers`` cores.
 The estimate says which of its numbers came from where.
 """
@@ -40,20 +40,36 @@ from afford.bench.engine.pipeline import (
     recipe_config,
 )
 
-# Measured at cc8ff0e on the 2-core AMD EPYC VM (one torch thread a job), fast preset,
-# oriented frame, 10 demonstrations with 5 noisy copies: per sub-task, the training windows
-# per demonstration and copy, and seconds per optimiser step; per row, seconds per
-# evaluation episode (single sub-task rows include the scripted staging of those before).
+# What the cache of results/paper/ recorded (recordings, trainings and the first 216 cells at
+# 93206ce, the rest at 3f8bfaa, one code hash) on the 2-core AMD EPYC VM, two workers of one
+# torch thread each, fast preset, 10 demonstrations with 5 noisy copies: per sub-task, the
+# training windows per demonstration and copy and seconds per optimiser step (medians over
+# its 61 trainings); per row and frame, seconds per evaluation episode (medians over its
+# cells; single sub-task rows include the scripted staging of those before; frames that
+# fail run on to their time limits, so their rows differ).
 FALLBACK = {
     "windows_per_demo": {"T1": 161.0, "T2": 62.2, "T3": 169.8, "T4": 120.3, "T5": 78.7, "T6": 88.2, "T7": 177.5},
-    "s_per_step": {"T1": 0.0186, "T2": 0.0154, "T3": 0.0165, "T4": 0.0164, "T5": 0.0172, "T6": 0.0175,
-                   "T7": 0.0175},
+    "s_per_step": {"T1": 0.0162, "T2": 0.0169, "T3": 0.0156, "T4": 0.0184, "T5": 0.0203, "T6": 0.0212,
+                   "T7": 0.0203},
     "preset": "fast",
     "network": {"action_dim": 11, "cond_dim": 32},
-    "eval_s_per_episode": {"T1": 0.77, "T2": 0.96, "T3": 0.85, "T4": 1.23, "T5": 1.48, "T6": 0.48, "T7": 1.27,
-                           "T1+T2": 1.13, "T3+T4+T5": 1.89, "T6+T7": 1.52, "T1+T2+T3+T4+T5+T6+T7": 4.74},
+    "eval_s_per_episode": {  # row -> frame -> seconds
+        "T1": {"affordance": 0.98, "end_effector": 1.09, "global": 1.74, "oriented": 1.01, "oriented_paper": 1.25},
+        "T2": {"affordance": 1.4, "end_effector": 1.27, "global": 1.47, "oriented": 1.31, "oriented_paper": 1.38},
+        "T3": {"affordance": 1.43, "end_effector": 1.64, "global": 2.06, "oriented": 1.25, "oriented_paper": 2.04},
+        "T4": {"affordance": 1.59, "end_effector": 1.81, "global": 2.03, "oriented": 1.7, "oriented_paper": 1.9},
+        "T5": {"affordance": 2.3, "end_effector": 2.05, "global": 2.39, "oriented": 1.92, "oriented_paper": 1.95},
+        "T6": {"affordance": 0.73, "end_effector": 0.82, "global": 0.87, "oriented": 0.64, "oriented_paper": 0.73},
+        "T7": {"affordance": 2.86, "end_effector": 2.66, "global": 4.12, "oriented": 1.8, "oriented_paper": 2.35},
+        "T1+T2": {"affordance": 1.41, "end_effector": 2.08, "global": 2.33, "oriented": 1.47, "oriented_paper": 2.18},
+        "T3+T4+T5": {"affordance": 2.33, "end_effector": 1.8, "global": 2.54, "oriented": 2.77,
+                     "oriented_paper": 3.17},
+        "T6+T7": {"affordance": 1.94, "end_effector": 1.88, "global": 2.06, "oriented": 1.63, "oriented_paper": 1.79},
+        "T1+T2+T3+T4+T5+T6+T7": {"affordance": 4.86, "end_effector": 2.94, "global": 3.32, "oriented": 5.56,
+                                 "oriented_paper": 4.1},
+    },
 }
-FALLBACK_SOURCE = "afford.bench.engine.plan.FALLBACK (measured at cc8ff0e, 2-core AMD EPYC VM)"
+FALLBACK_SOURCE = "afford.bench.engine.plan.FALLBACK (the results/paper/ run at 93206ce, 2-core AMD EPYC VM)"
 RECORD_S_PER_DEMO = 1.0  # afford demo at cc8ff0e recorded 10 scripted T1+T2 demonstrations in 10 s
 
 
@@ -271,8 +287,9 @@ def evaluation_seconds(cell, refs: References, notes: Counter) -> float:
             notes.update(("eval other frame",))
             per_episode = statistics.median(other)
         elif tasks in FALLBACK["eval_s_per_episode"]:
-            notes.update(("fallback eval",))
-            per_episode = FALLBACK["eval_s_per_episode"][tasks]
+            per_frame = FALLBACK["eval_s_per_episode"][tasks]
+            notes.update(("fallback eval" if cell.representation in per_frame else "fallback eval other frame",))
+            per_episode = per_frame.get(cell.representation, per_frame["oriented"])
         else:  # the sum of the sub-tasks' own rows (each staged on its own: an overestimate)
             notes.update(("eval sum of rows",))
             per_episode = sum(_row_seconds(t, cell.representation, refs) for t in cell.tasks)
@@ -284,7 +301,10 @@ def _row_seconds(task: str, representation: str, refs: References) -> float:
         if refs.eval_s.get(key):
             return statistics.median(refs.eval_s[key])
     other = [v for (t, _), vs in refs.eval_s.items() if t == task for v in vs]
-    return statistics.median(other) if other else FALLBACK["eval_s_per_episode"].get(task, 1.5)
+    if other:
+        return statistics.median(other)
+    per_frame = FALLBACK["eval_s_per_episode"].get(task, {})
+    return per_frame.get(representation, per_frame.get("oriented", 1.5))
 
 
 NOTES = {
@@ -297,8 +317,9 @@ NOTES = {
     "eval same frame": "evaluation seconds per episode: the reference cells of the same tasks and frame",
     "eval other frame": "evaluation seconds per episode: reference cells of the same tasks in ANOTHER frame "
                         "(frames that fail more run to their time limits: an underestimate for them)",
-    "fallback eval": f"evaluation seconds per episode: {FALLBACK_SOURCE}, the oriented frame's (frames that fail "
-                     "more run to their time limits: an underestimate for them)",
+    "fallback eval": f"evaluation seconds per episode: {FALLBACK_SOURCE}, the same tasks and frame",
+    "fallback eval other frame": f"evaluation seconds per episode: {FALLBACK_SOURCE}, the oriented frame's (frames "
+                                 "that fail more run to their time limits: an underestimate for them)",
     "eval sum of rows": "evaluation seconds per episode: the sum of the sub-tasks' own rows (an overestimate)",
 }
 
