@@ -35,7 +35,7 @@ from afford.evaluation import EVAL_SEED0, PERCEPTION_SOURCES
 from afford.policy.config import DEFAULT_PRESET
 
 RAY_RETRIES = 3  # a job whose worker process dies is run again this many times
-UNSTAGEABLE = "could not reach the start condition"  # how afford.sim.episode.Episode.reset gives up
+UNSTAGEABLE = "could not reach the start condition"  # how afford.sim.episode.TeaWorld.reset gives up
 
 
 

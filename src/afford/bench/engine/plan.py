@@ -41,7 +41,7 @@ from afford.bench.engine.pipeline import (
 )
 
 # What the cache of results/paper/ recorded (recordings, trainings and the first 216 cells at
-# 93206ce, the rest at 3f8bfaa, one code hash) on the 2-core AMD EPYC VM, two workers of one
+# 93206ce, the rest at 3f8bfaa and 45f04b0, one code hash) on the 2-core AMD EPYC VM, two workers of one
 # torch thread each, fast preset, 10 demonstrations with 5 noisy copies: per sub-task, the
 # training windows per demonstration and copy and seconds per optimiser step (medians over
 # its 61 trainings); per row and frame, seconds per evaluation episode (medians over its
