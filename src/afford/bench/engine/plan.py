@@ -287,9 +287,9 @@ def evaluation_seconds(cell, refs: References, notes: Counter) -> float:
             notes.update(("eval other frame",))
             per_episode = statistics.median(other)
         elif tasks in FALLBACK["eval_s_per_episode"]:
-            per_frame = FALLBACK["eval_s_per_episode"][tasks]
-            notes.update(("fallback eval" if cell.representation in per_frame else "fallback eval other frame",))
-            per_episode = per_frame.get(cell.representation, per_frame["oriented"])
+            own = cell.representation in FALLBACK["eval_s_per_episode"][tasks]
+            notes.update(("fallback eval" if own else "fallback eval other frame",))
+            per_episode = _fallback_episode_s(tasks, cell.representation)
         else:  # the sum of the sub-tasks' own rows (each staged on its own: an overestimate)
             notes.update(("eval sum of rows",))
             per_episode = sum(_row_seconds(t, cell.representation, refs) for t in cell.tasks)
@@ -303,8 +303,13 @@ def _row_seconds(task: str, representation: str, refs: References) -> float:
     other = [v for (t, _), vs in refs.eval_s.items() if t == task for v in vs]
     if other:
         return statistics.median(other)
-    per_frame = FALLBACK["eval_s_per_episode"].get(task, {})
-    return per_frame.get(representation, per_frame.get("oriented", 1.5))
+    return _fallback_episode_s(task, representation) if task in FALLBACK["eval_s_per_episode"] else 1.5
+
+
+def _fallback_episode_s(tasks: str, representation: str) -> float:
+    """:data:`FALLBACK`'s seconds per episode of a row: its frame's, else the oriented frame's."""
+    per_frame = FALLBACK["eval_s_per_episode"][tasks]
+    return per_frame.get(representation, per_frame["oriented"])
 
 
 NOTES = {
