@@ -1,10 +1,10 @@
 """Size and speed of the diffusion policy per preset (CPU).
 
-Measures, side by side in one run: parameter count (11-D actions, 2 x 16-D
-observations), one full training step at the preset's batch (forward, backward, AdamW,
-EMA), and the latency of sampling one action chunk with DDPM (all 100 training
-steps) versus the fast sampler (DDIM), at batch 1 and batch 32. Weights are
-randomly initialised: speed does not depend on their values.
+Measures, side by side in one run: parameter count (11-D actions, 2 x 19-D
+observations, the oriented state), one full training step at the preset's batch
+(forward, backward, AdamW, EMA), and the latency of sampling one action chunk with
+DDPM (all 100 training steps) versus the fast sampler (DDIM), at batch 1 and batch
+32. Weights are randomly initialised: speed does not depend on their values.
 
 Beside each time it counts the arithmetic (``torch.utils.flop_counter``: the
 convolutions' and matmuls' floating-point operations) and divides it by this core's
@@ -27,6 +27,7 @@ import sys
 import time
 
 from afford.cli.args import nonnegative_float, positive_int
+from afford.frames import make_representation
 from afford.policy.network import gflop as _gflop
 
 
@@ -40,7 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds each measurement repeats for, at least (default 1.0)")
     p.add_argument("--repeats", type=positive_int, default=5,
                    help="calls each measurement makes, at least (default 5)")
-    p.add_argument("--state-dim", type=positive_int, default=16, help="state dimension (default 16)")
+    p.add_argument("--state-dim", type=positive_int, default=STATE_DIM,
+                   help=f"state dimension (default {STATE_DIM}, the oriented state's)")
     p.add_argument("--threads", type=positive_int, help="torch threads (default: torch's choice)")
     p.add_argument("--quality", action="store_true",
                    help="instead: train the first preset on 10 synthetic demos and report the "
@@ -74,7 +76,10 @@ def matmul_gflops(min_time: float, repeats: int, n: int = 512) -> float:
     return 2 * n**3 / _timeit(lambda: a @ b, min_time, max(repeats, 20), warmup=3) / 1e9
 
 
-def bench_preset(name: str, batch_size=None, min_time=1.0, state_dim=16, repeats=5) -> dict:
+STATE_DIM = make_representation("oriented").state_dim
+
+
+def bench_preset(name: str, batch_size=None, min_time=1.0, state_dim=STATE_DIM, repeats=5) -> dict:
     import numpy as np
     import torch
     from diffusers.training_utils import EMAModel

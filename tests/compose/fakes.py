@@ -45,7 +45,7 @@ class FakeRobot:
 class ScriptedPolicy:
     """Holds the EE where it is (tool == EE) and reports a scripted progress."""
 
-    def __init__(self, progress, representation="oriented", state_dim=16, n_execute=8, action=None):
+    def __init__(self, progress, representation="oriented", state_dim=19, n_execute=8, action=None):
         self.progress = list(progress)
         self.representation = representation
         self.state_dim = state_dim

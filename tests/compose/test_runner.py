@@ -394,17 +394,17 @@ def test_the_policy_wrappers_pass_the_demonstrations_grasp_on():
 
 def test_a_policy_trained_on_its_own_progress_sees_what_it_predicted():
     progress = [0.03 * k for k in range(40)]
-    policy = ScriptedPolicy(progress, state_dim=17)
+    policy = ScriptedPolicy(progress, state_dim=20)
     policy.progress_input = True
     TaskRunner(spec(n=1), {"S1": policy}).run(FakeRobot(obj_pose()))
     first, second = policy.seen[:2]
-    assert first[:, 16] == pytest.approx([0.0, 0.0])  # nothing predicted yet
+    assert first[:, 19] == pytest.approx([0.0, 0.0])  # nothing predicted yet
     # the second chunk sees, with its two states, the progress of the steps executed before them
-    assert second[:, 16] == pytest.approx([progress[6], progress[7]])
-    assert second[-1, :16] == pytest.approx(first[-1, :16])  # the state itself is unchanged
-    plain = ScriptedPolicy(progress)  # a policy without it gets the 16-D state only
+    assert second[:, 19] == pytest.approx([progress[6], progress[7]])
+    assert second[-1, :19] == pytest.approx(first[-1, :19])  # the state itself is unchanged
+    plain = ScriptedPolicy(progress)  # a policy without it gets the 19-D state only
     TaskRunner(spec(n=1), {"S1": plain}).run(FakeRobot(obj_pose()))
-    assert plain.seen[0].shape == (2, 16)
+    assert plain.seen[0].shape == (2, 19)
 
 
 def test_the_policy_wrappers_pass_progress_input_on():

@@ -31,13 +31,13 @@ def obj():
 
 
 class ChunkPolicy:
-    representation, state_dim = "oriented", 16
+    representation, state_dim = "oriented", 19
 
     def __init__(self, chunks):
         self.chunks, self.k = list(chunks), 0
 
     def act(self, obs_history):
-        assert obs_history.shape == (2, 16) and np.all(np.isfinite(obs_history))
+        assert obs_history.shape == (2, 19) and np.all(np.isfinite(obs_history))
         out = self.chunks[min(self.k, len(self.chunks) - 1)]
         self.k += 1
         return out

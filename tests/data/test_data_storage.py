@@ -46,7 +46,7 @@ def test_round_trip_is_exact(tmp_path):
     assert info["total_frames"] == sum(e.length for e in eps)
     assert info["features"]["X_WE"]["shape"] == [16]
     assert info["features"]["q"]["shape"] == [7]
-    assert info["features"]["observation.state"]["shape"] == [16]
+    assert info["features"]["observation.state"]["shape"] == [19]
     assert info["features"]["action"]["shape"] == [11]
     assert info["total_tasks"] == 2
     afford = json.loads((tmp_path / "meta/afford.json").read_text())
@@ -80,7 +80,7 @@ def test_state_and_action_are_the_default_representation(tmp_path):
     df = pd.read_parquet(tmp_path / "data")
     state = np.stack(df["observation.state"].to_numpy())
     action = np.stack(df["action"].to_numpy())
-    assert state.dtype == np.float32 and state.shape == (ep.length, 16) and action.shape == (ep.length, 11)
+    assert state.dtype == np.float32 and state.shape == (ep.length, 19) and action.shape == (ep.length, 11)
     # Same numbers as the training windows (obs of step t = its state; the window's action at
     # its latest observation step = that step's action, since the reference is that step's).
     w = load_training_windows(tmp_path, representation="oriented", task="T2", noise_copies=0)

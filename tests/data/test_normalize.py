@@ -74,8 +74,8 @@ def test_plain_min_max_without_kinds_and_constant_dimensions():
 
 def test_state_fields_follow_the_representation():
     assert make_representation("oriented").state_fields == \
-        ("position",) * 3 + ("rot6d",) * 6 + ("unit",) + ("rot6d",) * 6
-    assert make_representation("global").state_fields[-3:] == ("position",) * 3
+        ("position",) * 3 + ("rot6d",) * 6 + ("unit",) + ("rot6d",) * 6 + ("range",) * 3
+    assert make_representation("global").state_fields[-6:] == ("position",) * 3 + ("range",) * 3
 
 
 def test_data_recipe_validates_and_names_differences():

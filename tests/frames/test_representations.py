@@ -13,6 +13,7 @@ from afford.frames import (
     progress_labels,
     rotation_z,
 )
+from afford.frames.representations import NEAR_SCALE, RANGE, REPRESENTATIONS
 
 N_STEPS = 16
 
@@ -45,7 +46,7 @@ def test_shapes_and_dims(name):
     rep = make_representation(name)
     X_WA, X_WT, X_WE, X_WE_target, g, gc = scene(0)
     _, states, actions = encode(rep, X_WA, X_WT, X_WE, X_WE_target, g, gc)
-    expected_state = 16 if name.startswith("oriented") else 10 if name == "image" else 19
+    expected_state = 19 if name.startswith("oriented") else 10 if name == "image" else 22
     assert rep.state_dim == expected_state
     assert states.shape == (3, expected_state)
     assert actions.shape == (N_STEPS, ACTION_DIM)
@@ -149,6 +150,24 @@ def test_oriented_frame_origin_follows_a_moving_target_but_not_its_rotation():
     # ... and R_OA(t) = R_WO^T R_WA(t) reports exactly the object's turn
     np.testing.assert_allclose(matrix_from_rot6d(s1[10:16]), R_OA0 @ rotation_z(0.5), atol=1e-12)
     np.testing.assert_allclose(s1[3:10], s0[3:10], atol=1e-12)  # the tool's own rotation and gripper: unchanged
+
+
+@pytest.mark.parametrize("name", REPRESENTATIONS)
+def test_contact_scale_offset_tells_a_pinch_from_a_grasp(name):
+    # T1's pinch holds the cup's wall about 6 cm from the handle, its grasp 1.5 cm: a small
+    # part of p_RT's range, but far apart once squashed at the contact's scale
+    rep = make_representation(name)
+    X_WA = make_pose(rotation_z(0.7), [0.5, 0.1, 0.04])
+    anchor = rep.anchor(X_WA, np.array([0.3, -0.1, 0.4]))
+    near = []
+    for offset in ([0.0, 0.015, 0.0], [0.0, 0.057, 0.0]):
+        X_WT = make_pose(np.eye(3), X_WA[:3, 3] + offset)
+        state = rep.encode_state(anchor, X_WT, 0.9, X_WA, X_WT)
+        p_RA = state[16:19] if rep.includes_target_position else np.zeros(3)
+        np.testing.assert_allclose(state[-3:], np.tanh((state[:3] - p_RA) / NEAR_SCALE), atol=1e-12)
+        near.append(state[-3:])
+    assert rep.state_fields[-3:] == (RANGE,) * 3 and len(rep.state_names) == rep.state_dim
+    assert np.linalg.norm(near[1] - near[0]) > 0.5  # 0.042 m: 0.2 of a 40 cm range normalised to [-1, 1]
 
 
 def test_progress_labels():

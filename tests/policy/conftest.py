@@ -6,10 +6,14 @@ import pytest
 from afford.policy.config import SchedulerConfig, TrainConfig
 
 
-def make_windows(n=6, state_dim=16, seed=0, horizon=16):
+def make_windows(n=6, state_dim=19, seed=0, horizon=16):
     """``n`` windows whose action chunks are distinct smooth functions of the observation."""
     rng = np.random.default_rng(seed)
-    obs = rng.uniform(-1, 1, size=(n, 2, state_dim)).astype(np.float32)
+    # the first 16 dimensions and the actions draw from one stream whatever state_dim is,
+    # the rest from another, so a longer state keeps the same windows
+    obs = rng.uniform(-1, 1, size=(n, 2, min(state_dim, 16)))
+    extra = np.random.default_rng([seed, state_dim]).uniform(-1, 1, size=(n, 2, max(state_dim - 16, 0)))
+    obs = np.concatenate([obs, extra], axis=2).astype(np.float32)
     s = np.linspace(0.0, 1.0, horizon)
     actions = np.zeros((n, horizon, 11), np.float32)
     for i in range(n):

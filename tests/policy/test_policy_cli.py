@@ -60,8 +60,8 @@ def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_
     assert main(base + ["--out", str(tmp_path / "off"), "--no-progress-input", "--noise-sigma", "0.01"]) == 0
     capsys.readouterr()
     on, off = Policy.load(tmp_path / "default"), Policy.load(tmp_path / "off")
-    assert on.progress_input and on.state_dim == 17
-    assert not off.progress_input and off.state_dim == 16
+    assert on.progress_input and on.state_dim == 20
+    assert not off.progress_input and off.state_dim == 19
 
     from afford.policy.checkpoint import read_config, resolve_checkpoint
 

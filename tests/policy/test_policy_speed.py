@@ -28,7 +28,7 @@ def test_the_policy_speed_benchmark_measures_what_it_says(capsys):
 
     cfg = get_preset("cpu")
     assert res["preset"] == "cpu" and res["train_batch"] == 16
-    assert res["parameters"] == count_parameters(ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 16)))
+    assert res["parameters"] == count_parameters(ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 19)))
     assert res["ddpm_steps"] == cfg.scheduler.num_train_timesteps == 100
     assert res["fast_sampler"] == f"{cfg.scheduler.sampler}-{cfg.scheduler.num_inference_steps}"
     for b in (1, 32):
@@ -43,10 +43,10 @@ def test_the_policy_speed_benchmark_measures_what_it_says(capsys):
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
-    model = ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 16)).eval()
+    model = ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 19)).eval()
     with FlopCounterMode(display=False) as fc, torch.inference_mode():
         model(torch.zeros(COHERENT_CANDIDATES, 16, 11), torch.zeros(COHERENT_CANDIDATES, dtype=torch.long),
-              torch.zeros(COHERENT_CANDIDATES, 32))
+              torch.zeros(COHERENT_CANDIDATES, 2 * 19))
     steps = cfg.scheduler.num_inference_steps
     assert np.isclose(res["act_b1_gflop"], steps * fc.get_total_flops() / 1e9)
     assert res["train_step_gflop"] > 2 * (16 / COHERENT_CANDIDATES) * fc.get_total_flops() / 1e9  # fwd + bwd

@@ -11,15 +11,16 @@ from .conftest import make_windows, tiny_config
 
 
 def test_overfits_a_tiny_dataset(tmp_path):
-    """4 distinct windows: the loss falls by a large factor and DDPM samples reproduce them."""
+    """4 distinct windows: the loss falls by a large factor and DDPM samples reproduce them
+    (400 epochs: at 250 the 19-D state left the error at the bound, 0.156 against 0.15)."""
     obs, actions = make_windows(n=4)
     obs, actions = np.tile(obs, (16, 1, 1)), np.tile(actions, (16, 1, 1))  # 64 per batch
     cfg = tiny_config(down_dims=(64, 128), step_embed_dim=64, kernel_size=5, n_groups=8,
-                      epochs=250, batch_size=64, lr=1e-3, warmup_steps=10,
+                      epochs=400, batch_size=64, lr=1e-3, warmup_steps=10,
                       lr_schedule="constant", checkpoint_every=1000)
     r = train_policy(obs, actions, cfg, tmp_path / "run", representation="oriented",
                      progress=False)
-    assert r.steps == 250
+    assert r.steps == 400
     assert np.mean(r.losses[-10:]) < r.losses[0] / 8, (r.losses[0], r.losses[-10:])
     policy = Policy.load(tmp_path / "run", weights="model")
     norm = policy.action_normalizer
@@ -196,10 +197,10 @@ def test_a_checkpoint_keeps_the_demonstrations_quickest_gripper_reversal(tmp_pat
     "obs_shape, act_shape, match",
     [
         ((5, 2), (5, 16, 11), "obs must have shape"),
-        ((5, 2, 16), (4, 16, 11), "actions must have shape"),
-        ((5, 2, 16), (5, 12, 11), "action_horizon 12, but the config's data recipe says 2 and 16"),
-        ((5, 3, 16), (5, 16, 11), "obs_horizon 3"),
-        ((5, 2, 19), (5, 16, 11), "state dim 19.*'oriented' has 16"),
+        ((5, 2, 19), (4, 16, 11), "actions must have shape"),
+        ((5, 2, 19), (5, 12, 11), "action_horizon 12, but the config's data recipe says 2 and 16"),
+        ((5, 3, 19), (5, 16, 11), "obs_horizon 3"),
+        ((5, 2, 22), (5, 16, 11), "state dim 22.*'oriented' has 19"),
     ],
 )
 def test_bad_training_arrays(tmp_path, obs_shape, act_shape, match):
@@ -210,7 +211,7 @@ def test_bad_training_arrays(tmp_path, obs_shape, act_shape, match):
 
 def test_chunk_length_must_suit_the_network(tmp_path):
     with pytest.raises(ValueError, match="divisible"):
-        train_policy(np.zeros((5, 2, 16)), np.zeros((5, 13, 11)), tiny_config(data={"action_horizon": 13}),
+        train_policy(np.zeros((5, 2, 19)), np.zeros((5, 13, 11)), tiny_config(data={"action_horizon": 13}),
                      tmp_path / "r", representation="oriented", progress=False)
 
 
@@ -247,14 +248,14 @@ def test_unknown_representation_and_preset(tmp_path):
                      progress=False)
 
 
-def test_baseline_state_dim_19(tmp_path):
-    obs, actions = make_windows(n=6, state_dim=19)
+def test_baseline_state_dim_22(tmp_path):
+    obs, actions = make_windows(n=6, state_dim=22)
     train_policy(obs, actions, tiny_config(epochs=1), tmp_path / "g", representation="global",
                  progress=False)
     policy = Policy.load(tmp_path / "g", expect_representation="global")
-    assert policy.state_dim == 19 and policy.model.config.cond_dim == 38
+    assert policy.state_dim == 22 and policy.model.config.cond_dim == 44
     assert policy.act(obs[:2]).shape == (2, 8, 11)
-    with pytest.raises(ValueError, match="must be 19 for representation 'global'"):
+    with pytest.raises(ValueError, match="must be 22 for representation 'global'"):
         policy.act(np.zeros((2, 16)))
 
 
@@ -284,15 +285,15 @@ def test_a_policy_trained_on_its_own_progress_expects_it_with_each_state(tmp_pat
     w = load_training_windows(eps, "oriented", task="T1", **data)
     r = train_on_windows(w, tiny_config(epochs=1, data=data), tmp_path / "r", progress=False)
     policy = Policy.load(r.checkpoint, jit=False)
-    assert policy.progress_input and policy.state_dim == 17
-    assert policy.act(np.zeros((2, 17))).shape == (8, 11)
-    with pytest.raises(ValueError, match="state dimension must be 17"):
-        policy.act(np.zeros((2, 16)))
+    assert policy.progress_input and policy.state_dim == 20
+    assert policy.act(np.zeros((2, 20))).shape == (8, 11)
+    with pytest.raises(ValueError, match="state dimension must be 20"):
+        policy.act(np.zeros((2, 19)))
     config_file = r.checkpoint / "config.json"
     cfg = json.loads(config_file.read_text())
     cfg["progress_input"] = False  # the normaliser still covers the progress: refused
     config_file.write_text(json.dumps(cfg))
-    with pytest.raises(CheckpointError, match="covers 17 dimensions, expected 16"):
+    with pytest.raises(CheckpointError, match="covers 20 dimensions, expected 19"):
         Policy.load(r.checkpoint)
     cfg["progress_input"] = "yes"
     config_file.write_text(json.dumps(cfg))

@@ -26,7 +26,7 @@ Raw poses stay float64 4x4 transforms flattened row-major (features of shape
 ``[16]`` whose ``names`` are ``POSE_NAMES``): lossless. Beside them every row has
 ``observation.state``, ``observation.environment_state`` (the affordance) and
 ``action`` (float32) in the layout of the dataset's representation (``oriented`` by
-default: 16-D state, 9-D affordance, 11-D action, see ``encode_steps``), which is what
+default: 19-D state, 9-D affordance, 11-D action, see ``encode_steps``), which is what
 LeRobot policies train on; a row's task is its sub-task's instruction. afford's extras
 (poses, ``subtask``, success, outcome) are extra features and episode columns,
 which LeRobot carries along untouched.
@@ -143,10 +143,7 @@ def camera_name(key: str) -> str:
 
 def _vector_names(rep) -> tuple[list[str], list[str]]:
     six = [f"6d.{i}" for i in range(6)]
-    state = ([f"p_RT.{a}" for a in "xyz"] + [f"R_RT.{s}" for s in six] + ["gripper"]
-             + [f"R_RA.{s}" for s in six])
-    if rep.state_dim == 19:
-        state += [f"p_RA.{a}" for a in "xyz"]
+    state = rep.state_names
     action = [f"p_RE.{a}" for a in "xyz"] + [f"R_RE.{s}" for s in six] + ["gripper_cmd", "progress"]
     if len(state) != rep.state_dim or len(action) != rep.action_dim:  # a representation of another layout
         state = [f"state.{i}" for i in range(rep.state_dim)]

@@ -22,9 +22,17 @@ twist about the funnel axis that follows a symmetric object's arbitrary yaw (the
 saucer); measured in Table 1 (T2 16/20 vs 9/20). The paper's variant stays as the
 ablation ``oriented_paper``.
 
-State (16-D): ``p_RT`` (3), ``R_RT`` as 6D (6), gripper state (1), ``R_RA`` as
-6D (6). Baselines (every representation but the oriented ones) append the target
-object position ``p_RA`` (3) -> 19-D, as in the paper.
+State (19-D): ``p_RT`` (3), ``R_RT`` as 6D (6), gripper state (1), ``R_RA`` as
+6D (6), and the tool's offset from the affordance at the contact's scale,
+``tanh((p_RT - p_RA) / NEAR_SCALE)`` (3). Baselines (every representation but the
+oriented ones) also carry the target object position ``p_RA`` (3) before it -> 22-D,
+as in the paper.
+
+The contact-scale offset adds no information (it is a function of ``p_RT`` and
+``p_RA``) but resolution: normalised over a demonstration that starts 40 cm away, the
+4 cm between T1's pinch on the cup's wall and its grasp of the handle was a tenth of
+the position's range, and the learned T1 lifted unseen cups by the wall it had pinched
+(docs/journal.md, issue 59). Squashed at 4 cm, the two lie far apart.
 
 Action step (11-D): ``p_RE`` (3), ``R_RE`` as 6D (6), gripper command (1),
 self-progress (1). Actions of a chunk share the reference of the observation
@@ -67,9 +75,12 @@ ACTION_PROGRESS = 10
 
 # What each dimension of a state or action step holds (the normaliser scales each kind
 # its own way, afford.data.normalize): a position in metres, an entry of a 6D rotation
-# (already in [-1, 1]), or a quantity defined on [0, 1] (gripper, progress).
-POSITION, ROT6D, UNIT = "position", "rot6d", "unit"
-FIELD_KINDS = (POSITION, ROT6D, UNIT)
+# (already in [-1, 1]), a quantity defined on [0, 1] (gripper, progress), or a bounded
+# feature scaled to the range the demonstrations span (the contact-scale offset).
+POSITION, ROT6D, UNIT, RANGE = "position", "rot6d", "unit", "range"
+FIELD_KINDS = (POSITION, ROT6D, UNIT, RANGE)
+# Metres at which the tool's offset from the affordance is squashed (module docstring).
+NEAR_SCALE = 0.04
 ACTION_FIELDS = (POSITION,) * 3 + (ROT6D,) * 6 + (UNIT, UNIT)
 
 
@@ -113,7 +124,7 @@ class Representation:
 
     @property
     def state_dim(self) -> int:
-        return 19 if self.includes_target_position else 16
+        return len(self.state_fields)
 
     @property
     def action_dim(self) -> int:
@@ -121,9 +132,20 @@ class Representation:
 
     @property
     def state_fields(self) -> tuple[str, ...]:
-        """The kind of each state dimension: ``p_RT``, ``R_RT``, gripper, ``R_RA`` [, ``p_RA``]."""
+        """The kind of each state dimension: ``p_RT``, ``R_RT``, gripper, ``R_RA`` [, ``p_RA``],
+        the contact-scale offset."""
         fields = (POSITION,) * 3 + (ROT6D,) * 6 + (UNIT,) + (ROT6D,) * 6
-        return fields + ((POSITION,) * 3 if self.includes_target_position else ())
+        return fields + ((POSITION,) * 3 if self.includes_target_position else ()) + (RANGE,) * 3
+
+    @property
+    def state_names(self) -> list[str]:
+        """A name per state dimension (a dataset's column names)."""
+        six = [f"6d.{i}" for i in range(6)]
+        names = ([f"p_RT.{a}" for a in "xyz"] + [f"R_RT.{s}" for s in six] + ["gripper"]
+                 + [f"R_RA.{s}" for s in six])
+        if self.includes_target_position:
+            names += [f"p_RA.{a}" for a in "xyz"]
+        return names + [f"near_RT.{a}" for a in "xyz"]
 
     @property
     def action_fields(self) -> tuple[str, ...]:
@@ -172,6 +194,7 @@ class Representation:
         ]
         if self.includes_target_position:
             parts.append(X_RA[..., :3, 3])
+        parts.append(np.tanh((X_RT[..., :3, 3] - X_RA[..., :3, 3]) / NEAR_SCALE))
         return np.concatenate(parts, axis=-1)
 
     def encode_actions(self, anchor: Anchor, X_WE_target, gripper_cmd, progress, X_WA, X_WE) -> np.ndarray:
@@ -269,12 +292,12 @@ class ImageRepresentation(EndEffectorRepresentation):
     includes_target_position = False
 
     @property
-    def state_dim(self) -> int:
-        return 10
-
-    @property
     def state_fields(self) -> tuple[str, ...]:
         return (POSITION,) * 3 + (ROT6D,) * 6 + (UNIT,)
+
+    @property
+    def state_names(self) -> list[str]:
+        return [f"p_WE.{a}" for a in "xyz"] + [f"R_WE.6d.{i}" for i in range(6)] + ["gripper"]
 
     def encode_state(self, anchor: Anchor, X_WT, gripper, X_WA, X_WE) -> np.ndarray:
         X_WE = check_pose(X_WE, "X_WE")
