@@ -1,5 +1,7 @@
 """Controller tracking, events, reproducibility, observations, cameras and markers."""
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -247,8 +249,11 @@ def test_a_failed_warm_up_draws_the_next_layout_and_gives_up_with_a_clear_error(
     assert obs.gripper > 0.5  # the second warm-up grasped the cup
 
     monkeypatch.setattr(episode, "run_subtask", lambda *a, **k: type("Run", (), {"success": False})())
-    with pytest.raises(RuntimeError, match=r"T2 on layout 'ind' \(seed 3\) in 4 draws"):
+    with pytest.raises(episode.StagingError, match=r"T2 on layout 'ind' \(seed 3\) in 4 draws") as caught:
         world.reset(seed=3, tasks=("T2",))
+    error = pickle.loads(pickle.dumps(caught.value))  # as a worker process hands it back
+    assert (error.task, error.layout, error.seed, error.attempts) == ("T2", "ind", 3, 4)
+    assert str(error) == str(caught.value) and isinstance(error, RuntimeError)
 
 
 def test_homing_brings_the_arm_to_the_start_its_demonstrations_had():

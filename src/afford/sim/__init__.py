@@ -27,7 +27,7 @@ _HOME = {
     "EpisodeResult": "rollout", "run_episode": "rollout", "run_subtask": "rollout",
     "PHYSICS_DT": "scene",
     "Observation": "world", "TeaPhysics": "world",
-    "TeaWorld": "episode",
+    "StagingError": "episode", "TeaWorld": "episode",
 }
 
 __all__ = sorted(_HOME)

@@ -27,6 +27,19 @@ from afford.sim.subtasks import SUBTASKS, check_tasks, make_demonstrator
 from afford.sim.world import Observation, TeaPhysics
 
 STAGING_ATTEMPTS = 4  # layouts drawn from an episode's seed before reset gives up
+
+
+class StagingError(RuntimeError):
+    """``TeaWorld.reset`` drew ``attempts`` layouts from ``seed`` and reached the start
+    condition of ``task`` on none: the simulator's warm-up failed, not a policy under test."""
+
+    def __init__(self, task: str, layout: str, seed: int, attempts: int = STAGING_ATTEMPTS):
+        super().__init__(f"could not reach the start condition of {task} on layout {layout!r} "
+                         f"(seed {seed}) in {attempts} draws")
+        self.task, self.layout, self.seed, self.attempts = task, layout, seed, attempts
+
+    def __reduce__(self):  # pickles through a process pool with its fields
+        return type(self), (self.task, self.layout, self.seed, self.attempts)
 HOMING_SPEED = 0.6  # rad/s: the fastest joint of a homing move at its peak (Franka: 2.2-2.6)
 HOMING_SETTLE_TICKS = 5  # ticks the homed pose is held before the sub-task begins
 
@@ -95,8 +108,7 @@ class TeaWorld:
             if self._stage(tasks[0], sample, rng):
                 self.begin_subtask(tasks[0])
                 return self.observe(render)
-        raise RuntimeError(f"could not reach the start condition of {tasks[0]} on layout "
-                           f"{self.layout!r} (seed {self.seed}) in {STAGING_ATTEMPTS} draws")
+        raise StagingError(tasks[0], self.layout, self.seed)
 
     def _stage(self, task: str, sample, rng: np.random.Generator) -> bool:
         """Bring the world to the start condition of ``task``; False if a warm-up failed.

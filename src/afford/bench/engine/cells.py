@@ -35,7 +35,6 @@ from afford.evaluation import EVAL_SEED0, PERCEPTION_SOURCES
 from afford.policy.config import DEFAULT_PRESET
 
 RAY_RETRIES = 3  # a job whose worker process dies is run again this many times
-UNSTAGEABLE = "could not reach the start condition"  # how afford.sim.episode.TeaWorld.reset gives up
 
 
 
@@ -223,6 +222,8 @@ def _evaluate_stageable(cell: Cell, run) -> tuple[list, list, list[dict]]:
     is left out of the cell and listed, with the simulator's reason, so one such seed does
     not cost the cell and the run. Every other episode is the one a single call would give
     (an episode is a pure function of its seed)."""
+    from afford.sim.episode import StagingError  # the simulator loads where cells run
+
     outcomes, results, unstaged = [], [], []
 
     def keep(outcome, result):
@@ -236,10 +237,9 @@ def _evaluate_stageable(cell: Cell, run) -> tuple[list, list, list[dict]]:
         try:
             run(end - seed, seed, keep)
             break
-        except RuntimeError as exc:
+        except StagingError as exc:
             failed = seed + len(outcomes) - ran
-            # the sim's staging error is a plain RuntimeError; its message names the seed
-            if not (str(exc).startswith(UNSTAGEABLE) and f"(seed {failed})" in str(exc)):
+            if exc.seed != failed:  # not this cell's next start: something else went wrong
                 raise
             unstaged.append({"seed": failed, "reason": str(exc)})
             seed = failed + 1
