@@ -229,9 +229,15 @@ def spout_root(p: TeapotParams) -> np.ndarray:
     return np.array([p.radius - 0.01, 0.0, p.spout_z + 0.01])
 
 
+def spout_direction(p: TeapotParams) -> np.ndarray:
+    """The unit vector along the spout, root to tip, in the teapot's body frame (the way
+    poured tea leaves it)."""
+    return np.array([np.cos(p.spout_angle), 0.0, np.sin(p.spout_angle)])
+
+
 def spout_tip(p: TeapotParams) -> np.ndarray:
     """The spout's tip in the teapot's body frame (origin: the base's centre)."""
-    return spout_root(p) + p.spout_len * np.array([np.cos(p.spout_angle), 0.0, np.sin(p.spout_angle)])
+    return spout_root(p) + p.spout_len * spout_direction(p)
 
 
 def pour_axis_elevation(p: TeapotParams) -> float:

@@ -371,8 +371,8 @@ class TeaPhysics:
                 self.tea_pot_ml -= q_ml
                 self.tea_poured_ml += q_ml
                 self.tea_flow_ml_s = q_ml / CONTROL_DT
-                a = tp.spout_angle  # the stream leaves along the spout (the frame's x is the pour axis)
-                outflow = X_T[:3, :3] @ np.array([math.cos(a), 0.0, math.sin(a)])
+                # the stream leaves along the spout (the spout frame's x is the pour axis)
+                outflow = X_T[:3, :3] @ ob.spout_direction(tp)
                 emit_vol, tip, vel0 = q_ml / n_sub, X_S[:3, 3].copy(), outflow * v_exit
         if emit_vol == 0.0 and len(self._drops_vol) == 0:
             return
