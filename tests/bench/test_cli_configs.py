@@ -31,9 +31,10 @@ def test_the_words_reach_the_config():
     from afford.bench.table1 import Table1Config
 
     common = ["--episodes", "2", "--cache", "c", "--out", "o", "--workers", "1", "--preset", "cpu", "--epochs", "3",
-              "--noise-copies", "0", "--on-jump", "refuse", "--threshold", "0.9", "--allow-dirty", "--reuse-stale"]
+              "--noise-copies", "0", "--on-jump", "refuse", "--threshold", "0.9", "--allow-dirty", "--reuse-stale",
+              "--train-seed", "4"]
     settings = Settings(episodes=2, cache="c", out="o", workers=1, preset="cpu", epochs=3, noise_copies=0,
-                        on_jump="refuse", threshold=0.9, allow_dirty=True, reuse_stale=True)
+                        on_jump="refuse", threshold=0.9, allow_dirty=True, reuse_stale=True, train_seed=4)
     assert parse_config(["table1", "--tasks", "T1, cup_rearrangement", "--reprs", "global", "--demos", "4",
                          "--layouts", "ood", *common]) == Table1Config(("T1", "cup_rearrangement"), ("global",), 4,
                                                                        ("ood",), settings)
@@ -52,7 +53,18 @@ def test_a_config_checks_itself_whoever_builds_it():
         Settings(preset="huge")
     with pytest.raises(InputError, match="training seeds"):
         SeedsConfig(seeds=(-1,))
+    with pytest.raises(InputError, match="a training seed is a whole number >= 0, got -1"):
+        Settings(train_seed=-1)
     assert Table1Config(tasks=["T1"]).tasks == ("T1",)  # a list from Python becomes a tuple
+
+
+def test_a_training_seed_trains_every_cell_but_the_seeds_bench_chooses_its_own():
+    from afford.bench import seeds, table1
+
+    assert {c.train_seed for c in table1.cells(parse_config(["table1", "--train-seed", "3"]))} == {3}
+    assert {c.train_seed for c in seeds.cells(parse_config(["seeds", "--seeds", "0,2"]))} == {0, 2}
+    with pytest.raises(SystemExit):  # the seeds bench has --seeds instead
+        parse_config(["seeds", "--train-seed", "3"])
 
 
 def test_paper_words_become_its_config_on_the_reporting_seeds():

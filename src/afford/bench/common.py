@@ -45,6 +45,7 @@ class Settings:
     allow_dirty: bool = False  # write into the repository's results/ from a tree with uncommitted changes
     reuse_stale: bool = False  # reuse cached artefacts made by other code than today's
     seed0: int = EVAL_SEED0  # first evaluation seed of every cell (afford.bench.engine.seed_ranges)
+    train_seed: int = 0  # seed of every sub-policy's training (the seeds bench sets its own per cell)
 
     def __post_init__(self):
         if self.preset not in PRESETS:
@@ -55,13 +56,15 @@ class Settings:
             raise InputError(f"a switch threshold lies between 0 and 1, got {self.threshold}")
         if isinstance(self.seed0, bool) or not isinstance(self.seed0, int) or self.seed0 < 0:
             raise InputError(f"the first evaluation seed is a whole number >= 0, got {self.seed0!r}")
+        if isinstance(self.train_seed, bool) or not isinstance(self.train_seed, int) or self.train_seed < 0:
+            raise InputError(f"a training seed is a whole number >= 0, got {self.train_seed!r}")
         object.__setattr__(self, "overrides", tuple((str(k), v) for k, v in self.overrides))
 
     def cell_options(self) -> dict:
         """The :class:`~afford.bench.engine.cells.Cell` fields these settings decide."""
         return {"preset": self.preset, "epochs": self.epochs, "noise_copies": self.noise_copies,
                 "overrides": self.overrides, "on_jump": self.on_jump, "threshold": self.threshold,
-                "seed0": self.seed0}
+                "seed0": self.seed0, "train_seed": self.train_seed}
 
     def run_cells(self, cells):
         """The records of ``cells`` (:func:`~afford.bench.engine.cells.run_cells`) in this cache."""

@@ -47,7 +47,7 @@ def _cells(config: SeedsConfig) -> dict:
 
     settings, opts = config.settings, config.settings.cell_options()
     return {(t, s, lay): Cell(TASK_GROUPS[t][1], config.repr, config.demos, lay, settings.episodes,
-                              train_seed=s, **opts)
+                              **{**opts, "train_seed": s})
             for t in config.tasks for s in config.seeds for lay in config.layouts}
 
 

@@ -122,7 +122,9 @@ def _unit_interval(value: str) -> float:
 # --- what the cell-running experiments share ------------------------------------------------
 
 
-def add_common_arguments(p, episodes: int = 20, out: str | None = None) -> None:
+def add_common_arguments(p, episodes: int = 20, out: str | None = None, train_seed: bool = True) -> None:
+    """The options every cell-running experiment takes; ``train_seed=False`` for one that
+    chooses its own training seeds (``--seeds``)."""
     from afford.bench.common import Settings
     from afford.compose.spec import ON_JUMP
     from afford.policy.config import PRESET_HELP
@@ -136,6 +138,10 @@ def add_common_arguments(p, episodes: int = 20, out: str | None = None) -> None:
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
     p.add_argument("--epochs", type=int, default=None, help="override the training preset's epochs")
     p.add_argument("--preset", default=d.preset, help=f"policy preset: {PRESET_HELP} (default {d.preset})")
+    if train_seed:
+        p.add_argument("--train-seed", type=int, default=d.train_seed,
+                       help="seed of every sub-policy's training: initial weights, batches, noisy copies "
+                            f"(default {d.train_seed}); another seed trains and evaluates every cell again")
     p.add_argument("--noise-copies", type=int, default=d.noise_copies,
                    help=f"noisy copies of every training window (default {d.noise_copies}, as the authors)")
     p.add_argument("--on-jump", choices=ON_JUMP, default=d.on_jump,
@@ -157,7 +163,8 @@ def settings(args, **fixed):
 
     return Settings(episodes=args.episodes, cache=args.cache, out=args.out, workers=args.workers,
                     preset=args.preset, epochs=args.epochs, noise_copies=args.noise_copies, on_jump=args.on_jump,
-                    threshold=args.threshold, allow_dirty=args.allow_dirty, reuse_stale=args.reuse_stale, **fixed)
+                    threshold=args.threshold, allow_dirty=args.allow_dirty, reuse_stale=args.reuse_stale,
+                    **({"train_seed": args.train_seed} if "train_seed" in args else {}), **fixed)
 
 
 def _demos(p, what: str = "demonstrations per sub-task") -> None:
@@ -196,10 +203,10 @@ def _seeds_args(p):
     p.add_argument("--tasks", default=tasks, help=f"rows (default {tasks})")
     _repr(p)
     p.add_argument("--seeds", default="0,1,2",
-                   help="training seeds (default 0,1,2; seed 0 is the policy every other bench trains)")
+                   help="training seeds (default 0,1,2; seed 0 is what every other bench trains unless told --train-seed)")
     _demos(p)
     p.add_argument("--layouts", default="ind,ood", help="layouts (default ind,ood)")
-    add_common_arguments(p)
+    add_common_arguments(p, train_seed=False)
 
 
 def _seeds(args):
@@ -447,7 +454,8 @@ def _paper_args(p):
     p.add_argument("--reprs", default=",".join(d.reprs), help=f"Table 1's frames (default {','.join(d.reprs)})")
     p.add_argument("--robustness-reprs", default=",".join(d.robustness_reprs),
                    help="frames on the robustness sets (default: Table 1's)")
-    p.add_argument("--seeds", default="0,1,2", help="training seeds of the oriented base rows (default 0,1,2)")
+    p.add_argument("--seeds", default="0,1,2", help="training seeds of the oriented base rows (default 0,1,2); every other part trains "
+                        "with --train-seed")
     p.add_argument("--sample-demos", default="10,20,30,50",
                    help="sample efficiency's demonstration counts (default 10,20,30,50)")
     _demos(p)

@@ -69,6 +69,8 @@ FALLBACK = {
                                  "oriented_paper": 4.1},
     },
 }
+# Seconds per episode guessed for a sub-task that neither the references nor FALLBACK have run.
+UNSEEN_ROW_S = 1.5
 FALLBACK_SOURCE = "afford.bench.engine.plan.FALLBACK (the results/paper/ run at 93206ce, 2-core AMD EPYC VM)"
 RECORD_S_PER_DEMO = 1.0  # afford demo at cc8ff0e recorded 10 scripted T1+T2 demonstrations in 10 s
 
@@ -277,39 +279,30 @@ def _network_dict(config, dims: dict) -> dict:
 def evaluation_seconds(cell, refs: References, notes: Counter) -> float:
     """Seconds of one core to evaluate ``cell``."""
     tasks = "+".join(cell.tasks)
-    same = refs.eval_s.get((tasks, cell.representation))
-    if same:
-        notes.update(("eval same frame",))
-        per_episode = statistics.median(same)
-    else:
-        other = [v for (t, _), vs in refs.eval_s.items() if t == tasks for v in vs]
-        if other:
-            notes.update(("eval other frame",))
-            per_episode = statistics.median(other)
-        elif tasks in FALLBACK["eval_s_per_episode"]:
-            own = cell.representation in FALLBACK["eval_s_per_episode"][tasks]
-            notes.update(("fallback eval" if own else "fallback eval other frame",))
-            per_episode = _fallback_episode_s(tasks, cell.representation)
-        else:  # the sum of the sub-tasks' own rows (each staged on its own: an overestimate)
-            notes.update(("eval sum of rows",))
-            per_episode = sum(_row_seconds(t, cell.representation, refs) for t in cell.tasks)
+    per_episode, note = _episode_seconds(tasks, cell.representation, refs)
+    if note is None:  # the sum of the sub-tasks' own rows (each staged on its own: an overestimate)
+        note = "eval sum of rows"
+        per_episode = sum(_episode_seconds(t, cell.representation, refs)[0] or UNSEEN_ROW_S for t in cell.tasks)
+    notes.update((note,))
     return per_episode * cell.episodes
 
 
-def _row_seconds(task: str, representation: str, refs: References) -> float:
-    for key in ((task, representation),):
-        if refs.eval_s.get(key):
-            return statistics.median(refs.eval_s[key])
-    other = [v for (t, _), vs in refs.eval_s.items() if t == task for v in vs]
+def _episode_seconds(tasks: str, representation: str, refs: References) -> tuple[float | None, str | None]:
+    """Seconds per episode of ``tasks`` in ``representation`` and the :data:`NOTES` key saying
+    where the number came from: the references' same frame, their other frames, else
+    :data:`FALLBACK`; ``(None, None)`` where none of them has the row."""
+    same = refs.eval_s.get((tasks, representation))
+    if same:
+        return statistics.median(same), "eval same frame"
+    other = [v for (t, _), vs in refs.eval_s.items() if t == tasks for v in vs]
     if other:
-        return statistics.median(other)
-    return _fallback_episode_s(task, representation) if task in FALLBACK["eval_s_per_episode"] else 1.5
-
-
-def _fallback_episode_s(tasks: str, representation: str) -> float:
-    """:data:`FALLBACK`'s seconds per episode of a row: its frame's, else the oriented frame's."""
-    per_frame = FALLBACK["eval_s_per_episode"][tasks]
-    return per_frame.get(representation, per_frame["oriented"])
+        return statistics.median(other), "eval other frame"
+    per_frame = FALLBACK["eval_s_per_episode"].get(tasks)
+    if per_frame is None:
+        return None, None
+    if representation in per_frame:
+        return per_frame[representation], "fallback eval"
+    return per_frame["oriented"], "fallback eval other frame"
 
 
 NOTES = {
