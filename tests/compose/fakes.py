@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from afford.compose import RobotState
-from afford.frames import make_pose
+from afford.frames import make_pose, make_representation
 
 
 class FakeRobot:
@@ -45,10 +45,10 @@ class FakeRobot:
 class ScriptedPolicy:
     """Holds the EE where it is (tool == EE) and reports a scripted progress."""
 
-    def __init__(self, progress, representation="oriented", state_dim=19, n_execute=8, action=None):
+    def __init__(self, progress, representation="oriented", state_dim=None, n_execute=8, action=None):
         self.progress = list(progress)
         self.representation = representation
-        self.state_dim = state_dim
+        self.state_dim = make_representation(representation).state_dim if state_dim is None else state_dim
         self.n_execute = n_execute
         self.calls = 0
         self.seen = []

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 from afford.compose import SafetyLimits, TaskRunner, spec_from_dict
-from afford.frames import make_pose, matrix_from_rot6d, rotation_z
+from afford.frames import make_pose, make_representation, matrix_from_rot6d, rotation_z
 
 from .fakes import FakeRobot, ScriptedPolicy
+
+STATE = make_representation("oriented").state_dim  # the oriented state's dimensions
 
 
 def spec(n=2, threshold=0.5, time_limit=10.0, **extra):
@@ -217,7 +219,7 @@ def test_runner_rejects_missing_or_mismatched_policies():
     with pytest.raises(ValueError, match=r"no policy for sub-task\(s\) \['S2'\]"):
         TaskRunner(spec(), {"S1": ScriptedPolicy([0.0])})
     with pytest.raises(ValueError, match="uses representation 'global'"):
-        TaskRunner(spec(n=1), {"S1": ScriptedPolicy([0.0], representation="global", state_dim=19)})
+        TaskRunner(spec(n=1), {"S1": ScriptedPolicy([0.0], representation="global", state_dim=STATE)})
     robot = FakeRobot({"other": make_pose(np.eye(3), [0.5, 0, 0])})
     with pytest.raises(ValueError, match="unknown affordance 'obj'"):
         TaskRunner(spec(n=1), {"S1": ScriptedPolicy([0.0])}).run(robot)
@@ -394,17 +396,17 @@ def test_the_policy_wrappers_pass_the_demonstrations_grasp_on():
 
 def test_a_policy_trained_on_its_own_progress_sees_what_it_predicted():
     progress = [0.03 * k for k in range(40)]
-    policy = ScriptedPolicy(progress, state_dim=20)
+    policy = ScriptedPolicy(progress, state_dim=STATE + 1)
     policy.progress_input = True
     TaskRunner(spec(n=1), {"S1": policy}).run(FakeRobot(obj_pose()))
     first, second = policy.seen[:2]
-    assert first[:, 19] == pytest.approx([0.0, 0.0])  # nothing predicted yet
+    assert first[:, STATE] == pytest.approx([0.0, 0.0])  # nothing predicted yet
     # the second chunk sees, with its two states, the progress of the steps executed before them
-    assert second[:, 19] == pytest.approx([progress[6], progress[7]])
-    assert second[-1, :19] == pytest.approx(first[-1, :19])  # the state itself is unchanged
-    plain = ScriptedPolicy(progress)  # a policy without it gets the 19-D state only
+    assert second[:, STATE] == pytest.approx([progress[6], progress[7]])
+    assert second[-1, :STATE] == pytest.approx(first[-1, :STATE])  # the state itself is unchanged
+    plain = ScriptedPolicy(progress)  # a policy without it gets the state only
     TaskRunner(spec(n=1), {"S1": plain}).run(FakeRobot(obj_pose()))
-    assert plain.seen[0].shape == (2, 19)
+    assert plain.seen[0].shape == (2, STATE)
 
 
 def test_the_policy_wrappers_pass_progress_input_on():

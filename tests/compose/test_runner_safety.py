@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from afford.compose import RobotState, TaskRunner, spec_from_dict
-from afford.frames import check_pose, make_pose
+from afford.frames import check_pose, make_pose, make_representation
 
 from .fakes import FakeRobot, ScriptedPolicy
 
@@ -37,7 +37,7 @@ class ChunkPolicy:
         self.chunks, self.k = list(chunks), 0
 
     def act(self, obs_history):
-        assert obs_history.shape == (2, 19) and np.all(np.isfinite(obs_history))
+        assert obs_history.shape == (2, make_representation("oriented").state_dim) and np.all(np.isfinite(obs_history))
         out = self.chunks[min(self.k, len(self.chunks) - 1)]
         self.k += 1
         return out

@@ -7,6 +7,7 @@ import pytest
 from afford.cli.main import main
 from afford.data import Dataset, load_training_windows
 from afford.data.check import check_dataset
+from afford.frames import make_representation
 from afford.sim import SUBTASKS
 
 
@@ -30,7 +31,7 @@ def test_collect_records_checks_and_resumes(tmp_path, capsys):
                                   "instruction": SUBTASKS["T1"].instruction}} and ep.q.shape[1] == 7
     assert check_dataset(out) == []
     w = load_training_windows(out, "oriented", task="T1")
-    assert w.obs.shape[1:] == (2, 19) and (w.affordance, w.tool) == ("cup_handle", "ee")
+    assert w.obs.shape[1:] == (2, make_representation("oriented").state_dim) and (w.affordance, w.tool) == ("cup_handle", "ee")
     assert main(["collect", "--task", "T9", "--demos", "1", "--out", str(tmp_path / "x")]) == 2
     assert "unknown --task 'T9'" in capsys.readouterr().err
 

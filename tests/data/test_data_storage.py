@@ -16,6 +16,7 @@ import pytest
 from afford.data import Dataset, DatasetWriter, make_synthetic_episode, write_episodes
 from afford.data.check import check_dataset
 from afford.data.storage import data_relpath
+from afford.frames import make_representation
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 
@@ -80,7 +81,7 @@ def test_state_and_action_are_the_default_representation(tmp_path):
     df = pd.read_parquet(tmp_path / "data")
     state = np.stack(df["observation.state"].to_numpy())
     action = np.stack(df["action"].to_numpy())
-    assert state.dtype == np.float32 and state.shape == (ep.length, 19) and action.shape == (ep.length, 11)
+    assert state.dtype == np.float32 and state.shape == (ep.length, make_representation("oriented").state_dim) and action.shape == (ep.length, 11)
     # Same numbers as the training windows (obs of step t = its state; the window's action at
     # its latest observation step = that step's action, since the reference is that step's).
     w = load_training_windows(tmp_path, representation="oriented", task="T2", noise_copies=0)

@@ -3,11 +3,15 @@
 import numpy as np
 import pytest
 
+from afford.frames import make_representation
 from afford.policy.config import SchedulerConfig, TrainConfig
 
 
-def make_windows(n=6, state_dim=19, seed=0, horizon=16):
-    """``n`` windows whose action chunks are distinct smooth functions of the observation."""
+def make_windows(n=6, state_dim=None, seed=0, horizon=16):
+    """``n`` windows whose action chunks are distinct smooth functions of the observation
+    (``state_dim``: the oriented state's by default)."""
+    if state_dim is None:
+        state_dim = make_representation("oriented").state_dim
     rng = np.random.default_rng(seed)
     # the first 16 dimensions and the actions draw from one stream whatever state_dim is,
     # the rest from another, so a longer state keeps the same windows

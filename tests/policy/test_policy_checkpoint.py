@@ -5,7 +5,11 @@ import numpy as np
 import pytest
 import torch
 
+from afford.frames import make_representation
 from afford.policy import CheckpointError, Policy
+
+STATE = make_representation("oriented").state_dim  # the oriented state's dimensions
+BASELINE = make_representation("global").state_dim  # a baseline's: the target's position too
 
 
 def test_checkpoint_holds_config_weights_and_training_state(tiny_run):
@@ -15,7 +19,7 @@ def test_checkpoint_holds_config_weights_and_training_state(tiny_run):
                                                  "train_state.safetensors", "train_state.json"}
     cfg = json.loads((ckpt / "config.json").read_text())
     assert cfg["representation"] == "oriented" and cfg["task"] == "T1"
-    assert (cfg["state_dim"], cfg["action_dim"], cfg["obs_horizon"]) == (19, 11, 2)
+    assert (cfg["state_dim"], cfg["action_dim"], cfg["obs_horizon"]) == (STATE, 11, 2)
     assert cfg["epoch"] == 4 and cfg["complete"] is True
     assert cfg["step"] == result.steps
     assert len(cfg["data_hash"]) >= 8
@@ -41,7 +45,7 @@ def test_checkpoint_holds_config_weights_and_training_state(tiny_run):
 def test_load_and_act_shapes(tiny_run):
     out, _, obs, _ = tiny_run
     policy = Policy.load(out, expect_representation="oriented")
-    assert policy.representation == "oriented" and policy.state_dim == 19
+    assert policy.representation == "oriented" and policy.state_dim == STATE
     assert policy.act(obs[0]).shape == (8, 11)
     assert policy.act(obs).shape == (len(obs), 8, 11)
     chunk = policy.predict_chunk(obs, seed=3)
@@ -91,10 +95,10 @@ def test_batched_call_matches_its_rows(tiny_run):
 def test_wrong_inputs_to_act_name_the_problem(tiny_run):
     out, _, obs, _ = tiny_run
     policy = Policy.load(out)
-    with pytest.raises(ValueError, match="state dimension must be 19.*got 22"):
-        policy.act(np.zeros((2, 22)))
-    with pytest.raises(ValueError, match=r"obs_history must have shape.*got \(3, 19\)"):
-        policy.act(np.zeros((3, 19)))
+    with pytest.raises(ValueError, match=f"state dimension must be {STATE}.*got {BASELINE}"):
+        policy.act(np.zeros((2, BASELINE)))
+    with pytest.raises(ValueError, match=rf"obs_history must have shape.*got \(3, {STATE}\)"):
+        policy.act(np.zeros((3, STATE)))
     bad = obs[0].copy()
     bad[0, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
@@ -161,7 +165,7 @@ def test_config_with_inconsistent_dims(tiny_run, tmp_path):
     ckpt = _copy(tiny_run, tmp_path)
 
     def wrong_state_dim(c):
-        c["state_dim"] = 22
+        c["state_dim"] = BASELINE
 
     _edit_config(ckpt, wrong_state_dim)
     with pytest.raises(CheckpointError, match="cond_dim"):
@@ -270,7 +274,7 @@ def test_loading_needs_no_training_code(tiny_run):
         "import sys, numpy as np\n"
         "from afford.policy import Policy\n"
         f"p = Policy.load({str(out)!r})\n"
-        "p.act(np.zeros((2, 19)))\n"
+        f"p.act(np.zeros((2, {STATE})))\n"
         "print(sorted(m for m in ('accelerate', 'afford.policy.train') if m in sys.modules))\n"
     )
     import os

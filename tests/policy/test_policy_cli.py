@@ -2,6 +2,7 @@
 
 from afford.cli.main import main
 from afford.data import load_training_windows, make_synthetic_episode, write_episodes
+from afford.frames import make_representation
 from afford.policy import Policy
 
 
@@ -60,8 +61,9 @@ def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_
     assert main(base + ["--out", str(tmp_path / "off"), "--no-progress-input", "--noise-sigma", "0.01"]) == 0
     capsys.readouterr()
     on, off = Policy.load(tmp_path / "default"), Policy.load(tmp_path / "off")
-    assert on.progress_input and on.state_dim == 20
-    assert not off.progress_input and off.state_dim == 19
+    state = make_representation("oriented").state_dim
+    assert on.progress_input and on.state_dim == state + 1
+    assert not off.progress_input and off.state_dim == state
 
     from afford.policy.checkpoint import read_config, resolve_checkpoint
 

@@ -4,10 +4,14 @@ import numpy as np
 import pytest
 from safetensors.torch import load_file
 
+from afford.frames import make_representation
 from afford.policy import Policy, get_preset
 from afford.policy.train import train_policy
 
 from .conftest import make_windows, tiny_config
+
+STATE = make_representation("oriented").state_dim  # the oriented state's dimensions
+BASELINE = make_representation("global").state_dim  # a baseline's: the target's position too
 
 
 def test_overfits_a_tiny_dataset(tmp_path):
@@ -197,10 +201,10 @@ def test_a_checkpoint_keeps_the_demonstrations_quickest_gripper_reversal(tmp_pat
     "obs_shape, act_shape, match",
     [
         ((5, 2), (5, 16, 11), "obs must have shape"),
-        ((5, 2, 19), (4, 16, 11), "actions must have shape"),
-        ((5, 2, 19), (5, 12, 11), "action_horizon 12, but the config's data recipe says 2 and 16"),
-        ((5, 3, 19), (5, 16, 11), "obs_horizon 3"),
-        ((5, 2, 22), (5, 16, 11), "state dim 22.*'oriented' has 19"),
+        ((5, 2, STATE), (4, 16, 11), "actions must have shape"),
+        ((5, 2, STATE), (5, 12, 11), "action_horizon 12, but the config's data recipe says 2 and 16"),
+        ((5, 3, STATE), (5, 16, 11), "obs_horizon 3"),
+        ((5, 2, BASELINE), (5, 16, 11), f"state dim {BASELINE}.*'oriented' has {STATE}"),
     ],
 )
 def test_bad_training_arrays(tmp_path, obs_shape, act_shape, match):
@@ -211,7 +215,7 @@ def test_bad_training_arrays(tmp_path, obs_shape, act_shape, match):
 
 def test_chunk_length_must_suit_the_network(tmp_path):
     with pytest.raises(ValueError, match="divisible"):
-        train_policy(np.zeros((5, 2, 19)), np.zeros((5, 13, 11)), tiny_config(data={"action_horizon": 13}),
+        train_policy(np.zeros((5, 2, STATE)), np.zeros((5, 13, 11)), tiny_config(data={"action_horizon": 13}),
                      tmp_path / "r", representation="oriented", progress=False)
 
 
@@ -248,14 +252,14 @@ def test_unknown_representation_and_preset(tmp_path):
                      progress=False)
 
 
-def test_baseline_state_dim_22(tmp_path):
-    obs, actions = make_windows(n=6, state_dim=22)
+def test_baseline_state_has_its_own_dims(tmp_path):
+    obs, actions = make_windows(n=6, state_dim=BASELINE)
     train_policy(obs, actions, tiny_config(epochs=1), tmp_path / "g", representation="global",
                  progress=False)
     policy = Policy.load(tmp_path / "g", expect_representation="global")
-    assert policy.state_dim == 22 and policy.model.config.cond_dim == 44
+    assert policy.state_dim == BASELINE and policy.model.config.cond_dim == 2 * BASELINE
     assert policy.act(obs[:2]).shape == (2, 8, 11)
-    with pytest.raises(ValueError, match="must be 22 for representation 'global'"):
+    with pytest.raises(ValueError, match=f"must be {BASELINE} for representation 'global'"):
         policy.act(np.zeros((2, 16)))
 
 
@@ -285,15 +289,15 @@ def test_a_policy_trained_on_its_own_progress_expects_it_with_each_state(tmp_pat
     w = load_training_windows(eps, "oriented", task="T1", **data)
     r = train_on_windows(w, tiny_config(epochs=1, data=data), tmp_path / "r", progress=False)
     policy = Policy.load(r.checkpoint, jit=False)
-    assert policy.progress_input and policy.state_dim == 20
-    assert policy.act(np.zeros((2, 20))).shape == (8, 11)
-    with pytest.raises(ValueError, match="state dimension must be 20"):
-        policy.act(np.zeros((2, 19)))
+    assert policy.progress_input and policy.state_dim == STATE + 1
+    assert policy.act(np.zeros((2, STATE + 1))).shape == (8, 11)
+    with pytest.raises(ValueError, match=f"state dimension must be {STATE + 1}"):
+        policy.act(np.zeros((2, STATE)))
     config_file = r.checkpoint / "config.json"
     cfg = json.loads(config_file.read_text())
     cfg["progress_input"] = False  # the normaliser still covers the progress: refused
     config_file.write_text(json.dumps(cfg))
-    with pytest.raises(CheckpointError, match="covers 20 dimensions, expected 19"):
+    with pytest.raises(CheckpointError, match=f"covers {STATE + 1} dimensions, expected {STATE}"):
         Policy.load(r.checkpoint)
     cfg["progress_input"] = "yes"
     config_file.write_text(json.dumps(cfg))
