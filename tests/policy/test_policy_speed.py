@@ -23,12 +23,14 @@ def test_the_policy_speed_benchmark_measures_what_it_says(capsys):
                                 "--json"]) == 0
     res = json.loads(capsys.readouterr().out)["results"][0]
     # what is measured, not how fast this machine happens to be today (no timing assertions)
+    from afford.frames import make_representation
     from afford.policy import get_preset
     from afford.policy.network import ConditionalUnet1D, count_parameters
 
     cfg = get_preset("cpu")
+    cond_dim = 2 * make_representation("oriented").state_dim  # two observed steps
     assert res["preset"] == "cpu" and res["train_batch"] == 16
-    assert res["parameters"] == count_parameters(ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 19)))
+    assert res["parameters"] == count_parameters(ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=cond_dim)))
     assert res["ddpm_steps"] == cfg.scheduler.num_train_timesteps == 100
     assert res["fast_sampler"] == f"{cfg.scheduler.sampler}-{cfg.scheduler.num_inference_steps}"
     for b in (1, 32):
@@ -43,10 +45,10 @@ def test_the_policy_speed_benchmark_measures_what_it_says(capsys):
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
-    model = ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=2 * 19)).eval()
+    model = ConditionalUnet1D(cfg.network(action_dim=11, cond_dim=cond_dim)).eval()
     with FlopCounterMode(display=False) as fc, torch.inference_mode():
         model(torch.zeros(COHERENT_CANDIDATES, 16, 11), torch.zeros(COHERENT_CANDIDATES, dtype=torch.long),
-              torch.zeros(COHERENT_CANDIDATES, 2 * 19))
+              torch.zeros(COHERENT_CANDIDATES, cond_dim))
     steps = cfg.scheduler.num_inference_steps
     assert np.isclose(res["act_b1_gflop"], steps * fc.get_total_flops() / 1e9)
     assert res["train_step_gflop"] > 2 * (16 / COHERENT_CANDIDATES) * fc.get_total_flops() / 1e9  # fwd + bwd
