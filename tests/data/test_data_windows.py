@@ -45,7 +45,7 @@ def test_shapes_and_decode_to_recorded_targets(root, rep_name):
     N = sum(L - 7 for L in lengths)  # starts -1 .. L-9
     assert w.obs.shape == (N, 2, rep.state_dim) and w.obs.dtype == np.float32
     assert w.actions.shape == (N, 16, 11) and w.actions.dtype == np.float32
-    assert w.state_dim == rep.state_dim == (19 if rep_name.startswith("oriented") else 10 if rep_name == "image" else 22)
+    assert w.state_dim == rep.state_dim  # its layout: tests/frames/test_representations.py
     assert (w.representation, w.task, w.affordance, w.tool) == (rep_name, "T2", "cup_rim", "spout")
     assert len(w.data_hash) == 64
     dec = w.decode(slice(None))
@@ -277,8 +277,9 @@ def test_progress_input_shows_each_observed_step_with_its_progress(root):
     _, eps = root
     plain = load_training_windows(eps, task="T1", noise_copies=1)
     w = load_training_windows(eps, task="T1", noise_copies=1, progress_input=True)
-    assert w.state_dim == 20 and w.obs.shape[2] == 20
-    np.testing.assert_array_equal(w.obs[..., :19], plain.obs)  # the state is as it was
+    state = plain.state_dim  # the progress comes after the state
+    assert w.state_dim == state + 1 and w.obs.shape[2] == state + 1
+    np.testing.assert_array_equal(w.obs[..., :state], plain.obs)  # the state is as it was
     np.testing.assert_array_equal(w.actions, plain.actions)
     clean = w.copy_index == 0
     s, e = _segment(eps[0], "T1")
@@ -286,10 +287,10 @@ def test_progress_input_shows_each_observed_step_with_its_progress(root):
     first = clean & (w.episode_index == eps[0].index)
     t = w.step_index[first] - s  # the latest observed step of each window
     # the observed progress is that step's own label (the window before it, the step before)
-    np.testing.assert_allclose(w.obs[first, -1, 19], labels[t], atol=1e-6)
-    np.testing.assert_allclose(w.obs[first, 0, 19], labels[np.maximum(t - 1, 0)], atol=1e-6)
-    noisy = w.obs[~clean][..., 19]
-    assert 0.0 <= noisy.min() and noisy.max() <= 1.0 and np.abs(noisy - w.obs[clean][..., 19]).max() > 0.01
+    np.testing.assert_allclose(w.obs[first, -1, state], labels[t], atol=1e-6)
+    np.testing.assert_allclose(w.obs[first, 0, state], labels[np.maximum(t - 1, 0)], atol=1e-6)
+    noisy = w.obs[~clean][..., state]
+    assert 0.0 <= noisy.min() and noisy.max() <= 1.0 and np.abs(noisy - w.obs[clean][..., state]).max() > 0.01
     assert w.normalizers()[0].kinds[-1] == "unit" and w.data_hash != plain.data_hash
 
 
