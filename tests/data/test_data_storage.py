@@ -47,7 +47,7 @@ def test_round_trip_is_exact(tmp_path):
     assert info["total_frames"] == sum(e.length for e in eps)
     assert info["features"]["X_WE"]["shape"] == [16]
     assert info["features"]["q"]["shape"] == [7]
-    assert info["features"]["observation.state"]["shape"] == [19]
+    assert info["features"]["observation.state"]["shape"] == [make_representation("oriented").state_dim]
     assert info["features"]["action"]["shape"] == [11]
     assert info["total_tasks"] == 2
     afford = json.loads((tmp_path / "meta/afford.json").read_text())
