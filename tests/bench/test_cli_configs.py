@@ -63,6 +63,8 @@ def test_a_training_seed_trains_every_cell_but_the_seeds_bench_chooses_its_own()
 
     assert {c.train_seed for c in table1.cells(parse_config(["table1", "--train-seed", "3"]))} == {3}
     assert {c.train_seed for c in seeds.cells(parse_config(["seeds", "--seeds", "0,2"]))} == {0, 2}
+    with pytest.raises(InputError, match="a training seed is a whole number >= 0, got -1"):
+        parse_config(["table1", "--train-seed", "-1"])
     with pytest.raises(SystemExit):  # the seeds bench has --seeds instead
         parse_config(["seeds", "--train-seed", "3"])
 

@@ -143,3 +143,24 @@ def test_without_references_each_frame_is_timed_by_its_own_fallback(tmp_path):
         assert seconds == pytest.approx(20 * per_frame[repr_]) and "the same tasks and frame" in sources
     seconds, sources = timed("image", "image")  # no fallback of its own: the oriented frame's, and it says so
     assert seconds == pytest.approx(20 * per_frame["oriented"]) and "the oriented frame's" in sources
+
+
+def test_an_episode_is_timed_from_the_nearest_reference_there_is():
+    from collections import Counter
+
+    from afford.bench.engine.cells import Cell
+    from afford.bench.engine.plan import FALLBACK, References, evaluation_seconds
+
+    refs = References(eval_s={("T1", "global"): [2.0, 4.0], ("T1", "oriented"): [1.0]})
+    notes = Counter()
+    assert evaluation_seconds(Cell(("T1",), "oriented", 10, "ind", 2), refs, notes) == 2.0
+    assert evaluation_seconds(Cell(("T1",), "affordance", 10, "ind", 2), refs, notes) == 2 * 2.0  # median of T1's
+    fallback = FALLBACK["eval_s_per_episode"]["T2"]
+    assert evaluation_seconds(Cell(("T2",), "global", 10, "ind", 1), refs, notes) == fallback["global"]
+    assert notes == Counter({"eval same frame": 1, "eval other frame": 1, "fallback eval": 1})
+    # a composite no reference ran: its rows summed, each from its own nearest reference
+    unseen = ("T2", "T3", "T4")
+    assert "+".join(unseen) not in FALLBACK["eval_s_per_episode"]
+    per_episode = sum(FALLBACK["eval_s_per_episode"][t]["oriented"] for t in unseen)
+    assert evaluation_seconds(Cell(unseen, "oriented", 10, "ind", 3), refs, notes) == pytest.approx(3 * per_episode)
+    assert notes["eval sum of rows"] == 1

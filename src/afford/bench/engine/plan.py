@@ -282,7 +282,8 @@ def evaluation_seconds(cell, refs: References, notes: Counter) -> float:
     per_episode, note = _episode_seconds(tasks, cell.representation, refs)
     if note is None:  # the sum of the sub-tasks' own rows (each staged on its own: an overestimate)
         note = "eval sum of rows"
-        per_episode = sum(_episode_seconds(t, cell.representation, refs)[0] or UNSEEN_ROW_S for t in cell.tasks)
+        rows = (_episode_seconds(t, cell.representation, refs)[0] for t in cell.tasks)
+        per_episode = sum(UNSEEN_ROW_S if s is None else s for s in rows)
     notes.update((note,))
     return per_episode * cell.episodes
 
