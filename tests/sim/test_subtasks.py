@@ -134,3 +134,45 @@ def test_a_registry_entry_alone_makes_demo_collect_train_and_a_spec_work(tmp_pat
 
     loaded = spec_from_dict(loads_toml(text.replace("{runs}", str(tmp_path / "runs"))))
     assert loaded.subtasks[0].policy == run and loaded.subtasks[0].threshold == 0.9
+
+
+def _at(hand_xy, handle_xy=(0.5, 0.0)):
+    """An observation with the hand and the cup's handle at these table positions."""
+    X_WE, X_WA = np.eye(4), np.eye(4)
+    X_WE[:2, 3], X_WA[:2, 3] = hand_xy, handle_xy
+    return SimpleNamespace(X_WE=X_WE, affordances={"cup_handle": X_WA}, gripper=0.0)
+
+
+def test_a_turn_made_again_keeps_the_goal_its_subtask_began_with():
+    from afford.sim.demos import TURNED_FROM, turn_goal
+
+    start, over_the_cup = _at((0.3, 0.0)), _at((0.5, 0.05))  # homed short of the cup; then above it
+    ctx = {}
+    goal = turn_goal(start, "cup_handle", "cup", np.random.default_rng(0), ctx)
+    assert ctx[TURNED_FROM] == pytest.approx(np.pi)  # from the handle back toward the hand
+    again = turn_goal(over_the_cup, "cup_handle", "cup", np.random.default_rng(0), ctx)
+    fresh = turn_goal(over_the_cup, "cup_handle", "cup", np.random.default_rng(0))
+    assert again == goal and abs(fresh - goal) > 1.0  # measured from the hand above the cup it would differ
+
+
+def test_replan_plans_from_the_next_observation_and_keeps_only_the_turns_start():
+    from afford.sim.demos import TURNED_FROM, Demonstrator, const_goal
+
+    seen = []
+
+    def planner(obs, rng, ctx):
+        seen.append((obs, dict(ctx)))
+        ctx.setdefault(TURNED_FROM, 1.0)
+        ctx["goal"] = len(seen)
+        return [Phase(const_goal(obs.X_WE), 0.0, duration=0.2, min_ticks=1)]
+
+    d = Demonstrator("T1", np.random.default_rng(0), planner)
+    first, second = _at((0.3, 0.0)), _at((0.5, 0.05))
+    while not d.done:
+        d.act(first)
+    d.replan()
+    assert not d.done
+    X, _ = d.act(second)
+    assert [obs for obs, _ in seen] == [first, second]
+    assert seen[1][1] == {TURNED_FROM: 1.0}  # what the plan made of the first start is forgotten
+    assert np.allclose(X[:3, 3], second.X_WE[:3, 3])  # from where the hand is now

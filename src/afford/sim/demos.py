@@ -131,6 +131,13 @@ class Demonstrator:
                 self._begin(obs)
         return X, float(np.clip(g, 0.0, 1.0))
 
+    def replan(self) -> None:
+        """Plan the sub-task afresh on the next ``act``, from where the hand is then (as a
+        person redoes what a disturbance undid), keeping only what its start fixed (the
+        direction a turn's goal is measured from, ``TURNED_FROM``)."""
+        self.phases, self.i, self.done = None, 0, False
+        self.ctx = {k: v for k, v in self.ctx.items() if k == TURNED_FROM}
+
     def _goal(self, ph, obs):
         return self.X_start if ph.goal is None else ph.goal(obs)
 
@@ -287,7 +294,10 @@ def turn_phase(goal, gripper: float, duration: float, ctx, aff: str, center: str
     return ph
 
 
-def turn_goal(obs, aff: str, obj: str, rng) -> float:
+TURNED_FROM = "turned_from"  # ctx key: the direction a turn's goal is measured from (turn_goal)
+
+
+def turn_goal(obs, aff: str, obj: str, rng, ctx: dict | None = None) -> float:
     """Where (world yaw from the object's axis) T1's and T3's turns leave the handle.
 
     Set in the policy's own frame: ``TURNED_HANDLE`` (given relative to the robot's
@@ -297,9 +307,17 @@ def turn_goal(obs, aff: str, obj: str, rng) -> float:
     the cup (its handle is 7 cm off its axis) and 50 for the teapot (10.5 cm). A goal
     from the robot's bearing would differ from demonstration to demonstration by that
     much in the frame, where the policy cannot see why (measured: the learned T3 turned
-    the teapot a median 25 deg from the demonstrator's goal on the same layout)."""
+    the teapot a median 25 deg from the demonstrator's goal on the same layout).
+
+    The direction is noted in ``ctx`` (under ``TURNED_FROM``) the first time: a plan made
+    again later in the sub-task (:meth:`Demonstrator.replan`, the hand then over the
+    object) turns toward the goal the sub-task began with, which is also what its success
+    predicate measures from (``predicates.note_turn_start``)."""
     d = obs.X_WE[:3, 3] - obs.affordances[aff][:3, 3]
-    return math.atan2(d[1], d[0]) + TURNED_HANDLE[obj] - np.pi + rng.uniform(-0.08, 0.08)
+    toward = math.atan2(d[1], d[0])
+    if ctx is not None:
+        toward = ctx.setdefault(TURNED_FROM, toward)
+    return toward + TURNED_HANDLE[obj] - np.pi + rng.uniform(-0.08, 0.08)
 
 
 def hand_down(y_dir: np.ndarray, p) -> np.ndarray:

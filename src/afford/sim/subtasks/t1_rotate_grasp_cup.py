@@ -125,7 +125,7 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
         c0 = obs.affordances[center][:3, 3]
         phi0 = handle_bearing(obs, aff, center)
         r_wall = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2])) - RIM_FROM_BAR
-        delta, off, side_sign = pinch_grip(obs, c0, r_wall, phi0, turn_goal(obs, aff, obj, rng), yaw_bias)
+        delta, off, side_sign = pinch_grip(obs, c0, r_wall, phi0, turn_goal(obs, aff, obj, rng, ctx), yaw_bias)
         ctx["goal"] = phi0 + delta
         z_pinch = obs.affordances[aff][2, 3] + rng.uniform(-0.004, 0.004)
         z_over_rim = obs.affordances[rim][2, 3] + 0.03

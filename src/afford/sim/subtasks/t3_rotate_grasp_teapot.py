@@ -66,7 +66,7 @@ def _plan_rotate_and_grasp(aff: str, center: str, obj: str, yaw_bias: float = 0.
         st = operator_style(rng)
         c0 = obs.affordances[center][:3, 3]
         phi0 = handle_bearing(obs, aff, center)
-        delta = wrap(turn_goal(obs, aff, obj, rng) - phi0)
+        delta = wrap(turn_goal(obs, aff, obj, rng, ctx) - phi0)
         ctx["goal"] = phi0 + delta
         r_bar = float(np.linalg.norm((obs.affordances[aff][:3, 3] - c0)[:2]))
         sgn = 1.0 if delta >= 0 else -1.0
