@@ -29,13 +29,14 @@ MARKER_IMAGE_SIZE = (960, 1280)
 
 def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation: str,
               thresholds: dict[str, float] | None = None, name: str | None = None,
-              safety: dict | None = None):
+              safety: dict | None = None, time_limits: dict[str, float] | None = None):
     """A :class:`TaskSpec` for consecutive sim sub-tasks with the sim's frame names.
 
     The fields are the sub-task registry's, as in the shipped specs
     (``afford.sim.subtasks.specs.subtask_fields``): each sub-task switches at
     ``thresholds[t]`` if given, else at its own threshold (``SubTask.threshold``, derived
-    from the demonstrations by ``afford sim thresholds``). A later sub-task whose
+    from the demonstrations by ``afford sim thresholds``), and may run ``time_limits[t]``
+    seconds if given, else its own ``max_steps``. A later sub-task whose
     demonstrations began at the homed arm (T3, T6) starts there (``home_first``)."""
     from afford.compose import spec_from_dict
     from afford.sim.subtasks.specs import subtask_fields
@@ -45,6 +46,8 @@ def make_spec(tasks: Sequence[str], policy_dirs: dict[str, Path], representation
         fields = subtask_fields(t, first=i == 0)
         if thresholds and t in thresholds:
             fields["threshold"] = thresholds[t]
+        if time_limits and t in time_limits:
+            fields["time_limit"] = time_limits[t]
         subtasks.append({"name": t, "policy": str(policy_dirs[t]), **fields})
     return spec_from_dict({"name": name or "+".join(tasks), "representation": representation,
                            "subtask": subtasks, "safety": safety or {}})

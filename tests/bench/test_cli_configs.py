@@ -43,6 +43,17 @@ def test_the_words_reach_the_config():
                                                            undo=False))
 
 
+def test_a_disturbance_time_limit_reaches_both_cells_of_the_disturbed_sub_task_only():
+    from afford.bench import disturbance
+
+    plain, disturbed = disturbance.cells(parse_config(["disturbance", "--time-limit", "90"]))
+    assert plain.time_limits == disturbed.time_limits == (("T1", 90.0),)
+    assert plain.disturbance is None and disturbed.disturbance is not None
+    assert {c.time_limits for c in disturbance.cells(parse_config(["disturbance"]))} == {()}
+    with pytest.raises(InputError, match="a time limit is a number of seconds > 0, got 0.0"):
+        parse_config(["disturbance", "--time-limit", "0"])
+
+
 def test_a_config_checks_itself_whoever_builds_it():
     from afford.bench.seeds import SeedsConfig
     from afford.bench.table1 import Table1Config

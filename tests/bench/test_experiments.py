@@ -42,15 +42,17 @@ def test_cell_keys_name_everything_that_changes_the_result():
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=Disturbance.default("T2")),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, on_jump="refuse"),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, threshold=0.95),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, time_limits=(("T1", 60.0),)),
         Cell(("T1",), "oriented", 10, "ind", 20),
     ]
     keys = {a.key} | {c.key for c in variants}
     assert len(keys) == len(variants) + 1
     assert "/" not in a.key and " " not in a.key and a.key.startswith("T1+T2-oriented-10d-ind-20ep-")
     # every field of the cell is part of its identity, so a new field cannot be left out of the key;
-    # training seed 0 is left out, so cells measured before it was a field keep their keys
-    assert set(a.identity()) == {f.name for f in fields(Cell)} - {"train_seed"}
-    assert set(replace(a, train_seed=2).identity()) == {f.name for f in fields(Cell)}
+    # training seed 0 and no time limits are left out, so cells measured before they were
+    # fields keep their keys
+    assert set(a.identity()) == {f.name for f in fields(Cell)} - {"train_seed", "time_limits"}
+    assert set(replace(a, train_seed=2, time_limits=(("T2", 5),)).identity()) == {f.name for f in fields(Cell)}
     # equal settings give equal keys, however they were spelt
     assert Cell(["T1"], "oriented", threshold=1).key == Cell(("T1",), "oriented", threshold=1.0).key
     assert replace(t1, shift=list(t1.shift)) == t1  # a list from JSON equals the tuple
@@ -83,6 +85,9 @@ def test_cells_refuse_settings_that_cannot_run():
         Disturbance.default("T5")
     with pytest.raises(ValueError, match=">= 0 seconds"):
         Disturbance.default("T1", at_s=-1.0)
+    for limits in ((("T2", 30.0),), (("T1", 0.0),), (("T1", float("nan")),)):
+        with pytest.raises(InputError, match="a time limit is a sub-task among"):
+            Cell(("T1",), "oriented", time_limits=limits)
 
 
 def test_a_cell_spec_carries_its_threshold_and_safety_mode(tmp_path):
@@ -97,6 +102,18 @@ def test_a_cell_spec_carries_its_threshold_and_safety_mode(tmp_path):
 
     assert [s.threshold for s in cell_spec(Cell(("T1",), "oriented"), dirs).subtasks] == \
         [SUBTASKS["T1"].threshold]
+
+
+def test_a_cell_spec_gives_a_sub_task_the_time_the_cell_names_and_the_others_their_own(tmp_path):
+    from afford.bench.engine.cells import cell_spec
+    from afford.sim import CONTROL_DT
+    from afford.sim.subtasks import SUBTASKS
+
+    dirs = {"T1": tmp_path / "T1", "T2": tmp_path / "T2"}
+    own = [s.time_limit for s in cell_spec(Cell(("T1", "T2"), "oriented"), dirs).subtasks]
+    assert own == [SUBTASKS["T1"].max_steps * CONTROL_DT, SUBTASKS["T2"].max_steps * CONTROL_DT]
+    longer = cell_spec(Cell(("T1", "T2"), "oriented", time_limits=(("T1", 90),)), dirs)
+    assert [s.time_limit for s in longer.subtasks] == [90.0, own[1]]
 
 
 def test_policies_are_shared_between_cells_that_need_the_same_training():

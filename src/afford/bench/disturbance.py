@@ -27,6 +27,7 @@ object the gripper is on.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +36,7 @@ import numpy as np
 
 from afford.bench.common import Settings, check_counts, check_fields
 from afford.bench.engine.hooks import Disturbance
+from afford.errors import InputError
 from afford.files import save_figure
 from afford.frames import ALL_REPRESENTATIONS
 
@@ -50,10 +52,15 @@ class DisturbanceConfig:
     repr: str = "oriented"
     demos: int = 10  # demonstrations per sub-task
     settings: Settings = field(default_factory=Settings)
+    # seconds the disturbed sub-task may run, in both cells (None: its spec's time limit):
+    # redoing what the disturbance undid takes longer than one attempt
+    time_limit: float | None = None
 
     def __post_init__(self):
         check_fields(self, repr=(ALL_REPRESENTATIONS, "representation"))
         check_counts(demos=self.demos)
+        if self.time_limit is not None and not (math.isfinite(self.time_limit) and self.time_limit > 0):
+            raise InputError(f"a time limit is a number of seconds > 0, got {self.time_limit}")
 
 
 def _after(trace, subtask, start, lo, hi):
@@ -188,8 +195,9 @@ def cells(config: DisturbanceConfig) -> list:
 
     settings, disturbance = config.settings, config.disturbance
     opts = settings.cell_options()
+    limits = () if config.time_limit is None else ((disturbance.subtask, config.time_limit),)
     return [Cell(disturbance.target.tasks, config.repr, config.demos, "ind", settings.episodes, keep_steps=True,
-                 disturbance=d, **opts) for d in (None, disturbance)]
+                 disturbance=d, time_limits=limits, **opts) for d in (None, disturbance)]
 
 
 def run(config: DisturbanceConfig) -> Path:
@@ -241,6 +249,8 @@ def run(config: DisturbanceConfig) -> Path:
                        f"still finished {sub} successfully. Progress vs undisturbed: mean progress over those "
                        "2 s minus the twin's (median [min, max] over episodes; the two runs are identical "
                        "until the disturbance).")
+    if config.time_limit is not None:
+        table.notes.append(f"{sub} may run {config.time_limit:g} s in both rows, instead of its spec's time limit.")
     if tasks == (sub,) and sub != "T1":
         table.notes.append(f"{sub} runs alone: the simulator stages its start with the scripted demonstrator "
                            "(the cup already in the hand), as Table 1's single sub-task rows do.")

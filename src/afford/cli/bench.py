@@ -355,6 +355,10 @@ def _disturbance_args(p):
     p.add_argument("--turn", type=float, default=None,
                    help="how far the object is turned, degrees (default: T1 turns the cup back by what "
                         "it was turned since T1 began, T2 does not turn the saucer)")
+    p.add_argument("--time-limit", type=float, default=None,
+                   help="seconds the disturbed sub-task may run, in both the disturbed and the undisturbed "
+                        "cell (default: its spec's, 30 s for T1 and 20 s for T2; a redo after the "
+                        "disturbance takes longer than one attempt: benchmarks/demonstrator_recovery.py)")
     add_common_arguments(p)
 
 
@@ -380,7 +384,8 @@ def disturbance_from_args(args):
 def _disturbance(args):
     from afford.bench.disturbance import DisturbanceConfig
 
-    return DisturbanceConfig(disturbance_from_args(args), args.repr, args.demos, settings(args))
+    return DisturbanceConfig(disturbance_from_args(args), args.repr, args.demos, settings(args),
+                             time_limit=args.time_limit)
 
 
 def _moving_base_args(p):

@@ -15,6 +15,7 @@ inputs changed since is evaluated again unless ``reuse_stale``.
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -64,6 +65,9 @@ class Cell:
     on_jump: str = "clamp"  # the safety filter's answer to far targets (compose.SafetyLimits' default)
     threshold: float | None = None  # progress switch threshold of every sub-task; None: the sim's own
     keep_steps: bool = False  # store every step's predicted progress in the record
+    # (sub-task, seconds) it may run, replacing its spec's time limit (the disturbance bench's
+    # --time-limit: a redo after a disturbance takes longer than one attempt)
+    time_limits: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         object.__setattr__(self, "tasks", tuple(self.tasks))
@@ -94,12 +98,20 @@ class Cell:
                              "(image, image_resnet), every other one without")
         if self.disturbance is not None and self.disturbance.subtask not in self.tasks:
             raise InputError(f"the disturbance of {self.disturbance.subtask} needs it among the tasks {self.tasks}")
+        limits = tuple((str(t), float(v)) for t, v in self.time_limits)
+        for t, v in limits:
+            if t not in self.tasks or not (math.isfinite(v) and v > 0):
+                raise InputError(f"a time limit is a sub-task among {self.tasks} and seconds > 0, got {t!r}: {v}")
+        object.__setattr__(self, "time_limits", limits)
 
     def identity(self) -> dict:
         """The cell as plain JSON data (what its record stores and its key hashes)."""
         identity = json.loads(json.dumps(asdict(self)))
-        if not self.train_seed:  # cells measured before training seeds were selectable keep their keys
+        # cells measured before these were selectable keep their keys
+        if not self.train_seed:
             del identity["train_seed"]
+        if not self.time_limits:
+            del identity["time_limits"]
         return identity
 
     @property
@@ -250,12 +262,13 @@ def _evaluate_stageable(cell: Cell, run) -> tuple[list, list, list[dict]]:
 
 
 def cell_spec(cell: Cell, policy_dirs: dict):
-    """The task spec a cell runs: its sub-tasks, policies, switch thresholds and safety mode."""
+    """The task spec a cell runs: its sub-tasks, policies, switch thresholds, time limits and
+    safety mode."""
     from afford.evaluation import make_spec
 
     thresholds = None if cell.threshold is None else dict.fromkeys(cell.tasks, cell.threshold)
     return make_spec(cell.tasks, {t: Path(p) for t, p in policy_dirs.items()}, cell.representation,
-                     thresholds=thresholds, safety={"on_jump": cell.on_jump})
+                     thresholds=thresholds, safety={"on_jump": cell.on_jump}, time_limits=dict(cell.time_limits))
 
 
 def _ray():
