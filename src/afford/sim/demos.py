@@ -413,3 +413,67 @@ def plan_place(obj_base: str, target: str, clearance: float, max_off: float):
         phases.append(Phase(unwind, 0.0, ang_speed=0.9, min_ticks=3))
         return phases
     return plan
+
+
+REDO_MIN_TURN = math.radians(20)  # a smaller turn is not undone (the disturbance's UNDO_MIN_TURN)
+
+
+class RedoDemonstrator:
+    """A demonstration that shows a redo: ``inner``, with ``obj`` turned back to its starting
+    yaw once ``inner`` reaches phase ``at_phase`` (the object turned at least
+    ``REDO_MIN_TURN``), then planned again from where the hand is (:meth:`Demonstrator.replan`).
+
+    Its progress is not linear in time: :meth:`progress_knots` labels each step by where a
+    plain demonstration would be, rising to the undo, dropping back to where the redo
+    takes up the plan again (the first attempt's phase 1, the hand over the object) and
+    rising to 1, so the states of the redo carry the progress the plain demonstrations
+    give the same states (measured: linear labels cost the undisturbed T1 6 of 19;
+    docs/journal.md)."""
+
+    def __init__(self, env, inner: Demonstrator, obj: str, at_phase: int):
+        self.env, self.inner, self.obj, self.at_phase = env, inner, obj, int(at_phase)
+        self.yaw0: float | None = None
+        self.tick = 0  # act calls so far: the index of this act's recorded step
+        self.undone = False
+        self.ticks: dict[str, int] = {}  # "again": first attempt's phase 1, "undo", "back": the redo's at_phase
+
+    @property
+    def done(self) -> bool:
+        return self.inner.done
+
+    def _yaw(self) -> float:
+        X = self.env.body_pose(self.obj)
+        return float(np.arctan2(X[1, 0], X[0, 0]))
+
+    def act(self, obs):
+        t, self.tick = self.tick, self.tick + 1
+        if self.yaw0 is None:
+            self.yaw0 = self._yaw()
+        inner = self.inner
+        if inner.phases is not None and inner.i >= 1 and not self.undone:
+            self.ticks.setdefault("again", t)
+        if inner.phases is not None and inner.i >= self.at_phase:
+            if "undo" in self.ticks:
+                self.ticks.setdefault("back", t)
+            elif not self.undone:
+                self.undone = True
+                if abs(wrap(self.yaw0 - self._yaw())) >= REDO_MIN_TURN:
+                    X = self.env.body_pose(self.obj)
+                    self.env.place_object(self.obj, X[0, 3], X[1, 3], self.yaw0)
+                    inner.replan()
+                    self.ticks["undo"] = t
+                    # this step's observation was made before the undo: hold one tick
+                    return inner.X_last.copy(), float(np.clip(inner.g_last, 0.0, 1.0))
+        return inner.act(obs)
+
+    def progress_knots(self, T: int) -> list | None:
+        """``[[step, progress], ...]`` over the T-step segment it demonstrated (``np.interp``
+        between them), or None where nothing was undone (progress linear, as for any)."""
+        k = self.ticks
+        if not {"again", "undo", "back"} <= set(k) or k["back"] >= T - 1:
+            return None
+        again, undo, back = k["again"], k["undo"] + 1, k["back"]  # step undo+1 first sees it undone
+        end = undo + (T - 1 - back)  # the last step of the plain demonstration it stands for
+        return [[0, 0.0], [undo - 1, (undo - 1) / end], [undo, again / end], [back, undo / end],
+                [T - 1, 1.0]]
+

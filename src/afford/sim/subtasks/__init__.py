@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from afford.sim.demos import Demonstrator
+from afford.sim.demos import Demonstrator, RedoDemonstrator
 from afford.sim.subtasks import (
     t1_rotate_grasp_cup,
     t2_place_cup,
@@ -76,6 +76,16 @@ def make_demonstrator(task: str, rng: np.random.Generator | None = None) -> Demo
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a numpy Generator, got {type(rng).__name__}")
     return Demonstrator(task, rng, SUBTASKS[task].plan)
+
+
+def make_redo_demonstrator(env, task: str, rng: np.random.Generator | None = None) -> RedoDemonstrator:
+    """The scripted demonstrator of ``task`` in ``env``, showing a redo where the sub-task's
+    ``redo_at`` says (:class:`afford.sim.demos.RedoDemonstrator`)."""
+    inner = make_demonstrator(task, rng)
+    if SUBTASKS[task].redo_at is None:
+        redoing = sorted(t for t, st in SUBTASKS.items() if st.redo_at is not None)
+        raise ValueError(f"sub-task {task} has no redo demonstration; these have: {redoing}")
+    return RedoDemonstrator(env, inner, *SUBTASKS[task].redo_at)
 
 
 def homed_start(task: str) -> bool:

@@ -56,6 +56,10 @@ class SubTask:
     # independent draws that leave wide gaps (T3's ten seeds turned the teapot only from
     # -117 to +142 deg, and the learned T3 failed most starts beyond that; docs/policy.md).
     spread_yaw: str | None = None
+    # Where a redo demonstration (``afford collect --redo-every``, sim.demos.RedoDemonstrator)
+    # turns the object back to its starting yaw: (object, phase of the plan just reached);
+    # None: the sub-task has no redo
+    redo_at: tuple | None = None
     # Data-recipe fields (afford.data.DataRecipe) it trains with by default, beneath what
     # a caller sets: its measured departures from the defaults (docs/policy.md).
     data: Mapping = field(default_factory=dict)

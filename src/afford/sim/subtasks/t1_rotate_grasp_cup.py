@@ -187,6 +187,9 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
 
 
 plan = _plan_pinch_rotate_and_grasp("cup_handle", "cup_base", "cup_center", "cup")
+# the plan's phase over the handle: the hand has let go of the turned cup and risen over its
+# rim, where the disturbance bench turns the cup back and where a redo demonstration does
+REDO_PHASE = 8
 
 
 SUBTASK = SubTask(
@@ -196,6 +199,7 @@ SUBTASK = SubTask(
     label="rotate and grasp cup",
     instruction="Turn the cup until its handle faces the robot, then pick it up by the handle.",
     affordance="cup_handle", tool="ee", target_object="cup", max_steps=300,
+    redo_at=("cup", REDO_PHASE),
     threshold=0.95, home_object="cup",
     gripper_changes=3,
     success=success, plan=plan, note_start=note_start,
