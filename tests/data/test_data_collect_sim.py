@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from afford.cli.main import main
@@ -82,3 +83,24 @@ def test_killed_collect_resumes_with_the_same_seeds(tmp_path):
     assert tried == sorted(set(tried)) and tried[0] == 4  # no seed tried twice after the kill
     assert seeds == [a["seed"] for a in log["attempts"] if a["success"]] and len(seeds) == 2
     assert check_dataset(out) == []
+
+
+def test_collect_redo_every_records_a_redo_whose_progress_drops_at_the_undo(tmp_path, capsys):
+    out = tmp_path / "t1"
+    assert main(["collect", "--task", "T1", "--demos", "2", "--redo-every", "2", "--out", str(out),
+                 "--seed", "102"]) == 0
+    plain, redo = Dataset(out).episode(0), Dataset(out).episode(1)
+    assert plain.success and redo.success and "progress_knots" not in plain.extra
+    (x0, _), (x1, p1), (x2, p2), (x3, p3), (x4, p4) = redo.extra["progress_knots"]["T1"]
+    assert x0 == 0 and x4 == redo.length - 1 and p4 == 1.0
+    assert x2 == x1 + 1 and p2 < p1 - 0.3 and abs(p3 - p1) < 0.05  # it drops, and climbs back
+    assert redo.length > 1.4 * plain.length  # the turn was done twice
+    # the cup stands at the yaw it began with when the redo starts
+    yaw = lambda X: np.arctan2(X[1, 0], X[0, 0])  # noqa: E731
+    cup = redo.affordances["cup_handle"]
+    assert abs(yaw(cup[x2]) - yaw(cup[0])) < np.radians(3) < abs(yaw(cup[x1]) - yaw(cup[0]))
+    assert json.loads((out / "meta/collect.json").read_text())["redo_every"] == 2
+    assert main(["collect", "--task", "T1", "--demos", "3", "--out", str(out), "--seed", "102"]) == 2
+    assert "'redo_every': 2" in capsys.readouterr().err  # a resume asks for the same redos
+    assert main(["collect", "--task", "T2", "--redo-every", "2", "--out", str(tmp_path / "t2")]) == 2
+    assert "T2 has no redo demonstration; these have: ['T1']" in capsys.readouterr().err

@@ -365,3 +365,31 @@ def test_windows_refuse_a_camera_the_recording_lacks(root):
     path, _ = root
     with pytest.raises(ValueError, match=r"no images of camera\(s\) \['front'\] \(recorded: none\); record with images"):
         load_training_windows(path, representation="image", task="T2", cameras=("front",))
+
+
+def test_an_episode_that_labels_its_own_progress_trains_on_those_labels(tmp_path):
+    # a redo demonstration: progress rises, drops where the work was undone, rises to 1
+    knots = [[0, 0.0], [19, 0.6], [20, 0.1], [39, 1.0]]
+    plain = make_synthetic_episode(0, steps_per_task=40)
+    redo = make_synthetic_episode(0, steps_per_task=40)
+    redo.extra["progress_knots"] = {"T1": knots}
+    write_episodes(tmp_path / "plain", [plain])
+    write_episodes(tmp_path / "redo", [redo])  # the labels travel with the stored episode
+    w = load_training_windows(tmp_path / "redo", task="T1", noise_copies=0)
+    wp = load_training_windows(tmp_path / "plain", task="T1", noise_copies=0)
+    (_, s, e), = redo.segments("T1")
+    t = w.step_index - s  # the latest observed step: action row 1 is its own
+    expected = np.interp(t, *np.asarray(knots, dtype=float).T)
+    np.testing.assert_allclose(w.actions[:, 1, -1], expected, atol=1e-6)
+    assert w.actions[t == 20, 1, -1] < w.actions[t == 19, 1, -1] - 0.4
+    np.testing.assert_allclose(wp.actions[:, 1, -1], progress_labels(e - s)[wp.step_index - s], atol=1e-6)
+    np.testing.assert_array_equal(w.obs, wp.obs)  # only the labels differ, and the hash says so
+    assert w.data_hash != wp.data_hash
+
+
+def test_malformed_progress_knots_are_refused_naming_the_segment():
+    ep = make_synthetic_episode(0, steps_per_task=20)
+    for bad in ([[0, 0.0]], [[0, 0.0], [5, 1.5]], [[3, 0.0], [3, 1.0]]):
+        ep.extra["progress_knots"] = {"T1": bad}
+        with pytest.raises(ValueError, match="progress_knots of 'T1'"):
+            ep.progress("T1", np.arange(20))

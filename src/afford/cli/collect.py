@@ -27,17 +27,33 @@ def register(subparsers) -> None:
     p.add_argument("--no-spread", dest="spread", action="store_false",
                    help="draw every demonstration's start independently from its seed; by default "
                         "the turned object's yaw (T3's teapot) is spread evenly over them")
+    p.add_argument("--redo-every", type=positive_int, default=None, metavar="K",
+                   help="every K-th demonstration shows a redo: the object the sub-task turned is turned "
+                        "back once the hand has let go of it, and the demonstrator does it again, its "
+                        "progress labelled to drop there (T1; docs/data.md, \"Redo demonstrations\")")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
     from afford.data.record import record_demonstrations
-    from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator, spreads_demonstrations
+    from afford.sim import (
+        CONTROL_DT,
+        SUBTASKS,
+        TeaWorld,
+        make_demonstrator,
+        make_redo_demonstrator,
+        spreads_demonstrations,
+    )
 
     tasks = [t.strip() for t in args.task.split(",") if t.strip()]
     unknown = [t for t in tasks if t not in SUBTASKS]
     if not tasks or unknown:
         print(f"afford collect: unknown --task {args.task!r}; choose from {sorted(SUBTASKS)}",
+              file=sys.stderr)
+        return 2
+    if args.redo_every and SUBTASKS[tasks[0]].redo_at is None:
+        redoing = sorted(t for t, st in SUBTASKS.items() if st.redo_at is not None)
+        print(f"afford collect: --redo-every: {tasks[0]} has no redo demonstration; these have: {redoing}",
               file=sys.stderr)
         return 2
     output_dir(args.out)
@@ -49,7 +65,8 @@ def _run(args) -> int:
         res = record_demonstrations(
             args.out, env, make_demonstrator, SUBTASKS, tasks, args.demos, fps=1.0 / CONTROL_DT,
             seed=args.seed, layout=args.layout, max_attempts=args.max_attempts, images=args.images,
-            spread=args.spread and spreads_demonstrations(tasks),
+            spread=args.spread and spreads_demonstrations(tasks), redo_every=args.redo_every or 0,
+            make_redo_demonstrator=lambda name, rng: make_redo_demonstrator(env, name, rng),
         )
     except ValueError as exc:
         print(f"afford collect: {exc}", file=sys.stderr)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from afford.frames import check_pose
+from afford.frames import check_pose, progress_labels
 
 # Names of the per-episode metadata fields (everything JSON-serialisable).
 META_FIELDS = ("tasks", "subtasks", "outcome", "success", "layout", "seed", "fps", "extra")
@@ -74,6 +74,21 @@ class Episode:
         """Contiguous sub-task segments ``(label, start, stop)``; filtered by ``task``."""
         segs = _segments(self.subtask)
         return [s for s in segs if task is None or s[0] == task]
+
+    def progress(self, label: str, offsets: np.ndarray) -> np.ndarray:
+        """Self-progress labels of segment ``label``'s steps at ``offsets`` (from its first
+        step, increasing): linear 0 -> 1 over them (``frames.progress_labels``), unless the
+        episode labels the segment itself, as a redo demonstration does
+        (``extra["progress_knots"][label]``: ``[[offset, progress], ...]``, interpolated)."""
+        offsets = np.asarray(offsets)
+        knots = (self.extra.get("progress_knots") or {}).get(label)
+        if not knots:
+            return progress_labels(len(offsets)) if len(offsets) > 1 else np.ones(len(offsets))
+        kx, ky = np.asarray(knots, dtype=float).reshape(-1, 2).T
+        if len(kx) < 2 or np.any(np.diff(kx) <= 0) or np.any((ky < 0) | (ky > 1)):
+            raise ValueError(f"episode {self.index}: progress_knots of {label!r} must be [[offset, progress], ...] "
+                             f"with increasing offsets and progress in [0, 1], got {knots}")
+        return np.interp(offsets, kx, ky)
 
     def meta(self) -> dict:
         """The JSON-serialisable per-episode metadata."""

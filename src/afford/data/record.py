@@ -70,7 +70,8 @@ def _rgb(images) -> dict:
 
 
 def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[str], seed: int,
-                   fps: float, layout: str = "", images: bool = False, demo: int | None = None):
+                   fps: float, layout: str = "", images: bool = False, demo: int | None = None,
+                   step_budget: float = 1.0):
     """Run one scripted demonstration of ``tasks`` (in order) through the one rollout
     loop (``afford.sim.rollout``: its stopping rule, settle ticks and success);
     returns ``(episode, success)``. Every tick is stored, settle ticks included.
@@ -80,6 +81,9 @@ def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[
     world is asked to render (``render=True``) and its colour frames are stored as
     video. ``demo = k`` tells the world this is the recording's k-th demonstration
     (``reset(demo=k)``: the simulated world spreads a turned object's yaw over them).
+    ``step_budget`` scales every sub-task's ``max_steps`` (a redo takes about twice one
+    attempt). A demonstrator with a ``progress_knots(T)`` method labels its segment's
+    progress itself (``extra["progress_knots"]``, read by ``Episode.progress``).
     """
     b = EpisodeBuilder(fps, {t: episode_subtask(subtask_specs[t]) for t in tasks})
     t0 = []  # the reset observation's time
@@ -93,16 +97,30 @@ def record_episode(env, make_demonstrator, subtask_specs: dict, tasks: Sequence[
             images=_rgb(getattr(obs, "images", None)) if images else None,
         )
 
-    r = run_episode(env, tuple(tasks), seed, make_actor=make_demonstrator,
+    actors = {}
+
+    def make_actor(name, rng):
+        actors[name] = make_demonstrator(name, rng)
+        return actors[name]
+
+    r = run_episode(env, tuple(tasks), seed, make_actor=make_actor,
                     on_reset=lambda obs: t0.append(float(obs.t)), on_step=add,
                     step_kwargs={"render": True} if images else None,
-                    max_steps={t: int(subtask_specs[t].max_steps) for t in tasks},
+                    max_steps={t: int(subtask_specs[t].max_steps * step_budget) for t in tasks},
                     reset_kwargs=None if demo is None else {"demo": demo})
     if len(b) == 0:
         raise ValueError(f"seed {seed}: the demonstrator of {tasks} produced no steps")
     outcome = "success" if r.success else "; ".join(f"{t}: {o}" for t, o in r.outcomes.items())
     ep = b.finish(tasks=list(tasks), outcome=outcome, success=r.success, layout=layout, seed=seed,
                   extra={"outcomes": r.outcomes})
+    # a demonstrator that knows its progress better than the clock (a redo) labels it itself
+    knots = {}
+    for label, s, e in ep.segments():
+        own = getattr(actors.get(label), "progress_knots", None)
+        if own is not None and (k := own(e - s)) is not None:
+            knots[label] = k
+    if knots:
+        ep.extra["progress_knots"] = knots
     return ep, r.success
 
 
@@ -121,6 +139,8 @@ def record_demonstrations(
     on_attempt: Callable | None = None,
     images: bool = False,
     spread: bool = False,
+    redo_every: int = 0,
+    make_redo_demonstrator: Callable | None = None,
 ) -> RecordResult:
     """Record until ``out`` holds ``demos`` successful episodes of ``tasks`` (resuming).
 
@@ -132,6 +152,10 @@ def record_demonstrations(
     (a failed attempt's retry keeps its k), so the world can spread the starts over the
     recording (``afford.sim.TeaWorld.reset``); the log records it, and a resumed recording
     must ask the same.
+
+    ``redo_every = k``: every k-th successful demonstration (the k-th, 2k-th, ...) is recorded
+    by ``make_redo_demonstrator(name, rng)`` for the first sub-task, one that shows a redo
+    (``afford.sim.RedoDemonstrator``), with twice the step budget; 0, the default: none.
     """
     tasks = list(tasks)
     unknown = [t for t in tasks if t not in subtask_specs]
@@ -139,13 +163,17 @@ def record_demonstrations(
         raise ValueError(f"unknown sub-task(s) {unknown}; known: {sorted(subtask_specs)}")
     if int(demos) != demos or demos < 1:
         raise ValueError(f"--demos must be a positive integer, got {demos!r}")
+    if int(redo_every) != redo_every or redo_every < 0:
+        raise ValueError(f"--redo-every must be a whole number >= 0, got {redo_every!r}")
+    if redo_every and make_redo_demonstrator is None:
+        raise ValueError("redo_every needs make_redo_demonstrator")
     root = Path(out)
     res = RecordResult()
     with DatasetWriter(root, fps=fps) as w:
         log = _read_log(root)
         # (recordings from before ``spread`` have no such key: read as None, not spread)
         want = {"tasks": tasks, "layout": layout, "seed": int(seed),
-                "spread": True if spread else None}
+                "spread": True if spread else None, "redo_every": int(redo_every) or None}
         if log is not None:
             have = {k: log.get(k) for k in want}
             if have != want:
@@ -179,10 +207,12 @@ def record_demonstrations(
                         f"(failures: {res.failed[-5:]}); rerun to resume or raise max_attempts"
                     )
                 s = next_seed
+                redo = bool(redo_every) and have_n % redo_every == redo_every - 1
                 try:
-                    ep, ok = record_episode(env, make_demonstrator, subtask_specs, tasks, s, fps,
-                                            layout, images=images,
-                                            demo=have_n if spread else None)
+                    ep, ok = record_episode(env, _redoing(make_demonstrator, make_redo_demonstrator, tasks[0])
+                                            if redo else make_demonstrator, subtask_specs, tasks, s, fps,
+                                            layout, images=images, demo=have_n if spread else None,
+                                            step_budget=2.0 if redo else 1.0)
                 except ValueError as exc:
                     raise ValueError(f"seed {s}: the recorded streams are invalid: {exc}") from exc
                 attempts += 1
@@ -204,6 +234,11 @@ def record_demonstrations(
             bar.close()
         res.total = have_n
     return res
+
+
+def _redoing(make_demonstrator: Callable, make_redo_demonstrator: Callable, task: str) -> Callable:
+    """``make_demonstrator``, but ``task`` demonstrated with a redo."""
+    return lambda name, rng: (make_redo_demonstrator if name == task else make_demonstrator)(name, rng)
 
 
 def episode_subtask(spec) -> dict:

@@ -202,7 +202,6 @@ def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION,
     from afford.frames import (
         invert_pose,
         make_representation,
-        progress_labels,
         rot6d_from_matrix,
         seen_affordances,
         seen_tools,
@@ -222,7 +221,7 @@ def encode_steps(ep: Episode, representation: str = DEFAULT_REPRESENTATION,
             anchor = rep.anchor(X_WA[0], X_WT[0, :3, 3])
         except ValueError as exc:
             raise ValueError(f"sub-task {label!r} at step {s}: cannot anchor the {rep.name} frame ({exc})") from exc
-        progress = progress_labels(e - s) if e - s > 1 else np.ones(1)
+        progress = ep.progress(label, np.arange(e - s))
         state[s:e] = rep.encode_state(anchor, X_WT, ep.gripper[s:e], X_WA, X_WE)
         action[s:e] = rep.encode_actions(anchor, ep.X_WE_target[s:e, None], ep.gripper_cmd[s:e, None],
                                          progress[:, None], X_WA, X_WE)[:, 0]

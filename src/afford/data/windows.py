@@ -8,7 +8,8 @@ one demonstration of that sub-task. For a segment of L steps:
 * states are ``encode_state`` of every step (each step with its own poses, the
   affordance's position held while the hand carries the target, and a tool the hand
   has let go of seen carried by its last grasp: :mod:`afford.frames.held`);
-* progress is ``progress_labels(L)`` (linear 0..1 over the segment);
+* progress is ``Episode.progress``: linear 0..1 over the segment (``progress_labels(L)``),
+  unless the episode labels it itself (a redo demonstration: it drops at the undo);
 * windows follow Diffusion Policy's sequence sampler: 16-step windows with
   ``pad_before = obs_horizon - 1`` and ``pad_after = action_execute - 1``
   (plus the recipe's ``end_windows``), padding by repeating the first / last step. The observation is the first
@@ -83,7 +84,6 @@ from afford.frames import (
     invert_pose,
     make_representation,
     mean_bearing,
-    progress_labels,
     seen_tools,
 )
 
@@ -317,7 +317,10 @@ def load_training_windows(
             win = window_indices(L, action_horizon, pad_before, pad_after)
             if len(win) == 0:
                 continue
-            _hash_segment(h, ep.index, label, idx, (X_WT, X_WA, X_WE, grip, target, cmd))
+            progress = ep.progress(label, idx - s)
+            # an episode's own progress labels are data too (linear ones follow from idx)
+            own = (progress,) if (ep.extra.get("progress_knots") or {}).get(label) else ()
+            _hash_segment(h, ep.index, label, idx, (X_WT, X_WA, X_WE, grip, target, cmd, *own))
             for cam in cameras:
                 frames[cam].append(ep.images[cam][idx])
                 h.update(cam.encode())
@@ -331,7 +334,6 @@ def load_training_windows(
             seg_lengths.append(L)
             if phase == 0:
                 bearings.append(_start_bearing(X_WA[0], X_WT[0]))
-            progress = progress_labels(L)
             ref = win[:, obs_horizon - 1]
             # where the hand carries the target, every copy sees it where the clean one does
             held = held_sources(X_WA, X_WE, grip)
