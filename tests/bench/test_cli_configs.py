@@ -54,6 +54,18 @@ def test_a_disturbance_time_limit_reaches_both_cells_of_the_disturbed_sub_task_o
         parse_config(["disturbance", "--time-limit", "0"])
 
 
+def test_disturbance_redo_every_trains_the_disturbed_sub_task_on_redo_demonstrations():
+    from afford.bench import disturbance
+
+    plain, disturbed = disturbance.cells(parse_config(["disturbance", "--redo-every", "4"]))
+    assert plain.redo_every == disturbed.redo_every == 4
+    assert plain.datasets()["T1"][-1] == 4 and plain.datasets()["T2"][-1] == 0
+    with pytest.raises(InputError, match="T2 has no redo demonstration"):
+        parse_config(["disturbance", "--subtask", "T2", "--redo-every", "4"])
+    with pytest.raises(InputError, match="redo_every must be >= 1"):
+        parse_config(["disturbance", "--redo-every", "-2"])
+
+
 def test_a_config_checks_itself_whoever_builds_it():
     from afford.bench.seeds import SeedsConfig
     from afford.bench.table1 import Table1Config

@@ -43,16 +43,18 @@ def test_cell_keys_name_everything_that_changes_the_result():
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, on_jump="refuse"),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, threshold=0.95),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, time_limits=(("T1", 60.0),)),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, redo_every=3),
         Cell(("T1",), "oriented", 10, "ind", 20),
     ]
     keys = {a.key} | {c.key for c in variants}
     assert len(keys) == len(variants) + 1
     assert "/" not in a.key and " " not in a.key and a.key.startswith("T1+T2-oriented-10d-ind-20ep-")
     # every field of the cell is part of its identity, so a new field cannot be left out of the key;
-    # training seed 0 and no time limits are left out, so cells measured before they were
-    # fields keep their keys
-    assert set(a.identity()) == {f.name for f in fields(Cell)} - {"train_seed", "time_limits"}
-    assert set(replace(a, train_seed=2, time_limits=(("T2", 5),)).identity()) == {f.name for f in fields(Cell)}
+    # training seed 0, no time limits and no redos are left out, so cells measured before they
+    # were fields keep their keys
+    assert set(a.identity()) == {f.name for f in fields(Cell)} - {"train_seed", "time_limits", "redo_every"}
+    assert set(replace(a, train_seed=2, time_limits=(("T2", 5),), redo_every=2).identity()) == {
+        f.name for f in fields(Cell)}
     # equal settings give equal keys, however they were spelt
     assert Cell(["T1"], "oriented", threshold=1).key == Cell(("T1",), "oriented", threshold=1.0).key
     assert replace(t1, shift=list(t1.shift)) == t1  # a list from JSON equals the tuple
@@ -70,6 +72,16 @@ def test_the_training_seed_reaches_every_sub_policy_and_names_it_apart():
     assert seed0.recipes()["T1"].name.endswith("-s0") and seed2.recipes()["T1"].name.endswith("-s2")
     with pytest.raises(InputError, match="training seed"):
         Cell(("T1",), "oriented", train_seed=-1)
+
+
+def test_redo_demonstrations_are_a_recording_and_policies_of_their_own_for_the_sub_tasks_that_redo():
+    plain, redo = Cell(("T1", "T2"), "oriented"), Cell(("T1", "T2"), "oriented", redo_every=3)
+    assert redo.datasets()["T1"] == (("T1",), 0, 0, (), 3) and redo.datasets()["T2"] == plain.datasets()["T2"]
+    assert redo.recipes()["T1"].name == plain.recipes()["T1"].name.replace("10demos", "10demos-redo3")
+    assert redo.recipes()["T2"] == plain.recipes()["T2"]  # T2 has no redo: its policy is shared
+    assert Cell(("T1",), "oriented", train_cup=2, redo_every=3).recipes()["T1"].data_tag == "c2p0-redo3"
+    with pytest.raises(InputError, match="redo_every"):
+        Cell(("T1",), "oriented", redo_every=-1)
 
 
 def test_cells_refuse_settings_that_cannot_run():
@@ -274,8 +286,8 @@ def test_a_cell_pairs_the_image_representation_with_an_image_preset_only():
     with pytest.raises(InputError, match="representation 'oriented' and preset 'image' do not go together"):
         Cell(("T1",), "oriented", 10, preset="image")
     image = Cell(("T1",), "image", 10, preset="image")
-    assert image.datasets() == {"T1": (("T1",), 0, 0, (48, 64))}  # its recording has camera frames
-    assert Cell(("T1",), "oriented", 10).datasets() == {"T1": (("T1",), 0, 0, ())}
+    assert image.datasets() == {"T1": (("T1",), 0, 0, (48, 64), 0)}  # its recording has camera frames
+    assert Cell(("T1",), "oriented", 10).datasets() == {"T1": (("T1",), 0, 0, (), 0)}
 
 
 @pytest.mark.parametrize("workers", [1, 2])

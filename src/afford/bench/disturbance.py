@@ -55,10 +55,19 @@ class DisturbanceConfig:
     # seconds the disturbed sub-task may run, in both cells (None: its spec's time limit):
     # redoing what the disturbance undid takes longer than one attempt
     time_limit: float | None = None
+    # every k-th demonstration of the disturbed sub-task shows a redo (Cell.redo_every); 0: none
+    redo_every: int = 0
 
     def __post_init__(self):
         check_fields(self, repr=(ALL_REPRESENTATIONS, "representation"))
         check_counts(demos=self.demos)
+        if self.redo_every:
+            from afford.sim import SUBTASKS
+
+            check_counts(redo_every=self.redo_every)
+            if SUBTASKS[self.disturbance.subtask].redo_at is None:
+                raise InputError(f"--redo-every: {self.disturbance.subtask} has no redo demonstration "
+                                 f"(these have: {sorted(t for t, st in SUBTASKS.items() if st.redo_at)})")
         if self.time_limit is not None and not (math.isfinite(self.time_limit) and self.time_limit > 0):
             raise InputError(f"a time limit is a number of seconds > 0, got {self.time_limit}")
 
@@ -197,7 +206,8 @@ def cells(config: DisturbanceConfig) -> list:
     opts = settings.cell_options()
     limits = () if config.time_limit is None else ((disturbance.subtask, config.time_limit),)
     return [Cell(disturbance.target.tasks, config.repr, config.demos, "ind", settings.episodes, keep_steps=True,
-                 disturbance=d, time_limits=limits, **opts) for d in (None, disturbance)]
+                 disturbance=d, time_limits=limits, redo_every=config.redo_every, **opts)
+            for d in (None, disturbance)]
 
 
 def run(config: DisturbanceConfig) -> Path:
@@ -251,6 +261,10 @@ def run(config: DisturbanceConfig) -> Path:
                        "until the disturbance).")
     if config.time_limit is not None:
         table.notes.append(f"{sub} may run {config.time_limit:g} s in both rows, instead of its spec's time limit.")
+    if config.redo_every:
+        table.notes.append(f"One in {config.redo_every} of {sub}'s demonstrations shows a redo (the object turned "
+                           "back where the disturbance strikes, the demonstrator doing it again; "
+                           "`afford collect --redo-every`).")
     if tasks == (sub,) and sub != "T1":
         table.notes.append(f"{sub} runs alone: the simulator stages its start with the scripted demonstrator "
                            "(the cup already in the hand), as Table 1's single sub-task rows do.")

@@ -359,6 +359,9 @@ def _disturbance_args(p):
                    help="seconds the disturbed sub-task may run, in both the disturbed and the undisturbed "
                         "cell (default: its spec's, 30 s for T1 and 20 s for T2; a redo after the "
                         "disturbance takes longer than one attempt: benchmarks/demonstrator_recovery.py)")
+    p.add_argument("--redo-every", type=int, default=0, metavar="K",
+                   help="every K-th demonstration of the disturbed sub-task shows a redo, as "
+                        "`afford collect --redo-every` records it (T1; default 0: none)")
     add_common_arguments(p)
 
 
@@ -385,7 +388,7 @@ def _disturbance(args):
     from afford.bench.disturbance import DisturbanceConfig
 
     return DisturbanceConfig(disturbance_from_args(args), args.repr, args.demos, settings(args),
-                             time_limit=args.time_limit)
+                             time_limit=args.time_limit, redo_every=args.redo_every)
 
 
 def _moving_base_args(p):

@@ -68,6 +68,9 @@ class Cell:
     # (sub-task, seconds) it may run, replacing its spec's time limit (the disturbance bench's
     # --time-limit: a redo after a disturbance takes longer than one attempt)
     time_limits: tuple[tuple[str, float], ...] = ()
+    # every k-th demonstration of a sub-task that has a redo (SubTask.redo_at: T1) shows one
+    # (afford collect --redo-every); 0: none
+    redo_every: int = 0
 
     def __post_init__(self):
         object.__setattr__(self, "tasks", tuple(self.tasks))
@@ -86,6 +89,8 @@ class Cell:
             raise InputError(f"a cell needs >= 1 episode and demonstration, got {self.episodes}, {self.demos}")
         if self.train_seed < 0:
             raise InputError(f"a training seed is a whole number >= 0, got {self.train_seed}")
+        if int(self.redo_every) != self.redo_every or self.redo_every < 0:
+            raise InputError(f"redo_every is a whole number >= 0, got {self.redo_every}")
         if self.base_motion is not None and not self.mobile_base:
             raise InputError("base_motion needs mobile_base=True")
         from afford.frames import IMAGE_REPRESENTATIONS
@@ -112,6 +117,8 @@ class Cell:
             del identity["train_seed"]
         if not self.time_limits:
             del identity["time_limits"]
+        if not self.redo_every:
+            del identity["redo_every"]
         return identity
 
     @property
@@ -124,16 +131,28 @@ class Cell:
         return f"{'+'.join(self.tasks)}-{self.representation}-{self.demos}d-{self.layout}-{self.episodes}ep-{digest}"
 
     def recipes(self) -> dict[str, PolicyRecipe]:
-        tag = "" if (self.train_cup, self.train_teapot) == (0, 0) else f"c{self.train_cup}p{self.train_teapot}"
+        objects = "" if (self.train_cup, self.train_teapot) == (0, 0) else f"c{self.train_cup}p{self.train_teapot}"
+
+        def tag(t):
+            redo = self.redo(t)
+            return "-".join(x for x in (objects, f"redo{redo}" if redo else "") if x)
+
         return {t: PolicyRecipe(t, self.representation, self.demos, self.preset, self.epochs,
                                 seed=self.train_seed, noise_copies=self.noise_copies, overrides=self.overrides,
-                                data_tag=tag)
+                                data_tag=tag(t))
                 for t in self.tasks}
 
+    def redo(self, task: str) -> int:
+        """``redo_every`` where ``task`` has a redo demonstration, else 0."""
+        from afford.sim import SUBTASKS
+
+        return self.redo_every if SUBTASKS[task].redo_at is not None else 0
+
     def datasets(self) -> dict[str, tuple]:
-        """Sub-task -> (tasks, cup, teapot, image size): the recording its policy learns from
-        (with camera frames of that (height, width) for an image-based policy, else ``()``)."""
-        return {t: ((t,), self.train_cup, self.train_teapot, self.image_size) for t in self.tasks}
+        """Sub-task -> (tasks, cup, teapot, image size, redo_every): the recording its policy
+        learns from (with camera frames of that (height, width) for an image-based policy,
+        else ``()``; every ``redo_every``-th demonstration a redo, 0: none)."""
+        return {t: ((t,), self.train_cup, self.train_teapot, self.image_size, self.redo(t)) for t in self.tasks}
 
     @property
     def image_size(self) -> tuple[int, ...]:
@@ -169,12 +188,12 @@ def _frozen(value):
 
 
 def _demos_job(args):
-    cache, (tasks, cup, teapot, images), demos, reuse_stale = args
+    cache, (tasks, cup, teapot, images, redo_every), demos, reuse_stale = args
     from afford.bench.engine.pipeline import ensure_demos, limit_threads
 
     limit_threads(1)
     return str(ensure_demos(cache, tasks, demos, cup=cup, teapot=teapot, progress=False, reuse_stale=reuse_stale,
-                            images=images))
+                            images=images, redo_every=redo_every))
 
 
 def _train_job(args):

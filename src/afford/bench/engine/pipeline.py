@@ -98,24 +98,34 @@ def demos_stamp_path(out: Path) -> Path:
 
 
 def demos_dir(cache, tasks: Sequence[str], layout: str = "ind", seed: int = DEMO_SEED0, cup: int = 0,
-              teapot: int = 0, images: tuple = ()) -> Path:
-    """The folder of a recording in ``cache`` (``images``: the (height, width) of its camera frames)."""
+              teapot: int = 0, images: tuple = (), redo_every: int = 0) -> Path:
+    """The folder of a recording in ``cache`` (``images``: the (height, width) of its camera
+    frames; ``redo_every``: every that many-th demonstration shows a redo)."""
     objects = "" if (cup, teapot) == (0, 0) else f"-c{cup}p{teapot}"
     frames = f"-img{images[0]}x{images[1]}" if images else ""
-    return Path(cache) / "demos" / f"{_tag(tasks)}-{layout}{objects}{frames}-s{seed}"
+    redo = f"-redo{redo_every}" if redo_every else ""
+    return Path(cache) / "demos" / f"{_tag(tasks)}-{layout}{objects}{frames}{redo}-s{seed}"
 
 
 def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", seed: int = DEMO_SEED0,
                  cup: int = 0, teapot: int = 0, progress: bool = True, reuse_stale: bool = False,
-                 images: tuple = ()) -> Path:
+                 images: tuple = (), redo_every: int = 0) -> Path:
     """A dataset of ``demos`` successful scripted episodes of ``tasks`` (recorded once), with the
-    front and wrist cameras' frames at ``images`` = (height, width) where given."""
+    front and wrist cameras' frames at ``images`` = (height, width) where given, and every
+    ``redo_every``-th demonstration a redo (``afford collect --redo-every``)."""
     from afford.data.record import record_demonstrations
     from afford.data.storage import read_episodes_meta
-    from afford.sim import CONTROL_DT, SUBTASKS, TeaWorld, make_demonstrator, spreads_demonstrations
+    from afford.sim import (
+        CONTROL_DT,
+        SUBTASKS,
+        TeaWorld,
+        make_demonstrator,
+        make_redo_demonstrator,
+        spreads_demonstrations,
+    )
 
     images = tuple(images or ())
-    out = demos_dir(cache, tasks, layout, seed, cup, teapot, images)
+    out = demos_dir(cache, tasks, layout, seed, cup, teapot, images, redo_every)
     stamp_path = demos_stamp_path(out)
     stamp = read_stamp(stamp_path)
     if out.exists() and not reuse_stale and provenance.is_stale(stamp, "recording"):
@@ -130,11 +140,13 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
         return out
     if stamp is None or not rows:  # a fresh recording (one that resumes keeps the stamp it began with)
         write_stamp(stamp_path, provenance.stamp("recording", tasks=list(tasks), layout=layout, seed=seed,
-                                                 **({"images": list(images)} if images else {})))
+                                                 **({"images": list(images)} if images else {}),
+                                                 **({"redo_every": redo_every} if redo_every else {})))
     env = TeaWorld(layout=layout, cup=cup, teapot=teapot, **({"image_size": images} if images else {}))
     record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos,
                           fps=1.0 / CONTROL_DT, seed=seed, layout=layout, progress=progress,
-                          spread=spreads_demonstrations(tasks), images=bool(images))
+                          spread=spreads_demonstrations(tasks), images=bool(images), redo_every=redo_every,
+                          make_redo_demonstrator=lambda name, rng: make_redo_demonstrator(env, name, rng))
     return out
 
 

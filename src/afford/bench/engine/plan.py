@@ -122,8 +122,8 @@ def _recorded(cache, dataset, demos: int, reuse_stale: bool) -> bool:
     from afford.bench.engine.pipeline import demos_stamp_path
     from afford.data.storage import read_episodes_meta
 
-    tasks, cup, teapot, images = dataset
-    out = demos_dir(cache, tasks, cup=cup, teapot=teapot, images=images)
+    tasks, cup, teapot, images, redo_every = dataset
+    out = demos_dir(cache, tasks, cup=cup, teapot=teapot, images=images, redo_every=redo_every)
     if not reuse_stale and provenance.is_stale(read_stamp(demos_stamp_path(out)), "recording"):
         return False
     try:
