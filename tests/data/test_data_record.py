@@ -97,3 +97,32 @@ def test_episode_missing_from_the_log_is_reconciled(tmp_path):
     assert res.recorded == [3]
     assert [e.seed for e in Dataset(tmp_path)] == [0, 2, 3]
     assert [a["seed"] for a in json.loads(log_path.read_text())["attempts"]] == [0, 1, 2, 3]
+
+
+def test_every_kth_demonstration_is_a_redo_that_labels_its_own_progress(tmp_path):
+    from _data_fakeworld import Demo
+
+    class Redo(Demo):  # stands in for sim.RedoDemonstrator: knows where its progress dropped
+        def progress_knots(self, T):
+            return [[0, 0.0], [T // 2, 0.6], [T // 2 + 1, 0.1], [T - 1, 1.0]]
+
+    made = []
+
+    def make_redo(name, rng):
+        made.append(name)
+        return Redo(name, rng)
+
+    record_demonstrations(tmp_path, FakeWorld(), make_demonstrator, SUBTASKS, ["T1"], 4, fps=10.0,
+                          progress=False, redo_every=2, make_redo_demonstrator=make_redo)
+    ds = Dataset(tmp_path)
+    assert made == ["T1", "T1"]  # the 2nd and 4th demonstrations
+    assert ["progress_knots" in ds.episode(i).extra for i in range(4)] == [False, True, False, True]
+    ep = ds.episode(1)
+    assert ep.extra["progress_knots"]["T1"][-1] == [ep.length - 1, 1.0]
+    assert ep.progress("T1", np.arange(ep.length))[ep.length // 2 + 1] == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="asked for .*'redo_every': None"):  # a resume asks the same
+        record_demonstrations(tmp_path, FakeWorld(), make_demonstrator, SUBTASKS, ["T1"], 5, fps=10.0,
+                              progress=False)
+    with pytest.raises(ValueError, match="redo_every needs make_redo_demonstrator"):
+        record_demonstrations(tmp_path / "x", FakeWorld(), make_demonstrator, SUBTASKS, ["T1"], 2, fps=10.0,
+                              progress=False, redo_every=2)
