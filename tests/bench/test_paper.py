@@ -35,7 +35,7 @@ def test_the_full_paper_set_plans_every_table_once(tmp_path, tiny):
     assert plan.cached == [] and plan.episodes == 20 * (len(plan.cells) - 13) + 5 * 13  # unseen objects: 5 each
     # 7 sub-tasks x 5 frames, 2 more training seeds of the oriented 7, 3 more counts x T1, T2 x 2 frames
     assert len(plan.trainings) == 35 + 14 + 12
-    assert len(plan.recordings) == 7 and plan.recordings[(("T1",), 0, 0, ())] == 50
+    assert len(plan.recordings) == 7 and plan.recordings[(("T1",), 0, 0, (), 0)] == 50
     assert estimate.total_s > 0 and set(estimate.wall_s) == {"record", "train", "evaluate"}
     text = "\n".join(paper.describe(*paper.plan(config)[:2], estimate, config))
     assert "500000-500019 (reporting seeds)" in text and "estimated wall time on 1 worker" in text

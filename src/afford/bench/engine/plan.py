@@ -82,7 +82,7 @@ class Plan:
     cells: list  # unique cells, in order
     cached: list  # of them, those with a usable record
     todo: list  # those to evaluate
-    recordings: dict  # (tasks, cup, teapot, image size) -> demonstrations, for those not complete yet
+    recordings: dict  # (tasks, cup, teapot, image size, redo_every) -> demonstrations, for those not complete yet
     trainings: list  # PolicyRecipe -> to train
     trained: int  # policies the todo cells need that are complete already
 
