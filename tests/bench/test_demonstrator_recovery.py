@@ -2,19 +2,13 @@
 recorded and re-planning once the cup is turned back (the reference for the learned
 policy's recoveries, docs/bench.md)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
+import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "demonstrator_recovery.py"
 
-
-def demonstrator_recovery():
-    spec = importlib.util.spec_from_file_location("demonstrator_recovery", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+@pytest.fixture
+def demonstrator_recovery(benchmark_script):
+    return benchmark_script("demonstrator_recovery")
 
 
 class _Inner:
@@ -36,10 +30,10 @@ class _Inner:
         return np.eye(4), 0.0
 
 
-def test_the_demonstrator_plans_again_once_the_disturbance_has_struck_and_only_once():
+def test_the_demonstrator_plans_again_once_the_disturbance_has_struck_and_only_once(demonstrator_recovery):
     hook = type("Hook", (), {"disturbed_at": None})()
     inner = _Inner()
-    actor = demonstrator_recovery().ReplanningDemonstrator(inner, hook)
+    actor = demonstrator_recovery.ReplanningDemonstrator(inner, hook)
     for t in range(3):
         actor.act(t)
     assert inner.plans == [0] and inner.i == 2  # one plan, kept while nothing happens
@@ -53,12 +47,12 @@ def test_the_demonstrator_plans_again_once_the_disturbance_has_struck_and_only_o
     assert inner.plans == [0, 4] and not actor.done
 
 
-def test_the_summary_counts_disturbed_episodes_finished_by_each_budget():
+def test_the_summary_counts_disturbed_episodes_finished_by_each_budget(demonstrator_recovery):
     rows = [{"seed": 0, "disturbed_at_s": None, "outcome": "success", "seconds": 12.0},  # never disturbed
             {"seed": 1, "disturbed_at_s": 10.0, "outcome": "success", "seconds": 28.0},
             {"seed": 2, "disturbed_at_s": 11.0, "outcome": "success", "seconds": 34.0},
             {"seed": 3, "disturbed_at_s": 9.0, "outcome": "timeout", "seconds": 30.0}]
-    summarise = demonstrator_recovery().summarise
+    summarise = demonstrator_recovery.summarise
     by_limit, by_long = summarise(rows, 30.0), summarise(rows)
     assert (by_limit["disturbed"], by_limit["finished"], by_limit["max_s"]) == (3, 1, 28.0)
     assert (by_long["finished"], by_long["median_s"], by_long["max_s"]) == (2, 31.0, 34.0)

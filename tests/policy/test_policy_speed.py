@@ -1,25 +1,19 @@
 """``benchmarks/policy_speed.py``: the policy's size, step time and sampling latency per preset
 (what ``afford bench policy`` was before issue 56)."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "policy_speed.py"
+
+@pytest.fixture
+def policy_speed(benchmark_script):
+    return benchmark_script("policy_speed")
 
 
-def policy_speed():
-    spec = importlib.util.spec_from_file_location("policy_speed", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_policy_speed_benchmark_measures_what_it_says(capsys):
-    assert policy_speed().main(["--presets", "cpu", "--min-time", "0", "--repeats", "1", "--batch-size", "16",
+def test_the_policy_speed_benchmark_measures_what_it_says(policy_speed, capsys):
+    assert policy_speed.main(["--presets", "cpu", "--min-time", "0", "--repeats", "1", "--batch-size", "16",
                                 "--json"]) == 0
     res = json.loads(capsys.readouterr().out)["results"][0]
     # what is measured, not how fast this machine happens to be today (no timing assertions)
@@ -57,9 +51,9 @@ def test_the_policy_speed_benchmark_measures_what_it_says(capsys):
     assert np.isclose(res["train_step_floor_ms"], 1e3 * res["train_step_gflop"] / res["matmul_gflops"])
 
 
-def test_the_policy_speed_benchmark_refuses_bad_counts_and_presets(capsys):
+def test_the_policy_speed_benchmark_refuses_bad_counts_and_presets(policy_speed, capsys):
     with pytest.raises(SystemExit) as exc:
-        policy_speed().main(["--batch-size", "0"])
+        policy_speed.main(["--batch-size", "0"])
     assert exc.value.code == 2 and "--batch-size: must be >= 1, got 0" in capsys.readouterr().err
-    assert policy_speed().main(["--presets", "huge"]) == 2
+    assert policy_speed.main(["--presets", "huge"]) == 2
     assert "unknown preset 'huge'" in capsys.readouterr().err
