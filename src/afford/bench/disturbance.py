@@ -62,12 +62,13 @@ class DisturbanceConfig:
         check_fields(self, repr=(ALL_REPRESENTATIONS, "representation"))
         check_counts(demos=self.demos)
         if self.redo_every:
-            from afford.sim import SUBTASKS
+            from afford.sim import check_redoes
 
             check_counts(redo_every=self.redo_every)
-            if SUBTASKS[self.disturbance.subtask].redo_at is None:
-                raise InputError(f"--redo-every: {self.disturbance.subtask} has no redo demonstration "
-                                 f"(these have: {sorted(t for t, st in SUBTASKS.items() if st.redo_at)})")
+            try:
+                check_redoes(self.disturbance.subtask)
+            except ValueError as exc:
+                raise InputError(f"--redo-every: {exc}") from None
         if self.time_limit is not None and not (math.isfinite(self.time_limit) and self.time_limit > 0):
             raise InputError(f"a time limit is a number of seconds > 0, got {self.time_limit}")
 

@@ -35,15 +35,8 @@ def register(subparsers) -> None:
 
 
 def _run(args) -> int:
-    from afford.data.record import record_demonstrations
-    from afford.sim import (
-        CONTROL_DT,
-        SUBTASKS,
-        TeaWorld,
-        make_demonstrator,
-        make_redo_demonstrator,
-        spreads_demonstrations,
-    )
+    from afford.data.record import record_sim_demonstrations
+    from afford.sim import SUBTASKS, TeaWorld, check_redoes
 
     tasks = [t.strip() for t in args.task.split(",") if t.strip()]
     unknown = [t for t in tasks if t not in SUBTASKS]
@@ -51,22 +44,21 @@ def _run(args) -> int:
         print(f"afford collect: unknown --task {args.task!r}; choose from {sorted(SUBTASKS)}",
               file=sys.stderr)
         return 2
-    if args.redo_every and SUBTASKS[tasks[0]].redo_at is None:
-        redoing = sorted(t for t, st in SUBTASKS.items() if st.redo_at is not None)
-        print(f"afford collect: --redo-every: {tasks[0]} has no redo demonstration; these have: {redoing}",
-              file=sys.stderr)
-        return 2
+    if args.redo_every:
+        try:
+            check_redoes(tasks[0])
+        except ValueError as exc:
+            print(f"afford collect: --redo-every: {exc}", file=sys.stderr)
+            return 2
     output_dir(args.out)
     try:
         if args.image_size and not args.images:
             print("afford collect: --image-size needs --images", file=sys.stderr)
             return 2
         env = TeaWorld(layout=args.layout, **({"image_size": args.image_size} if args.image_size else {}))
-        res = record_demonstrations(
-            args.out, env, make_demonstrator, SUBTASKS, tasks, args.demos, fps=1.0 / CONTROL_DT,
+        res = record_sim_demonstrations(
+            args.out, env, tasks, args.demos, spread=args.spread, redo_every=args.redo_every or 0,
             seed=args.seed, layout=args.layout, max_attempts=args.max_attempts, images=args.images,
-            spread=args.spread and spreads_demonstrations(tasks), redo_every=args.redo_every or 0,
-            make_redo_demonstrator=lambda name, rng: make_redo_demonstrator(env, name, rng),
         )
     except ValueError as exc:
         print(f"afford collect: {exc}", file=sys.stderr)

@@ -236,6 +236,25 @@ def record_demonstrations(
     return res
 
 
+def record_sim_demonstrations(out, env, tasks: Sequence[str], demos: int, spread: bool = True,
+                              redo_every: int = 0, **options) -> RecordResult:
+    """:func:`record_demonstrations` with the simulator's scripted demonstrators and sub-task
+    registry at its control rate: the starts spread where the first sub-task spreads them
+    (and ``spread``), every ``redo_every``-th demonstration a redo; ``options`` as there."""
+    from afford.sim import (
+        CONTROL_DT,
+        SUBTASKS,
+        make_demonstrator,
+        make_redo_demonstrator,
+        spreads_demonstrations,
+    )
+
+    return record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos, fps=1.0 / CONTROL_DT,
+                                 spread=spread and spreads_demonstrations(tasks), redo_every=redo_every,
+                                 make_redo_demonstrator=lambda name, rng: make_redo_demonstrator(env, name, rng),
+                                 **options)
+
+
 def _redoing(make_demonstrator: Callable, make_redo_demonstrator: Callable, task: str) -> Callable:
     """``make_demonstrator``, but ``task`` demonstrated with a redo."""
     return lambda name, rng: (make_redo_demonstrator if name == task else make_demonstrator)(name, rng)

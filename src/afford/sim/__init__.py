@@ -24,7 +24,7 @@ _HOME = {
     "check_tasks": "subtasks", "spreads_demonstrations": "subtasks",
     "CUP_VARIANTS": "objects", "TEAPOT_VARIANTS": "objects",
     "Demonstrator": "demos", "make_demonstrator": "subtasks",
-    "RedoDemonstrator": "demos", "make_redo_demonstrator": "subtasks",
+    "RedoDemonstrator": "demos", "make_redo_demonstrator": "subtasks", "check_redoes": "subtasks",
     "EpisodeResult": "rollout", "run_episode": "rollout", "run_subtask": "rollout",
     "PHYSICS_DT": "scene",
     "Observation": "world", "TeaPhysics": "world",

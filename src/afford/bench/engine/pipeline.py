@@ -113,16 +113,9 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
     """A dataset of ``demos`` successful scripted episodes of ``tasks`` (recorded once), with the
     front and wrist cameras' frames at ``images`` = (height, width) where given, and every
     ``redo_every``-th demonstration a redo (``afford collect --redo-every``)."""
-    from afford.data.record import record_demonstrations
+    from afford.data.record import record_sim_demonstrations
     from afford.data.storage import read_episodes_meta
-    from afford.sim import (
-        CONTROL_DT,
-        SUBTASKS,
-        TeaWorld,
-        make_demonstrator,
-        make_redo_demonstrator,
-        spreads_demonstrations,
-    )
+    from afford.sim import TeaWorld
 
     images = tuple(images or ())
     out = demos_dir(cache, tasks, layout, seed, cup, teapot, images, redo_every)
@@ -143,10 +136,8 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
                                                  **({"images": list(images)} if images else {}),
                                                  **({"redo_every": redo_every} if redo_every else {})))
     env = TeaWorld(layout=layout, cup=cup, teapot=teapot, **({"image_size": images} if images else {}))
-    record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos,
-                          fps=1.0 / CONTROL_DT, seed=seed, layout=layout, progress=progress,
-                          spread=spreads_demonstrations(tasks), images=bool(images), redo_every=redo_every,
-                          make_redo_demonstrator=lambda name, rng: make_redo_demonstrator(env, name, rng))
+    record_sim_demonstrations(out, env, tasks, demos, seed=seed, layout=layout, progress=progress,
+                              images=bool(images), redo_every=redo_every)
     return out
 
 

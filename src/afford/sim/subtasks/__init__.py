@@ -81,11 +81,16 @@ def make_demonstrator(task: str, rng: np.random.Generator | None = None) -> Demo
 def make_redo_demonstrator(env, task: str, rng: np.random.Generator | None = None) -> RedoDemonstrator:
     """The scripted demonstrator of ``task`` in ``env``, showing a redo where the sub-task's
     ``redo_at`` says (:class:`afford.sim.demos.RedoDemonstrator`)."""
-    inner = make_demonstrator(task, rng)
+    check_redoes(task)
+    return RedoDemonstrator(env, make_demonstrator(task, rng), *SUBTASKS[task].redo_at)
+
+
+def check_redoes(task: str) -> None:
+    """Raise ``ValueError``, naming the sub-tasks that have one, unless ``task`` has a redo
+    demonstration (``SubTask.redo_at``)."""
     if SUBTASKS[task].redo_at is None:
         redoing = sorted(t for t, st in SUBTASKS.items() if st.redo_at is not None)
-        raise ValueError(f"sub-task {task} has no redo demonstration; these have: {redoing}")
-    return RedoDemonstrator(env, inner, *SUBTASKS[task].redo_at)
+        raise ValueError(f"{task} has no redo demonstration; these have: {redoing}")
 
 
 def homed_start(task: str) -> bool:
