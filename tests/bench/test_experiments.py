@@ -74,6 +74,22 @@ def test_the_training_seed_reaches_every_sub_policy_and_names_it_apart():
         Cell(("T1",), "oriented", train_seed=-1)
 
 
+def test_a_sub_task_trains_its_own_share_of_the_preset_s_epochs_and_its_policy_is_named_for_them():
+    from afford.bench.engine.pipeline import PolicyRecipe, recipe_config
+    from afford.policy import get_preset
+
+    fast, paper = get_preset("fast").epochs, get_preset("paper").epochs
+    t1, t4 = (Cell(("T1", "T4"), "oriented").recipes()[t] for t in ("T1", "T4"))
+    assert t1.train_epochs == recipe_config(t1).epochs == fast and "-e" not in t1.name
+    # T4 (SubTask.epochs_scale = 2) trains twice the preset's, under a name that says so, so a
+    # policy trained for the preset's epochs is never reused for it
+    assert t4.train_epochs == recipe_config(t4).epochs == 2 * fast and t4.name == f"T4-oriented-10demos-fast-e{2 * fast}-s0"
+    assert PolicyRecipe("T4", "oriented", 10, "paper").train_epochs == 2 * paper
+    # epochs a caller names stand as given, for every sub-task
+    told = Cell(("T4",), "oriented", epochs=fast).recipes()["T4"]
+    assert told.train_epochs == recipe_config(told).epochs == fast and told.name == f"T4-oriented-10demos-fast-e{fast}-s0"
+
+
 def test_redo_demonstrations_are_a_recording_and_policies_of_their_own_for_the_sub_tasks_that_redo():
     plain, redo = Cell(("T1", "T2"), "oriented"), Cell(("T1", "T2"), "oriented", redo_every=3)
     assert redo.datasets()["T1"] == (("T1",), 0, 0, (), 3) and redo.datasets()["T2"] == plain.datasets()["T2"]

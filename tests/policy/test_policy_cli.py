@@ -73,6 +73,37 @@ def test_afford_train_gives_a_sub_task_its_own_recipe_unless_told_otherwise(tmp_
     assert sigma("default") == 0.003 and sigma("off") == 0.01
 
 
+def test_afford_train_gives_a_sub_task_its_own_share_of_the_preset_s_epochs_unless_told(tmp_path, capsys, monkeypatch):
+    import dataclasses
+
+    import pytest
+
+    from afford.policy import get_preset
+    from afford.policy.checkpoint import read_config, resolve_checkpoint
+    from afford.sim import subtasks as registry
+
+    assert registry.SUBTASKS["T4"].epochs_scale == 2.0 and registry.SUBTASKS["T1"].epochs_scale == 1.0
+    assert registry.subtask_epochs("T4", 90) == 180 and registry.subtask_epochs(None, 90) == 90
+    with pytest.raises(ValueError, match="epochs_scale must be a positive number"):
+        dataclasses.replace(registry.SUBTASKS["T4"], epochs_scale=0)
+    # The synthetic episodes have T1 and T2 only: give T1 a scale that leaves cpu 2 epochs.
+    scale = 2 / get_preset("cpu").epochs
+    monkeypatch.setitem(registry.SUBTASKS, "T1", dataclasses.replace(registry.SUBTASKS["T1"], epochs_scale=scale))
+    data = tmp_path / "data"
+    write_episodes(data, [make_synthetic_episode(i, tasks=("T1",), steps_per_task=24) for i in range(2)])
+    base = ["train", "--data", str(data), "--repr", "oriented", "--preset", "cpu", "--task", "T1",
+            "--noise-copies", "0", "--quiet"]
+    assert main(base + ["--out", str(tmp_path / "own")]) == 0
+    assert "2 epochs" in capsys.readouterr().err
+    assert main(base + ["--out", str(tmp_path / "told"), "--epochs", "1"]) == 0
+    capsys.readouterr()
+
+    def epochs(run):
+        return read_config(resolve_checkpoint(tmp_path / run))["epoch"]
+
+    assert epochs("own") == 2 and epochs("told") == 1
+
+
 def test_afford_train_repr_image_trains_the_image_preset_on_a_recording_with_frames(tmp_path, capsys):
     data = tmp_path / "img"
     assert main(["collect", "--task", "T2", "--demos", "1", "--out", str(data), "--image-size", "48x64"]) == 2

@@ -12,7 +12,7 @@ from pathlib import Path
 from afford.cli.args import nonnegative_float, nonnegative_int, output_dir, positive_int, seed_int
 from afford.data.recipe import NOISE_COPIES, NOISE_SIGMA, POSITION_MARGIN
 from afford.policy.config import DEFAULT_PRESET, IMAGE_PRESET, PRESET_HELP
-from afford.sim.subtasks import SUBTASK_DATA, subtask_data
+from afford.sim.subtasks import SUBTASK_DATA, SUBTASKS, subtask_data, subtask_epochs
 
 LOCK_NAME = "train.lock"  # in --out, held while a run trains
 
@@ -43,7 +43,9 @@ def register(subparsers) -> None:
     p.add_argument("--preset", default=None,
                    help=f"training recipe: {PRESET_HELP} (default {DEFAULT_PRESET}; {IMAGE_PRESET} for --repr image)")
     p.add_argument("--out", required=True, help="run directory")
-    p.add_argument("--epochs", type=positive_int, help="override the preset's epoch count")
+    scaled = ", ".join(f"{t} {s.epochs_scale:g}x" for t, s in SUBTASKS.items() if s.epochs_scale != 1)
+    p.add_argument("--epochs", type=positive_int,
+                   help=f"override the epochs (default: the preset's, times the --task's own scale: {scaled})")
     p.add_argument("--batch-size", type=positive_int, help="override the preset's batch size")
     p.add_argument("--checkpoint-every", type=positive_int, help="epochs between checkpoints")
     p.add_argument("--seed", type=seed_int, default=0)
@@ -126,6 +128,8 @@ def _train(args) -> int:
                                   ("progress_input", args.progress_input),
                                   ("end_windows", args.end_windows)) if v is not None}
         data = {**subtask_data(args.task), **data}  # e.g. T7 conditions on its progress
+        if args.epochs is None:  # e.g. T4 trains twice the preset's epochs
+            overrides["epochs"] = subtask_epochs(args.task, get_preset(args.preset).epochs)
         config = get_preset(args.preset, **overrides, **({"data": data} if data else {}))
         problems = check_dataset(args.data, max_per_kind=1)  # train only on what `dataset check` accepts
         if problems:
@@ -137,7 +141,7 @@ def _train(args) -> int:
         with _out_lock(args.out):
             print(f"afford train: {len(w.obs)} windows of task {w.task!r} ({w.affordance}/{w.tool}), "
                   f"representation {w.representation!r}, state dim {w.state_dim}, preset {args.preset!r}, "
-                  f"{config.data.noise_copies} noisy copies", file=sys.stderr)
+                  f"{config.epochs} epochs, {config.data.noise_copies} noisy copies", file=sys.stderr)
             result = train_on_windows(
                 w, config, args.out, seed=args.seed, resume=args.resume, progress=not args.quiet,
                 tensorboard=args.tensorboard, cpu=args.cpu, extra={"dataset": str(args.data)},

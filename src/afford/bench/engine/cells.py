@@ -366,9 +366,7 @@ def train_policies(cache, recipes: dict, workers: int | None = None, progress: b
         return dict(zip(recipes, _map(_train_job, jobs, workers, "train", progress, backend), strict=True))
     from tqdm import tqdm
 
-    from afford.policy import get_preset
-
-    total = sum(r.epochs or get_preset(r.preset).epochs for r in recipes)
+    total = sum(r.train_epochs for r in recipes)
     bar = tqdm(total=total, desc=f"train {len(jobs)} policies", unit="epoch", disable=not progress)
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
         futures = [pool.submit(_train_job, j) for j in jobs]

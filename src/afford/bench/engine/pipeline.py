@@ -29,8 +29,8 @@ from pathlib import Path
 from afford.bench.engine import provenance
 from afford.data.recipe import NOISE_COPIES  # 5, as the authors
 from afford.evaluation import DEMO_SEED0
-from afford.policy.config import DEFAULT_PRESET
-from afford.sim.subtasks import subtask_data
+from afford.policy.config import DEFAULT_PRESET, get_preset
+from afford.sim.subtasks import subtask_data, subtask_epochs
 
 
 def _tag(tasks: Sequence[str]) -> str:
@@ -155,8 +155,17 @@ class PolicyRecipe:
     data_tag: str = ""  # names the recording when it is not the default one (object variants)
 
     @property
+    def train_epochs(self) -> int:
+        """The epochs it trains for: its own, else its preset's scaled by its sub-task
+        (``SubTask.epochs_scale``: T4 trains twice the preset's)."""
+        return int(self.epochs) if self.epochs else subtask_epochs(self.task, get_preset(self.preset).epochs)
+
+    @property
     def name(self) -> str:
-        epochs = f"-e{self.epochs}" if self.epochs else ""
+        # the epochs show wherever they are not the preset's: a sub-task's own scale names
+        # its folder too, so a policy trained for the preset's epochs is never taken for it
+        shown = self.epochs or (self.train_epochs if self.train_epochs != get_preset(self.preset).epochs else None)
+        epochs = f"-e{shown}" if shown else ""
         noise = f"-n{self.noise_copies}" if self.noise_copies != NOISE_COPIES else ""
         extra = "".join(f"-{k}{_short(v)}" for k, v in self.overrides)
         data = f"-{self.data_tag}" if self.data_tag else ""
@@ -214,15 +223,11 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
 
 
 def recipe_config(recipe: PolicyRecipe):
-    """The TrainConfig ``recipe`` trains with: its preset, epochs and overrides, and its
-    sub-task's data recipe with its noisy copies."""
+    """The TrainConfig ``recipe`` trains with: its preset, epochs (``train_epochs``) and
+    overrides, and its sub-task's data recipe with its noisy copies."""
     from dataclasses import replace
 
-    from afford.policy import get_preset
-
-    config = get_preset(recipe.preset)
-    if recipe.epochs:
-        config = replace(config, epochs=int(recipe.epochs))
+    config = replace(get_preset(recipe.preset), epochs=recipe.train_epochs)
     # Overrides name TrainConfig fields, data-recipe fields as "data.<field>" and the
     # noise schedule's as "scheduler.<field>".
     data = {k[len("data."):]: v for k, v in recipe.overrides if k.startswith("data.")}

@@ -111,6 +111,13 @@ def subtask_data(task: str | None) -> dict:
     return dict(SUBTASKS[task].data) if task in SUBTASKS else {}
 
 
+def subtask_epochs(task: str | None, preset_epochs: int) -> int:
+    """The epochs ``task`` trains for with a preset of ``preset_epochs``: the preset's times
+    its ``epochs_scale`` (the preset's own for a task that is no shipped sub-task)."""
+    scale = SUBTASKS[task].epochs_scale if task in SUBTASKS else 1.0
+    return max(1, round(preset_epochs * scale))
+
+
 # the sub-tasks whose data recipe departs from the defaults, for help texts
 SUBTASK_DATA = {t: dict(s.data) for t, s in SUBTASKS.items() if s.data}
 
@@ -124,4 +131,4 @@ def task_groups() -> dict[str, tuple[str, tuple]]:
 
 
 __all__ = ["COMPOSITES", "Composite", "SUBTASKS", "SUBTASK_DATA", "SubTask", "TASK_ORDER", "check_tasks",
-           "homed_start", "make_demonstrator", "spreads_demonstrations", "subtask_data", "task_groups"]
+           "homed_start", "make_demonstrator", "spreads_demonstrations", "subtask_data", "subtask_epochs", "task_groups"]

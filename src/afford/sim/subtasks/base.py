@@ -63,6 +63,10 @@ class SubTask:
     # Data-recipe fields (afford.data.DataRecipe) it trains with by default, beneath what
     # a caller sets: its measured departures from the defaults (docs/policy.md).
     data: Mapping = field(default_factory=dict)
+    # Its training runs the preset's epochs times this (a caller's explicit epochs stand as
+    # given): a sub-task whose short demonstrations cut few windows gets few optimiser steps
+    # an epoch (docs/policy.md, "Epochs a sub-task trains").
+    epochs_scale: float = 1.0
     # Comments the shipped specs carry on its lines: {"name": ..., "time_limit": ...}.
     spec_notes: Mapping = field(default_factory=dict)
     success: Callable | None = None  # success(TeaPhysics) -> bool: the simulator's predicate
@@ -81,6 +85,9 @@ class SubTask:
             raise ValueError(f"sub-task {self.name}: instruction must be a non-empty sentence, got {self.instruction!r}")
         if not 0.0 < float(self.threshold) <= 1.0:
             raise ValueError(f"sub-task {self.name}: threshold must be in (0, 1], got {self.threshold!r}")
+        if isinstance(self.epochs_scale, bool) or not isinstance(self.epochs_scale, (int, float)) \
+                or not self.epochs_scale > 0:
+            raise ValueError(f"sub-task {self.name}: epochs_scale must be a positive number, got {self.epochs_scale!r}")
         if not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ValueError(f"sub-task {self.name}: max_steps must be a positive int, got {self.max_steps!r}")
 

@@ -115,5 +115,9 @@ SUBTASK = SubTask(
     affordance="cup_center", tool="teapot_spout", target_object="cup", max_steps=300,
     threshold=0.9, home_object="teapot", warmup=("T3",),
     symmetric_affordance=True,
+    # its ten demonstrations cut 7,218 windows, 113 batches an epoch (T1's: 151): at fast's
+    # 90 epochs one training seed in three poured short on 8 of 19 starts, at 180 none of
+    # three did (docs/policy.md, "Epochs a sub-task trains")
+    epochs_scale=2.0,
     success=success, plan=plan,
 )
