@@ -164,7 +164,8 @@ class PolicyRecipe:
     def name(self) -> str:
         # the epochs show wherever they are not the preset's: a sub-task's own scale names
         # its folder too, so a policy trained for the preset's epochs is never taken for it
-        shown = self.epochs or (self.train_epochs if self.train_epochs != get_preset(self.preset).epochs else None)
+        trains = self.train_epochs
+        shown = self.epochs or (trains if trains != get_preset(self.preset).epochs else None)
         epochs = f"-e{shown}" if shown else ""
         noise = f"-n{self.noise_copies}" if self.noise_copies != NOISE_COPIES else ""
         extra = "".join(f"-{k}{_short(v)}" for k, v in self.overrides)
