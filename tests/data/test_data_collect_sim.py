@@ -35,6 +35,12 @@ def test_collect_records_checks_and_resumes(tmp_path, capsys):
     assert w.obs.shape[1:] == (2, make_representation("oriented").state_dim) and (w.affordance, w.tool) == ("cup_handle", "ee")
     assert main(["collect", "--task", "T9", "--demos", "1", "--out", str(tmp_path / "x")]) == 2
     assert "unknown --task 'T9'" in capsys.readouterr().err
+    # T1's demonstrations slip the cup as the pinch closes, by up to the sub-task's 30 deg
+    assert log["slip"] == SUBTASKS["T1"].slip_at[2] == 30.0
+    assert main(["collect", "--task", "T1", "--demos", "3", "--slip", "5", "--out", str(out)]) == 2
+    assert "'slip': 5.0" in capsys.readouterr().err  # a resume asks for the same slips
+    assert main(["collect", "--task", "T2", "--slip", "5", "--out", str(tmp_path / "t2")]) == 2
+    assert "--slip: T2 has no slip demonstration; these have: ['T1']" in capsys.readouterr().err
 
 
 def test_collect_composite_task_splits_by_subtask(tmp_path, capsys):

@@ -388,3 +388,63 @@ def test_sim_demo_json_reports_every_episode(capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["layout"] == "ood" and out["successes"] == 2
     assert [e["outcomes"] for e in out["per_episode"]] == [{"T3": "success"}] * 2
+
+
+def test_a_cup_that_slips_as_the_pinch_closes_is_turned_the_further_for_it():
+    """T1's slip demonstration (``SlipDemonstrator``): the cup turned about its axis as the
+    fingers take the wall, and the turn follows the handle, not the hand's plan, so the
+    handle ends the turn at its goal either way and the hand turns the farther by what
+    the cup slipped back (and the less by what it slipped ahead)."""
+    import math
+
+    from afford.sim.demos import SlipDemonstrator, handle_bearing, wrap
+    from afford.sim.subtasks import t1_rotate_grasp_cup as t1
+
+    env = TeaWorld(layout="ind")
+    hand_past_plan = {}
+    for slip in (-30.0, 30.0):
+        seen = {}
+
+        def make_actor(name, rng, slip=slip, seen=seen):
+            seen["demo"] = SlipDemonstrator(env, make_demonstrator(name, rng), "cup", t1.PINCH_PHASE,
+                                            math.radians(slip))
+            return seen["demo"]
+
+        def watch(_name, prev, _X, _g, obs, seen=seen):
+            d = seen["demo"]
+            seen.setdefault("way", np.sign(d.ctx["goal"] - d.ctx["phi"]))  # the planned turn's sense
+            if d.slipped and "jump" not in seen:  # the step the slip struck
+                seen["jump"] = wrap(handle_bearing(obs, "cup_handle", "cup_base")
+                                    - handle_bearing(prev, "cup_handle", "cup_base"))
+            if d.i == t1.PINCH_PHASE + 1:  # turning: where the hand and the handle are
+                seen["turn"] = (d.ctx["phi"] - d.ctx["goal"],
+                                wrap(handle_bearing(obs, "cup_handle", "cup_base") - d.ctx["goal"]))
+
+        r = run_episode(env, ("T1",), 0, make_actor=make_actor, on_step=watch)
+        assert r.success, slip
+        assert math.degrees(seen["jump"]) == pytest.approx(slip, abs=3)
+        hand, handle = seen["turn"]
+        assert abs(handle) < math.radians(5)  # the turn ended with the handle at its goal
+        hand_past_plan[slip] = hand * seen["way"]
+    # the hand's ends, along the turn, differ by about the two slips' 60 deg
+    assert math.degrees(hand_past_plan[-30.0] - hand_past_plan[30.0]) == pytest.approx(60, abs=10)
+
+
+def test_a_recording_of_t1_slips_each_demonstration_as_the_sub_task_says_and_no_other():
+    from afford.sim import SlipDemonstrator, make_recording_demonstrator, slip_degrees
+
+    assert slip_degrees("T1") == SUBTASKS["T1"].slip_at[2] == 30.0
+    assert slip_degrees("T2") == 0.0 and slip_degrees("T1", 0) == 0.0
+    with pytest.raises(ValueError, match="T2 has no slip demonstration; these have: \\['T1'\\]"):
+        slip_degrees("T2", 10)
+    with pytest.raises(ValueError, match="--slip must be a number of degrees >= 0"):
+        slip_degrees("T1", -1)
+    env = TeaWorld(layout="ind")
+    slips = [make_recording_demonstrator(env, "T1", np.random.default_rng(s)).slip for s in range(20)]
+    assert all(abs(s) <= np.radians(30) for s in slips) and np.std(slips) > np.radians(10)
+    plain = make_recording_demonstrator(env, "T1", np.random.default_rng(3), slip=0)
+    slipping = make_recording_demonstrator(env, "T1", np.random.default_rng(3))
+    assert isinstance(slipping, SlipDemonstrator) and not isinstance(plain, SlipDemonstrator)
+    # the slip is drawn apart from the plan: the same seed plans the same demonstration
+    assert plain.rng.uniform() == slipping.rng.uniform()
+    assert not isinstance(make_recording_demonstrator(env, "T2", np.random.default_rng(3)), SlipDemonstrator)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from afford.cli.args import image_size, output_dir, positive_int, seed_int
+from afford.cli.args import image_size, nonnegative_float, output_dir, positive_int, seed_int
 
 
 def register(subparsers) -> None:
@@ -31,12 +31,17 @@ def register(subparsers) -> None:
                    help="every K-th demonstration shows a redo: the object the sub-task turned is turned "
                         "back once the hand has let go of it, and the demonstrator does it again, its "
                         "progress labelled to drop there (T1; docs/data.md, \"Redo demonstrations\")")
+    p.add_argument("--slip", type=nonnegative_float, default=None, metavar="DEG",
+                   help="each demonstration shows the object slipping as the hand takes it, turned about "
+                        "its axis by a uniform draw within +/- DEG, and the demonstrator turning it the "
+                        "further for it (default: the sub-task's own, 30 for T1's pinch; 0: none; "
+                        "docs/data.md, \"Slip demonstrations\")")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
     from afford.data.record import record_sim_demonstrations
-    from afford.sim import SUBTASKS, TeaWorld, check_redoes
+    from afford.sim import SUBTASKS, TeaWorld, check_redoes, slip_degrees
 
     tasks = [t.strip() for t in args.task.split(",") if t.strip()]
     unknown = [t for t in tasks if t not in SUBTASKS]
@@ -50,6 +55,11 @@ def _run(args) -> int:
         except ValueError as exc:
             print(f"afford collect: --redo-every: {exc}", file=sys.stderr)
             return 2
+    try:
+        slip = slip_degrees(tasks[0], args.slip)
+    except ValueError as exc:
+        print(f"afford collect: --slip: {exc}", file=sys.stderr)
+        return 2
     output_dir(args.out)
     try:
         if args.image_size and not args.images:
@@ -57,7 +67,7 @@ def _run(args) -> int:
             return 2
         env = TeaWorld(layout=args.layout, **({"image_size": args.image_size} if args.image_size else {}))
         res = record_sim_demonstrations(
-            args.out, env, tasks, args.demos, spread=args.spread, redo_every=args.redo_every or 0,
+            args.out, env, tasks, args.demos, spread=args.spread, redo_every=args.redo_every or 0, slip=slip,
             seed=args.seed, layout=args.layout, max_attempts=args.max_attempts, images=args.images,
         )
     except ValueError as exc:

@@ -141,6 +141,7 @@ def record_demonstrations(
     spread: bool = False,
     redo_every: int = 0,
     make_redo_demonstrator: Callable | None = None,
+    slip: float = 0.0,
 ) -> RecordResult:
     """Record until ``out`` holds ``demos`` successful episodes of ``tasks`` (resuming).
 
@@ -156,6 +157,10 @@ def record_demonstrations(
     ``redo_every = k``: every k-th successful demonstration (the k-th, 2k-th, ...) is recorded
     by ``make_redo_demonstrator(name, rng)`` for the first sub-task, one that shows a redo
     (``afford.sim.RedoDemonstrator``), with twice the step budget; 0, the default: none.
+
+    ``slip``: the most degrees the demonstrators slip the first sub-task's object by
+    (``afford.sim.SlipDemonstrator``; the caller's factory does it): logged, and a resumed
+    recording must ask the same.
     """
     tasks = list(tasks)
     unknown = [t for t in tasks if t not in subtask_specs]
@@ -173,7 +178,8 @@ def record_demonstrations(
         log = _read_log(root)
         # (recordings from before ``spread`` have no such key: read as None, not spread)
         want = {"tasks": tasks, "layout": layout, "seed": int(seed),
-                "spread": True if spread else None, "redo_every": int(redo_every) or None}
+                "spread": True if spread else None, "redo_every": int(redo_every) or None,
+                "slip": float(slip) or None}
         if log is not None:
             have = {k: log.get(k) for k in want}
             if have != want:
@@ -237,22 +243,32 @@ def record_demonstrations(
 
 
 def record_sim_demonstrations(out, env, tasks: Sequence[str], demos: int, spread: bool = True,
-                              redo_every: int = 0, **options) -> RecordResult:
+                              redo_every: int = 0, slip: float | None = None, **options) -> RecordResult:
     """:func:`record_demonstrations` with the simulator's scripted demonstrators and sub-task
     registry at its control rate: the starts spread where the first sub-task spreads them
-    (and ``spread``), every ``redo_every``-th demonstration a redo; ``options`` as there."""
+    (and ``spread``), every ``redo_every``-th demonstration a redo, the first sub-task's
+    object slipping as the hand takes it by up to ``slip`` degrees (default: the sub-task's
+    own, ``SubTask.slip_at``; the sub-tasks it warms up with never slip); ``options`` as there."""
     from afford.sim import (
         CONTROL_DT,
         SUBTASKS,
         make_demonstrator,
+        make_recording_demonstrator,
         make_redo_demonstrator,
+        slip_degrees,
         spreads_demonstrations,
     )
 
-    return record_demonstrations(out, env, make_demonstrator, SUBTASKS, list(tasks), demos, fps=1.0 / CONTROL_DT,
+    tasks = list(tasks)
+    slip = slip_degrees(tasks[0], slip) if tasks and tasks[0] in SUBTASKS else 0.0
+
+    def demonstrator(name, rng):
+        return make_recording_demonstrator(env, name, rng, slip) if name == tasks[0] else make_demonstrator(name, rng)
+
+    return record_demonstrations(out, env, demonstrator, SUBTASKS, tasks, demos, fps=1.0 / CONTROL_DT,
                                  spread=spread and spreads_demonstrations(tasks), redo_every=redo_every,
-                                 make_redo_demonstrator=lambda name, rng: make_redo_demonstrator(env, name, rng),
-                                 **options)
+                                 make_redo_demonstrator=lambda name, rng: make_redo_demonstrator(env, name, rng, slip),
+                                 slip=slip, **options)
 
 
 def _redoing(make_demonstrator: Callable, make_redo_demonstrator: Callable, task: str) -> Callable:

@@ -25,6 +25,7 @@ _HOME = {
     "CUP_VARIANTS": "objects", "TEAPOT_VARIANTS": "objects",
     "Demonstrator": "demos", "make_demonstrator": "subtasks",
     "RedoDemonstrator": "demos", "make_redo_demonstrator": "subtasks", "check_redoes": "subtasks",
+    "SlipDemonstrator": "demos", "make_recording_demonstrator": "subtasks", "slip_degrees": "subtasks",
     "EpisodeResult": "rollout", "run_episode": "rollout", "run_subtask": "rollout",
     "PHYSICS_DT": "scene",
     "Observation": "world", "TeaPhysics": "world",

@@ -477,3 +477,26 @@ class RedoDemonstrator:
         return [[0, 0.0], [undo - 1, (undo - 1) / end], [undo, again / end], [back, undo / end],
                 [T - 1, 1.0]]
 
+
+class SlipDemonstrator:
+    """A demonstration in which the object slips as the hand takes it: ``inner``, with
+    ``obj`` turned about its axis by ``slip`` radians once ``inner`` reaches phase
+    ``at_phase`` (T1: the fingers open round the cup's wall, about to close), as a pinch
+    closing off-centre turns a cup. The demonstrator's turn follows the handle, so it
+    turns the cup the further (or the less) by the slip; the states after it show the
+    handle where the fingers did not put it. Once only: a redo planned later does not slip."""
+
+    def __init__(self, env, inner: Demonstrator, obj: str, at_phase: int, slip: float):
+        self.env, self.inner, self.obj, self.at_phase, self.slip = env, inner, obj, int(at_phase), float(slip)
+        self.slipped = False
+
+    def __getattr__(self, name):  # the rest is the inner demonstrator's (a redo wraps this)
+        return getattr(self.__dict__["inner"], name)
+
+    def act(self, obs):
+        inner = self.inner
+        if not self.slipped and inner.phases is not None and inner.i >= self.at_phase:
+            self.slipped = True
+            X = self.env.body_pose(self.obj)
+            self.env.place_object(self.obj, X[0, 3], X[1, 3], float(np.arctan2(X[1, 0], X[0, 0])) + self.slip)
+        return inner.act(obs)

@@ -16,9 +16,11 @@ command line reads the names at start-up.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from afford.sim.demos import Demonstrator, RedoDemonstrator
+from afford.sim.demos import Demonstrator, RedoDemonstrator, SlipDemonstrator
 from afford.sim.subtasks import (
     t1_rotate_grasp_cup,
     t2_place_cup,
@@ -78,11 +80,42 @@ def make_demonstrator(task: str, rng: np.random.Generator | None = None) -> Demo
     return Demonstrator(task, rng, SUBTASKS[task].plan)
 
 
-def make_redo_demonstrator(env, task: str, rng: np.random.Generator | None = None) -> RedoDemonstrator:
-    """The scripted demonstrator of ``task`` in ``env``, showing a redo where the sub-task's
-    ``redo_at`` says (:class:`afford.sim.demos.RedoDemonstrator`)."""
+def slip_degrees(task: str, slip: float | None = None) -> float:
+    """The most degrees a recording of ``task`` slips its object by: ``slip`` where given,
+    else the sub-task's own (``SubTask.slip_at``; 0 where it has none)."""
+    at = SUBTASKS[task].slip_at
+    if slip is None:
+        return float(at[2]) if at is not None else 0.0
+    if not math.isfinite(slip) or slip < 0:
+        raise ValueError(f"--slip must be a number of degrees >= 0, got {slip!r}")
+    if slip and at is None:
+        slipping = sorted(t for t, st in SUBTASKS.items() if st.slip_at is not None)
+        raise ValueError(f"{task} has no slip demonstration; these have: {slipping}")
+    return float(slip)
+
+
+def make_recording_demonstrator(env, task: str, rng: np.random.Generator | None = None,
+                                slip: float | None = None):
+    """The demonstrator a recording of ``task`` in ``env`` uses: the scripted one, its object
+    slipping as the hand takes it by a uniform draw within +/- ``slip_degrees(task, slip)``
+    where the sub-task's ``slip_at`` says (:class:`afford.sim.demos.SlipDemonstrator`)."""
+    degrees = slip_degrees(task, slip)
+    inner = make_demonstrator(task, rng)
+    if not degrees:
+        return inner
+    obj, phase, _ = SUBTASKS[task].slip_at
+    # drawn from a child stream, so the plan draws what the same seed's plain one would
+    slip = inner.rng.spawn(1)[0].uniform(-degrees, degrees)
+    return SlipDemonstrator(env, inner, obj, phase, math.radians(slip))
+
+
+def make_redo_demonstrator(env, task: str, rng: np.random.Generator | None = None,
+                           slip: float | None = None) -> RedoDemonstrator:
+    """The recording demonstrator of ``task`` in ``env`` (``make_recording_demonstrator``),
+    showing a redo where the sub-task's ``redo_at`` says
+    (:class:`afford.sim.demos.RedoDemonstrator`)."""
     check_redoes(task)
-    return RedoDemonstrator(env, make_demonstrator(task, rng), *SUBTASKS[task].redo_at)
+    return RedoDemonstrator(env, make_recording_demonstrator(env, task, rng, slip), *SUBTASKS[task].redo_at)
 
 
 def check_redoes(task: str) -> None:
