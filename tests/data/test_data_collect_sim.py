@@ -35,12 +35,27 @@ def test_collect_records_checks_and_resumes(tmp_path, capsys):
     assert w.obs.shape[1:] == (2, make_representation("oriented").state_dim) and (w.affordance, w.tool) == ("cup_handle", "ee")
     assert main(["collect", "--task", "T9", "--demos", "1", "--out", str(tmp_path / "x")]) == 2
     assert "unknown --task 'T9'" in capsys.readouterr().err
-    # T1's demonstrations slip the cup as the pinch closes, by up to the sub-task's 30 deg
-    assert log["slip"] == SUBTASKS["T1"].slip_at[2] == 30.0
+    # no slips unless asked; a resume asks for the same slips
+    assert log["slip"] is None
     assert main(["collect", "--task", "T1", "--demos", "3", "--slip", "5", "--out", str(out)]) == 2
-    assert "'slip': 5.0" in capsys.readouterr().err  # a resume asks for the same slips
+    assert "'slip': 5.0" in capsys.readouterr().err
     assert main(["collect", "--task", "T2", "--slip", "5", "--out", str(tmp_path / "t2")]) == 2
     assert "--slip: T2 has no slip demonstration; these have: ['T1']" in capsys.readouterr().err
+
+
+def test_collect_slip_records_the_cup_slipping_as_the_pinch_closes(tmp_path):
+    out = tmp_path / "slips"
+    assert main(["collect", "--task", "T1", "--demos", "1", "--slip", "30", "--out", str(out), "--seed", "0"]) == 0
+    assert json.loads((out / "meta/collect.json").read_text())["slip"] == 30.0
+    plain = tmp_path / "plain"
+    assert main(["collect", "--task", "T1", "--demos", "1", "--out", str(plain), "--seed", "0"]) == 0
+    a, b = Dataset(out).episode(0), Dataset(plain).episode(0)
+    yaw = lambda X: np.arctan2(X[..., 1, 0], X[..., 0, 0])  # noqa: E731
+    n = min(a.length, b.length)
+    off = np.abs(yaw(a.affordances["cup_handle"][:n]) - yaw(b.affordances["cup_handle"][:n]))
+    k = int(np.argmax(off > 1e-9))  # the first step the two differ in
+    # the same seed's plan: the hand is where the plain one's is until the handle jumps
+    assert k > 10 and off[k] > np.radians(1) and np.array_equal(a.X_WE[:k], b.X_WE[:k])
 
 
 def test_collect_composite_task_splits_by_subtask(tmp_path, capsys):

@@ -430,21 +430,21 @@ def test_a_cup_that_slips_as_the_pinch_closes_is_turned_the_further_for_it():
     assert math.degrees(hand_past_plan[-30.0] - hand_past_plan[30.0]) == pytest.approx(60, abs=10)
 
 
-def test_a_recording_of_t1_slips_each_demonstration_as_the_sub_task_says_and_no_other():
-    from afford.sim import SlipDemonstrator, make_recording_demonstrator, slip_degrees
+def test_a_recording_slips_t1_only_when_asked_and_draws_the_slip_apart_from_the_plan():
+    from afford.sim import Demonstrator, SlipDemonstrator, make_recording_demonstrator, slip_degrees
 
-    assert slip_degrees("T1") == SUBTASKS["T1"].slip_at[2] == 30.0
-    assert slip_degrees("T2") == 0.0 and slip_degrees("T1", 0) == 0.0
+    assert SUBTASKS["T1"].slip_at == ("cup", 4)
+    assert slip_degrees("T1") == 0.0 and slip_degrees("T1", 30) == 30.0 and slip_degrees("T2", 0) == 0.0
     with pytest.raises(ValueError, match="T2 has no slip demonstration; these have: \\['T1'\\]"):
         slip_degrees("T2", 10)
     with pytest.raises(ValueError, match="--slip must be a number of degrees >= 0"):
         slip_degrees("T1", -1)
     env = TeaWorld(layout="ind")
-    slips = [make_recording_demonstrator(env, "T1", np.random.default_rng(s)).slip for s in range(20)]
+    assert type(make_recording_demonstrator(env, "T1", np.random.default_rng(3))) is Demonstrator  # by default
+    slips = [make_recording_demonstrator(env, "T1", np.random.default_rng(s), slip=30).slip for s in range(20)]
     assert all(abs(s) <= np.radians(30) for s in slips) and np.std(slips) > np.radians(10)
-    plain = make_recording_demonstrator(env, "T1", np.random.default_rng(3), slip=0)
-    slipping = make_recording_demonstrator(env, "T1", np.random.default_rng(3))
-    assert isinstance(slipping, SlipDemonstrator) and not isinstance(plain, SlipDemonstrator)
+    plain = make_recording_demonstrator(env, "T1", np.random.default_rng(3))
+    slipping = make_recording_demonstrator(env, "T1", np.random.default_rng(3), slip=30)
+    assert isinstance(slipping, SlipDemonstrator)
     # the slip is drawn apart from the plan: the same seed plans the same demonstration
     assert plain.rng.uniform() == slipping.rng.uniform()
-    assert not isinstance(make_recording_demonstrator(env, "T2", np.random.default_rng(3)), SlipDemonstrator)

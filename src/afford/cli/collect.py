@@ -34,8 +34,7 @@ def register(subparsers) -> None:
     p.add_argument("--slip", type=nonnegative_float, default=None, metavar="DEG",
                    help="each demonstration shows the object slipping as the hand takes it, turned about "
                         "its axis by a uniform draw within +/- DEG, and the demonstrator turning it the "
-                        "further for it (default: the sub-task's own, 30 for T1's pinch; 0: none; "
-                        "docs/data.md, \"Slip demonstrations\")")
+                        "further for it (T1; default 0: none; docs/data.md, \"Slip demonstrations\")")
     p.set_defaults(func=_run)
 
 

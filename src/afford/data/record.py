@@ -246,9 +246,9 @@ def record_sim_demonstrations(out, env, tasks: Sequence[str], demos: int, spread
                               redo_every: int = 0, slip: float | None = None, **options) -> RecordResult:
     """:func:`record_demonstrations` with the simulator's scripted demonstrators and sub-task
     registry at its control rate: the starts spread where the first sub-task spreads them
-    (and ``spread``), every ``redo_every``-th demonstration a redo, the first sub-task's
-    object slipping as the hand takes it by up to ``slip`` degrees (default: the sub-task's
-    own, ``SubTask.slip_at``; the sub-tasks it warms up with never slip); ``options`` as there."""
+    (and ``spread``), every ``redo_every``-th demonstration a redo, and with ``slip`` the first
+    sub-task's object slipping as the hand takes it by up to that many degrees (where its
+    ``SubTask.slip_at`` says; the sub-tasks it warms up with never slip); ``options`` as there."""
     from afford.sim import (
         CONTROL_DT,
         SUBTASKS,

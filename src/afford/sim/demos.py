@@ -295,6 +295,9 @@ def turn_phase(goal, gripper: float, duration: float, ctx, aff: str, center: str
 
 
 TURNED_FROM = "turned_from"  # ctx key: the direction a turn's goal is measured from (turn_goal)
+# ctx key: the turn goes on until the handle, not the hand, is at the goal (a slip
+# demonstration's: SlipDemonstrator); the plain demonstrator's hand stops where its plan ends
+FOLLOW_HANDLE = "follow_handle"
 
 
 def turn_goal(obs, aff: str, obj: str, rng, ctx: dict | None = None) -> float:
@@ -482,13 +485,14 @@ class SlipDemonstrator:
     """A demonstration in which the object slips as the hand takes it: ``inner``, with
     ``obj`` turned about its axis by ``slip`` radians once ``inner`` reaches phase
     ``at_phase`` (T1: the fingers open round the cup's wall, about to close), as a pinch
-    closing off-centre turns a cup. The demonstrator's turn follows the handle, so it
+    closing off-centre turns a cup. Its turn follows the handle (``FOLLOW_HANDLE``), so it
     turns the cup the further (or the less) by the slip; the states after it show the
     handle where the fingers did not put it. Once only: a redo planned later does not slip."""
 
     def __init__(self, env, inner: Demonstrator, obj: str, at_phase: int, slip: float):
         self.env, self.inner, self.obj, self.at_phase, self.slip = env, inner, obj, int(at_phase), float(slip)
         self.slipped = False
+        inner.ctx[FOLLOW_HANDLE] = True
 
     def __getattr__(self, name):  # the rest is the inner demonstrator's (a redo wraps this)
         return getattr(self.__dict__["inner"], name)

@@ -81,11 +81,11 @@ def make_demonstrator(task: str, rng: np.random.Generator | None = None) -> Demo
 
 
 def slip_degrees(task: str, slip: float | None = None) -> float:
-    """The most degrees a recording of ``task`` slips its object by: ``slip`` where given,
-    else the sub-task's own (``SubTask.slip_at``; 0 where it has none)."""
+    """``slip`` (0 where None) checked as the most degrees a recording of ``task`` may slip
+    its object by: a number >= 0, and only for a sub-task with a ``slip_at``."""
     at = SUBTASKS[task].slip_at
     if slip is None:
-        return float(at[2]) if at is not None else 0.0
+        return 0.0
     if not math.isfinite(slip) or slip < 0:
         raise ValueError(f"--slip must be a number of degrees >= 0, got {slip!r}")
     if slip and at is None:
@@ -96,14 +96,14 @@ def slip_degrees(task: str, slip: float | None = None) -> float:
 
 def make_recording_demonstrator(env, task: str, rng: np.random.Generator | None = None,
                                 slip: float | None = None):
-    """The demonstrator a recording of ``task`` in ``env`` uses: the scripted one, its object
-    slipping as the hand takes it by a uniform draw within +/- ``slip_degrees(task, slip)``
-    where the sub-task's ``slip_at`` says (:class:`afford.sim.demos.SlipDemonstrator`)."""
+    """The demonstrator a recording of ``task`` in ``env`` uses: the scripted one, or with
+    ``slip`` degrees its object slipping as the hand takes it, by a uniform draw within
+    +/- that, where the sub-task's ``slip_at`` says (:class:`afford.sim.demos.SlipDemonstrator`)."""
     degrees = slip_degrees(task, slip)
     inner = make_demonstrator(task, rng)
     if not degrees:
         return inner
-    obj, phase, _ = SUBTASKS[task].slip_at
+    obj, phase = SUBTASKS[task].slip_at
     # drawn from a child stream, so the plan draws what the same seed's plain one would
     slip = inner.rng.spawn(1)[0].uniform(-degrees, degrees)
     return SlipDemonstrator(env, inner, obj, phase, math.radians(slip))

@@ -60,10 +60,9 @@ class SubTask:
     # turns the object back to its starting yaw: (object, phase of the plan just reached);
     # None: the sub-task has no redo
     redo_at: tuple | None = None
-    # Where its recorded demonstrations show the object slipping as the hand takes it
-    # (sim.demos.SlipDemonstrator): (object, phase of the plan just reached, the most
-    # degrees it turns about its axis, each demonstration a uniform draw within +/- that);
-    # None: none. ``afford collect --slip`` overrides the degrees (0: none).
+    # Where a slip demonstration (``afford collect --slip``, sim.demos.SlipDemonstrator)
+    # turns the object about its axis as the hand takes it: (object, phase of the plan just
+    # reached); None: the sub-task has no slip
     slip_at: tuple | None = None
     # Data-recipe fields (afford.data.DataRecipe) it trains with by default, beneath what
     # a caller sets: its measured departures from the defaults (docs/policy.md).
@@ -93,8 +92,8 @@ class SubTask:
         if isinstance(self.epochs_scale, bool) or not isinstance(self.epochs_scale, (int, float)) \
                 or not self.epochs_scale > 0:
             raise ValueError(f"sub-task {self.name}: epochs_scale must be a positive number, got {self.epochs_scale!r}")
-        if self.slip_at is not None and (len(self.slip_at) != 3 or not float(self.slip_at[2]) >= 0):
-            raise ValueError(f"sub-task {self.name}: slip_at must be (object, phase, degrees >= 0), got {self.slip_at!r}")
+        if self.slip_at is not None and len(self.slip_at) != 2:
+            raise ValueError(f"sub-task {self.name}: slip_at must be (object, phase), got {self.slip_at!r}")
         if not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ValueError(f"sub-task {self.name}: max_steps must be a positive int, got {self.max_steps!r}")
 

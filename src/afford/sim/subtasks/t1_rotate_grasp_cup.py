@@ -9,6 +9,7 @@ import numpy as np
 
 from afford.sim import predicates as pr
 from afford.sim.demos import (
+    FOLLOW_HANDLE,
     TURN_SPEED,
     Phase,
     advance_turn,
@@ -104,7 +105,7 @@ def pinch_grip(obs, c, r_wall: float, phi0: float, goal: float, yaw_bias: float)
 
 PINCH_FROM_HANDLE = math.radians(60)  # the pinch grips the wall this far round from the handle
 PINCH_NEAR_HANDLE = math.radians(45)  # or this far, where only that keeps joint 7 in range
-MAX_SLIP_MADE_UP = math.radians(60)  # the most the hand turns beyond (or short of) its plan
+MAX_SLIP_MADE_UP = math.radians(60)  # a slip demonstration's most turn beyond (or short of) its plan
 RIM_FROM_BAR = 0.033  # handle bar to the middle of the wall, radially (cups: 28-38 mm)
 
 
@@ -145,10 +146,12 @@ def _plan_pinch_rotate_and_grasp(aff: str, center: str, rim: str, obj: str, yaw_
 
         def turn(o):  # about the axis where it stood as the fingers closed
             c = ctx.setdefault("axis", o.affordances[center][:3, 3].copy())
-            # on until the handle, not the hand, is at the goal: a cup that slipped in the
-            # closing fingers, or lags them as it turns, is turned the further for it
-            slip = wrap(handle_bearing(o, aff, center) - ctx["phi"])
-            advance_turn(ctx, ctx["goal"] - float(np.clip(slip, -MAX_SLIP_MADE_UP, MAX_SLIP_MADE_UP)))
+            goal = ctx["goal"]
+            if ctx.get(FOLLOW_HANDLE):  # a slip demonstration: on until the handle is at the
+                # goal, so a cup that slipped in the closing fingers, or lags them, turns further
+                slip = wrap(handle_bearing(o, aff, center) - ctx["phi"])
+                goal -= float(np.clip(slip, -MAX_SLIP_MADE_UP, MAX_SLIP_MADE_UP))
+            advance_turn(ctx, goal)
             return pinch(c, ctx["phi"])
 
         def grasp(o):  # from above, fingers tangential; the side that keeps joint 7 in range
@@ -195,10 +198,6 @@ plan = _plan_pinch_rotate_and_grasp("cup_handle", "cup_base", "cup_center", "cup
 # rim, where the disturbance bench turns the cup back and where a redo demonstration does
 REDO_PHASE = 8
 PINCH_PHASE = 4  # the plan's phase that closes the fingers on the wall (they are open round it)
-# How far its demonstrations show the cup slip as the pinch closes: the learned T1's pinch
-# turns the cup up to 45 deg as it closes (on the moving base most), and a T1 that never saw
-# a slip went on as if the handle were where the fingers put it (docs/journal.md)
-SLIP_DEG = 30.0
 
 
 SUBTASK = SubTask(
@@ -209,7 +208,7 @@ SUBTASK = SubTask(
     instruction="Turn the cup until its handle faces the robot, then pick it up by the handle.",
     affordance="cup_handle", tool="ee", target_object="cup", max_steps=300,
     redo_at=("cup", REDO_PHASE),
-    slip_at=("cup", PINCH_PHASE, SLIP_DEG),
+    slip_at=("cup", PINCH_PHASE),
     threshold=0.95, home_object="cup",
     gripper_changes=3,
     success=success, plan=plan, note_start=note_start,
