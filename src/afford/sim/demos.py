@@ -502,5 +502,5 @@ class SlipDemonstrator:
         if not self.slipped and inner.phases is not None and inner.i >= self.at_phase:
             self.slipped = True
             X = self.env.body_pose(self.obj)
-            self.env.place_object(self.obj, X[0, 3], X[1, 3], float(np.arctan2(X[1, 0], X[0, 0])) + self.slip)
+            self.env.place_object(self.obj, X[0, 3], X[1, 3], _yaw(X) + self.slip)
         return inner.act(obs)

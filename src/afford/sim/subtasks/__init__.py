@@ -89,8 +89,7 @@ def slip_degrees(task: str, slip: float | None = None) -> float:
     if not math.isfinite(slip) or slip < 0:
         raise ValueError(f"--slip must be a number of degrees >= 0, got {slip!r}")
     if slip and at is None:
-        slipping = sorted(t for t, st in SUBTASKS.items() if st.slip_at is not None)
-        raise ValueError(f"{task} has no slip demonstration; these have: {slipping}")
+        raise ValueError(f"{task} has no slip demonstration; these have: {_having('slip_at')}")
     return float(slip)
 
 
@@ -122,8 +121,12 @@ def check_redoes(task: str) -> None:
     """Raise ``ValueError``, naming the sub-tasks that have one, unless ``task`` has a redo
     demonstration (``SubTask.redo_at``)."""
     if SUBTASKS[task].redo_at is None:
-        redoing = sorted(t for t, st in SUBTASKS.items() if st.redo_at is not None)
-        raise ValueError(f"{task} has no redo demonstration; these have: {redoing}")
+        raise ValueError(f"{task} has no redo demonstration; these have: {_having('redo_at')}")
+
+
+def _having(field: str) -> list[str]:
+    """The sub-tasks whose ``field`` is set (what a refusal names)."""
+    return sorted(t for t, st in SUBTASKS.items() if getattr(st, field) is not None)
 
 
 def homed_start(task: str) -> bool:
