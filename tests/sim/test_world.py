@@ -157,9 +157,30 @@ def test_a_driving_base_does_not_drag_a_held_world_target():
     assert obs.X_WB[0, 3] > 0.03  # the base drove
     assert np.linalg.norm(obs.X_WE[:3, 3] - X[:3, 3]) < 0.001
     w.set_base_velocity(0.0, 0.0, 0.0)  # standing again: nothing of the drive is left over
-    assert w.controller.base_twist is not None
     obs, _ = _hold(w, X, n=3)
-    assert w.controller.base_twist is None and np.linalg.norm(obs.X_WE[:3, 3] - X[:3, 3]) < 0.001
+    assert np.linalg.norm(obs.X_WE[:3, 3] - X[:3, 3]) < 0.001
+    np.testing.assert_allclose(w.data.qvel[w.base_v], 0.0, atol=1e-6)
+    base = obs.X_WB.copy()
+    obs, _ = _hold(w, X, n=10)  # the arm's reactions do not push the base
+    np.testing.assert_array_equal(obs.X_WB, base)
+
+
+def test_contacts_see_a_world_still_hand_still_on_a_driving_base():
+    """Friction acts on the velocity the contact solver sees. With the base a teleported
+    mocap body that was the arm's joints compensating the drive, 4-6 cm/s at the hand, and a
+    pinch held still in the world turned the cup it closed on by 15-36 deg."""
+    import mujoco
+
+    w = TeaWorld(mobile_base=True)
+    X = w.reset(seed=0).X_WE.copy()
+    w.set_base_velocity(0.04, 0.02, 0.08)
+    _hold(w, X, n=10)
+    vel = np.zeros(6)  # (angular, linear) in the world
+    mujoco.mj_objectVelocity(w.model, w.data, mujoco.mjtObj.mjOBJ_BODY, w.body["hand"], vel, 0)
+    arm_only = np.zeros((3, w.model.nv))
+    mujoco.mj_jacBody(w.model, w.data, arm_only, None, w.body["hand"])
+    assert np.linalg.norm(arm_only[:, w.arm_v] @ w.data.qvel[w.arm_v]) > 0.02  # the arm compensates
+    assert np.linalg.norm(vel[3:]) < 0.005 and np.linalg.norm(vel[:3]) < 0.01
 
 
 def test_every_subtask_names_frames_the_world_observes():

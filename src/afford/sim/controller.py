@@ -25,6 +25,11 @@ class OSCController:
         if self.site < 0:
             raise ValueError(f"robot model has no site named {tcp_site!r}")
         self.hand = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "hand")
+        # the arm's dofs and joints; a driven base's dofs come before them
+        j1 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "joint1")
+        a, q = int(model.jnt_dofadr[j1]), int(model.jnt_qposadr[j1])
+        self.arm, self.arm_q = slice(a, a + 7), slice(q, q + 7)
+        self.carrier = slice(0, a) if a else None
         self.kp = np.r_[np.full(3, kp_pos), np.full(3, kp_rot)]
         self.kd = 2.0 * np.sqrt(self.kp)
         self.kp_null = kp_null
@@ -43,36 +48,34 @@ class OSCController:
         self._Lt = np.zeros(6)
         self.payload_mass = 0.0
         self.payload_body = -1
-        # (v, wz, p): a driven base's linear velocity, yaw rate and position in the world
-        # (TeaPhysics sets it each physics step the base moves; None: standing still)
-        self.base_twist = None
 
     def torque(self, data: mujoco.MjData, p_target, R_target, v_target, w_target) -> np.ndarray:
         m = self.model
         jac = self._jac
         mujoco.mj_jacSite(m, data, jac[:3], jac[3:], self.site)
-        J = jac[:, :7]
+        arm = self.arm
+        J = jac[:, arm]
         # arm inertia; a grasped object (welded to the hand) adds its spatial inertia
         # seen through its COM Jacobian, like setting the load on a real Franka
         mujoco.mj_fullM(m, data, self._Mfull)
         M = self._M
-        M[:] = self._Mfull[:7, :7]
+        M[:] = self._Mfull[arm, arm]
         if self.payload_body >= 0 and self.payload_mass > 0:
             b = self.payload_body
             mujoco.mj_jac(m, data, self._jp_load, self._jr_load, data.xipos[b], self.hand)
-            Jp, Jr = self._jp_load[:, :7], self._jr_load[:, :7]
+            Jp, Jr = self._jp_load[:, arm], self._jr_load[:, arm]
             Rb = data.ximat[b].reshape(3, 3)
             I_W = Rb @ (m.body_inertia[b][:, None] * Rb.T)
             M += self.payload_mass * (Jp.T @ Jp) + Jr.T @ I_W @ Jr
         mujoco.mju_cholFactor(M, 0.0)
         JMinv = self._JMinv  # rows: M^-1 J^T columns
         for i in range(6):
-            mujoco.mju_cholSolve(JMinv[i], M, jac[i, :7].copy())
+            mujoco.mju_cholSolve(JMinv[i], M, jac[i, arm].copy())
         MinvJt = JMinv.T
         # task-space inertia Lam = (J M^-1 J^T)^-1, applied through a Cholesky solve
         A = J @ MinvJt + self._reg
         mujoco.mju_cholFactor(A, 0.0)
-        qd = data.qvel[:7]
+        qd = data.qvel[arm]
         p = data.site_xpos[self.site]
         R = data.site_xmat[self.site].reshape(3, 3)
         e = self._e
@@ -88,25 +91,22 @@ class OSCController:
         self._vt[:3] = v_target
         self._vt[3:] = w_target
         v = J @ qd  # the TCP's velocity relative to the base
-        if self.base_twist is not None:
+        if self.carrier is not None:
             # the target and its velocity are the world's: damp the TCP's world velocity,
             # which on a driven base adds the base's motion at the TCP (a damping of the
             # joints' velocity alone held a world-fixed target 4.7 mm behind a base driving
             # at 0.04 m/s and turning at 0.08 rad/s)
-            v_b, wz, p_b = self.base_twist
-            v[0] += v_b[0] - wz * (p[1] - p_b[1])
-            v[1] += v_b[1] + wz * (p[0] - p_b[0])
-            v[5] += wz
+            v += jac[:, self.carrier] @ data.qvel[self.carrier]
         F = self.kp * e + self.kd * (self._vt - v)
         LF = self._LF
         mujoco.mju_cholSolve(LF, A, F)
-        tau = J.T @ LF + data.qfrc_bias[:7]
+        tau = J.T @ LF + data.qfrc_bias[arm]
         # null space: joint-space pull to a rest posture, projected (dynamically
         # consistent) so it does not disturb the TCP
-        tau0 = self.kp_null * (self.q_rest - data.qpos[:7]) - self.kd_null * qd
+        tau0 = self.kp_null * (self.q_rest - data.qpos[self.arm_q]) - self.kd_null * qd
         # (I - J^T Jbar^T) tau0 with Jbar = M^-1 J^T Lam
         mujoco.mju_cholSolve(self._Lt, A, MinvJt.T @ tau0)
         tau += tau0 - J.T @ self._Lt
         if self.payload_body >= 0 and self.payload_mass > 0:
-            tau += self._jp_load[2, :7] * (9.81 * self.payload_mass)
+            tau += self._jp_load[2, arm] * (9.81 * self.payload_mass)
         return np.clip(tau, -panda.TAU_MAX, panda.TAU_MAX)

@@ -32,9 +32,30 @@ def _camera_xml(name: str, pos, lookat, fovy: float) -> str:
     return f'<camera name="{name}" pos="{vec(pos)}" xyaxes="{vec(right)} {vec(up)}" fovy="{fovy}"/>'
 
 
+# A driven base's planar joints (x, y along the world's axes, then yaw). A mocap base is
+# moved by teleporting, so the contact solver sees the arm's joints compensating the drive
+# as the fingers' own motion: a pinch held still in the world dragged the cup it closed on
+# round by 15-36 deg. On joints the base's velocity is part of every link's.
+BASE_JOINTS = ("base_x", "base_y", "base_yaw")
+# so large the arm's reactions do not move the base within a physics step (TeaPhysics sets
+# its pose and velocity every step)
+BASE_ARMATURE = 1e5
+
+
+def _base_joints_xml() -> str:
+    axes = ("slide", "1 0 0"), ("slide", "0 1 0"), ("hinge", "0 0 1")
+    return ('<inertial pos="0 0 0.07" mass="20" diaginertia="0.1 0.1 0.1"/>' + "".join(
+        f'<joint name="{n}" type="{t}" axis="{a}" armature="{BASE_ARMATURE:g}" damping="0"/>'
+        for n, (t, a) in zip(BASE_JOINTS, axes, strict=True)))
+
+
 def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
-                robot_xml: str | None = None, physics_dt: float = PHYSICS_DT):
+                robot_xml: str | None = None, physics_dt: float = PHYSICS_DT,
+                mobile_base: bool = False):
     """Return ``(xml, assets)`` for ``mujoco.MjModel.from_xml_string``.
+
+    The robot's base is a mocap body, or with ``mobile_base`` a body on planar joints
+    (:data:`BASE_JOINTS`) that ``TeaPhysics`` drives.
 
     Object bodies are created at placeholder poses; ``TeaWorld.reset`` places them
     through their free joints, so one compiled model serves every episode.
@@ -58,6 +79,7 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
         f'size="0.004" rgba="0.6 0.35 0.1 0.9"/></body>' for i in range(N_DROPS)
     )
     cams = "".join(_camera_xml(n, *c) for n, c in CAMERAS.items())
+    base_attrs, base_joints = ('', _base_joints_xml()) if mobile_base else ('mocap="true"', '')
     welds = "".join(
         f'<weld name="grasp_{o}" body1="hand" body2="{o}" active="false" '
         f'relpose="0 0 0 1 0 0 0" solref="0.004 1"/>' for o in GRASPABLE
@@ -96,7 +118,8 @@ def build_scene(cup: int = 0, teapot: int = 0, markers: bool = True,
     <geom name="table" type="box" pos="{TABLE_CENTER_X} 0 {-TABLE_HALF[2]}" size="{vec(TABLE_HALF)}"
           material="table_mat" contype="1" conaffinity="6" friction="0.8 0.005 0.0001"/>
     {cams}
-    <body name="base" mocap="true" pos="0 0 0">
+    <body name="base" {base_attrs} pos="0 0 0">
+      {base_joints}
       <geom name="base_g" class="robot" type="cylinder" size="0.09 0.07" pos="0 0 0.07"
             contype="0" conaffinity="0"/>
       <site name="base" pos="0 0 0" size="0.005"/>

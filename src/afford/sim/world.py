@@ -25,7 +25,7 @@ from afford.sim.catalog import CONTROL_DT, EVENT_NAMES
 from afford.sim.controller import OSCController
 from afford.sim.layouts import Layout
 from afford.sim.markers import BLACK_FRACTION, MARKER_DICT, MARKERS, marker_geom_name
-from afford.sim.scene import CAMERAS, GRASPABLE, N_DROPS, PHYSICS_DT, build_scene
+from afford.sim.scene import BASE_JOINTS, CAMERAS, GRASPABLE, N_DROPS, PHYSICS_DT, build_scene
 
 SUBSTEPS = int(round(CONTROL_DT / PHYSICS_DT))  # for the default physics_dt
 MONITOR_HZ = 100.0  # contact/event checks per simulated second
@@ -82,7 +82,7 @@ class TeaPhysics:
         self.substeps = int(round(n_sub))
         self.monitor_every = max(1, int(round(1.0 / (MONITOR_HZ * physics_dt))))
         xml, assets = build_scene(cup, teapot, markers=markers, robot_xml=robot_xml,
-                                  physics_dt=physics_dt)
+                                  physics_dt=physics_dt, mobile_base=self.mobile_base)
         self.model = mujoco.MjModel.from_xml_string(xml, assets)
         self.data = mujoco.MjData(self.model)
         self.image_size = tuple(image_size)
@@ -112,6 +112,10 @@ class TeaPhysics:
         self.dadr = {n: m.jnt_dofadr[name2id(m, J, f"{n}_free")]
                      for n in ("cup", "saucer", "teapot", "bowl", "spoon")}
         self.finger_q = [m.jnt_qposadr[name2id(m, J, n)] for n in ("finger_left", "finger_right")]
+        # the arm's joints come after a driven base's in qpos and qvel
+        j1 = name2id(m, J, "joint1")
+        q, v = int(m.jnt_qposadr[j1]), int(m.jnt_dofadr[j1])
+        self.arm_q, self.arm_v = slice(q, q + 7), slice(v, v + 7)
         self.pad = (name2id(m, G, "left_pad"), name2id(m, G, "right_pad"))
         self.grasp_geoms = {
             "cup": {name2id(m, G, f"cup_handle_{p}") for p in ("bar", "top", "bot")},
@@ -133,7 +137,12 @@ class TeaPhysics:
         for n in ("table", "floor"):
             self.static_geom[name2id(m, G, n)] = True
         self.drop_mocap = [m.body_mocapid[name2id(m, B, f"drop{i}")] for i in range(N_DROPS)]
-        self.base_mocap = m.body_mocapid[self.body["base"]]
+        if self.mobile_base:
+            b0 = name2id(m, J, BASE_JOINTS[0])
+            q, v = int(m.jnt_qposadr[b0]), int(m.jnt_dofadr[b0])
+            self.base_q, self.base_v = slice(q, q + 3), slice(v, v + 3)
+        else:
+            self.base_mocap = m.body_mocapid[self.body["base"]]
         self.place_mocap = m.body_mocapid[self.body["place_spot"]]
         self.cup_tea_geom = name2id(m, G, "cup_tea")
         self.spoon_sugar_geom = name2id(m, G, "spoon_sugar")
@@ -149,12 +158,15 @@ class TeaPhysics:
         mujoco.mj_resetData(m, d)
         self.layout_sample = L = sample
         bx, by, byaw = L.base
-        d.mocap_pos[self.base_mocap] = [bx, by, 0.0]
-        d.mocap_quat[self.base_mocap] = _yaw_quat(byaw)
+        if self.mobile_base:
+            self._base_pose = np.array([bx, by, byaw], dtype=np.float64)
+            d.qpos[self.base_q] = self._base_pose
+        else:
+            d.mocap_pos[self.base_mocap] = [bx, by, 0.0]
+            d.mocap_quat[self.base_mocap] = _yaw_quat(byaw)
         self._base_cmd = None  # (vx, vy, wz) in the base frame, or None
         self._base_goal = None
-        self.controller.base_twist = None  # the base standing still
-        d.qpos[:7] = q0
+        d.qpos[self.arm_q] = q0
         d.qpos[self.finger_q] = panda.FINGER_TRAVEL
         d.ctrl[7] = panda.FINGER_TRAVEL
         for o in GRASPABLE:
@@ -267,10 +279,9 @@ class TeaPhysics:
         d.ctrl[7] = panda.FINGER_TRAVEL * (1.0 - g)
         flags = dict.fromkeys(EVENT_NAMES, False)
         # rest posture for the redundancy: shoulder turned toward the target
-        pb = d.mocap_pos[self.base_mocap]
-        yaw_b = self._base_xyyaw()[2]
+        xb, yb, yaw_b = self._base_xyyaw()
         self.controller.q_rest[0] = float(np.clip(
-            (math.atan2(p1[1] - pb[1], p1[0] - pb[0]) - yaw_b + np.pi) % (2 * np.pi) - np.pi,
+            (math.atan2(p1[1] - yb, p1[0] - xb) - yaw_b + np.pi) % (2 * np.pi) - np.pi,
             -2.5, 2.5))
         if g < 0.5 and self.held is not None:
             self._release()
@@ -279,10 +290,8 @@ class TeaPhysics:
             p_t = p0 + s * (p1 - p0)
             R_t = so3.exp(s * r) @ R0
             d.ctrl[:7] = self.controller.torque(d, p_t, R_t, v_t, w_t)
-            if self._base_cmd is not None or self._base_goal is not None:
+            if self.mobile_base:
                 self._move_base_step()
-            else:
-                self.controller.base_twist = None
             mujoco.mj_step(m, d)
             if (k + 1) % self.monitor_every == 0:
                 self._monitor(g, flags)
@@ -312,10 +321,10 @@ class TeaPhysics:
             rob = self.robot_geom[g1] & self.static_geom[g2] | self.robot_geom[g2] & self.static_geom[g1]
             if rob.any():
                 flags["table_collision"] = True
-        q = d.qpos[:7]
+        q = d.qpos[self.arm_q]
         if np.any(q < panda.Q_MIN + panda.JOINT_LIMIT_MARGIN) or np.any(q > panda.Q_MAX - panda.JOINT_LIMIT_MARGIN):
             flags["joint_limit_violation"] = True
-        if np.any(np.abs(d.qvel[:7]) > panda.QD_MAX):  # Franka's joint velocity limits
+        if np.any(np.abs(d.qvel[self.arm_v]) > panda.QD_MAX):  # Franka's joint velocity limits
             flags["joint_limit_violation"] = True
         for o in ("cup", "saucer", "teapot", "bowl", "spoon"):
             if o == self.held:
@@ -479,13 +488,19 @@ class TeaPhysics:
 
     def _base_xyyaw(self):
         d = self.data
+        if self.mobile_base:
+            return d.qpos[self.base_q].copy()
         p = d.mocap_pos[self.base_mocap]
         qw, qz = d.mocap_quat[self.base_mocap][[0, 3]]
         return np.array([p[0], p[1], 2 * math.atan2(qz, qw)])
 
     def _move_base_step(self):
-        s = self._base_xyyaw()
-        if self._base_goal is not None:
+        """Drive the base's joints one physics step: its pose where the command takes it
+        and its velocity the command's, so that contacts see the motion."""
+        s = self._base_pose
+        if self._base_cmd is None and self._base_goal is None:
+            dp, dyaw = np.zeros(2), 0.0
+        elif self._base_goal is not None:
             err = self._base_goal - s
             err[2] = (err[2] + np.pi) % (2 * np.pi) - np.pi
             dp = err[:2]
@@ -500,14 +515,12 @@ class TeaPhysics:
             vx, vy, wz = self._base_cmd
             dp = np.array([c * vx - sn * vy, sn * vx + c * vy]) * self.physics_dt
             dyaw = wz * self.physics_dt
-        d = self.data
-        d.mocap_pos[self.base_mocap][:2] = s[:2] + dp
-        d.mocap_quat[self.base_mocap] = _yaw_quat(s[2] + dyaw)
-        # the base's odometry, as a mobile manipulator's controller gets it: the arm's own
-        # velocity (qvel) leaves out what the driven base adds
-        dt = self.physics_dt
-        self.controller.base_twist = (np.array([dp[0] / dt, dp[1] / dt, 0.0]), dyaw / dt,
-                                      d.mocap_pos[self.base_mocap].copy())
+        # the pose is set as well as the velocity mj_step integrates, so the arm's
+        # reactions within a step never add up to a drift
+        d, dt = self.data, self.physics_dt
+        d.qpos[self.base_q] = s
+        d.qvel[self.base_v] = [dp[0] / dt, dp[1] / dt, dyaw / dt]
+        self._base_pose = s + [dp[0], dp[1], dyaw]  # where the step leaves it
 
     # ------------------------------------------------------------------ observe
     def site_pose(self, name: str) -> np.ndarray:
@@ -536,7 +549,7 @@ class TeaPhysics:
             for cam in ("front", "wrist"):
                 images.update(self.render(cam, depth=True))
         return Observation(t=self.tick * CONTROL_DT, X_WE=X_WE, gripper=self.gripper,
-                           q=self.data.qpos[:7].copy(), X_WB=self.site_pose("base"),
+                           q=self.data.qpos[self.arm_q].copy(), X_WB=self.site_pose("base"),
                            affordances=aff, tools=tools, images=images, task=task,
                            scene={"tea_in_cup_ml": self.tea_in_cup_ml,
                                   "tea_spilled_ml": self.tea_spilled_ml,
