@@ -89,6 +89,8 @@ class TeaPhysics:
         self._renderer = None
         self._index()
         self.controller = OSCController(self.model)
+        # the arm's joints in qpos and qvel (after a driven base's), as the controller finds them
+        self.arm_q, self.arm_v = self.controller.arm_q, self.controller.arm
         self.layout_sample: Layout | None = None
         self._target = None  # (p, R) of the last TCP target; None until reset_scene
         self.tick = 0
@@ -112,10 +114,6 @@ class TeaPhysics:
         self.dadr = {n: m.jnt_dofadr[name2id(m, J, f"{n}_free")]
                      for n in ("cup", "saucer", "teapot", "bowl", "spoon")}
         self.finger_q = [m.jnt_qposadr[name2id(m, J, n)] for n in ("finger_left", "finger_right")]
-        # the arm's joints come after a driven base's in qpos and qvel
-        j1 = name2id(m, J, "joint1")
-        q, v = int(m.jnt_qposadr[j1]), int(m.jnt_dofadr[j1])
-        self.arm_q, self.arm_v = slice(q, q + 7), slice(v, v + 7)
         self.pad = (name2id(m, G, "left_pad"), name2id(m, G, "right_pad"))
         self.grasp_geoms = {
             "cup": {name2id(m, G, f"cup_handle_{p}") for p in ("bar", "top", "bot")},
