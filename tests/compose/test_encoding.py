@@ -187,3 +187,55 @@ def test_a_turned_carried_or_nudged_affordance_or_a_quick_hand_keeps_the_frame(c
         obj[:3, 3] += [0.02, 0.0, 0.0]
     enc.encode(_state(X_WE, obj=obj))
     assert enc.pushed == 0.0 and enc.anchor is anchor and enc.history is not None
+
+
+def _closed_near(obj_from_hand):
+    """An encoder whose bare hand closed ``obj_from_hand`` metres from the affordance, anchored there."""
+    X_WE = make_pose(DOWN, [0.5, 0.1, 0.1])
+    obj = make_pose(rotation_z(0.3), X_WE[:3, 3] + [obj_from_hand, 0.0, 0.0])
+    start = _state(X_WE, gripper=0.9, obj=obj)
+    enc = _encoder()
+    enc.anchor_at(start)
+    enc.begin(enc.encode(start))
+    return enc, start
+
+
+def test_a_target_the_fingers_closed_on_is_not_pushed_when_it_jumps():
+    """T1's pinch, 6 cm from the handle: the cup slides 5 cm in a tick as it turns. The hand
+    moved it, so the frame stays; once the fingers open, the same jump is a push again."""
+    enc, start = _closed_near(0.06)
+    anchor = enc.anchor
+    jumped = start.affordances["obj"].copy()
+    jumped[:3, 3] += [0.0, 0.05, 0.0]
+    enc.encode(_state(start.X_WE, gripper=0.9, obj=jumped))
+    assert enc.pushed == 0.0 and enc.anchor is anchor and enc.history is not None
+    enc.encode(_state(start.X_WE, gripper=0.0, obj=jumped))  # the fingers open
+    back = jumped.copy()
+    back[:3, 3] -= [0.0, 0.05, 0.0]
+    enc.encode(_state(start.X_WE, gripper=0.0, obj=back))
+    assert enc.pushed == pytest.approx(0.05)
+
+
+def test_a_target_far_from_the_closed_hand_is_still_pushed():
+    """T2: the hand holds the cup and the saucer, 25 cm away, is pushed 12 cm: a push."""
+    enc, start = _closed_near(0.25)
+    pushed = start.affordances["obj"].copy()
+    pushed[:3, 3] += [0.0, 0.12, 0.0]
+    enc.encode(_state(start.X_WE, gripper=0.9, obj=pushed))
+    assert enc.pushed == pytest.approx(0.12)
+
+
+def test_a_target_near_a_hand_holding_a_tool_is_still_pushed():
+    """The fingers hold a tool (a spoon over the cup): the cup pushed near it is a push."""
+    X_WE = make_pose(DOWN, [0.5, 0.1, 0.1])
+    spoon = make_pose(DOWN, [0.5, 0.1, 0.05])
+    obj = make_pose(rotation_z(0.3), [0.55, 0.1, 0.05])
+    step = _step(tool="mug")
+    enc = _encoder(step)
+    start = _state(X_WE, gripper=0.9, obj=obj, mug=spoon)
+    enc.anchor_at(start)
+    enc.begin(enc.encode(start))
+    pushed = obj.copy()
+    pushed[:3, 3] += [0.0, 0.06, 0.0]
+    enc.encode(_state(X_WE, gripper=0.9, obj=pushed, mug=spoon))
+    assert enc.pushed == pytest.approx(0.06)

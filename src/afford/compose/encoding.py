@@ -18,6 +18,7 @@ from collections import deque
 import numpy as np
 
 from afford.frames import (
+    GRIPPER_CLOSED,
     OBS_HISTORY,
     AffordanceHold,
     ToolRelease,
@@ -34,6 +35,10 @@ PUSH_JUMP = 0.03
 # A push turns the affordance less than this; one turned further (a cup turned back while
 # its handle was being turned) keeps its frame: the anchored bearing is where it must face.
 PUSH_MAX_TURN = np.radians(10.0)
+# Fingers that close this near the affordance (metres, from the hand) closed on the target
+# itself: T1's pinch closes 5-7 cm from the handle, a grasp at it; a hand that carries the
+# cup to its saucer starts T2 18-35 cm from the saucer (the demonstrations).
+GRASP_REACH = 0.10
 
 
 class ObservationEncoder:
@@ -62,6 +67,7 @@ class ObservationEncoder:
         self._held = AffordanceHold()  # where the policy is shown a target the hand carries
         self._tool = ToolRelease()  # where it is shown a tool the hand has let go of
         self._last = None  # (the affordance's pose, the tool's position) at the last encoding
+        self._closed_from = None  # metres from the hand to the affordance when the fingers closed
         self.pushed = 0.0  # metres the last encoding found the affordance pushed (0: not)
 
     @property
@@ -95,12 +101,14 @@ class ObservationEncoder:
         toward the tool as at a start, and the history holds only this state (``pushed``
         says how far; the runner then re-plans). Anchored as it was, the push showed the cup
         beside the saucer's line from the tool, where no demonstration had been, and the
-        progress did not answer it."""
+        progress did not answer it. While the hand's own fingers are closed on the target
+        (:meth:`_hand_on_target`), what moves it is the hand, so nothing is a push."""
         try:
             X_WA = self.affordance(state)
             X_WT = self._tool(state.tools[self.step.tool], state.X_WE, state.gripper)
+            on_target = self._hand_on_target(state, X_WA)  # asked every time: it notes when they close
             jump, self.pushed = self._push_since_last(X_WA, X_WT[:3, 3]), 0.0
-            if jump > PUSH_JUMP and self.anchor is not None:
+            if jump > PUSH_JUMP and self.anchor is not None and not on_target:
                 self.anchor_at(state)
                 self.history, self.pushed = None, jump
             obs = self.representation.encode_state(self.anchor, X_WT, state.gripper, X_WA, state.X_WE)
@@ -110,6 +118,19 @@ class ObservationEncoder:
             return None
         self._seen = {cam: state.images[cam] for cam in self.cameras}
         return np.append(obs, self.memory) if self.remembers else obs
+
+    def _hand_on_target(self, state, X_WA: np.ndarray) -> bool:
+        """Whether the fingers are closed on the target itself: the tool is the bare hand, and
+        they closed (or were first seen closed) within ``GRASP_REACH`` of the affordance. A
+        cup pinched by its wall slides and jumps as it turns; taken for a push, the frame was
+        anchored afresh mid-turn and T1 lost unseen cups to it (docs/journal.md, "A pinched
+        cup is not pushed"). A person does not push what the fingers hold."""
+        if not float(state.gripper) > GRIPPER_CLOSED:  # NaN counts as open
+            self._closed_from = None
+            return False
+        if self._closed_from is None:
+            self._closed_from = float(np.linalg.norm(X_WA[:3, 3] - state.X_WE[:3, 3]))
+        return self._closed_from <= GRASP_REACH and np.array_equal(state.tools[self.step.tool], state.X_WE)
 
     def _push_since_last(self, X_WA: np.ndarray, p_WT: np.ndarray) -> float:
         """Metres the affordance moved since the last observation, and apart from the tool
