@@ -142,10 +142,10 @@ def test_no_retargeting_without_a_demonstrated_grasp_a_held_tool_or_the_sub_task
     assert out is targets
 
 
-def _pushed_start():
-    """An encoder anchored at a start and shown it once, and that start."""
-    start = _state(make_pose(DOWN, [0.3, 0.0, 0.4]))
-    enc = _encoder()
+def _pushed_start(start=None, step=None):
+    """An encoder (of ``step``) anchored at a start and shown it once, and that start."""
+    start = _state(make_pose(DOWN, [0.3, 0.0, 0.4])) if start is None else start
+    enc = _encoder(step)
     enc.anchor_at(start)
     enc.begin(enc.encode(start))
     return enc, start
@@ -193,11 +193,7 @@ def _closed_near(obj_from_hand):
     """An encoder whose bare hand closed ``obj_from_hand`` metres from the affordance, anchored there."""
     X_WE = make_pose(DOWN, [0.5, 0.1, 0.1])
     obj = make_pose(rotation_z(0.3), X_WE[:3, 3] + [obj_from_hand, 0.0, 0.0])
-    start = _state(X_WE, gripper=0.9, obj=obj)
-    enc = _encoder()
-    enc.anchor_at(start)
-    enc.begin(enc.encode(start))
-    return enc, start
+    return _pushed_start(_state(X_WE, gripper=0.9, obj=obj))
 
 
 def test_a_target_the_fingers_closed_on_is_not_pushed_when_it_jumps():
@@ -230,11 +226,7 @@ def test_a_target_near_a_hand_holding_a_tool_is_still_pushed():
     X_WE = make_pose(DOWN, [0.5, 0.1, 0.1])
     spoon = make_pose(DOWN, [0.5, 0.1, 0.05])
     obj = make_pose(rotation_z(0.3), [0.55, 0.1, 0.05])
-    step = _step(tool="mug")
-    enc = _encoder(step)
-    start = _state(X_WE, gripper=0.9, obj=obj, mug=spoon)
-    enc.anchor_at(start)
-    enc.begin(enc.encode(start))
+    enc, _ = _pushed_start(_state(X_WE, gripper=0.9, obj=obj, mug=spoon), _step(tool="mug"))
     pushed = obj.copy()
     pushed[:3, 3] += [0.0, 0.06, 0.0]
     enc.encode(_state(X_WE, gripper=0.9, obj=pushed, mug=spoon))

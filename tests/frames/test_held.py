@@ -77,6 +77,19 @@ def test_one_observation_at_a_time_agrees_with_the_sequence():
         np.testing.assert_array_equal(hold(X_WA[t], X_WE[t], g[t]), first)  # asking twice
 
 
+def test_the_reach_at_closing_is_kept_until_the_gripper_opens():
+    X_WE = make_pose(np.eye(3), [0.5, 0.1, 0.1])
+    hold = AffordanceHold()
+    hold(make_pose(rotation_z(0.3), [0.5, 0.16, 0.1]), X_WE, 0.0)
+    assert hold.closed_reach is None  # open
+    hold(make_pose(rotation_z(0.3), [0.5, 0.16, 0.1]), X_WE, 0.9)
+    assert hold.closed_reach == pytest.approx(0.06)
+    hold(make_pose(rotation_z(0.3), [0.5, 0.30, 0.1]), X_WE, 0.9)  # slid away: still the closing's
+    assert hold.closed_reach == pytest.approx(0.06)
+    hold(make_pose(rotation_z(0.3), [0.5, 0.30, 0.1]), X_WE, 0.1)
+    assert hold.closed_reach is None
+
+
 def test_bad_shapes_are_named():
     X_WA, X_WE, g = _lift()
     with pytest.raises(ValueError, match="held_sources takes"):

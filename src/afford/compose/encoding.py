@@ -67,7 +67,6 @@ class ObservationEncoder:
         self._held = AffordanceHold()  # where the policy is shown a target the hand carries
         self._tool = ToolRelease()  # where it is shown a tool the hand has let go of
         self._last = None  # (the affordance's pose, the tool's position) at the last encoding
-        self._closed_from = None  # metres from the hand to the affordance when the fingers closed
         self.pushed = 0.0  # metres the last encoding found the affordance pushed (0: not)
 
     @property
@@ -106,9 +105,8 @@ class ObservationEncoder:
         try:
             X_WA = self.affordance(state)
             X_WT = self._tool(state.tools[self.step.tool], state.X_WE, state.gripper)
-            on_target = self._hand_on_target(state, X_WA)  # asked every time: it notes when they close
             jump, self.pushed = self._push_since_last(X_WA, X_WT[:3, 3]), 0.0
-            if jump > PUSH_JUMP and self.anchor is not None and not on_target:
+            if jump > PUSH_JUMP and self.anchor is not None and not self._hand_on_target(state):
                 self.anchor_at(state)
                 self.history, self.pushed = None, jump
             obs = self.representation.encode_state(self.anchor, X_WT, state.gripper, X_WA, state.X_WE)
@@ -119,18 +117,16 @@ class ObservationEncoder:
         self._seen = {cam: state.images[cam] for cam in self.cameras}
         return np.append(obs, self.memory) if self.remembers else obs
 
-    def _hand_on_target(self, state, X_WA: np.ndarray) -> bool:
+    def _hand_on_target(self, state) -> bool:
         """Whether the fingers are closed on the target itself: the tool is the bare hand, and
-        they closed (or were first seen closed) within ``GRASP_REACH`` of the affordance. A
+        they closed (or were first seen closed) within ``GRASP_REACH`` of the affordance (as
+        the affordance hold noted when :meth:`affordance` showed it this observation). A
         cup pinched by its wall slides and jumps as it turns; taken for a push, the frame was
         anchored afresh mid-turn and T1 lost unseen cups to it (docs/journal.md, "A pinched
         cup is not pushed"). A person does not push what the fingers hold."""
         if not float(state.gripper) > GRIPPER_CLOSED:  # NaN counts as open
-            self._closed_from = None
             return False
-        if self._closed_from is None:
-            self._closed_from = float(np.linalg.norm(X_WA[:3, 3] - state.X_WE[:3, 3]))
-        return self._closed_from <= GRASP_REACH and np.array_equal(state.tools[self.step.tool], state.X_WE)
+        return self._held.closed_reach <= GRASP_REACH and np.array_equal(state.tools[self.step.tool], state.X_WE)
 
     def _push_since_last(self, X_WA: np.ndarray, p_WT: np.ndarray) -> float:
         """Metres the affordance moved since the last observation, and apart from the tool

@@ -53,6 +53,12 @@ class AffordanceHold:
         self._closed = None  # (X_EA, p_WA) when the gripper closed
         self._slipped = False  # the target left the hand's grip since: follow it
 
+    @property
+    def closed_reach(self) -> float | None:
+        """Metres from the hand to the target when the gripper closed; ``None`` while it is
+        open (as of the last observation this was asked about)."""
+        return None if self._closed is None else float(np.linalg.norm(self._closed[0][:3, 3]))
+
     def holds(self, X_WA, X_WE, gripper) -> bool:
         """Whether the position shown is the one the target had when the gripper closed."""
         if float(gripper) <= GRIPPER_CLOSED:
