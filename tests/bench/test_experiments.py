@@ -79,8 +79,8 @@ def test_a_sub_task_trains_its_own_share_of_the_preset_s_epochs_and_its_policy_i
     from afford.policy import get_preset
 
     fast, paper = get_preset("fast").epochs, get_preset("paper").epochs
-    t1, t4 = (Cell(("T1", "T4"), "oriented").recipes()[t] for t in ("T1", "T4"))
-    assert t1.train_epochs == recipe_config(t1).epochs == fast and "-e" not in t1.name
+    t2, t4 = (Cell(("T2", "T4"), "oriented").recipes()[t] for t in ("T2", "T4"))
+    assert t2.train_epochs == recipe_config(t2).epochs == fast and "-e" not in t2.name
     # T4 (SubTask.epochs_scale = 2) trains twice the preset's, under a name that says so, so a
     # policy trained for the preset's epochs is never reused for it
     assert t4.train_epochs == recipe_config(t4).epochs == 2 * fast and t4.name == f"T4-oriented-10demos-fast-e{2 * fast}-s0"
@@ -88,6 +88,30 @@ def test_a_sub_task_trains_its_own_share_of_the_preset_s_epochs_and_its_policy_i
     # epochs a caller names stand as given, for every sub-task
     told = Cell(("T4",), "oriented", epochs=fast).recipes()["T4"]
     assert told.train_epochs == recipe_config(told).epochs == fast and told.name == f"T4-oriented-10demos-fast-e{fast}-s0"
+
+
+def test_a_sub_task_trains_with_its_own_preset_unless_one_is_named_and_its_policy_is_named_for_it():
+    from afford.bench.common import Settings
+    from afford.bench.engine.pipeline import PolicyRecipe, preset_label, recipe_config
+    from afford.policy import PRESETS, get_preset
+    from afford.sim import SUBTASKS
+
+    assert all(s.preset in PRESETS for s in SUBTASKS.values() if s.preset)  # every own preset exists
+    own = Cell(("T1", "T2"), "oriented").recipes()
+    # T1 (SubTask.preset = "cpu") trains cpu's network for cpu's epochs, T2 the default
+    assert recipe_config(own["T1"]) == replace(get_preset("cpu"), data=recipe_config(own["T1"]).data)
+    assert own["T1"].name == "T1-oriented-10demos-cpu-s0" and own["T2"].name == "T2-oriented-10demos-fast-s0"
+    # a preset a caller names holds for every sub-task, T1's included
+    named = Cell(("T1", "T2"), "oriented", preset="fast").recipes()
+    assert {r.preset for r in named.values()} == {"fast"} and recipe_config(named["T1"]).down_dims == (32, 64)
+    assert PolicyRecipe("T1", "image", 10).preset == "image"  # an image policy's own preset comes first
+    assert preset_label(None, ("T1", "T2")) == "fast (T1: cpu)" and preset_label(None, ("T2",)) == "fast"
+    assert preset_label("mlp", ("T1",)) == "mlp"
+    assert Settings().preset is None
+    with pytest.raises(InputError, match="unknown preset 'quick'"):
+        Settings(preset="quick")
+    with pytest.raises(ValueError, match="preset must be a preset's name or None"):
+        replace(SUBTASKS["T1"], preset="")
 
 
 def test_redo_demonstrations_are_a_recording_and_policies_of_their_own_for_the_sub_tasks_that_redo():
@@ -298,7 +322,8 @@ def test_the_training_bar_counts_no_epochs_of_a_stale_policy_waiting_to_be_set_a
 
 def test_a_cell_pairs_the_image_representation_with_an_image_preset_only():
     with pytest.raises(InputError, match="representation 'image' and preset 'fast' do not go together"):
-        Cell(("T1",), "image", 10)
+        Cell(("T1",), "image", 10, preset="fast")
+    assert Cell(("T1",), "image", 10).recipes()["T1"].preset == "image"  # named none: the image preset
     with pytest.raises(InputError, match="representation 'oriented' and preset 'image' do not go together"):
         Cell(("T1",), "oriented", 10, preset="image")
     image = Cell(("T1",), "image", 10, preset="image")

@@ -1,5 +1,7 @@
 
 
+import pytest
+
 from afford.cli.main import main
 from afford.data import load_training_windows, make_synthetic_episode, write_episodes
 from afford.frames import make_representation
@@ -102,6 +104,28 @@ def test_afford_train_gives_a_sub_task_its_own_share_of_the_preset_s_epochs_unle
         return read_config(resolve_checkpoint(tmp_path / run))["epoch"]
 
     assert epochs("own") == 2 and epochs("told") == 1
+
+
+def test_afford_train_takes_the_task_s_own_preset_unless_one_is_named(tmp_path, capsys):
+    from afford.policy.checkpoint import read_config, resolve_checkpoint
+
+    data = tmp_path / "data"
+    write_episodes(data, [make_synthetic_episode(i, tasks=("T1", "T2"), steps_per_task=24) for i in range(2)])
+    base = ["train", "--data", str(data), "--repr", "oriented", "--epochs", "1", "--noise-copies", "0", "--quiet"]
+    runs = {"T1": ["--task", "T1"], "T2": ["--task", "T2"], "T1 named": ["--task", "T1", "--preset", "fast"]}
+    said = {}
+    for run, extra in runs.items():
+        assert main(base + extra + ["--out", str(tmp_path / run.replace(" ", "_"))]) == 0
+        said[run] = capsys.readouterr().err
+    assert "preset 'cpu'" in said["T1"] and "preset 'fast'" in said["T2"] and "preset 'fast'" in said["T1 named"]
+
+    def widths(run):
+        return tuple(read_config(resolve_checkpoint(tmp_path / run))["train"]["down_dims"])
+
+    assert widths("T1") == (64, 128) and widths("T2") == widths("T1_named") == (32, 64)
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    assert "own: T1 cpu" in " ".join(capsys.readouterr().out.split())  # the help names the default
 
 
 def test_afford_train_repr_image_trains_the_image_preset_on_a_recording_with_frames(tmp_path, capsys):

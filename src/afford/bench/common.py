@@ -11,7 +11,7 @@ from afford.compose.spec import ON_JUMP
 from afford.errors import InputError
 from afford.evaluation import EVAL_SEED0
 from afford.files import save_figure
-from afford.policy.config import DEFAULT_PRESET, PRESETS
+from afford.policy.config import PRESETS
 from afford.sim.catalog import LAYOUTS  # noqa: F401  (the benches read the layout names from here)
 from afford.sim.subtasks import task_groups
 
@@ -36,7 +36,7 @@ class Settings:
     cache: str = ".cache/afford-bench"  # recordings, policies and finished cells; a rerun resumes
     out: str = "results"  # folder for <name>.md/.csv/.png
     workers: int | None = None  # parallel processes; None: all cores
-    preset: str = DEFAULT_PRESET  # policy preset (afford.policy.config.PRESETS)
+    preset: str | None = None  # policy preset (afford.policy.config.PRESETS); None: each sub-task's own
     epochs: int | None = None  # None: the preset's
     noise_copies: int = NOISE_COPIES  # noisy copies of every training window
     overrides: tuple[tuple[str, object], ...] = ()  # extra TrainConfig fields (the tests' tiny networks)
@@ -48,7 +48,7 @@ class Settings:
     train_seed: int = 0  # seed of every sub-policy's training (the seeds bench sets its own per cell)
 
     def __post_init__(self):
-        if self.preset not in PRESETS:
+        if self.preset is not None and self.preset not in PRESETS:
             raise InputError(f"unknown preset {self.preset!r}; choose from {sorted(PRESETS)}")
         if self.on_jump not in ON_JUMP:
             raise InputError(f"on_jump must be one of {ON_JUMP}, got {self.on_jump!r}")

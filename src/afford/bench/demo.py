@@ -3,7 +3,8 @@
 Records 10 scripted demonstrations of cup rearrangement (T1 rotate and grasp: pinch
 the cup's wall, turn it until the handle faces the robot, grasp the handle; T2 place
 it on the saucer; recorded together and split by sub-task label) from the homed start,
-trains one oriented-frame diffusion policy per sub-task with the default (``fast``) preset,
+trains one oriented-frame diffusion policy per sub-task with its default preset (T1 ``cpu``,
+T2 ``fast``),
 composes them by self-progress on in-distribution and out-of-distribution layouts and
 writes a report folder. Every stage is cached, so an interrupted demo resumes where it
 stopped. ``run(DemoConfig())`` is what ``afford demo`` runs (``afford.cli.demo`` parses its
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from afford.errors import InputError, did_you_mean
-from afford.policy.config import DEFAULT_PRESET, PRESETS
+from afford.policy.config import PRESETS
 
 TASKS = ("T1", "T2")
 
@@ -29,7 +30,7 @@ class DemoConfig:
     demos: int = 10  # demonstrations per sub-task
     episodes: int = 10  # evaluation episodes per layout
     repr: str = "oriented"  # state/action representation
-    preset: str = DEFAULT_PRESET  # training recipe
+    preset: str | None = None  # training recipe; None: each sub-task's own (T1 cpu, T2 fast)
     epochs: int | None = None  # None: the preset's
     noise_copies: int | None = None  # None: the data recipe's
     video: bool = True  # write rollout_ind.mp4
@@ -38,7 +39,7 @@ class DemoConfig:
     def __post_init__(self):
         from afford.frames import ALL_REPRESENTATIONS
 
-        if self.preset not in PRESETS:
+        if self.preset is not None and self.preset not in PRESETS:
             raise InputError(f"unknown preset {self.preset!r}{did_you_mean(self.preset, PRESETS)}; "
                              f"choose from {sorted(PRESETS)}")
         if self.repr not in ALL_REPRESENTATIONS:
@@ -51,7 +52,7 @@ class DemoConfig:
 def run(config: DemoConfig) -> Path:
     """Record, train, evaluate on ind and ood, and write ``<out>/README.md`` (its path)."""
     from afford.bench.engine.cells import train_policies
-    from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos
+    from afford.bench.engine.pipeline import PolicyRecipe, ensure_demos, preset_label
     from afford.bench.engine.provenance import check_clean_results
     from afford.bench.engine.stats import format_rate
     from afford.compose.report import plot_progress
@@ -73,7 +74,8 @@ def run(config: DemoConfig) -> Path:
     timings["record"] = time.time() - t
     funnel = plot_funnel(data, out / "funnel.png", task="T1")
 
-    t = stage(f"2/3 train one {config.repr} diffusion policy per sub-task ({config.preset} preset, in parallel)")
+    t = stage(f"2/3 train one {config.repr} diffusion policy per sub-task "
+              f"({preset_label(config.preset, TASKS)} preset, in parallel)")
     noise = {} if config.noise_copies is None else {"noise_copies": config.noise_copies}
     recipes = {PolicyRecipe(task, config.repr, config.demos, config.preset, epochs=config.epochs, **noise): data
                for task in TASKS}
@@ -116,6 +118,7 @@ def _fmt_failures(failures: dict) -> str:
 
 
 def _write_report(out: Path, config: DemoConfig, rows, plots, funnel, timings, total, video_made: bool) -> None:
+    from afford.bench.engine.pipeline import preset_label
     from afford.bench.engine.results import command_line, git_commit, machine_description
 
     lines = [
@@ -129,7 +132,8 @@ def _write_report(out: Path, config: DemoConfig, rows, plots, funnel, timings, t
         "",
         f"{config.demos} scripted demonstrations of T1 (pinch and turn the cup until its handle faces "
         f"the robot, grasp the handle) and T2 (place it on the saucer), one `{config.repr}` diffusion "
-        f"policy per sub-task (`{config.preset}` preset), composed by self-progress. Success is judged by the "
+        f"policy per sub-task (`{preset_label(config.preset, TASKS)}` preset), composed by self-progress. "
+        "Success is judged by the "
         "simulator's predicates; 95% Wilson intervals.",
         "",
         "| layout | cup rearrangement (T1+T2) | T1 grasped (in those episodes) | failures |",

@@ -59,6 +59,12 @@ class ImageBaselineConfig:
         object.__setattr__(self, "demos", counts)
 
 
+def _epochs(cell) -> str | int:
+    """The epochs a cell's sub-policies train: one number, or each distinct one ("120/90")."""
+    trains = list(dict.fromkeys(r.train_epochs for r in cell.recipes().values()))
+    return trains[0] if len(trains) == 1 else "/".join(map(str, trains))
+
+
 def _cells(config: ImageBaselineConfig) -> tuple[dict, dict]:
     """``({(repr, demos, layout): Cell}, {demos: image epochs})``."""
     from afford.bench.engine.cells import Cell
@@ -111,6 +117,7 @@ def demonstrations_to_match(counts, image_rates, reference: float, reference_dem
 
 def run(config: ImageBaselineConfig) -> Path:
     from afford.bench.common import check_output, rate, rate_interval
+    from afford.bench.engine.pipeline import preset_label
     from afford.bench.engine.results import ResultTable
     from afford.policy import get_preset
 
@@ -132,7 +139,7 @@ def run(config: ImageBaselineConfig) -> Path:
         # one label per row, so that `afford bench report` can name a row
         label = f"{'Oriented affordance (ours)' if rep == 'oriented' else 'Image-based'}, {n} demo{'s' * (n != 1)}"
         table.rows.append([label, n, (epochs[n] or get_preset(config.image_preset).epochs) if rep == "image"
-                           else (settings.epochs or get_preset(settings.preset).epochs), steps,
+                           else _epochs(cells[(rep, n, layouts[0])]), steps,
                            f"{seconds / 60:.1f}"] + [rate(records[(rep, n, lay)]) for lay in layouts])
     for lay in layouts:
         reference = success(("oriented", ref, lay))
@@ -143,7 +150,8 @@ def run(config: ImageBaselineConfig) -> Path:
               "count k times larger 1/k of them)" if config.budget == "steps" else
               "every image policy trains the preset's epochs (a count k times larger k times the steps)")
     table.notes.append(f"Budget: {budget}, preset {config.image_preset!r}; the oriented policy trains preset "
-                       f"{settings.preset!r}. Steps and minutes are summed over the task's sub-policies.")
+                       f"{preset_label(settings.preset, TASK_GROUPS[config.task][1])!r}. Steps and minutes are "
+                       "summed over the task's sub-policies.")
     table.notes.append(PAPER_NOTE)
     out = Path(settings.out)
     for lay in layouts:

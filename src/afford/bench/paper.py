@@ -178,11 +178,12 @@ def plan(config: PaperConfig):
 
 
 def describe(todo, the_plan, the_estimate, config: PaperConfig) -> list[str]:
+    from afford.bench.engine.pipeline import preset_label
     from afford.bench.engine.seed_ranges import seed_range_name
 
     s = config.settings
     lines = [f"afford bench paper: {len(todo)} parts, evaluation seeds {s.seed0}-{s.seed0 + s.episodes - 1} "
-             f"({seed_range_name(s.seed0)} seeds), {s.episodes} episodes a cell, preset {s.preset}, "
+             f"({seed_range_name(s.seed0)} seeds), {s.episodes} episodes a cell, preset {preset_label(s.preset)}, "
              f"cache {s.cache}"]
     lines += [f"  {p.name}: {len(p.cells)} cells -> {Path(s.out) / p.name}" for p in todo]
     lines += the_plan.describe() + the_estimate.describe()

@@ -9,7 +9,9 @@ By default every policy gets the same number of optimiser steps (``--budget
 steps``): the smallest count trains for the preset's epochs and a count k times
 larger for 1/k of them, so the sweep compares data, not compute, and its cost
 stays at one policy per point. ``--budget epochs`` keeps the preset's epochs for
-every count (the paper's setting), at k times the training time.
+every count (the paper's setting), at k times the training time. Every sub-task trains
+with one preset here (``--preset``, else the default ``fast``, not a sub-task's own), so
+that one count's epochs are every sub-policy's.
 """
 
 from __future__ import annotations
@@ -56,8 +58,8 @@ def _cells(config: SampleEfficiencyConfig) -> tuple[dict, dict]:
     from afford.policy import get_preset
 
     settings, counts = config.settings, config.demos
-    opts = settings.cell_options()
-    preset_epochs = get_preset(settings.preset).epochs
+    opts = {**settings.cell_options(), "preset": sweep_preset(settings)}
+    preset_epochs = get_preset(opts["preset"]).epochs
     if config.budget == "steps":
         epochs = equal_step_epochs(counts, opts["epochs"], preset_epochs)
     else:
@@ -80,7 +82,7 @@ def run(config: SampleEfficiencyConfig) -> Path:
     t0 = time.time()
     settings, counts, reprs, layouts = config.settings, config.demos, config.reprs, config.layouts
     check_output(settings.out, settings.allow_dirty)
-    preset_epochs = get_preset(settings.preset).epochs
+    preset_epochs = get_preset(sweep_preset(settings)).epochs
     cells, epochs = _cells(config)
     records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
     table = ResultTable(NAME.replace("-", "_"), f"Sample efficiency: {config.task} vs demonstrations",
@@ -104,6 +106,13 @@ BUDGET_NOTES = {
              "preset's epochs, a count k times larger for 1/k of them).",
     "epochs": "the preset's epochs for every count, so larger counts train for proportionally longer.",
 }
+
+
+def sweep_preset(settings: Settings) -> str:
+    """The one preset every sub-task of the sweep trains with: the one named, else the default."""
+    from afford.policy.config import DEFAULT_PRESET
+
+    return settings.preset or DEFAULT_PRESET
 
 
 def equal_step_epochs(counts: list[int], epochs: int | None, preset_epochs: int) -> dict[int, int | None]:

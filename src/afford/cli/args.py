@@ -131,3 +131,15 @@ def check_results_folder(out, args) -> None:
     from afford.bench.engine.provenance import check_clean_results
 
     check_clean_results(out, getattr(args, "allow_dirty", False))
+
+
+def add_preset(p, also: str = "") -> None:
+    """``--preset``, whose default is each sub-task's own (``SubTask.preset``) over the
+    default preset; ``also`` adds to the help what else decides the default."""
+    from afford.policy.config import DEFAULT_PRESET, PRESET_HELP
+    from afford.sim.subtasks import SUBTASK_PRESETS
+
+    own = ", ".join(f"{t} {name}" for t, name in SUBTASK_PRESETS.items())
+    p.add_argument("--preset", default=None,
+                   help=f"training recipe: {PRESET_HELP} (default {DEFAULT_PRESET}, where a sub-task has none "
+                        f"of its own: {own}{also}; a preset named here holds for every sub-task)")

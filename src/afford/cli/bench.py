@@ -20,7 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from afford.cli.args import add_allow_dirty
+from afford.cli.args import add_allow_dirty, add_preset
 from afford.errors import InputError
 
 
@@ -127,7 +127,6 @@ def add_common_arguments(p, episodes: int = 20, out: str | None = None, train_se
     chooses its own training seeds (``--seeds``)."""
     from afford.bench.common import Settings
     from afford.compose.spec import ON_JUMP
-    from afford.policy.config import PRESET_HELP
 
     d = Settings()
     out = out or d.out
@@ -137,7 +136,7 @@ def add_common_arguments(p, episodes: int = 20, out: str | None = None, train_se
     p.add_argument("--out", default=out, help=f"folder for <name>.md/.csv/.png (default {out})")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
     p.add_argument("--epochs", type=int, default=None, help="override the training preset's epochs")
-    p.add_argument("--preset", default=d.preset, help=f"policy preset: {PRESET_HELP} (default {d.preset})")
+    add_preset(p)
     if train_seed:
         p.add_argument("--train-seed", type=int, default=d.train_seed,
                        help="seed of every sub-policy's training: initial weights, batches, noisy copies "

@@ -9,9 +9,16 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from afford.cli.args import nonnegative_float, nonnegative_int, output_dir, positive_int, seed_int
+from afford.cli.args import (
+    add_preset,
+    nonnegative_float,
+    nonnegative_int,
+    output_dir,
+    positive_int,
+    seed_int,
+)
 from afford.data.recipe import NOISE_COPIES, NOISE_SIGMA, POSITION_MARGIN
-from afford.policy.config import DEFAULT_PRESET, IMAGE_PRESET, PRESET_HELP
+from afford.policy.config import IMAGE_PRESET
 from afford.sim.subtasks import SUBTASK_DATA, SUBTASKS, subtask_data, subtask_epochs
 
 LOCK_NAME = "train.lock"  # in --out, held while a run trains
@@ -40,8 +47,7 @@ def register(subparsers) -> None:
                    help="state/action representation (default oriented; image: the image-based baseline, "
                         "which needs a recording with camera frames, `afford collect --images`)")
     p.add_argument("--task", help="sub-task label (default: every segment; they must share an affordance)")
-    p.add_argument("--preset", default=None,
-                   help=f"training recipe: {PRESET_HELP} (default {DEFAULT_PRESET}; {IMAGE_PRESET} for --repr image)")
+    add_preset(p, also=f"; {IMAGE_PRESET} for --repr image")
     p.add_argument("--out", required=True, help="run directory")
     scaled = ", ".join(f"{t} {s.epochs_scale:g}x" for t, s in SUBTASKS.items() if s.epochs_scale != 1)
     p.add_argument("--epochs", type=positive_int,
@@ -108,16 +114,16 @@ def _out_lock(out):
 
 
 def _train(args) -> int:
+    from afford.bench.engine.pipeline import default_preset
     from afford.data import load_training_windows
     from afford.data.check import check_dataset
     from afford.errors import InputError
-    from afford.frames import IMAGE_REPRESENTATIONS
     from afford.policy.config import get_preset
     from afford.policy.train import train_on_windows
 
     output_dir(args.out)
-    if args.preset is None:
-        args.preset = IMAGE_PRESET if args.representation in IMAGE_REPRESENTATIONS else DEFAULT_PRESET
+    if args.preset is None:  # e.g. T1 trains with cpu
+        args.preset = default_preset(args.task, args.representation)
     try:
         overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
                                        ("checkpoint_every", args.checkpoint_every)) if v is not None}

@@ -33,7 +33,6 @@ from afford.bench.engine.pipeline import (
 )
 from afford.errors import InputError
 from afford.evaluation import EVAL_SEED0, PERCEPTION_SOURCES
-from afford.policy.config import DEFAULT_PRESET
 
 RAY_RETRIES = 3  # a job whose worker process dies is run again this many times
 
@@ -53,7 +52,7 @@ class Cell:
     train_cup: int = 0  # object variants of the demonstrations
     train_teapot: int = 0
     mobile_base: bool = False
-    preset: str = DEFAULT_PRESET
+    preset: str | None = None  # None: each sub-task's own (bench.engine.pipeline.default_preset)
     epochs: int | None = None
     overrides: tuple[tuple[str, object], ...] = ()  # extra TrainConfig fields, e.g. tiny test networks
     noise_copies: int = NOISE_COPIES

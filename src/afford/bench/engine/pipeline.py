@@ -29,8 +29,8 @@ from pathlib import Path
 from afford.bench.engine import provenance
 from afford.data.recipe import NOISE_COPIES  # 5, as the authors
 from afford.evaluation import DEMO_SEED0
-from afford.policy.config import DEFAULT_PRESET, get_preset
-from afford.sim.subtasks import subtask_data, subtask_epochs
+from afford.policy.config import DEFAULT_PRESET, IMAGE_PRESET, get_preset
+from afford.sim.subtasks import subtask_data, subtask_epochs, subtask_preset
 
 
 def _tag(tasks: Sequence[str]) -> str:
@@ -146,13 +146,17 @@ class PolicyRecipe:
     task: str
     representation: str
     demos: int
-    preset: str = DEFAULT_PRESET
+    preset: str | None = None  # None: the sub-task's own (``default_preset``)
     epochs: int | None = None
     seed: int = 0
     noise_copies: int = NOISE_COPIES
     overrides: tuple = ()  # extra TrainConfig fields as (name, value) pairs, e.g. tiny test networks;
     # "data.<field>" names a data-recipe field, e.g. ("data.obs_horizon", 3)
     data_tag: str = ""  # names the recording when it is not the default one (object variants)
+
+    def __post_init__(self):
+        if self.preset is None:  # the folder names the preset it resolves to
+            object.__setattr__(self, "preset", default_preset(self.task, self.representation))
 
     @property
     def train_epochs(self) -> int:
@@ -172,6 +176,28 @@ class PolicyRecipe:
         data = f"-{self.data_tag}" if self.data_tag else ""
         return (f"{self.task}-{self.representation}-{self.demos}demos{data}-{self.preset}{epochs}{noise}"
                 f"{extra}-s{self.seed}")
+
+
+def default_preset(task: str | None, representation: str) -> str:
+    """The preset a sub-policy trains with where none is named: the image preset for an
+    image-based one, else its sub-task's own (``SubTask.preset``: T1's is ``cpu``), else
+    the default (``fast``)."""
+    from afford.frames import IMAGE_REPRESENTATIONS
+
+    if representation in IMAGE_REPRESENTATIONS:
+        return IMAGE_PRESET
+    return subtask_preset(task, DEFAULT_PRESET)
+
+
+def preset_label(preset: str | None, tasks: Sequence[str] | None = None) -> str:
+    """``preset``, or for None the presets ``tasks`` (all sub-tasks where not given) train
+    with by default, for reports: ``"fast (T1: cpu)"``."""
+    if preset is not None:
+        return preset
+    from afford.sim.subtasks import SUBTASKS
+
+    own = [f"{t}: {SUBTASKS[t].preset}" for t in (tasks or SUBTASKS) if t in SUBTASKS and SUBTASKS[t].preset]
+    return DEFAULT_PRESET + (f" ({', '.join(own)})" if own else "")
 
 
 def _short(value) -> str:

@@ -154,8 +154,17 @@ def subtask_epochs(task: str | None, preset_epochs: int) -> int:
     return max(1, round(preset_epochs * scale))
 
 
+def subtask_preset(task: str | None, default: str) -> str:
+    """The training preset ``task`` takes where the caller names none: its own
+    (``SubTask.preset``: T1 trains with ``cpu``), else ``default``."""
+    own = SUBTASKS[task].preset if task in SUBTASKS else None
+    return own or default
+
+
 # the sub-tasks whose data recipe departs from the defaults, for help texts
 SUBTASK_DATA = {t: dict(s.data) for t, s in SUBTASKS.items() if s.data}
+# the sub-tasks that train with a preset of their own where none is named, for help texts
+SUBTASK_PRESETS = {t: s.preset for t, s in SUBTASKS.items() if s.preset}
 
 
 def task_groups() -> dict[str, tuple[str, tuple]]:
@@ -166,5 +175,6 @@ def task_groups() -> dict[str, tuple[str, tuple]]:
     return rows
 
 
-__all__ = ["COMPOSITES", "Composite", "SUBTASKS", "SUBTASK_DATA", "SubTask", "TASK_ORDER", "check_tasks",
-           "homed_start", "make_demonstrator", "spreads_demonstrations", "subtask_data", "subtask_epochs", "task_groups"]
+__all__ = ["COMPOSITES", "Composite", "SUBTASKS", "SUBTASK_DATA", "SUBTASK_PRESETS", "SubTask", "TASK_ORDER",
+           "check_tasks", "homed_start", "make_demonstrator", "spreads_demonstrations", "subtask_data",
+           "subtask_epochs", "subtask_preset", "task_groups"]

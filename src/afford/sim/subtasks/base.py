@@ -71,6 +71,10 @@ class SubTask:
     # given): a sub-task whose short demonstrations cut few windows gets few optimiser steps
     # an epoch (docs/policy.md, "Epochs a sub-task trains").
     epochs_scale: float = 1.0
+    # The training preset (afford.policy.config.PRESETS) it takes where the caller names
+    # none (a named one stands as given); None: the default preset. Its measured departure
+    # from the default (docs/policy.md, "A preset a sub-task trains with").
+    preset: str | None = None
     # Comments the shipped specs carry on its lines: {"name": ..., "time_limit": ...}.
     spec_notes: Mapping = field(default_factory=dict)
     success: Callable | None = None  # success(TeaPhysics) -> bool: the simulator's predicate
@@ -92,6 +96,8 @@ class SubTask:
         if isinstance(self.epochs_scale, bool) or not isinstance(self.epochs_scale, (int, float)) \
                 or not self.epochs_scale > 0:
             raise ValueError(f"sub-task {self.name}: epochs_scale must be a positive number, got {self.epochs_scale!r}")
+        if self.preset is not None and (not isinstance(self.preset, str) or not self.preset.strip()):
+            raise ValueError(f"sub-task {self.name}: preset must be a preset's name or None, got {self.preset!r}")
         if self.slip_at is not None and len(self.slip_at) != 2:
             raise ValueError(f"sub-task {self.name}: slip_at must be (object, phase), got {self.slip_at!r}")
         if not isinstance(self.max_steps, int) or self.max_steps < 1:

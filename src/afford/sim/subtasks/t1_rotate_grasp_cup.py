@@ -211,6 +211,10 @@ SUBTASK = SubTask(
     slip_at=("cup", PINCH_PHASE),
     threshold=0.95, home_object="cup",
     gripper_changes=3,
+    # fast's U-Net at half cpu's widths, predicting the clean chunk, turned some cups of
+    # other sizes and lost their pinch; cpu's, for 5x the arithmetic: unseen cups 196/200
+    # over four training seeds against 180/200, the same rearrangement (docs/policy.md)
+    preset="cpu",
     success=success, plan=plan, note_start=note_start,
     spec_notes={"name": "rotate and grasp: pinch the cup's wall, turn it until the handle faces the robot, "
                         "grasp the handle",
