@@ -3,8 +3,8 @@
 Records 10 scripted demonstrations of cup rearrangement (T1 rotate and grasp: pinch
 the cup's wall, turn it until the handle faces the robot, grasp the handle; T2 place
 it on the saucer; recorded together and split by sub-task label) from the homed start,
-trains one oriented-frame diffusion policy per sub-task with its default preset (T1 ``cpu``,
-T2 ``fast``),
+trains one oriented-frame diffusion policy per sub-task with the ``fast`` preset (T1 too:
+see ``DemoConfig.preset``),
 composes them by self-progress on in-distribution and out-of-distribution layouts and
 writes a report folder. Every stage is cached, so an interrupted demo resumes where it
 stopped. ``run(DemoConfig())`` is what ``afford demo`` runs (``afford.cli.demo`` parses its
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from afford.errors import InputError, did_you_mean
-from afford.policy.config import PRESETS
+from afford.policy.config import DEFAULT_PRESET, PRESETS
 
 TASKS = ("T1", "T2")
 
@@ -30,7 +30,11 @@ class DemoConfig:
     demos: int = 10  # demonstrations per sub-task
     episodes: int = 10  # evaluation episodes per layout
     repr: str = "oriented"  # state/action representation
-    preset: str | None = None  # training recipe; None: each sub-task's own (T1 cpu, T2 fast)
+    # The training recipe of both sub-tasks; None: each one's own, as the benches (T1 cpu).
+    # fast for T1 too: on the default cup and the paper's layouts, all the demo measures,
+    # fast and cpu tie (T1+T2 78/80 and 77/80 over four training seeds, docs/policy.md),
+    # and cpu's T1 trains about 18 minutes of one core here against fast's 5.5.
+    preset: str | None = DEFAULT_PRESET
     epochs: int | None = None  # None: the preset's
     noise_copies: int | None = None  # None: the data recipe's
     video: bool = True  # write rollout_ind.mp4

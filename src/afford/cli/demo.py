@@ -8,7 +8,6 @@ import argparse
 
 from afford.cli.args import (
     add_allow_dirty,
-    add_preset,
     check_results_folder,
     nonnegative_int,
     output_dir,
@@ -16,7 +15,7 @@ from afford.cli.args import (
 )
 from afford.data.recipe import NOISE_COPIES
 from afford.errors import InputError, did_you_mean
-from afford.policy.config import PRESETS
+from afford.policy.config import DEFAULT_PRESET, PRESET_HELP, PRESETS
 
 
 def register(subparsers) -> None:
@@ -34,7 +33,9 @@ def register(subparsers) -> None:
     p.add_argument("--demos", type=positive_int, default=10, help="demonstrations per sub-task (default 10)")
     p.add_argument("--episodes", type=positive_int, default=10, help="evaluation episodes per layout (default 10)")
     p.add_argument("--repr", default="oriented", help="state/action representation (default oriented)")
-    add_preset(p)
+    p.add_argument("--preset", default=DEFAULT_PRESET,
+                   help=f"training recipe of both sub-tasks: {PRESET_HELP} (default {DEFAULT_PRESET}, "
+                        "T1 too, to stay in minutes: on the demo's cups and layouts fast and cpu tie)")
     p.add_argument("--epochs", type=positive_int, default=None, help="override the preset's epochs")
     p.add_argument("--noise-copies", type=nonnegative_int, default=None,
                    help=f"noisy copies of every training window (default {NOISE_COPIES}, the data recipe's)")
@@ -47,7 +48,7 @@ def _run(args) -> int:
     from afford.bench.demo import DemoConfig, run
     from afford.frames import ALL_REPRESENTATIONS
 
-    if args.preset is not None and args.preset not in PRESETS:
+    if args.preset not in PRESETS:
         raise InputError(f"unknown --preset {args.preset!r}{did_you_mean(args.preset, PRESETS)}; "
                          f"choose from {sorted(PRESETS)}")
     if args.repr not in ALL_REPRESENTATIONS:  # refused now, not in a training worker later

@@ -73,7 +73,7 @@ class SubTask:
     epochs_scale: float = 1.0
     # The training preset (afford.policy.config.PRESETS) it takes where the caller names
     # none (a named one stands as given); None: the default preset. Its measured departure
-    # from the default (docs/policy.md, "A preset a sub-task trains with").
+    # from the default (docs/policy.md, "Presets").
     preset: str | None = None
     # Comments the shipped specs carry on its lines: {"name": ..., "time_limit": ...}.
     spec_notes: Mapping = field(default_factory=dict)

@@ -211,9 +211,9 @@ SUBTASK = SubTask(
     slip_at=("cup", PINCH_PHASE),
     threshold=0.95, home_object="cup",
     gripper_changes=3,
-    # fast's U-Net at half cpu's widths, predicting the clean chunk, turned some cups of
-    # other sizes and lost their pinch; cpu's, for 5x the arithmetic: unseen cups 196/200
-    # over four training seeds against 180/200, the same rearrangement (docs/policy.md)
+    # with fast, T1 lost more unseen cups mid-turn; cpu (5x T1's arithmetic, 1.7x the
+    # task set's): unseen cups 196/200 over four training seeds against 180/200, the same
+    # rearrangement (docs/policy.md, "What `fast` costs T1 off the paper's layouts")
     preset="cpu",
     success=success, plan=plan, note_start=note_start,
     spec_notes={"name": "rotate and grasp: pinch the cup's wall, turn it until the handle faces the robot, "
