@@ -126,6 +126,20 @@ def test_evaluate_builds_a_fresh_tick_hook_for_every_episode(cache, tiny_overrid
     assert all(min(t for n, t in seen if n == h) < 0.2 for h in hooks)
 
 
+def test_two_benches_asking_for_one_recording_at_once_share_it(tmp_path):
+    """The second waits for the first's recording instead of failing on its writer's lock."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from afford.bench.engine.pipeline import ensure_demos
+    from afford.data.storage import read_episodes_meta
+
+    with ThreadPoolExecutor(2) as pool:
+        runs = [pool.submit(ensure_demos, tmp_path, ["T2"], 1, progress=False) for _ in range(2)]
+        folders = [r.result() for r in runs]  # re-raises a worker's error
+    assert folders[0] == folders[1]
+    assert sum(bool(r["success"]) for r in read_episodes_meta(folders[0])) == 1  # recorded once
+
+
 def test_bench_rejects_unknown_names(tmp_path, capsys):
     assert main(["bench", "table1", "--tasks", "T9", "--cache", str(tmp_path)]) == 2
     assert "unknown task ['T9']" in capsys.readouterr().err

@@ -119,26 +119,28 @@ def ensure_demos(cache, tasks: Sequence[str], demos: int, layout: str = "ind", s
 
     images = tuple(images or ())
     out = demos_dir(cache, tasks, layout, seed, cup, teapot, images, redo_every)
-    stamp_path = demos_stamp_path(out)
-    stamp = read_stamp(stamp_path)
-    if out.exists() and not reuse_stale and provenance.is_stale(stamp, "recording"):
-        _set_aside(out, stamp)
-        if stamp_path.exists():
-            _set_aside(stamp_path, stamp)
-        stamp = None
-    # Complete already: answer without taking the writer's lock, so that benches
-    # sharing one cache can read the same recording at the same time.
-    rows = read_episodes_meta(out)
-    if sum(bool(r["success"]) for r in rows if list(r.get("afford/tasks", r["tasks"])) == list(tasks)) >= demos:
+    # Two benches sharing a cache may ask for the same recording: the second waits for the
+    # first to finish it, then finds it complete (the lock dies with a killed recorder).
+    with _cache_lock(out):
+        stamp_path = demos_stamp_path(out)
+        stamp = read_stamp(stamp_path)
+        if out.exists() and not reuse_stale and provenance.is_stale(stamp, "recording"):
+            _set_aside(out, stamp)
+            if stamp_path.exists():
+                _set_aside(stamp_path, stamp)
+            stamp = None
+        # Complete already: answer at once (the dataset writer's lock is for recording only)
+        rows = read_episodes_meta(out)
+        if sum(bool(r["success"]) for r in rows if list(r.get("afford/tasks", r["tasks"])) == list(tasks)) >= demos:
+            return out
+        if stamp is None or not rows:  # a fresh recording (one that resumes keeps the stamp it began with)
+            write_stamp(stamp_path, provenance.stamp("recording", tasks=list(tasks), layout=layout, seed=seed,
+                                                     **({"images": list(images)} if images else {}),
+                                                     **({"redo_every": redo_every} if redo_every else {})))
+        env = TeaWorld(layout=layout, cup=cup, teapot=teapot, **({"image_size": images} if images else {}))
+        record_sim_demonstrations(out, env, tasks, demos, seed=seed, layout=layout, progress=progress,
+                                  images=bool(images), redo_every=redo_every)
         return out
-    if stamp is None or not rows:  # a fresh recording (one that resumes keeps the stamp it began with)
-        write_stamp(stamp_path, provenance.stamp("recording", tasks=list(tasks), layout=layout, seed=seed,
-                                                 **({"images": list(images)} if images else {}),
-                                                 **({"redo_every": redo_every} if redo_every else {})))
-    env = TeaWorld(layout=layout, cup=cup, teapot=teapot, **({"image_size": images} if images else {}))
-    record_sim_demonstrations(out, env, tasks, demos, seed=seed, layout=layout, progress=progress,
-                              images=bool(images), redo_every=redo_every)
-    return out
 
 
 @dataclass(frozen=True)
@@ -227,7 +229,7 @@ def ensure_policy(cache, data_dir, recipe: PolicyRecipe, progress: bool = True,
                                     cameras=config.vision.cameras if config.vision else ())
     # Two benches sharing a cache may ask for the same policy: the second waits for the
     # first to finish, then finds it complete (the lock dies with a killed trainer).
-    with _training_lock(out):
+    with _cache_lock(out):
         stamp = read_stamp(out / "provenance.json")
         if out.exists() and not reuse_stale and provenance.is_stale(stamp, "training"):
             _set_aside(out, stamp)
@@ -268,10 +270,11 @@ def recipe_config(recipe: PolicyRecipe):
 
 
 @contextmanager
-def _training_lock(policy_dir: Path):
-    """An exclusive ``flock`` beside ``policy_dir`` (not inside: a stale folder is set aside)."""
-    policy_dir.parent.mkdir(parents=True, exist_ok=True)
-    with open(policy_dir.with_name(policy_dir.name + ".lock"), "w") as fh:
+def _cache_lock(folder: Path):
+    """An exclusive ``flock`` beside a cached recording or policy ``folder`` (not inside: a
+    stale folder is set aside)."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with open(folder.with_name(folder.name + ".lock"), "w") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
             yield
