@@ -33,7 +33,7 @@ class DemoConfig:
     # The training recipe of both sub-tasks; None: each one's own, as the benches (T1 cpu).
     # fast for T1 too: on the default cup and the paper's layouts, all the demo measures,
     # fast and cpu tie (T1+T2 78/80 and 77/80 over four training seeds, docs/policy.md),
-    # and cpu's T1 trains about 18 minutes of one core here against fast's 5.5.
+    # and cpu's T1 trains 17.6-19.3 minutes of one core here against fast's 7.0-7.8.
     preset: str | None = DEFAULT_PRESET
     epochs: int | None = None  # None: the preset's
     noise_copies: int | None = None  # None: the data recipe's

@@ -35,7 +35,7 @@ def register(subparsers) -> None:
     p.add_argument("--repr", default="oriented", help="state/action representation (default oriented)")
     p.add_argument("--preset", default=DEFAULT_PRESET,
                    help=f"training recipe of both sub-tasks: {PRESET_HELP} (default {DEFAULT_PRESET}, "
-                        "T1 too, to stay in minutes: on the demo's cups and layouts fast and cpu tie)")
+                        "T1 too, to stay in minutes: on the demo's cup and layouts fast and cpu tie)")
     p.add_argument("--epochs", type=positive_int, default=None, help="override the preset's epochs")
     p.add_argument("--noise-copies", type=nonnegative_int, default=None,
                    help=f"noisy copies of every training window (default {NOISE_COPIES}, the data recipe's)")
