@@ -114,6 +114,26 @@ def test_a_sub_task_trains_with_its_own_preset_unless_one_is_named_and_its_polic
         replace(SUBTASKS["T1"], preset="")
 
 
+def test_an_epochs_share_cuts_each_sub_task_s_own_epochs_and_sample_efficiency_uses_it():
+    from afford.bench.sample_efficiency import SampleEfficiencyConfig, cells
+    from afford.policy import get_preset
+
+    own = {t: r.train_epochs for t, r in Cell(("T1", "T2", "T4"), "oriented").recipes().items()}
+    assert own == {"T1": get_preset("cpu").epochs, "T2": get_preset("fast").epochs, "T4": 2 * get_preset("fast").epochs}
+    half = Cell(("T1", "T2", "T4"), "oriented", epochs_share=0.5)
+    assert {t: r.train_epochs for t, r in half.recipes().items()} == {t: round(e / 2) for t, e in own.items()}
+    assert half.epochs_shown() == "60/45/90" and Cell(("T2",), "oriented").epochs_shown() == 90
+    assert half.key != Cell(("T1", "T2", "T4"), "oriented").key
+    assert "epochs_share" not in Cell(("T1",), "oriented").identity()  # keys of cells before it kept
+    for bad in ({"epochs_share": 0}, {"epochs_share": 1.5}, {"epochs_share": 0.5, "epochs": 10}):
+        with pytest.raises(InputError, match="epochs share"):
+            Cell(("T1",), "oriented", **bad)
+    # the equal-step budget: the smallest count trains each sub-task's own epochs, 5x the demos a fifth
+    by_demos = {c.demos: c for c in cells(SampleEfficiencyConfig(demos=(10, 50), reprs=("oriented",), layouts=("ind",)))}
+    assert by_demos[10] == Cell(("T1", "T2"), "oriented", 10, "ind", 20)  # Table 1's cell, shared
+    assert by_demos[50].epochs_share == 0.2 and by_demos[50].epochs is None
+
+
 def test_redo_demonstrations_are_a_recording_and_policies_of_their_own_for_the_sub_tasks_that_redo():
     plain, redo = Cell(("T1", "T2"), "oriented"), Cell(("T1", "T2"), "oriented", redo_every=3)
     assert redo.datasets()["T1"] == (("T1",), 0, 0, (), 3) and redo.datasets()["T2"] == plain.datasets()["T2"]

@@ -13,10 +13,10 @@ import pytest
 
 from afford.bench import table1
 from afford.bench.engine.hooks import Disturbance
+from afford.bench.engine.pipeline import default_preset
 from afford.bench.table1 import Table1Config
 from afford.cli.main import main
 from afford.evaluation import DEMO_SEED0
-from afford.policy.config import DEFAULT_PRESET
 
 pytestmark = pytest.mark.slow
 
@@ -211,8 +211,9 @@ def test_miniature_sample_efficiency_gives_every_count_the_same_steps(cache, tmp
     assert all(r[2].endswith("/1)") for r in rows[1:])
     trained = {p.parent.parent.name.split("-n0-")[0]: json.loads(p.read_text())["epoch"]
                for p in (cache / "policies").glob("T1-oriented-*demos-*/checkpoint/config.json")}
-    assert trained[f"T1-oriented-1demos-{DEFAULT_PRESET}-e2"] == 2
-    assert trained[f"T1-oriented-2demos-{DEFAULT_PRESET}-e1"] == 1
+    preset = default_preset("T1", "oriented")  # T1's own
+    assert trained[f"T1-oriented-1demos-{preset}-e2"] == 2
+    assert trained[f"T1-oriented-2demos-{preset}-e1"] == 1
     assert (tmp_path / "sample_efficiency_ind.png").stat().st_size > 1000
 
 

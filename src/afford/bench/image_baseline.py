@@ -59,12 +59,6 @@ class ImageBaselineConfig:
         object.__setattr__(self, "demos", counts)
 
 
-def _epochs(cell) -> str | int:
-    """The epochs a cell's sub-policies train: one number, or each distinct one ("120/90")."""
-    trains = list(dict.fromkeys(r.train_epochs for r in cell.recipes().values()))
-    return trains[0] if len(trains) == 1 else "/".join(map(str, trains))
-
-
 def _cells(config: ImageBaselineConfig) -> tuple[dict, dict]:
     """``({(repr, demos, layout): Cell}, {demos: image epochs})``."""
     from afford.bench.engine.cells import Cell
@@ -139,7 +133,7 @@ def run(config: ImageBaselineConfig) -> Path:
         # one label per row, so that `afford bench report` can name a row
         label = f"{'Oriented affordance (ours)' if rep == 'oriented' else 'Image-based'}, {n} demo{'s' * (n != 1)}"
         table.rows.append([label, n, (epochs[n] or get_preset(config.image_preset).epochs) if rep == "image"
-                           else _epochs(cells[(rep, n, layouts[0])]), steps,
+                           else cells[(rep, n, layouts[0])].epochs_shown(), steps,
                            f"{seconds / 60:.1f}"] + [rate(records[(rep, n, lay)]) for lay in layouts])
     for lay in layouts:
         reference = success(("oriented", ref, lay))

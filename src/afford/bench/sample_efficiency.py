@@ -9,9 +9,10 @@ By default every policy gets the same number of optimiser steps (``--budget
 steps``): the smallest count trains for the preset's epochs and a count k times
 larger for 1/k of them, so the sweep compares data, not compute, and its cost
 stays at one policy per point. ``--budget epochs`` keeps the preset's epochs for
-every count (the paper's setting), at k times the training time. Every sub-task trains
-with one preset here (``--preset``, else the default ``fast``, not a sub-task's own), so
-that one count's epochs are every sub-policy's.
+every count (the paper's setting), at k times the training time. Each sub-task's
+epochs are its own (T1 trains ``cpu``'s 120 where ``fast``'s 90 train T2, T4 twice its
+preset's), so a larger count trains a share of each (``Cell.epochs_share``); epochs
+named (``--epochs``) are every sub-task's, as before.
 """
 
 from __future__ import annotations
@@ -53,42 +54,39 @@ class SampleEfficiencyConfig:
 
 
 def _cells(config: SampleEfficiencyConfig) -> tuple[dict, dict]:
-    """``({(repr, demos, layout): Cell}, {demos: epochs})``."""
+    """``{(repr, demos, layout): Cell}``."""
     from afford.bench.engine.cells import Cell
-    from afford.policy import get_preset
 
     settings, counts = config.settings, config.demos
-    opts = {**settings.cell_options(), "preset": sweep_preset(settings)}
-    preset_epochs = get_preset(opts["preset"]).epochs
-    if config.budget == "steps":
-        epochs = equal_step_epochs(counts, opts["epochs"], preset_epochs)
-    else:
-        epochs = dict.fromkeys(counts, opts["epochs"])
+    opts = settings.cell_options()
+    budget = dict.fromkeys(counts, {})
+    if config.budget == "steps" and opts["epochs"]:
+        budget = {n: {"epochs": e} for n, e in equal_step_epochs(counts, opts["epochs"], opts["epochs"]).items()}
+    elif config.budget == "steps":  # a share of each sub-task's own epochs, none at the smallest count
+        budget = {n: {"epochs_share": min(counts) / n} if n != min(counts) else {} for n in counts}
     tasks = TASK_GROUPS[config.task][1]
-    return ({(r, n, lay): Cell(tasks, r, n, lay, settings.episodes, **{**opts, "epochs": epochs[n]})
-             for r in config.reprs for n in counts for lay in config.layouts}, epochs)
+    return {(r, n, lay): Cell(tasks, r, n, lay, settings.episodes, **{**opts, **budget[n]})
+            for r in config.reprs for n in counts for lay in config.layouts}
 
 
 def cells(config: SampleEfficiencyConfig) -> list:
     """The cells ``run(config)`` evaluates (what ``afford bench paper`` plans with)."""
-    return list(_cells(config)[0].values())
+    return list(_cells(config).values())
 
 
 def run(config: SampleEfficiencyConfig) -> Path:
     from afford.bench.common import REPR_LABELS, check_output, rate, rate_interval
     from afford.bench.engine.results import ResultTable
-    from afford.policy import get_preset
 
     t0 = time.time()
     settings, counts, reprs, layouts = config.settings, config.demos, config.reprs, config.layouts
     check_output(settings.out, settings.allow_dirty)
-    preset_epochs = get_preset(sweep_preset(settings)).epochs
-    cells, epochs = _cells(config)
+    cells = _cells(config)
     records = dict(zip(cells, settings.run_cells(list(cells.values())), strict=True))
     table = ResultTable(NAME.replace("-", "_"), f"Sample efficiency: {config.task} vs demonstrations",
                         ["Demos", "Epochs"] + [f"{REPR_LABELS[r]} ({lay})" for r in reprs for lay in layouts])
     for n in counts:
-        table.rows.append([n, epochs[n] or preset_epochs]
+        table.rows.append([n, cells[(reprs[0], n, layouts[0])].epochs_shown()]
                           + [rate(records[(r, n, lay)]) for r in reprs for lay in layouts])
     table.notes.append(f"Training budget: {BUDGET_NOTES[config.budget]}")
     table.notes.append(PAPER_NOTE)
@@ -102,17 +100,10 @@ def run(config: SampleEfficiencyConfig) -> Path:
 
 
 BUDGET_NOTES = {
-    "steps": "the same number of optimiser steps for every count (the smallest count trains for the "
-             "preset's epochs, a count k times larger for 1/k of them).",
+    "steps": "the same number of optimiser steps for every count (the smallest count trains each "
+             "sub-task's own epochs, a count k times larger 1/k of them).",
     "epochs": "the preset's epochs for every count, so larger counts train for proportionally longer.",
 }
-
-
-def sweep_preset(settings: Settings) -> str:
-    """The one preset every sub-task of the sweep trains with: the one named, else the default."""
-    from afford.policy.config import DEFAULT_PRESET
-
-    return settings.preset or DEFAULT_PRESET
 
 
 def equal_step_epochs(counts: list[int], epochs: int | None, preset_epochs: int) -> dict[int, int | None]:

@@ -54,6 +54,9 @@ class Cell:
     mobile_base: bool = False
     preset: str | None = None  # None: each sub-task's own (bench.engine.pipeline.default_preset)
     epochs: int | None = None
+    # instead of epochs: this share of each sub-task's own (sample efficiency's equal-step
+    # budget, where T1, T4 and the rest train different epochs)
+    epochs_share: float | None = None
     overrides: tuple[tuple[str, object], ...] = ()  # extra TrainConfig fields, e.g. tiny test networks
     noise_copies: int = NOISE_COPIES
     train_seed: int = 0  # seed of the sub-policies' training: initial weights, batches, noisy copies
@@ -88,6 +91,11 @@ class Cell:
             raise InputError(f"a cell needs >= 1 episode and demonstration, got {self.episodes}, {self.demos}")
         if self.train_seed < 0:
             raise InputError(f"a training seed is a whole number >= 0, got {self.train_seed}")
+        if self.epochs_share is not None:
+            if self.epochs is not None or not 0 < self.epochs_share <= 1:
+                raise InputError(f"an epochs share lies in (0, 1] and goes without epochs, got {self.epochs_share} "
+                                 f"with epochs {self.epochs}")
+            object.__setattr__(self, "epochs_share", float(self.epochs_share))
         if int(self.redo_every) != self.redo_every or self.redo_every < 0:
             raise InputError(f"redo_every is a whole number >= 0, got {self.redo_every}")
         if self.base_motion is not None and not self.mobile_base:
@@ -118,6 +126,8 @@ class Cell:
             del identity["time_limits"]
         if not self.redo_every:
             del identity["redo_every"]
+        if self.epochs_share is None:
+            del identity["epochs_share"]
         return identity
 
     @property
@@ -136,10 +146,22 @@ class Cell:
             redo = self.redo(t)
             return "-".join(x for x in (objects, f"redo{redo}" if redo else "") if x)
 
-        return {t: PolicyRecipe(t, self.representation, self.demos, self.preset, self.epochs,
+        def epochs(t):
+            if self.epochs_share is None:
+                return self.epochs
+            own = PolicyRecipe(t, self.representation, self.demos, self.preset).train_epochs
+            return max(1, round(own * self.epochs_share))
+
+        return {t: PolicyRecipe(t, self.representation, self.demos, self.preset, epochs(t),
                                 seed=self.train_seed, noise_copies=self.noise_copies, overrides=self.overrides,
                                 data_tag=tag(t))
                 for t in self.tasks}
+
+    def epochs_shown(self) -> int | str:
+        """The epochs its sub-policies train, for a table: one number, or each distinct one
+        in the order of its sub-tasks ("120/90")."""
+        trains = list(dict.fromkeys(r.train_epochs for r in self.recipes().values()))
+        return trains[0] if len(trains) == 1 else "/".join(map(str, trains))
 
     def redo(self, task: str) -> int:
         """``redo_every`` where ``task`` has a redo demonstration, else 0."""
