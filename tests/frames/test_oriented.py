@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
@@ -29,6 +29,7 @@ def minimal_rotation_reference(d):
 
 
 @given(vectors)
+@example(np.array([-1.0, 4.69432596e-160, 4.69432596e-160]))  # its squares underflow
 def test_align_rotation_maps_x_onto_d_and_is_a_rotation(d):
     R = align_rotation(d)
     check_rotation(R, tol=1e-9)

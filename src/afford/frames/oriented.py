@@ -47,11 +47,14 @@ def align_rotation(d) -> np.ndarray:
         raise ValueError(f"direction d has zero length, got {d.tolist()}")
     d = d / norm
     r = np.array([0.0, -d[2], d[1]])  # x cross d, exact
-    s = np.linalg.norm(r)  # sin(theta)
     c = d[0]  # cos(theta)
-    if s == 0.0:
+    big = np.abs(r).max()
+    if big == 0.0:
         return np.eye(3) if c > 0 else np.diag([-1.0, -1.0, 1.0])
-    K = skew(r / s)
+    # scaled first: the squares of components near 1e-160 underflow and would bend the axis
+    axis = r / big
+    s = big * np.linalg.norm(axis)  # sin(theta)
+    K = skew(axis / np.linalg.norm(axis))
     # 1 - cos(theta) without cancellation when theta is tiny.
     one_minus_c = s * s / (1.0 + c) if c > 0 else 1.0 - c
     return np.eye(3) + s * K + one_minus_c * (K @ K)
