@@ -31,6 +31,7 @@ def test_cell_keys_name_everything_that_changes_the_result():
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, train_seed=1),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, preset="paper"),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, epochs=3),
+        Cell(("T1", "T2"), "oriented", 10, "ind", 20, epochs_share=0.5),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, noise_copies=0),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, overrides=(("n_groups", 4),)),
         Cell(("T1", "T2"), "oriented", 10, "ind", 20, disturbance=t1),
@@ -50,10 +51,11 @@ def test_cell_keys_name_everything_that_changes_the_result():
     assert len(keys) == len(variants) + 1
     assert "/" not in a.key and " " not in a.key and a.key.startswith("T1+T2-oriented-10d-ind-20ep-")
     # every field of the cell is part of its identity, so a new field cannot be left out of the key;
-    # training seed 0, no time limits and no redos are left out, so cells measured before they
-    # were fields keep their keys
-    assert set(a.identity()) == {f.name for f in fields(Cell)} - {"train_seed", "time_limits", "redo_every"}
-    assert set(replace(a, train_seed=2, time_limits=(("T2", 5),), redo_every=2).identity()) == {
+    # training seed 0, no time limits, no redos and no epochs share are left out, so cells
+    # measured before they were fields keep their keys
+    assert set(a.identity()) == {f.name for f in fields(Cell)} - {"train_seed", "time_limits", "redo_every",
+                                                                  "epochs_share"}
+    assert set(replace(a, train_seed=2, time_limits=(("T2", 5),), redo_every=2, epochs_share=0.5).identity()) == {
         f.name for f in fields(Cell)}
     # equal settings give equal keys, however they were spelt
     assert Cell(["T1"], "oriented", threshold=1).key == Cell(("T1",), "oriented", threshold=1.0).key
