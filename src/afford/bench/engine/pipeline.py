@@ -196,9 +196,9 @@ def preset_label(preset: str | None, tasks: Sequence[str] | None = None) -> str:
     with by default, for reports: ``"fast (T1: cpu)"``."""
     if preset is not None:
         return preset
-    from afford.sim.subtasks import SUBTASKS
+    from afford.sim.subtasks import SUBTASK_PRESETS
 
-    own = [f"{t}: {SUBTASKS[t].preset}" for t in (tasks or SUBTASKS) if t in SUBTASKS and SUBTASKS[t].preset]
+    own = [f"{t}: {SUBTASK_PRESETS[t]}" for t in (tasks or SUBTASK_PRESETS) if t in SUBTASK_PRESETS]
     return DEFAULT_PRESET + (f" ({', '.join(own)})" if own else "")
 
 
