@@ -114,3 +114,10 @@ def test_image_baseline_words_become_its_config():
                                          Settings(episodes=3))
     with pytest.raises(InputError, match="image encoder"):
         ImageBaselineConfig(image_preset="fast")
+
+
+def test_paper_robustness_frames_follow_reprs_unless_named():
+    narrowed = parse_config(["paper", "--reprs", "oriented,global"])
+    assert narrowed.reprs == narrowed.robustness_reprs == ("oriented", "global")
+    assert parse_config(["paper", "--reprs", "oriented", "--robustness-reprs", "affordance"]).robustness_reprs \
+        == ("affordance",)

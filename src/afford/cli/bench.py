@@ -459,8 +459,8 @@ def _paper_args(p):
                    help=f"parts to run, from {','.join(PARTS)} (default {','.join(DEFAULT_PARTS)})")
     p.add_argument("--tasks", default=",".join(d.tasks), help="Table 1's and the robustness sets' rows (default all)")
     p.add_argument("--reprs", default=",".join(d.reprs), help=f"Table 1's frames (default {','.join(d.reprs)})")
-    p.add_argument("--robustness-reprs", default=",".join(d.robustness_reprs),
-                   help="frames on the robustness sets (default: Table 1's)")
+    p.add_argument("--robustness-reprs", default=None,
+                   help="frames on the robustness sets (default: --reprs, Table 1's frames)")
     p.add_argument("--seeds", default="0,1,2", help="training seeds of the oriented base rows (default 0,1,2); every other part trains "
                         "with --train-seed")
     p.add_argument("--sample-demos", default="10,20,30,50",
@@ -479,7 +479,7 @@ def _paper(args):
 
     return PaperConfig(parts=tuple(split_list(args.parts, "part")), tasks=tuple(split_list(args.tasks, "task")),
                        reprs=tuple(split_list(args.reprs, "representation")),
-                       robustness_reprs=tuple(split_list(args.robustness_reprs, "representation")),
+                       robustness_reprs=tuple(split_list(args.robustness_reprs or args.reprs, "representation")),
                        seeds=training_seeds(args.seeds),
                        sample_demos=tuple(numbers(args.sample_demos, "--sample-demos", example="10,20,30,50")),
                        demos=args.demos, settings=settings(args, seed0=REPORT_SEED0), dry_run=args.dry_run,
