@@ -126,6 +126,7 @@ class EpisodeOutcome:
     events: dict  # sim event counts (joint limits, collisions, ...)
     refusals: int
     disturbed_at: float | None = None  # seconds from the start when an on_tick hook moved an object
+    restarts: int = 0  # sub-tasks begun again from the homed arm (a spec's restart_drop)
 
     @property
     def failure(self) -> str | None:
@@ -249,6 +250,7 @@ def evaluate(spec, layout: str, episodes: int, seed0: int = EVAL_SEED0, cup: int
             switch_times={s.name: round(s.end_time, 2) for s in result.subtasks if s.switched},
             events=dict(robot.events), refusals=sum(e["event"] == "refused" for e in result.events),
             disturbed_at=getattr(on_tick, "disturbed_at", None),
+            restarts=sum(s.restarts for s in result.subtasks),
         ))
         if on_episode is not None:
             on_episode(outcomes[-1], result)

@@ -191,10 +191,11 @@ def test_disturbance_summary_pairs_twins_by_seed_and_counts_recoveries():
 
     early = [(0.1 * k, "T2", 0.0) for k in range(5)]  # stopped before the push: not disturbed
     plain = rec([ep(1, True), ep(2, True), ep(3, True)], [rising, rising, early])
-    dist = rec([{**ep(1, True), "disturbed_at": 1.0}, {**ep(2, False), "disturbed_at": 1.0}, ep(3, False)],
-               [dip, dip, early])
+    dist = rec([{**ep(1, True), "disturbed_at": 1.0, "restarts": 1}, {**ep(2, False), "disturbed_at": 1.0},
+                ep(3, False)], [dip, dip, early])
     s = summarise(plain, dist, d, ("T2",))
     assert (s.reached, s.dropped, s.recovered, s.twin_dropped) == (2, 2, 1, 0)
+    assert (s.begun_again, s.twin_begun_again) == (1, 0)  # records from before restarts count none
     assert s.changes == pytest.approx([-0.15, -0.15]) and len(s.curves) == 2  # 0.3 for 1 s of the 2 s window
     assert [c.success for c in s.curves] == [True, False]
     # the undisturbed twin with the same dip counts as a drop of the ripple alone

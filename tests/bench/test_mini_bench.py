@@ -230,10 +230,11 @@ def test_miniature_disturbance_bench_writes_its_table_and_plot(cache, tmp_path, 
     disturbance.run(disturbance.DisturbanceConfig(Disturbance.default("T2", at_s=0.0), demos=2,
                                                   settings=tiny(cache, tmp_path)))
     rows = list(csv.reader((tmp_path / "disturbance_T2.csv").open()))
-    assert rows[0] == ["Condition", "T2 success", "Disturbed", "Progress dropped", "Recovered",
+    assert rows[0] == ["Condition", "T2 success", "Disturbed", "Progress dropped", "Recovered", "Begun again",
                        "Progress vs undisturbed"]
     assert [r[0] for r in rows[1:]] == ["undisturbed", "disturbed"]
     assert rows[2][2] == "1/1"  # pushed on T2's first tick, so the one episode was disturbed
+    assert rows[2][5].endswith("(0/1)")  # T2 has no restart_drop: never begun again
     assert "saucer moved 12 cm away from the gripper 0 s into T2" in (tmp_path / "disturbance_T2.md").read_text()
     assert (tmp_path / "disturbance_T2.png").stat().st_size > 1000
 

@@ -89,6 +89,56 @@ def test_a_home_first_spec_refuses_a_robot_that_cannot_home():
         runner.run(FakeRobot(obj_pose()))
 
 
+class Homing(FakeRobot):
+    """Homes the arm in 2 s of its own joint motion."""
+
+    HOME = make_pose(np.eye(3), [0.2, -0.3, 0.5])
+
+    def home(self, name):
+        self.homed = [*getattr(self, "homed", []), (name, self.t)]
+        self.X_WE, self.t = self.HOME.copy(), self.t + 2.0
+
+
+def restarting(drop=0.25, time_limit=10.0):
+    s = spec(n=1, time_limit=time_limit, threshold=0.9)
+    return replace(s, subtasks=(replace(s.subtasks[0], restart_drop=drop),))
+
+
+def test_a_subtask_whose_progress_says_it_was_undone_begins_again_from_the_homed_arm():
+    # rises to 0.35, falls to 0.05 (a person undid it), then the second attempt finishes
+    progress = [0.05 * k for k in range(8)] + [0.05] * 8 + [0.1 * k for k in range(11)]
+    robot = Homing(obj_pose())
+    result = TaskRunner(restarting(time_limit=1.5), {"S1": ScriptedPolicy(progress)}).run(robot)
+    (sub,) = result.subtasks
+    assert robot.homed == [("S1", pytest.approx(0.9 + 0.8))]  # after the drop's step and the rise
+    assert [e["event"] for e in result.events] == ["restart", "home"]
+    assert "progress 0.05 fell 0.25 or more below its peak 0.35" in result.events[0]["reason"]
+    rise = [s for s in result.steps if s.status == "restart: rise"]
+    assert len(rise) == 8 and all(s.gripper_cmd == 0.0 for s in rise)
+    assert np.diff([s.ee[2] for s in rise]) == pytest.approx([0.01] * 7)  # straight up, 1 cm a tick
+    assert sub.switched and sub.restarts == 1 and sub.start_time == 0.0
+    assert sub.end_time > 1.5  # the attempt after the restart has the time limit again
+    assert sub.max_progress == pytest.approx(0.9)
+
+
+def test_restarts_end_after_max_restarts_and_a_zero_drop_never_restarts():
+    from afford.compose.runner import MAX_RESTARTS
+
+    undone_again = ([0.5] * 8 + [0.0] * 8) * 10  # every attempt is undone
+    robot = Homing(obj_pose())
+    result = TaskRunner(restarting(time_limit=3.0), {"S1": ScriptedPolicy(undone_again)}).run(robot)
+    assert len(robot.homed) == MAX_RESTARTS and result.subtasks[0].restarts == MAX_RESTARTS
+    assert result.subtasks[0].reason == "time_limit"
+    never = TaskRunner(restarting(drop=0.0, time_limit=3.0), {"S1": ScriptedPolicy(undone_again)}).run(Homing(obj_pose()))
+    assert never.subtasks[0].restarts == 0 and not never.events
+
+
+def test_a_restarting_spec_refuses_a_robot_that_cannot_home():
+    runner = TaskRunner(restarting(), {"S1": ScriptedPolicy([1.0] * 8)})
+    with pytest.raises(ValueError, match=r"before \['S1'\].*restart_drop.*FakeRobot has no home"):
+        runner.run(FakeRobot(obj_pose()))
+
+
 def test_debounce_needs_consecutive_steps_above_threshold():
     progress = [0.0, 0.6, 0.0, 0.0, 0.6, 0.6, 0.6, 0.0] + [0.0] * 30
     s = spec(n=1)

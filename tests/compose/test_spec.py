@@ -24,6 +24,7 @@ tool = "ee"
 threshold = 0.85
 time_limit = 30
 home_first = true
+restart_drop = 0.25
 """
 
 
@@ -42,6 +43,7 @@ def test_load_resolves_paths_and_reads_fields(tmp_path):
     assert spec.subtasks[0].time_limit == 60.0 and spec.safety.max_turn == 0.35  # unset: the defaults
     assert [s.threshold for s in spec.subtasks] == [0.9, 0.85]
     assert [s.home_first for s in spec.subtasks] == [False, True]  # unset: start where the last ended
+    assert [s.restart_drop for s in spec.subtasks] == [0.0, 0.25]  # unset: never begun again
     assert [s.retarget_tool for s in spec.subtasks] == [True, True]  # unset: a held tool is retargeted
     assert [s.symmetric_affordance for s in spec.subtasks] == [False, False]  # unset: shown as it is
     spec.validate_frames({"cup_handle": 0, "saucer_center": 0}, {"ee": 0})
@@ -60,6 +62,7 @@ def test_load_resolves_paths_and_reads_fields(tmp_path):
         (lambda d: d["subtask"][0].update(threshold=1.5), "threshold must be in"),
         (lambda d: d["subtask"][0].update(colour="red"), "unknown key .colour."),
         (lambda d: d["subtask"][0].update(home_first="yes"), "home_first must be true or false"),
+        (lambda d: d["subtask"][0].update(restart_drop=1.5), r"restart_drop \(progress\) must be a number in \[0, 1\]"),
         (lambda d: d["subtask"][0].update(retarget_tool=1), "retarget_tool must be true or false"),
         (lambda d: d["subtask"][0].update(symmetric_affordance="z"), "symmetric_affordance must be true or false"),
         (lambda d: d["subtask"].append(dict(d["subtask"][0])), "names repeat"),

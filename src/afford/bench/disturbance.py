@@ -164,6 +164,8 @@ class Summary:
     dropped: int = 0  # ... and its progress dropped
     recovered: int = 0  # ... and it still succeeded
     twin_dropped: int = 0  # the undisturbed twin "dropped" at the same moment (ripple alone)
+    begun_again: int = 0  # ... the runner began a sub-task again (its restart_drop)
+    twin_begun_again: int = 0  # ... and in its undisturbed twin (a restart nothing undid)
     changes: list[float] = field(default_factory=list)  # progress vs the twin, per reached episode
     curves: list[Curve] = field(default_factory=list)
 
@@ -179,13 +181,15 @@ def summarise(rec_plain: dict, rec_dist: dict, disturbance: Disturbance, tasks) 
     seeds = ([o["seed"] for o in rec_plain["outcomes"]], [o["seed"] for o in rec_dist["outcomes"]])
     if seeds[0] != seeds[1]:
         raise ValueError(f"disturbed and undisturbed cells ran different seeds: {seeds[1]} vs {seeds[0]}")
-    for o, trace, plain_trace in zip(rec_dist["outcomes"], rec_dist.get("progress", []),
-                                     rec_plain.get("progress", []), strict=True):
+    for o, twin, trace, plain_trace in zip(rec_dist["outcomes"], rec_plain["outcomes"], rec_dist.get("progress", []),
+                                           rec_plain.get("progress", []), strict=True):
         start = subtask_start(o, tasks, sub)
         if start is None or o.get("disturbed_at") is None:
             continue  # the object was never moved
         at = o["disturbed_at"] - start
         out.reached += 1
+        out.begun_again += o.get("restarts", 0) > 0  # records from before restarts have none
+        out.twin_begun_again += twin.get("restarts", 0) > 0
         ok = o["outcomes"].get(sub) == "success"
         fell = progress_dropped(trace, at, sub, start)
         out.dropped += fell
@@ -237,18 +241,20 @@ def run(config: DisturbanceConfig) -> Path:
     composite = [f"{'+'.join(tasks)} success"] if len(tasks) > 1 else []
     table = ResultTable(NAME if sub == "T1" else f"{NAME}_{sub}", f"Disturbance during {sub} ({what})",
                         ["Condition", *composite, f"{sub} success", "Disturbed", "Progress dropped",
-                         "Recovered", "Progress vs undisturbed"])
+                         "Recovered", "Begun again", "Progress vs undisturbed"])
 
     def rates(rec):
         sub_ok = sum(o["outcomes"].get(sub) == "success" for o in rec["outcomes"])
         return [rate(rec)] * bool(composite) + [format_rate(sub_ok, rec["episodes"])]
 
     n, changes = max(1, summary.reached), summary.changes
-    table.rows.append(["undisturbed", *rates(rec_plain), "-", format_rate(summary.twin_dropped, n), "-", "-"])
+    table.rows.append(["undisturbed", *rates(rec_plain), "-", format_rate(summary.twin_dropped, n), "-",
+                       format_rate(summary.twin_begun_again, n), "-"])
     change = f"{np.median(changes):+.3f} [{min(changes):+.3f}, {max(changes):+.3f}]" if changes else "-"
     table.rows.append(["disturbed", *rates(rec_dist), f"{summary.reached}/{rec_dist['episodes']}",
                        format_rate(summary.dropped, n),
-                       format_rate(summary.recovered, summary.dropped) if summary.dropped else "-", change])
+                       format_rate(summary.recovered, summary.dropped) if summary.dropped else "-",
+                       format_rate(summary.begun_again, n), change])
     moved = (f"the hand let go of the {s.obj} it had turned at least 20 degrees (gripper opened after "
              f"closing, 2 cm over the rim) and the {s.obj} was turned back" if disturbance.after_release
              else f"{sub} was still running {at:g} s after it began and the {s.obj} was moved")
@@ -257,7 +263,10 @@ def run(config: DisturbanceConfig) -> Path:
                        "before the disturbance within 2 s after it; the undisturbed row applies the same test "
                        "to each disturbed episode's undisturbed twin, at the same moment (how often the "
                        "chunk-to-chunk ripple alone looks like a drop). Recovered: of the drops, how many "
-                       f"still finished {sub} successfully. Progress vs undisturbed: mean progress over those "
+                       f"still finished {sub} successfully. Begun again: how many the runner began again "
+                       "from the homed arm because the progress fell its sub-task's restart_drop below its "
+                       "peak (docs/compose.md, \"Beginning again\"); the undisturbed row: their twins. "
+                       "Progress vs undisturbed: mean progress over those "
                        "2 s minus the twin's (median [min, max] over episodes; the two runs are identical "
                        "until the disturbance).")
     if config.time_limit is not None:

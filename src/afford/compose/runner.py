@@ -10,6 +10,11 @@ sub-task's threshold for ``debounce`` consecutive steps (default 1: the first
 crossing switches), the next sub-task's frame is anchored and its policy takes
 over -- no separate arbitration policy. A sub-task marked ``home_first`` begins with
 the robot's own move to its homed pose (``Robot.home``), where its demonstrations began.
+A sub-task with a ``restart_drop`` whose predicted progress falls that far below its peak
+was undone (a person turned the cup back): the hand opens and lifts, the arm homes and
+the sub-task begins again in a frame anchored afresh, with its time limit again, at most
+``MAX_RESTARTS`` times -- its demonstrations all began there, where a state half-way
+through an undone task is one they never showed.
 Where the tool is an object in the hand and the checkpoint records the demonstrations'
 grasp of it (``Policy.tool_grasp``), each hand target is moved so that the tool held now
 lands where the demonstrations' grasp would have put it (``ToolRetarget``); once the
@@ -47,6 +52,13 @@ from afford.frames import (
     rotation_angle,
 )
 
+RESTART = "restart"  # a SubTaskResult's reason while its sub-task is begun again
+MAX_RESTARTS = 2  # times one sub-task is begun again: an undo the policy cannot redo ends by its time limit
+# Before homing for a restart the open hand rises this far, a little each tick, so the
+# homing path (a joint move) does not sweep the fingers through the object just let go of.
+RESTART_RISE_M = 0.08
+RESTART_RISE_STEP_M = 0.01
+
 
 @dataclass
 class StepLog:
@@ -68,6 +80,7 @@ class SubTaskResult:
     reason: str  # "progress" | "time_limit" | "stopped: ..."
     success: bool | None = None  # judged by robot.evaluate where available
     max_progress: float = 0.0
+    restarts: int = 0  # times it was begun again from the homed arm (restart_drop)
 
 
 @dataclass
@@ -280,10 +293,11 @@ class TaskRunner:
         # Initial scan: every affordance the spec needs must be visible before moving.
         if isinstance(getattr(state, "affordances", None), dict) and isinstance(getattr(state, "tools", None), dict):
             self.spec.validate_frames(state.affordances, state.tools)
-        homed = [s.name for s in self.spec.subtasks if s.home_first]
+        homed = [s.name for s in self.spec.subtasks if s.home_first or s.restart_drop]
         if homed and not hasattr(robot, "home"):
-            raise ValueError(f"spec {self.spec.name!r} homes the arm before {homed} (home_first = true), "
-                             f"but {type(getattr(robot, 'robot', robot)).__name__} has no home(subtask) method")
+            raise ValueError(f"spec {self.spec.name!r} homes the arm before {homed} (home_first = true, or a "
+                             "restart_drop to begin it again from there), but "
+                             f"{type(getattr(robot, 'robot', robot)).__name__} has no home(subtask) method")
         self._pose = PoseHold()  # where a hold holds, across sub-tasks
         self._latch = GripperLatch()  # its command carries over from one sub-task to the next
         for step in self.spec.subtasks:
@@ -296,7 +310,7 @@ class TaskRunner:
                                           "reason": "home_first"})
                     robot.home(step.name)
                     state = robot.observe()
-                state, sub = self._run_subtask(robot, state, step, result, on_step)
+                state, sub = self._attempts(robot, state, step, result, on_step)
             except BaseException as exc:  # Ctrl-C, a lost robot: the log says where it stopped and why
                 reason = interruption(exc)
                 run = self.current
@@ -314,9 +328,46 @@ class TaskRunner:
                 break
         return result
 
-    def _run_subtask(self, robot, state: RobotState, step, result: RunResult, on_step):
-        """Run ``step`` from ``state`` until it switches, times out or is stopped; returns the
-        last observation and the sub-task's result."""
+    def _attempts(self, robot, state: RobotState, step, result: RunResult, on_step):
+        """Run ``step`` from ``state``, beginning it again from the homed arm each time its
+        progress says it was undone (``restart_drop``, at most ``MAX_RESTARTS`` times), each
+        attempt within its time limit; returns the last observation and the sub-task's result."""
+        first, restarts = None, 0
+        while True:
+            state, sub = self._run_subtask(robot, state, step, result, on_step, may_restart=restarts < MAX_RESTARTS)
+            first = first or sub
+            if sub.reason != RESTART:
+                break
+            restarts += 1
+            state = self._back_off(robot, state, step, result, on_step)
+            result.events.append({"t": _finite_time(state), "subtask": step.name, "event": "home",
+                                  "reason": RESTART})
+            robot.home(step.name)
+            state = robot.observe()
+        sub.start_time, sub.restarts = first.start_time, restarts
+        sub.max_progress = max(sub.max_progress, first.max_progress)
+        return state, sub
+
+    def _back_off(self, robot, state: RobotState, step, result: RunResult, on_step) -> RobotState:
+        """Open the hand and lift it ``RESTART_RISE_M`` straight up, vetted like any target
+        (it stops rising where one is refused): what precedes homing for a restart. Its
+        steps are logged with the progress last predicted, the one that said undone."""
+        self._latch.command = 0.0
+        progress = result.steps[-1].progress if result.steps else 0.0
+        for _ in range(round(RESTART_RISE_M / RESTART_RISE_STEP_M)):
+            target = np.array(state.X_WE, dtype=np.float64)
+            target[2, 3] += RESTART_RISE_STEP_M
+            target, _, reason = self._vet(robot, state, target, 0.0, progress)
+            if reason is not None:
+                break
+            self._pose.send(robot, invert_pose(state.X_WB) @ target, 0.0)
+            state = robot.observe()
+            self._log(result, state, step.name, progress, 0.0, target, "restart: rise", on_step)
+        return state
+
+    def _run_subtask(self, robot, state: RobotState, step, result: RunResult, on_step, may_restart: bool = False):
+        """Run ``step`` from ``state`` until it switches, times out, is stopped or, where
+        ``may_restart``, is undone; returns the last observation and the attempt's result."""
         policy = self.policies[step.name]
         safety = self.spec.safety
         self._latch = latch = GripperLatch(
@@ -398,6 +449,10 @@ class TaskRunner:
                     run.log(progress, latch.command, target, clamped or "ok")
                     if switch.update(progress):
                         return run.done(True, "progress")
+                    if may_restart and switch.undone(progress, step.restart_drop):
+                        run.event("restart", f"progress {progress:.2f} fell {step.restart_drop:g} or more below "
+                                             f"its peak {switch.peak:.2f}: the sub-task was undone, begin it again")
+                        return run.done(False, RESTART)
                     if run.problem is not None:
                         break
                     encoded = frame.encode(run.state)

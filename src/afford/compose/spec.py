@@ -25,6 +25,7 @@ A spec is a TOML file::
     threshold = 0.9
     time_limit = 40.0                    # seconds (optional)
     home_first = false                   # true: Robot.home(name) before it (optional)
+    restart_drop = 0.0                   # progress fall below its peak that begins it again (optional)
     retarget_tool = true                 # a held tool goes where the demonstrations' did (optional)
     symmetric_affordance = false         # true: the affordance is round about its z (optional)
 
@@ -67,6 +68,12 @@ class SubTaskStep:
     # Bring the arm to its homed pose (``Robot.home``) before this sub-task, where its
     # demonstrations began, instead of starting where the previous sub-task ended.
     home_first: bool = False
+    # Predicted progress falling this far below its peak says the sub-task was undone (a
+    # person turned the cup back): the runner opens the hand, lifts it, homes the arm
+    # (``Robot.home``) and begins the sub-task again, with its time limit again, at most
+    # ``runner.MAX_RESTARTS`` times. Only for a sub-task whose demonstrations began at the
+    # homed arm; 0: never.
+    restart_drop: float = 0.0
     # Where the tool is an object in the hand and the checkpoint records the demonstrations'
     # grasp of it, move each hand target so that the tool held now lands where the
     # demonstrations' grasp would have put it (another teapot's spout, a grasp a few mm off).
@@ -133,7 +140,7 @@ TOP_KEYS = ("name", "representation", "rate_hz", "safety", "subtask")
 SAFETY_KEYS = ("workspace_min", "workspace_max", "max_step", "max_turn", "max_refusals", "on_jump",
                "gripper_changes", "relatch_drop", "reversal_wait", "progress_rise")
 SUBTASK_KEYS = ("name", "policy", "affordance", "tool", "threshold", "time_limit", "debounce",
-                "gripper_changes", "home_first", "retarget_tool", "symmetric_affordance")
+                "gripper_changes", "home_first", "restart_drop", "retarget_tool", "symmetric_affordance")
 SUBTASK_REQUIRED = ("name", "policy", "affordance", "tool", "threshold")
 
 
@@ -287,6 +294,7 @@ def spec_from_dict(data: dict, source: Path | None = None, runs_dir: Path | None
                 gripper_changes=None if changes is None else _number(
                     changes, f"{at} gripper_changes", where, *GRIPPER_CHANGES_RANGE, integer=True),
                 home_first=_flag(raw, "home_first", False, at, where),
+                restart_drop=_number(raw.get("restart_drop", 0.0), f"{at} restart_drop (progress)", where, 0.0, 1.0),
                 retarget_tool=_flag(raw, "retarget_tool", True, at, where),
                 symmetric_affordance=_flag(raw, "symmetric_affordance", False, at, where),
             )

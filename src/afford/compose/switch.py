@@ -2,7 +2,9 @@
 
 The policy's predicted progress of each executed step, its rises limited to ``rise`` a
 step (it falls freely), must stay at or above the sub-task's ``threshold`` for
-``debounce`` consecutive steps (1: the first crossing switches).
+``debounce`` consecutive steps (1: the first crossing switches). Progress falling far
+below its peak says the opposite: the sub-task was undone (:meth:`ProgressSwitch.undone`,
+what a sub-task's ``restart_drop`` begins it again on).
 """
 
 from __future__ import annotations
@@ -25,3 +27,7 @@ class ProgressSwitch:
         self.level = min(progress, self.level + self.rise)
         self.above = self.above + 1 if self.level >= self.threshold else 0
         return self.above >= self.debounce
+
+    def undone(self, progress: float, drop: float) -> bool:
+        """Whether ``progress`` lies ``drop`` or more below the peak (``drop`` 0: never)."""
+        return drop > 0 and self.peak - progress >= drop

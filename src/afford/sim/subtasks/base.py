@@ -42,6 +42,12 @@ class SubTask:
     # open/close changes the runner lets through (its gripper latch): as many as the
     # demonstrations make (T1 pinches the cup's wall to turn it, lets go, grasps the handle)
     gripper_changes: int = 1
+    # Predicted progress falling this far below its peak begins it again from the homed arm
+    # (the spec's ``restart_drop``, afford.compose.runner): only a sub-task whose
+    # demonstrations begin there (``homed_start``); 0: never. Measured on T1's disturbance
+    # (docs/compose.md, "Beginning again"): undisturbed episodes fell at most 0.10 below their
+    # peaks, turned-back cups 0.22-0.46.
+    restart_drop: float = 0.0
     # Whether the runner maps its hand actions through the demonstrations' grasp of a held
     # tool (docs/compose.md, "Tool retargeting"): on for both tools; it carries the pour
     # (T4) to unseen teapots and the stir (T7) through the learned T6's grasp of the spoon.
@@ -100,6 +106,9 @@ class SubTask:
             raise ValueError(f"sub-task {self.name}: preset must be a preset's name or None, got {self.preset!r}")
         if self.slip_at is not None and len(self.slip_at) != 2:
             raise ValueError(f"sub-task {self.name}: slip_at must be (object, phase), got {self.slip_at!r}")
+        if not 0.0 <= float(self.restart_drop) < 1.0 or (self.restart_drop and self.warmup):
+            raise ValueError(f"sub-task {self.name}: restart_drop must be in [0, 1) and needs a homed start "
+                             f"(no warmup), got {self.restart_drop!r} with warmup {self.warmup}")
         if not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ValueError(f"sub-task {self.name}: max_steps must be a positive int, got {self.max_steps!r}")
 

@@ -39,7 +39,7 @@ def subtask_fields(task: str, first: bool) -> dict:
     s = SUBTASKS[task]
     return {"affordance": s.affordance, "tool": s.tool, "threshold": s.threshold,
             "time_limit": s.max_steps * CONTROL_DT, "gripper_changes": s.gripper_changes,
-            "home_first": s.homed_start and not first,
+            "home_first": s.homed_start and not first, "restart_drop": s.restart_drop,
             "retarget_tool": s.retarget_tool, "symmetric_affordance": s.symmetric_affordance}
 
 
@@ -68,6 +68,9 @@ def render_subtask(task: str, previous: str | None) -> str:
     if f["home_first"]:
         out += _line("home_first", "true", notes.get(
             "home_first", f"its demonstrations began at the homed arm, not where {previous} leaves it"))
+    if f["restart_drop"]:
+        out += _line("restart_drop", f"{f['restart_drop']:g}", notes.get(
+            "restart_drop", "progress this far below its peak: undone, begin again from the homed arm"))
     if not f["retarget_tool"]:
         out += _line("retarget_tool", _bool(False), notes.get("retarget_tool"))
     return out

@@ -211,6 +211,11 @@ SUBTASK = SubTask(
     slip_at=("cup", PINCH_PHASE),
     threshold=0.95, home_object="cup",
     gripper_changes=3,
+    # a cup turned back after the turn (the paper's disturbance) drops T1's progress 0.22-0.46
+    # below its peak, undisturbed runs at most 0.10: begun again from the homed arm, the
+    # learned T1 finished 17 of 19 disturbed development episodes, against 6 of 19 without
+    # (docs/compose.md, "Beginning again")
+    restart_drop=0.2,
     # with fast, T1 lost more unseen cups mid-turn; cpu (5x T1's arithmetic, 1.7x the
     # task set's): unseen cups 196/200 over four training seeds against 180/200, the same
     # rearrangement (docs/policy.md, "What `fast` costs T1 off the paper's layouts")
