@@ -353,7 +353,7 @@ def test_ctrl_c_and_a_killed_server_keep_the_logs(tiny_policy, tmp_path, capsys,
         summary = json.loads((tmp_path / "ctrl-c" / "summary.json").read_text())
         assert summary["stop_reason"] == "interrupted: Ctrl-C (KeyboardInterrupt)"
         assert summary["subtasks"] == [{"name": "T1", "switched": False, "reason": summary["stop_reason"],
-                                        "duration_s": summary["subtasks"][0]["duration_s"]}]
+                                        "restarts": 0, "duration_s": summary["subtasks"][0]["duration_s"]}]
         assert summary["steps"] == 7 and len(_steps(tmp_path / "ctrl-c" / "steps.csv")) == 7
         in_control, dq = _at_rest(host)
         assert not in_control and dq < 0.02  # the arm was brought to rest first

@@ -245,7 +245,7 @@ def run_on_robot(args) -> int:
         "tracking_error_mm": ({"median": round(float(np.median(err)) * 1e3, 2),
                                "p95": round(float(np.percentile(err, 95)) * 1e3, 2),
                                "max": round(float(np.max(err)) * 1e3, 2)} if err.size else None),
-        "subtasks": [{"name": s.name, "switched": s.switched, "reason": s.reason,
+        "subtasks": [{"name": s.name, "switched": s.switched, "reason": s.reason, "restarts": s.restarts,
                       "duration_s": round(s.end_time - s.start_time, 2)} for s in result.subtasks],
         "logs": str(out),
     }
