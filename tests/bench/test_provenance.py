@@ -57,6 +57,24 @@ def test_result_table_lists_the_commits_of_its_cells(tmp_path):
     assert "cells evaluated on: Xeon, 2 cores (2 cells), EPYC, 2 cores (1 cell), unknown (1 cell)" in md
     assert "s1 (2 cells), s2 (1 cell)" in md
     assert "1 of 4 cells reused although their code inputs changed since (`--reuse-stale`)" in md
+    assert "policies trained at" not in md  # these records name none
+
+
+def test_result_table_lists_the_commits_that_trained_its_policies(tmp_path):
+    from afford.bench.engine import provenance
+
+    today = {"commit": "cccccccccc", "dirty": False, "source_sha256": provenance.source_hash("training")}
+    older = {"commit": "dddddddddd", "dirty": False, "source_sha256": "old"}
+
+    def record(**policies):
+        return {"wall_s": 1.0, "provenance": {"commit": "eeeeeeeeee", "policies": policies}}
+
+    # T1's policy is shared by both cells: each policy counts once
+    records = [record(T1={**older, "recipe": "T1-a"}, T2={**today, "recipe": "T2-a"}),
+               record(T1={**older, "recipe": "T1-a"})]
+    md = ResultTable("t", "T", ["x"], command="afford bench x").write(tmp_path, 1.0, records).read_text()
+    assert "policies trained at commit: dddddddddd (1 policy), cccccccccc (1 policy)" in md
+    assert "1 of 2 policies trained by other training code than this commit's (`--reuse-stale`)" in md
 
 
 def test_results_folder_is_refused_from_a_dirty_tree(tmp_path, monkeypatch, capsys):

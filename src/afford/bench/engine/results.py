@@ -169,7 +169,7 @@ def _counted(values) -> str:
 
 def _cell_provenance(records) -> list[str]:
     """Lines naming the distinct commits, machines and evaluation-code hashes of ``records``."""
-    from afford.bench.engine.provenance import commit_label
+    from afford.bench.engine.provenance import commit_label, is_stale
 
     if not records:
         return []
@@ -178,6 +178,18 @@ def _cell_provenance(records) -> list[str]:
              f"- cells evaluated on: {_counted(p.get('machine', 'unknown') for p in stamps)}",
              f"- cells' evaluation code (sha256 of afford.bench.engine.provenance.CODE_INPUTS): "
              f"{_counted(p.get('source_sha256', 'unknown') for p in stamps)}"]
+    trained = {(pol.get("recipe"), pol.get("commit"), pol.get("source_sha256")): pol
+               for p in stamps for pol in (p.get("policies") or {}).values() if isinstance(pol, dict)}
+    if trained:
+        by_commit: dict[str, int] = {}
+        for pol in trained.values():
+            by_commit[commit_label(pol)] = by_commit.get(commit_label(pol), 0) + 1
+        lines.append("- policies trained at commit: " + ", ".join(
+            f"{c} ({n} polic{'y' if n == 1 else 'ies'})" for c, n in by_commit.items()))
+        other = sum(is_stale(pol, "training") for pol in trained.values())
+        if other:
+            lines.append(f"- **{other} of {len(trained)} policies trained by other training code than this "
+                         "commit's (`--reuse-stale`)**")
     unstaged = [f"seed {u['seed']} of {r['key']}" for r in records for u in r.get("unstaged", ())]
     if unstaged:
         lines.append(f"- **episode starts the simulator could not stage, left out of their cells (n counts the "
