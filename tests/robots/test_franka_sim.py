@@ -241,6 +241,19 @@ def test_afford_run_drives_a_trained_policy_on_the_arm(franka_sim_host, tiny_pol
     assert not in_control and dq < 0.02  # close() brought the arm to rest
 
 
+def test_a_spec_that_may_home_the_arm_is_refused_without_home_q(franka_sim_host, tiny_policy, tmp_path, capsys):
+    from afford.cli.main import main
+
+    config, spec = _write_run_files(tmp_path, franka_sim_host, tiny_policy, "max_step = 0.02")
+    config.write_text("\n".join(line for line in config.read_text().splitlines() if not line.startswith("home_q")))
+    spec.write_text(spec.read_text() + "restart_drop = 0.2\n")
+    rc = main(["run", "--robot", f"franka:{franka_sim_host}", "--robot-config", str(config),
+               "--spec", str(spec), "--out", str(tmp_path / "out")])
+    assert rc == 2
+    assert "homes the arm before ['T1'] (home_first, or a restart_drop" in capsys.readouterr().err
+    assert not (tmp_path / "out" / "steps.csv").exists()  # refused before anything moved
+
+
 def test_refused_targets_stop_the_run_with_the_arm_held_still(franka_sim_host, tiny_policy, tmp_path, capsys):
     from afford.cli.main import main
 

@@ -149,7 +149,13 @@ def _make_robot(args, spec):
 
     kind, _host = parse_robot_arg(args.robot)
     if kind == "franka":
-        return make_franka(args, rate_hz=spec.rate_hz), None
+        arm = make_franka(args, rate_hz=spec.rate_hz)
+        homed = [s.name for s in spec.subtasks if s.home_first or s.restart_drop]
+        if homed and arm.config.home_q is None:  # refused before anything moves, not at the first restart
+            raise ValueError(f"{spec.source or spec.name} homes the arm before {homed} (home_first, or a "
+                             "restart_drop that begins it again there), but the robot config sets no home_q: "
+                             "set home_q in --robot-config, or home_first = false and restart_drop = 0")
+        return arm, None
     from afford.evaluation import check_sim_spec
     from afford.robots import SimRobot
     from afford.sim import TeaWorld

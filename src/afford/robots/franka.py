@@ -314,11 +314,12 @@ class FrankaRobot:
         self._t0 = None
 
     def home(self, subtask: str) -> None:
-        """Before a ``home_first`` sub-task: end the impedance tracker, move to ``home_q``
-        (franky's joint motion; the gripper stays as it is) and track targets again."""
+        """Before a ``home_first`` sub-task, or one begun again (``restart_drop``): end the
+        impedance tracker, move to ``home_q`` (franky's joint motion; the gripper stays as
+        it is) and track targets again."""
         if self.config.home_q is None:
-            raise RobotError(f"franka: the spec homes the arm before {subtask} (home_first), but "
-                             f"{self.config.source or 'the config'} sets no home_q")
+            raise RobotError(f"franka: the spec homes the arm before {subtask} (home_first, or a restart_drop "
+                             f"that begins it again there), but {self.config.source or 'the config'} sets no home_q")
         if self.robot is None:
             raise RobotError("franka: home() before start()")
         self.stop()
