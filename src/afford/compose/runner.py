@@ -332,10 +332,10 @@ class TaskRunner:
         """Run ``step`` from ``state``, beginning it again from the homed arm each time its
         progress says it was undone (``restart_drop``, at most ``MAX_RESTARTS`` times), each
         attempt within its time limit; returns the last observation and the sub-task's result."""
-        first, restarts = None, 0
+        first, restarts, peak = None, 0, 0.0
         while True:
             state, sub = self._run_subtask(robot, state, step, result, on_step, may_restart=restarts < MAX_RESTARTS)
-            first = first or sub
+            first, peak = first or sub, max(peak, sub.max_progress)
             if sub.reason != RESTART:
                 break
             restarts += 1
@@ -344,8 +344,7 @@ class TaskRunner:
                                   "reason": RESTART})
             robot.home(step.name)
             state = robot.observe()
-        sub.start_time, sub.restarts = first.start_time, restarts
-        sub.max_progress = max(sub.max_progress, first.max_progress)
+        sub.start_time, sub.restarts, sub.max_progress = first.start_time, restarts, peak
         return state, sub
 
     def _back_off(self, robot, state: RobotState, step, result: RunResult, on_step) -> RobotState:
