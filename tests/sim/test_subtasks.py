@@ -176,3 +176,15 @@ def test_replan_plans_from_the_next_observation_and_keeps_only_the_turns_start()
     assert [obs for obs, _ in seen] == [first, second]
     assert seen[1][1] == {TURNED_FROM: 1.0}  # what the plan made of the first start is forgotten
     assert np.allclose(X[:3, 3], second.X_WE[:3, 3])  # from where the hand is now
+
+
+def test_a_restart_needs_a_homed_start_and_reaches_the_specs():
+    from dataclasses import replace
+
+    assert SUBTASKS["T1"].restart_drop == 0.2
+    assert [t for t, s in SUBTASKS.items() if s.restart_drop] == ["T1"]  # the only one measured
+    assert registry_specs.subtask_fields("T1", first=True)["restart_drop"] == 0.2
+    with pytest.raises(ValueError, match="T2: restart_drop must be in .0, 1. and needs a homed start"):
+        replace(SUBTASKS["T2"], restart_drop=0.2)  # T2 begins holding T1's cup
+    with pytest.raises(ValueError, match="restart_drop must be in"):
+        replace(SUBTASKS["T1"], restart_drop=1.5)

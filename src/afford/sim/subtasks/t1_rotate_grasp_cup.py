@@ -213,8 +213,9 @@ SUBTASK = SubTask(
     gripper_changes=3,
     # a cup turned back after the turn (the paper's disturbance) drops T1's progress 0.22-0.46
     # below its peak, undisturbed runs at most 0.10: begun again from the homed arm, the
-    # learned T1 finished 17 of 19 disturbed development episodes, against 6 of 19 without
-    # (docs/compose.md, "Beginning again")
+    # learned T1 finished 17 of 19 disturbed development episodes against 6 of 19, and all
+    # 37 disturbed reporting-seed episodes of two training seeds against 8 (docs/compose.md,
+    # "Beginning again")
     restart_drop=0.2,
     # with fast, T1 lost more unseen cups mid-turn; cpu (5x T1's arithmetic, 1.7x the
     # task set's): unseen cups 196/200 over four training seeds against 180/200, the same
