@@ -150,7 +150,7 @@ def _make_robot(args, spec):
     kind, _host = parse_robot_arg(args.robot)
     if kind == "franka":
         arm = make_franka(args, rate_hz=spec.rate_hz)
-        homed = [s.name for s in spec.subtasks if s.home_first or s.restart_drop]
+        homed = spec.homing_subtasks
         if homed and arm.config.home_q is None:  # refused before anything moves, not at the first restart
             raise ValueError(f"{spec.source or spec.name} homes the arm before {homed} (home_first, or a "
                              "restart_drop that begins it again there), but the robot config sets no home_q: "

@@ -293,7 +293,7 @@ class TaskRunner:
         # Initial scan: every affordance the spec needs must be visible before moving.
         if isinstance(getattr(state, "affordances", None), dict) and isinstance(getattr(state, "tools", None), dict):
             self.spec.validate_frames(state.affordances, state.tools)
-        homed = [s.name for s in self.spec.subtasks if s.home_first or s.restart_drop]
+        homed = self.spec.homing_subtasks
         if homed and not hasattr(robot, "home"):
             raise ValueError(f"spec {self.spec.name!r} homes the arm before {homed} (home_first = true, or a "
                              "restart_drop to begin it again from there), but "
@@ -306,10 +306,7 @@ class TaskRunner:
                 if hasattr(robot, "begin_subtask"):  # optional: lets the robot attribute what follows
                     robot.begin_subtask(step.name)
                 if step.home_first:  # where its demonstrations began; the robot's own joint motion
-                    result.events.append({"t": _finite_time(state), "subtask": step.name, "event": "home",
-                                          "reason": "home_first"})
-                    robot.home(step.name)
-                    state = robot.observe()
+                    state = self._home(robot, state, step, result, "home_first")
                 state, sub = self._attempts(robot, state, step, result, on_step)
             except BaseException as exc:  # Ctrl-C, a lost robot: the log says where it stopped and why
                 reason = interruption(exc)
@@ -340,12 +337,16 @@ class TaskRunner:
                 break
             restarts += 1
             state = self._back_off(robot, state, step, result, on_step)
-            result.events.append({"t": _finite_time(state), "subtask": step.name, "event": "home",
-                                  "reason": RESTART})
-            robot.home(step.name)
-            state = robot.observe()
+            state = self._home(robot, state, step, result, RESTART)
         sub.start_time, sub.restarts, sub.max_progress = first.start_time, restarts, peak
         return state, sub
+
+    @staticmethod
+    def _home(robot, state: RobotState, step, result: RunResult, reason: str) -> RobotState:
+        """The robot's own move to ``step``'s homed pose, logged as a ``home`` event."""
+        result.events.append({"t": _finite_time(state), "subtask": step.name, "event": "home", "reason": reason})
+        robot.home(step.name)
+        return robot.observe()
 
     def _back_off(self, robot, state: RobotState, step, result: RunResult, on_step) -> RobotState:
         """Open the hand and lift it ``RESTART_RISE_M`` straight up, vetted like any target

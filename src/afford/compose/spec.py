@@ -158,6 +158,12 @@ class TaskSpec:
         return tuple(s.name for s in self.subtasks)
 
     @property
+    def homing_subtasks(self) -> list[str]:
+        """The sub-tasks that may home the arm (``Robot.home``): before they begin
+        (``home_first``) or to begin them again (``restart_drop``)."""
+        return [s.name for s in self.subtasks if s.home_first or s.restart_drop]
+
+    @property
     def file_name(self) -> str:
         """The spec's name made safe for a file or folder name (no separators, no '..')."""
         return safe_file_name(self.name)

@@ -160,11 +160,12 @@ def write_cell_records(out_dir, table: str, records) -> Path:
     return folder
 
 
-def _counted(values) -> str:
+def _counted(values, one: str = "cell", many: str = "cells") -> str:
+    """``"a (2 cells), b (1 cell)"``: each distinct value with how often it occurs."""
     counts: dict[str, int] = {}
     for v in values:
         counts[v] = counts.get(v, 0) + 1
-    return ", ".join(f"{k} ({n} cell{'s' * (n != 1)})" for k, n in counts.items())
+    return ", ".join(f"{k} ({n} {one if n == 1 else many})" for k, n in counts.items())
 
 
 def _cell_provenance(records) -> list[str]:
@@ -181,11 +182,8 @@ def _cell_provenance(records) -> list[str]:
     trained = {(pol.get("recipe"), pol.get("commit"), pol.get("source_sha256")): pol
                for p in stamps for pol in (p.get("policies") or {}).values() if isinstance(pol, dict)}
     if trained:
-        by_commit: dict[str, int] = {}
-        for pol in trained.values():
-            by_commit[commit_label(pol)] = by_commit.get(commit_label(pol), 0) + 1
-        lines.append("- policies trained at commit: " + ", ".join(
-            f"{c} ({n} polic{'y' if n == 1 else 'ies'})" for c, n in by_commit.items()))
+        lines.append("- policies trained at commit: "
+                     + _counted((commit_label(pol) for pol in trained.values()), "policy", "policies"))
         other = sum(is_stale(pol, "training") for pol in trained.values())
         if other:
             lines.append(f"- **{other} of {len(trained)} policies trained by other training code than this "
